@@ -1,0 +1,60 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkSpineRegLabelUtilities_h
+#define itkSpineRegLabelUtilities_h
+
+#include "SpineRegCoreExport.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegTypes.h"
+
+#include <map>
+#include <string>
+#include <vector>
+
+namespace itk
+{
+namespace spinereg
+{
+/** What a label map says about one vertebra. */
+struct LabelInfo
+{
+  int              Label{ 0 };
+  SizeValueType    NumberOfVoxels{ 0 };
+  Point<double, 3> Centroid;   // physical
+  Index<3>         LowerIndex; // index bounding box (inclusive)
+  Index<3>         UpperIndex;
+  PointListType    Corners; // 8 physical corners of the index box
+};
+
+/** One pass over the label map: every non-zero label with its voxel count,
+ * physical centroid and bounding box, sorted by label value. */
+SpineRegCore_EXPORT std::vector<LabelInfo>
+                    ComputeLabelInfo(const LabelImageType * labels);
+
+/** The entry for one label; throws if the label is absent (an empty label). */
+SpineRegCore_EXPORT LabelInfo
+GetLabelInfo(const LabelImageType * labels, int label);
+
+/** Throws unless the label map and the image share size, origin, spacing and
+ * direction (within 1e-4 of a voxel / 1e-6 for direction): "a label map that
+ * does not match the CT". */
+SpineRegCore_EXPORT void
+CheckLabelMapMatches(const ImageBase<3> * image, const LabelImageType * labels);
+
+/** Conventional vertebra names for VerSe-style label values: 1..7 C1-C7,
+ * 8..19 T1-T12, 20..25 L1-L6, 26 sacrum; other values give "label N". */
+SpineRegCore_EXPORT std::string
+                    VertebraName(int label);
+
+/** The label value for a name such as "L3" (VerSe convention), or -1. */
+SpineRegCore_EXPORT int
+VertebraLabelFromName(const std::string & name);
+
+} // namespace spinereg
+} // namespace itk
+
+#endif

@@ -1,0 +1,12 @@
+set(SpineRegCore_SRCS
+  itkXRayViewGeometry.cxx
+  itkSpineRegRigidPose.cxx
+  itkSpineRegLabelUtilities.cxx
+  itkSpineRegIO.cxx
+  )
+if(SPINEREG_STANDALONE)
+  spinereg_module_add_library(SpineRegCore ${SpineRegCore_SRCS})
+else()
+  itk_module_add_library(SpineRegCore ${SpineRegCore_SRCS})
+endif()
+target_link_libraries(SpineRegCore PRIVATE nlohmann_json::nlohmann_json)
