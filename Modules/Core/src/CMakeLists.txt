@@ -3,6 +3,7 @@ set(SpineRegCore_SRCS
   itkSpineRegRigidPose.cxx
   itkSpineRegLabelUtilities.cxx
   itkSpineRegIO.cxx
+  itkSpineRegCaseTruth.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegCore ${SpineRegCore_SRCS})

@@ -169,3 +169,27 @@ TEST(SpineRegIO, AtomicWriteLeavesNoPartialFile)
   img->GetBufferPointer()[5] = std::nanf("");
   EXPECT_THROW(CheckImageIsUsable(img.GetPointer(), "CT"), itk::ExceptionObject);
 }
+
+#include "itkSpineRegCaseTruth.h"
+
+TEST(CaseTruth, RoundTrip)
+{
+  CaseTruth                          truth;
+  RigidTransformType::InputPointType c;
+  c[0] = 1;
+  c[1] = 2;
+  c[2] = 3;
+  truth.Global = MakeRigidTransform(c, 0.01, -0.02, 0.03, 1.5, -2.5, 0.5);
+  truth.Vertebrae[20] = MakeRigidTransform(c, 0.05, 0.0, 0.0, 0.0, 1.0, 0.0);
+  truth.InfoJSON = R"({"seed": 7})";
+  const std::string f = tempPath("truth.json");
+  WriteCaseTruth(f, truth);
+  const auto                         back = ReadCaseTruth(f);
+  RigidTransformType::InputPointType p;
+  p.Fill(9.0);
+  EXPECT_LT((back.Global->TransformPoint(p) - truth.Global->TransformPoint(p)).GetNorm(), 1e-9);
+  ASSERT_EQ(back.Vertebrae.count(20), 1u);
+  EXPECT_LT((back.Vertebrae.at(20)->TransformPoint(p) - truth.Vertebrae[20]->TransformPoint(p)).GetNorm(), 1e-9);
+  EXPECT_NE(back.InfoJSON.find("seed"), std::string::npos);
+  EXPECT_THROW(ReadCaseTruth(tempPath("nope.json")), itk::ExceptionObject);
+}
