@@ -1,0 +1,10 @@
+set(SpineRegRadiativeGaussians_SRCS
+  itkRadiativeGaussianSet.cxx
+  itkRadiativeGaussianSource.cxx
+  itkRadiativeGaussianProjector.cxx
+  )
+if(SPINEREG_STANDALONE)
+  spinereg_module_add_library(SpineRegRadiativeGaussians ${SpineRegRadiativeGaussians_SRCS})
+else()
+  itk_module_add_library(SpineRegRadiativeGaussians ${SpineRegRadiativeGaussians_SRCS})
+endif()
