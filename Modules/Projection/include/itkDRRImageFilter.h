@@ -1,0 +1,234 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkDRRImageFilter_h
+#define itkDRRImageFilter_h
+
+#include "SpineRegProjectionExport.h"
+#include "itkDRRImageFilterEnums.h"
+#include "itkImageToImageFilter.h"
+#include "itkTransform.h"
+#include "itkXRayViewGeometry.h"
+
+#include <atomic>
+#include <iosfwd>
+#include <vector>
+
+namespace itk
+{
+/** \class DRRImageFilter
+ * \brief Digitally reconstructed radiograph of a CT for one X-ray view.
+ *
+ * The input is a CT in Hounsfield units. Each output pixel (i, j) holds the
+ * line integral of the linear attenuation `mu = MuWater * (1 + HU/1000)`
+ * (clamped at 0; HU below Threshold count as 0 when a threshold is set) along
+ * the ray from the view's source to the detector pixel centre (i, j):
+ * `integral over lambda in [0, 1] of mu(T(s + lambda (d - s))) |d - s| dlambda`,
+ * with mu in 1/mm and lengths in world millimetres, so the value is unitless.
+ *
+ * Geometry: the view (XRayViewGeometry) lives in world space (the X-ray or
+ * intraoperative frame). The transform maps world points to CT physical
+ * points, `p_ct = T(p_world)`, the convention of a registration result
+ * (cli-contract.md). It must be linear (rigid or affine), so that a ray maps
+ * to a ray; the default is the identity. The CT's origin, spacing and
+ * direction are all honoured. The output image has the view's size and
+ * spacing, origin 0 and identity direction (XRayViewGeometry::AllocateImage()).
+ *
+ * Speed: the attenuation volume is computed once per input change (a float
+ * buffer with a one-voxel zero border, cached on the input's modification
+ * time, MuWater and Threshold) together with a coarse grid of blocks of
+ * BlockSize^3 voxels that records which blocks are all zero. Each ray is
+ * clipped to the volume in continuous index space (slab method), then walked
+ * block by block (3D DDA); empty blocks are skipped, and in the others the
+ * integral is computed exactly (Siddon) or by fixed-step trilinear sampling.
+ * Both results are independent of the block grid. Rows of the detector are
+ * processed in parallel (DynamicThreadedGenerateData); progress is reported.
+ *
+ * Errors (itk::ExceptionObject with a message): no input, an empty input, a
+ * NaN or infinite voxel, an unset or invalid view, a non-linear transform, a
+ * step length or MuWater that is not positive. If no ray meets the CT the
+ * output is all zero and a warning is issued, or an exception is thrown when
+ * ErrorOnNoIntersection is on.
+ *
+ * \ingroup SpineRegProjection
+ */
+template <typename TInputImage, typename TOutputImage = Image<float, 2>>
+class ITK_TEMPLATE_EXPORT DRRImageFilter : public ImageToImageFilter<TInputImage, TOutputImage>
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(DRRImageFilter);
+
+  static_assert(TInputImage::ImageDimension == 3, "DRRImageFilter needs a 3D input image");
+  static_assert(TOutputImage::ImageDimension == 2, "DRRImageFilter produces a 2D image");
+
+  using Self = DRRImageFilter;
+  using Superclass = ImageToImageFilter<TInputImage, TOutputImage>;
+  using Pointer = SmartPointer<Self>;
+  using ConstPointer = SmartPointer<const Self>;
+
+  itkNewMacro(Self);
+  itkTypeMacro(DRRImageFilter, ImageToImageFilter);
+
+  using InputImageType = TInputImage;
+  using OutputImageType = TOutputImage;
+  using InputPixelType = typename InputImageType::PixelType;
+  using OutputPixelType = typename OutputImageType::PixelType;
+  using OutputImageRegionType = typename OutputImageType::RegionType;
+  using TransformType = Transform<double, 3, 3>;
+  using TransformConstPointer = typename TransformType::ConstPointer;
+  using MethodEnum = DRRImageFilterEnums::Method;
+
+  /** The X-ray view (source, detector); validated at update. */
+  void
+  SetView(const XRayViewGeometry & view);
+  const XRayViewGeometry &
+  GetView() const
+  {
+    return m_View;
+  }
+
+  /** Maps world (X-ray space) points to CT physical points. Must be linear
+   * (rigid or affine; TransformBase::IsLinear()), else an exception is thrown
+   * here. nullptr means the identity (the default). */
+  void
+  SetTransform(const TransformType * transform);
+  itkGetConstObjectMacro(Transform, TransformType);
+
+  /** Siddon (default) or Trilinear. */
+  itkSetEnumMacro(Method, MethodEnum);
+  itkGetEnumMacro(Method, MethodEnum);
+
+  /** Sampling step of the Trilinear method in world mm; must be positive
+   * (throws otherwise). Until it is set, half of the smallest CT spacing is
+   * used (UseAutomaticStepLength()). */
+  void
+  SetStepLength(double step);
+  /** The step set with SetStepLength(), or 0 while the automatic step is used. */
+  itkGetConstMacro(StepLength, double);
+  /** Return to the automatic step: half the smallest CT spacing. */
+  void
+  UseAutomaticStepLength();
+  /** The step the Trilinear method uses for the current input (mm). */
+  double
+  GetEffectiveStepLength() const;
+
+  /** Voxels whose HU value is below this threshold count as mu = 0. Setting a
+   * threshold enables it; RemoveThreshold() disables it (the default). */
+  void
+  SetThreshold(double thresholdHU);
+  itkGetConstMacro(Threshold, double);
+  itkGetConstMacro(UseThreshold, bool);
+  void
+  RemoveThreshold();
+
+  /** Attenuation of water in 1/mm (default 0.02); positive and finite. */
+  void
+  SetMuWater(double muWater);
+  itkGetConstMacro(MuWater, double);
+
+  /** Edge length (voxels) of the empty-space-skipping blocks (default 8; 1 to 64). */
+  itkSetClampMacro(BlockSize, unsigned int, 1, 64);
+  itkGetConstMacro(BlockSize, unsigned int);
+
+  /** When on, an update where no ray meets the CT throws instead of warning. */
+  itkSetMacro(ErrorOnNoIntersection, bool);
+  itkGetConstMacro(ErrorOnNoIntersection, bool);
+  itkBooleanMacro(ErrorOnNoIntersection);
+
+  /** Number of detector pixels whose ray met the CT in the last update. */
+  SizeValueType
+  GetNumberOfIntersectingRays() const
+  {
+    return m_NumberOfIntersectingRays;
+  }
+
+  /** Fraction of the empty-space blocks that are all zero (after an update). */
+  double
+  GetEmptyBlockFraction() const;
+
+protected:
+  DRRImageFilter();
+  ~DRRImageFilter() override = default;
+
+  void
+  VerifyPreconditions() ITKv5_CONST override;
+  void
+  GenerateOutputInformation() override;
+  void
+  GenerateInputRequestedRegion() override;
+  void
+  EnlargeOutputRequestedRegion(DataObject * output) override;
+  void
+  BeforeThreadedGenerateData() override;
+  void
+  DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread) override;
+  void
+  AfterThreadedGenerateData() override;
+
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+
+private:
+  /** (Re)builds the padded attenuation buffer and the block grid if the input
+   * or the attenuation parameters changed since the last build. */
+  void
+  UpdateAttenuationCache();
+  /** Ray geometry for this update: world -> padded continuous index. */
+  void
+  ComputeRayGeometry();
+
+  template <bool VTrilinear>
+  double
+  IntegrateRay(const double origin[3], const double direction[3], double lambdaIn, double lambdaOut, double dLambda)
+    const;
+
+  XRayViewGeometry      m_View;
+  TransformConstPointer m_Transform;
+  MethodEnum            m_Method{ MethodEnum::Siddon };
+  double                m_StepLength{ 0.0 };
+  double                m_Threshold{ 0.0 };
+  bool                  m_UseThreshold{ false };
+  double                m_MuWater{ 0.02 };
+  unsigned int          m_BlockSize{ 8 };
+  bool                  m_ErrorOnNoIntersection{ false };
+
+  // Attenuation cache: padded by one zero voxel on each side.
+  std::vector<float>         m_Mu;
+  std::vector<unsigned char> m_BlockNonEmpty;
+  SizeValueType              m_PaddedSize[3]{ 0, 0, 0 };
+  OffsetValueType            m_Stride[3]{ 0, 0, 0 };
+  SizeValueType              m_BlockGridSize[3]{ 0, 0, 0 };
+  unsigned int               m_CacheBlockSize{ 0 };
+  const void *               m_CacheInput{ nullptr };
+  const void *               m_CacheBuffer{ nullptr };
+  ModifiedTimeType           m_CacheInputMTime{ 0 };
+  ModifiedTimeType           m_CacheInputUpdateMTime{ 0 };
+  double                     m_CacheMuWater{ -1.0 };
+  bool                       m_CacheUseThreshold{ false };
+  double                     m_CacheThreshold{ 0.0 };
+
+  // Per update: padded continuous index c(lambda) = m_RaySource + lambda * dir(i, j),
+  // dir(i, j) = m_RayDir0 + i m_RayDirU + j m_RayDirV; world length |d - s|.
+  double m_RaySource[3];
+  double m_RayDir0[3];
+  double m_RayDirU[3];
+  double m_RayDirV[3];
+  double m_EffectiveStep{ 0.0 };
+
+  std::atomic<SizeValueType> m_IntersectingRaysAccumulator{ 0 };
+  SizeValueType              m_NumberOfIntersectingRays{ 0 };
+};
+
+// The common instantiations live in the library (src/itkDRRImageFilter.cxx).
+extern template class DRRImageFilter<Image<float, 3>, Image<float, 2>>;
+extern template class DRRImageFilter<Image<short, 3>, Image<float, 2>>;
+} // namespace itk
+
+#ifndef ITK_MANUAL_INSTANTIATION
+#  include "itkDRRImageFilter.hxx"
+#endif
+
+#endif

@@ -1,0 +1,770 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkDRRImageFilter_hxx
+#define itkDRRImageFilter_hxx
+
+#include "itkDRRImageFilter.h"
+#include "itkHUToAttenuationImageFilter.h"
+#include "itkImageRegionIteratorWithIndex.h"
+#include "itkMultiThreaderBase.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace itk
+{
+namespace DRRImageFilterDetail
+{
+/** Walks the unit cells of a regular grid (cell k covers [k, k+1) along each
+ * axis, k in [0, n)) crossed by the segment w(lambda) = w0 + lambda dw,
+ * lambda in [la, lb], in order (3D DDA, Amanatides and Woo), and calls
+ * visit(cell, linearIndex, lambda0, lambda1) for each piece. The visitor
+ * returns nothing. The first cell is clamped into the grid so that segments
+ * that start on the grid boundary are handled. */
+template <typename TVisitor>
+inline void
+WalkGrid(const double          w0[3],
+         const double          dw[3],
+         double                la,
+         double                lb,
+         const SizeValueType   n[3],
+         const OffsetValueType stride[3],
+         TVisitor &&           visit)
+{
+  OffsetValueType  cell[3];
+  OffsetValueType  step[3];
+  double           tMax[3];
+  double           tDelta[3];
+  OffsetValueType  linear = 0;
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    const double    w = w0[a] + la * dw[a];
+    double          fl = std::floor(w);
+    OffsetValueType c = static_cast<OffsetValueType>(fl);
+    if (dw[a] < 0.0 && fl == w)
+    {
+      --c; // exactly on a boundary going down: the cell below
+    }
+    c = std::min<OffsetValueType>(std::max<OffsetValueType>(c, 0), static_cast<OffsetValueType>(n[a]) - 1);
+    cell[a] = c;
+    linear += c * stride[a];
+    if (dw[a] > 0.0)
+    {
+      step[a] = 1;
+      tDelta[a] = 1.0 / dw[a];
+      tMax[a] = (static_cast<double>(c + 1) - w0[a]) / dw[a];
+    }
+    else if (dw[a] < 0.0)
+    {
+      step[a] = -1;
+      tDelta[a] = -1.0 / dw[a];
+      tMax[a] = (static_cast<double>(c) - w0[a]) / dw[a];
+    }
+    else
+    {
+      step[a] = 0;
+      tDelta[a] = inf;
+      tMax[a] = inf;
+    }
+  }
+  double lambda = la;
+  for (;;)
+  {
+    const unsigned axis = (tMax[0] < tMax[1]) ? (tMax[0] < tMax[2] ? 0 : 2) : (tMax[1] < tMax[2] ? 1 : 2);
+    const double   next = std::min(tMax[axis], lb);
+    if (next > lambda)
+    {
+      visit(cell, linear, lambda, next);
+      lambda = next;
+    }
+    if (tMax[axis] >= lb)
+    {
+      return;
+    }
+    cell[axis] += step[axis];
+    if (cell[axis] < 0 || cell[axis] >= static_cast<OffsetValueType>(n[axis]))
+    {
+      return;
+    }
+    linear += step[axis] * stride[axis];
+    tMax[axis] += tDelta[axis];
+  }
+}
+} // namespace DRRImageFilterDetail
+
+template <typename TInputImage, typename TOutputImage>
+DRRImageFilter<TInputImage, TOutputImage>::DRRImageFilter()
+{
+  this->SetNumberOfRequiredInputs(1);
+  this->DynamicMultiThreadingOn();
+  this->ThreaderUpdateProgressOn();
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::SetView(const XRayViewGeometry & view)
+{
+  m_View = view;
+  this->Modified();
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::SetTransform(const TransformType * transform)
+{
+  if (transform != nullptr && !transform->IsLinear())
+  {
+    itkExceptionMacro(<< "the transform (" << transform->GetNameOfClass()
+                      << ") is not linear; a DRR needs a rigid or affine transform that maps rays to rays");
+  }
+  if (m_Transform.GetPointer() != transform)
+  {
+    m_Transform = transform;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::SetStepLength(double step)
+{
+  if (!(step > 0.0) || !std::isfinite(step))
+  {
+    itkExceptionMacro(<< "the step length must be positive and finite (mm), got " << step);
+  }
+  if (Math::NotExactlyEquals(m_StepLength, step))
+  {
+    m_StepLength = step;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::UseAutomaticStepLength()
+{
+  if (Math::NotExactlyEquals(m_StepLength, 0.0))
+  {
+    m_StepLength = 0.0;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+double
+DRRImageFilter<TInputImage, TOutputImage>::GetEffectiveStepLength() const
+{
+  if (m_StepLength > 0.0)
+  {
+    return m_StepLength;
+  }
+  const InputImageType * input = this->GetInput();
+  if (input == nullptr)
+  {
+    return 0.0;
+  }
+  const auto & sp = input->GetSpacing();
+  return 0.5 * std::min({ sp[0], sp[1], sp[2] });
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::SetThreshold(double thresholdHU)
+{
+  if (std::isnan(thresholdHU))
+  {
+    itkExceptionMacro(<< "the threshold must not be NaN");
+  }
+  if (!m_UseThreshold || Math::NotExactlyEquals(m_Threshold, thresholdHU))
+  {
+    m_Threshold = thresholdHU;
+    m_UseThreshold = true;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::RemoveThreshold()
+{
+  if (m_UseThreshold)
+  {
+    m_UseThreshold = false;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::SetMuWater(double muWater)
+{
+  if (!(muWater > 0.0) || !std::isfinite(muWater))
+  {
+    itkExceptionMacro(<< "MuWater must be positive and finite (1/mm), got " << muWater);
+  }
+  if (Math::NotExactlyEquals(m_MuWater, muWater))
+  {
+    m_MuWater = muWater;
+    this->Modified();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+double
+DRRImageFilter<TInputImage, TOutputImage>::GetEmptyBlockFraction() const
+{
+  if (m_BlockNonEmpty.empty())
+  {
+    return 0.0;
+  }
+  const auto nonEmpty = std::count(m_BlockNonEmpty.begin(), m_BlockNonEmpty.end(), static_cast<unsigned char>(1));
+  return 1.0 - static_cast<double>(nonEmpty) / static_cast<double>(m_BlockNonEmpty.size());
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::VerifyPreconditions() ITKv5_CONST
+{
+  Superclass::VerifyPreconditions(); // throws if the input is not set
+  if (!m_View.IsValid())
+  {
+    if (m_View.GetSize()[0] == 0 || m_View.GetSize()[1] == 0)
+    {
+      itkExceptionMacro(<< "no valid X-ray view: call SetView() with a valid XRayViewGeometry");
+    }
+    m_View.Validate(); // throws with the reason
+  }
+  if (m_Transform && !m_Transform->IsLinear())
+  {
+    itkExceptionMacro(<< "the transform (" << m_Transform->GetNameOfClass() << ") is not linear");
+  }
+  const InputImageType * input = this->GetInput();
+  const auto             size = input->GetLargestPossibleRegion().GetSize();
+  if (size[0] == 0 || size[1] == 0 || size[2] == 0)
+  {
+    itkExceptionMacro(<< "the input CT is empty (size " << size << ")");
+  }
+  const auto & sp = input->GetSpacing();
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    if (!(sp[a] > 0.0) || !std::isfinite(sp[a]))
+    {
+      itkExceptionMacro(<< "the input CT has an invalid spacing " << sp);
+    }
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::GenerateOutputInformation()
+{
+  // Not the superclass: the output geometry is the view's, not the input's.
+  OutputImageType *                       output = this->GetOutput();
+  typename OutputImageType::RegionType    region;
+  typename OutputImageType::SpacingType   spacing;
+  typename OutputImageType::PointType     origin;
+  typename OutputImageType::DirectionType direction;
+  region.SetSize(0, m_View.GetSize()[0]);
+  region.SetSize(1, m_View.GetSize()[1]);
+  region.SetIndex(0, 0);
+  region.SetIndex(1, 0);
+  for (unsigned a = 0; a < 2; ++a)
+  {
+    spacing[a] = m_View.GetSpacing()[a];
+    origin[a] = 0.0;
+  }
+  direction.SetIdentity();
+  output->SetLargestPossibleRegion(region);
+  output->SetSpacing(spacing);
+  output->SetOrigin(origin);
+  output->SetDirection(direction);
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::GenerateInputRequestedRegion()
+{
+  Superclass::GenerateInputRequestedRegion();
+  auto * input = const_cast<InputImageType *>(this->GetInput());
+  if (input)
+  {
+    input->SetRequestedRegionToLargestPossibleRegion();
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::EnlargeOutputRequestedRegion(DataObject * output)
+{
+  Superclass::EnlargeOutputRequestedRegion(output);
+  output->SetRequestedRegionToLargestPossibleRegion();
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
+{
+  const InputImageType * input = this->GetInput();
+  const auto             region = input->GetBufferedRegion();
+  const auto             size = region.GetSize();
+  if (region != input->GetLargestPossibleRegion())
+  {
+    itkExceptionMacro(<< "the input CT must be fully buffered");
+  }
+  if (m_CacheInput == static_cast<const void *>(input) && m_CacheBuffer == input->GetBufferPointer() &&
+      m_CacheInputMTime == input->GetMTime() && m_CacheInputUpdateMTime == input->GetUpdateMTime() &&
+      Math::ExactlyEquals(m_CacheMuWater, m_MuWater) && m_CacheUseThreshold == m_UseThreshold &&
+      (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
+      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
+  {
+    return;
+  }
+  m_CacheInput = nullptr; // invalid until the build below succeeds
+
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    m_PaddedSize[a] = size[a] + 2;
+  }
+  m_Stride[0] = 1;
+  m_Stride[1] = static_cast<OffsetValueType>(m_PaddedSize[0]);
+  m_Stride[2] = static_cast<OffsetValueType>(m_PaddedSize[0] * m_PaddedSize[1]);
+  const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
+  m_Mu.assign(total, 0.0f);
+
+  const unsigned B = m_BlockSize;
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    m_BlockGridSize[a] = (m_PaddedSize[a] + B - 1) / B;
+  }
+  const SizeValueType        nBlocks = m_BlockGridSize[0] * m_BlockGridSize[1] * m_BlockGridSize[2];
+  std::vector<unsigned char> occupied(nBlocks, 0);
+
+  Functor::HUToAttenuation<InputPixelType, float> toMu;
+  toMu.m_MuWater = m_MuWater;
+  const bool                 useThreshold = m_UseThreshold;
+  const double               threshold = m_Threshold;
+  const InputPixelType *     in = input->GetBufferPointer();
+  float *                    mu = m_Mu.data();
+  const SizeValueType        nx = size[0], ny = size[1], nz = size[2];
+  std::atomic<SizeValueType> badVoxel{ std::numeric_limits<SizeValueType>::max() };
+  const SizeValueType *      grid = m_BlockGridSize;
+  const OffsetValueType *    stride = m_Stride;
+
+  // One work item per slab of B padded slices, so that no two threads write
+  // the same block flag.
+  this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
+  this->GetMultiThreader()->ParallelizeArray(
+    0,
+    grid[2],
+    [&](SizeValueType bz) {
+      const SizeValueType zBegin = std::max<SizeValueType>(bz * B, 1);
+      const SizeValueType zEnd = std::min<SizeValueType>((bz + 1) * B, nz + 1);
+      for (SizeValueType pz = zBegin; pz < zEnd; ++pz)
+      {
+        for (SizeValueType py = 1; py <= ny; ++py)
+        {
+          const InputPixelType * src = in + ((pz - 1) * ny + (py - 1)) * nx;
+          float *                dst = mu + pz * stride[2] + py * stride[1] + 1;
+          unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+          for (SizeValueType x = 0; x < nx; ++x)
+          {
+            const InputPixelType hu = src[x];
+            const double         h = static_cast<double>(hu);
+            if (!std::isfinite(h))
+            {
+              SizeValueType expected = std::numeric_limits<SizeValueType>::max();
+              badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+              continue;
+            }
+            float m = (useThreshold && h < threshold) ? 0.0f : toMu(hu);
+            dst[x] = m;
+            if (m > 0.0f)
+            {
+              occRow[(x + 1) / B] = 1;
+            }
+          }
+        }
+      }
+    },
+    nullptr);
+  if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
+  {
+    const SizeValueType v = badVoxel.load();
+    m_Mu.clear();
+    m_BlockNonEmpty.clear();
+    itkExceptionMacro(<< "the input CT holds a non-finite value (NaN or infinity), e.g. at index [" << v % nx << ", "
+                      << (v / nx) % ny << ", " << v / (nx * ny) << "] of the buffered region");
+  }
+
+  // A trilinear sample in block k uses voxels up to one voxel outside the
+  // block, so a block counts as non-empty when it or any of its 26
+  // neighbours holds a non-zero voxel (conservative for Siddon too).
+  m_BlockNonEmpty.assign(nBlocks, 0);
+  const OffsetValueType gx = grid[0], gy = grid[1], gz = grid[2];
+  for (OffsetValueType z = 0; z < gz; ++z)
+  {
+    for (OffsetValueType y = 0; y < gy; ++y)
+    {
+      for (OffsetValueType x = 0; x < gx; ++x)
+      {
+        if (!occupied[(z * gy + y) * gx + x])
+        {
+          continue;
+        }
+        for (OffsetValueType dz = std::max<OffsetValueType>(z - 1, 0); dz <= std::min(z + 1, gz - 1); ++dz)
+        {
+          for (OffsetValueType dy = std::max<OffsetValueType>(y - 1, 0); dy <= std::min(y + 1, gy - 1); ++dy)
+          {
+            for (OffsetValueType dx = std::max<OffsetValueType>(x - 1, 0); dx <= std::min(x + 1, gx - 1); ++dx)
+            {
+              m_BlockNonEmpty[(dz * gy + dy) * gx + dx] = 1;
+            }
+          }
+        }
+      }
+    }
+  }
+
+  m_CacheInput = input;
+  m_CacheBuffer = input->GetBufferPointer();
+  m_CacheInputMTime = input->GetMTime();
+  m_CacheInputUpdateMTime = input->GetUpdateMTime();
+  m_CacheMuWater = m_MuWater;
+  m_CacheUseThreshold = m_UseThreshold;
+  m_CacheThreshold = m_Threshold;
+  m_CacheBlockSize = m_BlockSize;
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
+{
+  const InputImageType * input = this->GetInput();
+  using P3 = Point<double, 3>;
+
+  // World -> CT physical: p_ct = A x + b (linear transforms only).
+  double A[3][3] = { { 1, 0, 0 }, { 0, 1, 0 }, { 0, 0, 1 } };
+  double b[3] = { 0, 0, 0 };
+  if (m_Transform)
+  {
+    P3 zero;
+    zero.Fill(0.0);
+    const P3 t0 = m_Transform->TransformPoint(zero);
+    for (unsigned r = 0; r < 3; ++r)
+    {
+      b[r] = t0[r];
+    }
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      P3 e;
+      e.Fill(0.0);
+      e[c] = 1.0;
+      const P3 tc = m_Transform->TransformPoint(e);
+      for (unsigned r = 0; r < 3; ++r)
+      {
+        A[r][c] = tc[r] - t0[r];
+      }
+    }
+  }
+  // CT physical -> padded continuous index: q = Minv (p - origin) - start + 1.
+  const auto   invDir = input->GetInverseDirection();
+  const auto & ctSpacing = input->GetSpacing();
+  double       Minv[3][3]; // (D S)^-1 = S^-1 D^-1
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      Minv[r][c] = invDir(r, c) / ctSpacing[r];
+    }
+  }
+  const auto & origin = input->GetOrigin();
+  const auto   start = input->GetBufferedRegion().GetIndex();
+  double       G[3][3];
+  double       g[3];
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    g[r] = 1.0 - static_cast<double>(start[r]);
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      double s = 0.0;
+      for (unsigned k = 0; k < 3; ++k)
+      {
+        s += Minv[r][k] * A[k][c];
+      }
+      G[r][c] = s;
+      g[r] += Minv[r][c] * (b[c] - origin[c]);
+    }
+  }
+  const auto & src = m_View.GetSource();
+  const auto & det = m_View.GetDetectorOrigin();
+  const auto & u = m_View.GetDetectorU();
+  const auto & v = m_View.GetDetectorV();
+  const auto & sp = m_View.GetSpacing();
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    double s0 = g[r], d0 = 0.0, du = 0.0, dv = 0.0;
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      s0 += G[r][c] * src[c];
+      d0 += G[r][c] * (det[c] - src[c]);
+      du += G[r][c] * sp[0] * u[c];
+      dv += G[r][c] * sp[1] * v[c];
+    }
+    m_RaySource[r] = s0;
+    m_RayDir0[r] = d0;
+    m_RayDirU[r] = du;
+    m_RayDirV[r] = dv;
+  }
+  m_EffectiveStep = this->GetEffectiveStepLength();
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
+{
+  this->UpdateAttenuationCache();
+  this->ComputeRayGeometry();
+  m_IntersectingRaysAccumulator = 0;
+  m_NumberOfIntersectingRays = 0;
+}
+
+template <typename TInputImage, typename TOutputImage>
+template <bool VTrilinear>
+double
+DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
+                                                        const double d[3],
+                                                        double       lambdaIn,
+                                                        double       lambdaOut,
+                                                        double       dLambda) const
+{
+  const float *         mu = m_Mu.data();
+  const unsigned char * nonEmpty = m_BlockNonEmpty.data();
+  const double          invB = 1.0 / static_cast<double>(m_BlockSize);
+  // Block cells: block k covers padded voxel cells [kB - 0.5, (k+1)B - 0.5).
+  double w0[3], dw[3], v0[3];
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    w0[a] = (o[a] + 0.5) * invB;
+    dw[a] = d[a] * invB;
+    v0[a] = o[a] + 0.5; // voxel cells: voxel k covers [k - 0.5, k + 0.5)
+  }
+  const OffsetValueType   blockStride[3] = { 1,
+                                             static_cast<OffsetValueType>(m_BlockGridSize[0]),
+                                             static_cast<OffsetValueType>(m_BlockGridSize[0] * m_BlockGridSize[1]) };
+  const SizeValueType *   padded = m_PaddedSize;
+  const OffsetValueType * stride = m_Stride;
+
+  double sum = 0.0;
+  if (!VTrilinear)
+  {
+    DRRImageFilterDetail::WalkGrid(
+      w0,
+      dw,
+      lambdaIn,
+      lambdaOut,
+      m_BlockGridSize,
+      blockStride,
+      [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
+        if (!nonEmpty[block])
+        {
+          return;
+        }
+        DRRImageFilterDetail::WalkGrid(
+          v0, d, la, lb, padded, stride, [&](const OffsetValueType *, OffsetValueType voxel, double l0, double l1) {
+            sum += static_cast<double>(mu[voxel]) * (l1 - l0);
+          });
+      });
+    return sum;
+  }
+
+  // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].
+  const double          range = lambdaOut - lambdaIn;
+  const SizeValueType   n = std::max<SizeValueType>(1, static_cast<SizeValueType>(std::ceil(range / dLambda - 1e-9)));
+  const double          h = range / static_cast<double>(n);
+  const OffsetValueType maxIndex[3] = { static_cast<OffsetValueType>(padded[0]) - 2,
+                                        static_cast<OffsetValueType>(padded[1]) - 2,
+                                        static_cast<OffsetValueType>(padded[2]) - 2 };
+  DRRImageFilterDetail::WalkGrid(
+    w0,
+    dw,
+    lambdaIn,
+    lambdaOut,
+    m_BlockGridSize,
+    blockStride,
+    [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
+      if (!nonEmpty[block])
+      {
+        return;
+      }
+      OffsetValueType k0 = static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
+      OffsetValueType k1 = static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
+      k0 = std::max<OffsetValueType>(k0, 0);
+      k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
+      for (OffsetValueType k = k0; k < k1; ++k)
+      {
+        const double    lambda = lambdaIn + (static_cast<double>(k) + 0.5) * h;
+        OffsetValueType i[3];
+        double          f[3];
+        for (unsigned a = 0; a < 3; ++a)
+        {
+          const double    q = o[a] + lambda * d[a];
+          double          fl = std::floor(q);
+          OffsetValueType c = static_cast<OffsetValueType>(fl);
+          double          fr = q - fl;
+          if (c < 0)
+          {
+            c = 0;
+            fr = 0.0;
+          }
+          else if (c > maxIndex[a])
+          {
+            c = maxIndex[a];
+            fr = 1.0;
+          }
+          i[a] = c;
+          f[a] = fr;
+        }
+        const float * p = mu + i[0] + i[1] * stride[1] + i[2] * stride[2];
+        const double  c00 = p[0] + f[0] * (p[1] - p[0]);
+        const double  c10 = p[stride[1]] + f[0] * (p[stride[1] + 1] - p[stride[1]]);
+        const double  c01 = p[stride[2]] + f[0] * (p[stride[2] + 1] - p[stride[2]]);
+        const double  c11 = p[stride[2] + stride[1]] + f[0] * (p[stride[2] + stride[1] + 1] - p[stride[2] + stride[1]]);
+        const double  c0 = c00 + f[1] * (c10 - c00);
+        const double  c1 = c01 + f[1] * (c11 - c01);
+        sum += c0 + f[2] * (c1 - c0);
+      }
+    });
+  return sum * h;
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const OutputImageRegionType & region)
+{
+  OutputImageType * output = this->GetOutput();
+  const bool        trilinear = (m_Method == MethodEnum::Trilinear);
+  // Clip box in padded continuous index: the voxel boxes [0.5, N + 0.5] for
+  // Siddon; for trilinear the interpolant (zero outside) is non-zero on (0, N + 1).
+  double lo[3], hi[3];
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    const double n = static_cast<double>(m_PaddedSize[a] - 2);
+    lo[a] = trilinear ? 0.0 : 0.5;
+    hi[a] = trilinear ? n + 1.0 : n + 0.5;
+  }
+  const auto &  src = m_View.GetSource();
+  const auto &  det = m_View.GetDetectorOrigin();
+  const auto &  u = m_View.GetDetectorU();
+  const auto &  v = m_View.GetDetectorV();
+  const auto &  sp = m_View.GetSpacing();
+  SizeValueType hits = 0;
+
+  const IndexValueType i0 = region.GetIndex(0);
+  const IndexValueType j0 = region.GetIndex(1);
+  const IndexValueType i1 = i0 + static_cast<IndexValueType>(region.GetSize(0));
+  const IndexValueType j1 = j0 + static_cast<IndexValueType>(region.GetSize(1));
+  for (IndexValueType j = j0; j < j1; ++j)
+  {
+    typename OutputImageType::IndexType index;
+    index[0] = i0;
+    index[1] = j;
+    OutputPixelType * row = output->GetBufferPointer() + output->ComputeOffset(index);
+    for (IndexValueType i = i0; i < i1; ++i, ++row)
+    {
+      const double di = static_cast<double>(i), dj = static_cast<double>(j);
+      double       d[3];
+      double       worldLength2 = 0.0;
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        d[a] = m_RayDir0[a] + di * m_RayDirU[a] + dj * m_RayDirV[a];
+        const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
+        worldLength2 += w * w;
+      }
+      // Slab clipping of lambda in [0, 1].
+      double lin = 0.0, lout = 1.0;
+      bool   miss = false;
+      for (unsigned a = 0; a < 3 && !miss; ++a)
+      {
+        if (std::abs(d[a]) < 1e-300)
+        {
+          miss = (m_RaySource[a] < lo[a] || m_RaySource[a] > hi[a]);
+          continue;
+        }
+        double t0 = (lo[a] - m_RaySource[a]) / d[a];
+        double t1 = (hi[a] - m_RaySource[a]) / d[a];
+        if (t0 > t1)
+        {
+          std::swap(t0, t1);
+        }
+        lin = std::max(lin, t0);
+        lout = std::min(lout, t1);
+        miss = !(lout > lin);
+      }
+      if (miss)
+      {
+        *row = OutputPixelType{};
+        continue;
+      }
+      ++hits;
+      const double worldLength = std::sqrt(worldLength2);
+      const double integral =
+        trilinear ? this->template IntegrateRay<true>(m_RaySource, d, lin, lout, m_EffectiveStep / worldLength)
+                  : this->template IntegrateRay<false>(m_RaySource, d, lin, lout, 0.0);
+      *row = static_cast<OutputPixelType>(integral * worldLength);
+    }
+  }
+  m_IntersectingRaysAccumulator += hits;
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::AfterThreadedGenerateData()
+{
+  m_NumberOfIntersectingRays = m_IntersectingRaysAccumulator.load();
+  if (m_NumberOfIntersectingRays == 0)
+  {
+    if (m_ErrorOnNoIntersection)
+    {
+      itkExceptionMacro(<< "no ray of the view meets the CT volume: check the view geometry and the transform");
+    }
+    itkWarningMacro(<< "no ray of the view meets the CT volume; the DRR is all zero");
+  }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "View: " << (m_View.IsValid() ? "valid" : "unset or invalid") << std::endl;
+  if (m_View.IsValid())
+  {
+    m_View.Print(os, indent.GetNextIndent());
+  }
+  os << indent << "Transform: ";
+  if (m_Transform)
+  {
+    os << m_Transform->GetNameOfClass() << std::endl;
+  }
+  else
+  {
+    os << "(identity)" << std::endl;
+  }
+  os << indent << "Method: " << m_Method << std::endl;
+  os << indent << "StepLength: " << m_StepLength << (m_StepLength > 0.0 ? "" : " (automatic)") << std::endl;
+  os << indent << "UseThreshold: " << m_UseThreshold << std::endl;
+  os << indent << "Threshold: " << m_Threshold << std::endl;
+  os << indent << "MuWater: " << m_MuWater << std::endl;
+  os << indent << "BlockSize: " << m_BlockSize << std::endl;
+  os << indent << "ErrorOnNoIntersection: " << m_ErrorOnNoIntersection << std::endl;
+  os << indent << "NumberOfIntersectingRays: " << m_NumberOfIntersectingRays << std::endl;
+}
+} // namespace itk
+
+#endif

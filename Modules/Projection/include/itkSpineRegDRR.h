@@ -1,0 +1,58 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkSpineRegDRR_h
+#define itkSpineRegDRR_h
+
+#include "SpineRegProjectionExport.h"
+#include "itkDRRImageFilterEnums.h"
+#include "itkSpineRegTypes.h"
+#include "itkTransform.h"
+#include "itkXRayViewGeometry.h"
+
+#include <string>
+
+namespace itk
+{
+namespace spinereg
+{
+/** Options of RenderDRR() (and of `spinereg drr`).
+ * \ingroup SpineRegProjection */
+struct SpineRegProjection_EXPORT DRROptions
+{
+  /** Siddon (exact radiological path) or Trilinear (fixed step). */
+  DRRImageFilterEnums::Method Method{ DRRImageFilterEnums::Method::Siddon };
+  /** Trilinear step in mm; 0 = automatic (half the smallest CT spacing); negative throws. */
+  double Step{ 0.0 };
+  /** Whether Threshold is applied. */
+  bool UseThreshold{ false };
+  /** HU below this count as mu = 0 (when UseThreshold). */
+  double Threshold{ -1000.0 };
+  /** Attenuation of water, 1/mm. */
+  double MuWater{ 0.02 };
+  /** Number of threads; 0 = ITK's default. */
+  unsigned int NumberOfThreads{ 0 };
+};
+
+/** Parses "siddon" or "trilinear" (case-insensitive); throws otherwise. */
+SpineRegProjection_EXPORT DRRImageFilterEnums::Method
+                          DRRMethodFromString(const std::string & name);
+
+/** Renders the DRR of a CT (HU) for one view: pixel = line integral of
+ * mu = muWater (1 + HU/1000) (clamped at 0) from the source to the detector
+ * pixel centre. `transform` maps world (X-ray) points to CT points (nullptr:
+ * identity) and must be linear. Throws an itk::ExceptionObject on bad input
+ * (see DRRImageFilter). The result has the view's size and spacing, origin 0
+ * and identity direction. */
+SpineRegProjection_EXPORT ProjectionImageType::Pointer
+                          RenderDRR(const CTImageType *             ct,
+                                    const XRayViewGeometry &        view,
+                                    const Transform<double, 3, 3> * transform,
+                                    const DRROptions &              options = DRROptions());
+} // namespace spinereg
+} // namespace itk
+
+#endif
