@@ -81,6 +81,32 @@ EvaluateShare(const PopulationEvaluator::PopulationType & population,
   {
     return;
   }
+  // Name the first failing member by its index in the whole population: the
+  // share's members are re-evaluated one at a time (only on this error path).
+  if (local != nullptr)
+  {
+    for (size_t j = 0; j < share.size(); ++j)
+    {
+      try
+      {
+        local->EvaluateOne(share[j]);
+      }
+      catch (const ExceptionObject & e)
+      {
+        std::ostringstream os;
+        os << "member " << (rank + j * size) << ": " << e.GetDescription();
+        error = os.str();
+        break;
+      }
+      catch (const std::exception & e)
+      {
+        std::ostringstream os;
+        os << "member " << (rank + j * size) << ": " << e.what();
+        error = os.str();
+        break;
+      }
+    }
+  }
   mine.assign(share.size(), 0.0);
 }
 
