@@ -1,0 +1,12 @@
+set(SpineRegUltrasound_SRCS
+  itkLC2Moments.cxx
+  itkUltrasoundSimulationKernel.cxx
+  itkUltrasoundSimulationFilter.cxx
+  itkLC2Metric.cxx
+  itkSpineRegUltrasoundRegistration.cxx
+  )
+if(SPINEREG_STANDALONE)
+  spinereg_module_add_library(SpineRegUltrasound ${SpineRegUltrasound_SRCS})
+else()
+  itk_module_add_library(SpineRegUltrasound ${SpineRegUltrasound_SRCS})
+endif()

@@ -1,0 +1,857 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkUltrasoundSimulationKernel.h"
+
+#include "itkMatrixOffsetTransformBase.h"
+#include "itkMath.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace itk
+{
+namespace spinereg
+{
+namespace
+{
+inline void
+Mat3Mul(const double * a, const double * b, double * c)
+{
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      c[3 * i + j] = a[3 * i] * b[j] + a[3 * i + 1] * b[3 + j] + a[3 * i + 2] * b[6 + j];
+    }
+  }
+}
+
+inline void
+Mat3Vec(const double * a, const double * v, double * r)
+{
+  for (int i = 0; i < 3; ++i)
+  {
+    r[i] = a[3 * i] * v[0] + a[3 * i + 1] * v[1] + a[3 * i + 2] * v[2];
+  }
+}
+
+bool
+Mat3Inverse(const double * m, double * inv)
+{
+  const double det =
+    m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
+  double scale = 0.0;
+  for (int i = 0; i < 9; ++i)
+  {
+    scale = std::max(scale, std::abs(m[i]));
+  }
+  if (!(std::abs(det) > 1e-12 * scale * scale * scale) || !std::isfinite(det))
+  {
+    return false;
+  }
+  inv[0] = (m[4] * m[8] - m[5] * m[7]) / det;
+  inv[1] = (m[2] * m[7] - m[1] * m[8]) / det;
+  inv[2] = (m[1] * m[5] - m[2] * m[4]) / det;
+  inv[3] = (m[5] * m[6] - m[3] * m[8]) / det;
+  inv[4] = (m[0] * m[8] - m[2] * m[6]) / det;
+  inv[5] = (m[2] * m[3] - m[0] * m[5]) / det;
+  inv[6] = (m[3] * m[7] - m[4] * m[6]) / det;
+  inv[7] = (m[1] * m[6] - m[0] * m[7]) / det;
+  inv[8] = (m[0] * m[4] - m[1] * m[3]) / det;
+  return true;
+}
+
+void
+IndexToPhysicalMatrix(const ImageBase<3>::DirectionType & d, const ImageBase<3>::SpacingType & s, double * m)
+{
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      m[3 * i + j] = d(i, j) * s[j];
+    }
+  }
+}
+
+double
+Norm(const Vector<double, 3> & v)
+{
+  return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+/** Trilinear sample with edge clamping; `inside` = the point lies in the
+ * buffer's extent (continuous index within [-0.5, n - 0.5)). `hi` = n - 1,
+ * `cell` = n - 2 (the last cell's lower corner). */
+inline float
+SampleTrilinear(const float * buf,
+                const float * hi,
+                const long *  cell,
+                const long *  st,
+                float         c0,
+                float         c1,
+                float         c2,
+                bool &        inside)
+{
+  inside = c0 >= -0.5f && c0 < hi[0] + 0.5f && c1 >= -0.5f && c1 < hi[1] + 0.5f && c2 >= -0.5f && c2 < hi[2] + 0.5f;
+  c0 = std::min(std::max(c0, 0.0f), hi[0]);
+  c1 = std::min(std::max(c1, 0.0f), hi[1]);
+  c2 = std::min(std::max(c2, 0.0f), hi[2]);
+  const long    i0 = std::min(static_cast<long>(c0), cell[0]);
+  const long    i1 = std::min(static_cast<long>(c1), cell[1]);
+  const long    i2 = std::min(static_cast<long>(c2), cell[2]);
+  const float   f0 = c0 - i0;
+  const float   f1 = c1 - i1;
+  const float   f2 = c2 - i2;
+  const float * p = buf + i0 + i1 * st[1] + i2 * st[2];
+  const long    s1 = st[1], s2 = st[2];
+  const float   a00 = p[0] + f0 * (p[1] - p[0]);
+  const float   a10 = p[s1] + f0 * (p[s1 + 1] - p[s1]);
+  const float   a01 = p[s2] + f0 * (p[s2 + 1] - p[s2]);
+  const float   a11 = p[s1 + s2] + f0 * (p[s1 + s2 + 1] - p[s1 + s2]);
+  const float   b0 = a00 + f1 * (a10 - a00);
+  const float   b1 = a01 + f1 * (a11 - a01);
+  return b0 + f2 * (b1 - b0);
+}
+} // namespace
+
+UltrasoundProbeGeometry
+UltrasoundProbeGeometry::MakeLinear(const Vector<double, 3> & beamDirection)
+{
+  UltrasoundProbeGeometry g;
+  g.Type = ProbeType::Linear;
+  g.BeamDirection = beamDirection;
+  return g;
+}
+
+void
+UltrasoundProbeGeometry::Validate() const
+{
+  auto checkDirection = [](const Vector<double, 3> & v, const char * what) {
+    const double n = Norm(v);
+    if (!std::isfinite(n) || !(n > 1e-12))
+    {
+      itkGenericExceptionMacro(<< "ultrasound probe: the " << what << " has zero length or is not finite (" << v
+                               << ")");
+    }
+  };
+  if (Type == ProbeType::Linear)
+  {
+    checkDirection(BeamDirection, "beam direction");
+    return;
+  }
+  checkDirection(Axis, "fan axis");
+  checkDirection(LateralDirection, "fan lateral direction");
+  const double c = std::abs(Axis * LateralDirection) / (Norm(Axis) * Norm(LateralDirection));
+  if (c > 0.999)
+  {
+    itkGenericExceptionMacro(<< "ultrasound probe: the fan's lateral direction is parallel to its axis");
+  }
+  if (!(LateralHalfAngle > 0.0) || !(ElevationHalfAngle > 0.0) || !(LateralHalfAngle < 1.4) ||
+      !(ElevationHalfAngle < 1.4))
+  {
+    itkGenericExceptionMacro(<< "ultrasound probe: fan half-angles must lie in (0, 1.4) rad; got " << LateralHalfAngle
+                             << ", " << ElevationHalfAngle);
+  }
+  if (!(MaximumDepth > MinimumDepth) || !(MinimumDepth >= 0.0))
+  {
+    itkGenericExceptionMacro(<< "ultrasound probe: empty depth range [" << MinimumDepth << ", " << MaximumDepth << "]");
+  }
+  for (unsigned i = 0; i < 3; ++i)
+  {
+    if (!std::isfinite(Apex[i]))
+    {
+      itkGenericExceptionMacro(<< "ultrasound probe: the apex is not finite");
+    }
+  }
+}
+
+bool
+UltrasoundProbeGeometry::IsInsideFieldOfView(const Point<double, 3> & x) const
+{
+  if (Type == ProbeType::Linear)
+  {
+    return true;
+  }
+  Vector<double, 3> ax = Axis / Norm(Axis);
+  Vector<double, 3> lat = LateralDirection - ax * (LateralDirection * ax);
+  lat /= Norm(lat);
+  const Vector<double, 3> el = CrossProduct(ax, lat);
+  const Vector<double, 3> v = x - Apex;
+  const double            depth = Norm(v);
+  if (depth < MinimumDepth || depth > MaximumDepth)
+  {
+    return false;
+  }
+  const double along = v * ax;
+  if (!(along > 0.0))
+  {
+    return false;
+  }
+  return std::abs(std::atan2(v * lat, along)) <= LateralHalfAngle &&
+         std::abs(std::atan2(v * el, along)) <= ElevationHalfAngle;
+}
+
+void
+UltrasoundSimulationKernel::SetCT(const CTImageType * ct)
+{
+  m_CT = ct;
+  m_Prepared = false;
+}
+
+void
+UltrasoundSimulationKernel::SetGrid(const ImageBase<3>::SizeType &      size,
+                                    const ImageBase<3>::PointType &     origin,
+                                    const ImageBase<3>::SpacingType &   spacing,
+                                    const ImageBase<3>::DirectionType & direction)
+{
+  m_Size = size;
+  m_Origin = origin;
+  m_Spacing = spacing;
+  m_Direction = direction;
+  m_Prepared = false;
+}
+
+void
+UltrasoundSimulationKernel::SetGridFromImage(const ImageBase<3> * image)
+{
+  if (!image)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: the reference grid image is null");
+  }
+  const auto region = image->GetLargestPossibleRegion();
+  // A region not starting at 0: shift the origin so that buffer index 0 is voxel 0.
+  ImageBase<3>::PointType origin;
+  image->TransformIndexToPhysicalPoint(region.GetIndex(), origin);
+  SetGrid(region.GetSize(), origin, image->GetSpacing(), image->GetDirection());
+}
+
+void
+UltrasoundSimulationKernel::SetProbe(const UltrasoundProbeGeometry & probe)
+{
+  m_Probe = probe;
+  m_Prepared = false;
+}
+
+void
+UltrasoundSimulationKernel::SetParameters(const UltrasoundSimulationParameters & parameters)
+{
+  m_Parameters = parameters;
+  m_Prepared = false;
+}
+
+void
+UltrasoundSimulationKernel::SetMask(const std::vector<unsigned char> * mask)
+{
+  m_UserMask = mask;
+  m_Prepared = false;
+}
+
+void
+UltrasoundSimulationKernel::SetMultiThreader(MultiThreaderBase * threader)
+{
+  m_Threader = threader;
+}
+
+void
+UltrasoundSimulationKernel::Prepare()
+{
+  m_Prepared = false;
+  if (!m_CT)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: no CT set");
+  }
+  const auto ctSize = m_CT->GetBufferedRegion().GetSize();
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    if (ctSize[d] < 2)
+    {
+      itkGenericExceptionMacro(<< "ultrasound simulation: the CT must have at least 2 voxels along every axis; size is "
+                               << ctSize);
+    }
+    if (m_Size[d] < 1)
+    {
+      itkGenericExceptionMacro(<< "ultrasound simulation: the ultrasound grid is empty (size " << m_Size << ")");
+    }
+    if (!(m_Spacing[d] > 0.0) || !std::isfinite(m_Spacing[d]) || !(m_CT->GetSpacing()[d] > 0.0))
+    {
+      itkGenericExceptionMacro(<< "ultrasound simulation: non-positive spacing");
+    }
+  }
+  m_Probe.Validate();
+  if (!(m_Parameters.BoneGradientThreshold > 0.0) || !(m_Parameters.LogCompression > 0.0))
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: tau and the log-compression constant must be positive");
+  }
+  IndexToPhysicalMatrix(m_Direction, m_Spacing, m_IndexToPhysical);
+  if (!Mat3Inverse(m_IndexToPhysical, m_PhysicalToIndex))
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: the ultrasound grid's direction matrix is singular");
+  }
+  double ctm[9], ctinv[9];
+  IndexToPhysicalMatrix(m_CT->GetDirection(), m_CT->GetSpacing(), ctm);
+  if (!Mat3Inverse(ctm, ctinv))
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: the CT's direction matrix is singular");
+  }
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      m_GradientMatrix[3 * i + j] = m_PhysicalToIndex[3 * j + i];
+    }
+  }
+
+  const long n0 = m_Size[0], n1 = m_Size[1], n2 = m_Size[2];
+  m_NumberOfVoxels = static_cast<SizeValueType>(n0) * n1 * n2;
+  if (m_UserMask && m_UserMask->size() != m_NumberOfVoxels)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: the mask has " << m_UserMask->size() << " voxels, the grid "
+                             << m_NumberOfVoxels);
+  }
+  m_Mask.assign(m_NumberOfVoxels, 1);
+  m_NumberOfMaskVoxels = 0;
+  const bool fan = m_Probe.Type == UltrasoundProbeGeometry::ProbeType::Curvilinear;
+  for (long i2 = 0; i2 < n2; ++i2)
+  {
+    for (long i1 = 0; i1 < n1; ++i1)
+    {
+      for (long i0 = 0; i0 < n0; ++i0)
+      {
+        const SizeValueType v = i0 + n0 * (i1 + n1 * i2);
+        bool                in = !m_UserMask || (*m_UserMask)[v] != 0;
+        if (in && fan)
+        {
+          Point<double, 3> x;
+          for (int r = 0; r < 3; ++r)
+          {
+            x[r] = m_Origin[r] + m_IndexToPhysical[3 * r] * i0 + m_IndexToPhysical[3 * r + 1] * i1 +
+                   m_IndexToPhysical[3 * r + 2] * i2;
+          }
+          in = m_Probe.IsInsideFieldOfView(x);
+        }
+        m_Mask[v] = in ? 1 : 0;
+        m_NumberOfMaskVoxels += in ? 1 : 0;
+      }
+    }
+  }
+  if (m_NumberOfMaskVoxels == 0)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: the mask / field of view selects no voxel of the grid");
+  }
+
+  // Sweep axis: the grid axis along which the beam advances fastest (index units).
+  Vector<double, 3> d = fan ? m_Probe.Axis : m_Probe.BeamDirection;
+  d /= Norm(d);
+  double dI[3];
+  Mat3Vec(m_PhysicalToIndex, d.GetDataPointer(), dI);
+  m_SweepAxis = 0;
+  for (unsigned j = 1; j < 3; ++j)
+  {
+    if (std::abs(dI[j]) > std::abs(dI[m_SweepAxis]))
+    {
+      m_SweepAxis = j;
+    }
+  }
+  m_SweepSign = dI[m_SweepAxis] >= 0.0 ? 1 : -1;
+
+  // Needed range of every grid row: mask voxels dilated by one (6-neighbourhood).
+  const long        rows = n1 * n2;
+  std::vector<long> first(rows, n0), last(rows, -1);
+  for (long r = 0; r < rows; ++r)
+  {
+    const unsigned char * m = m_Mask.data() + r * n0;
+    for (long i0 = 0; i0 < n0; ++i0)
+    {
+      if (m[i0])
+      {
+        first[r] = std::min(first[r], i0);
+        last[r] = i0;
+      }
+    }
+  }
+  m_RowLo.assign(rows, 0);
+  m_RowHi.assign(rows, 0);
+  for (long i2 = 0; i2 < n2; ++i2)
+  {
+    for (long i1 = 0; i1 < n1; ++i1)
+    {
+      long lo = n0, hi = -1;
+      for (long e2 = -1; e2 <= 1; ++e2)
+      {
+        for (long e1 = -1; e1 <= 1; ++e1)
+        {
+          if (e1 != 0 && e2 != 0)
+          {
+            continue;
+          }
+          const long j1 = i1 + e1, j2 = i2 + e2;
+          if (j1 < 0 || j1 >= n1 || j2 < 0 || j2 >= n2)
+          {
+            continue;
+          }
+          const long r = j1 + n1 * j2;
+          if (last[r] < 0)
+          {
+            continue;
+          }
+          const long margin = (e1 == 0 && e2 == 0) ? 1 : 0;
+          lo = std::min(lo, first[r] - margin);
+          hi = std::max(hi, last[r] + margin);
+        }
+      }
+      const long r = i1 + n1 * i2;
+      m_RowLo[r] = static_cast<int>(std::max(0L, lo));
+      m_RowHi[r] = static_cast<int>(std::min(n0, hi + 1));
+      if (hi < 0)
+      {
+        m_RowLo[r] = m_RowHi[r] = 0;
+      }
+    }
+  }
+
+  m_HU.assign(m_NumberOfVoxels, 0.0f);
+  m_Overlap.assign(m_NumberOfVoxels, 0);
+  const unsigned      k = m_SweepAxis;
+  const unsigned      a = (k == 0) ? 1 : 0;
+  const unsigned      b = (k == 2) ? 1 : 2;
+  const SizeValueType sliceSize = static_cast<SizeValueType>(m_Size[a]) * m_Size[b];
+  m_IPrev.assign(sliceSize, 1.0f);
+  m_ICur.assign(sliceSize, 1.0f);
+  m_OPrev.assign(sliceSize, 0.0f);
+  m_OCur.assign(sliceSize, 0.0f);
+  m_RowMoments.assign(m_Size[b], LC2Moments());
+  if (!m_Threader)
+  {
+    m_Threader = MultiThreaderBase::New();
+  }
+  m_Prepared = true;
+}
+
+void
+UltrasoundSimulationKernel::Resample(const TransformType * transform)
+{
+  const long  n0 = m_Size[0], n1 = m_Size[1], n2 = m_Size[2];
+  const auto  ctSize = m_CT->GetBufferedRegion().GetSize();
+  const long  cn[3] = { static_cast<long>(ctSize[0]), static_cast<long>(ctSize[1]), static_cast<long>(ctSize[2]) };
+  const long  cst[3] = { 1, cn[0], cn[0] * cn[1] };
+  const float chi[3] = { float(cn[0] - 1), float(cn[1] - 1), float(cn[2] - 1) };
+  const long  ccell[3] = { cn[0] - 2, cn[1] - 2, cn[2] - 2 };
+  double      ctm[9], ctinv[9];
+  IndexToPhysicalMatrix(m_CT->GetDirection(), m_CT->GetSpacing(), ctm);
+  Mat3Inverse(ctm, ctinv);
+  ImageBase<3>::PointType ctOrigin;
+  m_CT->TransformIndexToPhysicalPoint(m_CT->GetBufferedRegion().GetIndex(), ctOrigin);
+  const float *   ct = m_CT->GetBufferPointer();
+  float *         hu = m_HU.data();
+  unsigned char * ov = m_Overlap.data();
+
+  using LinearType = MatrixOffsetTransformBase<double, 3, 3>;
+  const auto * linear = dynamic_cast<const LinearType *>(transform);
+  double       c0[3], cm[9];
+  if (linear)
+  {
+    double A[9];
+    for (int i = 0; i < 3; ++i)
+    {
+      for (int j = 0; j < 3; ++j)
+      {
+        A[3 * i + j] = linear->GetMatrix()(i, j);
+      }
+    }
+    const auto off = linear->GetOffset();
+    double     t[3], v[3];
+    Mat3Vec(A, m_Origin.GetDataPointer(), t);
+    for (int i = 0; i < 3; ++i)
+    {
+      v[i] = t[i] + off[i] - ctOrigin[i];
+    }
+    Mat3Vec(ctinv, v, c0);
+    double tmp[9];
+    Mat3Mul(A, m_IndexToPhysical, tmp);
+    Mat3Mul(ctinv, tmp, cm);
+  }
+  const double * gm = m_IndexToPhysical;
+  const auto     org = m_Origin;
+  m_Threader->ParallelizeArray(
+    0,
+    static_cast<SizeValueType>(n1 * n2),
+    [&](SizeValueType r) {
+      const long lo = m_RowLo[r], hi = m_RowHi[r];
+      if (lo >= hi)
+      {
+        return;
+      }
+      const long i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
+      const long base = static_cast<long>(r) * n0;
+      if (linear)
+      {
+        // Row start in double, then the row in float (exact enough: |error| << 1e-3 voxel).
+        double cs[3];
+        for (int i = 0; i < 3; ++i)
+        {
+          cs[i] = c0[i] + cm[3 * i + 1] * i1 + cm[3 * i + 2] * i2;
+        }
+        for (long i0 = lo; i0 < hi; ++i0)
+        {
+          bool        inside;
+          const float x = static_cast<float>(cs[0] + cm[0] * i0);
+          const float y = static_cast<float>(cs[1] + cm[3] * i0);
+          const float z = static_cast<float>(cs[2] + cm[6] * i0);
+          hu[base + i0] = SampleTrilinear(ct, chi, ccell, cst, x, y, z, inside);
+          ov[base + i0] = inside ? 1 : 0;
+        }
+      }
+      else
+      {
+        for (long i0 = lo; i0 < hi; ++i0)
+        {
+          TransformType::InputPointType x;
+          for (int i = 0; i < 3; ++i)
+          {
+            x[i] = org[i] + gm[3 * i] * i0 + gm[3 * i + 1] * i1 + gm[3 * i + 2] * i2;
+          }
+          const auto y = transform->TransformPoint(x);
+          double     v[3] = { y[0] - ctOrigin[0], y[1] - ctOrigin[1], y[2] - ctOrigin[2] };
+          double     c[3];
+          Mat3Vec(ctinv, v, c);
+          bool inside;
+          hu[base + i0] = SampleTrilinear(
+            ct, chi, ccell, cst, static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2]), inside);
+          ov[base + i0] = inside ? 1 : 0;
+        }
+      }
+    },
+    nullptr);
+}
+
+void
+UltrasoundSimulationKernel::Run(const TransformType * transform,
+                                float *               reflection,
+                                float *               mapped,
+                                unsigned char *       label,
+                                const float *         ultrasound,
+                                LC2Moments *          moments)
+{
+  if (!m_Prepared)
+  {
+    Prepare();
+  }
+  if (!transform)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: no transform set");
+  }
+  Resample(transform);
+
+  const long     n[3] = { static_cast<long>(m_Size[0]), static_cast<long>(m_Size[1]), static_cast<long>(m_Size[2]) };
+  const long     st[3] = { 1, n[0], n[0] * n[1] };
+  const unsigned k = m_SweepAxis;
+  const unsigned a = (k == 0) ? 1 : 0;
+  const unsigned b = (k == 2) ? 1 : 2;
+  const long     na = n[a], nb = n[b], nk = n[k];
+  const bool     fan = m_Probe.Type == UltrasoundProbeGeometry::ProbeType::Curvilinear;
+
+  Vector<double, 3> beam = m_Probe.BeamDirection;
+  beam /= Norm(beam);
+  double dIlin[3];
+  Mat3Vec(m_PhysicalToIndex, beam.GetDataPointer(), dIlin);
+  // Linear probe: the upstream point is a fixed lateral offset in the previous slice.
+  const double linDa = -dIlin[a] / std::abs(dIlin[k]);
+  const double linDb = -dIlin[b] / std::abs(dIlin[k]);
+
+  const double          tau = m_Parameters.BoneGradientThreshold;
+  const double          tau2 = tau * tau;
+  const double          muOffset = m_Parameters.MuOffset;
+  const float           logA = static_cast<float>(m_Parameters.LogCompression);
+  const float           logNorm = 1.0f / std::log1p(logA);
+  const float           pScale = static_cast<float>(m_Parameters.MappedCTScale);
+  const float           pOffset = static_cast<float>(m_Parameters.MappedCTOffset);
+  const double *        G = m_GradientMatrix;
+  const double *        M = m_IndexToPhysical;
+  const double *        Minv = m_PhysicalToIndex;
+  const auto            org = m_Origin;
+  const auto            apex = m_Probe.Apex;
+  const float *         hu = m_HU.data();
+  const unsigned char * ov = m_Overlap.data();
+  const unsigned char * mask = m_Mask.data();
+  const bool            wantMoments = ultrasound && moments;
+  if (wantMoments)
+  {
+    std::fill(m_RowMoments.begin(), m_RowMoments.end(), LC2Moments());
+  }
+
+  // Float constants of the hot loop.
+  const float Gf[9] = { float(G[0]), float(G[1]), float(G[2]), float(G[3]), float(G[4]),
+                        float(G[5]), float(G[6]), float(G[7]), float(G[8]) };
+  const float tau2f = static_cast<float>(tau2);
+  const float muOff = static_cast<float>(muOffset);
+  // Upstream weights of a linear probe (constant lateral offset in the previous slice).
+  const double linFa = std::floor(linDa), linFb = std::floor(linDb);
+  const long   linA0 = static_cast<long>(linFa), linB0 = static_cast<long>(linFb);
+  const float  linWa = static_cast<float>(linDa - linFa), linWb = static_cast<float>(linDb - linFb);
+
+  // One row (fixed jb) of slice ks: upstream values from Iprev/Oprev, results to Icur/Ocur
+  // (the same arrays for scan lines along a grid axis, which are independent).
+  // `aligned`: the upstream voxel is the same (ja, jb) of the previous slice.
+  auto processRow = [&](long          ks,
+                        bool          firstSlice,
+                        long          jb,
+                        const float * Iprev,
+                        const float * Oprev,
+                        float *       Icur,
+                        float *       Ocur,
+                        LC2Moments &  local,
+                        bool          aligned) {
+    // Bilinear upstream sample at lateral position (a0 + wa, b0 + wb); outside the grid = fresh beam.
+    auto upstream = [&](long a0, float wa, long b0, float wb, float & I, float & O) {
+      float sI = 0.0f, sO = 0.0f;
+      for (int eb = 0; eb < 2; ++eb)
+      {
+        const float w_b = eb ? wb : 1.0f - wb;
+        if (w_b == 0.0f)
+          continue;
+        const long bb = b0 + eb;
+        for (int ea = 0; ea < 2; ++ea)
+        {
+          const float w = w_b * (ea ? wa : 1.0f - wa);
+          if (w == 0.0f)
+            continue;
+          const long aa = a0 + ea;
+          if (aa < 0 || aa >= na || bb < 0 || bb >= nb)
+          {
+            sI += w;
+          }
+          else
+          {
+            sI += w * Iprev[aa + na * bb];
+            sO += w * Oprev[aa + na * bb];
+          }
+        }
+      }
+      I = sI;
+      O = sO;
+    };
+    long idx[3];
+    idx[k] = ks;
+    idx[b] = jb;
+    idx[a] = 0;
+    const long base = idx[0] + st[1] * idx[1] + st[2] * idx[2];
+    const long sa = st[a];
+    // Neighbour offsets along k and b are fixed for the row; along a they vary at the ends.
+    const long  kMinus = ks > 0 ? st[k] : 0, kPlus = ks < nk - 1 ? st[k] : 0;
+    const float kScale = (kMinus && kPlus) ? 0.5f : ((kMinus || kPlus) ? 1.0f : 0.0f);
+    const long  bMinus = jb > 0 ? st[b] : 0, bPlus = jb < nb - 1 ? st[b] : 0;
+    const float bScale = (bMinus && bPlus) ? 0.5f : ((bMinus || bPlus) ? 1.0f : 0.0f);
+    for (long ja = 0; ja < na; ++ja)
+    {
+      const long v = base + ja * sa;
+      const long li = ja + na * jb;
+      if (!mask[v])
+      {
+        Icur[li] = 1.0f;
+        Ocur[li] = 0.0f;
+        if (reflection)
+          reflection[v] = 0.0f;
+        if (mapped)
+          mapped[v] = 0.0f;
+        if (label)
+          label[v] = UltrasoundOutside;
+        continue;
+      }
+      // Beam direction here (physical) and the beam arriving from upstream.
+      float d0, d1, d2, Iup = 1.0f, Oup = 0.0f;
+      if (firstSlice)
+      {
+        Iup = 1.0f;
+        Oup = 0.0f;
+      }
+      else if (aligned)
+      {
+        Iup = Iprev[li];
+        Oup = Oprev[li];
+      }
+      if (fan)
+      {
+        idx[a] = ja;
+        double x[3], dphys[3];
+        for (int r = 0; r < 3; ++r)
+        {
+          x[r] = org[r] + M[3 * r] * idx[0] + M[3 * r + 1] * idx[1] + M[3 * r + 2] * idx[2] - apex[r];
+        }
+        const double len = std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+        const double il = len > 0.0 ? 1.0 / len : 0.0;
+        for (int r = 0; r < 3; ++r)
+        {
+          dphys[r] = x[r] * il;
+        }
+        d0 = static_cast<float>(dphys[0]);
+        d1 = static_cast<float>(dphys[1]);
+        d2 = static_cast<float>(dphys[2]);
+        if (!firstSlice)
+        {
+          double dI[3];
+          Mat3Vec(Minv, dphys, dI);
+          const double dk = dI[k] * m_SweepSign;
+          if (dk > 1e-6)
+          {
+            const double ua = ja - dI[a] / dk, ub = jb - dI[b] / dk;
+            const double fa = std::floor(ua), fb = std::floor(ub);
+            upstream(static_cast<long>(fa),
+                     static_cast<float>(ua - fa),
+                     static_cast<long>(fb),
+                     static_cast<float>(ub - fb),
+                     Iup,
+                     Oup);
+          }
+          else
+          {
+            Iup = 1.0f; // the beam does not advance through this slice: treat as fresh
+            Oup = 0.0f;
+          }
+        }
+      }
+      else
+      {
+        d0 = static_cast<float>(beam[0]);
+        d1 = static_cast<float>(beam[1]);
+        d2 = static_cast<float>(beam[2]);
+        if (!firstSlice && !aligned)
+        {
+          upstream(ja + linA0, linWa, jb + linB0, linWb, Iup, Oup);
+        }
+      }
+
+      const float huv = hu[v];
+      // Index-space gradient (central differences, one-sided at the grid border).
+      const long  aMinus = ja > 0 ? sa : 0, aPlus = ja < na - 1 ? sa : 0;
+      const float aScale = (aMinus && aPlus) ? 0.5f : ((aMinus || aPlus) ? 1.0f : 0.0f);
+      float       gI[3];
+      gI[a] = (hu[v + aPlus] - hu[v - aMinus]) * aScale;
+      gI[b] = (hu[v + bPlus] - hu[v - bMinus]) * bScale;
+      gI[k] = (hu[v + kPlus] - hu[v - kMinus]) * kScale;
+      const float   g0 = Gf[0] * gI[0] + Gf[1] * gI[1] + Gf[2] * gI[2];
+      const float   g1 = Gf[3] * gI[0] + Gf[4] * gI[1] + Gf[5] * gI[2];
+      const float   g2c = Gf[6] * gI[0] + Gf[7] * gI[1] + Gf[8] * gI[2];
+      const float   g2 = g0 * g0 + g1 * g1 + g2c * g2c;
+      const float   mu = std::max(1.0f, huv + muOff);
+      float         R = 0.0f, I = 0.0f, O = 0.0f;
+      unsigned char cls;
+      if (Oup >= 0.5f || !(Iup > 1e-6f))
+      {
+        cls = UltrasoundOccluded;
+        O = 1.0f;
+      }
+      else if (g2 >= tau2f)
+      {
+        cls = UltrasoundBoneInterface;
+        R = Iup;
+        O = 1.0f;
+      }
+      else
+      {
+        cls = UltrasoundNormal;
+        const float inv4mu2 = 0.25f / (mu * mu);
+        const float q = g2 * inv4mu2; // (|g| / 2 mu)^2
+        const float dg = d0 * g0 + d1 * g1 + d2 * g2c;
+        if (dg > 0.0f)
+        {
+          R = Iup * std::min(1.0f, dg * std::sqrt(g2) * inv4mu2);
+        }
+        I = Iup * std::min(1.0f, std::max(0.0f, 1.0f - q));
+      }
+      Icur[li] = I;
+      Ocur[li] = O;
+      // log(1 + a R) / log(1 + a): a short series where a R is small (|error| < 3e-9).
+      const float x = logA * R;
+      const float Rl = (x < 0.01f ? x * (1.0f - x * (0.5f - x * (1.0f / 3.0f))) : std::log1p(x)) * logNorm;
+      const float p = pScale * huv + pOffset;
+      const bool  overlap = ov[v] != 0;
+      if (reflection)
+        reflection[v] = Rl;
+      if (mapped)
+        mapped[v] = p;
+      if (label)
+        label[v] = overlap ? cls : static_cast<unsigned char>(UltrasoundOutside);
+      if (wantMoments && overlap)
+      {
+        const double u = ultrasound[v];
+        if (cls == UltrasoundNormal)
+          local.AddFit(p, Rl, u);
+        else if (cls == UltrasoundOccluded)
+          local.AddOccluded(u);
+        else
+          local.AddBone(u);
+      }
+    }
+  };
+
+  const bool independentLines = !fan && std::abs(linDa) < 1e-12 && std::abs(linDb) < 1e-12;
+  if (independentLines)
+  {
+    // Beam along a grid axis: every scan line on its own, one parallel pass.
+    std::fill(m_ICur.begin(), m_ICur.end(), 1.0f);
+    std::fill(m_OCur.begin(), m_OCur.end(), 0.0f);
+    float * I = m_ICur.data();
+    float * O = m_OCur.data();
+    m_Threader->ParallelizeArray(
+      0,
+      static_cast<SizeValueType>(nb),
+      [&](SizeValueType jbu) {
+        const long jb = static_cast<long>(jbu);
+        LC2Moments local;
+        for (long s = 0; s < nk; ++s)
+        {
+          const long ks = m_SweepSign > 0 ? s : nk - 1 - s;
+          processRow(ks, s == 0, jb, I, O, I, O, local, true);
+        }
+        if (wantMoments)
+        {
+          m_RowMoments[jb] += local;
+        }
+      },
+      nullptr);
+  }
+  else
+  {
+    // Oblique beam or fan: slice by slice, rows of a slice in parallel.
+    for (long s = 0; s < nk; ++s)
+    {
+      const long    ks = m_SweepSign > 0 ? s : nk - 1 - s;
+      const float * Iprev = m_IPrev.data();
+      const float * Oprev = m_OPrev.data();
+      float *       Icur = m_ICur.data();
+      float *       Ocur = m_OCur.data();
+      m_Threader->ParallelizeArray(
+        0,
+        static_cast<SizeValueType>(nb),
+        [&](SizeValueType jbu) {
+          const long jb = static_cast<long>(jbu);
+          LC2Moments local;
+          processRow(ks, s == 0, jb, Iprev, Oprev, Icur, Ocur, local, false);
+          if (wantMoments)
+          {
+            m_RowMoments[jb] += local;
+          }
+        },
+        nullptr);
+      std::swap(m_IPrev, m_ICur);
+      std::swap(m_OPrev, m_OCur);
+    }
+  }
+  if (wantMoments)
+  {
+    LC2Moments total;
+    for (const auto & m : m_RowMoments)
+    {
+      total += m;
+    }
+    *moments = total;
+  }
+}
+
+} // namespace spinereg
+} // namespace itk

@@ -1,0 +1,836 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkLC2Metric.h"
+#include "itkLC2Moments.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkUltrasoundSimulationFilter.h"
+
+#include "itkEuler3DTransform.h"
+#include "itkImageRegionIteratorWithIndex.h"
+#include "itkTranslationTransform.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace
+{
+using itk::spinereg::CTImageType;
+using itk::spinereg::UltrasoundImageType;
+using VectorType = itk::Vector<double, 3>;
+using PointType = itk::Point<double, 3>;
+
+VectorType
+Vec(double x, double y, double z)
+{
+  VectorType v;
+  v[0] = x;
+  v[1] = y;
+  v[2] = z;
+  return v;
+}
+
+template <typename TImage>
+typename TImage::Pointer
+MakeImage(unsigned nx, unsigned ny, unsigned nz, double spacing, typename TImage::PixelType value)
+{
+  auto                        img = TImage::New();
+  typename TImage::RegionType region;
+  typename TImage::SizeType   size = { { nx, ny, nz } };
+  region.SetSize(size);
+  img->SetRegions(region);
+  typename TImage::SpacingType sp;
+  sp.Fill(spacing);
+  img->SetSpacing(sp);
+  img->Allocate();
+  img->FillBuffer(value);
+  return img;
+}
+
+/** Soft tissue (0 HU) above z = zStep, `below` HU from zStep on (index units). */
+CTImageType::Pointer
+MakeSlab(unsigned n, unsigned nz, unsigned zStep, float below)
+{
+  auto ct = MakeImage<CTImageType>(n, n, nz, 1.0, 0.0f);
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(ct, ct->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    if (it.GetIndex()[2] >= static_cast<long>(zStep))
+    {
+      it.Set(below);
+    }
+  }
+  return ct;
+}
+
+itk::UltrasoundSimulationFilter::Pointer
+Simulate(const CTImageType * ct, const itk::ImageBase<3> * grid, const VectorType & beam)
+{
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(ct);
+  f->SetReferenceImage(grid);
+  f->SetBeamDirection(beam);
+  f->Update();
+  return f;
+}
+
+float
+At(itk::Image<float, 3> * img, long i, long j, long k)
+{
+  return img->GetPixel({ { i, j, k } });
+}
+unsigned
+At(itk::Image<unsigned char, 3> * img, long i, long j, long k)
+{
+  return img->GetPixel({ { i, j, k } });
+}
+
+double
+LogCompress(double r)
+{
+  return std::log1p(30.0 * r) / std::log1p(30.0);
+}
+
+/** A small "posterior spine" CT: soft tissue with a smooth HU variation and
+ * three vertebra-like bone blocks with spinous processes and laminae at
+ * different depths (beam along +z), so that every rigid motion changes the
+ * simulation. Labels 20..22 per block. */
+struct SpineScene
+{
+  CTImageType::Pointer                   CT;
+  itk::spinereg::LabelImageType::Pointer Labels;
+};
+
+SpineScene
+MakeSpineScene()
+{
+  SpineScene s;
+  s.CT = MakeImage<CTImageType>(90, 100, 70, 1.0, 0.0f);
+  s.Labels = MakeImage<itk::spinereg::LabelImageType>(90, 100, 70, 1.0, 0);
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(s.CT, s.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    const auto   idx = it.GetIndex();
+    const double x = idx[0], y = idx[1], z = idx[2];
+    double       hu = 30.0 + 25.0 * std::sin(0.11 * x + 0.05 * z) * std::cos(0.07 * y);
+    if (z < 12)
+    {
+      hu = -90.0; // fat under the skin
+    }
+    int label = 0;
+    for (int v = 0; v < 3; ++v)
+    {
+      const double yc = 20.0 + 30.0 * v;
+      // vertebral body (deep), lamina (middle), spinous process (shallow ridge)
+      const bool body = std::abs(x - 45) < 16 && std::abs(y - yc) < 11 && z > 48 && z < 66;
+      const bool lamina =
+        std::abs(x - 45) < 14 - 0.3 * (z - 30) && std::abs(y - yc) < 8 && z > 30 + 0.25 * std::abs(x - 45) && z < 40;
+      const bool spinous = std::abs(x - 45) < 3 && std::abs(y - yc + 2) < 6 && z > 18 + 2.0 * v && z <= 34;
+      const bool transverse = std::abs(x - 45) < 30 && std::abs(x - 45) > 14 && std::abs(y - yc) < 4 &&
+                              z > 38 + 0.2 * std::abs(x - 45) && z < 46;
+      if (body || lamina || spinous || transverse)
+      {
+        hu = 700.0 + 300.0 * (body ? 0.5 : 1.0);
+        label = 20 + v;
+      }
+    }
+    it.Set(static_cast<float>(hu));
+    s.Labels->SetPixel(idx, static_cast<unsigned char>(label));
+  }
+  return s;
+}
+
+/** A deliberately different ultrasound model for the registration test: the
+ * first bone hit along each line (+z) at the true pose gives a bright band
+ * blurred over ~1.5 mm, weighted by how much the surface faces the probe; an
+ * acoustic shadow (dark, noisy) below it; multiplicative speckle elsewhere
+ * with an echogenicity from the tissue. */
+UltrasoundImageType::Pointer
+MakeUltrasoundLike(const CTImageType * ct, const itk::Transform<double, 3, 3> * truth, unsigned seed)
+{
+  auto      us = MakeImage<UltrasoundImageType>(70, 84, 56, 1.0, 0.0f);
+  PointType origin;
+  origin[0] = 10.0;
+  origin[1] = 8.0;
+  origin[2] = 4.0;
+  us->SetOrigin(origin);
+  std::mt19937                     rng(seed);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  const auto                       size = us->GetBufferedRegion().GetSize();
+  auto                             sampleHU = [&](const PointType & p) {
+    itk::ContinuousIndex<double, 3> ci;
+    if (!ct->TransformPhysicalPointToContinuousIndex(p, ci))
+    {
+      return 0.0;
+    }
+    itk::Index<3> idx;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      idx[d] = static_cast<long>(std::floor(ci[d] + 0.5));
+    }
+    return static_cast<double>(ct->GetPixel(idx));
+  };
+  for (unsigned j = 0; j < size[1]; ++j)
+  {
+    for (unsigned i = 0; i < size[0]; ++i)
+    {
+      int    hit = -1;
+      double facing = 1.0;
+      for (unsigned k = 0; k < size[2]; ++k)
+      {
+        PointType p;
+        us->TransformIndexToPhysicalPoint({ { i, j, k } }, p);
+        if (sampleHU(truth->TransformPoint(p)) > 400.0)
+        {
+          hit = static_cast<int>(k);
+          // facing: compare the hit depth with the neighbouring lines'.
+          auto depthAt = [&](int di, int dj) {
+            for (unsigned kk = 0; kk < size[2]; ++kk)
+            {
+              PointType q;
+              us->TransformIndexToPhysicalPoint({ { static_cast<long>(i) + di, static_cast<long>(j) + dj, kk } }, q);
+              if (sampleHU(truth->TransformPoint(q)) > 400.0)
+              {
+                return static_cast<double>(kk);
+              }
+            }
+            return static_cast<double>(size[2]);
+          };
+          const double gx = 0.5 * (depthAt(1, 0) - depthAt(-1, 0));
+          const double gy = 0.5 * (depthAt(0, 1) - depthAt(0, -1));
+          facing = 1.0 / std::sqrt(1.0 + gx * gx + gy * gy);
+          break;
+        }
+      }
+      for (unsigned k = 0; k < size[2]; ++k)
+      {
+        PointType p;
+        us->TransformIndexToPhysicalPoint({ { i, j, k } }, p);
+        const double hu = sampleHU(truth->TransformPoint(p));
+        double       v;
+        const double speckle = std::abs(1.0 + 0.45 * noise(rng));
+        if (hit >= 0 && static_cast<int>(k) > hit + 1)
+        {
+          v = 8.0 + 3.0 * std::abs(noise(rng)); // shadow
+        }
+        else
+        {
+          v = (45.0 + 0.25 * hu) * speckle * (1.0 - 0.004 * k); // tissue with depth attenuation
+        }
+        if (hit >= 0)
+        {
+          const double d = (static_cast<double>(k) - hit) / 1.5;
+          v += 180.0 * facing * std::exp(-0.5 * d * d);
+        }
+        us->SetPixel({ { i, j, k } }, static_cast<float>(std::min(255.0, std::max(0.0, v))));
+      }
+    }
+  }
+  return us;
+}
+} // namespace
+
+// --- Simulation -----------------------------------------------------------------------
+
+TEST(UltrasoundSimulation, FlatBoneSlabReflectsThenOccludes)
+{
+  auto ct = MakeSlab(16, 40, 20, 1000.0f);
+  auto f = Simulate(ct, ct, Vec(0, 0, 1));
+  auto R = f->GetReflectionOutput();
+  auto L = f->GetLabelOutput();
+  for (long i : { 3L, 8L, 12L })
+  {
+    for (long k = 0; k < 40; ++k)
+    {
+      const unsigned c = At(L, i, i, k);
+      if (k < 19)
+      {
+        EXPECT_EQ(c, itk::spinereg::UltrasoundNormal) << k;
+        EXPECT_NEAR(At(R, i, i, k), 0.0, 1e-7) << k;
+      }
+      else if (k == 19)
+      {
+        // Central difference (1000 - 0) / 2 = 500 HU/mm >= 250: full reflection.
+        EXPECT_EQ(c, itk::spinereg::UltrasoundBoneInterface);
+        EXPECT_NEAR(At(R, i, i, k), 1.0, 1e-6);
+      }
+      else
+      {
+        EXPECT_EQ(c, itk::spinereg::UltrasoundOccluded) << k;
+        EXPECT_EQ(At(R, i, i, k), 0.0f) << k;
+      }
+    }
+  }
+  // Mapped CT: 1.36 HU - 1429.
+  EXPECT_NEAR(At(f->GetMappedCTOutput(), 5, 5, 2), -1429.0, 1e-3);
+  EXPECT_NEAR(At(f->GetMappedCTOutput(), 5, 5, 30), 1.36 * 1000 - 1429.0, 1e-2);
+}
+
+TEST(UltrasoundSimulation, AnalyticReflectionForASmallStep)
+{
+  // Step of 200 HU: |grad| = 100 HU/mm at k = 19 and 20, below tau.
+  auto         ct = MakeSlab(12, 40, 20, 200.0f);
+  auto         f = Simulate(ct, ct, Vec(0, 0, 1));
+  auto         R = f->GetReflectionOutput();
+  const double r19 = 100.0 * 100.0 / (4.0 * 1024.0 * 1024.0);
+  const double t19 = 1.0 - r19;
+  const double r20 = 100.0 * 100.0 / (4.0 * 1224.0 * 1224.0);
+  EXPECT_NEAR(At(R, 6, 6, 19), LogCompress(r19), 1e-6);
+  EXPECT_NEAR(At(R, 6, 6, 20), LogCompress(t19 * r20), 1e-6);
+  EXPECT_NEAR(At(R, 6, 6, 25), 0.0, 1e-7);
+  EXPECT_EQ(At(f->GetLabelOutput(), 6, 6, 30), itk::spinereg::UltrasoundNormal);
+
+  // An oblique linear beam (30 degrees): the reflection scales with d . grad mu.
+  const double th = 30.0 * itk::Math::pi / 180.0;
+  auto         fo = Simulate(ct, ct, Vec(0, std::sin(th), std::cos(th)));
+  EXPECT_NEAR(At(fo->GetReflectionOutput(), 6, 8, 19), LogCompress(std::cos(th) * r19), 1e-5);
+
+  // A surface facing away from the probe reflects nothing back.
+  auto fb = Simulate(ct, ct, Vec(0, 0, -1));
+  EXPECT_NEAR(At(fb->GetReflectionOutput(), 6, 6, 19), 0.0, 1e-7);
+  EXPECT_NEAR(At(fb->GetReflectionOutput(), 6, 6, 20), 0.0, 1e-7);
+}
+
+TEST(UltrasoundSimulation, ObliqueBeamShadowsFollowTheBeam)
+{
+  auto         ct = MakeSlab(40, 40, 20, 1000.0f);
+  const double th = 40.0 * itk::Math::pi / 180.0;
+  auto         f = Simulate(ct, ct, Vec(std::sin(th), 0, std::cos(th)));
+  auto         L = f->GetLabelOutput();
+  // The interface is still found, and what lies behind it along the beam is occluded.
+  EXPECT_EQ(At(L, 30, 20, 19), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(At(L, 30, 20, 25), itk::spinereg::UltrasoundOccluded);
+  // A voxel below the slab whose beam entered through the grid's side face below the slab
+  // (x - (k - 19) tan(th) < 0) is not behind the interface.
+  EXPECT_EQ(At(L, 2, 20, 35), itk::spinereg::UltrasoundNormal);
+}
+
+TEST(UltrasoundSimulation, HonoursDirectionAndTransform)
+{
+  // Same slab seen through an ultrasound grid whose axes are permuted and flipped
+  // (direction matrix) and shifted by a translation transform: the interface is
+  // where physics puts it, whatever the grid's index order.
+  auto                               ct = MakeSlab(30, 30, 15, 1000.0f);
+  auto                               us = MakeImage<UltrasoundImageType>(20, 20, 20, 1.0, 0.0f);
+  UltrasoundImageType::DirectionType D;
+  D.Fill(0.0);
+  D(0, 1) = 1.0; // index j -> +x
+  D(1, 2) = 1.0; // index k -> +y
+  D(2, 0) = 1.0; // index i -> +z (the beam)
+  us->SetDirection(D);
+  PointType o;
+  o[0] = 5.0;
+  o[1] = 5.0;
+  o[2] = 0.0;
+  us->SetOrigin(o);
+  auto t = itk::TranslationTransform<double, 3>::New();
+  t->SetOffset(Vec(0, 0, 3.0)); // p_ct = p_us + 3 z: the slab appears 3 mm shallower
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(ct);
+  f->SetReferenceImage(us);
+  f->SetTransform(t);
+  f->SetBeamDirection(Vec(0, 0, 2.0)); // not normalised on purpose
+  f->Update();
+  auto L = f->GetLabelOutput();
+  // CT interface voxel z = 14 -> ultrasound z = 11 -> index i = 11.
+  EXPECT_EQ(At(L, 10, 7, 9), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(At(L, 11, 7, 9), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(At(L, 12, 7, 9), itk::spinereg::UltrasoundOccluded);
+  EXPECT_EQ(L->GetDirection(), D);
+}
+
+TEST(UltrasoundSimulation, CurvilinearFan)
+{
+  auto                                   ct = MakeSlab(41, 41, 40, 1000.0f);
+  itk::spinereg::UltrasoundProbeGeometry probe;
+  probe.Type = itk::spinereg::UltrasoundProbeGeometry::ProbeType::Curvilinear;
+  probe.Apex[0] = 20.0;
+  probe.Apex[1] = 20.0;
+  probe.Apex[2] = -20.0;
+  probe.Axis = Vec(0, 0, 1);
+  probe.LateralDirection = Vec(1, 0, 0);
+  probe.LateralHalfAngle = 0.4;
+  probe.ElevationHalfAngle = 0.4;
+  probe.MaximumDepth = 100.0;
+  // Bone from z = 30 on.
+  auto slab = MakeSlab(41, 41, 40, 0.0f);
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(slab, slab->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    it.Set(it.GetIndex()[2] >= 30 ? 1000.0f : 0.0f);
+  }
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(slab);
+  f->SetReferenceImage(slab);
+  f->SetProbeGeometry(probe);
+  f->Update();
+  auto L = f->GetLabelOutput();
+  EXPECT_EQ(At(L, 20, 20, 29), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(At(L, 20, 20, 35), itk::spinereg::UltrasoundOccluded);
+  EXPECT_NEAR(At(f->GetReflectionOutput(), 20, 20, 29), 1.0, 1e-5);
+  // Off-axis in the fan: shadow still behind the interface.
+  EXPECT_EQ(At(L, 30, 20, 36), itk::spinereg::UltrasoundOccluded);
+  // Outside the fan's angle: not simulated.
+  EXPECT_EQ(At(L, 0, 0, 5), itk::spinereg::UltrasoundOutside);
+  EXPECT_EQ(At(L, 40, 20, 10), itk::spinereg::UltrasoundOutside);
+  (void)ct;
+}
+
+TEST(UltrasoundSimulation, ThreadCountDoesNotChangeTheResult)
+{
+  auto scene = MakeSpineScene();
+  auto us = MakeImage<UltrasoundImageType>(50, 60, 40, 1.3, 0.0f);
+  auto t = itk::Euler3DTransform<double>::New();
+  t->SetRotation(0.1, -0.05, 0.2);
+  t->SetTranslation(Vec(5, 3, 2));
+  std::vector<float> ref;
+  for (unsigned threads : { 1u, 2u, 3u })
+  {
+    auto f = itk::UltrasoundSimulationFilter::New();
+    f->SetInput(scene.CT);
+    f->SetReferenceImage(us);
+    f->SetTransform(t);
+    f->SetBeamDirection(Vec(0.2, 0.1, 1.0));
+    f->SetNumberOfWorkUnits(threads);
+    f->GetMultiThreader()->SetMaximumNumberOfThreads(threads);
+    f->Update();
+    const float * p = f->GetReflectionOutput()->GetBufferPointer();
+    const auto    n = f->GetReflectionOutput()->GetBufferedRegion().GetNumberOfPixels();
+    if (ref.empty())
+    {
+      ref.assign(p, p + n);
+      double sum = 0.0;
+      for (float v : ref)
+      {
+        sum += v;
+      }
+      EXPECT_GT(sum, 1.0);
+    }
+    else
+    {
+      for (size_t v = 0; v < n; ++v)
+      {
+        ASSERT_EQ(p[v], ref[v]) << "threads " << threads << " voxel " << v;
+      }
+    }
+  }
+}
+
+TEST(UltrasoundSimulation, BadInput)
+{
+  auto ct = MakeSlab(10, 10, 5, 1000.0f);
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(ct);
+  f->SetReferenceImage(ct);
+  f->SetBeamDirection(Vec(0, 0, 0));
+  EXPECT_THROW(f->Update(), itk::ExceptionObject);
+  f->SetBeamDirection(Vec(0, 0, std::nan("")));
+  EXPECT_THROW(f->Update(), itk::ExceptionObject);
+  f->SetBeamDirection(Vec(0, 0, 1));
+  ct->SetPixel({ { 1, 1, 1 } }, std::nanf(""));
+  ct->Modified();
+  EXPECT_THROW(f->Update(), itk::ExceptionObject);
+}
+
+// --- LC2 ----------------------------------------------------------------------------
+
+TEST(LC2, ExactLinearCombinationGivesOneAndRecoversCoefficients)
+{
+  std::mt19937                           rng(7);
+  std::uniform_real_distribution<double> up(-1500.0, 100.0), ur(0.0, 1.0);
+  for (const auto & abg :
+       std::vector<std::array<double, 3>>{ { 0.05, 80.0, 120.0 }, { -0.2, 3.0, -7.0 }, { 1e-3, -40.0, 0.5 } })
+  {
+    itk::spinereg::LC2Moments m;
+    double                    uMax = -1e300;
+    std::vector<double>       us;
+    for (int i = 0; i < 2000; ++i)
+    {
+      const double p = up(rng), r = ur(rng);
+      const double u = abg[0] * p + abg[1] * r + abg[2];
+      m.AddFit(p, r, u);
+      uMax = std::max(uMax, u);
+    }
+    const double psi = 3.25;
+    for (int i = 0; i < 300; ++i)
+    {
+      m.AddOccluded(psi);
+    }
+    for (int i = 0; i < 50; ++i)
+    {
+      m.AddBone(uMax + 1.0);
+    }
+    const auto res = itk::spinereg::ComputeLC2FromMoments(m, uMax + 1.0);
+    ASSERT_TRUE(res.Valid);
+    EXPECT_NEAR(res.LC2, 1.0, 1e-9);
+    EXPECT_NEAR(res.Alpha, abg[0], 1e-7 * std::max(1.0, std::abs(abg[0])));
+    EXPECT_NEAR(res.Beta, abg[1], 1e-6 * std::max(1.0, std::abs(abg[1])));
+    EXPECT_NEAR(res.Gamma, abg[2], 1e-5 * std::max(1.0, std::abs(abg[2])));
+    EXPECT_NEAR(res.Psi, psi, 1e-12);
+    EXPECT_EQ(res.Rank, 3);
+  }
+}
+
+TEST(LC2, KnownLeastSquaresSolutionWithNoise)
+{
+  // Against an independent solve of the same problem.
+  std::mt19937                       rng(3);
+  std::normal_distribution<double>   n(0.0, 1.0);
+  itk::spinereg::LC2Moments          m;
+  std::vector<std::array<double, 3>> rows;
+  std::vector<double>                u;
+  for (int i = 0; i < 500; ++i)
+  {
+    const double p = 100.0 * n(rng) - 1400.0, r = std::abs(n(rng));
+    const double v = 0.1 * p + 20.0 * r + 150.0 + 5.0 * n(rng);
+    m.AddFit(p, r, v);
+    rows.push_back({ p, r, 1.0 });
+    u.push_back(v);
+  }
+  // Normal equations by hand (long double).
+  long double A[3][3] = {}, b[3] = {};
+  for (size_t i = 0; i < rows.size(); ++i)
+  {
+    for (int a = 0; a < 3; ++a)
+    {
+      b[a] += rows[i][a] * u[i];
+      for (int c = 0; c < 3; ++c)
+      {
+        A[a][c] += rows[i][a] * rows[i][c];
+      }
+    }
+  }
+  // Cramer's rule.
+  auto det3 = [](long double M[3][3]) {
+    return M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+           M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
+  };
+  const long double D = det3(A);
+  double            x[3];
+  for (int c = 0; c < 3; ++c)
+  {
+    long double Mc[3][3];
+    for (int a = 0; a < 3; ++a)
+      for (int e = 0; e < 3; ++e)
+        Mc[a][e] = (e == c) ? b[a] : A[a][e];
+    x[c] = static_cast<double>(det3(Mc) / D);
+  }
+  double sse = 0.0, mean = 0.0;
+  for (size_t i = 0; i < u.size(); ++i)
+  {
+    const double r = u[i] - (x[0] * rows[i][0] + x[1] * rows[i][1] + x[2]);
+    sse += r * r;
+    mean += u[i];
+  }
+  mean /= u.size();
+  double var = 0.0;
+  for (double v : u)
+    var += (v - mean) * (v - mean);
+  var /= u.size();
+  const auto res = itk::spinereg::ComputeLC2FromMoments(m, 0.0);
+  EXPECT_NEAR(res.Alpha, x[0], 1e-8);
+  EXPECT_NEAR(res.Beta, x[1], 1e-6);
+  EXPECT_NEAR(res.Gamma, x[2], 1e-5);
+  EXPECT_NEAR(res.LC2, 1.0 - sse / (u.size() * var), 1e-9);
+  EXPECT_LT(res.LC2, 0.99);
+  EXPECT_GT(res.LC2, 0.5);
+}
+
+TEST(LC2, SingularSystemsAreGuarded)
+{
+  // p constant on the fit voxels: alpha is not identifiable; no NaN, LC2 still exact.
+  itk::spinereg::LC2Moments m;
+  for (int i = 0; i < 100; ++i)
+  {
+    const double r = (i % 10) / 10.0;
+    m.AddFit(-1429.0, r, 5.0 * r + 2.0);
+  }
+  auto res = itk::spinereg::ComputeLC2FromMoments(m, 0.0);
+  ASSERT_TRUE(res.Valid);
+  EXPECT_EQ(res.Rank, 2);
+  EXPECT_NEAR(res.LC2, 1.0, 1e-9);
+  EXPECT_TRUE(std::isfinite(res.Alpha) && std::isfinite(res.Beta) && std::isfinite(res.Gamma));
+  // Everything constant: Var U = 0 -> invalid, LC2 = 0, no NaN.
+  itk::spinereg::LC2Moments c;
+  for (int i = 0; i < 10; ++i)
+    c.AddFit(1.0, 2.0, 3.0);
+  res = itk::spinereg::ComputeLC2FromMoments(c, 3.0);
+  EXPECT_FALSE(res.Valid);
+  EXPECT_EQ(res.LC2, 0.0);
+  // Nothing at all.
+  res = itk::spinereg::ComputeLC2FromMoments(itk::spinereg::LC2Moments(), 1.0);
+  EXPECT_FALSE(res.Valid);
+}
+
+namespace
+{
+/** U = a p + b R + g (normal), psi (occluded), uMax (bone) built from the simulation itself. */
+UltrasoundImageType::Pointer
+ExactUltrasound(const CTImageType *                  ct,
+                const UltrasoundImageType *          grid,
+                const itk::Transform<double, 3, 3> * t,
+                const VectorType &                   beam,
+                double                               a,
+                double                               b,
+                double                               g,
+                double                               psi,
+                double                               boneValue)
+{
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(ct);
+  f->SetReferenceImage(grid);
+  f->SetTransform(t);
+  f->SetBeamDirection(beam);
+  f->Update();
+  auto us = MakeImage<UltrasoundImageType>(1, 1, 1, 1.0, 0.0f);
+  us->SetRegions(grid->GetLargestPossibleRegion());
+  us->CopyInformation(grid);
+  us->Allocate();
+  const auto n = grid->GetLargestPossibleRegion().GetNumberOfPixels();
+  for (size_t v = 0; v < n; ++v)
+  {
+    const auto   c = f->GetLabelOutput()->GetBufferPointer()[v];
+    const double p = f->GetMappedCTOutput()->GetBufferPointer()[v], r = f->GetReflectionOutput()->GetBufferPointer()[v];
+    double       u = a * p + b * r + g;
+    if (c == itk::spinereg::UltrasoundOccluded)
+      u = psi;
+    else if (c == itk::spinereg::UltrasoundBoneInterface)
+      u = boneValue;
+    us->GetBufferPointer()[v] = static_cast<float>(u);
+  }
+  return us;
+}
+
+itk::LC2Metric::Pointer
+MakeMetric(const CTImageType *             ct,
+           const UltrasoundImageType *     us,
+           itk::Euler3DTransform<double> * t,
+           const VectorType &              beam)
+{
+  auto m = itk::LC2Metric::New();
+  m->SetFixedImage(us);
+  m->SetMovingImage(ct);
+  m->SetMovingTransform(t);
+  m->SetBeamDirection(beam);
+  m->Initialize();
+  return m;
+}
+} // namespace
+
+TEST(LC2Metric, OneForTheExactSimulationInvariantToScaleAndOffsetDropsWithMisalignment)
+{
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
+  PointType o;
+  o[0] = 15;
+  o[1] = 15;
+  o[2] = 5;
+  grid->SetOrigin(o);
+  auto             t = itk::Euler3DTransform<double>::New();
+  const VectorType beam = Vec(0, 0, 1);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             m = MakeMetric(scene.CT, us, t, beam);
+  EXPECT_NEAR(m->GetValue(), -1.0, 1e-5);
+  EXPECT_NEAR(m->GetLastResult().Alpha, 0.04, 1e-4);
+  EXPECT_NEAR(m->GetLastResult().Beta, 90.0, 1e-2);
+  EXPECT_NEAR(m->GetLastResult().Psi, 12.0, 1e-4);
+  const double aligned = m->GetValue();
+
+  // Scale and offset of U do not matter.
+  auto us2 =
+    ExactUltrasound(scene.CT, grid, t, beam, 0.04 * 3, 90.0 * 3, 110.0 * 3 - 50, 12.0 * 3 - 50, 400.0 * 3 - 50);
+  auto m2 = MakeMetric(scene.CT, us2, t, beam);
+  EXPECT_NEAR(m2->GetValue(), aligned, 1e-5);
+
+  // Misalignment: LC2 falls, more with more motion.
+  auto   t1 = itk::Euler3DTransform<double>::New();
+  double previous = aligned;
+  for (double mm : { 1.0, 3.0, 6.0 })
+  {
+    t1->SetTranslation(Vec(mm, 0.0, 0.5 * mm));
+    auto         m3 = MakeMetric(scene.CT, us, t1, beam);
+    const double v = m3->GetValue();
+    EXPECT_GT(v, previous + 1e-3) << mm;
+    previous = v;
+  }
+  t1->SetTranslation(Vec(0, 0, 0));
+  t1->SetRotation(0.0, 0.1, 0.0);
+  auto m4 = MakeMetric(scene.CT, us, t1, beam);
+  EXPECT_GT(m4->GetValue(), aligned + 0.02);
+}
+
+TEST(LC2Metric, CoarseGridPatchWiseMaskAndClone)
+{
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
+  PointType o;
+  o[0] = 15;
+  o[1] = 15;
+  o[2] = 5;
+  grid->SetOrigin(o);
+  auto             t = itk::Euler3DTransform<double>::New();
+  const VectorType beam = Vec(0, 0, 1);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             m = itk::LC2Metric::New();
+  m->SetFixedImage(us);
+  m->SetMovingImage(scene.CT);
+  m->SetMovingTransform(t);
+  m->SetBeamDirection(beam);
+  m->SetUsePatchLC2(true);
+  m->SetPatchRadius(2);
+  m->Initialize();
+  const double patchAligned = m->GetValue();
+  EXPECT_LT(patchAligned, -0.9);
+  auto t1 = itk::Euler3DTransform<double>::New();
+  t1->SetTranslation(Vec(3, 0, 1.5));
+  m->SetMovingTransform(t1);
+  EXPECT_GT(m->GetValue(), patchAligned + 0.05);
+
+  // Coarse grid: still best at the true pose.
+  auto mc = itk::LC2Metric::New();
+  mc->SetFixedImage(us);
+  mc->SetMovingImage(scene.CT);
+  mc->SetMovingTransform(t);
+  mc->SetBeamDirection(beam);
+  mc->SetEvaluationShrinkFactor(2);
+  mc->Initialize();
+  const double coarseAligned = mc->GetValue();
+  mc->SetMovingTransform(t1);
+  EXPECT_GT(mc->GetValue(), coarseAligned + 0.01);
+  EXPECT_EQ(mc->GetEvaluationUltrasound()->GetLargestPossibleRegion().GetSize()[0], 30u);
+
+  // A mask restricts the voxels: half the volume.
+  auto mask = MakeImage<itk::spinereg::UltrasoundMaskImageType>(60, 70, 50, 1.0, 0);
+  mask->SetOrigin(o);
+  for (itk::ImageRegionIteratorWithIndex<itk::spinereg::UltrasoundMaskImageType> it(mask, mask->GetBufferedRegion());
+       !it.IsAtEnd();
+       ++it)
+  {
+    it.Set(it.GetIndex()[0] < 30 ? 1 : 0);
+  }
+  auto mm = itk::LC2Metric::New();
+  mm->SetFixedImage(us);
+  mm->SetMovingImage(scene.CT);
+  mm->SetMovingTransform(t);
+  mm->SetBeamDirection(beam);
+  mm->SetFixedImageMask(mask);
+  mm->Initialize();
+  EXPECT_NEAR(mm->GetValue(), -1.0, 1e-5);
+  EXPECT_NEAR(mm->GetLastResult().NumberOfVoxels, 30.0 * 70 * 50, 0.5);
+
+  // Clones evaluate independently and identically.
+  t->SetTranslation(Vec(1.0, -2.0, 0.5));
+  const double            v0 = mm->GetValue();
+  itk::LC2Metric::Pointer clone = mm->Clone();
+  ASSERT_NE(clone, nullptr);
+  EXPECT_EQ(clone->GetValue(), v0);
+  EXPECT_NE(clone->GetMovingTransform(), mm->GetMovingTransform());
+
+  {
+    itk::LC2Metric::ParametersType p = clone->GetParameters();
+    p[3] += 2.0;
+    clone->SetParameters(p);
+    EXPECT_NE(clone->GetValue(), v0);
+    EXPECT_EQ(mm->GetValue(), v0);
+  }
+}
+
+TEST(LC2Metric, DerivativePointsDownhill)
+{
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
+  PointType o;
+  o[0] = 15;
+  o[1] = 15;
+  o[2] = 5;
+  grid->SetOrigin(o);
+  auto             t0 = itk::Euler3DTransform<double>::New();
+  const VectorType beam = Vec(0, 0, 1);
+  auto             us = ExactUltrasound(scene.CT, grid, t0, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             t = itk::Euler3DTransform<double>::New();
+  t->SetTranslation(Vec(2.0, 0.0, 0.0));
+  auto m = MakeMetric(scene.CT, us, t, beam);
+  m->SetFiniteDifferenceStep(0.5);
+  itk::LC2Metric::DerivativeType d;
+  double                         v;
+  m->GetValueAndDerivative(v, d);
+  ASSERT_EQ(d.size(), 6u);
+  EXPECT_LT(d[3], 0.0); // moving back towards x = 0 improves
+  // Half a millimetre along the derivative's x component lowers the value.
+  itk::LC2Metric::DerivativeType step(6);
+  step.Fill(0.0);
+  step[3] = d[3];
+  m->UpdateTransformParameters(step, 0.5 / std::abs(d[3]));
+  EXPECT_NEAR(m->GetParameters()[3], 1.5, 1e-9);
+  EXPECT_LT(m->GetValue(), v);
+}
+
+TEST(LC2Metric, BadInput)
+{
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(30, 30, 30, 1.0, 0.0f);
+  PointType o;
+  o[0] = 20;
+  o[1] = 20;
+  o[2] = 10;
+  grid->SetOrigin(o);
+  auto             t = itk::Euler3DTransform<double>::New();
+  const VectorType beam = Vec(0, 0, 1);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  // No overlap at the initial pose.
+  auto far = itk::Euler3DTransform<double>::New();
+  far->SetTranslation(Vec(500, 0, 0));
+  EXPECT_THROW(MakeMetric(scene.CT, us, far, beam), itk::ExceptionObject);
+  // Constant ultrasound.
+  auto flat = MakeImage<UltrasoundImageType>(30, 30, 30, 1.0, 77.0f);
+  flat->SetOrigin(o);
+  EXPECT_THROW(MakeMetric(scene.CT, flat, t, beam), itk::ExceptionObject);
+  // Zero beam direction.
+  EXPECT_THROW(MakeMetric(scene.CT, us, t, Vec(0, 0, 0)), itk::ExceptionObject);
+  // A CT without bone.
+  auto soft = MakeImage<CTImageType>(60, 60, 60, 1.0, 40.0f);
+  EXPECT_THROW(MakeMetric(soft, us, t, beam), itk::ExceptionObject);
+  // NaN in the ultrasound.
+  auto nan = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  nan->SetPixel({ { 3, 3, 3 } }, std::nanf(""));
+  EXPECT_THROW(MakeMetric(scene.CT, nan, t, beam), itk::ExceptionObject);
+  // During optimisation, leaving the CT gives NoOverlapValue rather than NaN or a throw.
+  auto m = MakeMetric(scene.CT, us, t, beam);
+  t->SetTranslation(Vec(800, 0, 0));
+  EXPECT_EQ(m->GetValue(), m->GetNoOverlapValue());
+  EXPECT_TRUE(m->GetLastEvaluationHadNoOverlap());
+}
+
+// --- Rigid registration ---------------------------------------------------------------
+
+TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
+{
+  auto scene = MakeSpineScene();
+  // Truth: ultrasound world -> CT.
+  PointType c;
+  c[0] = 45;
+  c[1] = 50;
+  c[2] = 35;
+  auto truth = itk::spinereg::MakeRigidTransform(c, 0.03, -0.02, 0.05, 2.0, -1.0, 1.5);
+  auto us = MakeUltrasoundLike(scene.CT, truth, 11);
+  // Start 10 mm / 10 degrees away (norms).
+  const double deg = itk::Math::pi / 180.0;
+  auto         offset = itk::spinereg::MakeRigidTransform(c, 6.0 * deg, -5.0 * deg, 6.0 * deg, 6.0, -5.0, 6.0);
+  auto         init = itk::spinereg::ComposeRigid(truth, offset);
+  itk::spinereg::UltrasoundRigidRegistrationOptions options;
+  auto result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  ASSERT_TRUE(result.Transform);
+  const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 35, 15), c + Vec(20, 35, 15));
+  const double treInit = itk::spinereg::ComputeTargetRegistrationError(init, truth, corners);
+  const double tre = itk::spinereg::ComputeTargetRegistrationError(result.Transform, truth, corners);
+  std::cout << "initial TRE " << treInit << " mm, final TRE " << tre << " mm, metric " << result.MetricInitial << " -> "
+            << result.MetricFinal << ", " << result.Evaluations << " evaluations, " << result.Seconds << " s, "
+            << result.StopReason << std::endl;
+  EXPECT_GT(treInit, 9.0);
+  EXPECT_LT(tre, 2.0);
+  EXPECT_LT(result.MetricFinal, result.MetricInitial);
+  EXPECT_GT(result.Evaluations, 10u);
+}
