@@ -1,0 +1,8 @@
+project(SpineRegApplications)
+if(SPINEREG_STANDALONE)
+  spinereg_module_impl()
+else()
+  set(${PROJECT_NAME}_NO_SRC 1)
+  itk_module_impl()
+  add_subdirectory(src)
+endif()

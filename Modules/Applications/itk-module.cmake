@@ -1,0 +1,11 @@
+set(DOCUMENTATION "The spinereg command line: phantom generation, DRRs, registration
+commands and the demo, on top of the SpineReg library modules.")
+itk_module(SpineRegApplications
+  DEPENDS
+    SpineRegCore
+    SpineRegProjection
+    SpineRegPhantom
+  TEST_DEPENDS
+    ITKGoogleTest
+  EXCLUDE_FROM_DEFAULT
+  DESCRIPTION "${DOCUMENTATION}")

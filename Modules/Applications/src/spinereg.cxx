@@ -1,0 +1,132 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// The `spinereg` command line (see cli-contract.md). Every command prints a
+// one-line error and exits non-zero on bad input: status 2 for a usage
+// mistake, 1 for anything that went wrong while running.
+#include "spineregArguments.h"
+
+#include "itkMacro.h"
+#include "itkObject.h"
+
+#include <algorithm>
+#include <iostream>
+
+namespace
+{
+std::string
+oneLine(std::string s)
+{
+  std::replace(s.begin(), s.end(), '\n', ' ');
+  while (!s.empty() && s.back() == ' ')
+  {
+    s.pop_back();
+  }
+  return s;
+}
+
+void
+printOverview(const spinereg::CommandList & commands)
+{
+  std::cout << "usage: spinereg <command> [options]   (spinereg <command> --help for its options)\n\n"
+            << "Registration of a preoperative spine CT to intraoperative X-ray, ultrasound and\n"
+            << "biplanar-Gaussian reconstructions. Commands:\n";
+  for (const auto & c : commands)
+  {
+    std::cout << "  " << c.Name << std::string(c.Name.size() < 18 ? 18 - c.Name.size() : 1, ' ') << c.Synopsis << "\n";
+  }
+}
+
+void
+printHelp(const spinereg::Command & c)
+{
+  std::cout << "usage: spinereg " << c.Name;
+  for (const auto & o : c.Options)
+  {
+    std::string s = "--" + o.Name + (o.ValueName.empty() ? "" : " " + o.ValueName);
+    std::cout << " " << (o.Required ? s : "[" + s + "]");
+  }
+  std::cout << "\n\n" << c.Synopsis << "\n";
+  if (!c.Description.empty())
+  {
+    std::cout << "\n" << c.Description << "\n";
+  }
+  std::cout << "\noptions:\n";
+  for (const auto & o : c.Options)
+  {
+    std::string s = "  --" + o.Name + (o.ValueName.empty() ? "" : " " + o.ValueName);
+    std::cout << s << std::string(s.size() < 28 ? 28 - s.size() : 1, ' ') << o.Help;
+    if (!o.Default.empty())
+    {
+      std::cout << " (default: " << o.Default << ")";
+    }
+    if (o.Repeatable)
+    {
+      std::cout << " (repeatable)";
+    }
+    std::cout << "\n";
+  }
+}
+} // namespace
+
+int
+main(int argc, char * argv[])
+{
+  // Problems are reported as one-line errors; ITK's multi-line warnings are
+  // not the command line's voice.
+  itk::Object::GlobalWarningDisplayOff();
+  spinereg::CommandList commands;
+  spinereg::AddPhantomCommands(commands);
+  spinereg::AddProjectionCommands(commands);
+  spinereg::AddGeometryCommands(commands);
+  spinereg::AddDemoCommand(commands);
+
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "help")
+  {
+    printOverview(commands);
+    return argc < 2 ? 2 : 0;
+  }
+  if (std::string(argv[1]) == "--version")
+  {
+    std::cout << "spinereg 0.1.0 (ITK " << ITK_VERSION_STRING << ")" << std::endl;
+    return 0;
+  }
+  const std::string name = argv[1];
+  const auto        it =
+    std::find_if(commands.begin(), commands.end(), [&](const spinereg::Command & c) { return c.Name == name; });
+  if (it == commands.end())
+  {
+    std::cerr << "spinereg: error: unknown command \"" << name << "\" (spinereg --help lists them)" << std::endl;
+    return 2;
+  }
+  std::vector<std::string> args(argv + 2, argv + argc);
+  if (std::find(args.begin(), args.end(), "--help") != args.end() ||
+      std::find(args.begin(), args.end(), "-h") != args.end())
+  {
+    printHelp(*it);
+    return 0;
+  }
+  try
+  {
+    spinereg::Arguments parsed(name, it->Options, args);
+    return it->Run(parsed);
+  }
+  catch (const spinereg::UsageError & e)
+  {
+    std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
+    return 2;
+  }
+  catch (const itk::ExceptionObject & e)
+  {
+    std::cerr << "spinereg " << name << ": error: " << oneLine(e.GetDescription()) << std::endl;
+    return 1;
+  }
+  catch (const std::exception & e)
+  {
+    std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
+    return 1;
+  }
+}

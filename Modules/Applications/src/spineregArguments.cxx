@@ -1,0 +1,325 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "spineregArguments.h"
+#include "itkSpineRegIO.h"
+
+#include "itkProcessObject.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+#include <unistd.h>
+
+namespace spinereg
+{
+Arguments::Arguments(const std::string &              command,
+                     const std::vector<OptionSpec> &  specs,
+                     const std::vector<std::string> & args)
+  : m_Command(command)
+{
+  for (const auto & s : specs)
+  {
+    m_Specs[s.Name] = s;
+  }
+  for (size_t k = 0; k < args.size(); ++k)
+  {
+    const std::string & a = args[k];
+    if (a.rfind("--", 0) != 0 || a.size() == 2)
+    {
+      throw UsageError("unexpected argument \"" + a + "\" (options start with --; see spinereg " + command +
+                       " --help)");
+    }
+    std::string name = a.substr(2);
+    std::string value;
+    bool        inlineValue = false;
+    const auto  eq = name.find('=');
+    if (eq != std::string::npos)
+    {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+      inlineValue = true;
+    }
+    const auto it = m_Specs.find(name);
+    if (it == m_Specs.end())
+    {
+      throw UsageError("unknown option --" + name + " (see spinereg " + command + " --help)");
+    }
+    const OptionSpec & spec = it->second;
+    if (spec.ValueName.empty())
+    {
+      if (inlineValue)
+      {
+        throw UsageError("option --" + name + " takes no value");
+      }
+      value = "1";
+    }
+    else if (!inlineValue)
+    {
+      if (k + 1 >= args.size())
+      {
+        throw UsageError("option --" + name + " needs a value (" + spec.ValueName + ")");
+      }
+      value = args[++k];
+    }
+    auto & list = m_Values[name];
+    if (!list.empty() && !spec.Repeatable)
+    {
+      throw UsageError("option --" + name + " given more than once");
+    }
+    list.push_back(value);
+  }
+  for (const auto & s : specs)
+  {
+    if (s.Required && !this->Has(s.Name))
+    {
+      throw UsageError("missing required option --" + s.Name + " " + s.ValueName + " (see spinereg " + command +
+                       " --help)");
+    }
+  }
+}
+
+bool
+Arguments::Has(const std::string & name) const
+{
+  return m_Values.count(name) > 0;
+}
+
+std::string
+Arguments::Get(const std::string & name) const
+{
+  const auto it = m_Values.find(name);
+  if (it == m_Values.end())
+  {
+    throw UsageError("missing option --" + name);
+  }
+  return it->second.front();
+}
+
+std::string
+Arguments::Get(const std::string & name, const std::string & fallback) const
+{
+  return this->Has(name) ? this->Get(name) : fallback;
+}
+
+std::vector<std::string>
+Arguments::GetAll(const std::string & name) const
+{
+  const auto it = m_Values.find(name);
+  return it == m_Values.end() ? std::vector<std::string>{} : it->second;
+}
+
+double
+ParseDouble(const std::string & text, const std::string & what)
+{
+  size_t used = 0;
+  double v = 0.0;
+  try
+  {
+    v = std::stod(text, &used);
+  }
+  catch (...)
+  {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || !std::isfinite(v))
+  {
+    throw UsageError(what + " must be a finite number, not \"" + text + "\"");
+  }
+  return v;
+}
+
+std::vector<double>
+ParseNumbers(const std::string & text, size_t n, const std::string & what)
+{
+  std::string t = text;
+  for (auto & c : t)
+  {
+    if (c == ',' || c == 'x' || c == 'X')
+    {
+      c = ' ';
+    }
+  }
+  std::istringstream  in(t);
+  std::vector<double> out;
+  std::string         tok;
+  while (in >> tok)
+  {
+    out.push_back(ParseDouble(tok, what));
+  }
+  if (out.size() != n)
+  {
+    throw UsageError(what + " needs " + std::to_string(n) + " numbers, got \"" + text + "\"");
+  }
+  return out;
+}
+
+double
+Arguments::GetDouble(const std::string & name, double fallback) const
+{
+  return this->Has(name) ? ParseDouble(this->Get(name), "--" + name) : fallback;
+}
+
+double
+Arguments::GetDouble(const std::string & name) const
+{
+  return ParseDouble(this->Get(name), "--" + name);
+}
+
+long
+Arguments::GetInt(const std::string & name, long fallback) const
+{
+  if (!this->Has(name))
+  {
+    return fallback;
+  }
+  const std::string t = this->Get(name);
+  size_t            used = 0;
+  long              v = 0;
+  try
+  {
+    v = std::stol(t, &used);
+  }
+  catch (...)
+  {
+    used = 0;
+  }
+  if (used == 0 || used != t.size())
+  {
+    throw UsageError("--" + name + " must be an integer, not \"" + t + "\"");
+  }
+  return v;
+}
+
+std::vector<double>
+Arguments::GetNumbers(const std::string & name, size_t n) const
+{
+  return ParseNumbers(this->Get(name), n, "--" + name);
+}
+
+std::vector<double>
+Arguments::GetNumbers(const std::string & name, size_t n, const std::vector<double> & fallback) const
+{
+  return this->Has(name) ? this->GetNumbers(name, n) : fallback;
+}
+
+// ------------------------------------------------------------ progress
+
+ProgressPrinter::ProgressPrinter()
+  : m_Terminal(::isatty(2) != 0)
+{}
+
+void
+ProgressPrinter::SetStage(const std::string & command, const std::string & stage)
+{
+  if (m_Open)
+  {
+    this->Done();
+  }
+  m_Command = command;
+  m_Stage = stage;
+  m_LastDecile = -1;
+}
+
+void
+ProgressPrinter::Execute(itk::Object * caller, const itk::EventObject & event)
+{
+  this->Execute(static_cast<const itk::Object *>(caller), event);
+}
+
+void
+ProgressPrinter::Execute(const itk::Object * caller, const itk::EventObject & event)
+{
+  if (!itk::ProgressEvent().CheckEvent(&event))
+  {
+    return;
+  }
+  const auto * po = dynamic_cast<const itk::ProcessObject *>(caller);
+  if (po)
+  {
+    this->Report(po->GetProgress());
+  }
+}
+
+void
+ProgressPrinter::Report(double fraction)
+{
+  fraction = std::max(0.0, std::min(1.0, fraction));
+  const int percent = static_cast<int>(std::floor(fraction * 100.0 + 1e-9));
+  if (m_Terminal)
+  {
+    std::fprintf(stderr, "\rspinereg %s: %s %3d%%", m_Command.c_str(), m_Stage.c_str(), percent);
+    std::fflush(stderr);
+    m_Open = true;
+    return;
+  }
+  const int decile = percent / 10;
+  if (decile != m_LastDecile)
+  {
+    m_LastDecile = decile;
+    std::fprintf(stderr, "spinereg %s: %s %3d%%\n", m_Command.c_str(), m_Stage.c_str(), decile * 10);
+    std::fflush(stderr);
+  }
+}
+
+void
+ProgressPrinter::Done(const std::string & detail)
+{
+  if (m_Terminal)
+  {
+    std::fprintf(stderr,
+                 "\rspinereg %s: %s done%s%s\n",
+                 m_Command.c_str(),
+                 m_Stage.c_str(),
+                 detail.empty() ? "" : ": ",
+                 detail.c_str());
+  }
+  else if (!detail.empty())
+  {
+    std::fprintf(stderr, "spinereg %s: %s done: %s\n", m_Command.c_str(), m_Stage.c_str(), detail.c_str());
+  }
+  std::fflush(stderr);
+  m_Open = false;
+}
+
+void
+PrintStatus(const std::string & command, const std::string & message)
+{
+  std::cout << "spinereg " << command << ": " << message << std::endl;
+}
+
+itk::XRayViewGeometry
+ReadView(const std::string & fileName)
+{
+  return itk::XRayViewGeometry::ReadJSON(fileName);
+}
+
+void
+WriteReportJSON(const std::string & fileName, const RegistrationReport & r)
+{
+  nlohmann::json j;
+  j["metric_initial"] = r.MetricInitial;
+  j["metric_final"] = r.MetricFinal;
+  j["evaluations"] = r.Evaluations;
+  j["seconds"] = r.Seconds;
+  j["converged"] = r.Converged;
+  j["stop_reason"] = r.StopReason;
+  for (const auto & [k, v] : r.Extra)
+  {
+    j[k] = v;
+  }
+  for (const auto & [k, v] : r.ExtraText)
+  {
+    j[k] = v;
+  }
+  itk::spinereg::WriteTextFileAtomic(fileName, j.dump(2) + "\n");
+}
+
+} // namespace spinereg

@@ -1,0 +1,180 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef spineregArguments_h
+#define spineregArguments_h
+
+#include "itkCommand.h"
+#include "itkXRayViewGeometry.h"
+
+#include <array>
+#include <functional>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace itk
+{
+namespace spinereg
+{
+struct PhantomCaseOptions;
+}
+} // namespace itk
+
+namespace spinereg
+{
+/** A mistake on the command line (unknown option, missing or malformed
+ * value): reported as one line, exit status 2. */
+class UsageError : public std::runtime_error
+{
+public:
+  using std::runtime_error::runtime_error;
+};
+
+/** One option of a command: `--name VALUE` (or a flag without value). */
+struct OptionSpec
+{
+  std::string Name;      // without the leading "--"
+  std::string ValueName; // e.g. "FILE"; empty for a flag
+  std::string Help;
+  bool        Required{ false };
+  bool        Repeatable{ false };
+  std::string Default; // shown in --help; empty for none
+};
+
+/** The parsed options of one command, checked against its specs. */
+class Arguments
+{
+public:
+  Arguments(const std::string & command, const std::vector<OptionSpec> & specs, const std::vector<std::string> & args);
+
+  bool
+  Has(const std::string & name) const;
+  /** The value of a single-valued option; throws UsageError if absent and no fallback. */
+  std::string
+  Get(const std::string & name) const;
+  std::string
+  Get(const std::string & name, const std::string & fallback) const;
+  std::vector<std::string>
+  GetAll(const std::string & name) const;
+  double
+  GetDouble(const std::string & name, double fallback) const;
+  double
+  GetDouble(const std::string & name) const;
+  long
+  GetInt(const std::string & name, long fallback) const;
+  /** "x,y,z" (commas or spaces) with exactly n finite numbers. */
+  std::vector<double>
+  GetNumbers(const std::string & name, size_t n) const;
+  std::vector<double>
+  GetNumbers(const std::string & name, size_t n, const std::vector<double> & fallback) const;
+
+  const std::string &
+  Command() const
+  {
+    return m_Command;
+  }
+
+private:
+  std::string                                     m_Command;
+  std::map<std::string, std::vector<std::string>> m_Values;
+  std::map<std::string, OptionSpec>               m_Specs;
+};
+
+/** Parses a double strictly (the whole string, finite); throws UsageError naming `what`. */
+double
+ParseDouble(const std::string & text, const std::string & what);
+std::vector<double>
+ParseNumbers(const std::string & text, size_t n, const std::string & what);
+
+/** A subcommand of `spinereg`. */
+struct Command
+{
+  std::string                                Name;
+  std::string                                Synopsis; // one line
+  std::string                                Description;
+  std::vector<OptionSpec>                    Options;
+  std::function<int(const Arguments & args)> Run;
+};
+
+using CommandList = std::vector<Command>;
+
+/** Prints "spinereg <command>: <stage> NN%" lines on stderr as ITK
+ * ProgressEvents arrive (every 10 %, or continuously on a terminal). */
+class ProgressPrinter : public itk::Command
+{
+public:
+  using Self = ProgressPrinter;
+  using Pointer = itk::SmartPointer<Self>;
+  itkNewMacro(Self);
+
+  void
+  SetStage(const std::string & command, const std::string & stage);
+  void
+  Execute(itk::Object * caller, const itk::EventObject & event) override;
+  void
+  Execute(const itk::Object * caller, const itk::EventObject & event) override;
+  /** Direct use without an ITK filter: report a fraction in [0,1]. */
+  void
+  Report(double fraction);
+  /** Ends the current stage's line. */
+  void
+  Done(const std::string & detail = "");
+
+protected:
+  ProgressPrinter();
+
+private:
+  std::string m_Command;
+  std::string m_Stage;
+  int         m_LastDecile{ -1 };
+  bool        m_Terminal{ false };
+  bool        m_Open{ false };
+};
+
+/** Prints one summary line per stage on stdout. */
+void
+PrintStatus(const std::string & command, const std::string & message);
+
+/** Reads the view JSON or throws with the file name. */
+itk::XRayViewGeometry
+ReadView(const std::string & fileName);
+
+/** Writes a --report JSON with at least the contract's keys. */
+struct RegistrationReport
+{
+  double                             MetricInitial{ 0.0 };
+  double                             MetricFinal{ 0.0 };
+  long                               Evaluations{ 0 };
+  double                             Seconds{ 0.0 };
+  bool                               Converged{ false };
+  std::string                        StopReason;
+  std::map<std::string, double>      Extra; // additional numeric fields
+  std::map<std::string, std::string> ExtraText;
+};
+void
+WriteReportJSON(const std::string & fileName, const RegistrationReport & report);
+
+/** The phantom options shared by `phantom` and `demo`. */
+std::vector<OptionSpec>
+PhantomOptionSpecs();
+itk::spinereg::PhantomCaseOptions
+PhantomOptionsFromArguments(const Arguments & a);
+
+// Commands, one registration function per translation unit.
+void
+AddGeometryCommands(CommandList & commands);
+void
+AddPhantomCommands(CommandList & commands);
+void
+AddProjectionCommands(CommandList & commands);
+void
+AddDemoCommand(CommandList & commands);
+
+} // namespace spinereg
+
+#endif

@@ -1,0 +1,130 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// spinereg phantom: the synthetic lumbar-spine case of cli-contract.md.
+#include "spineregArguments.h"
+
+#include "itkSpineRegPhantomCase.h"
+
+#include <chrono>
+
+namespace spinereg
+{
+itk::spinereg::PhantomCaseOptions
+PhantomOptionsFromArguments(const Arguments & a)
+{
+  itk::spinereg::PhantomCaseOptions o;
+  const long                        seed = a.GetInt("seed", 1);
+  if (seed < 0 || seed > 0xffffffffL)
+  {
+    throw UsageError("--seed must be an integer in [0, 2^32)");
+  }
+  o.Seed = static_cast<unsigned>(seed);
+  o.Levels = a.Get("levels", o.Levels);
+  o.CurvatureDegrees = a.GetDouble("curvature", o.CurvatureDegrees);
+  if (a.Has("perturb-mm") != a.Has("perturb-deg"))
+  {
+    throw UsageError("--perturb-mm and --perturb-deg go together");
+  }
+  o.PerturbMM = a.GetDouble("perturb-mm", 0.0);
+  o.PerturbDegrees = a.GetDouble("perturb-deg", 0.0);
+  if (o.PerturbMM < 0.0 || o.PerturbDegrees < 0.0)
+  {
+    throw UsageError("--perturb-mm and --perturb-deg must be >= 0");
+  }
+  o.GlobalMM = a.GetDouble("global-mm", o.GlobalMM);
+  o.GlobalDegrees = a.GetDouble("global-deg", o.GlobalDegrees);
+  o.Preset = a.Get("size", o.Preset);
+  if (o.Preset != "full" && o.Preset != "small")
+  {
+    throw UsageError("--size must be full or small");
+  }
+  o.NoiseSigmaHU = a.GetDouble("noise-hu", o.NoiseSigmaHU);
+  const long det = a.GetInt("detector-size", 0);
+  if (det < 0 || det > 4096)
+  {
+    throw UsageError("--detector-size must be in [1, 4096]");
+  }
+  o.DetectorSize = static_cast<unsigned>(det);
+  o.DetectorSpacingMM = a.GetDouble("detector-spacing", 0.0);
+  o.PhotonsPerPixel = a.GetDouble("photons", o.PhotonsPerPixel);
+  o.ScatterToPrimaryRatio = a.GetDouble("scatter", o.ScatterToPrimaryRatio);
+  o.TubeVoltageKVp = a.GetDouble("kvp", o.TubeVoltageKVp);
+  const long threads = a.GetInt("threads", 0);
+  if (threads < 0)
+  {
+    throw UsageError("--threads must be >= 0");
+  }
+  o.NumberOfWorkUnits = static_cast<unsigned>(threads);
+  return o;
+}
+
+std::vector<OptionSpec>
+PhantomOptionSpecs()
+{
+  return {
+    { "seed", "N", "seed of every random choice (noise, poses)", false, false, "1" },
+    { "levels", "L1-L5", "vertebral levels", false, false, "L1-L5" },
+    { "curvature", "DEG", "total lordosis spread over the levels", false, false, "20" },
+    { "perturb-mm", "X", "per-vertebra perturbation, uniform +-X mm per axis", false, false, "0" },
+    { "perturb-deg", "Y", "per-vertebra perturbation, uniform +-Y degrees per angle", false, false, "0" },
+    { "global-mm", "X", "global pose offset bound (mm)", false, false, "3" },
+    { "global-deg", "Y", "global pose offset bound (degrees)", false, false, "3" },
+    { "size", "PRESET", "full (0.7x0.7x1 mm CT) or small (2 mm, fast)", false, false, "full" },
+    { "noise-hu", "SIGMA", "CT noise standard deviation (HU)", false, false, "15" },
+    { "detector-size", "N", "detector pixels per axis", false, false, "preset: 512 full, 96 small" },
+    { "detector-spacing", "MM", "detector pixel spacing", false, false, "preset: 0.6 full, 3.2 small" },
+    { "photons", "N0", "incident photons per detector pixel", false, false, "1e5" },
+    { "scatter", "SPR", "scatter-to-primary ratio", false, false, "0.2" },
+    { "kvp", "KV", "tube voltage", false, false, "100" },
+    { "threads", "N", "number of threads", false, false, "0 = all cores" },
+  };
+}
+
+namespace
+{
+int
+runPhantom(const Arguments & a)
+{
+  auto                     o = PhantomOptionsFromArguments(a);
+  ProgressPrinter::Pointer progress = ProgressPrinter::New();
+  std::string              stage;
+  o.Progress = [&](const std::string & s, double f) {
+    if (s != stage)
+    {
+      stage = s;
+      progress->SetStage("phantom", s);
+    }
+    progress->Report(f);
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  itk::spinereg::WritePhantomCase(a.Get("out"), o);
+  progress->Done();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  PrintStatus("phantom",
+              "wrote case " + a.Get("out") + " (" + o.Levels + ", " + o.Preset + ", " +
+                std::to_string(static_cast<int>(s * 10) / 10.0).substr(0, 4) + " s)");
+  return 0;
+}
+} // namespace
+
+void
+AddPhantomCommands(CommandList & commands)
+{
+  Command c;
+  c.Name = "phantom";
+  c.Synopsis = "Write a synthetic lumbar-spine case: CT, labels, AP and lateral X-rays, views, truth.";
+  c.Description =
+    "Writes DIR/ct.nii.gz (HU), DIR/labels.nii.gz (VerSe labels, L1 = 20 ... L5 = 24), DIR/xray_ap.mha and\n"
+    "DIR/xray_lat.mha (polychromatic, scatter, Poisson noise, detector blur; line-integral domain) with\n"
+    "DIR/view_ap.json and DIR/view_lat.json, and DIR/truth.json (world-to-CT poses, global and per vertebra).";
+  c.Options = PhantomOptionSpecs();
+  c.Options.insert(c.Options.begin(), { "out", "DIR", "case directory (created)", true });
+  c.Run = runPhantom;
+  commands.push_back(c);
+}
+
+} // namespace spinereg
