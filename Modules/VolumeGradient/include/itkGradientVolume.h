@@ -1,0 +1,164 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkGradientVolume_h
+#define itkGradientVolume_h
+
+#include "SpineRegVolumeGradientExport.h"
+#include "itkCovariantVector.h"
+#include "itkImage.h"
+#include "itkObject.h"
+#include "itkObjectFactory.h"
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace itk
+{
+/** \class GradientOctree
+ * \brief Binary octree (a pyramid of occupancy grids) of the empty blocks of a
+ * thresholded gradient volume, for empty-space skipping along rays.
+ *
+ * Level 0 cells are cubes of BaseBlockSize^3 voxels; level l cells are cubes
+ * of BaseBlockSize * 2^l voxels. A cell is "occupied" when any non-zero
+ * gradient voxel lies within the cell grown by one voxel on every side, so a
+ * trilinear sample whose floor index lies in an empty cell is exactly zero.
+ * Cells are addressed in the CT's continuous index space.
+ *
+ * \ingroup SpineRegVolumeGradient
+ */
+class SpineRegVolumeGradient_EXPORT GradientOctree
+{
+public:
+  /** Builds the pyramid from a per-voxel "non-zero" flag.
+   * \param nonZero one byte per voxel (x fastest), non-zero where the gradient is kept.
+   * \param size the volume size in voxels.
+   * \param baseBlockSize edge of a level-0 cell in voxels (>= 1).
+   * \param numberOfLevels number of pyramid levels (>= 1). */
+  void
+  Build(const std::vector<std::uint8_t> &    nonZero,
+        const std::array<SizeValueType, 3> & size,
+        unsigned int                         baseBlockSize = 4,
+        unsigned int                         numberOfLevels = 4);
+
+  /** True once Build() ran. */
+  bool
+  IsBuilt() const
+  {
+    return !m_Levels.empty();
+  }
+
+  /** Edge length (voxels) of the largest empty cell containing the voxel whose
+   * index is (floor of) the continuous index, with that cell's lower corner in
+   * lower[]; 0 if the level-0 cell there is occupied.
+   * \param index a voxel index inside the volume.
+   * \param lower receives the lower corner (voxel index) of the empty cell. */
+  unsigned int
+  EmptyCellAt(const std::array<long, 3> & index, std::array<long, 3> & lower) const;
+
+  /** True when the level-0 cell containing the voxel is occupied.
+   * \param index a voxel index inside the volume. */
+  bool
+  IsOccupied(const std::array<long, 3> & index) const;
+
+  unsigned int
+  GetBaseBlockSize() const
+  {
+    return m_BaseBlockSize;
+  }
+  unsigned int
+  GetNumberOfLevels() const
+  {
+    return static_cast<unsigned int>(m_Levels.size());
+  }
+  /** Fraction of level-0 cells that are empty. */
+  double
+  GetEmptyFraction() const;
+  /** Bytes held by the pyramid. */
+  SizeValueType
+  GetMemorySize() const;
+
+private:
+  struct Level
+  {
+    std::array<SizeValueType, 3> Size{ { 0, 0, 0 } };
+    unsigned int                 CellSize{ 0 };
+    std::vector<std::uint8_t>    Occupied;
+  };
+  std::vector<Level>           m_Levels;
+  std::array<SizeValueType, 3> m_VolumeSize{ { 0, 0, 0 } };
+  unsigned int                 m_BaseBlockSize{ 4 };
+};
+
+/** One significant gradient voxel: CT physical position (mm) and the
+ * physical-space gradient of the attenuation (1/mm^2). Packed, 24 bytes. */
+struct SignificantVoxel
+{
+  float Position[3];
+  float Gradient[3];
+};
+
+/** \class GradientVolume
+ * \brief What GradientVolumeFilter produces, bundled for the renderers and
+ * the metric: the dense thresholded gradient image (for VGR), the windowed
+ * attenuation image (for VRT), the compact significant-voxel list (for VGC)
+ * and the empty-block octree (for VGR skipping).
+ *
+ * All images share the CT's grid (origin, spacing, direction).
+ *
+ * \ingroup SpineRegVolumeGradient
+ */
+class SpineRegVolumeGradient_EXPORT GradientVolume : public Object
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(GradientVolume);
+
+  using Self = GradientVolume;
+  using Superclass = Object;
+  using Pointer = SmartPointer<Self>;
+  using ConstPointer = SmartPointer<const Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(GradientVolume, Object);
+
+  using AttenuationImageType = Image<float, 3>;
+  using GradientPixelType = CovariantVector<float, 3>;
+  using GradientImageType = Image<GradientPixelType, 3>;
+  using VoxelListType = std::vector<SignificantVoxel>;
+
+  /** Dense gradient (zero where not significant); may be null if not kept. */
+  GradientImageType::Pointer GradientImage;
+  /** Windowed attenuation mu (1/mm); may be null if not kept. */
+  AttenuationImageType::Pointer AttenuationImage;
+  /** Significant voxels in raster order (z slowest). */
+  VoxelListType Voxels;
+  /** Empty-block octree of GradientImage. */
+  GradientOctree Octree;
+  /** Magnitude threshold used (1/mm^2) and the largest magnitude seen. */
+  double Threshold{ 0.0 };
+  double MaximumMagnitude{ 0.0 };
+  /** Voxels that were eligible (inside the mask, or all). */
+  SizeValueType NumberOfEligibleVoxels{ 0 };
+
+  /** Bytes of the significant-voxel list. */
+  SizeValueType
+  GetVoxelListMemorySize() const
+  {
+    return static_cast<SizeValueType>(Voxels.size() * sizeof(SignificantVoxel));
+  }
+  /** Bytes the dense gradient image takes (12 per voxel), whether kept or not. */
+  SizeValueType DenseGradientMemorySize{ 0 };
+
+protected:
+  GradientVolume() = default;
+  ~GradientVolume() override = default;
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+};
+
+} // namespace itk
+
+#endif

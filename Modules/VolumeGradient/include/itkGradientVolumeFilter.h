@@ -1,0 +1,140 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkGradientVolumeFilter_h
+#define itkGradientVolumeFilter_h
+
+#include "SpineRegVolumeGradientExport.h"
+#include "itkGradientVolume.h"
+#include "itkImageToImageFilter.h"
+#include "itkSpineRegTypes.h"
+
+namespace itk
+{
+/** \class GradientVolumeFilter
+ * \brief Gradient volume of a CT for volume-gradient 2D/3D registration.
+ *
+ * Steps (Wein et al. 2005, design.md 1.1):
+ *  1. window crop of the HU values to [WindowMinimum, WindowMaximum];
+ *  2. attenuation `mu = MuWater * (1 + HU / 1000)`, clamped at 0;
+ *  3. 3D Sobel gradient (27 taps: central difference along the axis, [1 2 1]
+ *     smoothing across), divided by the spacing and rotated by the direction
+ *     matrix into a physical-space gradient (1/mm^2); edges replicate;
+ *  4. selection of the significant voxels by gradient magnitude: an absolute
+ *     threshold, a fraction of the maximum magnitude, or a target fraction of
+ *     the eligible voxels (a 65536-bin histogram quantile);
+ *  5. optional restriction to a mask (a label map, one label or any non-zero),
+ *     dilated by MaskDilationRadius voxels so the bone's outer edge is kept.
+ *
+ * The output image is the dense gradient with non-significant voxels set to
+ * zero. GetGradientVolume() returns the bundle with the compact voxel list
+ * (memory proportional to the selection), the empty-block octree and (if
+ * KeepAttenuationImage) the windowed attenuation image.
+ *
+ * Throws on a null, empty or non-finite CT, a mask that does not match the
+ * CT, an empty mask, and a threshold that keeps no voxel.
+ *
+ * \ingroup SpineRegVolumeGradient
+ */
+class SpineRegVolumeGradient_EXPORT GradientVolumeFilter
+  : public ImageToImageFilter<spinereg::CTImageType, GradientVolume::GradientImageType>
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(GradientVolumeFilter);
+
+  using Self = GradientVolumeFilter;
+  using Superclass = ImageToImageFilter<spinereg::CTImageType, GradientVolume::GradientImageType>;
+  using Pointer = SmartPointer<Self>;
+  using ConstPointer = SmartPointer<const Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(GradientVolumeFilter, ImageToImageFilter);
+
+  using InputImageType = spinereg::CTImageType;
+  using OutputImageType = GradientVolume::GradientImageType;
+  using MaskImageType = spinereg::LabelImageType;
+
+  /** How the magnitude threshold is chosen. */
+  enum class ThresholdModeEnum
+  {
+    /** ThresholdValue is a magnitude in 1/mm^2. */
+    Absolute,
+    /** ThresholdValue in (0,1] times the largest eligible magnitude. */
+    FractionOfMaximum,
+    /** Keep about ThresholdValue (0,1] of the eligible voxels (largest first). */
+    FractionOfVoxels
+  };
+
+  /** Lower end of the HU window (values below are raised to it). */
+  itkSetMacro(WindowMinimum, double);
+  itkGetConstMacro(WindowMinimum, double);
+  /** Upper end of the HU window (values above are lowered to it). */
+  itkSetMacro(WindowMaximum, double);
+  itkGetConstMacro(WindowMaximum, double);
+  /** Attenuation of water (1/mm). */
+  itkSetMacro(MuWater, double);
+  itkGetConstMacro(MuWater, double);
+  /** Threshold rule and value (see ThresholdModeEnum). */
+  itkSetEnumMacro(ThresholdMode, ThresholdModeEnum);
+  itkGetEnumMacro(ThresholdMode, ThresholdModeEnum);
+  itkSetMacro(ThresholdValue, double);
+  itkGetConstMacro(ThresholdValue, double);
+  /** Optional mask (label map on the CT grid); null means the whole volume. */
+  itkSetConstObjectMacro(MaskImage, MaskImageType);
+  itkGetConstObjectMacro(MaskImage, MaskImageType);
+  /** Label of the mask to keep; 0 keeps every non-zero label. */
+  itkSetMacro(MaskLabel, int);
+  itkGetConstMacro(MaskLabel, int);
+  /** Box dilation of the mask in voxels (so the outer bone edge is kept). */
+  itkSetMacro(MaskDilationRadius, unsigned int);
+  itkGetConstMacro(MaskDilationRadius, unsigned int);
+  /** Keep the windowed attenuation image in the bundle (needed by VRT). */
+  itkSetMacro(KeepAttenuationImage, bool);
+  itkGetConstMacro(KeepAttenuationImage, bool);
+  itkBooleanMacro(KeepAttenuationImage);
+  /** Edge of the octree's level-0 cells (voxels) and number of levels. */
+  itkSetMacro(OctreeBaseBlockSize, unsigned int);
+  itkGetConstMacro(OctreeBaseBlockSize, unsigned int);
+  itkSetMacro(OctreeLevels, unsigned int);
+  itkGetConstMacro(OctreeLevels, unsigned int);
+
+  /** The bundle (valid after Update()). */
+  GradientVolume *
+  GetGradientVolume()
+  {
+    return m_GradientVolume.GetPointer();
+  }
+
+protected:
+  GradientVolumeFilter();
+  ~GradientVolumeFilter() override = default;
+
+  void
+  GenerateInputRequestedRegion() override;
+  void
+  EnlargeOutputRequestedRegion(DataObject * output) override;
+  void
+  GenerateData() override;
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+
+private:
+  double                      m_WindowMinimum{ -1000.0 };
+  double                      m_WindowMaximum{ 3000.0 };
+  double                      m_MuWater{ 0.02 };
+  ThresholdModeEnum           m_ThresholdMode{ ThresholdModeEnum::FractionOfVoxels };
+  double                      m_ThresholdValue{ 0.03 };
+  MaskImageType::ConstPointer m_MaskImage;
+  int                         m_MaskLabel{ 0 };
+  unsigned int                m_MaskDilationRadius{ 2 };
+  bool                        m_KeepAttenuationImage{ true };
+  unsigned int                m_OctreeBaseBlockSize{ 4 };
+  unsigned int                m_OctreeLevels{ 4 };
+  GradientVolume::Pointer     m_GradientVolume;
+};
+
+} // namespace itk
+
+#endif

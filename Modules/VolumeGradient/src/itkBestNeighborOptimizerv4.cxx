@@ -1,0 +1,218 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkBestNeighborOptimizerv4.h"
+#include "itkMultiThreaderBase.h"
+#include "itkVolumeGradientImageToImageMetric.h"
+
+#include <cmath>
+#include <exception>
+#include <mutex>
+#include <sstream>
+
+namespace itk
+{
+BestNeighborOptimizerv4::BestNeighborOptimizerv4()
+{
+  this->m_NumberOfWorkUnits = MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+}
+
+void
+BestNeighborOptimizerv4::EvaluateBatch(const PopulationType & population, ValuesType & values)
+{
+  values.assign(population.size(), 0.0);
+  if (m_BatchEvaluator)
+  {
+    m_BatchEvaluator(population, values);
+    if (values.size() != population.size())
+    {
+      itkExceptionMacro(<< "the batch evaluator returned " << values.size() << " values for " << population.size()
+                        << " members");
+    }
+  }
+  else if (const auto * vg = dynamic_cast<const VolumeGradientImageToImageMetric *>(this->m_Metric.GetPointer());
+           vg && this->m_NumberOfWorkUnits > 1 && population.size() > 1)
+  {
+    std::mutex         lock;
+    std::exception_ptr error;
+    auto               mt = MultiThreaderBase::New();
+    mt->SetNumberOfWorkUnits(std::min<unsigned>(this->m_NumberOfWorkUnits, population.size()));
+    mt->ParallelizeArray(
+      0,
+      population.size(),
+      [&](SizeValueType k) {
+        try
+        {
+          values[k] = vg->EvaluateAt(population[k], 1);
+        }
+        catch (...)
+        {
+          std::lock_guard<std::mutex> g(lock);
+          if (!error)
+          {
+            error = std::current_exception();
+          }
+        }
+      },
+      nullptr);
+    if (error)
+    {
+      std::rethrow_exception(error);
+    }
+  }
+  else
+  {
+    for (size_t k = 0; k < population.size(); ++k)
+    {
+      ParametersType p = population[k];
+      this->m_Metric->SetParameters(p);
+      values[k] = this->m_Metric->GetValue();
+    }
+  }
+  m_NumberOfEvaluations += population.size();
+}
+
+void
+BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
+{
+  if (!this->m_Metric)
+  {
+    itkExceptionMacro(<< "no metric set");
+  }
+  if (!(m_InitialStepLength > 0.0) || !(m_MinimumStepLength > 0.0) ||
+      !(m_StepReductionFactor > 0.0 && m_StepReductionFactor < 1.0))
+  {
+    itkExceptionMacro(<< "need InitialStepLength > 0, MinimumStepLength > 0 and 0 < StepReductionFactor < 1");
+  }
+  Superclass::StartOptimization(doOnlyInitialization);
+  const unsigned n = this->m_Metric->GetNumberOfParameters();
+  const auto &   scales = this->GetScales();
+  if (scales.GetSize() != n)
+  {
+    itkExceptionMacro(<< "Scales has " << scales.GetSize() << " entries, the metric " << n << " parameters");
+  }
+  for (unsigned k = 0; k < n; ++k)
+  {
+    if (!(scales[k] > 0.0) || !std::isfinite(scales[k]))
+    {
+      itkExceptionMacro(<< "Scales must be positive and finite (entry " << k << " is " << scales[k] << ")");
+    }
+  }
+  m_NumberOfEvaluations = 0;
+  m_CurrentIteration = 0;
+  m_CurrentStepLength = m_InitialStepLength;
+  m_Stop = false;
+  m_StopCondition = StopConditionEnum::NotStarted;
+  if (doOnlyInitialization)
+  {
+    return;
+  }
+  ParametersType x = this->m_Metric->GetParameters();
+  {
+    PopulationType one(1, x);
+    ValuesType     v;
+    this->EvaluateBatch(one, v);
+    this->m_CurrentMetricValue = v[0];
+  }
+  m_InitialValue = this->m_CurrentMetricValue;
+  this->InvokeEvent(StartEvent());
+  PopulationType neighbours(2 * n, x);
+  ValuesType     values;
+  while (true)
+  {
+    if (m_Stop)
+    {
+      m_StopCondition = StopConditionEnum::StopRequested;
+      break;
+    }
+    if (m_CurrentStepLength < m_MinimumStepLength)
+    {
+      m_StopCondition = StopConditionEnum::MinimumStepReached;
+      break;
+    }
+    if (m_NumberOfEvaluations + 2 * n > m_MaximumNumberOfEvaluations)
+    {
+      m_StopCondition = StopConditionEnum::MaximumEvaluationsReached;
+      break;
+    }
+    if (m_CurrentIteration >= m_MaximumNumberOfIterations)
+    {
+      m_StopCondition = StopConditionEnum::MaximumIterationsReached;
+      break;
+    }
+    for (unsigned k = 0; k < n; ++k)
+    {
+      neighbours[2 * k] = x;
+      neighbours[2 * k][k] += m_CurrentStepLength / scales[k];
+      neighbours[2 * k + 1] = x;
+      neighbours[2 * k + 1][k] -= m_CurrentStepLength / scales[k];
+    }
+    this->EvaluateBatch(neighbours, values);
+    ++m_CurrentIteration;
+    size_t best = 0;
+    for (size_t k = 1; k < values.size(); ++k)
+    {
+      if (values[k] < values[best])
+      {
+        best = k;
+      }
+    }
+    if (values[best] < this->m_CurrentMetricValue)
+    {
+      x = neighbours[best];
+      this->m_CurrentMetricValue = values[best];
+    }
+    else
+    {
+      m_CurrentStepLength *= m_StepReductionFactor;
+    }
+    this->m_Metric->SetParameters(x);
+    this->InvokeEvent(IterationEvent());
+  }
+  this->m_Metric->SetParameters(x);
+  this->InvokeEvent(EndEvent());
+}
+
+const BestNeighborOptimizerv4::StopConditionReturnStringType
+BestNeighborOptimizerv4::GetStopConditionDescription() const
+{
+  std::ostringstream os;
+  switch (m_StopCondition)
+  {
+    case StopConditionEnum::NotStarted:
+      os << "not started";
+      break;
+    case StopConditionEnum::MinimumStepReached:
+      os << "step " << m_CurrentStepLength << " below the minimum " << m_MinimumStepLength;
+      break;
+    case StopConditionEnum::MaximumEvaluationsReached:
+      os << "evaluation budget of " << m_MaximumNumberOfEvaluations << " reached";
+      break;
+    case StopConditionEnum::MaximumIterationsReached:
+      os << "maximum of " << m_MaximumNumberOfIterations << " iterations reached";
+      break;
+    case StopConditionEnum::StopRequested:
+      os << "stop requested";
+      break;
+  }
+  return os.str();
+}
+
+void
+BestNeighborOptimizerv4::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "InitialStepLength: " << m_InitialStepLength << std::endl;
+  os << indent << "MinimumStepLength: " << m_MinimumStepLength << std::endl;
+  os << indent << "StepReductionFactor: " << m_StepReductionFactor << std::endl;
+  os << indent << "MaximumNumberOfEvaluations: " << m_MaximumNumberOfEvaluations << std::endl;
+  os << indent << "MaximumNumberOfIterations: " << m_MaximumNumberOfIterations << std::endl;
+  os << indent << "CurrentStepLength: " << m_CurrentStepLength << std::endl;
+  os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
+  os << indent << "StopCondition: " << GetStopConditionDescription() << std::endl;
+}
+
+} // namespace itk

@@ -1,0 +1,479 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkGradientVolumeFilter.h"
+#include "itkMultiThreaderBase.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace itk
+{
+// ---------------------------------------------------------------- octree
+
+void
+GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
+                      const std::array<SizeValueType, 3> & size,
+                      unsigned int                         baseBlockSize,
+                      unsigned int                         numberOfLevels)
+{
+  if (baseBlockSize < 1 || numberOfLevels < 1)
+  {
+    itkGenericExceptionMacro(<< "GradientOctree: base block size and number of levels must be >= 1");
+  }
+  if (nonZero.size() != size[0] * size[1] * size[2])
+  {
+    itkGenericExceptionMacro(<< "GradientOctree: flag array does not match the volume size");
+  }
+  m_VolumeSize = size;
+  m_BaseBlockSize = baseBlockSize;
+  m_Levels.clear();
+  m_Levels.resize(numberOfLevels);
+  for (unsigned l = 0; l < numberOfLevels; ++l)
+  {
+    Level &      L = m_Levels[l];
+    unsigned int cs = baseBlockSize << l;
+    L.CellSize = cs;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      L.Size[d] = (size[d] + cs - 1) / cs;
+    }
+    L.Occupied.assign(L.Size[0] * L.Size[1] * L.Size[2], 0);
+  }
+  // Level 0: a voxel marks every cell whose one-voxel-grown box contains it.
+  Level &             L0 = m_Levels[0];
+  const long          bs = baseBlockSize;
+  const SizeValueType nx = size[0], ny = size[1], nz = size[2];
+  for (SizeValueType z = 0; z < nz; ++z)
+  {
+    for (SizeValueType y = 0; y < ny; ++y)
+    {
+      const std::uint8_t * row = nonZero.data() + (z * ny + y) * nx;
+      for (SizeValueType x = 0; x < nx; ++x)
+      {
+        if (!row[x])
+        {
+          continue;
+        }
+        const long v[3] = { static_cast<long>(x), static_cast<long>(y), static_cast<long>(z) };
+        long       lo[3], hi[3];
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          lo[d] = std::max<long>(0, (v[d] - 1) / bs);
+          hi[d] = std::min<long>(static_cast<long>(L0.Size[d]) - 1, (v[d] + 1) / bs);
+        }
+        for (long cz = lo[2]; cz <= hi[2]; ++cz)
+        {
+          for (long cy = lo[1]; cy <= hi[1]; ++cy)
+          {
+            for (long cx = lo[0]; cx <= hi[0]; ++cx)
+            {
+              L0.Occupied[(cz * L0.Size[1] + cy) * L0.Size[0] + cx] = 1;
+            }
+          }
+        }
+      }
+    }
+  }
+  for (unsigned l = 1; l < numberOfLevels; ++l)
+  {
+    const Level & P = m_Levels[l - 1];
+    Level &       L = m_Levels[l];
+    for (SizeValueType cz = 0; cz < P.Size[2]; ++cz)
+    {
+      for (SizeValueType cy = 0; cy < P.Size[1]; ++cy)
+      {
+        for (SizeValueType cx = 0; cx < P.Size[0]; ++cx)
+        {
+          if (P.Occupied[(cz * P.Size[1] + cy) * P.Size[0] + cx])
+          {
+            L.Occupied[((cz / 2) * L.Size[1] + cy / 2) * L.Size[0] + cx / 2] = 1;
+          }
+        }
+      }
+    }
+  }
+}
+
+bool
+GradientOctree::IsOccupied(const std::array<long, 3> & index) const
+{
+  const Level & L = m_Levels[0];
+  const long    cs = L.CellSize;
+  return L.Occupied[((index[2] / cs) * L.Size[1] + index[1] / cs) * L.Size[0] + index[0] / cs] != 0;
+}
+
+unsigned int
+GradientOctree::EmptyCellAt(const std::array<long, 3> & index, std::array<long, 3> & lower) const
+{
+  for (int l = static_cast<int>(m_Levels.size()) - 1; l >= 0; --l)
+  {
+    const Level & L = m_Levels[l];
+    const long    cs = L.CellSize;
+    const long    c[3] = { index[0] / cs, index[1] / cs, index[2] / cs };
+    if (!L.Occupied[(c[2] * L.Size[1] + c[1]) * L.Size[0] + c[0]])
+    {
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        lower[d] = c[d] * cs;
+      }
+      return static_cast<unsigned int>(cs);
+    }
+  }
+  return 0;
+}
+
+double
+GradientOctree::GetEmptyFraction() const
+{
+  if (m_Levels.empty())
+  {
+    return 0.0;
+  }
+  const auto & o = m_Levels[0].Occupied;
+  return 1.0 - static_cast<double>(std::count(o.begin(), o.end(), 1)) / static_cast<double>(o.size());
+}
+
+SizeValueType
+GradientOctree::GetMemorySize() const
+{
+  SizeValueType n = 0;
+  for (const auto & L : m_Levels)
+  {
+    n += L.Occupied.size();
+  }
+  return n;
+}
+
+void
+GradientVolume::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "NumberOfSignificantVoxels: " << Voxels.size() << std::endl;
+  os << indent << "NumberOfEligibleVoxels: " << NumberOfEligibleVoxels << std::endl;
+  os << indent << "Threshold: " << Threshold << std::endl;
+  os << indent << "MaximumMagnitude: " << MaximumMagnitude << std::endl;
+  os << indent << "VoxelListBytes: " << GetVoxelListMemorySize() << std::endl;
+  os << indent << "DenseGradientBytes: " << DenseGradientMemorySize << std::endl;
+  os << indent << "OctreeBytes: " << Octree.GetMemorySize() << std::endl;
+}
+
+// ---------------------------------------------------------------- filter
+
+GradientVolumeFilter::GradientVolumeFilter()
+{
+  m_GradientVolume = GradientVolume::New();
+}
+
+void
+GradientVolumeFilter::GenerateInputRequestedRegion()
+{
+  Superclass::GenerateInputRequestedRegion();
+  auto * input = const_cast<InputImageType *>(this->GetInput());
+  if (input)
+  {
+    input->SetRequestedRegionToLargestPossibleRegion();
+  }
+}
+
+void
+GradientVolumeFilter::EnlargeOutputRequestedRegion(DataObject * output)
+{
+  Superclass::EnlargeOutputRequestedRegion(output);
+  output->SetRequestedRegionToLargestPossibleRegion();
+}
+
+void
+GradientVolumeFilter::GenerateData()
+{
+  const InputImageType * ct = this->GetInput();
+  spinereg::CheckImageIsUsable(ct, "GradientVolumeFilter: CT");
+  if (ct->GetBufferedRegion() != ct->GetLargestPossibleRegion())
+  {
+    itkExceptionMacro(<< "the CT must be fully buffered");
+  }
+  if (!(m_WindowMaximum > m_WindowMinimum) || !std::isfinite(m_WindowMinimum) || !std::isfinite(m_WindowMaximum))
+  {
+    itkExceptionMacro(<< "bad HU window [" << m_WindowMinimum << ", " << m_WindowMaximum << "]");
+  }
+  if (!(m_MuWater > 0.0) || !std::isfinite(m_MuWater))
+  {
+    itkExceptionMacro(<< "MuWater must be positive and finite, got " << m_MuWater);
+  }
+  if (!(m_ThresholdValue >= 0.0) || !std::isfinite(m_ThresholdValue) ||
+      (m_ThresholdMode != ThresholdModeEnum::Absolute && !(m_ThresholdValue > 0.0 && m_ThresholdValue <= 1.0)))
+  {
+    itkExceptionMacro(<< "bad ThresholdValue " << m_ThresholdValue
+                      << " (a magnitude for Absolute, a fraction in (0, 1] otherwise)");
+  }
+  if (m_MaskImage)
+  {
+    spinereg::CheckLabelMapMatches(ct, m_MaskImage);
+  }
+
+  const auto          region = ct->GetLargestPossibleRegion();
+  const auto          sz = region.GetSize();
+  const SizeValueType nx = sz[0], ny = sz[1], nz = sz[2];
+  const SizeValueType n = nx * ny * nz;
+  const SizeValueType slice = nx * ny;
+
+  // 1-2: windowed attenuation.
+  auto mu = GradientVolume::AttenuationImageType::New();
+  mu->CopyInformation(ct);
+  mu->SetRegions(region);
+  mu->Allocate();
+  {
+    const float * in = ct->GetBufferPointer();
+    float *       out = mu->GetBufferPointer();
+    const double  lo = m_WindowMinimum, hi = m_WindowMaximum, mw = m_MuWater;
+    MultiThreaderBase::New()->ParallelizeArray(
+      0,
+      nz,
+      [&](SizeValueType z) {
+        for (SizeValueType k = z * slice; k < (z + 1) * slice; ++k)
+        {
+          const double hu = std::min(hi, std::max(lo, static_cast<double>(in[k])));
+          out[k] = static_cast<float>(std::max(0.0, mw * (1.0 + hu / 1000.0)));
+        }
+      },
+      this);
+  }
+
+  // Eligibility mask (dilated).
+  std::vector<std::uint8_t> eligible;
+  if (m_MaskImage)
+  {
+    eligible.assign(n, 0);
+    const auto *  lab = m_MaskImage->GetBufferPointer();
+    SizeValueType count = 0;
+    for (SizeValueType k = 0; k < n; ++k)
+    {
+      const bool in = m_MaskLabel == 0 ? lab[k] != 0 : static_cast<int>(lab[k]) == m_MaskLabel;
+      eligible[k] = in ? 1 : 0;
+      count += in ? 1 : 0;
+    }
+    if (count == 0)
+    {
+      itkExceptionMacro(<< "the mask has no voxel with label " << m_MaskLabel << " (0 means any non-zero label)");
+    }
+    const long r = m_MaskDilationRadius;
+    if (r > 0)
+    {
+      // Separable box dilation along x, y, z.
+      std::vector<std::uint8_t> tmp(n);
+      const SizeValueType       dims[3] = { nx, ny, nz };
+      const SizeValueType       strides[3] = { 1, nx, slice };
+      for (unsigned axis = 0; axis < 3; ++axis)
+      {
+        tmp = eligible;
+        const long          len = static_cast<long>(dims[axis]);
+        const SizeValueType st = strides[axis];
+        for (SizeValueType k = 0; k < n; ++k)
+        {
+          if (!tmp[k])
+          {
+            continue;
+          }
+          const long c = static_cast<long>((k / st) % dims[axis]);
+          for (long o = std::max(0L, c - r); o <= std::min(len - 1, c + r); ++o)
+          {
+            eligible[k + (o - c) * static_cast<long>(st)] = 1;
+          }
+        }
+      }
+    }
+  }
+
+  // 3: Sobel gradient into the output.
+  OutputImageType * out = this->GetOutput();
+  out->SetBufferedRegion(out->GetRequestedRegion());
+  out->Allocate();
+  const auto    dir = ct->GetDirection();
+  const auto    sp = ct->GetSpacing();
+  const float * m = mu->GetBufferPointer();
+  auto *        g = out->GetBufferPointer();
+  double        R[3][3];
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      R[r][c] = dir(r, c) / (32.0 * sp[c]);
+    }
+  }
+  MultiThreaderBase::New()->ParallelizeArray(
+    0,
+    nz,
+    [&](SizeValueType z) {
+      const long zz[3] = { std::max<long>(0, static_cast<long>(z) - 1),
+                           static_cast<long>(z),
+                           std::min<long>(static_cast<long>(nz) - 1, static_cast<long>(z) + 1) };
+      for (SizeValueType y = 0; y < ny; ++y)
+      {
+        const long yy[3] = { std::max<long>(0, static_cast<long>(y) - 1),
+                             static_cast<long>(y),
+                             std::min<long>(static_cast<long>(ny) - 1, static_cast<long>(y) + 1) };
+        for (SizeValueType x = 0; x < nx; ++x)
+        {
+          const long              xx[3] = { std::max<long>(0, static_cast<long>(x) - 1),
+                                            static_cast<long>(x),
+                                            std::min<long>(static_cast<long>(nx) - 1, static_cast<long>(x) + 1) };
+          static constexpr double w[3] = { 1.0, 2.0, 1.0 };
+          static constexpr double dw[3] = { -1.0, 0.0, 1.0 };
+          double                  gi[3] = { 0.0, 0.0, 0.0 };
+          for (int c = 0; c < 3; ++c)
+          {
+            for (int b = 0; b < 3; ++b)
+            {
+              const float * row = m + (zz[c] * ny + yy[b]) * nx;
+              for (int a = 0; a < 3; ++a)
+              {
+                const double v = row[xx[a]];
+                gi[0] += dw[a] * w[b] * w[c] * v;
+                gi[1] += w[a] * dw[b] * w[c] * v;
+                gi[2] += w[a] * w[b] * dw[c] * v;
+              }
+            }
+          }
+          auto & o = g[(z * ny + y) * nx + x];
+          for (unsigned r = 0; r < 3; ++r)
+          {
+            o[r] = static_cast<float>(R[r][0] * gi[0] + R[r][1] * gi[1] + R[r][2] * gi[2]);
+          }
+        }
+      }
+    },
+    this);
+
+  // 4: threshold.
+  GradientVolume::Pointer gv = GradientVolume::New();
+  double                  maxMag = 0.0;
+  SizeValueType           nEligible = 0;
+  for (SizeValueType k = 0; k < n; ++k)
+  {
+    if (!eligible.empty() && !eligible[k])
+    {
+      continue;
+    }
+    ++nEligible;
+    maxMag = std::max(maxMag, static_cast<double>(g[k].GetNorm()));
+  }
+  double threshold = 0.0;
+  switch (m_ThresholdMode)
+  {
+    case ThresholdModeEnum::Absolute:
+      threshold = m_ThresholdValue;
+      break;
+    case ThresholdModeEnum::FractionOfMaximum:
+      threshold = m_ThresholdValue * maxMag;
+      break;
+    case ThresholdModeEnum::FractionOfVoxels:
+    {
+      if (maxMag > 0.0)
+      {
+        constexpr unsigned         bins = 65536;
+        std::vector<SizeValueType> hist(bins, 0);
+        for (SizeValueType k = 0; k < n; ++k)
+        {
+          if (!eligible.empty() && !eligible[k])
+          {
+            continue;
+          }
+          const auto b =
+            std::min<unsigned>(bins - 1, static_cast<unsigned>(g[k].GetNorm() / maxMag * static_cast<double>(bins)));
+          ++hist[b];
+        }
+        const double  target = m_ThresholdValue * static_cast<double>(nEligible);
+        SizeValueType acc = 0;
+        unsigned      b = bins;
+        while (b > 0 && static_cast<double>(acc + hist[b - 1]) <= target)
+        {
+          acc += hist[--b];
+        }
+        threshold = maxMag * static_cast<double>(b) / static_cast<double>(bins);
+      }
+      break;
+    }
+  }
+  // A voxel is significant when its magnitude is strictly positive and >= threshold.
+  std::vector<std::uint8_t> keep(n, 0);
+  SizeValueType             nKeep = 0;
+  for (SizeValueType k = 0; k < n; ++k)
+  {
+    const double mag = g[k].GetNorm();
+    const bool   k_ = (eligible.empty() || eligible[k]) && mag > 0.0 && mag >= threshold;
+    keep[k] = k_ ? 1 : 0;
+    nKeep += k_ ? 1 : 0;
+    if (!k_)
+    {
+      g[k].Fill(0.0f);
+    }
+  }
+  if (nKeep == 0)
+  {
+    itkExceptionMacro(<< "the gradient threshold " << threshold << " /mm^2 keeps no voxel (largest magnitude " << maxMag
+                      << " over " << nEligible << " eligible voxels); lower the threshold or check the "
+                      << "HU window [" << m_WindowMinimum << ", " << m_WindowMaximum << "]");
+  }
+  gv->Voxels.reserve(nKeep);
+  for (SizeValueType z = 0; z < nz; ++z)
+  {
+    for (SizeValueType y = 0; y < ny; ++y)
+    {
+      for (SizeValueType x = 0; x < nx; ++x)
+      {
+        const SizeValueType k = (z * ny + y) * nx + x;
+        if (!keep[k])
+        {
+          continue;
+        }
+        Index<3> idx;
+        idx[0] = x;
+        idx[1] = y;
+        idx[2] = z;
+        Point<double, 3> p;
+        ct->TransformIndexToPhysicalPoint(idx, p);
+        SignificantVoxel v;
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          v.Position[d] = static_cast<float>(p[d]);
+          v.Gradient[d] = g[k][d];
+        }
+        gv->Voxels.push_back(v);
+      }
+    }
+  }
+  gv->Octree.Build(keep, { { nx, ny, nz } }, m_OctreeBaseBlockSize, m_OctreeLevels);
+  gv->Threshold = threshold;
+  gv->MaximumMagnitude = maxMag;
+  gv->NumberOfEligibleVoxels = nEligible;
+  gv->DenseGradientMemorySize = n * sizeof(GradientVolume::GradientPixelType);
+  gv->GradientImage = out;
+  if (m_KeepAttenuationImage)
+  {
+    gv->AttenuationImage = mu;
+  }
+  m_GradientVolume = gv;
+}
+
+void
+GradientVolumeFilter::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "WindowMinimum: " << m_WindowMinimum << std::endl;
+  os << indent << "WindowMaximum: " << m_WindowMaximum << std::endl;
+  os << indent << "MuWater: " << m_MuWater << std::endl;
+  os << indent << "ThresholdMode: " << static_cast<int>(m_ThresholdMode) << std::endl;
+  os << indent << "ThresholdValue: " << m_ThresholdValue << std::endl;
+  os << indent << "MaskLabel: " << m_MaskLabel << std::endl;
+  os << indent << "MaskDilationRadius: " << m_MaskDilationRadius << std::endl;
+  os << indent << "KeepAttenuationImage: " << m_KeepAttenuationImage << std::endl;
+  os << indent << "OctreeBaseBlockSize: " << m_OctreeBaseBlockSize << std::endl;
+  os << indent << "OctreeLevels: " << m_OctreeLevels << std::endl;
+}
+
+} // namespace itk

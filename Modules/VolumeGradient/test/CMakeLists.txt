@@ -1,0 +1,9 @@
+set(SpineRegVolumeGradientGTests
+  itkVolumeGradientGTest.cxx
+  itkVolumeGradientRegistrationGTest.cxx
+  )
+if(SPINEREG_STANDALONE)
+  spinereg_add_gtest_driver(SpineRegVolumeGradient SOURCES ${SpineRegVolumeGradientGTests})
+else()
+  creategoogletestdriver(SpineRegVolumeGradient "${SpineRegVolumeGradient-Test_LIBRARIES}" "${SpineRegVolumeGradientGTests}")
+endif()

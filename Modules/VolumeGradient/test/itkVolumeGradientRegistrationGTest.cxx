@@ -1,0 +1,181 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// Pose recovery from a known offset with RegisterXRay(), every method, one
+// and two views. The X-rays come from vgtest::SimulateXRay (polychromatic,
+// blurred, noisy, finely sampled), not from the registration model.
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegXRayRegistration.h"
+#include "itkVolumeGradientTestHelpers.h"
+
+#include "gtest/gtest.h"
+
+using namespace vgtest;
+using namespace itk::spinereg;
+
+namespace
+{
+struct Case
+{
+  CT::Pointer                                    ct;
+  RigidTransformType::Pointer                    truth;
+  RigidTransformType::Pointer                    init;
+  std::vector<itk::XRayViewGeometry>             views;
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  PointListType                                  corners;
+
+  Case()
+  {
+    ct = MakeCT(60, 1.2, VertebraHU);
+    itk::Point<double, 3> c(0.0);
+    truth = MakeRigidTransform(c, 0.04, -0.03, 0.06, 1.5, -2.0, 2.5);
+    // start 5 mm / 4 degrees away from the truth on every parameter
+    init = MakeRigidTransform(c, 0.04 + 0.07, -0.03 - 0.07, 0.06 + 0.07, 1.5 - 5.0, -2.0 + 5.0, 2.5 - 5.0);
+    views = { MakeView(0.0, 0.0, 128, 1.0), MakeView(90.0, 0.0, 128, 1.0) };
+    for (unsigned v = 0; v < 2; ++v)
+    {
+      xrays.emplace_back(SimulateXRay(ct, views[v], truth, 100 + v).GetPointer());
+    }
+    itk::Point<double, 3> lo, hi;
+    lo[0] = -20;
+    lo[1] = -20;
+    lo[2] = -12;
+    hi[0] = 20;
+    hi[1] = 34;
+    hi[2] = 12;
+    corners = BoxCorners(lo, hi);
+  }
+};
+
+const Case &
+GetCase()
+{
+  static Case c;
+  return c;
+}
+
+/** Mean distance on the detector (mm) between the corners projected through
+ * the estimate and through the truth. */
+double
+ProjectionDistance(const itk::XRayViewGeometry & view,
+                   const RigidTransformType *    estimate,
+                   const RigidTransformType *    truth,
+                   const PointListType &         ctPoints)
+{
+  auto   ie = InvertRigid(estimate), it = InvertRigid(truth);
+  double s = 0;
+  for (const auto & p : ctPoints)
+  {
+    double i1, j1, i2, j2;
+    view.Project(ie->TransformPoint(p), i1, j1);
+    view.Project(it->TransformPoint(p), i2, j2);
+    s += std::hypot((i1 - i2) * view.GetSpacing()[0], (j1 - j2) * view.GetSpacing()[1]);
+  }
+  return s / ctPoints.size();
+}
+
+void
+Recover(XRayRegistrationMethodEnum method, unsigned nViews)
+{
+  const auto &                                   C = GetCase();
+  std::vector<ProjectionImageType::ConstPointer> xr(C.xrays.begin(), C.xrays.begin() + nViews);
+  std::vector<itk::XRayViewGeometry>             vw(C.views.begin(), C.views.begin() + nViews);
+  XRayRegistrationOptions                        o;
+  o.NumberOfThreads = 2;
+  if (method == XRayRegistrationMethodEnum::VGR || method == XRayRegistrationMethodEnum::VRT)
+  {
+    // ray-cast modes: compare on 32^2 then 64^2 detectors to keep the unit test short
+    o.CoarsePixelMM = 4.0;
+    o.FinePixelMM = 2.0;
+    o.MinimumStep = 0.1;
+  }
+  const double initTRE = ComputeTargetRegistrationError(C.init, C.truth, C.corners);
+  auto         r = RegisterXRay(C.ct, nullptr, 0, xr, vw, method, XRayOptimizerEnum::BestNeighbor, C.init, o);
+  ASSERT_TRUE(r.Transform);
+  const double tre = ComputeTargetRegistrationError(r.Transform, C.truth, C.corners);
+  EXPECT_LT(r.MetricFinal, r.MetricInitial);
+  EXPECT_GT(r.Evaluations, 12u);
+  EXPECT_TRUE(r.Converged) << r.StopReason;
+  EXPECT_GT(initTRE, 8.0);
+  const std::string what = XRayRegistrationMethodToString(method) + " with " + std::to_string(nViews) + " view(s)";
+  // The mean projection distance must be small in every view used; with two
+  // views the 3D target error too (one view cannot see depth well).
+  for (unsigned v = 0; v < nViews; ++v)
+  {
+    EXPECT_LT(ProjectionDistance(vw[v], r.Transform, C.truth, C.corners), 1.0) << what << " view " << v;
+  }
+  if (nViews == 2)
+  {
+    EXPECT_LT(tre, 1.5) << what << ", initial TRE " << initTRE;
+  }
+  else
+  {
+    EXPECT_LT(tre, initTRE) << what;
+  }
+  std::cout << what << ": TRE " << initTRE << " -> " << tre << " mm, " << r.Evaluations << " evaluations, " << r.Seconds
+            << " s" << std::endl;
+}
+} // namespace
+
+TEST(RegisterXRay, VGCOneView)
+{
+  Recover(XRayRegistrationMethodEnum::VGC, 1);
+}
+TEST(RegisterXRay, VGCTwoViews)
+{
+  Recover(XRayRegistrationMethodEnum::VGC, 2);
+}
+TEST(RegisterXRay, NormalizedVGCTwoViews)
+{
+  Recover(XRayRegistrationMethodEnum::NormalizedVGC, 2);
+}
+TEST(RegisterXRay, NormalizedVGCOneView)
+{
+  Recover(XRayRegistrationMethodEnum::NormalizedVGC, 1);
+}
+TEST(RegisterXRay, VGROneView)
+{
+  Recover(XRayRegistrationMethodEnum::VGR, 1);
+}
+TEST(RegisterXRay, VGRTwoViews)
+{
+  Recover(XRayRegistrationMethodEnum::VGR, 2);
+}
+TEST(RegisterXRay, VRTOneView)
+{
+  Recover(XRayRegistrationMethodEnum::VRT, 1);
+}
+TEST(RegisterXRay, VRTTwoViews)
+{
+  Recover(XRayRegistrationMethodEnum::VRT, 2);
+}
+
+TEST(RegisterXRay, BadInputThrows)
+{
+  const auto &                                   C = GetCase();
+  XRayRegistrationOptions                        o;
+  std::vector<ProjectionImageType::ConstPointer> one(C.xrays.begin(), C.xrays.begin() + 1);
+  // view count mismatch
+  EXPECT_THROW(
+    RegisterXRay(
+      C.ct, nullptr, 0, one, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, nullptr, o),
+    itk::ExceptionObject);
+  // threshold that keeps no voxel is impossible with a fraction, but a blank X-ray is not
+  auto blank = C.views[0].AllocateImage();
+  blank->FillBuffer(0.0f);
+  std::vector<ProjectionImageType::ConstPointer> b{ blank.GetPointer() };
+  std::vector<itk::XRayViewGeometry>             v1{ C.views[0] };
+  EXPECT_THROW(
+    RegisterXRay(C.ct, nullptr, 0, b, v1, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, nullptr, o),
+    itk::ExceptionObject);
+  // no overlap
+  auto far = MakeRigidTransform(itk::Point<double, 3>(0.0), 0, 0, 0, 0, 0, 900.0);
+  EXPECT_THROW(
+    RegisterXRay(C.ct, nullptr, 0, one, v1, XRayRegistrationMethodEnum::VGR, XRayOptimizerEnum::BestNeighbor, far, o),
+    itk::ExceptionObject);
+  EXPECT_THROW(XRayRegistrationMethodFromString("drr"), itk::ExceptionObject);
+  EXPECT_EQ(XRayRegistrationMethodFromString("vgr"), XRayRegistrationMethodEnum::VGR);
+}
