@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Evaluations-to-target: SpineReg's CMA-ES core against python3-cmaes.
 
-Both solve the same problems (spineregCMAESProblems.h defines them for the
+Both solve the same problems (Modules/Optimizers/test/spineregCMAESProblems.h defines them for the
 C++ side; PROBLEMS below for the Python side) from the same start point and
 step size, with the default population, until the first value <= TARGET.
 Rastrigin uses bounds [-5.12, 5.12] and IPOP restarts (population x2, a new

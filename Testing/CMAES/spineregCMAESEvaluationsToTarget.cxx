@@ -7,7 +7,8 @@
  *  Usage: spineregCMAESEvaluationsToTarget <problem> <n> <seed> [target] [budget]
  *  problem: sphere | ellipsoid | rosenbrock | rastrigin
  *  Prints one line: "<evaluations> <best value> <runs>"; evaluations is the
- *  count at the first value <= target (or the budget when not reached).
+ *  number of the first evaluation whose value is <= target (or all
+ *  evaluations made when the target was not reached).
  *
  *=========================================================================*/
 #include "spineregCMAESProblems.h"
@@ -37,9 +38,24 @@ main(int argc, char * argv[])
     s.Seed = seed;
     s.TargetValue = target;
     s.MaxEvaluations = static_cast<std::uint64_t>(budget);
+    // Count evaluations member by member up to the first value <= target,
+    // as the Python reference does (not rounded up to a whole generation).
+    std::uint64_t count = 0, firstHit = 0;
+    auto          counted = [&](const std::vector<spinereg_cmaes_problems::Vector> & pts, std::vector<double> & v) {
+      p.Batch(pts, v);
+      for (double value : v)
+      {
+        ++count;
+        if (firstHit == 0 && value <= target)
+        {
+          firstHit = count;
+        }
+      }
+    };
     itk::spinereg::CMAEvolutionStrategyCore core;
-    const auto                              r = core.Minimize(p.Batch, p.X0, s);
-    std::cout << r.Evaluations << " " << std::setprecision(10) << r.BestValue << " " << r.Runs << std::endl;
+    const auto                              r = core.Minimize(counted, p.X0, s);
+    std::cout << (firstHit != 0 ? firstHit : r.Evaluations) << " " << std::setprecision(10) << r.BestValue << " "
+              << r.Runs << std::endl;
   }
   catch (const std::exception & e)
   {

@@ -1,7 +1,8 @@
 /*=========================================================================
  *
- *  SpineReg: the CMA-ES test problems shared by the comparison program and
- *  the unit tests; compare_cmaes.py defines the same ones for python3-cmaes.
+ *  SpineReg: the CMA-ES test problems shared by the unit tests and the
+ *  comparison program (Testing/CMAES); compare_cmaes.py defines the same
+ *  ones for python3-cmaes.
  *
  *  sphere     f = sum x_i^2,                   x0 = 3,   sigma0 = 2
  *  ellipsoid  f = sum 1e6^((i)/(n-1)) x_i^2,   x0 = 3,   sigma0 = 2   (condition 1e6)
