@@ -1,0 +1,79 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkSpineRegPhantomCase_h
+#define itkSpineRegPhantomCase_h
+
+#include "SpineRegPhantomExport.h"
+
+#include <array>
+#include <functional>
+#include <string>
+
+namespace itk
+{
+namespace spinereg
+{
+/** Options of WritePhantomCase(); they mirror
+ * `spinereg phantom --out DIR [--seed N] [--levels L1-L5] [--curvature DEG]
+ *  [--perturb-mm X --perturb-deg Y]` plus the size preset and the X-ray
+ * acquisition. Zero for a detector or grid setting means "the preset's value".
+ * \ingroup SpineRegPhantom */
+struct PhantomCaseOptions
+{
+  /** Seed of everything random: CT noise, global pose, perturbations, X-ray noise. */
+  unsigned int Seed{ 1 };
+  /** "L1-L5", "L2-L4", "L3", ... */
+  std::string Levels{ "L1-L5" };
+  /** Total lordosis (degrees) spread over the levels. */
+  double CurvatureDegrees{ 20.0 };
+  /** Per-vertebra perturbation, uniform in +-PerturbMM per axis and
+   * +-PerturbDegrees per angle, about each vertebra's centre (0: none). */
+  double PerturbMM{ 0.0 };
+  double PerturbDegrees{ 0.0 };
+  /** Global pose (world -> CT), uniform in +-GlobalMM / +-GlobalDegrees per
+   * component about the spine's centre. */
+  double GlobalMM{ 3.0 };
+  double GlobalDegrees{ 3.0 };
+  /** "full" (0.7 x 0.7 x 1 mm CT) or "small" (2 mm, for tests). */
+  std::string Preset{ "full" };
+  /** CT noise (HU). */
+  double NoiseSigmaHU{ 15.0 };
+  /** Detector pixels per axis and pixel spacing (mm); 0 = preset (full: 512 at
+   * 0.6 mm; small: 96 at 3.2 mm). */
+  unsigned int DetectorSize{ 0 };
+  double       DetectorSpacingMM{ 0.0 };
+  /** C-arm distances (mm). */
+  double SourceToIsocenterDistance{ 750.0 };
+  double SourceToDetectorDistance{ 1200.0 };
+  /** X-ray acquisition. */
+  double TubeVoltageKVp{ 100.0 };
+  double PhotonsPerPixel{ 1.0e5 };
+  double ScatterToPrimaryRatio{ 0.2 };
+  double DetectorBlurSigmaMM{ 0.4 };
+  /** Spacing (mm) of the material grid the X-rays are simulated on; 0 =
+   * preset (full: 1.2 mm; small: 2.5 mm). */
+  double MaterialSpacingMM{ 0.0 };
+  /** Work units for every threaded step (0: ITK's default). */
+  unsigned int NumberOfWorkUnits{ 0 };
+  /** Progress: stage name and overall fraction in [0, 1]. */
+  std::function<void(const std::string & stage, double fraction)> Progress;
+};
+
+/** Writes the synthetic case directory of cli-contract.md into `dir`
+ * (created if needed): ct.nii.gz (HU), labels.nii.gz, xray_ap.mha,
+ * xray_lat.mha, view_ap.json, view_lat.json and truth.json. Everything is
+ * computed in memory first; each file is written atomically, and if one write
+ * fails the files already written by this call are removed. The ultrasound
+ * files (us.nii.gz, us.json) are left to the ultrasound simulator.
+ * Throws an itk::ExceptionObject with a one-line reason on any problem. */
+SpineRegPhantom_EXPORT void
+WritePhantomCase(const std::string & dir, const PhantomCaseOptions & options);
+
+} // namespace spinereg
+} // namespace itk
+
+#endif

@@ -1,0 +1,142 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkSpineRegPhantomCase.h"
+
+#include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkXRayViewGeometry.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+using namespace itk::spinereg;
+
+namespace
+{
+std::string
+TempDir(const std::string & name)
+{
+  auto dir = std::filesystem::temp_directory_path() / "spinereg_phantom_test" / name;
+  std::filesystem::remove_all(dir);
+  return dir.string();
+}
+
+PhantomCaseOptions
+SmallOptions()
+{
+  PhantomCaseOptions o;
+  o.Preset = "small";
+  o.Seed = 5;
+  return o;
+}
+} // namespace
+
+TEST(PhantomCase, WritesACompleteReadableCase)
+{
+  const std::string  dir = TempDir("case");
+  PhantomCaseOptions o = SmallOptions();
+  o.PerturbMM = 3.0;
+  o.PerturbDegrees = 2.0;
+  std::vector<std::string> stages;
+  double                   last = -1.0;
+  o.Progress = [&](const std::string & stage, double f) {
+    stages.push_back(stage);
+    EXPECT_GE(f, last);
+    last = f;
+  };
+  WritePhantomCase(dir, o);
+  EXPECT_EQ(last, 1.0);
+  EXPECT_GE(stages.size(), 5u);
+
+  auto ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+  auto labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
+  CheckLabelMapMatches(ct, labels);
+  const auto info = ComputeLabelInfo(labels);
+  ASSERT_EQ(info.size(), 5u);
+  EXPECT_EQ(info.front().Label, 20);
+  EXPECT_EQ(info.back().Label, 24);
+
+  const auto truth = ReadCaseTruth(dir + "/truth.json");
+  ASSERT_TRUE(truth.Global);
+  ASSERT_EQ(truth.Vertebrae.size(), 5u);
+  EXPECT_NE(truth.InfoJSON.find("\"seed\":5"), std::string::npos) << truth.InfoJSON;
+  for (const auto & l : info)
+  {
+    // Each vertebra's pose is the global one moved by at most the perturbation.
+    const auto e = ComputeRigidPoseError(truth.Vertebrae.at(l.Label), truth.Global, l.Centroid);
+    EXPECT_LT(e.RotationDegrees, 2.0 * std::sqrt(3.0) + 1e-6);
+    EXPECT_LT(e.TranslationMM, 3.0 * std::sqrt(3.0) + 2.0 * std::sqrt(3.0) * M_PI / 180.0 * 30.0);
+    EXPECT_GT(e.TranslationMM + e.RotationDegrees, 0.0);
+  }
+  const auto g =
+    ComputeRigidPoseError(truth.Global, MakeRigidTransform(info[2].Centroid, 0, 0, 0, 0, 0, 0), info[2].Centroid);
+  EXPECT_LT(g.RotationDegrees, 3.0 * std::sqrt(3.0) + 1e-6);
+
+  for (const std::string v : { "ap", "lat" })
+  {
+    const auto view = itk::XRayViewGeometry::ReadJSON(dir + "/view_" + v + ".json");
+    auto       xray = ReadImage<ProjectionImageType>(dir + "/xray_" + v + ".mha", "X-ray");
+    view.CheckImageMatches(xray, "X-ray");
+    CheckImageIsUsable(xray.GetPointer(), "X-ray");
+    EXPECT_EQ(view.GetSize()[0], 96u);
+    // The spine's centre (in the world) projects to the detector centre.
+    auto       inv = InvertRigid(truth.Global);
+    const auto centreWorld = inv->TransformPoint(info[2].Centroid);
+    double     i, j;
+    ASSERT_TRUE(view.Project(centreWorld, i, j));
+    EXPECT_NEAR(i, 47.5, 8.0);
+    EXPECT_NEAR(j, 47.5, 8.0);
+    // Line integrals through a torso: positive, a few units, bone brighter.
+    double       sum = 0.0, maxv = -1e9;
+    const auto * b = xray->GetBufferPointer();
+    const auto   n = xray->GetBufferedRegion().GetNumberOfPixels();
+    for (size_t k = 0; k < n; ++k)
+    {
+      sum += b[k];
+      maxv = std::max(maxv, static_cast<double>(b[k]));
+    }
+    EXPECT_GT(sum / n, 1.0) << v;
+    EXPECT_LT(sum / n, 9.0) << v;
+    EXPECT_GT(maxv, sum / n + 0.3) << v;
+  }
+  // No temporary files are left behind.
+  for (const auto & entry : std::filesystem::directory_iterator(dir))
+  {
+    EXPECT_NE(entry.path().filename().string()[0], '.') << entry.path();
+  }
+}
+
+TEST(PhantomCase, RejectsBadOptionsAndLeavesNoPartialFiles)
+{
+  const std::string dir = TempDir("bad");
+  auto              o = SmallOptions();
+  o.Levels = "L4-L2";
+  EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  o = SmallOptions();
+  o.Preset = "huge";
+  EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  o = SmallOptions();
+  o.PerturbMM = -1.0;
+  EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  EXPECT_FALSE(std::filesystem::exists(dir));
+  // The output "directory" is a regular file: nothing can be written.
+  std::filesystem::create_directories(std::filesystem::path(dir).parent_path());
+  {
+    std::ofstream f(dir);
+    f << "x";
+  }
+  o = SmallOptions();
+  o.Levels = "L3";
+  EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir));
+  std::filesystem::remove(dir);
+}
