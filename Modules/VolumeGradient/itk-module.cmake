@@ -6,6 +6,7 @@ RegisterXRay() driver.")
 itk_module(SpineRegVolumeGradient
   DEPENDS
     SpineRegCore
+    SpineRegOptimizers
     ITKCommon
     ITKTransform
     ITKOptimizersv4

@@ -9,6 +9,7 @@
 
 #include "SpineRegVolumeGradientExport.h"
 #include "itkObjectToObjectOptimizerBase.h"
+#include "itkPopulationEvaluator.h"
 
 #include <functional>
 #include <vector>
@@ -28,9 +29,9 @@ namespace itk
  * 1, 1, 1) for an Euler3D transform a step of 1 is one degree or one mm).
  *
  * The 2n neighbour values of one iteration are independent. They are
- * computed in one batch: through SetBatchEvaluator() (for example a
- * PopulationEvaluator: `[ev](auto & p, auto & v) { ev->Evaluate(p, v); }`),
- * else, when the metric is a VolumeGradientImageToImageMetric, on
+ * computed in one batch: through SetPopulationEvaluator() (serial, thread
+ * pool or MPI ranks, from SpineRegOptimizers), else through
+ * SetBatchEvaluator() (any callable), else, when the metric is a VolumeGradientImageToImageMetric, on
  * NumberOfWorkUnits threads through its thread-safe EvaluateAt(), else
  * serially through the metric. Ties go to the lowest neighbour index, so the
  * path is the same for any number of threads.
@@ -83,6 +84,10 @@ public:
   itkSetMacro(MaximumNumberOfIterations, SizeValueType);
   itkGetConstMacro(MaximumNumberOfIterations, SizeValueType);
 
+  /** Optional population evaluator (takes precedence over the batch evaluator). */
+  itkSetObjectMacro(PopulationEvaluator, PopulationEvaluator);
+  itkGetModifiableObjectMacro(PopulationEvaluator, PopulationEvaluator);
+
   /** Optional batch evaluator (see the class documentation). */
   void
   SetBatchEvaluator(const BatchEvaluatorType & evaluator)
@@ -120,18 +125,19 @@ private:
   void
   EvaluateBatch(const PopulationType & population, ValuesType & values);
 
-  double             m_InitialStepLength{ 1.0 };
-  double             m_MinimumStepLength{ 0.01 };
-  double             m_StepReductionFactor{ 0.5 };
-  SizeValueType      m_MaximumNumberOfEvaluations{ 5000 };
-  SizeValueType      m_MaximumNumberOfIterations{ 1000 };
-  double             m_CurrentStepLength{ 0.0 };
-  SizeValueType      m_NumberOfEvaluations{ 0 };
-  SizeValueType      m_CurrentIteration{ 0 };
-  MeasureType        m_InitialValue{ 0.0 };
-  StopConditionEnum  m_StopCondition{ StopConditionEnum::NotStarted };
-  bool               m_Stop{ false };
-  BatchEvaluatorType m_BatchEvaluator;
+  double                       m_InitialStepLength{ 1.0 };
+  double                       m_MinimumStepLength{ 0.01 };
+  double                       m_StepReductionFactor{ 0.5 };
+  SizeValueType                m_MaximumNumberOfEvaluations{ 5000 };
+  SizeValueType                m_MaximumNumberOfIterations{ 1000 };
+  double                       m_CurrentStepLength{ 0.0 };
+  SizeValueType                m_NumberOfEvaluations{ 0 };
+  SizeValueType                m_CurrentIteration{ 0 };
+  MeasureType                  m_InitialValue{ 0.0 };
+  StopConditionEnum            m_StopCondition{ StopConditionEnum::NotStarted };
+  bool                         m_Stop{ false };
+  BatchEvaluatorType           m_BatchEvaluator;
+  PopulationEvaluator::Pointer m_PopulationEvaluator;
 };
 
 } // namespace itk

@@ -24,7 +24,16 @@ void
 BestNeighborOptimizerv4::EvaluateBatch(const PopulationType & population, ValuesType & values)
 {
   values.assign(population.size(), 0.0);
-  if (m_BatchEvaluator)
+  if (m_PopulationEvaluator)
+  {
+    m_PopulationEvaluator->Evaluate(population, values);
+    if (values.size() != population.size())
+    {
+      itkExceptionMacro(<< "the population evaluator returned " << values.size() << " values for " << population.size()
+                        << " members");
+    }
+  }
+  else if (m_BatchEvaluator)
   {
     m_BatchEvaluator(population, values);
     if (values.size() != population.size())

@@ -7,6 +7,8 @@
 #include "itkBestNeighborOptimizerv4.h"
 #include "itkGradientImageSimilarity.h"
 #include "itkGradientVolumeFilter.h"
+#include "itkSerialPopulationEvaluator.h"
+#include "itkThreadPoolPopulationEvaluator.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkVolumeGradientImageToImageMetric.h"
 #include "itkVolumeGradientRenderingFilter.h"
@@ -655,6 +657,47 @@ TEST(BestNeighborOptimizerv4, FindsTheMinimumWithScalesAndStepHalving)
   opt->StartOptimization();
   EXPECT_GT(batches, 10u);
   EXPECT_NEAR(m->GetParameters()[1], -40.0, 1e-2);
+  // a PopulationEvaluator (SpineRegOptimizers) takes precedence
+  auto q = QuadraticMetric::New();
+  auto ev = itk::SerialPopulationEvaluator::New();
+  ev->SetMetric(q);
+  opt->SetPopulationEvaluator(ev);
+  m->p.Fill(0.0);
+  const size_t batchesBefore = batches;
+  opt->StartOptimization();
+  EXPECT_EQ(batches, batchesBefore);
+  EXPECT_EQ(ev->GetNumberOfEvaluations(), opt->GetNumberOfEvaluations());
+  EXPECT_NEAR(m->GetParameters()[2], 0.7, 1e-4);
+}
+
+TEST(BestNeighborOptimizerv4, ThreadPoolEvaluatorWithMetricClones)
+{
+  const auto & F = Fixture();
+  auto         m = F.Metric(VolumeGradientImageToImageMetric::ModeEnum::VGC, 2);
+  auto         p = m->GetParameters();
+  p[4] += 2.0;
+  m->SetParameters(p);
+  auto ev = itk::ThreadPoolPopulationEvaluator::New();
+  ev->SetNumberOfWorkUnits(2);
+  ev->SetMetricFactory([&]() -> itk::ObjectToObjectMetricBase::Pointer {
+    auto c = F.Metric(VolumeGradientImageToImageMetric::ModeEnum::VGC, 2);
+    return c.GetPointer();
+  });
+  itk::OptimizerParameters<double> scales(6);
+  for (unsigned k = 0; k < 3; ++k)
+  {
+    scales[k] = 180.0 / M_PI;
+    scales[k + 3] = 1.0;
+  }
+  auto opt = itk::BestNeighborOptimizerv4::New();
+  opt->SetMetric(m);
+  opt->SetScales(scales);
+  opt->SetPopulationEvaluator(ev);
+  opt->SetInitialStepLength(1.0);
+  opt->SetMinimumStepLength(0.1);
+  opt->StartOptimization();
+  EXPECT_NEAR(m->GetParameters()[4], F.truth->GetParameters()[4], 0.5);
+  EXPECT_EQ(ev->GetNumberOfEvaluations(), opt->GetNumberOfEvaluations());
 }
 
 TEST(BestNeighborOptimizerv4, ThreadedNeighboursGiveTheSamePath)
