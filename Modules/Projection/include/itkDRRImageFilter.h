@@ -202,6 +202,8 @@ private:
   OffsetValueType            m_Stride[3]{ 0, 0, 0 };
   SizeValueType              m_BlockGridSize[3]{ 0, 0, 0 };
   unsigned int               m_CacheBlockSize{ 0 };
+  unsigned int               m_FastAxis{ 0 };
+  unsigned int               m_CacheFastAxis{ 0 };
   const void *               m_CacheInput{ nullptr };
   const void *               m_CacheBuffer{ nullptr };
   ModifiedTimeType           m_CacheInputMTime{ 0 };

@@ -96,6 +96,196 @@ WalkGrid(const double          w0[3],
     tMax[axis] += tDelta[axis];
   }
 }
+
+/** Siddon's exact radiological path along c(lambda) = v0 + lambda d,
+ * lambda in [la, lb], in voxel-cell coordinates (voxel k covers [k, k+1)
+ * along each axis of the padded grid `n`), with empty-space skipping: the
+ * voxels are grouped in blocks of B^3 and blocks whose flag is 0 are jumped
+ * over in one step. One incremental 3D DDA (Amanatides and Woo) for the
+ * voxels; it restarts only after a skipped block. Returns the integral of mu
+ * over lambda (multiply by the ray's length for mm). */
+inline double
+SiddonWithSkipping(const double          v0[3],
+                   const double          d[3],
+                   double                la,
+                   double                lb,
+                   const float *         mu,
+                   const SizeValueType   n[3],
+                   const OffsetValueType stride[3],
+                   const unsigned char * nonEmpty,
+                   const SizeValueType   grid[3],
+                   unsigned              B)
+{
+  constexpr double      inf = std::numeric_limits<double>::infinity();
+  const OffsetValueType Bo = static_cast<OffsetValueType>(B);
+  const OffsetValueType gx = static_cast<OffsetValueType>(grid[0]);
+  const OffsetValueType gxy = gx * static_cast<OffsetValueType>(grid[1]);
+  OffsetValueType       step[3], cell[3], block[3], remaining[3];
+  double                tDelta[3], tMax[3];
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
+    tDelta[a] = step[a] != 0 ? 1.0 / std::abs(d[a]) : inf;
+  }
+  // Places the DDA at lambda; `forced` >= 0 names an axis whose cell is given
+  // (the cell just across a skipped block's face), the others come from the
+  // position clamped to [lo, hi].
+  auto place =
+    [&](
+      double lambda, int forced, OffsetValueType forcedCell, const OffsetValueType lo[3], const OffsetValueType hi[3]) {
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        OffsetValueType c;
+        if (static_cast<int>(a) == forced)
+        {
+          c = forcedCell;
+        }
+        else
+        {
+          const double w = v0[a] + lambda * d[a];
+          const double fl = std::floor(w);
+          c = static_cast<OffsetValueType>(fl);
+          if (step[a] < 0 && fl == w)
+          {
+            --c;
+          }
+          c = std::min(std::max(c, lo[a]), hi[a]);
+        }
+        cell[a] = c;
+        block[a] = c / Bo;
+        const OffsetValueType inBlock = c - block[a] * Bo;
+        remaining[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1;
+        tMax[a] = step[a] > 0 ? (static_cast<double>(c + 1) - v0[a]) / d[a]
+                              : (step[a] < 0 ? (static_cast<double>(c) - v0[a]) / d[a] : inf);
+      }
+    };
+  const OffsetValueType lo0[3] = { 0, 0, 0 };
+  const OffsetValueType hi0[3] = { static_cast<OffsetValueType>(n[0]) - 1,
+                                   static_cast<OffsetValueType>(n[1]) - 1,
+                                   static_cast<OffsetValueType>(n[2]) - 1 };
+  place(la, -1, 0, lo0, hi0);
+  double lambda = la;
+  double sum = 0.0;
+  for (;;)
+  {
+    if (block[0] < 0 || block[1] < 0 || block[2] < 0 || block[0] >= gx ||
+        block[1] >= static_cast<OffsetValueType>(grid[1]) || block[2] >= static_cast<OffsetValueType>(grid[2]))
+    {
+      return sum;
+    }
+    if (!nonEmpty[block[0] + block[1] * gx + block[2] * gxy])
+    {
+      // Jump to where the ray leaves this block.
+      int    exitAxis = 0;
+      double exitLambda = inf;
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        if (step[a] != 0)
+        {
+          const double t = tMax[a] + static_cast<double>(remaining[a] - 1) * tDelta[a];
+          if (t < exitLambda)
+          {
+            exitLambda = t;
+            exitAxis = static_cast<int>(a);
+          }
+        }
+      }
+      if (exitLambda >= lb)
+      {
+        return sum;
+      }
+      OffsetValueType lo[3], hi[3];
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        lo[a] = block[a] * Bo;
+        hi[a] = std::min(lo[a] + Bo - 1, hi0[a]);
+      }
+      const OffsetValueType next = step[exitAxis] > 0 ? block[exitAxis] * Bo + Bo : block[exitAxis] * Bo - 1;
+      if (next < 0 || next > hi0[exitAxis])
+      {
+        return sum;
+      }
+      place(exitLambda, exitAxis, next, lo, hi);
+      lambda = std::max(lambda, exitLambda);
+      continue;
+    }
+    // Walk the voxels of this non-empty block.
+    OffsetValueType       idx = cell[0] * stride[0] + cell[1] * stride[1] + cell[2] * stride[2];
+    const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
+    double                tx = tMax[0], ty = tMax[1], tz = tMax[2];
+    OffsetValueType       rx = remaining[0], ry = remaining[1], rz = remaining[2];
+    int                   crossed = -1;
+    for (;;)
+    {
+      if (tx <= ty && tx <= tz)
+      {
+        if (tx >= lb)
+        {
+          sum += static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum;
+        }
+        sum += static_cast<double>(mu[idx]) * (tx - lambda);
+        lambda = tx;
+        idx += sx;
+        tx += tDelta[0];
+        if (--rx == 0)
+        {
+          crossed = 0;
+          break;
+        }
+      }
+      else if (ty <= tz)
+      {
+        if (ty >= lb)
+        {
+          sum += static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum;
+        }
+        sum += static_cast<double>(mu[idx]) * (ty - lambda);
+        lambda = ty;
+        idx += sy;
+        ty += tDelta[1];
+        if (--ry == 0)
+        {
+          crossed = 1;
+          break;
+        }
+      }
+      else
+      {
+        if (tz >= lb)
+        {
+          sum += static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum;
+        }
+        sum += static_cast<double>(mu[idx]) * (tz - lambda);
+        lambda = tz;
+        idx += sz;
+        tz += tDelta[2];
+        if (--rz == 0)
+        {
+          crossed = 2;
+          break;
+        }
+      }
+    }
+    // Crossed into the next block along axis `crossed`: recover the cells.
+    tMax[0] = tx;
+    tMax[1] = ty;
+    tMax[2] = tz;
+    remaining[0] = rx;
+    remaining[1] = ry;
+    remaining[2] = rz;
+    remaining[crossed] = Bo;
+    block[crossed] += step[crossed];
+    // cell[] (from which idx is rebuilt) follows from block and remaining.
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      cell[a] =
+        step[a] > 0 ? block[a] * Bo + (Bo - remaining[a]) : (step[a] < 0 ? block[a] * Bo + remaining[a] - 1 : cell[a]);
+    }
+  }
+}
 } // namespace DRRImageFilterDetail
 
 template <typename TInputImage, typename TOutputImage>
@@ -321,7 +511,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheInputMTime == input->GetMTime() && m_CacheInputUpdateMTime == input->GetUpdateMTime() &&
       Math::ExactlyEquals(m_CacheMuWater, m_MuWater) && m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
-      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
+      m_CacheFastAxis == m_FastAxis && m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 &&
+      m_PaddedSize[2] == size[2] + 2)
   {
     return;
   }
@@ -331,9 +522,18 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   {
     m_PaddedSize[a] = size[a] + 2;
   }
-  m_Stride[0] = 1;
-  m_Stride[1] = static_cast<OffsetValueType>(m_PaddedSize[0]);
-  m_Stride[2] = static_cast<OffsetValueType>(m_PaddedSize[0] * m_PaddedSize[1]);
+  // Memory layout: the axis along which the rays mostly travel is the
+  // fastest-varying one, so that consecutive Siddon steps touch the same
+  // cache lines and pages (a large gain over the image's own x-fastest layout
+  // for views along y or z).
+  {
+    const unsigned fast = m_FastAxis;
+    const unsigned o1 = fast == 0 ? 1 : 0;
+    const unsigned o2 = fast == 2 ? 1 : 2;
+    m_Stride[fast] = 1;
+    m_Stride[o1] = static_cast<OffsetValueType>(m_PaddedSize[fast]);
+    m_Stride[o2] = static_cast<OffsetValueType>(m_PaddedSize[fast] * m_PaddedSize[o1]);
+  }
   const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
   m_Mu.assign(total, 0.0f);
 
@@ -370,7 +570,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
         for (SizeValueType py = 1; py <= ny; ++py)
         {
           const InputPixelType * src = in + ((pz - 1) * ny + (py - 1)) * nx;
-          float *                dst = mu + pz * stride[2] + py * stride[1] + 1;
+          float *                dst = mu + pz * stride[2] + py * stride[1] + stride[0];
+          const OffsetValueType  sx = stride[0];
           unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
           for (SizeValueType x = 0; x < nx; ++x)
           {
@@ -383,7 +584,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
               continue;
             }
             float m = (useThreshold && h < threshold) ? 0.0f : toMu(hu);
-            dst[x] = m;
+            dst[static_cast<OffsetValueType>(x) * sx] = m;
             if (m > 0.0f)
             {
               occRow[(x + 1) / B] = 1;
@@ -439,6 +640,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheUseThreshold = m_UseThreshold;
   m_CacheThreshold = m_Threshold;
   m_CacheBlockSize = m_BlockSize;
+  m_CacheFastAxis = m_FastAxis;
 }
 
 template <typename TInputImage, typename TOutputImage>
@@ -522,14 +724,27 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
     m_RayDirV[r] = dv;
   }
   m_EffectiveStep = this->GetEffectiveStepLength();
+  // Dominant axis (in voxel steps) of the central ray.
+  const double ci = 0.5 * (static_cast<double>(m_View.GetSize()[0]) - 1.0);
+  const double cj = 0.5 * (static_cast<double>(m_View.GetSize()[1]) - 1.0);
+  double       best = -1.0;
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    const double da = std::abs(m_RayDir0[a] + ci * m_RayDirU[a] + cj * m_RayDirV[a]);
+    if (da > best)
+    {
+      best = da;
+      m_FastAxis = a;
+    }
+  }
 }
 
 template <typename TInputImage, typename TOutputImage>
 void
 DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
 {
+  this->ComputeRayGeometry(); // also picks the cache's memory layout
   this->UpdateAttenuationCache();
-  this->ComputeRayGeometry();
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;
 }
@@ -563,24 +778,8 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
-    DRRImageFilterDetail::WalkGrid(
-      w0,
-      dw,
-      lambdaIn,
-      lambdaOut,
-      m_BlockGridSize,
-      blockStride,
-      [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
-        if (!nonEmpty[block])
-        {
-          return;
-        }
-        DRRImageFilterDetail::WalkGrid(
-          v0, d, la, lb, padded, stride, [&](const OffsetValueType *, OffsetValueType voxel, double l0, double l1) {
-            sum += static_cast<double>(mu[voxel]) * (l1 - l0);
-          });
-      });
-    return sum;
+    return DRRImageFilterDetail::SiddonWithSkipping(
+      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize);
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].
@@ -590,56 +789,58 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   const OffsetValueType maxIndex[3] = { static_cast<OffsetValueType>(padded[0]) - 2,
                                         static_cast<OffsetValueType>(padded[1]) - 2,
                                         static_cast<OffsetValueType>(padded[2]) - 2 };
-  DRRImageFilterDetail::WalkGrid(
-    w0,
-    dw,
-    lambdaIn,
-    lambdaOut,
-    m_BlockGridSize,
-    blockStride,
-    [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
-      if (!nonEmpty[block])
-      {
-        return;
-      }
-      OffsetValueType k0 = static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
-      OffsetValueType k1 = static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
-      k0 = std::max<OffsetValueType>(k0, 0);
-      k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
-      for (OffsetValueType k = k0; k < k1; ++k)
-      {
-        const double    lambda = lambdaIn + (static_cast<double>(k) + 0.5) * h;
-        OffsetValueType i[3];
-        double          f[3];
-        for (unsigned a = 0; a < 3; ++a)
-        {
-          const double    q = o[a] + lambda * d[a];
-          double          fl = std::floor(q);
-          OffsetValueType c = static_cast<OffsetValueType>(fl);
-          double          fr = q - fl;
-          if (c < 0)
-          {
-            c = 0;
-            fr = 0.0;
-          }
-          else if (c > maxIndex[a])
-          {
-            c = maxIndex[a];
-            fr = 1.0;
-          }
-          i[a] = c;
-          f[a] = fr;
-        }
-        const float * p = mu + i[0] + i[1] * stride[1] + i[2] * stride[2];
-        const double  c00 = p[0] + f[0] * (p[1] - p[0]);
-        const double  c10 = p[stride[1]] + f[0] * (p[stride[1] + 1] - p[stride[1]]);
-        const double  c01 = p[stride[2]] + f[0] * (p[stride[2] + 1] - p[stride[2]]);
-        const double  c11 = p[stride[2] + stride[1]] + f[0] * (p[stride[2] + stride[1] + 1] - p[stride[2] + stride[1]]);
-        const double  c0 = c00 + f[1] * (c10 - c00);
-        const double  c1 = c01 + f[1] * (c11 - c01);
-        sum += c0 + f[2] * (c1 - c0);
-      }
-    });
+  DRRImageFilterDetail::WalkGrid(w0,
+                                 dw,
+                                 lambdaIn,
+                                 lambdaOut,
+                                 m_BlockGridSize,
+                                 blockStride,
+                                 [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
+                                   if (!nonEmpty[block])
+                                   {
+                                     return;
+                                   }
+                                   OffsetValueType k0 =
+                                     static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
+                                   OffsetValueType k1 =
+                                     static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
+                                   k0 = std::max<OffsetValueType>(k0, 0);
+                                   k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
+                                   for (OffsetValueType k = k0; k < k1; ++k)
+                                   {
+                                     const double    lambda = lambdaIn + (static_cast<double>(k) + 0.5) * h;
+                                     OffsetValueType i[3];
+                                     double          f[3];
+                                     for (unsigned a = 0; a < 3; ++a)
+                                     {
+                                       const double    q = o[a] + lambda * d[a];
+                                       double          fl = std::floor(q);
+                                       OffsetValueType c = static_cast<OffsetValueType>(fl);
+                                       double          fr = q - fl;
+                                       if (c < 0)
+                                       {
+                                         c = 0;
+                                         fr = 0.0;
+                                       }
+                                       else if (c > maxIndex[a])
+                                       {
+                                         c = maxIndex[a];
+                                         fr = 1.0;
+                                       }
+                                       i[a] = c;
+                                       f[a] = fr;
+                                     }
+                                     const float * p = mu + i[0] * stride[0] + i[1] * stride[1] + i[2] * stride[2];
+                                     const OffsetValueType s0 = stride[0], s1 = stride[1], s2 = stride[2];
+                                     const double          c00 = p[0] + f[0] * (p[s0] - p[0]);
+                                     const double          c10 = p[s1] + f[0] * (p[s1 + s0] - p[s1]);
+                                     const double          c01 = p[s2] + f[0] * (p[s2 + s0] - p[s2]);
+                                     const double          c11 = p[s2 + s1] + f[0] * (p[s2 + s1 + s0] - p[s2 + s1]);
+                                     const double          c0 = c00 + f[1] * (c10 - c00);
+                                     const double          c1 = c01 + f[1] * (c11 - c01);
+                                     sum += c0 + f[2] * (c1 - c0);
+                                   }
+                                 });
   return sum * h;
 }
 
