@@ -15,6 +15,8 @@
 #include "itkSpineRegTypes.h"
 #include "itkXRayViewGeometry.h"
 
+#include <Eigen/Core>
+
 #include <array>
 #include <vector>
 
@@ -141,6 +143,20 @@ private:
   };
   void
   Prepare();
+  /** Per-pixel unit ray direction and its products (9 numbers per pixel). */
+  static constexpr size_t RayStride = 9;
+  std::vector<double>
+  ComputeRayTable() const;
+  /** Per-Gaussian data shared by every ray (all rays start at the source). */
+  struct GaussianRayData
+  {
+    double M6[6];     // M00 M11 M22 M01 M02 M12
+    double MDelta[3]; // M (s - p)
+    double Delta[3];  // s - p
+    double C;         // (s-p)^T M (s-p)
+  };
+  std::vector<GaussianRayData>
+  ComputeGaussianRayData(const Eigen::Vector3d & source) const;
 
   RadiativeGaussianSet       m_Gaussians;
   XRayViewGeometry           m_View;

@@ -2,6 +2,10 @@ set(SpineRegRadiativeGaussians_SRCS
   itkRadiativeGaussianSet.cxx
   itkRadiativeGaussianSource.cxx
   itkRadiativeGaussianProjector.cxx
+  itkRadiativeGaussianImageLosses.cxx
+  itkRadiativeGaussianPriorFit.cxx
+  itkRadiativeGaussianPredictor.cxx
+  itkRadiativeGaussianRegistration.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegRadiativeGaussians ${SpineRegRadiativeGaussians_SRCS})

@@ -19,6 +19,7 @@ namespace
 using radgs::Mat3;
 using radgs::Vec3;
 using radgs::Vec4;
+constexpr double TwoPi = 6.283185307179586476925286766559;
 
 Vec3
 ToVec(const XRayViewGeometry::PointType & p)
@@ -168,6 +169,63 @@ RadiativeGaussianProjector::Prepare()
   m_NumberOfVisibleGaussians = visible;
 }
 
+std::vector<double>
+RadiativeGaussianProjector::ComputeRayTable() const
+{
+  const int           nu = static_cast<int>(m_View.GetSize()[0]);
+  const int           nv = static_cast<int>(m_View.GetSize()[1]);
+  const Vec3          S = ToVec(m_View.GetSource());
+  const Vec3          O = ToVec(m_View.GetDetectorOrigin());
+  const Vec3          du = ToVec(m_View.GetDetectorU()) * m_View.GetSpacing()[0];
+  const Vec3          dv = ToVec(m_View.GetDetectorV()) * m_View.GetSpacing()[1];
+  std::vector<double> rays(RayStride * static_cast<size_t>(nu) * nv);
+  for (int j = 0; j < nv; ++j)
+  {
+    for (int i = 0; i < nu; ++i)
+    {
+      const Vec3 w = (O + i * du + j * dv - S).normalized();
+      double *   r = rays.data() + RayStride * (static_cast<size_t>(j) * nu + i);
+      r[0] = w[0];
+      r[1] = w[1];
+      r[2] = w[2];
+      r[3] = w[0] * w[0];
+      r[4] = w[1] * w[1];
+      r[5] = w[2] * w[2];
+      r[6] = 2 * w[0] * w[1];
+      r[7] = 2 * w[0] * w[2];
+      r[8] = 2 * w[1] * w[2];
+    }
+  }
+  return rays;
+}
+
+std::vector<RadiativeGaussianProjector::GaussianRayData>
+RadiativeGaussianProjector::ComputeGaussianRayData(const Eigen::Vector3d & source) const
+{
+  std::vector<GaussianRayData> data(m_Prepared.size());
+  for (size_t i = 0; i < m_Prepared.size(); ++i)
+  {
+    const Prepared &  g = m_Prepared[i];
+    const Mat3        M = ToMat(g.M);
+    const Vec3        Delta = source - Vec3(g.P[0], g.P[1], g.P[2]);
+    const Vec3        MD = M * Delta;
+    GaussianRayData & d = data[i];
+    d.M6[0] = M(0, 0);
+    d.M6[1] = M(1, 1);
+    d.M6[2] = M(2, 2);
+    d.M6[3] = M(0, 1);
+    d.M6[4] = M(0, 2);
+    d.M6[5] = M(1, 2);
+    for (int k = 0; k < 3; ++k)
+    {
+      d.MDelta[k] = MD[k];
+      d.Delta[k] = Delta[k];
+    }
+    d.C = Delta.dot(MD);
+  }
+  return data;
+}
+
 RadiativeGaussianProjector::ImageType::Pointer
 RadiativeGaussianProjector::Render()
 {
@@ -200,12 +258,11 @@ RadiativeGaussianProjector::Render()
       }
     }
   }
-  const Vec3                 S = ToVec(m_View.GetSource());
-  const Vec3                 O = ToVec(m_View.GetDetectorOrigin());
-  const Vec3                 du = ToVec(m_View.GetDetectorU()) * m_View.GetSpacing()[0];
-  const Vec3                 dv = ToVec(m_View.GetDetectorV()) * m_View.GetSpacing()[1];
-  const double               maxE = m_CutoffSigma * m_CutoffSigma;
-  std::atomic<SizeValueType> pairs{ 0 };
+  const std::vector<double>          rays = this->ComputeRayTable();
+  const Vec3                         S = ToVec(m_View.GetSource());
+  const double                       maxE = m_CutoffSigma * m_CutoffSigma;
+  const std::vector<GaussianRayData> data = this->ComputeGaussianRayData(S);
+  std::atomic<SizeValueType>         pairs{ 0 };
   m_MultiThreader->SetNumberOfWorkUnits(m_NumberOfWorkUnits);
   m_MultiThreader->ParallelizeArray(
     0,
@@ -216,17 +273,16 @@ RadiativeGaussianProjector::Render()
       {
         return;
       }
-      const int                tu = static_cast<int>(tile % ntu), tv = static_cast<int>(tile / ntu);
-      const int                i0 = tu * T, i1 = std::min(nu, i0 + T) - 1;
-      const int                j0 = tv * T, j1 = std::min(nv, j0 + T) - 1;
-      SizeValueType            localPairs = 0;
-      radgs::LineIntegralTerms terms;
+      const int     tu = static_cast<int>(tile % ntu), tv = static_cast<int>(tile / ntu);
+      const int     i0 = tu * T, i1 = std::min(nu, i0 + T) - 1;
+      const int     j0 = tv * T, j1 = std::min(nv, j0 + T) - 1;
+      SizeValueType localPairs = 0;
       for (int j = j0; j <= j1; ++j)
       {
         for (int i = i0; i <= i1; ++i)
         {
-          const Vec3 omega = (O + i * du + j * dv - S).normalized();
-          double     sum = 0.0;
+          const double * r = rays.data() + RayStride * (static_cast<size_t>(j) * nu + i);
+          double         sum = 0.0;
           for (unsigned int gi : list)
           {
             const Prepared & g = m_Prepared[gi];
@@ -235,9 +291,14 @@ RadiativeGaussianProjector::Render()
               continue;
             }
             ++localPairs;
-            if (radgs::GaussianLineIntegral(g.Rho, Vec3(g.P[0], g.P[1], g.P[2]), ToMat(g.M), S, omega, maxE, terms))
+            const GaussianRayData & rd = data[gi];
+            const double            a =
+              r[3] * rd.M6[0] + r[4] * rd.M6[1] + r[5] * rd.M6[2] + r[6] * rd.M6[3] + r[7] * rd.M6[4] + r[8] * rd.M6[5];
+            const double b = r[0] * rd.MDelta[0] + r[1] * rd.MDelta[1] + r[2] * rd.MDelta[2];
+            const double E = rd.C - b * b / a;
+            if (E <= maxE)
             {
-              sum += terms.Value;
+              sum += g.Rho * std::sqrt(TwoPi / a) * std::exp(-0.5 * E);
             }
           }
           buffer[static_cast<size_t>(j) * nu + i] = static_cast<float>(sum);
@@ -270,14 +331,13 @@ RadiativeGaussianProjector::ComputeGradient(const ImageType *     upstream,
   {
     c[d] = m_Pose->GetCenter()[d];
   }
-  const float *              up = upstream->GetBufferPointer();
-  const int                  nu = static_cast<int>(m_View.GetSize()[0]);
-  const Vec3                 S = ToVec(m_View.GetSource());
-  const Vec3                 O = ToVec(m_View.GetDetectorOrigin());
-  const Vec3                 du = ToVec(m_View.GetDetectorU()) * m_View.GetSpacing()[0];
-  const Vec3                 dv = ToVec(m_View.GetDetectorV()) * m_View.GetSpacing()[1];
-  const double               maxE = m_CutoffSigma * m_CutoffSigma;
-  std::atomic<SizeValueType> pairs{ 0 };
+  const float *                      up = upstream->GetBufferPointer();
+  const int                          nu = static_cast<int>(m_View.GetSize()[0]);
+  const Vec3                         S = ToVec(m_View.GetSource());
+  const double                       maxE = m_CutoffSigma * m_CutoffSigma;
+  const std::vector<double>          rays = this->ComputeRayTable();
+  const std::vector<GaussianRayData> data = this->ComputeGaussianRayData(S);
+  std::atomic<SizeValueType>         pairs{ 0 };
   m_MultiThreader->SetNumberOfWorkUnits(m_NumberOfWorkUnits);
   m_MultiThreader->ParallelizeArray(
     0,
@@ -288,13 +348,15 @@ RadiativeGaussianProjector::ComputeGradient(const ImageType *     upstream,
       {
         return;
       }
-      const Mat3               M = ToMat(g.M);
-      const Vec3               P(g.P[0], g.P[1], g.P[2]);
-      double                   gRho = 0.0;
-      Vec3                     gP = Vec3::Zero();
-      Mat3                     gM = Mat3::Zero();
-      radgs::LineIntegralTerms terms;
-      SizeValueType            localPairs = 0;
+      const Mat3              M = ToMat(g.M);
+      const GaussianRayData & rd = data[gi];
+      // Sufficient statistics over the rays (Delta = s - p is shared by all of them), t = b / a:
+      //   gP = M (Delta sum(wv) - u),  u = sum(wv t omega),
+      //   gM = -1/2 [sum(wv) Delta Delta^T - Delta u^T - u Delta^T + sum(wv (1/a + t^2) omega omega^T)].
+      double        gRho = 0.0, sw = 0.0;
+      double        swt[3] = { 0, 0, 0 };
+      double        s2[6] = { 0, 0, 0, 0, 0, 0 };
+      SizeValueType localPairs = 0;
       for (int j = g.J0; j <= g.J1; ++j)
       {
         for (int i = g.I0; i <= g.I1; ++i)
@@ -305,13 +367,40 @@ RadiativeGaussianProjector::ComputeGradient(const ImageType *     upstream,
             continue;
           }
           ++localPairs;
-          const Vec3 omega = (O + i * du + j * dv - S).normalized();
-          if (radgs::GaussianLineIntegral(g.Rho, P, M, S, omega, maxE, terms))
+          const double * r = rays.data() + RayStride * (static_cast<size_t>(j) * nu + i);
+          const double   a =
+            r[3] * rd.M6[0] + r[4] * rd.M6[1] + r[5] * rd.M6[2] + r[6] * rd.M6[3] + r[7] * rd.M6[4] + r[8] * rd.M6[5];
+          const double b = r[0] * rd.MDelta[0] + r[1] * rd.MDelta[1] + r[2] * rd.MDelta[2];
+          const double E = rd.C - b * b / a;
+          if (!(E <= maxE))
           {
-            radgs::AccumulateLineIntegralGradient(terms, M, omega, w, gRho, gP, gM);
+            continue;
           }
+          const double unit = std::sqrt(TwoPi / a) * std::exp(-0.5 * E);
+          gRho += w * unit;
+          const double wv = w * g.Rho * unit;
+          const double t = b / a;
+          sw += wv;
+          const double wt = wv * t;
+          swt[0] += wt * r[0];
+          swt[1] += wt * r[1];
+          swt[2] += wt * r[2];
+          const double c2 = wv * (1.0 / a + t * t);
+          // r[3..8] = wx^2, wy^2, wz^2, 2 wx wy, 2 wx wz, 2 wy wz
+          s2[0] += c2 * r[3];
+          s2[1] += c2 * r[4];
+          s2[2] += c2 * r[5];
+          s2[3] += c2 * r[6];
+          s2[4] += c2 * r[7];
+          s2[5] += c2 * r[8];
         }
       }
+      const Vec3 Delta(rd.Delta[0], rd.Delta[1], rd.Delta[2]);
+      const Vec3 u(swt[0], swt[1], swt[2]);
+      const Vec3 gP = M * (Delta * sw - u);
+      Mat3       S2;
+      S2 << s2[0], 0.5 * s2[3], 0.5 * s2[4], 0.5 * s2[3], s2[1], 0.5 * s2[5], 0.5 * s2[4], 0.5 * s2[5], s2[2];
+      const Mat3 gM = -0.5 * (sw * Delta * Delta.transpose() - Delta * u.transpose() - u * Delta.transpose() + S2);
       pairs += localPairs;
       // World -> set coordinates: P' = Rp (p - c) + c + t, M' = Rp M Rp^T.
       const double * q = m_Gaussians.GetGaussianParameters(static_cast<unsigned int>(gi));

@@ -317,3 +317,117 @@ TEST(RadiativeGaussianSet, RigidMotionMovesTheDensity)
     EXPECT_NEAR(c1[d], tc[d], 1e-9);
   }
 }
+
+// ---------------------------------------------------------------- image losses
+
+#include "itkRadiativeGaussianImageLosses.h"
+
+namespace
+{
+std::vector<float>
+RandomImage(size_t n, unsigned seed, double offset)
+{
+  std::mt19937                     rng(seed);
+  std::uniform_real_distribution<> u(0, 1);
+  std::vector<float>               v(n);
+  for (auto & x : v)
+  {
+    x = static_cast<float>(offset + u(rng));
+  }
+  return v;
+}
+
+// Central differences of f at x (float buffer), component k.
+template <typename F>
+double
+FiniteDifference(F f, std::vector<float> x, size_t k, float h)
+{
+  const float x0 = x[k];
+  x[k] = x0 + h;
+  const double fp = f(x);
+  x[k] = x0 - h;
+  const double fm = f(x);
+  return (fp - fm) / (2.0 * h);
+}
+} // namespace
+
+TEST(RadiativeGaussianImageLosses, SSIMOfAnImageWithItselfIsOneAndGradientMatches)
+{
+  const Dims d2 = { { 17, 13, 1 } };
+  auto       x = RandomImage(17 * 13, 1, 0.0), y = RandomImage(17 * 13, 2, 0.2);
+  EXPECT_NEAR(itk::radgs::SSIM(y.data(), y.data(), d2, 3, 1.0, nullptr), 1.0, 1e-12);
+  std::vector<double> g;
+  const double        s = itk::radgs::SSIM(x.data(), y.data(), d2, 3, 1.0, &g);
+  EXPECT_LT(s, 0.5);
+  for (size_t k : { size_t(0), size_t(20), size_t(100), size_t(17 * 13 - 1) })
+  {
+    const double fd = FiniteDifference(
+      [&](const std::vector<float> & v) { return itk::radgs::SSIM(v.data(), y.data(), d2, 3, 1.0, nullptr); },
+      x,
+      k,
+      1e-2f);
+    EXPECT_NEAR(g[k], fd, 1e-4 + 1e-3 * std::abs(fd)) << k;
+  }
+  // 3D.
+  const Dims d3 = { { 9, 8, 7 } };
+  auto       a = RandomImage(9 * 8 * 7, 3, 0.0), b = RandomImage(9 * 8 * 7, 4, 0.0);
+  itk::radgs::SSIM(a.data(), b.data(), d3, 2, 1.0, &g);
+  for (size_t k : { size_t(0), size_t(250), size_t(503) })
+  {
+    const double fd = FiniteDifference(
+      [&](const std::vector<float> & v) { return itk::radgs::SSIM(v.data(), b.data(), d3, 2, 1.0, nullptr); },
+      a,
+      k,
+      1e-2f);
+    EXPECT_NEAR(g[k], fd, 1e-4 + 1e-3 * std::abs(fd)) << k;
+  }
+  EXPECT_THROW(itk::radgs::SSIM(a.data(), b.data(), { { 3, 3, 3 } }, 2, 1.0, nullptr), std::invalid_argument);
+}
+
+TEST(RadiativeGaussianImageLosses, NCCAndTVGradientsMatchFiniteDifferences)
+{
+  auto                       x = RandomImage(60, 5, 0.0), y = RandomImage(60, 6, 0.0);
+  std::vector<unsigned char> mask(60, 1);
+  mask[3] = mask[17] = 0;
+  std::vector<double> g;
+  const double        ncc = itk::radgs::NormalizedCrossCorrelation(x.data(), y.data(), mask.data(), 60, &g);
+  EXPECT_LE(std::abs(ncc), 1.0);
+  // NCC of an affine copy is 1.
+  std::vector<float> z(60);
+  for (size_t k = 0; k < 60; ++k)
+  {
+    z[k] = 3.0f * y[k] + 2.0f;
+  }
+  EXPECT_NEAR(itk::radgs::NormalizedCrossCorrelation(z.data(), y.data(), nullptr, 60, nullptr), 1.0, 1e-6);
+  for (size_t k : { size_t(0), size_t(3), size_t(31) })
+  {
+    const double fd = FiniteDifference(
+      [&](const std::vector<float> & v) {
+        return itk::radgs::NormalizedCrossCorrelation(v.data(), y.data(), mask.data(), 60, nullptr);
+      },
+      x,
+      k,
+      1e-2f);
+    EXPECT_NEAR(g[k], fd, 1e-5) << k;
+  }
+  const Dims                  d = { { 5, 4, 3 } };
+  const std::array<double, 3> sp = { { 1.0, 2.0, 0.5 } };
+  itk::radgs::TotalVariation(x.data(), d, sp, 1e-2, &g);
+  for (size_t k : { size_t(0), size_t(7), size_t(59) })
+  {
+    const double fd = FiniteDifference(
+      [&](const std::vector<float> & v) { return itk::radgs::TotalVariation(v.data(), d, sp, 1e-2, nullptr); },
+      x,
+      k,
+      1e-3f);
+    EXPECT_NEAR(g[k], fd, 1e-4) << k;
+  }
+  // A constant image has TV = eps.
+  std::vector<float> c(60, 0.3f);
+  EXPECT_NEAR(itk::radgs::TotalVariation(c.data(), d, sp, 1e-2, nullptr), 1e-2, 1e-9);
+  // L1
+  const double l1 = itk::radgs::MeanAbsoluteError(z.data(), y.data(), nullptr, 60, &g);
+  EXPECT_GT(l1, 2.0);
+  EXPECT_NEAR(g[0], 1.0 / 60, 1e-12);
+  EXPECT_TRUE(std::isinf(itk::radgs::PSNR(y.data(), y.data(), 60, 1.0)));
+}

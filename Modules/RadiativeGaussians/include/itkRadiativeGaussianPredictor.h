@@ -1,0 +1,171 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkRadiativeGaussianPredictor_h
+#define itkRadiativeGaussianPredictor_h
+
+#include "SpineRegRadiativeGaussiansExport.h"
+#include "itkObject.h"
+#include "itkObjectFactory.h"
+#include "itkRadiativeGaussianSet.h"
+#include "itkSpineRegTypes.h"
+#include "itkXRayViewGeometry.h"
+
+#include <string>
+#include <vector>
+
+namespace itk
+{
+/** \class RadiativeGaussianPredictor
+ * \brief The seam: biplanar (or more) X-rays and their views in, a Gaussian set in world coordinates out.
+ *
+ * The paper's learned reconstruction network (RecM) fits here; this module
+ * provides PriorRefinementGaussianPredictor, a patient-specific optimisation.
+ * X-ray images are line-integral images of their view's size (a "raw" view's
+ * image is converted with I0 = its maximum).
+ * \ingroup SpineRegRadiativeGaussians
+ */
+class SpineRegRadiativeGaussians_EXPORT RadiativeGaussianPredictor : public Object
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(RadiativeGaussianPredictor);
+  using Self = RadiativeGaussianPredictor;
+  using Superclass = Object;
+  using Pointer = SmartPointer<Self>;
+  using ImageType = spinereg::ProjectionImageType;
+  using ImageListType = std::vector<ImageType::ConstPointer>;
+  using ViewListType = std::vector<XRayViewGeometry>;
+  itkTypeMacro(RadiativeGaussianPredictor, Object);
+
+  /** Reconstructs the Gaussians (world coordinates) from the images.
+   * \param xrays one image per view.
+   * \param views the views (same order). */
+  virtual RadiativeGaussianSet
+  Predict(const ImageListType & xrays, const ViewListType & views) = 0;
+
+protected:
+  RadiativeGaussianPredictor() = default;
+  ~RadiativeGaussianPredictor() override = default;
+};
+
+/** Options of PriorRefinementGaussianPredictor. */
+struct PriorRefinementOptions
+{
+  /** Downsample the X-rays (block average) to about this pixel size on the detector (mm). */
+  double TargetPixelMM{ 1.6 };
+  /** The region of interest: the prior's 3-sigma box grown by this (mm), projected. */
+  double RoiMarginMM{ 15.0 };
+  /** Stage 1, rigid: Adam iterations on the set's pose (1 - NCC per view, analytic pose gradient). */
+  unsigned int PoseIterations{ 50 };
+  /** Its step sizes: rotation (rad) and translation (mm). */
+  double PoseRateRotation{ 0.02 };
+  double PoseRateTranslation{ 1.0 };
+  /** Isotropic blur (mm) added to every Gaussian for the first half of stage 1 (wider capture). */
+  double PoseBlurMM{ 3.0 };
+  /** Stage 2: iterations refining every Gaussian parameter (0 skips it). */
+  unsigned int RefineIterations{ 10 };
+  /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized density, prior pull. */
+  double SSIMWeight{ 0.2 };
+  double TVWeight{ 0.01 };
+  double PriorWeight{ 0.05 };
+  /** Voxel size of the TV grid (mm). */
+  double TVGridSpacing{ 2.0 };
+  /** Stage 2 Adam step sizes (density, centre mm, quaternion, log-scale). */
+  double RefineRateDensity{ 0.0005 };
+  double RefineRateCenter{ 0.1 };
+  double RefineRateQuaternion{ 0.01 };
+  double RefineRateLogScale{ 0.02 };
+  double CutoffSigma{ 3.0 };
+};
+
+/** \class PriorRefinementGaussianPredictor
+ * \brief Reconstruction by refining a CT-fitted prior against the X-rays.
+ *
+ * The prior (a Gaussian set in CT coordinates, FitRadiativeGaussianPrior) is
+ * placed at the initial pose (the inverse of the initial world-to-CT transform).
+ * Stage 1 moves it rigidly: Adam on the 6 pose parameters, loss = mean over
+ * views of 1 - NCC(P render, P X-ray) inside the region of interest, where P
+ * projects out the quadratic polynomials of the pixel coordinates over the
+ * ROI (the smooth background of soft tissue and scatter; NCC also ignores the
+ * detector's gain), with the projector's analytic pose gradient; the first half
+ * uses Gaussians blurred by PoseBlurMM.
+ * Stage 2 refines every parameter of every Gaussian against each X-ray mapped
+ * into the render's units by a least-squares gain and quadratic background: (1 - w) L1 + w (1 -
+ * SSIM) per view, + TV of the voxelized density, + a quadratic pull towards
+ * the posed prior. Deterministic.
+ * \ingroup SpineRegRadiativeGaussians
+ */
+class SpineRegRadiativeGaussians_EXPORT PriorRefinementGaussianPredictor : public RadiativeGaussianPredictor
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(PriorRefinementGaussianPredictor);
+  using Self = PriorRefinementGaussianPredictor;
+  using Superclass = RadiativeGaussianPredictor;
+  using Pointer = SmartPointer<Self>;
+  using TransformType = spinereg::RigidTransformType;
+  itkNewMacro(Self);
+  itkTypeMacro(PriorRefinementGaussianPredictor, RadiativeGaussianPredictor);
+
+  /** The prior, in CT coordinates. */
+  void
+  SetPrior(const RadiativeGaussianSet & prior);
+  /** World-to-CT initial transform (null = identity). */
+  void
+  SetInitialTransform(const TransformType * worldToCT);
+  void
+  SetOptions(const PriorRefinementOptions & options)
+  {
+    m_Options = options;
+    this->Modified();
+  }
+  const PriorRefinementOptions &
+  GetOptions() const
+  {
+    return m_Options;
+  }
+
+  RadiativeGaussianSet
+  Predict(const ImageListType & xrays, const ViewListType & views) override;
+
+  /** World-to-CT transform estimated by stage 1 (valid after Predict). */
+  TransformType::Pointer
+  GetEstimatedTransform() const;
+  /** Stage 1 loss (mean 1 - NCC) before and after, and projector calls made. */
+  itkGetConstMacro(InitialLoss, double);
+  itkGetConstMacro(FinalPoseLoss, double);
+  itkGetConstMacro(FinalRefineLoss, double);
+  itkGetConstMacro(NumberOfEvaluations, unsigned int);
+  /** Mean SSIM of the final renders against the (gain/offset-mapped) X-rays in the ROI. */
+  itkGetConstMacro(FinalProjectionSSIM, double);
+
+protected:
+  PriorRefinementGaussianPredictor() = default;
+  ~PriorRefinementGaussianPredictor() override = default;
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+
+private:
+  RadiativeGaussianSet   m_Prior;
+  TransformType::Pointer m_Initial;
+  TransformType::Pointer m_Pose; // set (CT) to world
+  PriorRefinementOptions m_Options;
+  double                 m_InitialLoss{ 0.0 };
+  double                 m_FinalPoseLoss{ 0.0 };
+  double                 m_FinalRefineLoss{ 0.0 };
+  double                 m_FinalProjectionSSIM{ 0.0 };
+  unsigned int           m_NumberOfEvaluations{ 0 };
+};
+
+/** A view and its image block-averaged by an integer factor (pixel centres
+ * at the mean of their block's centres). */
+SpineRegRadiativeGaussians_EXPORT XRayViewGeometry
+                                  CoarsenView(const XRayViewGeometry & view, unsigned int factor);
+SpineRegRadiativeGaussians_EXPORT spinereg::ProjectionImageType::Pointer
+                                  CoarsenProjection(const spinereg::ProjectionImageType * image, unsigned int factor);
+
+} // namespace itk
+
+#endif

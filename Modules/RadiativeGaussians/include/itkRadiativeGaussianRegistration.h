@@ -1,0 +1,136 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkRadiativeGaussianRegistration_h
+#define itkRadiativeGaussianRegistration_h
+
+#include "SpineRegRadiativeGaussiansExport.h"
+#include "itkRadiativeGaussianPredictor.h"
+#include "itkRadiativeGaussianPriorFit.h"
+#include "itkRadiativeGaussianSet.h"
+#include "itkSpineRegTypes.h"
+#include "itkXRayViewGeometry.h"
+
+#include <string>
+#include <vector>
+
+namespace itk
+{
+namespace spinereg
+{
+/** Options of RegisterVolumes3D() (ITK v4 rigid 3D/3D registration). */
+struct Rigid3DRegistrationOptions
+{
+  /** "correlation" (CorrelationImageToImageMetricv4) or "mattes" (Mattes MI, 32 bins). */
+  std::string Metric{ "correlation" };
+  /** Iterations per level of RegularStepGradientDescentOptimizerv4. */
+  unsigned int Iterations{ 60 };
+  /** Initial step (in units of the physical-shift scales, about mm) and the minimum step. */
+  double LearningRate{ 1.0 };
+  double MinimumStepLength{ 1e-3 };
+  /** Pyramid: shrink factors and smoothing sigmas (mm) per level. */
+  std::vector<unsigned int> ShrinkFactors{ 2, 1 };
+  std::vector<double>       SmoothingSigmasMM{ 1.0, 0.0 };
+  /** Fraction of the fixed voxels sampled by the metric (regular grid, fixed seed); 1 = all. */
+  double SamplingPercentage{ 0.3 };
+};
+
+/** What RegisterVolumes3D() returns. */
+struct Rigid3DRegistrationResult
+{
+  /** Fixed-to-moving (world-to-CT) Euler3D transform. */
+  RigidTransformType::Pointer Transform;
+  double                      MetricInitial{ 0.0 };
+  double                      MetricFinal{ 0.0 };
+  unsigned int                Iterations{ 0 };
+  bool                        Converged{ false };
+  std::string                 StopReason;
+};
+
+/** Rigid 3D/3D registration with ITK's v4 framework (Euler3DTransform,
+ * correlation or Mattes MI, multi-resolution): finds T with fixed(x) ~ moving(T(x)).
+ * \param fixed the reconstruction (world).
+ * \param moving the CT vertebra's attenuation.
+ * \param initial world-to-CT start (null = identity); its centre is replaced by the fixed image's centroid. */
+SpineRegRadiativeGaussians_EXPORT Rigid3DRegistrationResult
+RegisterVolumes3D(const DensityImageType *           fixed,
+                  const DensityImageType *           moving,
+                  const RigidTransformType *         initial,
+                  const Rigid3DRegistrationOptions & options = Rigid3DRegistrationOptions());
+
+/** Options of RegisterGaussian(). */
+struct GaussianRegistrationOptions
+{
+  /** X-rays show a bone against soft tissue, so this route fits (and
+   * registers) the attenuation in excess of water: PriorFit.BackgroundHU = 0. */
+  GaussianRegistrationOptions() { PriorFit.BackgroundHU = 0.0; }
+  /** The prior: used as is when not empty (in CT coordinates), else fitted with PriorFit. */
+  RadiativeGaussianSet          Prior;
+  RadiativeGaussianPriorOptions PriorFit;
+  PriorRefinementOptions        Reconstruction;
+  Rigid3DRegistrationOptions    Registration;
+  /** Voxel size of the voxelized reconstruction (mm; axis-aligned world grid). */
+  double ReconstructionSpacing{ 2.0 };
+  /** Start the 3D/3D registration from the reconstruction's rigid estimate
+   * (true) or from the user's initial transform (false). */
+  bool InitializeFromReconstruction{ true };
+};
+
+/** What RegisterGaussian() returns (the fields of the CLI's --report). */
+struct GaussianRegistrationResult
+{
+  /** World-to-CT transform (p_ct = T(p_world)), centre = the vertebra's centroid in the world. */
+  RigidTransformType::Pointer Transform;
+  /** The voxelized reconstruction (world grid). */
+  DensityImageType::Pointer Reconstruction;
+  /** The reconstructed Gaussians (world). */
+  RadiativeGaussianSet Gaussians;
+  /** 3D/3D metric before and after (the v4 metric's value, lower is better). */
+  double MetricInitial{ 0.0 };
+  double MetricFinal{ 0.0 };
+  /** Projector renders + optimiser iterations. */
+  unsigned int Evaluations{ 0 };
+  /** Reconstruction + registration wall time (the prior fit is preoperative and excluded). */
+  double       Seconds{ 0.0 };
+  bool         Converged{ false };
+  std::string  StopReason;
+  double       PriorSeconds{ 0.0 };
+  double       ReconstructionSeconds{ 0.0 };
+  double       RegistrationSeconds{ 0.0 };
+  double       PriorPSNR{ 0.0 };
+  double       PriorSSIM{ 0.0 };
+  unsigned int NumberOfGaussians{ 0 };
+  /** Stage-1 loss (mean 1 - NCC over views) before and after, and the final projection SSIM. */
+  double PoseLossInitial{ 0.0 };
+  double PoseLossFinal{ 0.0 };
+  double ProjectionSSIM{ 0.0 };
+};
+
+/** The RadGS-Reg route for one vertebra: fit (or take) the prior, reconstruct
+ * it from the X-rays with PriorRefinementGaussianPredictor starting at `init`,
+ * voxelize, and register the reconstruction to the CT vertebra 3D/3D.
+ * Throws on bad input (NaN, label map not matching the CT, empty label, an
+ * X-ray of the wrong size, a view that misses the vertebra).
+ * \param ct CT in HU.  \param labels its label map.  \param level the vertebra's label.
+ * \param xrays line-integral (or raw, per view) images.  \param views their geometries.
+ * \param init world-to-CT start (null = identity). */
+SpineRegRadiativeGaussians_EXPORT GaussianRegistrationResult
+RegisterGaussian(const CTImageType *                                    ct,
+                 const LabelImageType *                                 labels,
+                 int                                                    level,
+                 const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                 const std::vector<XRayViewGeometry> &                  views,
+                 const RigidTransformType *                             init,
+                 const GaussianRegistrationOptions &                    options = GaussianRegistrationOptions());
+
+/** Voxelizes a set on an axis-aligned world grid covering its k-sigma box. */
+SpineRegRadiativeGaussians_EXPORT DensityImageType::Pointer
+VoxelizeOnBoundingGrid(const RadiativeGaussianSet & set, double spacing, double k = 3.0);
+
+} // namespace spinereg
+} // namespace itk
+
+#endif

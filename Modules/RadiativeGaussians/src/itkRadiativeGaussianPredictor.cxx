@@ -1,0 +1,650 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkRadiativeGaussianPredictor.h"
+#include "itkRadiativeGaussianImageLosses.h"
+#include "itkRadiativeGaussianPriorFit.h"
+#include "itkRadiativeGaussianProjector.h"
+#include "itkRadiativeGaussianSource.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegRigidPose.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace itk
+{
+XRayViewGeometry
+CoarsenView(const XRayViewGeometry & view, unsigned int factor)
+{
+  view.Validate();
+  if (factor <= 1)
+  {
+    return view;
+  }
+  XRayViewGeometry::PointType origin = view.GetDetectorOrigin();
+  const double                shift = (factor - 1) / 2.0;
+  for (int d = 0; d < 3; ++d)
+  {
+    origin[d] +=
+      shift * (view.GetSpacing()[0] * view.GetDetectorU()[d] + view.GetSpacing()[1] * view.GetDetectorV()[d]);
+  }
+  XRayViewGeometry::SpacingType spacing = view.GetSpacing() * static_cast<double>(factor);
+  XRayViewGeometry::SizeType    size;
+  for (int d = 0; d < 2; ++d)
+  {
+    size[d] = view.GetSize()[d] / factor;
+    if (size[d] == 0)
+    {
+      itkGenericExceptionMacro(<< "CoarsenView: factor " << factor << " is larger than the detector");
+    }
+  }
+  return XRayViewGeometry(
+    view.GetSource(), origin, view.GetDetectorU(), view.GetDetectorV(), spacing, size, view.GetIntensity());
+}
+
+spinereg::ProjectionImageType::Pointer
+CoarsenProjection(const spinereg::ProjectionImageType * image, unsigned int factor)
+{
+  if (!image)
+  {
+    itkGenericExceptionMacro(<< "CoarsenProjection: null image");
+  }
+  const auto in = image->GetBufferedRegion().GetSize();
+  factor = std::max(1u, factor);
+  Size<2> size = { { in[0] / factor, in[1] / factor } };
+  if (size[0] == 0 || size[1] == 0)
+  {
+    itkGenericExceptionMacro(<< "CoarsenProjection: factor " << factor << " is larger than the image");
+  }
+  auto out = spinereg::ProjectionImageType::New();
+  out->SetRegions(size);
+  auto spacing = image->GetSpacing();
+  spacing[0] *= factor;
+  spacing[1] *= factor;
+  out->SetSpacing(spacing);
+  out->Allocate();
+  out->FillBuffer(0.0f);
+  const float * p = image->GetBufferPointer();
+  float *       q = out->GetBufferPointer();
+  const double  w = 1.0 / (factor * factor);
+  for (SizeValueType y = 0; y < size[1] * factor; ++y)
+  {
+    for (SizeValueType x = 0; x < size[0] * factor; ++x)
+    {
+      q[(y / factor) * size[0] + x / factor] += static_cast<float>(w * p[y * in[0] + x]);
+    }
+  }
+  return out;
+}
+
+void
+PriorRefinementGaussianPredictor::SetPrior(const RadiativeGaussianSet & prior)
+{
+  m_Prior = prior;
+  this->Modified();
+}
+
+void
+PriorRefinementGaussianPredictor::SetInitialTransform(const TransformType * worldToCT)
+{
+  m_Initial = TransformType::New();
+  if (worldToCT)
+  {
+    m_Initial->SetFixedParameters(worldToCT->GetFixedParameters());
+    m_Initial->SetParameters(worldToCT->GetParameters());
+  }
+  this->Modified();
+}
+
+PriorRefinementGaussianPredictor::TransformType::Pointer
+PriorRefinementGaussianPredictor::GetEstimatedTransform() const
+{
+  if (!m_Pose)
+  {
+    itkExceptionMacro(<< "GetEstimatedTransform: call Predict() first");
+  }
+  return spinereg::InvertRigid(m_Pose);
+}
+
+namespace
+{
+struct Rect
+{
+  int I0, I1, J0, J1;
+  int
+  Width() const
+  {
+    return I1 - I0 + 1;
+  }
+  int
+  Height() const
+  {
+    return J1 - J0 + 1;
+  }
+};
+
+// The set with sigma^2 + b^2 on every axis (adds b^2 I to each covariance).
+RadiativeGaussianSet
+Blurred(const RadiativeGaussianSet & set, double b)
+{
+  RadiativeGaussianSet out = set;
+  for (unsigned i = 0; i < out.GetNumberOfGaussians(); ++i)
+  {
+    double *     p = out.GetGaussianParameters(i);
+    const double s0 = std::exp(p[8] + p[9] + p[10]);
+    for (int k = 8; k < 11; ++k)
+    {
+      p[k] = 0.5 * std::log(std::exp(2 * p[k]) + b * b);
+    }
+    // Keep the total mass: rho sigma1 sigma2 sigma3 constant.
+    p[0] *= s0 / std::exp(p[8] + p[9] + p[10]);
+  }
+  return out;
+}
+
+spinereg::ProjectionImageType::Pointer
+ToLineIntegral(const spinereg::ProjectionImageType * image, const XRayViewGeometry & view)
+{
+  spinereg::CheckImageIsUsable(image, "X-ray");
+  view.CheckImageMatches(image, "X-ray");
+  auto out = spinereg::ProjectionImageType::New();
+  out->SetRegions(image->GetBufferedRegion().GetSize());
+  out->SetSpacing(image->GetSpacing());
+  out->Allocate();
+  const size_t  n = image->GetBufferedRegion().GetNumberOfPixels();
+  const float * p = image->GetBufferPointer();
+  float *       q = out->GetBufferPointer();
+  if (view.GetIntensity() == XRayViewGeometry::IntensityType::Raw)
+  {
+    const float I0 = *std::max_element(p, p + n);
+    if (!(I0 > 0.0f))
+    {
+      itkGenericExceptionMacro(<< "a raw X-ray has no positive intensity");
+    }
+    for (size_t k = 0; k < n; ++k)
+    {
+      q[k] = -std::log(std::max(p[k], 1e-6f * I0) / I0);
+    }
+  }
+  else
+  {
+    std::copy(p, p + n, q);
+  }
+  return out;
+}
+
+Rect
+ProjectBox(const XRayViewGeometry & view, const std::array<double, 3> & lo, const std::array<double, 3> & hi)
+{
+  double iMin = std::numeric_limits<double>::infinity(), iMax = -iMin, jMin = iMin, jMax = -iMin;
+  for (int c = 0; c < 8; ++c)
+  {
+    XRayViewGeometry::PointType x;
+    for (int d = 0; d < 3; ++d)
+    {
+      x[d] = ((c >> d) & 1) ? hi[d] : lo[d];
+    }
+    double i = 0, j = 0;
+    if (!view.Project(x, i, j))
+    {
+      itkGenericExceptionMacro(<< "the vertebra's region is behind the X-ray source of a view");
+    }
+    iMin = std::min(iMin, i);
+    iMax = std::max(iMax, i);
+    jMin = std::min(jMin, j);
+    jMax = std::max(jMax, j);
+  }
+  Rect r;
+  r.I0 = static_cast<int>(std::max(0.0, std::ceil(iMin)));
+  r.I1 = static_cast<int>(std::min(static_cast<double>(view.GetSize()[0]) - 1, std::floor(iMax)));
+  r.J0 = static_cast<int>(std::max(0.0, std::ceil(jMin)));
+  r.J1 = static_cast<int>(std::min(static_cast<double>(view.GetSize()[1]) - 1, std::floor(jMax)));
+  return r;
+}
+
+// Orthonormal (over the ROI) basis of the quadratic polynomials in the pixel
+// coordinates: the smooth background (soft tissue, scatter, heel effect) that
+// the losses ignore by projecting it out.
+std::vector<std::vector<double>>
+BackgroundBasis(const std::vector<unsigned char> & mask, int nu, const Rect & r)
+{
+  const size_t                     n = mask.size();
+  std::vector<std::vector<double>> Q;
+  const double                     ci = 0.5 * (r.I0 + r.I1), cj = 0.5 * (r.J0 + r.J1);
+  const double                     si = std::max(1.0, 0.5 * (r.I1 - r.I0)), sj = std::max(1.0, 0.5 * (r.J1 - r.J0));
+  for (int term = 0; term < 6; ++term)
+  {
+    std::vector<double> b(n, 0.0);
+    for (size_t k = 0; k < n; ++k)
+    {
+      if (!mask[k])
+      {
+        continue;
+      }
+      const double x = (static_cast<double>(k % nu) - ci) / si, y = (static_cast<double>(k / nu) - cj) / sj;
+      const double t[6] = { 1.0, x, y, x * x, x * y, y * y };
+      b[k] = t[term];
+    }
+    for (const auto & q : Q) // modified Gram-Schmidt
+    {
+      double d = 0;
+      for (size_t k = 0; k < n; ++k)
+      {
+        d += q[k] * b[k];
+      }
+      for (size_t k = 0; k < n; ++k)
+      {
+        b[k] -= d * q[k];
+      }
+    }
+    double nn = 0;
+    for (double x : b)
+    {
+      nn += x * x;
+    }
+    if (nn > 1e-9)
+    {
+      for (double & x : b)
+      {
+        x /= std::sqrt(nn);
+      }
+      Q.push_back(std::move(b));
+    }
+  }
+  return Q;
+}
+
+// v - Q Q^T v (on the mask; Q is zero outside it).
+template <typename T>
+void
+ProjectOut(const std::vector<std::vector<double>> & Q, std::vector<T> & v)
+{
+  for (const auto & q : Q)
+  {
+    double d = 0;
+    for (size_t k = 0; k < v.size(); ++k)
+    {
+      d += q[k] * v[k];
+    }
+    for (size_t k = 0; k < v.size(); ++k)
+    {
+      v[k] = static_cast<T>(v[k] - d * q[k]);
+    }
+  }
+}
+
+// Tiny Adam on a fixed-size vector.
+struct PoseAdam
+{
+  double   m[6]{}, v[6]{};
+  unsigned t{ 0 };
+  void
+  Step(double * x, const double * g, const double * rates)
+  {
+    ++t;
+    const double c1 = 1 - std::pow(0.9, t), c2 = 1 - std::pow(0.999, t);
+    for (int k = 0; k < 6; ++k)
+    {
+      m[k] = 0.9 * m[k] + 0.1 * g[k];
+      v[k] = 0.999 * v[k] + 0.001 * g[k] * g[k];
+      x[k] -= rates[k] * (m[k] / c1) / (std::sqrt(v[k] / c2) + 1e-12);
+    }
+  }
+};
+} // namespace
+
+RadiativeGaussianSet
+PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const ViewListType & views)
+{
+  if (m_Prior.Empty())
+  {
+    itkExceptionMacro(<< "Predict: no prior Gaussian set");
+  }
+  m_Prior.Validate();
+  if (xrays.empty() || xrays.size() != views.size())
+  {
+    itkExceptionMacro(<< "Predict: need one X-ray per view (got " << xrays.size() << " images, " << views.size()
+                      << " views)");
+  }
+  if (!m_Initial)
+  {
+    m_Initial = TransformType::New();
+  }
+  const PriorRefinementOptions & o = m_Options;
+  const size_t                   nv = views.size();
+
+  // Coarse views and images.
+  std::vector<XRayViewGeometry>                       cviews;
+  std::vector<spinereg::ProjectionImageType::Pointer> cimages;
+  for (size_t v = 0; v < nv; ++v)
+  {
+    views[v].Validate();
+    auto         li = ToLineIntegral(xrays[v], views[v]);
+    const double s = std::min(views[v].GetSpacing()[0], views[v].GetSpacing()[1]);
+    const auto   f = static_cast<unsigned>(std::max(1.0, std::floor(o.TargetPixelMM / s + 1e-9)));
+    cviews.push_back(CoarsenView(views[v], f));
+    cimages.push_back(CoarsenProjection(li, f));
+  }
+
+  // Initial pose: set (CT) -> world = inverse of the initial world -> CT, about the prior's centroid.
+  const auto                    c = m_Prior.ComputeCentroid();
+  TransformType::InputPointType centre;
+  for (int d = 0; d < 3; ++d)
+  {
+    centre[d] = c[d];
+  }
+  m_Pose = spinereg::ToRigidTransform(spinereg::InvertRigid(m_Initial), centre);
+
+  // Regions of interest.
+  std::vector<Rect>                       rects(nv);
+  std::vector<std::vector<unsigned char>> masks(nv);
+  {
+    std::array<double, 3> lo, hi;
+    m_Prior.Transformed(m_Pose).ComputeBoundingBox(3.0, lo, hi);
+    for (int d = 0; d < 3; ++d)
+    {
+      lo[d] -= o.RoiMarginMM;
+      hi[d] += o.RoiMarginMM;
+    }
+    for (size_t v = 0; v < nv; ++v)
+    {
+      rects[v] = ProjectBox(cviews[v], lo, hi);
+      if (rects[v].I0 > rects[v].I1 || rects[v].J0 > rects[v].J1 || rects[v].Width() < 8 || rects[v].Height() < 8)
+      {
+        itkExceptionMacro(<< "view " << v << " misses the vertebra: its region of interest is not on the detector");
+      }
+      const int nu = static_cast<int>(cviews[v].GetSize()[0]);
+      masks[v].assign(cviews[v].GetSize()[0] * cviews[v].GetSize()[1], 0);
+      for (int j = rects[v].J0; j <= rects[v].J1; ++j)
+      {
+        for (int i = rects[v].I0; i <= rects[v].I1; ++i)
+        {
+          masks[v][static_cast<size_t>(j) * nu + i] = 1;
+        }
+      }
+    }
+  }
+
+  // Background basis per view, and the X-rays with their smooth background projected out.
+  std::vector<std::vector<std::vector<double>>> basis(nv);
+  std::vector<std::vector<float>>               flat(nv);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    basis[v] = BackgroundBasis(masks[v], static_cast<int>(cviews[v].GetSize()[0]), rects[v]);
+    const float * x = cimages[v]->GetBufferPointer();
+    flat[v].assign(x, x + masks[v].size());
+    ProjectOut(basis[v], flat[v]);
+  }
+
+  std::vector<RadiativeGaussianProjector::Pointer>    projectors(nv);
+  std::vector<spinereg::ProjectionImageType::Pointer> upstream(nv);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    projectors[v] = RadiativeGaussianProjector::New();
+    projectors[v]->SetView(cviews[v]);
+    projectors[v]->SetCutoffSigma(o.CutoffSigma);
+    upstream[v] = cviews[v].AllocateImage();
+  }
+  m_NumberOfEvaluations = 0;
+
+  // ---- Stage 1: rigid pose of the whole set against the X-rays.
+  const RadiativeGaussianSet blurred = o.PoseBlurMM > 0 ? Blurred(m_Prior, o.PoseBlurMM) : m_Prior;
+  PoseAdam                   adam;
+  std::vector<double>        setGrad, g;
+  double                     params[6];
+  for (int k = 0; k < 6; ++k)
+  {
+    params[k] = m_Pose->GetParameters()[k];
+  }
+  for (unsigned it = 0; it <= o.PoseIterations; ++it)
+  {
+    const bool                   coarse = it < o.PoseIterations / 2;
+    const RadiativeGaussianSet & set = coarse ? blurred : m_Prior;
+    double                       loss = 0.0, grad[6] = { 0, 0, 0, 0, 0, 0 };
+    for (size_t v = 0; v < nv; ++v)
+    {
+      projectors[v]->SetGaussians(set);
+      projectors[v]->SetPose(m_Pose);
+      auto               r = projectors[v]->Render();
+      const size_t       n = masks[v].size();
+      std::vector<float> rf(r->GetBufferPointer(), r->GetBufferPointer() + n);
+      ProjectOut(basis[v], rf);
+      const double ncc = radgs::NormalizedCrossCorrelation(rf.data(), flat[v].data(), masks[v].data(), n, &g);
+      ProjectOut(basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
+      loss += (1.0 - ncc) / nv;
+      ++m_NumberOfEvaluations;
+      if (it == o.PoseIterations)
+      {
+        continue;
+      }
+      float * u = upstream[v]->GetBufferPointer();
+      for (size_t k = 0; k < n; ++k)
+      {
+        u[k] = static_cast<float>(-g[k] / nv);
+      }
+      RadiativeGaussianProjector::PoseGradientType pg;
+      projectors[v]->ComputeGradient(upstream[v], setGrad, &pg);
+      for (int k = 0; k < 6; ++k)
+      {
+        grad[k] += pg[k];
+      }
+    }
+    if (it == 0)
+    {
+      m_InitialLoss = loss;
+    }
+    m_FinalPoseLoss = loss;
+    if (it == o.PoseIterations)
+    {
+      break;
+    }
+    const double decay = 0.1 + 0.9 * 0.5 * (1 + std::cos(M_PI * it / std::max(1u, o.PoseIterations)));
+    const double rates[6] = { decay * o.PoseRateRotation,    decay * o.PoseRateRotation,
+                              decay * o.PoseRateRotation,    decay * o.PoseRateTranslation,
+                              decay * o.PoseRateTranslation, decay * o.PoseRateTranslation };
+    adam.Step(params, grad, rates);
+    auto p = m_Pose->GetParameters();
+    for (int k = 0; k < 6; ++k)
+    {
+      p[k] = params[k];
+    }
+    m_Pose->SetParameters(p);
+  }
+
+  // ---- Stage 2: every Gaussian parameter, in world coordinates.
+  RadiativeGaussianSet            world = m_Prior.Transformed(m_Pose);
+  const RadiativeGaussianSet      reference = world;
+  auto                            identity = TransformType::New();
+  std::vector<std::vector<float>> targets(nv);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    projectors[v]->SetPose(identity);
+    projectors[v]->SetGaussians(world);
+    auto         r = projectors[v]->Render();
+    const size_t n = masks[v].size();
+    // Least squares X-ray ~ gain * render + quadratic background inside the ROI;
+    // the target is the X-ray with that background removed, in the render's units.
+    std::vector<double> rp(r->GetBufferPointer(), r->GetBufferPointer() + n);
+    ProjectOut(basis[v], rp);
+    double rr = 0, rx = 0;
+    for (size_t k = 0; k < n; ++k)
+    {
+      if (masks[v][k])
+      {
+        rr += rp[k] * rp[k];
+        rx += rp[k] * flat[v][k];
+      }
+    }
+    const double gain = rr > 0 ? rx / rr : 0.0;
+    // background = Q Q^T (x - gain r)
+    std::vector<double> bg(n);
+    for (size_t k = 0; k < n; ++k)
+    {
+      bg[k] = cimages[v]->GetBufferPointer()[k] - gain * r->GetBufferPointer()[k];
+    }
+    std::vector<double> res = bg;
+    ProjectOut(basis[v], res); // res = P(x - gain r)
+    targets[v].assign(n, 0.0f);
+    for (size_t k = 0; k < n; ++k)
+    {
+      const double background = bg[k] - res[k];
+      targets[v][k] = gain > 1e-6 ? static_cast<float>((cimages[v]->GetBufferPointer()[k] - background) / gain)
+                                  : r->GetBufferPointer()[k]; // no usable contrast: keep the render
+    }
+  }
+  // TV grid: axis-aligned box around the set.
+  auto tvSource = RadiativeGaussianSource::New();
+  {
+    std::array<double, 3> lo, hi;
+    world.ComputeBoundingBox(2.0, lo, hi);
+    RadiativeGaussianSource::SizeType    size;
+    RadiativeGaussianSource::SpacingType sp;
+    RadiativeGaussianSource::PointType   org;
+    for (int d = 0; d < 3; ++d)
+    {
+      sp[d] = o.TVGridSpacing;
+      size[d] = static_cast<SizeValueType>(std::ceil((hi[d] - lo[d]) / sp[d])) + 1;
+      org[d] = lo[d];
+    }
+    tvSource->SetSize(size);
+    tvSource->SetSpacing(sp);
+    tvSource->SetOrigin(org);
+    tvSource->SetCutoffSigma(o.CutoffSigma);
+  }
+  double meanDensity = 0;
+  for (unsigned i = 0; i < reference.GetNumberOfGaussians(); ++i)
+  {
+    meanDensity += reference.GetGaussianParameters(i)[0] / reference.GetNumberOfGaussians();
+  }
+  meanDensity = std::max(meanDensity, 1e-6);
+  spinereg::RadiativeGaussianAdam adam2(world.GetParameters().size(),
+                                        o.RefineRateDensity,
+                                        o.RefineRateCenter,
+                                        o.RefineRateQuaternion,
+                                        o.RefineRateLogScale);
+  std::vector<double>             total;
+  m_FinalRefineLoss = 0.0;
+  for (unsigned it = 0; it <= o.RefineIterations; ++it)
+  {
+    const bool last = it == o.RefineIterations;
+    total.assign(world.GetParameters().size(), 0.0);
+    double loss = 0.0, ssimSum = 0.0;
+    for (size_t v = 0; v < nv; ++v)
+    {
+      projectors[v]->SetGaussians(world);
+      auto r = projectors[v]->Render();
+      ++m_NumberOfEvaluations;
+      const Rect &       R = rects[v];
+      const int          nu = static_cast<int>(cviews[v].GetSize()[0]);
+      const int          w = R.Width(), h = R.Height();
+      std::vector<float> rc(static_cast<size_t>(w) * h), tc(rc.size());
+      float              tmin = std::numeric_limits<float>::infinity(), tmax = -tmin;
+      for (int j = 0; j < h; ++j)
+      {
+        for (int i = 0; i < w; ++i)
+        {
+          const size_t k = static_cast<size_t>(R.J0 + j) * nu + R.I0 + i;
+          rc[static_cast<size_t>(j) * w + i] = r->GetBufferPointer()[k];
+          tc[static_cast<size_t>(j) * w + i] = targets[v][k];
+          tmin = std::min(tmin, targets[v][k]);
+          tmax = std::max(tmax, targets[v][k]);
+        }
+      }
+      std::vector<double> gl1, gss;
+      const double        l1 = radgs::MeanAbsoluteError(rc.data(), tc.data(), nullptr, rc.size(), &gl1);
+      const double        ssim =
+        radgs::SSIM(rc.data(), tc.data(), { { w, h, 1 } }, 3, std::max(1e-6, static_cast<double>(tmax - tmin)), &gss);
+      ssimSum += ssim / nv;
+      loss += ((1 - o.SSIMWeight) * l1 + o.SSIMWeight * (1 - ssim)) / nv;
+      if (last)
+      {
+        continue;
+      }
+      float * u = upstream[v]->GetBufferPointer();
+      std::fill(u, u + upstream[v]->GetBufferedRegion().GetNumberOfPixels(), 0.0f);
+      for (int j = 0; j < h; ++j)
+      {
+        for (int i = 0; i < w; ++i)
+        {
+          const size_t q = static_cast<size_t>(j) * w + i;
+          u[static_cast<size_t>(R.J0 + j) * nu + R.I0 + i] =
+            static_cast<float>(((1 - o.SSIMWeight) * gl1[q] - o.SSIMWeight * gss[q]) / nv);
+        }
+      }
+      projectors[v]->ComputeGradient(upstream[v], setGrad, nullptr);
+      for (size_t k = 0; k < total.size(); ++k)
+      {
+        total[k] += setGrad[k];
+      }
+    }
+    if (o.TVWeight > 0)
+    {
+      tvSource->SetGaussians(world);
+      tvSource->Update();
+      auto                vol = tvSource->GetOutput();
+      const auto          sz = vol->GetBufferedRegion().GetSize();
+      const radgs::Dims   dims = { { static_cast<int>(sz[0]), static_cast<int>(sz[1]), static_cast<int>(sz[2]) } };
+      std::vector<double> gtv;
+      const double        tv = radgs::TotalVariation(
+        vol->GetBufferPointer(), dims, { { o.TVGridSpacing, o.TVGridSpacing, o.TVGridSpacing } }, 1e-4, &gtv);
+      loss += o.TVWeight * tv;
+      if (!last)
+      {
+        auto up = spinereg::DensityImageType::New();
+        up->CopyInformation(vol);
+        up->SetRegions(sz);
+        up->Allocate();
+        for (size_t k = 0; k < gtv.size(); ++k)
+        {
+          up->GetBufferPointer()[k] = static_cast<float>(o.TVWeight * gtv[k]);
+        }
+        tvSource->ComputeGradient(up, setGrad);
+        for (size_t k = 0; k < total.size(); ++k)
+        {
+          total[k] += setGrad[k];
+        }
+      }
+    }
+    if (o.PriorWeight > 0)
+    {
+      const unsigned ng = world.GetNumberOfGaussians();
+      for (size_t k = 0; k < total.size(); ++k)
+      {
+        const unsigned j = k % RadiativeGaussianSet::ParametersPerGaussian;
+        const double   scale = j == 0 ? 1.0 / (meanDensity * meanDensity) : 1.0;
+        const double   d = world.GetParameters()[k] - reference.GetParameters()[k];
+        loss += o.PriorWeight * 0.5 * scale * d * d / ng;
+        total[k] += o.PriorWeight * scale * d / ng;
+      }
+    }
+    m_FinalRefineLoss = loss;
+    m_FinalProjectionSSIM = ssimSum;
+    if (last)
+    {
+      break;
+    }
+    adam2.Step(world.GetParameters(), total);
+  }
+  world.NormalizeQuaternions();
+  world.Validate();
+  return world;
+}
+
+void
+PriorRefinementGaussianPredictor::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "Prior: " << m_Prior.GetNumberOfGaussians() << " Gaussians" << std::endl;
+  os << indent << "PoseIterations: " << m_Options.PoseIterations << std::endl;
+  os << indent << "RefineIterations: " << m_Options.RefineIterations << std::endl;
+  os << indent << "InitialLoss: " << m_InitialLoss << std::endl;
+  os << indent << "FinalPoseLoss: " << m_FinalPoseLoss << std::endl;
+  os << indent << "FinalRefineLoss: " << m_FinalRefineLoss << std::endl;
+  os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
+}
+} // namespace itk

@@ -1,0 +1,250 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkRadiativeGaussianRegistration.h"
+#include "itkRadiativeGaussianSource.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+
+#include "itkCorrelationImageToImageMetricv4.h"
+#include "itkImageMomentsCalculator.h"
+#include "itkImageRegistrationMethodv4.h"
+#include "itkMattesMutualInformationImageToImageMetricv4.h"
+#include "itkRegistrationParameterScalesFromPhysicalShift.h"
+#include "itkRegularStepGradientDescentOptimizerv4.h"
+
+#include <chrono>
+
+namespace itk
+{
+namespace spinereg
+{
+DensityImageType::Pointer
+VoxelizeOnBoundingGrid(const RadiativeGaussianSet & set, double spacing, double k)
+{
+  if (!(spacing > 0))
+  {
+    itkGenericExceptionMacro(<< "VoxelizeOnBoundingGrid: the spacing must be positive");
+  }
+  std::array<double, 3> lo, hi;
+  set.ComputeBoundingBox(k, lo, hi);
+  auto                                 source = RadiativeGaussianSource::New();
+  RadiativeGaussianSource::SizeType    size;
+  RadiativeGaussianSource::SpacingType sp;
+  RadiativeGaussianSource::PointType   org;
+  for (int d = 0; d < 3; ++d)
+  {
+    sp[d] = spacing;
+    size[d] = static_cast<SizeValueType>(std::ceil((hi[d] - lo[d]) / spacing)) + 1;
+    org[d] = lo[d];
+  }
+  source->SetSize(size);
+  source->SetSpacing(sp);
+  source->SetOrigin(org);
+  source->SetGaussians(set);
+  source->Update();
+  DensityImageType::Pointer out = source->GetOutput();
+  out->DisconnectPipeline();
+  return out;
+}
+
+namespace
+{
+using OptimizerType = RegularStepGradientDescentOptimizerv4<double>;
+using MetricBaseType = ImageToImageMetricv4<DensityImageType, DensityImageType>;
+
+MetricBaseType::Pointer
+MakeMetric(const std::string & name)
+{
+  if (name == "correlation")
+  {
+    return CorrelationImageToImageMetricv4<DensityImageType, DensityImageType>::New().GetPointer();
+  }
+  if (name == "mattes")
+  {
+    auto m = MattesMutualInformationImageToImageMetricv4<DensityImageType, DensityImageType>::New();
+    m->SetNumberOfHistogramBins(32);
+    return m.GetPointer();
+  }
+  itkGenericExceptionMacro(<< "unknown 3D/3D metric \"" << name << "\" (correlation or mattes)");
+}
+
+double
+EvaluateMetric(const std::string &        name,
+               const DensityImageType *   fixed,
+               const DensityImageType *   moving,
+               const RigidTransformType * t)
+{
+  auto metric = MakeMetric(name);
+  auto copy = RigidTransformType::New();
+  copy->SetFixedParameters(t->GetFixedParameters());
+  copy->SetParameters(t->GetParameters());
+  metric->SetFixedImage(fixed);
+  metric->SetMovingImage(moving);
+  metric->SetMovingTransform(copy);
+  metric->Initialize();
+  return metric->GetValue();
+}
+} // namespace
+
+Rigid3DRegistrationResult
+RegisterVolumes3D(const DensityImageType *           fixed,
+                  const DensityImageType *           moving,
+                  const RigidTransformType *         initial,
+                  const Rigid3DRegistrationOptions & options)
+{
+  CheckImageIsUsable(fixed, "reconstruction");
+  CheckImageIsUsable(moving, "CT vertebra");
+  if (options.ShrinkFactors.empty() || options.ShrinkFactors.size() != options.SmoothingSigmasMM.size())
+  {
+    itkGenericExceptionMacro(
+      << "RegisterVolumes3D: shrink factors and smoothing sigmas must be non-empty and of equal length");
+  }
+  // Centre of rotation: the fixed image's centroid.
+  auto moments = ImageMomentsCalculator<DensityImageType>::New();
+  moments->SetImage(fixed);
+  moments->Compute();
+  if (!(moments->GetTotalMass() > 0))
+  {
+    itkGenericExceptionMacro(<< "RegisterVolumes3D: the reconstruction is empty (zero mass)");
+  }
+  RigidTransformType::InputPointType centre;
+  for (int d = 0; d < 3; ++d)
+  {
+    centre[d] = moments->GetCenterOfGravity()[d];
+  }
+  RigidTransformType::Pointer start = initial ? ToRigidTransform(initial, centre) : RigidTransformType::New();
+  if (!initial)
+  {
+    start->SetCenter(centre);
+  }
+  Rigid3DRegistrationResult result;
+  result.MetricInitial = EvaluateMetric(options.Metric, fixed, moving, start);
+
+  using RegistrationType = ImageRegistrationMethodv4<DensityImageType, DensityImageType, RigidTransformType>;
+  auto registration = RegistrationType::New();
+  auto metric = MakeMetric(options.Metric);
+  auto optimizer = OptimizerType::New();
+  auto scales = RegistrationParameterScalesFromPhysicalShift<MetricBaseType>::New();
+  scales->SetMetric(metric);
+  optimizer->SetScalesEstimator(scales);
+  optimizer->SetLearningRate(options.LearningRate);
+  optimizer->SetMinimumStepLength(options.MinimumStepLength);
+  optimizer->SetRelaxationFactor(0.6);
+  optimizer->SetNumberOfIterations(options.Iterations);
+  optimizer->SetGradientMagnitudeTolerance(1e-8);
+  optimizer->SetDoEstimateLearningRateOnce(false);
+  optimizer->SetDoEstimateLearningRateAtEachIteration(false);
+  unsigned int iterations = 0;
+  optimizer->AddObserver(IterationEvent(), [&iterations](const EventObject &) { ++iterations; });
+  auto tx = RigidTransformType::New();
+  tx->SetFixedParameters(start->GetFixedParameters());
+  tx->SetParameters(start->GetParameters());
+  registration->SetFixedImage(fixed);
+  registration->SetMovingImage(moving);
+  registration->SetMetric(metric);
+  registration->SetOptimizer(optimizer);
+  registration->SetInitialTransform(tx);
+  registration->InPlaceOn();
+  const unsigned                             levels = static_cast<unsigned>(options.ShrinkFactors.size());
+  RegistrationType::ShrinkFactorsArrayType   shrink(levels);
+  RegistrationType::SmoothingSigmasArrayType sigmas(levels);
+  for (unsigned l = 0; l < levels; ++l)
+  {
+    shrink[l] = options.ShrinkFactors[l];
+    sigmas[l] = options.SmoothingSigmasMM[l];
+  }
+  registration->SetNumberOfLevels(levels);
+  registration->SetShrinkFactorsPerLevel(shrink);
+  registration->SetSmoothingSigmasPerLevel(sigmas);
+  registration->SetSmoothingSigmasAreSpecifiedInPhysicalUnits(true);
+  if (options.SamplingPercentage < 1.0)
+  {
+    registration->SetMetricSamplingStrategy(RegistrationType::MetricSamplingStrategyType::REGULAR);
+    registration->SetMetricSamplingPercentage(std::max(0.01, options.SamplingPercentage));
+    registration->MetricSamplingReinitializeSeed(20250828);
+  }
+  registration->Update();
+  result.Transform = RigidTransformType::New();
+  result.Transform->SetFixedParameters(tx->GetFixedParameters());
+  result.Transform->SetParameters(tx->GetParameters());
+  result.Iterations = iterations;
+  result.StopReason = optimizer->GetStopConditionDescription();
+  result.Converged = result.StopReason.find("Maximum number of iterations") == std::string::npos;
+  result.MetricFinal = EvaluateMetric(options.Metric, fixed, moving, result.Transform);
+  return result;
+}
+
+GaussianRegistrationResult
+RegisterGaussian(const CTImageType *                                    ct,
+                 const LabelImageType *                                 labels,
+                 int                                                    level,
+                 const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                 const std::vector<XRayViewGeometry> &                  views,
+                 const RigidTransformType *                             init,
+                 const GaussianRegistrationOptions &                    options)
+{
+  using Clock = std::chrono::steady_clock;
+  GaussianRegistrationResult result;
+  // The CT side (preoperative): the vertebra's attenuation and its prior.
+  auto t0 = Clock::now();
+  auto target =
+    ComputeVertebraAttenuation(ct, labels, level, options.PriorFit.MuWater, 10.0, options.PriorFit.BackgroundHU);
+  RadiativeGaussianSet prior = options.Prior;
+  if (prior.Empty())
+  {
+    auto fit = FitRadiativeGaussianPrior(ct, labels, level, options.PriorFit);
+    prior = fit.Gaussians;
+    result.PriorPSNR = fit.PSNR;
+    result.PriorSSIM = fit.SSIM;
+  }
+  prior.Validate();
+  result.NumberOfGaussians = prior.GetNumberOfGaussians();
+  result.PriorSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
+
+  // Intraoperative: reconstruction from the X-rays, then 3D/3D.
+  auto t1 = Clock::now();
+  auto predictor = PriorRefinementGaussianPredictor::New();
+  predictor->SetPrior(prior);
+  predictor->SetInitialTransform(init);
+  predictor->SetOptions(options.Reconstruction);
+  result.Gaussians = predictor->Predict(xrays, views);
+  result.Reconstruction = VoxelizeOnBoundingGrid(result.Gaussians, options.ReconstructionSpacing, 2.5);
+  result.PoseLossInitial = predictor->GetInitialLoss();
+  result.PoseLossFinal = predictor->GetFinalPoseLoss();
+  result.ProjectionSSIM = predictor->GetFinalProjectionSSIM();
+  auto t2 = Clock::now();
+  result.ReconstructionSeconds = std::chrono::duration<double>(t2 - t1).count();
+
+  RigidTransformType::Pointer start;
+  if (options.InitializeFromReconstruction)
+  {
+    start = predictor->GetEstimatedTransform();
+  }
+  else
+  {
+    start = RigidTransformType::New();
+    if (init)
+    {
+      start->SetFixedParameters(init->GetFixedParameters());
+      start->SetParameters(init->GetParameters());
+    }
+  }
+  auto reg = RegisterVolumes3D(result.Reconstruction, target, start, options.Registration);
+  result.RegistrationSeconds = std::chrono::duration<double>(Clock::now() - t2).count();
+  result.Seconds = result.ReconstructionSeconds + result.RegistrationSeconds;
+  result.Transform = reg.Transform;
+  result.MetricInitial = reg.MetricInitial;
+  result.MetricFinal = reg.MetricFinal;
+  result.Evaluations = predictor->GetNumberOfEvaluations() + reg.Iterations;
+  result.Converged = reg.Converged;
+  result.StopReason = reg.StopReason;
+  return result;
+}
+
+} // namespace spinereg
+} // namespace itk

@@ -1,0 +1,246 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkRadiativeGaussianPredictor.h"
+#include "itkRadiativeGaussianPriorFit.h"
+#include "itkRadiativeGaussianProjector.h"
+#include "itkRadiativeGaussianRegistration.h"
+#include "itkRadiativeGaussianSource.h"
+#include "itkRadiativeGaussianTestVertebra.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <iostream>
+#include <random>
+
+using namespace itk::spinereg;
+
+namespace
+{
+RigidTransformType::Pointer
+TruePose()
+{
+  RigidTransformType::InputPointType c;
+  c.Fill(0.0);
+  return MakeRigidTransform(c, 0.06, -0.04, 0.09, 2.0, -3.0, 100.0);
+}
+
+RigidTransformType::Pointer
+Perturbed(const RigidTransformType * t, double deg, double mm)
+{
+  auto         p = t->GetParameters();
+  const double r = deg * M_PI / 180.0;
+  const double d[6] = { r, -r, 0.8 * r, mm, -0.8 * mm, 0.6 * mm };
+  for (int k = 0; k < 6; ++k)
+  {
+    p[k] += d[k];
+  }
+  auto out = RigidTransformType::New();
+  out->SetFixedParameters(t->GetFixedParameters());
+  out->SetParameters(p);
+  return out;
+}
+
+struct Scene
+{
+  radgstest::TestCase                            Case;
+  std::vector<itk::XRayViewGeometry>             Views;
+  std::vector<ProjectionImageType::ConstPointer> XRays;
+  RigidTransformType::Pointer                    Truth;
+};
+
+const Scene &
+GetScene()
+{
+  static Scene scene = [] {
+    Scene s;
+    s.Case = radgstest::MakeVertebraCT(1.0);
+    s.Truth = TruePose();
+    CTImageType::PointType c;
+    c[0] = 0;
+    c[1] = 0;
+    c[2] = 100;
+    const auto iso = s.Truth->GetInverseTransform()->TransformPoint(c);
+    for (double gantry : { 0.0, 90.0 })
+    {
+      s.Views.push_back(radgstest::TestView(gantry, iso));
+      s.XRays.push_back(radgstest::RayCast(s.Case.CT, s.Views.back(), s.Truth).GetPointer());
+    }
+    return s;
+  }();
+  return scene;
+}
+
+RadiativeGaussianPriorOptions
+FastPrior()
+{
+  RadiativeGaussianPriorOptions o;
+  o.LatticeSpacing = 3.0;
+  o.ShrinkFactor = 2;
+  o.Iterations = 80;
+  return o;
+}
+
+double
+VertebraTRE(const RigidTransformType * estimate, const RigidTransformType * truth, const LabelImageType * labels)
+{
+  // TRE over the label's bounding-box corners, expressed in the world (truth^-1 of the CT corners).
+  const auto    info = GetLabelInfo(labels, 22);
+  PointListType world;
+  auto          inv = truth->GetInverseTransform();
+  for (const auto & p : info.Corners)
+  {
+    world.push_back(inv->TransformPoint(p));
+  }
+  return ComputeTargetRegistrationError(estimate, truth, world);
+}
+} // namespace
+
+TEST(RadiativeGaussianPriorFit, FitsTheCTVertebra)
+{
+  const auto & s = GetScene();
+  const auto   fit = FitRadiativeGaussianPrior(s.Case.CT, s.Case.Labels, 22, FastPrior());
+  std::cout << "prior: N = " << fit.Gaussians.GetNumberOfGaussians() << ", PSNR = " << fit.PSNR
+            << " dB, SSIM = " << fit.SSIM << ", loss " << fit.InitialLoss << " -> " << fit.FinalLoss << ", "
+            << fit.Seconds << " s" << std::endl;
+  EXPECT_GT(fit.Gaussians.GetNumberOfGaussians(), 100u);
+  EXPECT_LT(fit.FinalLoss, 0.5 * fit.InitialLoss);
+  EXPECT_GT(fit.PSNR, 17.0); // on the full-resolution attenuation, sharp cortical shell included
+  EXPECT_GT(fit.SSIM, 0.7);
+  // The fit lies where the vertebra is: its centroid matches the label's.
+  const auto c = fit.Gaussians.ComputeCentroid();
+  const auto info = GetLabelInfo(s.Case.Labels, 22);
+  for (int d = 0; d < 3; ++d)
+  {
+    EXPECT_NEAR(c[d], info.Centroid[d], 2.0);
+  }
+  // An empty label is an error.
+  EXPECT_THROW(FitRadiativeGaussianPrior(s.Case.CT, s.Case.Labels, 23, FastPrior()), itk::ExceptionObject);
+}
+
+TEST(RadiativeGaussianPredictor, ReconstructionFromOwnProjectionsImprovesSSIM)
+{
+  // A known set (the truth), its two exact projections, and a wrong start:
+  // the truth perturbed per Gaussian and moved rigidly.
+  const auto &               s = GetScene();
+  const auto                 fit = FitRadiativeGaussianPrior(s.Case.CT, s.Case.Labels, 22, FastPrior());
+  const auto                 truthWorld = fit.Gaussians.Transformed(InvertRigid(s.Truth));
+  itk::RadiativeGaussianSet  guess = fit.Gaussians;
+  std::mt19937               rng(17);
+  std::normal_distribution<> n(0, 1);
+  for (unsigned i = 0; i < guess.GetNumberOfGaussians(); ++i)
+  {
+    double * p = guess.GetGaussianParameters(i);
+    p[0] *= std::max(0.2, 1 + 0.3 * n(rng));
+    for (int d = 1; d < 4; ++d)
+    {
+      p[d] += 0.8 * n(rng);
+    }
+    for (int d = 8; d < 11; ++d)
+    {
+      p[d] += 0.15 * n(rng);
+    }
+  }
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  for (const auto & v : s.Views)
+  {
+    auto pr = itk::RadiativeGaussianProjector::New();
+    pr->SetGaussians(truthWorld);
+    pr->SetView(v);
+    xrays.push_back(pr->Render().GetPointer());
+  }
+  auto init = Perturbed(s.Truth, 3.0, 3.0);
+  auto predictor = itk::PriorRefinementGaussianPredictor::New();
+  predictor->SetPrior(guess);
+  predictor->SetInitialTransform(init);
+  itk::PriorRefinementOptions o;
+  o.RefineIterations = 40;
+  o.PriorWeight = 0.0;
+  predictor->SetOptions(o);
+  const auto result = predictor->Predict(xrays, s.Views);
+  // Score on a common world grid around the truth.
+  auto truthVol = VoxelizeOnBoundingGrid(truthWorld, 1.5, 3.0);
+  auto voxelize = [&](const itk::RadiativeGaussianSet & set) {
+    auto src = itk::RadiativeGaussianSource::New();
+    src->SetReferenceImage(truthVol);
+    src->SetGaussians(set);
+    src->Update();
+    DensityImageType::Pointer out = src->GetOutput();
+    out->DisconnectPipeline();
+    return out;
+  };
+  const double ssimStart = ComputeImageSSIM(voxelize(guess.Transformed(InvertRigid(init))), truthVol);
+  const double ssimEnd = ComputeImageSSIM(voxelize(result), truthVol);
+  std::cout << "reconstruction SSIM " << ssimStart << " -> " << ssimEnd << ", pose loss " << predictor->GetInitialLoss()
+            << " -> " << predictor->GetFinalPoseLoss() << ", projection SSIM " << predictor->GetFinalProjectionSSIM()
+            << std::endl;
+  EXPECT_GT(ssimEnd, ssimStart + 0.1);
+  EXPECT_LT(predictor->GetFinalPoseLoss(), predictor->GetInitialLoss());
+  EXPECT_GT(predictor->GetFinalProjectionSSIM(), 0.8);
+}
+
+TEST(RadiativeGaussianRegistration, RecoversAKnownPose)
+{
+  const auto &                s = GetScene();
+  GaussianRegistrationOptions options;
+  options.PriorFit = FastPrior();
+  auto         init = Perturbed(s.Truth, 5.0, 5.0);
+  const double treStart = VertebraTRE(init, s.Truth, s.Case.Labels);
+  const auto   r = RegisterGaussian(s.Case.CT, s.Case.Labels, 22, s.XRays, s.Views, init, options);
+  const double tre = VertebraTRE(r.Transform, s.Truth, s.Case.Labels);
+  std::cout << "register-gaussian: TRE " << treStart << " -> " << tre << " mm; N = " << r.NumberOfGaussians
+            << ", prior PSNR " << r.PriorPSNR << " SSIM " << r.PriorSSIM << "; pose loss " << r.PoseLossInitial
+            << " -> " << r.PoseLossFinal << "; metric " << r.MetricInitial << " -> " << r.MetricFinal
+            << "; reconstruction " << r.ReconstructionSeconds << " s + registration " << r.RegistrationSeconds
+            << " s; evaluations " << r.Evaluations << "; " << r.StopReason << std::endl;
+  EXPECT_GT(treStart, 8.0);
+  EXPECT_LT(tre, 1.5);
+  EXPECT_LE(r.MetricFinal, r.MetricInitial);
+  ASSERT_TRUE(r.Reconstruction);
+  EXPECT_GT(r.Reconstruction->GetBufferedRegion().GetNumberOfPixels(), 1000u);
+}
+
+TEST(RadiativeGaussianRegistration, BadInputThrows)
+{
+  const auto &                s = GetScene();
+  GaussianRegistrationOptions options;
+  options.PriorFit = FastPrior();
+  options.PriorFit.Iterations = 5;
+  // A view that misses the vertebra.
+  itk::XRayViewGeometry::PointType far;
+  far[0] = 0;
+  far[1] = 0;
+  far[2] = 400;
+  std::vector<itk::XRayViewGeometry> views = { radgstest::TestView(0, far), s.Views[1] };
+  EXPECT_THROW(RegisterGaussian(s.Case.CT, s.Case.Labels, 22, s.XRays, views, s.Truth, options), itk::ExceptionObject);
+  // An empty label.
+  EXPECT_THROW(RegisterGaussian(s.Case.CT, s.Case.Labels, 21, s.XRays, s.Views, s.Truth, options),
+               itk::ExceptionObject);
+  // An X-ray of the wrong size, and a missing one.
+  auto small = ProjectionImageType::New();
+  small->SetRegions(itk::Size<2>{ { 10, 10 } });
+  small->Allocate();
+  small->FillBuffer(0);
+  std::vector<ProjectionImageType::ConstPointer> bad = { small.GetPointer(), s.XRays[1] };
+  EXPECT_THROW(RegisterGaussian(s.Case.CT, s.Case.Labels, 22, bad, s.Views, s.Truth, options), itk::ExceptionObject);
+  bad.pop_back();
+  EXPECT_THROW(RegisterGaussian(s.Case.CT, s.Case.Labels, 22, bad, s.Views, s.Truth, options), itk::ExceptionObject);
+  // A NaN in the CT.
+  auto ct = CTImageType::New();
+  ct->Graft(s.Case.CT);
+  auto copy = CTImageType::New();
+  copy->SetRegions(s.Case.CT->GetLargestPossibleRegion());
+  copy->CopyInformation(s.Case.CT);
+  copy->Allocate();
+  std::copy(s.Case.CT->GetBufferPointer(),
+            s.Case.CT->GetBufferPointer() + s.Case.CT->GetBufferedRegion().GetNumberOfPixels(),
+            copy->GetBufferPointer());
+  copy->GetBufferPointer()[5] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(RegisterGaussian(copy, s.Case.Labels, 22, s.XRays, s.Views, s.Truth, options), itk::ExceptionObject);
+}
