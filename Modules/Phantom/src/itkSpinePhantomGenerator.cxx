@@ -363,7 +363,7 @@ BuildModel(int                           firstLabel,
       // Pedicle: from inside the body back to the lamina junction.
       v.Posterior.push_back(MakeBox({ s * px, D2 + 2.0, zp }, { rp, 8.0, std::min(1.5 * rp, 7.5) }, 0.9 * rp));
       // Lamina: a plate from the pedicle to the midline.
-      v.Posterior.push_back(MakeBoxAlong({ s * px, D2 + 10.0, zp - 2.0 }, { 0.0, D2 + 19.0, zp - 5.0 }, 2.8, 9.0, 2.0));
+      v.Posterior.push_back(MakeBoxAlong({ s * px, D2 + 10.0, zp - 2.0 }, { 0.0, D2 + 19.0, zp - 5.0 }, 2.8, 7.0, 2.0));
       // Transverse process.
       v.Posterior.push_back(
         MakeCapsule({ s * (px + 0.5 * rp), D2 + 6.0, zp }, { s * tip, D2 + 3.0, zp + 1.0 }, rTransverse));
@@ -375,7 +375,7 @@ BuildModel(int                           firstLabel,
       // superior process of the level below, `facetGap` mm apart.
       v.Posterior.push_back(MakeCapsule({ s * 6.0, D2 + 18.0, zp - 5.0 }, { s * xIAP, yFacet, zp - 8.0 }, rIAP));
       v.Posterior.push_back(
-        MakeCapsule({ s * xIAP, yFacet, zp - 8.0 }, { s * xIAP, yFacet, -(H2 + 0.5 * discBelow + 5.0) }, rIAP));
+        MakeCapsule({ s * xIAP, yFacet, zp - 8.0 }, { s * xIAP, yFacet, -(H2 + 0.5 * discBelow + 1.0) }, rIAP));
     }
     // Spinous process: a plate sloping 15 degrees downwards.
     const double slope = std::tan(15.0 * kPi / 180.0);

@@ -172,6 +172,7 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
   {
     carm.Isocenter[d] = iso[d];
   }
+  const double                                       pixelAtIso = detSpacing * sad / sid;
   XRayViewGeometry                                   views[2];
   XRayAcquisitionSimulator::OutputImageType::Pointer images[2];
   const char * const                                 names[2] = { "ap", "lat" };
@@ -187,6 +188,9 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
     sim->SetPhotonsPerPixel(o.PhotonsPerPixel);
     sim->SetScatterToPrimaryRatio(o.ScatterToPrimaryRatio);
     sim->SetDetectorBlurSigmaMM(o.DetectorBlurSigmaMM);
+    // Sub-rays average the pixel's area; they matter where a pixel's footprint
+    // at the isocentre is not much smaller than a material voxel.
+    sim->SetSupersampling(pixelAtIso * 2.0 >= matSpacing ? 2u : 1u);
     sim->SetSeed(o.Seed * 2u + v + 1u);
     sim->SetNumberOfWorkUnits(o.NumberOfWorkUnits);
     sim->Update();

@@ -386,3 +386,82 @@ TEST(SpinePhantomGenerator, PerturbationMovesOneVertebraInTheCT)
   const auto info = GetLabelInfo(g->GetLabels(), 23);
   EXPECT_NEAR(info.Centroid[0], moved.at(23)[0], 0.5);
 }
+
+TEST(SpinePhantomGenerator, FacetsOfNeighboursNearlyTouch)
+{
+  auto g = SpinePhantomGenerator::New();
+  g->SetPreset(SpinePhantomGenerator::SizePreset::Small);
+  g->SetCurvatureDegrees(20.0);
+  const auto centres = g->GetVertebraCenters();
+  // The left L2/L3 facet joint, in L2's frame: lateral ~17 mm, ~28 mm behind
+  // the body centre, at the level of the disc below.
+  itk::Point<double, 3> local;
+  local[0] = 17.0;
+  local[1] = 28.5;
+  local[2] = -17.5;
+  const auto                                         joint = g->GetVertebraTransform(21)->TransformPoint(local);
+  auto                                               grid = SpinePhantomGenerator::MaterialImageType::New();
+  SpinePhantomGenerator::MaterialImageType::SizeType size;
+  size[0] = 54;
+  size[1] = 54;
+  size[2] = 80;
+  grid->SetRegions(size);
+  SpinePhantomGenerator::SpacingType sp;
+  sp.Fill(0.3);
+  grid->SetSpacing(sp);
+  itk::Point<double, 3> origin;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    origin[d] = joint[d] - 0.5 * (size[d] - 1) * 0.3;
+  }
+  grid->SetOrigin(origin);
+  // Render each vertebra alone (the other one moved far away).
+  auto alone = [&](int keep) {
+    CaseTruth truth;
+    truth.Global = MakeRigidTransform(joint, 0, 0, 0, 0, 0, 0);
+    for (const auto & kv : centres)
+    {
+      truth.Vertebrae[kv.first] = MakeRigidTransform(joint, 0, 0, 0, kv.first == keep ? 0.0 : 300.0, 0, 0);
+    }
+    LabelImageType::Pointer labels;
+    g->GenerateTissueMap(grid, truth, &labels);
+    return labels;
+  };
+  const auto                                             a = alone(21);
+  const auto                                             b = alone(22);
+  std::vector<itk::Point<double, 3>>                     pa, pb;
+  size_t                                                 overlap = 0;
+  itk::ImageRegionConstIteratorWithIndex<LabelImageType> it(a, a->GetLargestPossibleRegion());
+  for (; !it.IsAtEnd(); ++it)
+  {
+    const bool inA = it.Get() == 21;
+    const bool inB = b->GetPixel(it.GetIndex()) == 22;
+    overlap += inA && inB;
+    itk::Point<double, 3> p;
+    a->TransformIndexToPhysicalPoint(it.GetIndex(), p);
+    // The closest approach is near the joint; keep the pair search small.
+    const bool near = p.EuclideanDistanceTo(joint) < 7.0;
+    if (inA && near)
+    {
+      pa.push_back(p);
+    }
+    if (inB && near)
+    {
+      pb.push_back(p);
+    }
+  }
+  ASSERT_GT(pa.size(), 200u);
+  ASSERT_GT(pb.size(), 200u);
+  EXPECT_EQ(overlap, 0u); // the articular processes do not interpenetrate
+  double minDistance = 1e9;
+  for (size_t i = 0; i < pa.size(); i += 1)
+  {
+    for (size_t j = 0; j < pb.size(); j += 1)
+    {
+      minDistance = std::min(minDistance, pa[i].SquaredEuclideanDistanceTo(pb[j]));
+    }
+  }
+  minDistance = std::sqrt(minDistance);
+  EXPECT_GT(minDistance, 0.25);
+  EXPECT_LT(minDistance, 1.8) << pa.size() << " " << pb.size(); // ...but nearly touch
+}
