@@ -484,14 +484,24 @@ main(int argc, char * argv[])
     std::cout << "ours Siddon    (mu_w 0.022, threshold -800 HU): first " << tSidM.cold
               << " s (with HU->mu cache), best of " << o.repeat << " " << tSidM.best << " s; empty blocks "
               << 100 * emptyM << " %" << std::endl;
-    std::cout << "   CPU time (all threads): Siddon first " << tSidM.coldCpu << " s, best " << tSidM.bestCpu
-              << " s; trilinear first " << tTriM.coldCpu << " s, best " << tTriM.bestCpu << " s" << std::endl;
-    std::cout << "ours trilinear (mu_w 0.022, threshold -800 HU): first " << tTriM.cold << " s, best " << tTriM.best
-              << " s (step " << 0.5 * std::min({ o.sx, o.sy, o.sz }) << " mm)" << std::endl;
+    std::cout << "   CPU time (all threads): Siddon first " << tSidM.coldCpu << " s, best " << tSidM.bestCpu << " s";
+    if (o.trilinear)
+    {
+      std::cout << "; trilinear first " << tTriM.coldCpu << " s, best " << tTriM.bestCpu << " s";
+    }
+    std::cout << std::endl;
+    if (o.trilinear)
+    {
+      std::cout << "ours trilinear (mu_w 0.022, threshold -800 HU): first " << tTriM.cold << " s, best " << tTriM.best
+                << " s (step " << 0.5 * std::min({ o.sx, o.sy, o.sz }) << " mm)" << std::endl;
+    }
     std::cout << "ours Siddon    (mu_w 0.02, no threshold)      : first " << tSidD.cold << " s, best " << tSidD.best
               << " s; empty blocks " << 100 * emptyD << " % (noisy air is not empty)" << std::endl;
-    std::cout << "ours trilinear (mu_w 0.02, no threshold)      : first " << tTriD.cold << " s, best " << tTriD.best
-              << " s" << std::endl;
+    if (o.trilinear)
+    {
+      std::cout << "ours trilinear (mu_w 0.02, no threshold)      : first " << tTriD.cold << " s, best " << tTriD.best
+                << " s" << std::endl;
+    }
     std::cout << std::defaultfloat;
     const size_t np = static_cast<size_t>(o.det) * o.det;
     printStats("ours trilinear vs ours Siddon (matched):",
