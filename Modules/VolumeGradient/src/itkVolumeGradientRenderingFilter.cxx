@@ -234,6 +234,7 @@ RenderGradientImages(const GradientVolume &      volume,
   const float *              g = reinterpret_cast<const float *>(gimg->GetBufferPointer());
   const long                 sx = 3, sy = 3 * r.N[0], sz = 3 * r.N[0] * r.N[1];
   const GradientOctree &     oct = volume.Octree;
+  const long                 baseBlock = useOctree ? static_cast<long>(oct.GetBaseBlockSize()) : 1;
   std::vector<SizeValueType> samples(r.NV, 0);
   ForEachRow(r.NV, workUnits, [&](unsigned j) {
     SizeValueType ns = 0;
@@ -242,6 +243,8 @@ RenderGradientImages(const GradientVolume &      volume,
       double e[3], dl;
       long   k0, k1;
       double acc[3] = { 0.0, 0.0, 0.0 };
+      // The occupied level-0 cell the last sample was in (no query while inside it).
+      long occLo[3] = { -1, -1, -1 };
       if (PixelRay(r, i, j, e, dl, k0, k1))
       {
         for (long k = k0; k <= k1; ++k)
@@ -256,8 +259,17 @@ RenderGradientImages(const GradientVolume &      volume,
             std::array<long, 3> idx{ { std::min<long>(static_cast<long>(std::max(c[0], 0.0)), r.N[0] - 1),
                                        std::min<long>(static_cast<long>(std::max(c[1], 0.0)), r.N[1] - 1),
                                        std::min<long>(static_cast<long>(std::max(c[2], 0.0)), r.N[2] - 1) } };
+            const bool          sameCell = idx[0] >= occLo[0] && idx[0] < occLo[0] + baseBlock && idx[1] >= occLo[1] &&
+                                  idx[1] < occLo[1] + baseBlock && idx[2] >= occLo[2] && idx[2] < occLo[2] + baseBlock;
             std::array<long, 3> lower;
-            const unsigned      cs = oct.EmptyCellAt(idx, lower);
+            const unsigned      cs = sameCell ? 0u : oct.EmptyCellAt(idx, lower);
+            if (!sameCell && cs == 0)
+            {
+              for (unsigned d = 0; d < 3; ++d)
+              {
+                occLo[d] = (idx[d] / baseBlock) * baseBlock;
+              }
+            }
             if (cs > 0)
             {
               // Amanatides-Woo style: leave the empty cube, resume on the lambda grid.
