@@ -43,13 +43,25 @@ namespace spinereg
  * local stop; the restart mean is drawn uniformly inside the box when every
  * bound is finite, otherwise it is the initial mean again.
  *
- * Box bounds: evaluated points are the image of the sampled (genotype) point
- * under a periodic reflection ("triangle wave") T_i(x) = l + (u-l) tri((x-l)/(u-l)),
- * tri(t) = t mod 2 for t mod 2 <= 1 else 2 - (t mod 2). T is continuous,
- * the identity inside the box, never produces infeasible points and needs no
- * resampling, so the number of evaluations per generation is exactly lambda.
- * The distribution is adapted in genotype space, as in pycma's
- * BoundTransform; the best point reported is the (feasible) phenotype.
+ * Box bounds (two documented methods; every evaluated point is feasible and
+ * each generation costs exactly lambda evaluations, no penalty term):
+ *  - Resample (default): a member is redrawn from N(m, sigma^2 C) until it
+ *    falls inside the box (at most MaxResamplings draws, then the reflection
+ *    below of the last draw); the distribution is updated with the feasible
+ *    points themselves, so the mean stays in the box. This is truncated
+ *    sampling, as python3-cmaes does (it clips after 100 draws). Random draws
+ *    only, so determinism is kept. Known limitation: when the optimum lies
+ *    ON a bound, the truncated distribution stalls a little inside it (the
+ *    step size grows while the mean cannot cross); use Reflect there.
+ *  - Reflect: the sampled (genotype) point x is mapped by a periodic
+ *    reflection ("triangle wave") T_i(x) = l + (u-l) tri((x-l)/(u-l)),
+ *    tri(t) = t mod 2 for t mod 2 <= 1 else 2 - (t mod 2); T is continuous,
+ *    the identity inside the box; the distribution is adapted in genotype
+ *    space, as with pycma's BoundTransform. It converges onto active bounds,
+ *    but measured worse on bounded Rastrigin (n = 18: median 313k against
+ *    144k evaluations; the mirrored copies of the landscape break its global
+ *    structure), hence not the default.
+ * The best point reported is always the feasible (evaluated) point.
  *
  * Stopping criteria (per run; a local stop triggers an IPOP restart while
  * restarts and evaluations remain): TolFun (range of best and worst values
@@ -94,6 +106,13 @@ public:
     UserRequest
   };
 
+  /** How box bounds are enforced (see the class comment). */
+  enum class BoundHandlingType
+  {
+    Resample,
+    Reflect
+  };
+
   /** Settings; every field has a usable default except the start point. */
   struct Settings
   {
@@ -106,6 +125,10 @@ public:
     /** Lower and upper bounds; empty = unbounded; +-inf entries allowed. */
     VectorType LowerBounds;
     VectorType UpperBounds;
+    /** Bound handling; Resample by default. */
+    BoundHandlingType BoundHandling{ BoundHandlingType::Resample };
+    /** Resample: draws per member before falling back to the reflection. */
+    unsigned int MaxResamplings{ 100 };
     /** Budget of function evaluations over all runs (0 = unlimited). */
     std::uint64_t MaxEvaluations{ 0 };
     /** Maximum generations per run (0 = unlimited). */
@@ -239,6 +262,8 @@ private:
   Normal();
   double
   Uniform();
+  bool
+  IsInside(const VectorType & x) const;
 
   std::mt19937_64 m_RNG;
   bool            m_HasSpareNormal{ false };

@@ -118,6 +118,13 @@ public:
   }
   itkGetConstReferenceMacro(UpperBounds, ParametersType);
 
+  /** Bound handling: false (default) = resampling (truncated sampling),
+   * true = periodic reflection, better when the optimum lies on a bound.
+   * See spinereg::CMAEvolutionStrategyCore. */
+  itkSetMacro(ReflectAtBounds, bool);
+  itkGetConstMacro(ReflectAtBounds, bool);
+  itkBooleanMacro(ReflectAtBounds);
+
   /** Evaluates each generation; null = serial on the metric. */
   itkSetObjectMacro(PopulationEvaluator, PopulationEvaluator);
   itkGetModifiableObjectMacro(PopulationEvaluator, PopulationEvaluator);
@@ -169,6 +176,7 @@ private:
   double         m_ParametersTolerance{ -1.0 };
   double         m_MaximumCondition{ 1e14 };
   bool           m_UseStagnation{ true };
+  bool           m_ReflectAtBounds{ false };
   ParametersType m_LowerBounds;
   ParametersType m_UpperBounds;
 

@@ -183,6 +183,19 @@ CMAEvolutionStrategyCore::ApplyBounds(const VectorType & x, const VectorType & l
   return y;
 }
 
+bool
+CMAEvolutionStrategyCore::IsInside(const VectorType & x) const
+{
+  for (Eigen::Index i = 0; i < x.size(); ++i)
+  {
+    if (!(x[i] >= m_Settings.LowerBounds[i] && x[i] <= m_Settings.UpperBounds[i]))
+    {
+      return false;
+    }
+  }
+  return true;
+}
+
 double
 CMAEvolutionStrategyCore::Uniform()
 {
@@ -328,12 +341,29 @@ CMAEvolutionStrategyCore::Ask()
   const MatrixType BD = m_B * m_D.asDiagonal();
   for (unsigned int k = 0; k < m_Lambda; ++k)
   {
-    for (unsigned int i = 0; i < m_N; ++i)
+    const bool   bounded = m_Settings.LowerBounds.size() != 0;
+    const bool   resample = bounded && m_Settings.BoundHandling == BoundHandlingType::Resample;
+    unsigned int draws = 0;
+    for (;;)
     {
-      z[i] = Normal();
+      for (unsigned int i = 0; i < m_N; ++i)
+      {
+        z[i] = Normal();
+      }
+      m_Genotypes[k] = m_Mean + m_Sigma * (BD * z);
+      ++draws;
+      if (!resample || draws >= m_Settings.MaxResamplings || IsInside(m_Genotypes[k]))
+      {
+        break;
+      }
     }
-    m_Genotypes[k] = m_Mean + m_Sigma * (BD * z);
     m_Phenotypes[k] = ApplyBounds(m_Genotypes[k], m_Settings.LowerBounds, m_Settings.UpperBounds);
+    if (resample)
+    {
+      // The distribution is adapted with the feasible points themselves, so
+      // the mean (a convex combination) never leaves the box.
+      m_Genotypes[k] = m_Phenotypes[k];
+    }
   }
   return m_Phenotypes;
 }

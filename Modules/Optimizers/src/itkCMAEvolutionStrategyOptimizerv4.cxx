@@ -109,6 +109,7 @@ CMAEvolutionStrategyOptimizerv4::StartOptimization(bool doOnlyInitialization)
   s.EnableStagnation = m_UseStagnation;
   s.NumberOfRestarts = m_NumberOfRestarts;
   s.IPOPFactor = m_PopulationIncreaseFactor;
+  s.BoundHandling = m_ReflectAtBounds ? Core::BoundHandlingType::Reflect : Core::BoundHandlingType::Resample;
   if (hasBounds)
   {
     s.LowerBounds.resize(n);
@@ -220,6 +221,7 @@ CMAEvolutionStrategyOptimizerv4::PrintSelf(std::ostream & os, Indent indent) con
   os << indent << "ParametersTolerance: " << m_ParametersTolerance << std::endl;
   os << indent << "MaximumCondition: " << m_MaximumCondition << std::endl;
   os << indent << "UseStagnation: " << m_UseStagnation << std::endl;
+  os << indent << "ReflectAtBounds: " << m_ReflectAtBounds << std::endl;
   os << indent << "LowerBounds: " << m_LowerBounds << std::endl;
   os << indent << "UpperBounds: " << m_UpperBounds << std::endl;
   os << indent << "PopulationEvaluator: " << m_PopulationEvaluator.GetPointer() << std::endl;

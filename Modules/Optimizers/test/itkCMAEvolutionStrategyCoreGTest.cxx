@@ -251,14 +251,27 @@ TEST(CMAEvolutionStrategyCore, BoundsAreNeverLeftAndActiveBoundIsFound)
       v[k] = (pts[k] - Vector::Constant(4, 3.0)).squaredNorm();
     }
   };
-  Core               core;
-  const Core::Result r = core.Minimize(f, Vector::Zero(4), s);
-  EXPECT_FALSE(outside);
-  for (int i = 0; i < 4; ++i)
+  for (auto method : { Core::BoundHandlingType::Resample, Core::BoundHandlingType::Reflect })
   {
-    EXPECT_NEAR(r.BestPoint[i], 1.0, 1e-5);
+    s.BoundHandling = method;
+    outside = false;
+    Core               core;
+    const Core::Result r = core.Minimize(f, Vector::Zero(4), s);
+    EXPECT_FALSE(outside);
+    // Reflection converges onto the active bound; truncated sampling
+    // (resampling) approaches it but stalls there (its known limitation).
+    const double tol = method == Core::BoundHandlingType::Reflect ? 1e-5 : 1e-2;
+    for (int i = 0; i < 4; ++i)
+    {
+      EXPECT_NEAR(r.BestPoint[i], 1.0, tol);
+    }
+    EXPECT_NEAR(r.BestValue, 16.0, 10 * tol);
+    if (method == Core::BoundHandlingType::Resample)
+    {
+      // The mean is a convex combination of feasible points.
+      EXPECT_TRUE((core.GetMean().array().abs() <= 1.0).all());
+    }
   }
-  EXPECT_NEAR(r.BestValue, 16.0, 1e-4);
 }
 
 TEST(CMAEvolutionStrategyCore, StoppingCriteria)

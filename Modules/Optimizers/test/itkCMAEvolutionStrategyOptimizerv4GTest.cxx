@@ -215,20 +215,29 @@ TEST(CMAEvolutionStrategyOptimizerv4, BoundsInParameterUnits)
   opt->SetLowerBounds(lo);
   opt->SetUpperBounds(hi);
   opt->SetMaximumNumberOfEvaluations(6000);
-  opt->StartOptimization();
-  for (const auto & p : metric->GetRecordedPoints())
+  const Params start = metric->GetParameters();
+  for (bool reflect : { true, false })
   {
-    for (unsigned i = 0; i < 6; ++i)
+    Params x0 = start;
+    metric->SetParameters(x0);
+    opt->SetReflectAtBounds(reflect);
+    opt->StartOptimization();
+    for (const auto & p : metric->GetRecordedPoints())
     {
-      ASSERT_GE(p[i], lo[i]);
-      ASSERT_LE(p[i], hi[i]);
+      for (unsigned i = 0; i < 6; ++i)
+      {
+        ASSERT_GE(p[i], lo[i]);
+        ASSERT_LE(p[i], hi[i]);
+      }
     }
+    // Reflection converges onto active bounds; resampling gets close.
+    const double   tol = reflect ? 1e-3 : 0.2;
+    const Params & best = opt->GetCurrentPosition();
+    EXPECT_NEAR(best[3], 10.0, tol) << "reflect " << reflect;
+    EXPECT_NEAR(best[4], -20.0, tol) << "reflect " << reflect;
+    EXPECT_NEAR(best[5], 7.0, 10 * tol) << "reflect " << reflect;
+    EXPECT_NEAR(best[1], -0.2, tol) << "reflect " << reflect;
   }
-  const Params & best = opt->GetCurrentPosition();
-  EXPECT_NEAR(best[3], 10.0, 1e-3);
-  EXPECT_NEAR(best[4], -20.0, 1e-3);
-  EXPECT_NEAR(best[5], 7.0, 1e-2);
-  EXPECT_NEAR(best[1], -0.2, 1e-3);
   // Inconsistent bounds and a start outside them are reported.
   Params shortB(3);
   shortB.Fill(1.0);
