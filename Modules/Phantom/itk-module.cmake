@@ -8,6 +8,9 @@ itk_module(SpineRegPhantom
     SpineRegCore
     ITKCommon
     ITKIOImageBase
+  PRIVATE_DEPENDS
+    ITKIONIFTI
+    ITKIOMeta
   TEST_DEPENDS
     ITKTestKernel
     ITKGoogleTest
