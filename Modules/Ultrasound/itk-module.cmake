@@ -4,6 +4,7 @@ transmission, occlusion; linear and curvilinear probes), the LC2 similarity metr
 itk_module(SpineRegUltrasound
   DEPENDS
     SpineRegCore
+    SpineRegOptimizers
     ITKCommon
     ITKTransform
     ITKOptimizersv4

@@ -164,8 +164,9 @@ public:
     m_ParameterSteps = steps;
     this->Modified();
   }
-  /** Threads used by one evaluation (0 = the global default). */
-  itkSetMacro(MaximumNumberOfThreads, unsigned int);
+  /** Threads used by one evaluation (0 = the global default); takes effect at once. */
+  void
+  SetMaximumNumberOfThreads(unsigned int n);
   itkGetConstMacro(MaximumNumberOfThreads, unsigned int);
 
   /** Validates the inputs, builds the evaluation grid; throws on bad input. */

@@ -24,15 +24,35 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
 {
   /** Evaluation-grid shrink factors, coarse to fine (multi-resolution). */
   std::vector<unsigned int> ShrinkFactors{ 4, 2 };
-  /** Maximum optimiser iterations per level (last value repeats if shorter). */
+  /** Maximum (1+1)-ES iterations per level (last value repeats if shorter). */
   std::vector<unsigned int> IterationsPerLevel{ 300, 200 };
   /** Initial search radii of the first level (mm, rad); later levels start at
    * LevelRadiusFactor times these. */
   double InitialTranslationRadius{ 4.0 };
   double InitialRotationRadius{ 0.07 };
   double LevelRadiusFactor{ 0.35 };
-  /** Stop a level when the (1+1)-ES search matrix's Frobenius norm (mm units)
-   * falls below this. */
+  /** Optimiser: ITK's (1+1)-ES (default: a local search, which is what
+   * works with LC2's landscape on the test data) or CMA-ES (SpineRegOptimizers;
+   * its wider sampling found spurious LC2 optima far from the truth there). */
+  enum class OptimizerType
+  {
+    CMAES,
+    OnePlusOne
+  };
+  OptimizerType Optimizer{ OptimizerType::OnePlusOne };
+  /** Maximum metric evaluations per level (CMA-ES). */
+  std::vector<unsigned int> EvaluationsPerLevel{ 600, 300 };
+  /** CMA-ES bounds: the search stays within these of the initial pose (mm, rad). */
+  double SearchRangeMM{ 25.0 };
+  double SearchRangeRadians{ 0.44 };
+  /** Poses whose overlap with the CT is below this fraction of the field of
+   * view are rejected (LC2Metric::MinimumOverlapFraction). */
+  double MinimumOverlapFraction{ 0.5 };
+  /** CMA-ES population size (0 = 4 + 3 ln 6 = 9) and IPOP restarts per level. */
+  unsigned int PopulationSize{ 0 };
+  unsigned int NumberOfRestarts{ 0 };
+  /** Stop a level when the search step falls below this (mm; rotations
+   * measured as InitialTranslationRadius/InitialRotationRadius mm per rad). */
   double Epsilon{ 0.02 };
   /** Seed of the optimiser's random generator (results are reproducible). */
   unsigned int Seed{ 1 };
@@ -66,10 +86,12 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationResult
   std::string                 StopReason;
 };
 
-/** Rigid ultrasound-to-CT registration with LC2 (Gill 2009): a (1+1)
- * evolution strategy (ITK's OnePlusOneEvolutionaryOptimizerv4, seeded, scaled
- * mm vs rad) over the 6 Euler parameters, coarse evaluation grid first.
- * (CMA-ES from the Optimizers module replaces it once available.)
+/** Rigid ultrasound-to-CT registration with LC2 (Gill 2009) over the 6
+ * Euler parameters, coarse evaluation grid first, each level starting from the
+ * previous one's best pose with a smaller step. Optimiser: ITK's (1+1)-ES
+ * (seeded, scaled mm vs rad) or CMA-ES (CMAEvolutionStrategyOptimizerv4,
+ * bounded around the initial pose, each generation evaluated on a thread pool
+ * holding one single-threaded LC2Metric clone per thread).
  * \param ct CT in HU
  * \param us ultrasound volume
  * \param beamDirection linear probe's beam direction in ultrasound world space (ignored if options.UseProbeGeometry)

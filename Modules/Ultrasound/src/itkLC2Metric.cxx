@@ -112,6 +112,32 @@ LC2Metric::InternalClone() const
   return clone.GetPointer();
 }
 
+namespace
+{
+MultiThreaderBase::Pointer
+MakeThreader(unsigned int n)
+{
+  auto threader = MultiThreaderBase::New();
+  if (n > 0)
+  {
+    threader->SetMaximumNumberOfThreads(n);
+    threader->SetNumberOfWorkUnits(n);
+  }
+  return threader;
+}
+} // namespace
+
+void
+LC2Metric::SetMaximumNumberOfThreads(unsigned int n)
+{
+  if (n != m_MaximumNumberOfThreads)
+  {
+    m_MaximumNumberOfThreads = n;
+    m_Kernel.SetMultiThreader(MakeThreader(n));
+    this->Modified();
+  }
+}
+
 void
 LC2Metric::Initialize()
 {

@@ -6,7 +6,9 @@
  *=========================================================================*/
 #include "itkSpineRegUltrasoundRegistration.h"
 
+#include "itkCMAEvolutionStrategyOptimizerv4.h"
 #include "itkLC2Metric.h"
+#include "itkThreadPoolPopulationEvaluator.h"
 #include "itkNormalVariateGenerator.h"
 #include "itkOnePlusOneEvolutionaryOptimizerv4.h"
 #include "itkSpineRegLabelUtilities.h"
@@ -111,6 +113,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     metric->SetUsePatchLC2(finest && options.UsePatchLC2);
     metric->SetPatchRadius(options.PatchRadius);
     metric->SetMaximumNumberOfThreads(options.MaximumNumberOfThreads);
+    metric->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     metric->Initialize();
     if (level == 0)
     {
@@ -120,34 +123,80 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     const double radiusFactor = std::pow(options.LevelRadiusFactor, static_cast<double>(level));
     const double tr = options.InitialTranslationRadius * radiusFactor;
     const double rr = options.InitialRotationRadius * radiusFactor;
-    auto         optimizer = OnePlusOneEvolutionaryOptimizerv4<double>::New();
-    optimizer->SetNormalVariateGenerator(generator);
-    // (1+1)-ES radius in mm; rotations scaled so that one radius is rr radians.
-    optimizer->Initialize(tr, 1.1, std::pow(1.1, -0.25));
-    OnePlusOneEvolutionaryOptimizerv4<double>::ScalesType scales(6);
-    for (unsigned i = 0; i < 3; ++i)
+    auto         pick = [level](const std::vector<unsigned int> & v, unsigned int fallback) {
+      return v.empty() ? fallback : v[std::min(level, v.size() - 1)];
+    };
+    std::string stop;
+    bool        converged = false;
+    if (options.Optimizer == UltrasoundRigidRegistrationOptions::OptimizerType::CMAES)
     {
-      scales[i] = tr / rr;
-      scales[i + 3] = 1.0;
+      auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+      // Scaled coordinates y = s x: rotations in rad, translations in units of tr/rr mm.
+      CMAEvolutionStrategyOptimizerv4::ScalesType scales(6);
+      for (unsigned i = 0; i < 3; ++i)
+      {
+        scales[i] = 1.0;
+        scales[i + 3] = rr / tr;
+      }
+      optimizer->SetScales(scales);
+      optimizer->SetInitialSigma(rr);
+      optimizer->SetSeed(options.Seed + 1000u * static_cast<unsigned>(level));
+      optimizer->SetPopulationSize(options.PopulationSize);
+      optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
+      optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
+      optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
+      optimizer->SetFunctionTolerance(1e-6);
+      optimizer->SetMetric(metric);
+      const unsigned                         threads = options.MaximumNumberOfThreads > 0
+                                                         ? options.MaximumNumberOfThreads
+                                                         : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+      ThreadPoolPopulationEvaluator::Pointer pool;
+      if (threads > 1)
+      {
+        // One single-threaded metric clone per thread evaluates the population members.
+        pool = ThreadPoolPopulationEvaluator::New();
+        pool->SetNumberOfWorkUnits(threads);
+        LC2Metric * parent = metric;
+        pool->SetMetricFactory([parent]() {
+          LC2Metric::Pointer c = parent->Clone();
+          c->SetMaximumNumberOfThreads(1);
+          return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+        });
+        optimizer->SetPopulationEvaluator(pool);
+      }
+      optimizer->StartOptimization();
+      stop = optimizer->GetStopConditionDescription();
+      converged = stop.find("MaxEvaluations") == std::string::npos && stop.find("MaxIterations") == std::string::npos;
+      result.Evaluations += optimizer->GetNumberOfEvaluations();
+      transform->SetParameters(optimizer->GetBestPosition());
     }
-    optimizer->SetScales(scales);
-    optimizer->SetEpsilon(options.Epsilon * radiusFactor);
-    const auto & its = options.IterationsPerLevel;
-    optimizer->SetMaximumIteration(its.empty() ? 200 : its[std::min(level, its.size() - 1)]);
-    optimizer->SetMetric(metric);
-    optimizer->SetCatchGetValueException(false);
-    optimizer->StartOptimization();
-    const std::string stop = optimizer->GetStopConditionDescription();
-    const bool        converged = stop.find("Epsilon") != std::string::npos;
+    else
+    {
+      auto optimizer = OnePlusOneEvolutionaryOptimizerv4<double>::New();
+      optimizer->SetNormalVariateGenerator(generator);
+      // (1+1)-ES radius in mm; rotations scaled so that one radius is rr radians.
+      optimizer->Initialize(tr, 1.1, std::pow(1.1, -0.25));
+      OnePlusOneEvolutionaryOptimizerv4<double>::ScalesType scales(6);
+      for (unsigned i = 0; i < 3; ++i)
+      {
+        scales[i] = tr / rr;
+        scales[i + 3] = 1.0;
+      }
+      optimizer->SetScales(scales);
+      optimizer->SetEpsilon(options.Epsilon * radiusFactor);
+      optimizer->SetMaximumIteration(pick(options.IterationsPerLevel, 200));
+      optimizer->SetMetric(metric);
+      optimizer->SetCatchGetValueException(false);
+      optimizer->StartOptimization();
+      stop = optimizer->GetStopConditionDescription();
+      converged = stop.find("Epsilon") != std::string::npos;
+      result.Evaluations += metric->GetNumberOfEvaluations();
+      transform->SetParameters(optimizer->GetCurrentPosition());
+    }
     allConverged = allConverged && converged;
     std::ostringstream os;
-    os << "level " << level << " (shrink " << options.ShrinkFactors[level]
-       << "): " << (converged ? "converged" : "iteration limit") << " after " << optimizer->GetCurrentIteration()
-       << " iterations";
+    os << "level " << level << " (shrink " << options.ShrinkFactors[level] << "): " << stop;
     lastStop += (lastStop.empty() ? "" : "; ") + os.str();
-    // The optimiser leaves the metric (and so the transform) at the best position.
-    transform->SetParameters(optimizer->GetCurrentPosition());
-    result.Evaluations += metric->GetNumberOfEvaluations();
     if (finest)
     {
       result.MetricFinal = metric->GetValue();

@@ -830,7 +830,43 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
             << result.MetricFinal << ", " << result.Evaluations << " evaluations, " << result.Seconds << " s, "
             << result.StopReason << std::endl;
   EXPECT_GT(treInit, 9.0);
-  EXPECT_LT(tre, 2.0);
+  EXPECT_LT(tre, 3.0); // the protocol's success criterion
   EXPECT_LT(result.MetricFinal, result.MetricInitial);
   EXPECT_GT(result.Evaluations, 10u);
+}
+
+TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
+{
+  // Plumbing of the CMA-ES path (bounds, scales, one metric clone per thread):
+  // on an ultrasound made by the simulation itself the optimum is the truth.
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
+  PointType o;
+  o[0] = 15;
+  o[1] = 15;
+  o[2] = 5;
+  grid->SetOrigin(o);
+  auto      identity = itk::Euler3DTransform<double>::New();
+  auto      us = ExactUltrasound(scene.CT, grid, identity, Vec(0, 0, 1), 0.04, 90.0, 110.0, 12.0, 400.0);
+  PointType c;
+  c[0] = 45;
+  c[1] = 50;
+  c[2] = 30;
+  const double deg = itk::Math::pi / 180.0;
+  auto         init = itk::spinereg::MakeRigidTransform(c, 2.0 * deg, -2.0 * deg, 1.5 * deg, 2.0, -1.5, 1.5);
+  itk::spinereg::UltrasoundRigidRegistrationOptions options;
+  options.Optimizer = itk::spinereg::UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
+  options.ShrinkFactors = { 2 };
+  options.EvaluationsPerLevel = { 400 };
+  options.InitialTranslationRadius = 2.0;
+  options.InitialRotationRadius = 0.03;
+  options.MaximumNumberOfThreads = 2;
+  auto         result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 30, 15), c + Vec(20, 30, 15));
+  const double tre = itk::spinereg::ComputeTargetRegistrationError(result.Transform, identity, corners);
+  std::cout << "CMA-ES: TRE " << tre << " mm, " << result.Evaluations << " evaluations, " << result.StopReason
+            << std::endl;
+  EXPECT_LT(tre, 1.0);
+  EXPECT_LT(result.MetricFinal, result.MetricInitial);
+  EXPECT_LE(result.Evaluations, 400u + 20u);
 }
