@@ -55,7 +55,7 @@ protected:
 struct PriorRefinementOptions
 {
   /** Downsample the X-rays (block average) to about this pixel size on the detector (mm). */
-  double TargetPixelMM{ 1.6 };
+  double TargetPixelMM{ 2.4 };
   /** The region of interest: the prior's 3-sigma box grown by this (mm), projected. */
   double RoiMarginMM{ 15.0 };
   /** Stage 1, rigid: Adam iterations on the set's pose (1 - NCC per view, analytic pose gradient). */
@@ -63,8 +63,8 @@ struct PriorRefinementOptions
   /** Its step sizes: rotation (rad) and translation (mm). */
   double PoseRateRotation{ 0.02 };
   double PoseRateTranslation{ 1.0 };
-  /** Isotropic blur (mm) added to every Gaussian for the first half of stage 1 (wider capture). */
-  double PoseBlurMM{ 3.0 };
+  /** Isotropic blur (mm) added to every Gaussian for the first 40% of stage 1 (wider capture). */
+  double PoseBlurMM{ 2.0 };
   /** Stage 2: iterations refining every Gaussian parameter (0 skips it). */
   unsigned int RefineIterations{ 10 };
   /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized density, prior pull. */
@@ -91,7 +91,7 @@ struct PriorRefinementOptions
  * projects out the quadratic polynomials of the pixel coordinates over the
  * ROI (the smooth background of soft tissue and scatter; NCC also ignores the
  * detector's gain), with the projector's analytic pose gradient; the first half
- * uses Gaussians blurred by PoseBlurMM.
+ * the first 40% of the iterations use Gaussians blurred by PoseBlurMM.
  * Stage 2 refines every parameter of every Gaussian against each X-ray mapped
  * into the render's units by a least-squares gain and quadratic background: (1 - w) L1 + w (1 -
  * SSIM) per view, + TV of the voxelized density, + a quadratic pull towards

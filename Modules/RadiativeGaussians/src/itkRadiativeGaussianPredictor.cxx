@@ -403,7 +403,7 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
   }
   for (unsigned it = 0; it <= o.PoseIterations; ++it)
   {
-    const bool                   coarse = it < o.PoseIterations / 2;
+    const bool                   coarse = 5 * it < 2 * o.PoseIterations;
     const RadiativeGaussianSet & set = coarse ? blurred : m_Prior;
     double                       loss = 0.0, grad[6] = { 0, 0, 0, 0, 0, 0 };
     for (size_t v = 0; v < nv; ++v)

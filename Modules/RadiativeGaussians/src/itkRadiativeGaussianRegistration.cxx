@@ -86,6 +86,8 @@ EvaluateMetric(const std::string &        name,
   metric->SetFixedImage(fixed);
   metric->SetMovingImage(moving);
   metric->SetMovingTransform(copy);
+  metric->SetUseFixedImageGradientFilter(false);
+  metric->SetUseMovingImageGradientFilter(false);
   metric->Initialize();
   return metric->GetValue();
 }
@@ -128,6 +130,9 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   using RegistrationType = ImageRegistrationMethodv4<DensityImageType, DensityImageType, RigidTransformType>;
   auto registration = RegistrationType::New();
   auto metric = MakeMetric(options.Metric);
+  // Gradients by central differences at the sample points, not a gradient image of the whole CT crop.
+  metric->SetUseFixedImageGradientFilter(false);
+  metric->SetUseMovingImageGradientFilter(false);
   auto optimizer = OptimizerType::New();
   auto scales = RegistrationParameterScalesFromPhysicalShift<MetricBaseType>::New();
   scales->SetMetric(metric);
@@ -193,7 +198,7 @@ RegisterGaussian(const CTImageType *                                    ct,
   // The CT side (preoperative): the vertebra's attenuation and its prior.
   auto t0 = Clock::now();
   auto target =
-    ComputeVertebraAttenuation(ct, labels, level, options.PriorFit.MuWater, 10.0, options.PriorFit.BackgroundHU);
+    ComputeVertebraAttenuation(ct, labels, level, options.PriorFit.MuWater, 6.0, options.PriorFit.BackgroundHU);
   RadiativeGaussianSet prior = options.Prior;
   if (prior.Empty())
   {

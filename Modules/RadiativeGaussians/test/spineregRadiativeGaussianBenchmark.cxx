@@ -34,6 +34,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <cstring>
 #include <iostream>
 #include <numeric>
@@ -206,7 +207,7 @@ main(int argc, char * argv[])
       ComputeVertebraAttenuation(ct, labels, level, options.PriorFit.MuWater, 10.0, options.PriorFit.BackgroundHU);
     std::mt19937                     rng(seed);
     std::uniform_real_distribution<> u(-1, 1);
-    std::vector<double>              tres, tre0, times, ssims, psnrs;
+    std::vector<double>              tres, tre0, times, ssims, psnrs, cpus;
     int                              success = 0;
     for (int t = 0; t < trials; ++t)
     {
@@ -222,7 +223,10 @@ main(int argc, char * argv[])
       auto init = RigidTransformType::New();
       init->SetFixedParameters(truth->GetFixedParameters());
       init->SetParameters(p);
-      const auto   r = RegisterGaussian(ct, labels, level, xrays, views, init, options);
+      const std::clock_t c0 = std::clock();
+      const auto         r = RegisterGaussian(ct, labels, level, xrays, views, init, options);
+      const double       cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
+      cpus.push_back(cpu);
       const double e0 = MeanTRE(init, truth, labels, level);
       const double e = MeanTRE(r.Transform, truth, labels, level);
       // Reconstruction quality: the reconstruction mapped into the CT by the truth, on the truth vertebra's grid.
@@ -242,18 +246,20 @@ main(int argc, char * argv[])
       ssims.push_back(ssim);
       psnrs.push_back(psnr);
       success += e < 2.0;
-      std::printf("trial %2d: mTRE %6.2f -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), "
-                  "evals %u, %s\n",
-                  t,
-                  e0,
-                  e,
-                  ssim,
-                  psnr,
-                  r.Seconds,
-                  r.ReconstructionSeconds,
-                  r.RegistrationSeconds,
-                  r.Evaluations,
-                  r.Converged ? "converged" : "not converged");
+      std::printf(
+        "trial %2d: mTRE %6.2f -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s, "
+        "evals %u, %s\n",
+        t,
+        e0,
+        e,
+        ssim,
+        psnr,
+        r.Seconds,
+        r.ReconstructionSeconds,
+        r.RegistrationSeconds,
+        cpu,
+        r.Evaluations,
+        r.Converged ? "converged" : "not converged");
     }
     if (trials > 0)
     {
@@ -271,11 +277,12 @@ main(int argc, char * argv[])
       for (size_t k = 0; k < tres.size(); ++k)
         if (tres[k] < 2.0)
           capture = std::max(capture, tre0[k]);
-      std::printf("\n| starts | success (mTRE<2mm) | mTRE mean +- sd (mm) | median | initial mTRE | capture (max "
-                  "initial mTRE of a success) | recon SSIM | recon PSNR | time/vertebra (s) |\n");
-      std::printf("|---|---|---|---|---|---|---|---|---|\n");
+      std::printf(
+        "\n| starts | success (mTRE<2mm) | mTRE mean +- sd (mm) | median | initial mTRE | capture (max "
+        "initial mTRE of a success) | recon SSIM | recon PSNR | wall time/vertebra (s) | CPU s/vertebra (process) |\n");
+      std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
       std::printf("| +-%g mm/+-%g deg x %d | %.0f%% | %.3f +- %.3f | %.3f | %.2f | %.2f mm | %.3f | %.1f dB | %.3f +- "
-                  "%.3f |\n",
+                  "%.3f | %.3f |\n",
                   rangeMM,
                   rangeDeg,
                   trials,
@@ -288,7 +295,8 @@ main(int argc, char * argv[])
                   mean(ssims),
                   mean(psnrs),
                   mean(times),
-                  sd(times));
+                  sd(times),
+                  mean(cpus));
     }
   }
   catch (const itk::ExceptionObject & e)
