@@ -146,18 +146,13 @@ struct ThreadPoolBatch
   unsigned int                                     NumberOfUnits;
   std::vector<std::string>                         Errors;   // per member; empty = fine
   std::vector<char>                                HasError; // per member
+  std::vector<char>                                UnitDone; // per work unit
 };
 
-ITK_THREAD_RETURN_FUNCTION_CALL_CONVENTION
-ThreadPoolCallback(void * arg)
+/** Evaluates the members of one work unit (k = unit, unit + N, ...) on its clone. */
+void
+RunUnit(ThreadPoolBatch * batch, unsigned int unit)
 {
-  auto *             info = static_cast<MultiThreaderBase::WorkUnitInfo *>(arg);
-  auto *             batch = static_cast<ThreadPoolBatch *>(info->UserData);
-  const unsigned int unit = info->WorkUnitID;
-  if (unit >= batch->NumberOfUnits)
-  {
-    return ITK_THREAD_RETURN_DEFAULT_VALUE;
-  }
   ObjectToObjectMetricBase *               metric = (*batch->Clones)[unit].GetPointer();
   ObjectToObjectMetricBase::ParametersType p;
   for (size_t k = unit; k < batch->Population->size(); k += batch->NumberOfUnits)
@@ -184,6 +179,19 @@ ThreadPoolCallback(void * arg)
       batch->Errors[k] = "unknown exception";
     }
   }
+  batch->UnitDone[unit] = 1;
+}
+
+ITK_THREAD_RETURN_FUNCTION_CALL_CONVENTION
+ThreadPoolCallback(void * arg)
+{
+  auto *             info = static_cast<MultiThreaderBase::WorkUnitInfo *>(arg);
+  auto *             batch = static_cast<ThreadPoolBatch *>(info->UserData);
+  const unsigned int unit = info->WorkUnitID;
+  if (unit < batch->NumberOfUnits)
+  {
+    RunUnit(batch, unit);
+  }
   return ITK_THREAD_RETURN_DEFAULT_VALUE;
 }
 } // namespace
@@ -209,20 +217,23 @@ ThreadPoolPopulationEvaluator::Evaluate(const PopulationType & population, Value
   batch.Errors.assign(population.size(), std::string());
   batch.HasError.assign(population.size(), 0);
   const unsigned int used = static_cast<unsigned int>(std::min<size_t>(m_Clones.size(), population.size()));
-  if (used == 1)
-  {
-    MultiThreaderBase::WorkUnitInfo info{};
-    info.WorkUnitID = 0;
-    info.NumberOfWorkUnits = 1;
-    info.UserData = &batch;
-    ThreadPoolCallback(&info);
-  }
-  else
+  batch.UnitDone.assign(batch.NumberOfUnits, 0);
+  if (used > 1)
   {
     auto threader = PlatformMultiThreader::New();
     threader->SetNumberOfWorkUnits(used);
     threader->SetSingleMethod(ThreadPoolCallback, &batch);
     threader->SingleMethodExecute();
+  }
+  // Any unit the threader did not run (one member, or a threader limited by
+  // ITK_GLOBAL_MAXIMUM_NUMBER_OF_THREADS) runs here, on its own clone: the
+  // values do not change.
+  for (unsigned int u = 0; u < used; ++u)
+  {
+    if (!batch.UnitDone[u])
+    {
+      RunUnit(&batch, u);
+    }
   }
   this->AddEvaluations(population.size());
   for (size_t k = 0; k < population.size(); ++k)
