@@ -10,4 +10,5 @@ itk_module(SpineRegOptimizers
     ITKTestKernel
     ITKGoogleTest
     ITKTransform
+    ITKMetricsv4
   DESCRIPTION "${DOCUMENTATION}")
