@@ -40,7 +40,8 @@ namespace itk
  *   Gaussians, AxialPSFSigmaMM < LateralPSFSigmaMM < ElevationPSFSigmaMM);
  *   the envelope (modulus) shows fully developed speckle;
  * - electronic noise, then log compression of DynamicRangeDB to 8 bits
- *   (1..255 inside the field of view; 0 marks voxels outside it).
+ *   (1..255 inside the field of view; 0 marks voxels outside it, which
+ *   includes the air above the skin: the probe couples through gel).
  *
  * Geometry: the grid's third axis is the beam (posterior to anterior through
  * the skin of the back), the first lateral (patient left), the second the

@@ -400,7 +400,7 @@ UltrasoundAcquisitionSimulator::Update()
       for (long i = 0; i < nLat; ++i)
       {
         const SizeValueType v = i + nLat * (j + nSweep * k);
-        if (i < latLo[j] || i > latHi[j])
+        if (i < latLo[j] || i > latHi[j] || tissue[v] == static_cast<unsigned char>(Tissue::Air))
         {
           out[v] = 0;
           continue;

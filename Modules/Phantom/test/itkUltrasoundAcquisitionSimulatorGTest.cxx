@@ -117,7 +117,7 @@ TEST(UltrasoundAcquisitionSimulator, BrightBoneShadowsAndSpeckle)
         const long v = i + nx * (j + ny * k);
         if (u[v] == 0)
         {
-          break; // outside the field of view
+          continue; // outside the field of view (air above the skin, or beyond the sweep's edge)
         }
         if (IsBone(t[v]))
         {
@@ -131,7 +131,7 @@ TEST(UltrasoundAcquisitionSimulator, BrightBoneShadowsAndSpeckle)
           ++nMus;
         }
       }
-      if (hit < 0)
+      if (hit < 0 || u[i + nx * (j + ny * hit)] == 0)
       {
         continue;
       }

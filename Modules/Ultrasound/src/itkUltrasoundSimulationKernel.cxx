@@ -641,11 +641,9 @@ UltrasoundSimulationKernel::Run(const TransformType * transform,
     idx[a] = 0;
     const long base = idx[0] + st[1] * idx[1] + st[2] * idx[2];
     const long sa = st[a];
-    // Neighbour offsets along k and b are fixed for the row; along a they vary at the ends.
-    const long  kMinus = ks > 0 ? st[k] : 0, kPlus = ks < nk - 1 ? st[k] : 0;
-    const float kScale = (kMinus && kPlus) ? 0.5f : ((kMinus || kPlus) ? 1.0f : 0.0f);
-    const long  bMinus = jb > 0 ? st[b] : 0, bPlus = jb < nb - 1 ? st[b] : 0;
-    const float bScale = (bMinus && bPlus) ? 0.5f : ((bMinus || bPlus) ? 1.0f : 0.0f);
+    // Neighbours along k and b that exist in the grid (whether they are in the mask is checked per voxel).
+    const long kMinus0 = ks > 0 ? st[k] : 0, kPlus0 = ks < nk - 1 ? st[k] : 0;
+    const long bMinus0 = jb > 0 ? st[b] : 0, bPlus0 = jb < nb - 1 ? st[b] : 0;
     for (long ja = 0; ja < na; ++ja)
     {
       const long v = base + ja * sa;
@@ -726,13 +724,20 @@ UltrasoundSimulationKernel::Run(const TransformType * transform,
       }
 
       const float huv = hu[v];
-      // Index-space gradient (central differences, one-sided at the grid border).
-      const long  aMinus = ja > 0 ? sa : 0, aPlus = ja < na - 1 ? sa : 0;
-      const float aScale = (aMinus && aPlus) ? 0.5f : ((aMinus || aPlus) ? 1.0f : 0.0f);
-      float       gI[3];
-      gI[a] = (hu[v + aPlus] - hu[v - aMinus]) * aScale;
-      gI[b] = (hu[v + bPlus] - hu[v - bMinus]) * bScale;
-      gI[k] = (hu[v + kPlus] - hu[v - kMinus]) * kScale;
+      // Index-space gradient: central differences over neighbours inside the field of
+      // view (mask), one-sided where a neighbour is outside it or outside the grid, so
+      // that what lies outside the field of view (air above the skin, say) never makes
+      // an interface.
+      auto diff = [&](long minus, long plus) {
+        minus = (minus && mask[v - minus]) ? minus : 0;
+        plus = (plus && mask[v + plus]) ? plus : 0;
+        const float scale = (minus && plus) ? 0.5f : ((minus || plus) ? 1.0f : 0.0f);
+        return (hu[v + plus] - hu[v - minus]) * scale;
+      };
+      float gI[3];
+      gI[a] = diff(ja > 0 ? sa : 0, ja < na - 1 ? sa : 0);
+      gI[b] = diff(bMinus0, bPlus0);
+      gI[k] = diff(kMinus0, kPlus0);
       const float   g0 = Gf[0] * gI[0] + Gf[1] * gI[1] + Gf[2] * gI[2];
       const float   g1 = Gf[3] * gI[0] + Gf[4] * gI[1] + Gf[5] * gI[2];
       const float   g2c = Gf[6] * gI[0] + Gf[7] * gI[1] + Gf[8] * gI[2];

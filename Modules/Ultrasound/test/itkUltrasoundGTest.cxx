@@ -870,3 +870,43 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   EXPECT_LT(result.MetricFinal, result.MetricInitial);
   EXPECT_LE(result.Evaluations, 400u + 20u);
 }
+
+TEST(UltrasoundSimulation, AirOutsideTheMaskMakesNoInterface)
+{
+  // Air above the skin (k < 5), soft tissue, bone from k = 20. With the air
+  // outside the field of view, the skin is no interface and the bone is found.
+  auto ct = MakeSlab(12, 40, 20, 1000.0f);
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(ct, ct->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    if (it.GetIndex()[2] < 5)
+    {
+      it.Set(-1000.0f);
+    }
+  }
+  itk::spinereg::UltrasoundSimulationKernel kernel;
+  kernel.SetCT(ct);
+  kernel.SetGridFromImage(ct);
+  kernel.SetProbe(itk::spinereg::UltrasoundProbeGeometry::MakeLinear(Vec(0, 0, 1)));
+  std::vector<unsigned char> mask(12 * 12 * 40, 1);
+  for (size_t v = 0; v < mask.size(); ++v)
+  {
+    mask[v] = (v / (12 * 12)) >= 5 ? 1 : 0;
+  }
+  auto                       identity = itk::Euler3DTransform<double>::New();
+  std::vector<unsigned char> label(mask.size());
+  kernel.SetMask(&mask);
+  kernel.Prepare();
+  kernel.Run(identity, nullptr, nullptr, label.data());
+  auto at = [&](long k) { return static_cast<unsigned>(label[6 + 12 * (6 + 12 * k)]); };
+  EXPECT_EQ(at(2), itk::spinereg::UltrasoundOutside);
+  EXPECT_EQ(at(5), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(at(12), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(at(19), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(at(25), itk::spinereg::UltrasoundOccluded);
+  // Without the mask the air-skin step (1000 HU) is itself a full reflector.
+  kernel.SetMask(nullptr);
+  kernel.Prepare();
+  kernel.Run(identity, nullptr, nullptr, label.data());
+  EXPECT_EQ(at(4), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(at(12), itk::spinereg::UltrasoundOccluded);
+}
