@@ -19,7 +19,12 @@ namespace itk
  *
  * Steps (Wein et al. 2005, design.md 1.1):
  *  1. window crop of the HU values to [WindowMinimum, WindowMaximum];
- *  2. attenuation `mu = MuWater * (1 + HU / 1000)`, clamped at 0;
+ *  2. attenuation `mu = MuWater * (1 + HU / 1000)`, clamped at 0, of the
+ *     cropped HU; with AttenuationRelativeToWindow (the default) the value at
+ *     the window's lower end is subtracted, so everything below the window is
+ *     mu = 0 (for the default window starting at -1000 HU this is the same);
+ *     a bone window then gives a bone-only DRR for VRT, without the
+ *     silhouette of the CT's box or of the soft tissue;
  *  3. 3D Sobel gradient (27 taps: central difference along the axis, [1 2 1]
  *     smoothing across), divided by the spacing and rotated by the direction
  *     matrix into a physical-space gradient (1/mm^2); edges replicate;
@@ -90,6 +95,10 @@ public:
   /** Box dilation of the mask in voxels (so the outer bone edge is kept). */
   itkSetMacro(MaskDilationRadius, unsigned int);
   itkGetConstMacro(MaskDilationRadius, unsigned int);
+  /** Subtract mu at WindowMinimum (see step 2). */
+  itkSetMacro(AttenuationRelativeToWindow, bool);
+  itkGetConstMacro(AttenuationRelativeToWindow, bool);
+  itkBooleanMacro(AttenuationRelativeToWindow);
   /** Keep the windowed attenuation image in the bundle (needed by VRT). */
   itkSetMacro(KeepAttenuationImage, bool);
   itkGetConstMacro(KeepAttenuationImage, bool);
@@ -130,6 +139,7 @@ private:
   int                         m_MaskLabel{ 0 };
   unsigned int                m_MaskDilationRadius{ 2 };
   bool                        m_KeepAttenuationImage{ true };
+  bool                        m_AttenuationRelativeToWindow{ true };
   unsigned int                m_OctreeBaseBlockSize{ 4 };
   unsigned int                m_OctreeLevels{ 4 };
   GradientVolume::Pointer     m_GradientVolume;

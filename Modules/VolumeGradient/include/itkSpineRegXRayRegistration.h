@@ -48,9 +48,11 @@ XRayOptimizerFromString(const std::string & name);
  * evaluation use. */
 struct XRayRegistrationOptions
 {
-  /** HU window before the attenuation conversion. */
-  double WindowMinimumHU{ -1000.0 };
-  double WindowMaximumHU{ 3000.0 };
+  /** HU window before the attenuation conversion (a bone window: soft
+   * tissue, fat, skin and air fall below it and are not registered; the
+   * attenuation is taken relative to the window's lower end). */
+  double WindowMinimumHU{ 150.0 };
+  double WindowMaximumHU{ 1500.0 };
   /** mu_water (1/mm). */
   double MuWater{ 0.02 };
   /** Fraction of the eligible voxels kept as significant. */
@@ -65,8 +67,8 @@ struct XRayRegistrationOptions
    * mm on the detector; the rendered modes compare on a detector shrunk so
    * that its pixel is at most CoarsePixelMM (first stage) / FinePixelMM. */
   std::vector<double> SmoothingSigmaMM{ 2.0, 0.75 };
-  double              CoarsePixelMM{ 2.0 };
-  double              FinePixelMM{ 1.0 };
+  double              CoarsePixelMM{ 4.0 };
+  double              FinePixelMM{ 2.0 };
   /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree). */
   std::vector<double> InitialStep{ 4.0, 1.0 };
   /** Final step (1 = 1 mm / 1 degree). */

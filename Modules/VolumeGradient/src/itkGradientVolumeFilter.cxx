@@ -231,6 +231,7 @@ GradientVolumeFilter::GenerateData()
     const float * in = ct->GetBufferPointer();
     float *       out = mu->GetBufferPointer();
     const double  lo = m_WindowMinimum, hi = m_WindowMaximum, mw = m_MuWater;
+    const double  floor = m_AttenuationRelativeToWindow ? std::max(0.0, mw * (1.0 + lo / 1000.0)) : 0.0;
     MultiThreaderBase::New()->ParallelizeArray(
       0,
       nz,
@@ -238,7 +239,7 @@ GradientVolumeFilter::GenerateData()
         for (SizeValueType k = z * slice; k < (z + 1) * slice; ++k)
         {
           const double hu = std::min(hi, std::max(lo, static_cast<double>(in[k])));
-          out[k] = static_cast<float>(std::max(0.0, mw * (1.0 + hu / 1000.0)));
+          out[k] = static_cast<float>(std::max(0.0, mw * (1.0 + hu / 1000.0)) - floor);
         }
       },
       this);
@@ -472,6 +473,7 @@ GradientVolumeFilter::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "MaskLabel: " << m_MaskLabel << std::endl;
   os << indent << "MaskDilationRadius: " << m_MaskDilationRadius << std::endl;
   os << indent << "KeepAttenuationImage: " << m_KeepAttenuationImage << std::endl;
+  os << indent << "AttenuationRelativeToWindow: " << m_AttenuationRelativeToWindow << std::endl;
   os << indent << "OctreeBaseBlockSize: " << m_OctreeBaseBlockSize << std::endl;
   os << indent << "OctreeLevels: " << m_OctreeLevels << std::endl;
 }

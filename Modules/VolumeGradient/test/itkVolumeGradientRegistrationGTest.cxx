@@ -85,6 +85,10 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
   std::vector<itk::XRayViewGeometry>             vw(C.views.begin(), C.views.begin() + nViews);
   XRayRegistrationOptions                        o;
   o.NumberOfThreads = 2;
+  // the whole small test object (soft-tissue ellipsoid and bone) is inside the
+  // CT, so the full HU range is registered (RegisterXRay's default is a bone window)
+  o.WindowMinimumHU = -1000.0;
+  o.WindowMaximumHU = 3000.0;
   if (method == XRayRegistrationMethodEnum::VGR || method == XRayRegistrationMethodEnum::VRT)
   {
     // ray-cast modes: compare on 32^2 then 64^2 detectors to keep the unit test short
