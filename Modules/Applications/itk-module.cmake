@@ -5,6 +5,9 @@ itk_module(SpineRegApplications
     SpineRegCore
     SpineRegProjection
     SpineRegPhantom
+    SpineRegVolumeGradient
+    SpineRegUltrasound
+    SpineRegRadiativeGaussians
   TEST_DEPENDS
     ITKGoogleTest
   EXCLUDE_FROM_DEFAULT

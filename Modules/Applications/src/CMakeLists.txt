@@ -6,6 +6,8 @@ set(_spinereg_cli_srcs
   spineregPhantomCommands.cxx
   spineregProjectionCommands.cxx
   spineregDemoCommand.cxx
+  spineregRegisterCommands.cxx
+  spineregEvaluateCommand.cxx
   spineregReport.cxx
   )
 add_executable(spinereg ${_spinereg_cli_srcs})

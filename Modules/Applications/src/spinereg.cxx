@@ -81,6 +81,8 @@ main(int argc, char * argv[])
   spinereg::CommandList commands;
   spinereg::AddPhantomCommands(commands);
   spinereg::AddProjectionCommands(commands);
+  spinereg::AddRegisterCommands(commands);
+  spinereg::AddEvaluateCommand(commands);
   spinereg::AddGeometryCommands(commands);
   spinereg::AddDemoCommand(commands);
 
@@ -103,6 +105,11 @@ main(int argc, char * argv[])
     return 2;
   }
   std::vector<std::string> args(argv + 2, argv + argc);
+  if (name == "evaluate" && !args.empty() && args[0].rfind("--", 0) != 0)
+  {
+    // "spinereg evaluate xray --data DIR": the mode word becomes an option.
+    args[0] = "--mode-word=" + args[0];
+  }
   if (std::find(args.begin(), args.end(), "--help") != args.end() ||
       std::find(args.begin(), args.end(), "-h") != args.end())
   {

@@ -173,6 +173,10 @@ AddPhantomCommands(CommandList & commands);
 void
 AddProjectionCommands(CommandList & commands);
 void
+AddRegisterCommands(CommandList & commands);
+void
+AddEvaluateCommand(CommandList & commands);
+void
 AddDemoCommand(CommandList & commands);
 
 } // namespace spinereg

@@ -8,6 +8,7 @@
 #include "spineregArguments.h"
 
 #include "itkSpineRegPhantomCase.h"
+#include "itkUltrasoundAcquisitionSimulator.h"
 
 #include <chrono>
 
@@ -103,6 +104,15 @@ runPhantom(const Arguments & a)
   const auto t0 = std::chrono::steady_clock::now();
   itk::spinereg::WritePhantomCase(a.Get("out"), o);
   progress->Done();
+  if (!a.Has("no-ultrasound"))
+  {
+    progress->SetStage("phantom", "ultrasound");
+    itk::spinereg::UltrasoundCaseOptions us;
+    us.NumberOfWorkUnits = o.NumberOfWorkUnits;
+    itk::spinereg::WriteUltrasoundCase(a.Get("out"), o, us);
+    progress->Report(1.0);
+    progress->Done();
+  }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   PrintStatus("phantom",
               "wrote case " + a.Get("out") + " (" + o.Levels + ", " + o.Preset + ", " +
@@ -120,9 +130,12 @@ AddPhantomCommands(CommandList & commands)
   c.Description =
     "Writes DIR/ct.nii.gz (HU), DIR/labels.nii.gz (VerSe labels, L1 = 20 ... L5 = 24), DIR/xray_ap.mha and\n"
     "DIR/xray_lat.mha (polychromatic, scatter, Poisson noise, detector blur; line-integral domain) with\n"
-    "DIR/view_ap.json and DIR/view_lat.json, and DIR/truth.json (world-to-CT poses, global and per vertebra).";
+    "DIR/view_ap.json and DIR/view_lat.json, and DIR/truth.json (world-to-CT poses, global and per vertebra), and "
+    "DIR/us.nii.gz with DIR/us.json (a\n"
+    "freehand-like 3D ultrasound over the posterior elements: speckle, PSF, shadows, attenuation).";
   c.Options = PhantomOptionSpecs();
   c.Options.insert(c.Options.begin(), { "out", "DIR", "case directory (created)", true });
+  c.Options.push_back({ "no-ultrasound", "", "skip us.nii.gz / us.json" });
   c.Run = runPhantom;
   commands.push_back(c);
 }

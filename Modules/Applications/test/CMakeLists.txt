@@ -60,3 +60,36 @@ set_tests_properties(SpineRegApplications.CLI.DRRWrongDimension PROPERTIES DEPEN
 spinereg_cli_test(DRRMissesCT fail ${_w}/drr_miss.mha ${_sr} drr --ct ${_w}/case/ct.nii.gz --view ${_w}/miss_view.json --out ${_w}/drr_miss.mha)
 set_tests_properties(SpineRegApplications.CLI.DRRMissesCT PROPERTIES FIXTURES_REQUIRED cli_case)
 spinereg_cli_test(DemoSmall ok ${_w}/demo/report.html ${_sr} demo --out ${_w}/demo --size small)
+
+# Registration commands on the small case: a real run each, then bad inputs.
+spinereg_cli_test(RegisterXRayVGC ok ${_w}/vgc.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json
+  --method vgc --out ${_w}/vgc.tfm --report ${_w}/vgc.json)
+spinereg_cli_test(RegisterXRayViewCountMismatch fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --xray ${_w}/case/xray_lat.mha --method vgc --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterXRayWrongView fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/view_ap.json --method vgc --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterXRayBadMethod fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --method magic --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterXRayLabelsMismatch fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --labels ${_w}/case_l3/labels.nii.gz --level L3
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --method vgc --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterXRayMissingLevel fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --labels ${_w}/case/labels.nii.gz --level T4
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --method vgc --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterUSRigid ok ${_w}/us.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
+  --labels ${_w}/case/labels.nii.gz --beam-direction 0,1,0 --mode rigid --out ${_w}/us.tfm --report ${_w}/us_report.json)
+spinereg_cli_test(RegisterUSZeroBeam fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
+  --beam-direction 0,0,0 --mode rigid --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterUSBadMode fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
+  --beam-direction 0,1,0 --mode sideways --out ${_w}/bad.tfm)
+spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
+spinereg_cli_test(EvaluateNoMode fail - ${_sr} evaluate --data ${_w}/case)
+foreach(_t RegisterXRayVGC RegisterXRayViewCountMismatch RegisterXRayWrongView RegisterXRayBadMethod RegisterXRayMissingLevel
+    RegisterUSRigid RegisterUSZeroBeam RegisterUSBadMode EvaluateXRay)
+  set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
+endforeach()
+spinereg_cli_test(PhantomL3 ok ${_w}/case_l3/labels.nii.gz ${_sr} phantom --out ${_w}/case_l3 --size small --levels L3 --no-ultrasound)
+set_tests_properties(SpineRegApplications.CLI.PhantomL3 PROPERTIES FIXTURES_SETUP cli_case_l3)
+set_tests_properties(SpineRegApplications.CLI.RegisterXRayLabelsMismatch PROPERTIES FIXTURES_REQUIRED "cli_case;cli_case_l3")
+set_tests_properties(SpineRegApplications.CLI.RegisterXRayWrongView PROPERTIES DEPENDS SpineRegApplications.CLI.GeometryAP)

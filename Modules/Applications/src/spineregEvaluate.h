@@ -1,0 +1,47 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef spineregEvaluate_h
+#define spineregEvaluate_h
+
+#include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegTypes.h"
+
+#include <random>
+#include <vector>
+
+namespace spinereg
+{
+/** A phantom case as the evaluation protocols use it. */
+struct EvaluationCase
+{
+  itk::spinereg::CTImageType::Pointer    CT;
+  itk::spinereg::LabelImageType::Pointer Labels;
+  itk::spinereg::CaseTruth               Truth;
+  std::vector<itk::spinereg::LabelInfo>  Info;
+};
+
+EvaluationCase
+LoadEvaluationCase(const std::string & dir);
+
+/** TRE (mm) of each vertebra in `levels` (all when empty): RMS over the 8
+ * corners of its bounding box, mapped to the world by its true pose. */
+std::vector<double>
+VertebraTREs(const EvaluationCase &                    c,
+             const itk::spinereg::RigidTransformType * estimate,
+             const std::vector<int> &                  levels);
+
+/** truth o offset, the offset uniform in +-rangeMM / +-rangeDeg per component about worldCentre. */
+itk::spinereg::RigidTransformType::Pointer
+PerturbedStart(const itk::spinereg::RigidTransformType * truth,
+               const itk::Point<double, 3> &             worldCentre,
+               double                                    rangeMM,
+               double                                    rangeDeg,
+               std::mt19937 &                            rng);
+} // namespace spinereg
+
+#endif

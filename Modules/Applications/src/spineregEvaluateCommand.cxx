@@ -1,0 +1,431 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// spinereg evaluate xray|us|gaussian: the seeds' random-start protocols on a
+// phantom case directory. Each trial starts from the true pose composed with a
+// random rigid offset (uniform in +-range per translation and rotation
+// component, about the registered region's centre), registers, and measures
+// the TRE of every vertebra (RMS over the 8 corners of its bounding box).
+#include "spineregArguments.h"
+#include "spineregEvaluate.h"
+#include "spineregReport.h"
+
+#include "itkRadiativeGaussianRegistration.h"
+#include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkSpineRegXRayRegistration.h"
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <random>
+#include <sstream>
+
+namespace spinereg
+{
+using namespace itk::spinereg;
+
+namespace
+{
+double
+mean(const std::vector<double> & v)
+{
+  double s = 0;
+  for (double x : v)
+  {
+    s += x;
+  }
+  return v.empty() ? 0.0 : s / v.size();
+}
+
+double
+stddev(const std::vector<double> & v)
+{
+  const double m = mean(v);
+  double       s = 0;
+  for (double x : v)
+  {
+    s += (x - m) * (x - m);
+  }
+  return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
+}
+} // namespace
+
+EvaluationCase
+LoadEvaluationCase(const std::string & dir)
+{
+  EvaluationCase c;
+  c.CT = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+  c.Labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "label map");
+  CheckLabelMapMatches(c.CT, c.Labels);
+  c.Truth = ReadCaseTruth(dir + "/truth.json");
+  c.Info = ComputeLabelInfo(c.Labels);
+  if (c.Info.empty())
+  {
+    itkGenericExceptionMacro(<< "the label map of \"" << dir << "\" has no vertebra");
+  }
+  return c;
+}
+
+std::vector<double>
+VertebraTREs(const EvaluationCase & c, const RigidTransformType * estimate, const std::vector<int> & levels)
+{
+  std::vector<double> out;
+  for (const auto & info : c.Info)
+  {
+    if (!levels.empty() && std::find(levels.begin(), levels.end(), info.Label) == levels.end())
+    {
+      continue;
+    }
+    const auto    it = c.Truth.Vertebrae.find(info.Label);
+    const auto *  truth = it != c.Truth.Vertebrae.end() ? it->second.GetPointer() : c.Truth.Global.GetPointer();
+    auto          inverse = InvertRigid(truth);
+    PointListType world;
+    for (const auto & corner : info.Corners)
+    {
+      world.push_back(inverse->TransformPoint(corner));
+    }
+    out.push_back(ComputeTargetRegistrationError(estimate, truth, world));
+  }
+  return out;
+}
+
+RigidTransformType::Pointer
+PerturbedStart(const RigidTransformType *    truth,
+               const itk::Point<double, 3> & worldCentre,
+               double                        rangeMM,
+               double                        rangeDeg,
+               std::mt19937 &                rng)
+{
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double                           r = rangeDeg * M_PI / 180.0;
+  const double                           ax = u(rng) * r, ay = u(rng) * r, az = u(rng) * r;
+  const double                           tx = u(rng) * rangeMM, ty = u(rng) * rangeMM, tz = u(rng) * rangeMM;
+  auto                                   offset = MakeRigidTransform(worldCentre, ax, ay, az, tx, ty, tz);
+  // init(p) = truth(offset(p)): the start is the truth seen through a displaced world.
+  auto start = ComposeRigid(truth, offset);
+  return start;
+}
+
+namespace
+{
+struct Trial
+{
+  double              InitialTRE{ 0 };
+  std::vector<double> TRE;
+  double              Seconds{ 0 };
+  bool                Success{ false };
+};
+
+int
+runEvaluate(const Arguments & a, const std::string & mode)
+{
+  const std::string dir = a.Get("data");
+  const long        trials = a.GetInt("trials", 10);
+  if (trials < 1 || trials > 100000)
+  {
+    throw UsageError("--trials must be in [1, 100000]");
+  }
+  const long seed = a.GetInt("seed", 1);
+  if (seed < 0)
+  {
+    throw UsageError("--seed must be >= 0");
+  }
+  const double rangeMM = a.GetDouble("range-mm", 10.0);
+  const double rangeDeg = a.GetDouble("range-deg", 10.0);
+  if (rangeMM < 0 || rangeDeg < 0)
+  {
+    throw UsageError("--range-mm and --range-deg must be >= 0");
+  }
+  const long threads = a.GetInt("threads", 0);
+  if (threads < 0)
+  {
+    throw UsageError("--threads must be >= 0");
+  }
+  auto c = LoadEvaluationCase(dir);
+
+  // What is registered, and what counts as success.
+  std::vector<int>                               levels;
+  double                                         successMM = 2.0;
+  std::string                                    protocol;
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  std::vector<itk::XRayViewGeometry>             views;
+  UltrasoundImageType::Pointer                   us;
+  itk::Vector<double, 3>                         beam;
+  XRayRegistrationMethodEnum                     method = XRayRegistrationMethodEnum::VGC;
+  int                                            level = 0;
+  if (mode == "xray" || mode == "gaussian")
+  {
+    for (const std::string v : { "ap", "lat" })
+    {
+      auto view = ReadView(dir + "/view_" + v + ".json");
+      auto xray = ReadImage<ProjectionImageType>(dir + "/xray_" + v + ".mha", "X-ray");
+      view.CheckImageMatches(xray, "X-ray " + v);
+      xrays.push_back(xray.GetPointer());
+      views.push_back(view);
+    }
+  }
+  if (a.Has("level"))
+  {
+    level = VertebraLabelFromName(a.Get("level"));
+    if (level < 0)
+    {
+      throw UsageError("--level must be a vertebra name such as L3");
+    }
+    GetLabelInfo(c.Labels, level);
+  }
+  if (mode == "xray")
+  {
+    method = XRayRegistrationMethodFromString(a.Get("method", "vgc"));
+    successMM = 2.0;
+    protocol = "biplanar X-ray, " + XRayRegistrationMethodToString(method) + ", success = mTRE < 2 mm";
+    if (level > 0)
+    {
+      levels = { level };
+    }
+  }
+  else if (mode == "us")
+  {
+    us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+    std::ifstream  in(dir + "/us.json");
+    nlohmann::json j;
+    try
+    {
+      in >> j;
+      for (unsigned k = 0; k < 3; ++k)
+      {
+        beam[k] = j.at("beam_direction").at(k).get<double>();
+      }
+    }
+    catch (const std::exception & e)
+    {
+      itkGenericExceptionMacro(<< "cannot read the beam direction from \"" << dir << "/us.json\": " << e.what());
+    }
+    successMM = 3.0;
+    protocol = "rigid ultrasound (LC2), success = every vertebra's TRE < 3 mm";
+  }
+  else if (mode == "gaussian")
+  {
+    if (level == 0)
+    {
+      level = c.Info[c.Info.size() / 2].Label;
+    }
+    levels = { level };
+    successMM = 2.0;
+    protocol = "Gaussian reconstruction + 3D/3D, vertebra " + VertebraName(level) + ", success = mTRE < 2 mm";
+  }
+  else
+  {
+    throw UsageError("evaluate " + mode + " is not available in this build (xray, us, gaussian)");
+  }
+
+  // The rotation centre of the random offsets: the registered region's centre in the world.
+  itk::Point<double, 3> centreCT;
+  centreCT.Fill(0.0);
+  {
+    double n = 0;
+    for (const auto & info : c.Info)
+    {
+      if (levels.empty() || std::find(levels.begin(), levels.end(), info.Label) != levels.end())
+      {
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          centreCT[d] += info.Centroid[d];
+        }
+        n += 1;
+      }
+    }
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      centreCT[d] /= n;
+    }
+  }
+  const auto * reference = level > 0 && c.Truth.Vertebrae.count(level) ? c.Truth.Vertebrae.at(level).GetPointer()
+                                                                       : c.Truth.Global.GetPointer();
+  const auto   centreWorld = InvertRigid(reference)->TransformPoint(centreCT);
+
+  std::mt19937             rng(static_cast<unsigned>(seed));
+  std::vector<Trial>       results;
+  ProgressPrinter::Pointer progress = ProgressPrinter::New();
+  progress->SetStage("evaluate " + mode, std::to_string(trials) + " trials");
+  for (long t = 0; t < trials; ++t)
+  {
+    Trial trial;
+    auto  start = PerturbedStart(reference, centreWorld, rangeMM, rangeDeg, rng);
+    trial.InitialTRE = mean(VertebraTREs(c, start, levels));
+    const auto                  t0 = std::chrono::steady_clock::now();
+    RigidTransformType::Pointer estimate;
+    if (mode == "xray")
+    {
+      XRayRegistrationOptions o;
+      o.NumberOfThreads = static_cast<unsigned>(threads);
+      estimate =
+        RegisterXRay(c.CT, c.Labels, level, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o).Transform;
+    }
+    else if (mode == "us")
+    {
+      UltrasoundRigidRegistrationOptions o;
+      o.MaximumNumberOfThreads = static_cast<unsigned>(threads);
+      o.Seed = static_cast<unsigned>(seed + t + 1);
+      estimate = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o).Transform;
+    }
+    else
+    {
+      GaussianRegistrationOptions o;
+      estimate = RegisterGaussian(c.CT, c.Labels, level, xrays, views, start, o).Transform;
+    }
+    trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    trial.TRE = VertebraTREs(c, estimate, levels);
+    trial.Success = true;
+    for (double e : trial.TRE)
+    {
+      trial.Success = trial.Success && e < successMM;
+    }
+    if (mode != "us")
+    {
+      trial.Success = mean(trial.TRE) < successMM;
+    }
+    results.push_back(trial);
+    progress->Report(double(t + 1) / trials);
+  }
+  progress->Done();
+
+  // The table.
+  std::vector<int> shown;
+  for (const auto & info : c.Info)
+  {
+    if (levels.empty() || std::find(levels.begin(), levels.end(), info.Label) != levels.end())
+    {
+      shown.push_back(info.Label);
+    }
+  }
+  std::vector<double> initial, final, seconds;
+  size_t              successes = 0;
+  for (const auto & r : results)
+  {
+    initial.push_back(r.InitialTRE);
+    final.push_back(mean(r.TRE));
+    seconds.push_back(r.Seconds);
+    successes += r.Success ? 1 : 0;
+  }
+  std::ostringstream md;
+  md << "# spinereg evaluate " << mode << "\n\n"
+     << "Case `" << dir << "`; " << protocol << "; " << trials << " starts, uniform +-" << rangeMM << " mm / +-"
+     << rangeDeg << " deg, seed " << seed << ".\n\n"
+     << "| measure | value |\n|---|---|\n"
+     << "| success rate | " << FormatNumber(100.0 * successes / trials, 1) << " % (" << successes << "/" << trials
+     << ") |\n"
+     << "| initial TRE mean (std) | " << FormatNumber(mean(initial), 2) << " (" << FormatNumber(stddev(initial), 2)
+     << ") mm |\n"
+     << "| final TRE mean (std), all trials | " << FormatNumber(mean(final), 2) << " ("
+     << FormatNumber(stddev(final), 2) << ") mm |\n"
+     << "| time per registration mean (std) | " << FormatNumber(mean(seconds), 2) << " ("
+     << FormatNumber(stddev(seconds), 2) << ") s |\n\n"
+     << "| vertebra | final TRE mean (mm) | std (mm) | successful trials' mean (mm) |\n|---|---|---|---|\n";
+  nlohmann::json j;
+  j["mode"] = mode;
+  j["data"] = dir;
+  j["protocol"] = protocol;
+  j["trials"] = trials;
+  j["seed"] = seed;
+  j["range_mm"] = rangeMM;
+  j["range_deg"] = rangeDeg;
+  j["success_rate"] = double(successes) / trials;
+  j["initial_tre_mean"] = mean(initial);
+  j["final_tre_mean"] = mean(final);
+  j["final_tre_std"] = stddev(final);
+  j["seconds_mean"] = mean(seconds);
+  for (size_t k = 0; k < shown.size(); ++k)
+  {
+    std::vector<double> all, ok;
+    for (const auto & r : results)
+    {
+      all.push_back(r.TRE[k]);
+      if (r.Success)
+      {
+        ok.push_back(r.TRE[k]);
+      }
+    }
+    md << "| " << VertebraName(shown[k]) << " | " << FormatNumber(mean(all), 2) << " | " << FormatNumber(stddev(all), 2)
+       << " | " << (ok.empty() ? std::string("-") : FormatNumber(mean(ok), 2)) << " |\n";
+    j["vertebrae"][VertebraName(shown[k])] = { { "tre_mean", mean(all) }, { "tre_std", stddev(all) } };
+  }
+  // Capture range: success by initial TRE.
+  md << "\n| initial TRE (mm) | trials | success |\n|---|---|---|\n";
+  for (int bin = 0; bin < 5; ++bin)
+  {
+    const double lo = 5.0 * bin, hi = bin == 4 ? 1e9 : 5.0 * (bin + 1);
+    size_t       n = 0, s = 0;
+    for (const auto & r : results)
+    {
+      if (r.InitialTRE >= lo && r.InitialTRE < hi)
+      {
+        ++n;
+        s += r.Success ? 1 : 0;
+      }
+    }
+    md << "| " << lo << (bin == 4 ? "+" : "-" + FormatNumber(hi, 0)) << " | " << n << " | "
+       << (n ? FormatNumber(100.0 * s / n, 1) + " %" : std::string("-")) << " |\n";
+  }
+  for (const auto & r : results)
+  {
+    j["trial_initial_tre"].push_back(r.InitialTRE);
+    j["trial_final_tre"].push_back(mean(r.TRE));
+    j["trial_success"].push_back(r.Success);
+    j["trial_seconds"].push_back(r.Seconds);
+  }
+  std::cout << md.str();
+  if (a.Has("out"))
+  {
+    WriteTextFileAtomic(a.Get("out"), md.str());
+  }
+  if (a.Has("json"))
+  {
+    WriteTextFileAtomic(a.Get("json"), j.dump(2) + "\n");
+  }
+  return 0;
+}
+} // namespace
+
+void
+AddEvaluateCommand(CommandList & commands)
+{
+  Command c;
+  c.Name = "evaluate";
+  c.Synopsis = "Random-start protocol on a case: success rate, TRE per vertebra, capture range, time.";
+  c.Description = "usage: spinereg evaluate xray|us|gaussian --data DIR [options]";
+  c.Options = {
+    { "data", "DIR", "case directory written by spinereg phantom", true },
+    { "trials", "N", "number of random starts", false, false, "10" },
+    { "seed", "S", "seed of the random starts", false, false, "1" },
+    { "range-mm", "X", "start offset bound per translation component", false, false, "10" },
+    { "range-deg", "Y", "start offset bound per rotation angle", false, false, "10" },
+    { "method", "M", "xray: vrt, vgr, vgc or nvgc", false, false, "vgc" },
+    { "level", "L3", "register one vertebra (xray, gaussian)", false, false, "xray: all; gaussian: the middle one" },
+    { "threads", "N", "threads per registration", false, false, "0 = all cores" },
+    { "out", "TABLE.md", "write the table as Markdown", false },
+    { "json", "TABLE.json", "write the results as JSON", false },
+  };
+  // The mode is the first word after "evaluate"; main() passes it as --mode-word.
+  c.Run = [](const Arguments & a) {
+    if (!a.Has("mode-word"))
+    {
+      throw UsageError("say what to evaluate: spinereg evaluate xray|us|gaussian --data DIR");
+    }
+    return runEvaluate(a, a.Get("mode-word"));
+  };
+  c.Options.push_back({ "mode-word", "MODE", "(the word after evaluate)", false });
+  commands.push_back(c);
+}
+
+} // namespace spinereg

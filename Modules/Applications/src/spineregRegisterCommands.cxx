@@ -1,0 +1,351 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// spinereg register-xray, register-us, register-gaussian: thin layers over the
+// library's registration functions (VolumeGradient, Ultrasound,
+// RadiativeGaussians), with the argument checks and outputs of cli-contract.md.
+#include "spineregArguments.h"
+
+#include "itkRadiativeGaussianRegistration.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkSpineRegXRayRegistration.h"
+
+#include <cmath>
+
+namespace spinereg
+{
+namespace
+{
+using namespace itk::spinereg;
+
+int
+parseLevel(const std::string & text)
+{
+  const int byName = VertebraLabelFromName(text);
+  if (byName > 0)
+  {
+    return byName;
+  }
+  size_t used = 0;
+  int    v = -1;
+  try
+  {
+    v = std::stoi(text, &used);
+  }
+  catch (...)
+  {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || v <= 0 || v > 255)
+  {
+    throw UsageError("--level must be a vertebra name such as L3 or a label value in [1, 255], not \"" + text + "\"");
+  }
+  return v;
+}
+
+unsigned
+parseThreads(const Arguments & a)
+{
+  const long t = a.GetInt("threads", 0);
+  if (t < 0 || t > 1024)
+  {
+    throw UsageError("--threads must be in [0, 1024] (0 = all cores)");
+  }
+  return static_cast<unsigned>(t);
+}
+
+struct CTInputs
+{
+  CTImageType::Pointer        CT;
+  LabelImageType::Pointer     Labels;
+  int                         Level{ 0 };
+  RigidTransformType::Pointer Init;
+};
+
+CTInputs
+readCTInputs(const Arguments & a, bool labelsRequired)
+{
+  CTInputs in;
+  in.CT = ReadImage<CTImageType>(a.Get("ct"), "CT");
+  CheckImageIsUsable(in.CT.GetPointer(), "CT \"" + a.Get("ct") + "\"");
+  if (a.Has("labels"))
+  {
+    in.Labels = ReadImage<LabelImageType>(a.Get("labels"), "label map");
+    CheckLabelMapMatches(in.CT, in.Labels);
+  }
+  else if (labelsRequired)
+  {
+    throw UsageError("--labels is required");
+  }
+  if (a.Has("level"))
+  {
+    if (!in.Labels)
+    {
+      throw UsageError("--level needs --labels");
+    }
+    in.Level = parseLevel(a.Get("level"));
+    GetLabelInfo(in.Labels, in.Level); // throws if the label is absent
+  }
+  if (a.Has("init"))
+  {
+    in.Init = ReadRigidTransform(a.Get("init"));
+  }
+  return in;
+}
+
+void
+readViews(const Arguments &                                a,
+          std::vector<ProjectionImageType::ConstPointer> & xrays,
+          std::vector<itk::XRayViewGeometry> &             views)
+{
+  const auto xs = a.GetAll("xray");
+  const auto vs = a.GetAll("view");
+  if (xs.size() != vs.size())
+  {
+    throw UsageError("give one --view per --xray (got " + std::to_string(xs.size()) + " X-rays and " +
+                     std::to_string(vs.size()) + " views)");
+  }
+  for (size_t k = 0; k < xs.size(); ++k)
+  {
+    auto view = ReadView(vs[k]);
+    auto xray = ReadImage<ProjectionImageType>(xs[k], "X-ray");
+    CheckImageIsUsable(xray.GetPointer(), "X-ray \"" + xs[k] + "\"");
+    view.CheckImageMatches(xray, "X-ray \"" + xs[k] + "\"");
+    xrays.push_back(xray.GetPointer());
+    views.push_back(view);
+  }
+}
+
+void
+writeResultTransform(const RigidTransformType * t, const std::string & out)
+{
+  WriteTransformAtomic(t, out);
+}
+
+int
+runRegisterXRay(const Arguments & a)
+{
+  const auto                                     in = readCTInputs(a, false);
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  std::vector<itk::XRayViewGeometry>             views;
+  readViews(a, xrays, views);
+  const auto        method = XRayRegistrationMethodFromString(a.Get("method"));
+  const auto        optimizerName = a.Get("optimizer", "best-neighbor");
+  XRayOptimizerEnum optimizer;
+  try
+  {
+    optimizer = XRayOptimizerFromString(optimizerName);
+  }
+  catch (const itk::ExceptionObject &)
+  {
+    throw UsageError("--optimizer must be best-neighbor or powell for register-xray, not \"" + optimizerName + "\"");
+  }
+  XRayRegistrationOptions options;
+  options.NumberOfThreads = parseThreads(a);
+  if (a.Has("max-evaluations"))
+  {
+    const long n = a.GetInt("max-evaluations", 0);
+    if (n < 1)
+    {
+      throw UsageError("--max-evaluations must be >= 1");
+    }
+    options.MaximumEvaluations = static_cast<unsigned>(n);
+  }
+  const auto result = RegisterXRay(in.CT, in.Labels, in.Level, xrays, views, method, optimizer, in.Init, options);
+  writeResultTransform(result.Transform, a.Get("out"));
+  if (a.Has("report"))
+  {
+    WriteTextFileAtomic(a.Get("report"), XRayRegistrationResultToJSON(result, method));
+  }
+  PrintStatus("register-xray",
+              "wrote " + a.Get("out") + " (" + XRayRegistrationMethodToString(method) + ", metric " +
+                std::to_string(result.MetricInitial) + " -> " + std::to_string(result.MetricFinal) + ", " +
+                std::to_string(result.Evaluations) + " evaluations, " + std::to_string(result.Seconds).substr(0, 5) +
+                " s)");
+  return 0;
+}
+
+int
+runRegisterUS(const Arguments & a)
+{
+  const std::string mode = a.Get("mode");
+  if (mode != "rigid" && mode != "groupwise")
+  {
+    throw UsageError("--mode must be rigid or groupwise");
+  }
+  if (mode == "groupwise")
+  {
+    throw UsageError("--mode groupwise is not in this build yet (it needs the Groupwise module); use --mode rigid");
+  }
+  if (a.Has("sigma"))
+  {
+    throw UsageError("--sigma applies to --mode groupwise only");
+  }
+  const auto in = readCTInputs(a, false);
+  auto       us = ReadImage<UltrasoundImageType>(a.Get("us"), "ultrasound");
+  CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + a.Get("us") + "\"");
+  const auto             d = a.GetNumbers("beam-direction", 3);
+  itk::Vector<double, 3> beam;
+  for (unsigned k = 0; k < 3; ++k)
+  {
+    beam[k] = d[k];
+  }
+  if (!(beam.GetNorm() > 1e-9))
+  {
+    throw UsageError("--beam-direction must be a non-zero vector");
+  }
+  beam.Normalize();
+  UltrasoundRigidRegistrationOptions options;
+  options.MaximumNumberOfThreads = parseThreads(a);
+  options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
+  const std::string optimizer = a.Get("optimizer", "one-plus-one");
+  if (optimizer != "one-plus-one")
+  {
+    throw UsageError("--optimizer for register-us supports one-plus-one in this build, not \"" + optimizer + "\"");
+  }
+  const auto result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
+  writeResultTransform(result.Transform, a.Get("out"));
+  if (a.Has("report"))
+  {
+    RegistrationReport r;
+    r.MetricInitial = result.MetricInitial;
+    r.MetricFinal = result.MetricFinal;
+    r.Evaluations = static_cast<long>(result.Evaluations);
+    r.Seconds = result.Seconds;
+    r.Converged = result.Converged;
+    r.StopReason = result.StopReason;
+    r.ExtraText["mode"] = mode;
+    r.ExtraText["metric"] = "-LC2";
+    WriteReportJSON(a.Get("report"), r);
+  }
+  PrintStatus("register-us",
+              "wrote " + a.Get("out") + " (-LC2 " + std::to_string(result.MetricInitial) + " -> " +
+                std::to_string(result.MetricFinal) + ", " + std::to_string(result.Evaluations) + " evaluations)");
+  return 0;
+}
+
+int
+runRegisterGaussian(const Arguments & a)
+{
+  const auto in = readCTInputs(a, true);
+  if (!a.Has("level"))
+  {
+    throw UsageError("--level is required");
+  }
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  std::vector<itk::XRayViewGeometry>             views;
+  readViews(a, xrays, views);
+  if (xrays.size() != 2)
+  {
+    throw UsageError("register-gaussian needs exactly two views (AP and lateral)");
+  }
+  GaussianRegistrationOptions options;
+  const auto                  result = RegisterGaussian(in.CT, in.Labels, in.Level, xrays, views, in.Init, options);
+  if (a.Has("reconstruction"))
+  {
+    WriteImageAtomic(result.Reconstruction.GetPointer(), a.Get("reconstruction"));
+  }
+  writeResultTransform(result.Transform, a.Get("out"));
+  if (a.Has("report"))
+  {
+    RegistrationReport r;
+    r.MetricInitial = result.MetricInitial;
+    r.MetricFinal = result.MetricFinal;
+    r.Evaluations = result.Evaluations;
+    r.Seconds = result.Seconds;
+    r.Converged = result.Converged;
+    r.StopReason = result.StopReason;
+    r.Extra["reconstruction_seconds"] = result.ReconstructionSeconds;
+    r.Extra["registration_seconds"] = result.RegistrationSeconds;
+    r.Extra["prior_seconds"] = result.PriorSeconds;
+    r.Extra["prior_psnr"] = result.PriorPSNR;
+    r.Extra["prior_ssim"] = result.PriorSSIM;
+    r.Extra["number_of_gaussians"] = result.NumberOfGaussians;
+    r.Extra["projection_ssim"] = result.ProjectionSSIM;
+    WriteReportJSON(a.Get("report"), r);
+  }
+  PrintStatus("register-gaussian",
+              "wrote " + a.Get("out") + " (" + std::to_string(result.NumberOfGaussians) + " Gaussians, " +
+                std::to_string(result.Seconds).substr(0, 5) + " s)");
+  return 0;
+}
+
+const OptionSpec kThreads{ "threads", "N", "number of threads", false, false, "0 = all cores" };
+} // namespace
+
+void
+AddRegisterCommands(CommandList & commands)
+{
+  {
+    Command c;
+    c.Name = "register-xray";
+    c.Synopsis = "Rigid 2D/3D registration of the CT (or one vertebra) to one or more X-ray views.";
+    c.Description = "Methods (Wein et al. 2005): vrt (ray-cast DRR + gradient correlation, the reference), vgr\n"
+                    "(volume gradient rendering), vgc (gradient splatting correlation, no DRR), nvgc (normalised\n"
+                    "VGC). OUT maps world (X-ray) points to CT points; its centre is the registered region's centroid.";
+    c.Options = {
+      { "ct", "CT", "CT in HU", true },
+      { "xray", "A.mha", "X-ray image (give one --view per --xray)", true, true },
+      { "view", "A.json", "view geometry of the X-ray before it", true, true },
+      { "labels", "L", "label map on the CT grid", false },
+      { "level", "N", "register one vertebra: its label value or name (L3)", false },
+      { "method", "M", "vrt, vgr, vgc or nvgc", true },
+      { "optimizer", "NAME", "best-neighbor or powell", false, false, "best-neighbor" },
+      { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
+      { "out", "T", "output transform (.tfm, .h5)", true },
+      { "report", "R.json", "write a JSON report", false },
+      { "max-evaluations", "N", "metric evaluation budget", false, false, "4000" },
+      kThreads,
+    };
+    c.Run = runRegisterXRay;
+    commands.push_back(c);
+  }
+  {
+    Command c;
+    c.Name = "register-us";
+    c.Synopsis = "Ultrasound-to-CT registration with LC2 (Gill 2009).";
+    c.Description = "rigid: OUT is one transform file mapping ultrasound world points to CT points.";
+    c.Options = {
+      { "ct", "CT", "CT in HU", true },
+      { "us", "US", "ultrasound volume", true },
+      { "beam-direction", "X,Y,Z", "beam direction of the linear probe (world)", true },
+      { "labels", "L", "label map on the CT grid (rotation centre)", false },
+      { "mode", "MODE", "rigid or groupwise", true },
+      { "sigma", "S", "weight of the biomechanical term (groupwise)", false, false, "1" },
+      { "optimizer", "NAME", "one-plus-one", false, false, "one-plus-one" },
+      { "init", "T0", "initial ultrasound-to-CT transform", false, false, "identity" },
+      { "out", "OUT", "output transform (rigid) or directory (groupwise)", true },
+      { "report", "R.json", "write a JSON report", false },
+      { "seed", "N", "optimiser seed", false, false, "1" },
+      kThreads,
+    };
+    c.Run = runRegisterUS;
+    commands.push_back(c);
+  }
+  {
+    Command c;
+    c.Name = "register-gaussian";
+    c.Synopsis = "Radiative-Gaussian reconstruction of a vertebra from biplanar X-rays, then 3D/3D registration.";
+    c.Options = {
+      { "ct", "CT", "CT in HU", true },
+      { "labels", "L", "label map on the CT grid", true },
+      { "level", "N", "the vertebra: label value or name (L3)", true },
+      { "xray", "A.mha", "X-ray image (exactly two, each followed by its --view)", true, true },
+      { "view", "A.json", "view geometry", true, true },
+      { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
+      { "out", "T", "output transform", true },
+      { "reconstruction", "R.nii.gz", "write the voxelized reconstruction (world grid)", false },
+      { "report", "R.json", "write a JSON report", false },
+    };
+    c.Run = runRegisterGaussian;
+    commands.push_back(c);
+  }
+}
+
+} // namespace spinereg
