@@ -351,12 +351,12 @@ main(int argc, char * argv[])
     const auto centreWorld = InvertRigid(truth)->TransformPoint(centroidCT);
     if (!protocol)
       return 0;
-    std::cout
-      << "\n## Protocol: " << trials << " random starts, uniform +-" << range << " mm / +-" << range
-      << " deg per parameter (seed " << seed << "), success = mTRE < 2 mm\n"
-      << "| method | views | trans mm mean (std) | rot deg mean (std) | mTRE mm mean (std) | success | median s "
-         "| mean evaluations |\n|---|---|---|---|---|---|---|---|"
-      << std::endl;
+    std::cout << "\n## Protocol: " << trials << " random starts, uniform +-" << range << " mm / +-" << range
+              << " deg per parameter (seed " << seed << "), success = mTRE < 2 mm\n"
+              << "| method | views | trans mm mean (std) | rot deg mean (std) | mTRE mm mean (std) | success | median "
+                 "s (optimisation only) "
+                 "| mean evaluations |\n|---|---|---|---|---|---|---|---|"
+              << std::endl;
     for (const auto & mname : methods)
     {
       const auto method = XRayRegistrationMethodFromString(mname);
@@ -364,7 +364,7 @@ main(int argc, char * argv[])
       {
         std::mt19937                           rng(seed * 7919 + nViews);
         std::uniform_real_distribution<double> uni(-1.0, 1.0);
-        std::vector<double>                    te, re, tre, secs, evals;
+        std::vector<double>                    te, re, tre, secs, opts, evals;
         unsigned                               ok = 0;
         for (unsigned t = 0; t < trials; ++t)
         {
@@ -389,13 +389,15 @@ main(int argc, char * argv[])
           re.push_back(e.RotationDegrees);
           tre.push_back(m);
           secs.push_back(r.Seconds);
+          opts.push_back(r.Seconds - r.PreprocessingSeconds);
           evals.push_back(static_cast<double>(r.Evaluations));
           ok += m < 2.0 ? 1 : 0;
         }
         std::cout << std::fixed << std::setprecision(2) << "| " << mname << " | " << nViews << " | " << Mean(te) << " ("
                   << Std(te) << ") | " << Mean(re) << " (" << Std(re) << ") | " << Mean(tre) << " (" << Std(tre)
-                  << ") | " << 100.0 * ok / trials << "% | " << std::setprecision(3) << Median(secs) << " | "
-                  << std::setprecision(0) << Mean(evals) << " |" << std::defaultfloat << std::endl;
+                  << ") | " << 100.0 * ok / trials << "% | " << std::setprecision(3) << Median(secs) << " ("
+                  << Median(opts) << ") | " << std::setprecision(0) << Mean(evals) << " |" << std::defaultfloat
+                  << std::endl;
       }
     }
   }
