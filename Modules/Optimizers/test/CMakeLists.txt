@@ -22,8 +22,14 @@ if(SPINEREG_STANDALONE)
       add_test(NAME ${_name}
         COMMAND ${MPIEXEC_EXECUTABLE} --allow-run-as-root --oversubscribe ${MPIEXEC_NUMPROC_FLAG} ${_np}
                 $<TARGET_FILE:itkMPIPopulationEvaluatorTest> ${_mode})
-      set_tests_properties(${_name} PROPERTIES LABELS "unit;mpi" TIMEOUT 60
-        ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_btl_vader_single_copy_mechanism=none;OMPI_MCA_rmaps_base_oversubscribe=1")
+      set(_env "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_btl_vader_single_copy_mechanism=none;OMPI_MCA_rmaps_base_oversubscribe=1")
+      if(SPINEREG_USE_SANITIZERS)
+        # OpenMPI's plugins (dlclosed at MPI_Finalize, so not suppressible by
+        # name) keep allocations until exit: no leak check for these
+        # processes; ASan and UBSan checks stay on.
+        list(APPEND _env "LSAN_OPTIONS=detect_leaks=0")
+      endif()
+      set_tests_properties(${_name} PROPERTIES LABELS "unit;mpi" TIMEOUT 60 ENVIRONMENT "${_env}")
     endforeach()
   else()
     if(NOT SPINEREG_HAS_MPI)
