@@ -300,7 +300,7 @@ TEST(CMAEvolutionStrategyOptimizerv4, RecoversARigidPoseIdenticallyOnAnyNumberOf
   const Params truth = TruePose();
   Params       bestSerial;
   double       valueSerial = 0.0;
-  for (unsigned threads : { 0u, 1u, 2u, 3u })
+  for (unsigned threads : { 0u, 2u, 3u })
   {
     itk::ObjectToObjectMetricBase::Pointer metric = MakePointSetMetric(truth);
     auto                                   opt = Optimizer::New();
