@@ -9,5 +9,10 @@ itk_module(SpineReg
     SpineRegCore
     SpineRegProjection
     SpineRegPhantom
+    SpineRegOptimizers
+    SpineRegVolumeGradient
+    SpineRegUltrasound
+    SpineRegRadiativeGaussians
+    SpineRegApplications
   EXCLUDE_FROM_DEFAULT
   DESCRIPTION "${DOCUMENTATION}")

@@ -13,7 +13,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 echo "test: release tests done after $(( $(date +%s) - start )) s"
 if [ "${SPINEREG_SKIP_SANITIZERS:-0}" != "1" ]; then
   asan="$here/build-asan"
-  cmake -S "$here" -B "$asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPINEREG_USE_SANITIZERS=ON \
+  cmake -S "$here" -B "$asan" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DSPINEREG_USE_SANITIZERS=ON \
     -DSPINEREG_BUILD_EXAMPLES=OFF -DSPINEREG_BUILD_BENCHMARKS=OFF >"$asan.configure.log" 2>&1 || {
     cat "$asan.configure.log"; exit 1; }
   drivers=$(cmake --build "$asan" --target help | sed -n 's/^\.\.\. \(SpineReg[A-Za-z]*TestDriver\)$/\1/p')
