@@ -154,7 +154,10 @@ TEST(SpineRegIO, AtomicWriteLeavesNoPartialFile)
   const std::string bad = tempPath("no-such-dir/ct.nii.gz");
   EXPECT_THROW(WriteImageAtomic(img.GetPointer(), bad), itk::ExceptionObject);
   EXPECT_FALSE(std::filesystem::exists(bad));
-  const std::string good = tempPath("ct.nii.gz");
+  // A folder of its own: other tests write (atomically) into the shared one
+  // at the same time when CTest runs in parallel.
+  std::filesystem::create_directories(std::filesystem::path(tempPath("atomic")));
+  const std::string good = tempPath("atomic/ct.nii.gz");
   WriteImageAtomic(img.GetPointer(), good);
   auto back = ReadImage<CTImageType>(good, "CT");
   EXPECT_EQ(back->GetLargestPossibleRegion().GetSize()[2], 4u);
