@@ -14,8 +14,19 @@
 #include "itkSpineRegDRR.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegPhantomCase.h"
+#include "itkRadiativeGaussianRegistration.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkSpineRegXRayRegistration.h"
+#include "itkUltrasoundAcquisitionSimulator.h"
+#include "spineregEvaluate.h"
 
+#include <fstream>
+#include <random>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
 #include <chrono>
+#include <functional>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -114,6 +125,14 @@ runDemo(const Arguments & a)
   auto t0 = std::chrono::steady_clock::now();
   WritePhantomCase(caseDir, options);
   progress->Done();
+  progress->SetStage("demo", "phantom: ultrasound");
+  {
+    UltrasoundCaseOptions us;
+    us.NumberOfWorkUnits = options.NumberOfWorkUnits;
+    WriteUltrasoundCase(caseDir, options, us);
+  }
+  progress->Report(1.0);
+  progress->Done();
   summary.push_back({ "phantom (" + options.Preset + ", " + options.Levels + ")",
                       "case written to " + caseDir,
                       FormatNumber(seconds(t0), 1) + " s" });
@@ -176,6 +195,143 @@ runDemo(const Arguments & a)
   report.Table(
     { "view", "detector", "DRR time (ms)", "NCC at identity", "NCC at truth", "GC at identity", "GC at truth" },
     drrRows);
+
+  // 3. Registrations from one displaced start (the truth seen through a random
+  //    +-8 mm / +-6 deg offset, seeded), each method reporting its TRE.
+  auto                                           evalCase = LoadEvaluationCase(caseDir);
+  std::vector<ProjectionImageType::ConstPointer> xrays;
+  std::vector<itk::XRayViewGeometry>             views;
+  for (const std::string v : { "ap", "lat" })
+  {
+    views.push_back(ReadView(caseDir + "/view_" + v + ".json"));
+    xrays.push_back(ReadImage<ProjectionImageType>(caseDir + "/xray_" + v + ".mha", "X-ray").GetPointer());
+  }
+  itk::Point<double, 3> spineCentre;
+  spineCentre.Fill(0.0);
+  for (const auto & info : evalCase.Info)
+  {
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      spineCentre[d] += info.Centroid[d] / evalCase.Info.size();
+    }
+  }
+  const auto   worldCentre = InvertRigid(truth.Global)->TransformPoint(spineCentre);
+  std::mt19937 rng(options.Seed + 101);
+  const auto   start = PerturbedStart(truth.Global, worldCentre, 8.0, 6.0, rng);
+  auto         meanTRE = [&](const RigidTransformType * t, const std::vector<int> & levels) {
+    const auto v = VertebraTREs(evalCase, t, levels);
+    double     m = 0;
+    for (double e : v)
+    {
+      m += e / v.size();
+    }
+    return m;
+  };
+  const double startTRE = meanTRE(start, {});
+  report.Section("Registration",
+                 "Every method starts from the same displaced pose (mean TRE " + FormatNumber(startTRE, 1) +
+                   " mm over the vertebrae); TRE is the RMS error over the 8 bounding-box corners of each vertebra, "
+                   "against the phantom's ground truth.");
+  std::vector<std::vector<std::string>> regRows;
+  auto runStage = [&](const std::string & name, const std::function<std::string()> & body) {
+    progress->SetStage("demo", name);
+    const auto t = std::chrono::steady_clock::now();
+    try
+    {
+      const std::string result = body();
+      progress->Report(1.0);
+      progress->Done();
+      summary.push_back({ name, result, FormatNumber(seconds(t), 1) + " s" });
+    }
+    catch (const std::exception & e)
+    {
+      progress->Done("failed");
+      std::string why = e.what();
+      if (const auto * ie = dynamic_cast<const itk::ExceptionObject *>(&e))
+      {
+        why = ie->GetDescription();
+      }
+      std::replace(why.begin(), why.end(), '\n', ' ');
+      summary.push_back({ name, "failed: " + why.substr(0, 120), FormatNumber(seconds(t), 1) + " s" });
+      regRows.push_back({ name, FormatNumber(startTRE, 2), "failed", "-", FormatNumber(seconds(t), 1) });
+    }
+  };
+  for (const auto method : { XRayRegistrationMethodEnum::VGC, XRayRegistrationMethodEnum::NormalizedVGC })
+  {
+    const std::string name = "X-ray " + XRayRegistrationMethodToString(method) + " biplanar";
+    runStage(name, [&]() {
+      XRayRegistrationOptions o;
+      o.NumberOfThreads = options.NumberOfWorkUnits;
+      const auto r =
+        RegisterXRay(ct, evalCase.Labels, 0, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o);
+      const double tre = meanTRE(r.Transform, {});
+      regRows.push_back({ name,
+                          FormatNumber(startTRE, 2),
+                          FormatNumber(tre, 2),
+                          std::to_string(r.Evaluations),
+                          FormatNumber(r.Seconds, 1) });
+      if (method == XRayRegistrationMethodEnum::VGC)
+      {
+        // Overlay of DRR edges before (red) and after (green) on the AP X-ray.
+        auto before = RenderDRR(ct, views[0], start, DRROptions());
+        auto after = RenderDRR(ct, views[0], r.Transform, DRROptions());
+        auto overlay = ToRGB(xrays[0], 1, 99.5);
+        OverlayEdges(overlay, GradientMagnitude(before), 0.25, 230, 40, 40);
+        OverlayEdges(overlay, GradientMagnitude(after), 0.25, 40, 220, 60);
+        WritePNG(overlay, out + "/registration_xray_ap.png");
+        WriteTransformAtomic(r.Transform, out + "/xray_vgc.tfm");
+      }
+      return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm, " +
+             std::to_string(r.Evaluations) + " evaluations";
+    });
+  }
+  if (std::ifstream(caseDir + "/us.json"))
+  {
+    runStage("ultrasound rigid (LC2)", [&]() {
+      auto           us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
+      std::ifstream  in(caseDir + "/us.json");
+      nlohmann::json j;
+      in >> j;
+      itk::Vector<double, 3> beam;
+      for (unsigned k = 0; k < 3; ++k)
+      {
+        beam[k] = j.at("beam_direction").at(k).get<double>();
+      }
+      UltrasoundRigidRegistrationOptions o;
+      o.MaximumNumberOfThreads = options.NumberOfWorkUnits;
+      const auto   r = RegisterUltrasoundRigid(ct, us, beam, evalCase.Labels, start, o);
+      const double tre = meanTRE(r.Transform, {});
+      regRows.push_back({ "ultrasound rigid (LC2)",
+                          FormatNumber(startTRE, 2),
+                          FormatNumber(tre, 2),
+                          std::to_string(r.Evaluations),
+                          FormatNumber(r.Seconds, 1) });
+      return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm, -LC2 " +
+             FormatNumber(r.MetricInitial, 3) + " -> " + FormatNumber(r.MetricFinal, 3);
+    });
+  }
+  {
+    const int         level = evalCase.Info[evalCase.Info.size() / 2].Label;
+    const std::string name = "Gaussian route " + VertebraName(level);
+    runStage(name, [&]() {
+      const auto   r = RegisterGaussian(ct, evalCase.Labels, level, xrays, views, start, GaussianRegistrationOptions());
+      const double before = meanTRE(start, { level });
+      const double tre = meanTRE(r.Transform, { level });
+      regRows.push_back({ name,
+                          FormatNumber(before, 2),
+                          FormatNumber(tre, 2),
+                          std::to_string(r.Evaluations),
+                          FormatNumber(r.Seconds, 1) });
+      return "TRE " + FormatNumber(before, 1) + " -> " + FormatNumber(tre, 2) + " mm, " +
+             std::to_string(r.NumberOfGaussians) + " Gaussians";
+    });
+  }
+  report.Table({ "method", "start TRE (mm)", "final TRE (mm)", "evaluations", "time (s)" }, regRows);
+  if (std::ifstream(out + "/registration_xray_ap.png"))
+  {
+    report.Figure({ "registration_xray_ap.png" },
+                  { "AP X-ray with DRR edges at the start (red) and after biplanar VGC registration (green)" });
+  }
 
   report.Section("Summary");
   std::vector<std::vector<std::string>> rows;
