@@ -16,7 +16,9 @@ if [ "${SPINEREG_SKIP_SANITIZERS:-0}" != "1" ]; then
   cmake -S "$here" -B "$asan" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DSPINEREG_USE_SANITIZERS=ON \
     -DSPINEREG_BUILD_EXAMPLES=OFF -DSPINEREG_BUILD_BENCHMARKS=OFF >"$asan.configure.log" 2>&1 || {
     cat "$asan.configure.log"; exit 1; }
-  drivers=$(cmake --build "$asan" --target help | sed -n 's/^\.\.\. \(SpineReg[A-Za-z]*TestDriver\)$/\1/p')
+  # Every executable that carries "unit" tests: the per-module drivers and
+  # stand-alone test programs (the MPI test runs under mpirun).
+  drivers=$(cmake --build "$asan" --target help | sed -n 's/^\.\.\. \(SpineReg[A-Za-z]*TestDriver\|itk[A-Za-z]*Test\)$/\1/p')
   cmake --build "$asan" -j "$(nproc)" --target $drivers
   export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   ( cd "$asan" && ctest --output-on-failure -j "$(nproc)" -L unit --timeout 900 )
