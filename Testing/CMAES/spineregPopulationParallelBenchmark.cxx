@@ -156,7 +156,7 @@ main(int argc, char * argv[])
     opt->SetSeed(1);
     opt->SetPopulationEvaluator(evaluator);
     const std::clock_t c0 = std::clock();
-    const auto        t0 = std::chrono::steady_clock::now();
+    const auto         t0 = std::chrono::steady_clock::now();
     opt->StartOptimization();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC; // this process, all threads
