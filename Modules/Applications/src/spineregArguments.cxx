@@ -210,6 +210,17 @@ Arguments::GetNumbers(const std::string & name, size_t n, const std::vector<doub
   return this->Has(name) ? this->GetNumbers(name, n) : fallback;
 }
 
+unsigned
+ParseThreads(const Arguments & a)
+{
+  const long t = a.GetInt("threads", 0);
+  if (t < 0 || t > 1024)
+  {
+    throw UsageError("--threads must be in [0, 1024] (0 = all cores)");
+  }
+  return static_cast<unsigned>(t);
+}
+
 // ------------------------------------------------------------ progress
 
 ProgressPrinter::ProgressPrinter()

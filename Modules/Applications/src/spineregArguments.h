@@ -85,6 +85,10 @@ private:
   std::map<std::string, OptionSpec>               m_Specs;
 };
 
+/** --threads N: 0 (all cores) to 1024; throws UsageError otherwise. */
+unsigned
+ParseThreads(const Arguments & a);
+
 /** Parses a double strictly (the whole string, finite); throws UsageError naming `what`. */
 double
 ParseDouble(const std::string & text, const std::string & what);

@@ -16,6 +16,7 @@
 #include "itkSpineRegPhantomCase.h"
 #include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegUltrasoundRegistration.h"
+#include "itkGradientImageSimilarity.h"
 #include "itkSpineRegXRayRegistration.h"
 #include "itkUltrasoundAcquisitionSimulator.h"
 #include "spineregEvaluate.h"
@@ -47,20 +48,8 @@ seconds(std::chrono::steady_clock::time_point t0)
 double
 ncc(const ProjectionImageType * a, const ProjectionImageType * b)
 {
-  const size_t  n = a->GetBufferedRegion().GetNumberOfPixels();
-  const float * p = a->GetBufferPointer();
-  const float * q = b->GetBufferPointer();
-  double        sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
-  for (size_t k = 0; k < n; ++k)
-  {
-    sa += p[k];
-    sb += q[k];
-    saa += double(p[k]) * p[k];
-    sbb += double(q[k]) * q[k];
-    sab += double(p[k]) * q[k];
-  }
-  const double va = saa - sa * sa / n, vb = sbb - sb * sb / n, cab = sab - sa * sb / n;
-  return (va > 0 && vb > 0) ? cab / std::sqrt(va * vb) : 0.0;
+  return NormalizedCrossCorrelation(
+    a->GetBufferPointer(), b->GetBufferPointer(), a->GetBufferedRegion().GetNumberOfPixels());
 }
 
 /** Gradient correlation: mean NCC of the row and column differences. */

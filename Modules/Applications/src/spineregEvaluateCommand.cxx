@@ -147,12 +147,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
   {
     throw UsageError("--range-mm and --range-deg must be >= 0");
   }
-  const long threads = a.GetInt("threads", 0);
-  if (threads < 0)
-  {
-    throw UsageError("--threads must be >= 0");
-  }
-  auto c = LoadEvaluationCase(dir);
+  const unsigned threads = ParseThreads(a);
+  auto           c = LoadEvaluationCase(dir);
 
   // What is registered, and what counts as success.
   std::vector<int>                               levels;
@@ -268,14 +264,14 @@ runEvaluate(const Arguments & a, const std::string & mode)
     if (mode == "xray")
     {
       XRayRegistrationOptions o;
-      o.NumberOfThreads = static_cast<unsigned>(threads);
+      o.NumberOfThreads = threads;
       estimate =
         RegisterXRay(c.CT, c.Labels, level, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o).Transform;
     }
     else if (mode == "us")
     {
       UltrasoundRigidRegistrationOptions o;
-      o.MaximumNumberOfThreads = static_cast<unsigned>(threads);
+      o.MaximumNumberOfThreads = threads;
       o.Seed = static_cast<unsigned>(seed + t + 1);
       estimate = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o).Transform;
     }

@@ -54,12 +54,7 @@ PhantomOptionsFromArguments(const Arguments & a)
   o.PhotonsPerPixel = a.GetDouble("photons", o.PhotonsPerPixel);
   o.ScatterToPrimaryRatio = a.GetDouble("scatter", o.ScatterToPrimaryRatio);
   o.TubeVoltageKVp = a.GetDouble("kvp", o.TubeVoltageKVp);
-  const long threads = a.GetInt("threads", 0);
-  if (threads < 0)
-  {
-    throw UsageError("--threads must be >= 0");
-  }
-  o.NumberOfWorkUnits = static_cast<unsigned>(threads);
+  o.NumberOfWorkUnits = ParseThreads(a);
   return o;
 }
 

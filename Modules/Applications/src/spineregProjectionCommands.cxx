@@ -48,12 +48,7 @@ runDRR(const Arguments & a)
   {
     throw UsageError("--mu-water must be positive");
   }
-  const long threads = a.GetInt("threads", 0);
-  if (threads < 0)
-  {
-    throw UsageError("--threads must be >= 0 (0 = all cores)");
-  }
-  options.NumberOfThreads = static_cast<unsigned>(threads);
+  options.NumberOfThreads = ParseThreads(a);
   const auto t0 = std::chrono::steady_clock::now();
   auto       drr = RenderDRR(ct, view, transform.GetPointer(), options);
   const auto t1 = std::chrono::steady_clock::now();

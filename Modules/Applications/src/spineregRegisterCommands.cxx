@@ -49,17 +49,6 @@ parseLevel(const std::string & text)
   return v;
 }
 
-unsigned
-parseThreads(const Arguments & a)
-{
-  const long t = a.GetInt("threads", 0);
-  if (t < 0 || t > 1024)
-  {
-    throw UsageError("--threads must be in [0, 1024] (0 = all cores)");
-  }
-  return static_cast<unsigned>(t);
-}
-
 struct CTInputs
 {
   CTImageType::Pointer        CT;
@@ -147,7 +136,7 @@ runRegisterXRay(const Arguments & a)
     throw UsageError("--optimizer must be best-neighbor or powell for register-xray, not \"" + optimizerName + "\"");
   }
   XRayRegistrationOptions options;
-  options.NumberOfThreads = parseThreads(a);
+  options.NumberOfThreads = ParseThreads(a);
   if (a.Has("max-evaluations"))
   {
     const long n = a.GetInt("max-evaluations", 0);
@@ -202,7 +191,7 @@ runRegisterUS(const Arguments & a)
   }
   beam.Normalize();
   UltrasoundRigidRegistrationOptions options;
-  options.MaximumNumberOfThreads = parseThreads(a);
+  options.MaximumNumberOfThreads = ParseThreads(a);
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
   const std::string optimizer = a.Get("optimizer", "one-plus-one");
   if (optimizer != "one-plus-one")
