@@ -196,6 +196,30 @@ public:
       const float *         ultrasound = nullptr,
       LC2Moments *          moments = nullptr);
 
+  /** Runs the simulation on a CT that the caller has already sampled on the
+   * grid, instead of resampling one CT through one transform: the seam for
+   * callers that build the moving CT themselves (the groupwise compositing of
+   * per-vertebra transforms). Prepare() still needs SetCT (it validates the CT
+   * and its grid): set the CT the caller samples from.
+   * \param huOnGrid HU per grid voxel (NumberOfVoxels values, ITK buffer order);
+   *        only the voxels inside the row ranges (GetRowRange) are read
+   * \param overlapOnGrid non-zero where the sampled CT covers the voxel
+   * The other parameters are those of Run. */
+  void
+  RunOnSampledCT(const float *         huOnGrid,
+                 const unsigned char * overlapOnGrid,
+                 float *               reflection,
+                 float *               mapped,
+                 unsigned char *       label,
+                 const float *         ultrasound = nullptr,
+                 LC2Moments *          moments = nullptr);
+
+  /** The voxels [lo, hi) along grid axis 0 of grid row `row` = i1 + n1 i2 that
+   * the simulation reads (the mask dilated by one voxel); lo == hi when the row
+   * is not needed. Valid after Prepare(). */
+  void
+  GetRowRange(SizeValueType row, int & lo, int & hi) const;
+
   SizeValueType
   GetNumberOfVoxels() const
   {
@@ -216,6 +240,14 @@ public:
 private:
   void
   Resample(const TransformType * transform);
+  void
+  March(const float *         hu,
+        const unsigned char * ov,
+        float *               reflection,
+        float *               mapped,
+        unsigned char *       label,
+        const float *         ultrasound,
+        LC2Moments *          moments);
 
   const CTImageType *                m_CT{ nullptr };
   ImageBase<3>::SizeType             m_Size{ { 0, 0, 0 } };

@@ -546,6 +546,50 @@ UltrasoundSimulationKernel::Run(const TransformType * transform,
     itkGenericExceptionMacro(<< "ultrasound simulation: no transform set");
   }
   Resample(transform);
+  March(m_HU.data(), m_Overlap.data(), reflection, mapped, label, ultrasound, moments);
+}
+
+void
+UltrasoundSimulationKernel::RunOnSampledCT(const float *         huOnGrid,
+                                           const unsigned char * overlapOnGrid,
+                                           float *               reflection,
+                                           float *               mapped,
+                                           unsigned char *       label,
+                                           const float *         ultrasound,
+                                           LC2Moments *          moments)
+{
+  if (!m_Prepared)
+  {
+    Prepare();
+  }
+  if (!huOnGrid || !overlapOnGrid)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: RunOnSampledCT needs the sampled CT and its overlap flags");
+  }
+  March(huOnGrid, overlapOnGrid, reflection, mapped, label, ultrasound, moments);
+}
+
+void
+UltrasoundSimulationKernel::GetRowRange(SizeValueType row, int & lo, int & hi) const
+{
+  if (!m_Prepared || row >= m_RowLo.size())
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: GetRowRange needs Prepare() and a row below "
+                             << m_RowLo.size());
+  }
+  lo = m_RowLo[row];
+  hi = m_RowHi[row];
+}
+
+void
+UltrasoundSimulationKernel::March(const float *         hu,
+                                  const unsigned char * ov,
+                                  float *               reflection,
+                                  float *               mapped,
+                                  unsigned char *       label,
+                                  const float *         ultrasound,
+                                  LC2Moments *          moments)
+{
 
   const long     n[3] = { static_cast<long>(m_Size[0]), static_cast<long>(m_Size[1]), static_cast<long>(m_Size[2]) };
   const long     st[3] = { 1, n[0], n[0] * n[1] };
@@ -575,8 +619,6 @@ UltrasoundSimulationKernel::Run(const TransformType * transform,
   const double *        Minv = m_PhysicalToIndex;
   const auto            org = m_Origin;
   const auto            apex = m_Probe.Apex;
-  const float *         hu = m_HU.data();
-  const unsigned char * ov = m_Overlap.data();
   const unsigned char * mask = m_Mask.data();
   const bool            wantMoments = ultrasound && moments;
   if (wantMoments)

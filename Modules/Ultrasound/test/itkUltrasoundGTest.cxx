@@ -12,6 +12,7 @@
 
 #include "itkEuler3DTransform.h"
 #include "itkImageRegionIteratorWithIndex.h"
+#include "itkLinearInterpolateImageFunction.h"
 #include "itkTranslationTransform.h"
 
 #include <gtest/gtest.h>
@@ -909,4 +910,79 @@ TEST(UltrasoundSimulation, AirOutsideTheMaskMakesNoInterface)
   kernel.Run(identity, nullptr, nullptr, label.data());
   EXPECT_EQ(at(4), itk::spinereg::UltrasoundBoneInterface);
   EXPECT_EQ(at(12), itk::spinereg::UltrasoundOccluded);
+}
+
+TEST(UltrasoundSimulation, RunOnSampledCTEqualsRunThroughTheTransform)
+{
+  // The seam for callers that sample the CT themselves (groupwise compositing):
+  // feeding the kernel the CT resampled on the grid by hand must give the same
+  // reflection, labels and LC2 moments as resampling through the transform.
+  auto scene = MakeSpineScene();
+  auto us = MakeImage<UltrasoundImageType>(40, 44, 36, 1.2, 0.0f);
+  auto t = itk::Euler3DTransform<double>::New();
+  t->SetRotation(0.05, -0.04, 0.1);
+  t->SetTranslation(Vec(3, -2, 1));
+  itk::spinereg::UltrasoundSimulationKernel kernel;
+  kernel.SetCT(scene.CT);
+  kernel.SetGridFromImage(us);
+  kernel.SetProbe(itk::spinereg::UltrasoundProbeGeometry::MakeLinear(Vec(0.1, 0.2, 1.0)));
+  kernel.Prepare();
+  const auto         n = kernel.GetNumberOfVoxels();
+  std::vector<float> uval(n);
+  for (size_t v = 0; v < n; ++v)
+  {
+    uval[v] = static_cast<float>((v * 7919) % 255);
+  }
+  std::vector<float>         r1(n), r2(n), p1(n), p2(n);
+  std::vector<unsigned char> l1(n), l2(n);
+  itk::spinereg::LC2Moments  m1, m2;
+  kernel.Run(t, r1.data(), p1.data(), l1.data(), uval.data(), &m1);
+
+  // Sample by hand: trilinear through the transform, with ITK's interpolator.
+  auto interpolator = itk::LinearInterpolateImageFunction<CTImageType, double>::New();
+  interpolator->SetInputImage(scene.CT);
+  std::vector<float>         hu(n, 0.0f);
+  std::vector<unsigned char> ov(n, 0);
+  const auto                 size = us->GetLargestPossibleRegion().GetSize();
+  size_t                     sampled = 0;
+  for (size_t row = 0; row < size[1] * size[2]; ++row)
+  {
+    int lo, hi;
+    kernel.GetRowRange(row, lo, hi);
+    for (int i0 = lo; i0 < hi; ++i0)
+    {
+      UltrasoundImageType::IndexType idx = {
+        { i0, static_cast<long>(row % size[1]), static_cast<long>(row / size[1]) }
+      };
+      UltrasoundImageType::PointType x;
+      us->TransformIndexToPhysicalPoint(idx, x);
+      const auto   y = t->TransformPoint(x);
+      const size_t v = row * size[0] + i0;
+      if (interpolator->IsInsideBuffer(y))
+      {
+        hu[v] = static_cast<float>(interpolator->Evaluate(y));
+        ov[v] = 1;
+      }
+      ++sampled;
+    }
+  }
+  ASSERT_GT(sampled, n / 2);
+  // Overwrite the kernel's own resampled CT, so only the given buffers can reproduce r1.
+  kernel.Run(itk::Euler3DTransform<double>::New(), nullptr, nullptr, nullptr);
+  kernel.RunOnSampledCT(hu.data(), ov.data(), r2.data(), p2.data(), l2.data(), uval.data(), &m2);
+  size_t labelDiffs = 0;
+  double maxR = 0.0;
+  for (size_t v = 0; v < n; ++v)
+  {
+    labelDiffs += l1[v] != l2[v] ? 1 : 0;
+    maxR = std::max(maxR, std::abs(double(r1[v]) - r2[v]));
+  }
+  // Edge voxels may differ in the overlap test (ITK's inside-buffer vs the
+  // kernel's edge clamp) and the float vs double sampling; nothing else.
+  EXPECT_LT(labelDiffs, n / 200);
+  EXPECT_LT(maxR, 0.05);
+  EXPECT_NEAR(m1.GetTotalCount(), m2.GetTotalCount(), 0.01 * m1.GetTotalCount());
+  EXPECT_THROW(kernel.RunOnSampledCT(nullptr, ov.data(), r2.data(), nullptr, nullptr), itk::ExceptionObject);
+  int lo, hi;
+  EXPECT_THROW(kernel.GetRowRange(n, lo, hi), itk::ExceptionObject);
 }
