@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs what SpineReg needs on Debian 12 (bookworm) from Debian's archive.
 # Runs as root (CI, containers) or through sudo. Idempotent.
+# libvtk9-dev is optional for the build (Modules/Visualization is skipped
+# without it); xvfb gives its off-screen renderings an X display in CI.
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config git
@@ -9,6 +11,7 @@ packages=(
   libopenmpi-dev openmpi-bin
   plastimatch
   python3 python3-numpy python3-cmaes
+  libvtk9-dev xvfb xauth
 )
 missing=()
 for p in "${packages[@]}"; do

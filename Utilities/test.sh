@@ -9,7 +9,17 @@ start=$(date +%s)
 bash "$here/Utilities/build.sh"
 echo "test: release build took $(( $(date +%s) - start )) s"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-( cd "$here/build" && ctest --output-on-failure -j "$(nproc)" --timeout 900 )
+# Off-screen VTK rendering (Modules/Visualization, the demo's 3D pictures)
+# needs an X display with Debian's VTK: without one, run the tests on Xvfb,
+# and make the rendering tests fail rather than skip when it is there.
+display=()
+if [ -z "${DISPLAY:-}" ] && command -v xvfb-run >/dev/null 2>&1; then
+  display=(xvfb-run -a -s "-screen 0 1280x1024x24")
+fi
+if [ -n "${DISPLAY:-}" ] || [ ${#display[@]} -gt 0 ]; then
+  export SPINEREG_REQUIRE_RENDERING=1
+fi
+( cd "$here/build" && "${display[@]}" ctest --output-on-failure -j "$(nproc)" --timeout 900 )
 echo "test: release tests done after $(( $(date +%s) - start )) s"
 if [ "${SPINEREG_SKIP_SANITIZERS:-0}" != "1" ]; then
   asan="$here/build-asan"
@@ -21,6 +31,6 @@ if [ "${SPINEREG_SKIP_SANITIZERS:-0}" != "1" ]; then
   drivers=$(cmake --build "$asan" --target help | sed -n 's/^\.\.\. \(SpineReg[A-Za-z]*TestDriver\|itk[A-Za-z]*Test\)$/\1/p')
   cmake --build "$asan" -j "$(nproc)" --target $drivers
   export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  ( cd "$asan" && ctest --output-on-failure -j "$(nproc)" -L unit --timeout 900 )
+  ( cd "$asan" && "${display[@]}" ctest --output-on-failure -j "$(nproc)" -L unit --timeout 900 )
   echo "test: sanitizer unit tests done after $(( $(date +%s) - start )) s"
 fi
