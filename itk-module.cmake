@@ -12,6 +12,7 @@ itk_module(SpineReg
     SpineRegOptimizers
     SpineRegVolumeGradient
     SpineRegUltrasound
+    SpineRegGroupwise
     SpineRegRadiativeGaussians
     SpineRegApplications
   EXCLUDE_FROM_DEFAULT

@@ -1,0 +1,7 @@
+project(SpineRegGroupwise)
+if(SPINEREG_STANDALONE)
+  spinereg_module_impl()
+else()
+  find_package(nlohmann_json 3.2 REQUIRED)
+  itk_module_impl()
+endif()

@@ -1,0 +1,227 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkGroupwiseLC2Metric_h
+#define itkGroupwiseLC2Metric_h
+
+#include "SpineRegGroupwiseExport.h"
+#include "itkLC2Moments.h"
+#include "itkObjectToObjectMetricBase.h"
+#include "itkUltrasoundSimulationKernel.h"
+#include "itkVertebraCompositingFilter.h"
+#include "itkVertebraRigidParameterization.h"
+
+#include <vector>
+
+namespace itk
+{
+/** \class GroupwiseLC2Metric
+ * \brief -LC2 between an ultrasound volume and the simulation of a CT
+ * recomposed from per-vertebra rigid blocks (Gill 2009, section 3.2), as a v4
+ * metric of the 6 n block parameters.
+ *
+ * Every evaluation composes the blocks' sub-volumes on the evaluation grid
+ * (VertebraCompositingFilter::Composite, only in the rows and row ranges the
+ * simulation reads: UltrasoundSimulationKernel::GetRowRange), then runs the
+ * ultrasound simulation on that sampled CT (RunOnSampledCT) and computes LC2
+ * from its moments (ComputeLC2FromMoments). The evaluation grid is the
+ * ultrasound block-averaged by EvaluationShrinkFactor, as in LC2Metric (tau
+ * scaled by 1/s). Poses overlapping fewer than MinimumOverlapFraction of the
+ * field-of-view voxels return NoOverlapValue.
+ *
+ * The derivative is by central finite differences (2 x 6 n evaluations);
+ * population optimisers (CMA-ES) do not need it. GetValue() is not
+ * thread-safe: Clone() per thread (a clone shares the prepared, read-only
+ * compositing engine and the ultrasound; it owns a deep copy of the
+ * parameterization and its scratch buffers; SetMaximumNumberOfThreads(1) on
+ * clones).
+ *
+ * \ingroup SpineRegGroupwise
+ */
+class SpineRegGroupwise_EXPORT GroupwiseLC2Metric : public ObjectToObjectMetricBase
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(GroupwiseLC2Metric);
+
+  using Self = GroupwiseLC2Metric;
+  using Superclass = ObjectToObjectMetricBase;
+  using Pointer = SmartPointer<Self>;
+  using ConstPointer = SmartPointer<const Self>;
+
+  itkNewMacro(Self);
+  itkTypeMacro(GroupwiseLC2Metric, ObjectToObjectMetricBase);
+
+  using FixedImageType = spinereg::UltrasoundImageType;
+  using MovingImageType = spinereg::CTImageType;
+  using LabelImageType = spinereg::LabelImageType;
+  using MaskImageType = spinereg::UltrasoundMaskImageType;
+  using MeasureType = Superclass::MeasureType;
+  using DerivativeType = Superclass::DerivativeType;
+  using ParametersType = Superclass::ParametersType;
+  using NumberOfParametersType = Superclass::NumberOfParametersType;
+
+  /** The ultrasound volume (fixed). */
+  itkSetConstObjectMacro(FixedImage, FixedImageType);
+  itkGetConstObjectMacro(FixedImage, FixedImageType);
+  /** The CT in HU (moving). */
+  itkSetConstObjectMacro(MovingImage, MovingImageType);
+  itkGetConstObjectMacro(MovingImage, MovingImageType);
+  /** The CT's vertebra labels (same grid as the CT). */
+  itkSetConstObjectMacro(LabelImage, LabelImageType);
+  itkGetConstObjectMacro(LabelImage, LabelImageType);
+  /** Optional field-of-view mask on the ultrasound grid. */
+  itkSetConstObjectMacro(FixedImageMask, MaskImageType);
+  itkGetConstObjectMacro(FixedImageMask, MaskImageType);
+  /** The blocks (world -> CT per vertebra); their parameters are the metric's. */
+  itkSetObjectMacro(Parameterization, VertebraRigidParameterization);
+  itkGetModifiableObjectMacro(Parameterization, VertebraRigidParameterization);
+
+  /** Probe geometry; or the beam direction of a linear probe. */
+  void
+  SetProbeGeometry(const spinereg::UltrasoundProbeGeometry & probe)
+  {
+    m_ProbeGeometry = probe;
+    this->Modified();
+  }
+  void
+  SetBeamDirection(const Vector<double, 3> & d)
+  {
+    m_ProbeGeometry = spinereg::UltrasoundProbeGeometry::MakeLinear(d);
+    this->Modified();
+  }
+  /** Simulation constants (tau at the ultrasound's own resolution). */
+  void
+  SetSimulationParameters(const spinereg::UltrasoundSimulationParameters & p)
+  {
+    m_SimulationParameters = p;
+    this->Modified();
+  }
+  /** Evaluate on a grid this many times coarser than the ultrasound (>= 1). */
+  itkSetClampMacro(EvaluationShrinkFactor, unsigned int, 1, 64);
+  itkGetConstMacro(EvaluationShrinkFactor, unsigned int);
+  /** Poses overlapping fewer than this fraction of the mask voxels get NoOverlapValue. */
+  itkSetClampMacro(MinimumOverlapFraction, double, 0.0, 1.0);
+  itkGetConstMacro(MinimumOverlapFraction, double);
+  itkSetMacro(NoOverlapValue, MeasureType);
+  itkGetConstMacro(NoOverlapValue, MeasureType);
+  /** Compositing: box margin (mm), fill value (HU) and whether it is automatic. */
+  itkSetMacro(BoxMarginMM, double);
+  itkGetConstMacro(BoxMarginMM, double);
+  itkSetMacro(FillValue, double);
+  itkGetConstMacro(FillValue, double);
+  itkSetMacro(AutomaticFillValue, bool);
+  itkGetConstMacro(AutomaticFillValue, bool);
+  /** Finite-difference step of the derivative (parameter units). */
+  itkSetMacro(FiniteDifferenceStep, double);
+  itkGetConstMacro(FiniteDifferenceStep, double);
+  /** Threads per evaluation (0 = default); takes effect at once. */
+  void
+  SetMaximumNumberOfThreads(unsigned int n);
+  itkGetConstMacro(MaximumNumberOfThreads, unsigned int);
+
+  /** Validates the inputs, builds the evaluation grid and the sub-volumes; throws. */
+  void
+  Initialize() override;
+
+  MeasureType
+  GetValue() const override;
+  void
+  GetDerivative(DerivativeType & derivative) const override;
+  void
+  GetValueAndDerivative(MeasureType & value, DerivativeType & derivative) const override;
+
+  NumberOfParametersType
+  GetNumberOfParameters() const override;
+  NumberOfParametersType
+  GetNumberOfLocalParameters() const override
+  {
+    return GetNumberOfParameters();
+  }
+  void
+  SetParameters(ParametersType & params) override;
+  const ParametersType &
+  GetParameters() const override;
+  bool
+  HasLocalSupport() const override
+  {
+    return false;
+  }
+  void
+  UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor = 1.0) override;
+
+  /** The fit of the last evaluation. */
+  const spinereg::LC2Result &
+  GetLastResult() const
+  {
+    return m_LastResult;
+  }
+  bool
+  GetLastEvaluationHadNoOverlap() const
+  {
+    return m_LastNoOverlap;
+  }
+  SizeValueType
+  GetNumberOfEvaluations() const
+  {
+    return m_NumberOfEvaluations;
+  }
+  /** The prepared compositing engine (after Initialize). */
+  const VertebraCompositingFilter *
+  GetCompositingFilter() const
+  {
+    return m_Compositor;
+  }
+  /** The composed CT (HU) on the evaluation grid at the current parameters. */
+  spinereg::CTImageType::Pointer
+  ComputeComposite() const;
+
+protected:
+  GroupwiseLC2Metric();
+  ~GroupwiseLC2Metric() override = default;
+  LightObject::Pointer
+  InternalClone() const override;
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+
+private:
+  void
+  PrepareKernel();
+
+  FixedImageType::ConstPointer             m_FixedImage;
+  MovingImageType::ConstPointer            m_MovingImage;
+  LabelImageType::ConstPointer             m_LabelImage;
+  MaskImageType::ConstPointer              m_FixedImageMask;
+  VertebraRigidParameterization::Pointer   m_Parameterization;
+  spinereg::UltrasoundProbeGeometry        m_ProbeGeometry;
+  spinereg::UltrasoundSimulationParameters m_SimulationParameters;
+  unsigned int                             m_EvaluationShrinkFactor{ 2 };
+  double                                   m_MinimumOverlapFraction{ 0.5 };
+  MeasureType                              m_NoOverlapValue{ 1.0 };
+  double                                   m_BoxMarginMM{ 3.0 };
+  double                                   m_FillValue{ 20.0 };
+  bool                                     m_AutomaticFillValue{ true };
+  double                                   m_FiniteDifferenceStep{ 0.01 };
+  unsigned int                             m_MaximumNumberOfThreads{ 0 };
+
+  bool                                         m_Initialized{ false };
+  ImageBase<3>::SizeType                       m_EvalSize{ { 0, 0, 0 } };
+  ImageBase<3>::PointType                      m_EvalOrigin;
+  ImageBase<3>::SpacingType                    m_EvalSpacing;
+  std::vector<float>                           m_EvalU;
+  std::vector<unsigned char>                   m_EvalMask;
+  double                                       m_UMax{ 0.0 };
+  VertebraCompositingFilter::Pointer           m_Compositor;
+  MultiThreaderBase::Pointer                   m_Threader;
+  mutable spinereg::UltrasoundSimulationKernel m_Kernel;
+  mutable std::vector<float>                   m_HU;
+  mutable std::vector<unsigned char>           m_Overlap;
+  mutable spinereg::LC2Result                  m_LastResult;
+  mutable SizeValueType                        m_NumberOfEvaluations{ 0 };
+  mutable bool                                 m_LastNoOverlap{ false };
+};
+} // namespace itk
+
+#endif

@@ -1,0 +1,116 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkSpineRegGroupwiseRegistration_h
+#define itkSpineRegGroupwiseRegistration_h
+
+#include "SpineRegGroupwiseExport.h"
+#include "itkBiomechanicalConstraintTerm.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkVertebraRigidParameterization.h"
+
+#include <string>
+#include <vector>
+
+namespace itk
+{
+namespace spinereg
+{
+/** Settings of RegisterUltrasoundGroupwise.
+ * \ingroup SpineRegGroupwise */
+struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
+{
+  /** The rigid initialisation (RegisterUltrasoundRigid). */
+  UltrasoundRigidRegistrationOptions Rigid;
+  /** false: skip the rigid step and start the blocks at the given initial pose. */
+  bool RigidInitialization{ true };
+  /** Weight of the biomechanical energy: BCLC2 = LC2 - Sigma E. */
+  double Sigma{ 1.0 };
+  /** Evaluation-grid shrink factors of the groupwise levels, coarse to fine. */
+  std::vector<unsigned int> ShrinkFactors{ 2 };
+  /** CMA-ES evaluation budget per level (the last value repeats). */
+  std::vector<unsigned int> EvaluationsPerLevel{ 3000 };
+  /** CMA-ES initial standard deviations (mm, degrees) of every block. */
+  double InitialSigmaMM{ 2.0 };
+  double InitialSigmaDegrees{ 2.0 };
+  /** Bounds: each block stays within these of its start (mm, degrees). */
+  double SearchRangeMM{ 12.0 };
+  double SearchRangeDegrees{ 12.0 };
+  /** CMA-ES population (0 = 4 + 3 ln(6 n)) and IPOP restarts. */
+  unsigned int PopulationSize{ 0 };
+  unsigned int NumberOfRestarts{ 0 };
+  /** Stop when the CMA-ES step falls below this (mm-equivalent). */
+  double Epsilon{ 0.02 };
+  /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */
+  unsigned int Seed{ 1 };
+  /** Threads (0 = default): one single-threaded metric clone per thread evaluates the population. */
+  unsigned int MaximumNumberOfThreads{ 0 };
+  /** Poses overlapping fewer than this fraction of the field of view are rejected. */
+  double MinimumOverlapFraction{ 0.5 };
+  /** Compositing: margin of each vertebra's box (mm). */
+  double BoxMarginMM{ 3.0 };
+  /** Stiffness per pair of adjacent vertebrae (internal units); empty = default. */
+  std::vector<BiomechanicalConstraintTerm::StiffnessMatrixType> Stiffness;
+  /** Rest pose of the springs. */
+  BiomechanicalConstraintTerm::RestPoseEnum RestPose{ BiomechanicalConstraintTerm::RestPoseEnum::CT };
+  /** Optional ultrasound field-of-view mask. */
+  const UltrasoundMaskImageType * Mask{ nullptr };
+  /** Linear probe beam direction is an argument; or a probe geometry here. */
+  bool                    UseProbeGeometry{ false };
+  UltrasoundProbeGeometry Probe;
+  /** Simulation constants. */
+  UltrasoundSimulationParameters Simulation;
+};
+
+/** What RegisterUltrasoundGroupwise returns. Metric values are -BCLC2 =
+ * -LC2 + sigma E on the finest groupwise level's evaluation grid. */
+struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
+{
+  /** The rigid initialisation (world -> CT; centre at the spine's centroid). */
+  RigidTransformType::Pointer Rigid;
+  double                      RigidSeconds{ 0.0 };
+  /** One world -> CT transform per vertebra (label), centred on its centroid. */
+  VertebraRigidParameterization::Pointer Vertebrae;
+  double                                 MetricInitial{ 0.0 };
+  double                                 MetricFinal{ 0.0 };
+  double                                 LC2Initial{ 0.0 };
+  double                                 LC2Final{ 0.0 };
+  double                                 EnergyInitial{ 0.0 };
+  double                                 EnergyFinal{ 0.0 };
+  SizeValueType                          Evaluations{ 0 };
+  /** Total time (rigid + groupwise) and the groupwise part alone. */
+  double      Seconds{ 0.0 };
+  double      GroupwiseSeconds{ 0.0 };
+  bool        Converged{ false };
+  std::string StopReason;
+};
+
+/** Groupwise ultrasound-to-CT registration with the biomechanical constraint
+ * (Gill 2009): a rigid LC2 registration (RegisterUltrasoundRigid) from
+ * `init`, then every labelled vertebra as its own rigid block (6 n
+ * parameters, each block about its vertebra's centroid), optimised with
+ * CMA-ES on BCLC2 = LC2 - sigma E (BCLC2Metric), each generation evaluated on a
+ * thread pool of single-threaded metric clones. Deterministic for given seeds
+ * whatever the number of threads.
+ * \param ct CT in HU
+ * \param us ultrasound volume
+ * \param beamDirection linear probe's beam direction (world)
+ * \param labels vertebra labels on the CT grid (required: one block per label)
+ * \param init initial pose (world -> CT) or null (identity)
+ * \param options see UltrasoundGroupwiseRegistrationOptions
+ * Throws an ExceptionObject on bad input. */
+SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
+RegisterUltrasoundGroupwise(const CTImageType *                            ct,
+                            const UltrasoundImageType *                    us,
+                            const Vector<double, 3> &                      beamDirection,
+                            const LabelImageType *                         labels,
+                            const RigidTransformType *                     init,
+                            const UltrasoundGroupwiseRegistrationOptions & options);
+
+} // namespace spinereg
+} // namespace itk
+
+#endif

@@ -1,0 +1,190 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkVertebraCompositingFilter_h
+#define itkVertebraCompositingFilter_h
+
+#include "SpineRegGroupwiseExport.h"
+#include "itkImageToImageFilter.h"
+#include "itkMultiThreaderBase.h"
+#include "itkSpineRegTypes.h"
+#include "itkVertebraRigidParameterization.h"
+
+#include <functional>
+#include <memory>
+#include <vector>
+
+namespace itk
+{
+/** \class VertebraCompositingFilter
+ * \brief Recomposes a CT from per-vertebra rigidly moved sub-volumes, on an
+ * output (ultrasound) grid (Gill 2009, section 3.2).
+ *
+ * Input 0: the CT in HU; LabelImage: its vertebra labels (same grid). For
+ * every block of the VertebraRigidParameterization the CT is cut to the box
+ * of that vertebra's label (its bounding box grown by BoxMarginMM), and in the
+ * box the voxels of every OTHER vertebra's label are replaced by the fill
+ * value (so a sub-volume carries its own bone and the soft tissue around it,
+ * never a neighbour's bone). The sub-volumes are made once, cropped, in
+ * Prepare().
+ *
+ * At every output voxel x, each block b with T_b(x) inside its box gives the
+ * trilinear (edge-clamped) sample of its sub-volume at T_b(x) (T_b: output
+ * world -> CT, p_ct = T_b(p_world)); the output is the maximum of these
+ * samples; voxels no box reaches (gaps) get the fill value. The overlap flag
+ * of a voxel is 1 if T_b(x) lies inside the CT for at least one block.
+ *
+ * The fill value is a soft-tissue HU: FillValue, or (AutomaticFillValue, the
+ * default) the median CT value of the unlabelled voxels of the boxes with HU
+ * in [-300, 300] (FillValue if there is none).
+ *
+ * Composite() is the raw-buffer engine behind GenerateData() and the
+ * groupwise metric: it writes the HU (and overlap flags) of the output grid
+ * only where a caller's row ranges ask for them, row by row in parallel, with
+ * a precomputed index-to-index affine map per block and the exact interval
+ * of each row that meets each box, so no full-size intermediate image is
+ * made per vertebra. Composite() is const and thread-safe once prepared.
+ *
+ * Honours origin, spacing and direction of the CT and of the output grid.
+ * \ingroup SpineRegGroupwise
+ */
+class SpineRegGroupwise_EXPORT VertebraCompositingFilter
+  : public ImageToImageFilter<spinereg::CTImageType, spinereg::CTImageType>
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(VertebraCompositingFilter);
+
+  using Self = VertebraCompositingFilter;
+  using Superclass = ImageToImageFilter<spinereg::CTImageType, spinereg::CTImageType>;
+  using Pointer = SmartPointer<Self>;
+  using ConstPointer = SmartPointer<const Self>;
+
+  itkNewMacro(Self);
+  itkTypeMacro(VertebraCompositingFilter, ImageToImageFilter);
+
+  using CTImageType = spinereg::CTImageType;
+  using LabelImageType = spinereg::LabelImageType;
+  using OverlapImageType = Image<unsigned char, 3>;
+  using RigidTransformType = spinereg::RigidTransformType;
+  /** Row-range callback: for grid row `row` = i1 + n1 i2, the voxels [lo, hi) along axis 0 to compute. */
+  using RowRangeFunctionType = std::function<void(SizeValueType row, int & lo, int & hi)>;
+
+  /** The CT in HU (input 0). */
+  void
+  SetCT(const CTImageType * ct)
+  {
+    this->SetInput(ct);
+  }
+  /** Vertebra labels on the CT grid. */
+  itkSetInputMacro(LabelImage, LabelImageType);
+  itkGetInputMacro(LabelImage, LabelImageType);
+
+  /** The blocks (labels and world -> CT transforms); read at every Composite/Update. */
+  itkSetObjectMacro(Parameterization, VertebraRigidParameterization);
+  itkGetModifiableObjectMacro(Parameterization, VertebraRigidParameterization);
+
+  /** Output grid (size, origin, spacing, direction). */
+  void
+  SetOutputGrid(const ImageBase<3>::SizeType &      size,
+                const ImageBase<3>::PointType &     origin,
+                const ImageBase<3>::SpacingType &   spacing,
+                const ImageBase<3>::DirectionType & direction);
+  /** The output grid of an image's largest possible region. */
+  void
+  SetOutputGridFromImage(const ImageBase<3> * reference);
+
+  /** Box margin around each vertebra's label bounding box (mm, default 3). */
+  itkSetMacro(BoxMarginMM, double);
+  itkGetConstMacro(BoxMarginMM, double);
+  /** Soft-tissue fill (HU) for gaps and masked neighbour bone (default 20). */
+  itkSetMacro(FillValue, double);
+  itkGetConstMacro(FillValue, double);
+  /** Use the median soft tissue of the boxes as the fill value (default on). */
+  itkSetMacro(AutomaticFillValue, bool);
+  itkGetConstMacro(AutomaticFillValue, bool);
+  itkBooleanMacro(AutomaticFillValue);
+  /** The fill value in use (after Prepare). */
+  itkGetConstMacro(EffectiveFillValue, double);
+
+  /** Checks the inputs and cuts the sub-volumes; throws on bad input (no
+   * CT/labels, mismatched grids, a block label absent from the label map,
+   * an empty or degenerate output grid). */
+  void
+  Prepare();
+  /** True after a successful Prepare() (and until an input changes). */
+  bool
+  IsPrepared() const
+  {
+    return m_Prepared;
+  }
+
+  /** The engine: composes the blocks' current transforms onto the output grid.
+   * \param transforms world -> CT per block, in block order (one per sub-volume)
+   * \param hu receives the HU per output voxel (ITK buffer order), written only in the row ranges
+   * \param overlap receives the overlap flags (same layout), or null
+   * \param rowRange which voxels of each row to compute; empty = every voxel
+   * \param threader threads to use; null = the global default */
+  void
+  Composite(const std::vector<const RigidTransformType *> & transforms,
+            float *                                         hu,
+            unsigned char *                                 overlap,
+            const RowRangeFunctionType &                    rowRange,
+            MultiThreaderBase *                             threader) const;
+
+  /** The overlap flags of the last Update() (1 = covered by the CT). */
+  OverlapImageType::Pointer
+  GetOverlapImage() const
+  {
+    return m_OverlapImage;
+  }
+
+protected:
+  VertebraCompositingFilter();
+  ~VertebraCompositingFilter() override = default;
+  void
+  PrintSelf(std::ostream & os, Indent indent) const override;
+  void
+  GenerateOutputInformation() override;
+  void
+  GenerateInputRequestedRegion() override;
+  void
+  GenerateData() override;
+
+private:
+  struct SubVolume
+  {
+    int                Label{ 0 };
+    long               Lower[3]{ 0, 0, 0 }; // CT index of the box's first voxel
+    long               Size[3]{ 0, 0, 0 };
+    std::vector<float> Data;
+  };
+
+  ImageBase<3>::SizeType      m_OutputSize{ { 0, 0, 0 } };
+  ImageBase<3>::PointType     m_OutputOrigin;
+  ImageBase<3>::SpacingType   m_OutputSpacing;
+  ImageBase<3>::DirectionType m_OutputDirection;
+  double                      m_BoxMarginMM{ 3.0 };
+  double                      m_FillValue{ 20.0 };
+  bool                        m_AutomaticFillValue{ true };
+  double                      m_EffectiveFillValue{ 20.0 };
+
+  VertebraRigidParameterization::Pointer m_Parameterization;
+
+  // Prepared state.
+  bool                                          m_Prepared{ false };
+  ModifiedTimeType                              m_PreparedTime{ 0 };
+  std::shared_ptr<const std::vector<SubVolume>> m_SubVolumes;
+  std::vector<int>                              m_BlockToSubVolume;
+  double                                        m_CTIndexToPhysical[9];
+  double                                        m_CTPhysicalToIndex[9];
+  double                                        m_CTOrigin[3];
+  long                                          m_CTSize[3]{ 0, 0, 0 };
+  double                                        m_GridIndexToPhysical[9];
+  OverlapImageType::Pointer                     m_OverlapImage;
+};
+} // namespace itk
+
+#endif

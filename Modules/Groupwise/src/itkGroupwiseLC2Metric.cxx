@@ -1,0 +1,396 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkGroupwiseLC2Metric.h"
+
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace itk
+{
+namespace
+{
+MultiThreaderBase::Pointer
+MakeThreader(unsigned int n)
+{
+  auto threader = MultiThreaderBase::New();
+  if (n > 0)
+  {
+    threader->SetMaximumNumberOfThreads(n);
+    threader->SetNumberOfWorkUnits(n);
+  }
+  return threader;
+}
+} // namespace
+
+GroupwiseLC2Metric::GroupwiseLC2Metric()
+{
+  m_EvalOrigin.Fill(0.0);
+  m_EvalSpacing.Fill(1.0);
+  m_Threader = MakeThreader(0);
+}
+
+void
+GroupwiseLC2Metric::SetMaximumNumberOfThreads(unsigned int n)
+{
+  if (n != m_MaximumNumberOfThreads)
+  {
+    m_MaximumNumberOfThreads = n;
+    m_Threader = MakeThreader(n);
+    m_Kernel.SetMultiThreader(m_Threader);
+    this->Modified();
+  }
+}
+
+void
+GroupwiseLC2Metric::PrepareKernel()
+{
+  m_Kernel = spinereg::UltrasoundSimulationKernel();
+  m_Kernel.SetCT(m_MovingImage);
+  m_Kernel.SetGrid(m_EvalSize, m_EvalOrigin, m_EvalSpacing, m_FixedImage->GetDirection());
+  m_Kernel.SetProbe(m_ProbeGeometry);
+  auto p = m_SimulationParameters;
+  p.BoneGradientThreshold /= m_EvaluationShrinkFactor;
+  m_Kernel.SetParameters(p);
+  m_Kernel.SetMask(&m_EvalMask);
+  m_Kernel.SetMultiThreader(m_Threader);
+  m_Kernel.Prepare();
+  const SizeValueType n = m_Kernel.GetNumberOfVoxels();
+  m_HU.assign(n, 0.0f);
+  m_Overlap.assign(n, 0);
+}
+
+void
+GroupwiseLC2Metric::Initialize()
+{
+  m_Initialized = false;
+  if (!m_FixedImage)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no ultrasound (fixed) image set");
+  }
+  if (!m_MovingImage)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no CT (moving) image set");
+  }
+  if (!m_LabelImage)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no vertebra label map set");
+  }
+  if (!m_Parameterization || m_Parameterization->GetNumberOfBlocks() == 0)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no per-vertebra blocks set");
+  }
+  spinereg::CheckImageIsUsable(m_FixedImage.GetPointer(), "ultrasound volume");
+  m_ProbeGeometry.Validate();
+  const auto usRegion = m_FixedImage->GetBufferedRegion();
+  if (usRegion != m_FixedImage->GetLargestPossibleRegion())
+  {
+    itkExceptionMacro(<< "groupwise LC2: the ultrasound volume must be fully buffered");
+  }
+  if (m_FixedImageMask)
+  {
+    spinereg::CheckLabelMapMatches(m_FixedImage.GetPointer(), m_FixedImageMask.GetPointer());
+  }
+  const auto     n = usRegion.GetSize();
+  const unsigned s = m_EvaluationShrinkFactor;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    m_EvalSize[d] = std::max<SizeValueType>(1, n[d] / s);
+    m_EvalSpacing[d] = m_FixedImage->GetSpacing()[d] * s;
+  }
+  {
+    ContinuousIndex<double, 3> c;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      c[d] = usRegion.GetIndex()[d] + 0.5 * (s - 1.0);
+    }
+    m_FixedImage->TransformContinuousIndexToPhysicalPoint(c, m_EvalOrigin);
+  }
+  // Block averages of U over the field of view (a block counts if at least half of it is inside).
+  const long            e0 = m_EvalSize[0], e1 = m_EvalSize[1], e2 = m_EvalSize[2];
+  const SizeValueType   ne = static_cast<SizeValueType>(e0) * e1 * e2;
+  const float *         u = m_FixedImage->GetBufferPointer();
+  const unsigned char * mk = m_FixedImageMask ? m_FixedImageMask->GetBufferPointer() : nullptr;
+  m_EvalU.assign(ne, 0.0f);
+  m_EvalMask.assign(ne, 0);
+  const long n0 = n[0], n1 = n[1], n2 = n[2];
+  for (long k = 0; k < e2; ++k)
+  {
+    for (long j = 0; j < e1; ++j)
+    {
+      for (long i = 0; i < e0; ++i)
+      {
+        double sum = 0.0;
+        long   cnt = 0, all = 0;
+        for (long z = k * s; z < std::min<long>(n2, (k + 1) * s); ++z)
+        {
+          for (long y = j * s; y < std::min<long>(n1, (j + 1) * s); ++y)
+          {
+            for (long x = i * s; x < std::min<long>(n0, (i + 1) * s); ++x)
+            {
+              const SizeValueType v = x + n0 * (y + n1 * z);
+              ++all;
+              if (!mk || mk[v])
+              {
+                sum += u[v];
+                ++cnt;
+              }
+            }
+          }
+        }
+        const SizeValueType ev = i + e0 * (j + e1 * k);
+        if (cnt > 0 && 2 * cnt >= all)
+        {
+          m_EvalU[ev] = static_cast<float>(sum / cnt);
+          m_EvalMask[ev] = 1;
+        }
+      }
+    }
+  }
+  double sum = 0.0, sum2 = 0.0, cnt = 0.0;
+  m_UMax = -std::numeric_limits<double>::infinity();
+  for (SizeValueType v = 0; v < ne; ++v)
+  {
+    if (m_EvalMask[v])
+    {
+      sum += m_EvalU[v];
+      sum2 += double(m_EvalU[v]) * m_EvalU[v];
+      cnt += 1.0;
+      m_UMax = std::max(m_UMax, double(m_EvalU[v]));
+    }
+  }
+  if (cnt == 0.0)
+  {
+    itkExceptionMacro(<< "groupwise LC2: the ultrasound mask selects no voxel");
+  }
+  const double mean = sum / cnt;
+  if (!(sum2 / cnt - mean * mean > 1e-8 * std::max(1.0, mean * mean)))
+  {
+    itkExceptionMacro(<< "groupwise LC2: the ultrasound volume has constant intensity in its field of view");
+  }
+
+  m_Compositor = VertebraCompositingFilter::New();
+  m_Compositor->SetCT(m_MovingImage);
+  m_Compositor->SetLabelImage(m_LabelImage);
+  m_Compositor->SetParameterization(m_Parameterization);
+  m_Compositor->SetOutputGrid(m_EvalSize, m_EvalOrigin, m_EvalSpacing, m_FixedImage->GetDirection());
+  m_Compositor->SetBoxMarginMM(m_BoxMarginMM);
+  m_Compositor->SetFillValue(m_FillValue);
+  m_Compositor->SetAutomaticFillValue(m_AutomaticFillValue);
+  m_Compositor->Prepare();
+  PrepareKernel();
+  m_Initialized = true;
+
+  const double v = GetValue();
+  (void)v;
+  if (m_LastResult.NumberOfVoxels == 0.0 && m_LastNoOverlap)
+  {
+    // Distinguish "no overlap at all" (bad input) from "too little" (allowed during the search).
+    spinereg::LC2Moments                              mom;
+    std::vector<const spinereg::RigidTransformType *> t;
+    for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
+    {
+      t.push_back(m_Parameterization->GetTransform(b));
+    }
+    m_Compositor->Composite(
+      t,
+      m_HU.data(),
+      m_Overlap.data(),
+      [this](SizeValueType row, int & lo, int & hi) { m_Kernel.GetRowRange(row, lo, hi); },
+      m_Threader);
+    m_Kernel.RunOnSampledCT(m_HU.data(), m_Overlap.data(), nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
+    if (mom.GetTotalCount() == 0.0)
+    {
+      m_Initialized = false;
+      itkExceptionMacro(
+        << "groupwise LC2: no overlap between the ultrasound field of view and the CT at the initial pose");
+    }
+  }
+  m_NumberOfEvaluations = 0;
+}
+
+GroupwiseLC2Metric::MeasureType
+GroupwiseLC2Metric::GetValue() const
+{
+  if (!m_Initialized)
+  {
+    itkExceptionMacro(<< "groupwise LC2: Initialize() has not been called (or failed)");
+  }
+  ++m_NumberOfEvaluations;
+  std::vector<const spinereg::RigidTransformType *> t;
+  for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
+  {
+    t.push_back(m_Parameterization->GetTransform(b));
+  }
+  m_Compositor->Composite(
+    t,
+    m_HU.data(),
+    m_Overlap.data(),
+    [this](SizeValueType row, int & lo, int & hi) { m_Kernel.GetRowRange(row, lo, hi); },
+    m_Threader);
+  spinereg::LC2Moments mom;
+  m_Kernel.RunOnSampledCT(m_HU.data(), m_Overlap.data(), nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
+  m_LastNoOverlap = false;
+  const double needed = std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
+  if (mom.GetTotalCount() < needed)
+  {
+    m_LastNoOverlap = true;
+    m_LastResult = spinereg::LC2Result();
+    return m_NoOverlapValue;
+  }
+  m_LastResult = spinereg::ComputeLC2FromMoments(mom, m_UMax);
+  if (!m_LastResult.Valid)
+  {
+    m_LastNoOverlap = true;
+    return m_NoOverlapValue;
+  }
+  return -m_LastResult.LC2;
+}
+
+spinereg::CTImageType::Pointer
+GroupwiseLC2Metric::ComputeComposite() const
+{
+  if (!m_Initialized)
+  {
+    itkExceptionMacro(<< "groupwise LC2: not initialised");
+  }
+  auto                              img = spinereg::CTImageType::New();
+  spinereg::CTImageType::RegionType region;
+  region.SetSize(m_EvalSize);
+  img->SetRegions(region);
+  img->SetOrigin(m_EvalOrigin);
+  img->SetSpacing(m_EvalSpacing);
+  img->SetDirection(m_FixedImage->GetDirection());
+  img->Allocate();
+  std::vector<const spinereg::RigidTransformType *> t;
+  for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
+  {
+    t.push_back(m_Parameterization->GetTransform(b));
+  }
+  m_Compositor->Composite(
+    t, img->GetBufferPointer(), nullptr, VertebraCompositingFilter::RowRangeFunctionType(), m_Threader);
+  return img;
+}
+
+void
+GroupwiseLC2Metric::GetDerivative(DerivativeType & derivative) const
+{
+  MeasureType value;
+  GetValueAndDerivative(value, derivative);
+}
+
+void
+GroupwiseLC2Metric::GetValueAndDerivative(MeasureType & value, DerivativeType & derivative) const
+{
+  const NumberOfParametersType np = GetNumberOfParameters();
+  const ParametersType         p0 = m_Parameterization->GetParameters();
+  derivative.SetSize(np);
+  ParametersType p = p0;
+  const double   h = m_FiniteDifferenceStep;
+  for (NumberOfParametersType i = 0; i < np; ++i)
+  {
+    p[i] = p0[i] + h;
+    m_Parameterization->SetParameters(p);
+    const double fp = GetValue();
+    p[i] = p0[i] - h;
+    m_Parameterization->SetParameters(p);
+    const double fm = GetValue();
+    p[i] = p0[i];
+    derivative[i] = -(fp - fm) / (2.0 * h);
+  }
+  m_Parameterization->SetParameters(p0);
+  value = GetValue();
+}
+
+GroupwiseLC2Metric::NumberOfParametersType
+GroupwiseLC2Metric::GetNumberOfParameters() const
+{
+  return m_Parameterization ? m_Parameterization->GetNumberOfParameters() : 0;
+}
+
+void
+GroupwiseLC2Metric::SetParameters(ParametersType & params)
+{
+  if (!m_Parameterization)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
+  }
+  m_Parameterization->SetParameters(params);
+}
+
+const GroupwiseLC2Metric::ParametersType &
+GroupwiseLC2Metric::GetParameters() const
+{
+  if (!m_Parameterization)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
+  }
+  return m_Parameterization->GetParameters();
+}
+
+void
+GroupwiseLC2Metric::UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor)
+{
+  if (!m_Parameterization)
+  {
+    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
+  }
+  m_Parameterization->UpdateParameters(derivative, factor);
+}
+
+LightObject::Pointer
+GroupwiseLC2Metric::InternalClone() const
+{
+  Pointer c = Self::New();
+  c->m_FixedImage = m_FixedImage;
+  c->m_MovingImage = m_MovingImage;
+  c->m_LabelImage = m_LabelImage;
+  c->m_FixedImageMask = m_FixedImageMask;
+  c->m_Parameterization = m_Parameterization ? m_Parameterization->DeepCopy() : nullptr;
+  c->m_ProbeGeometry = m_ProbeGeometry;
+  c->m_SimulationParameters = m_SimulationParameters;
+  c->m_EvaluationShrinkFactor = m_EvaluationShrinkFactor;
+  c->m_MinimumOverlapFraction = m_MinimumOverlapFraction;
+  c->m_NoOverlapValue = m_NoOverlapValue;
+  c->m_BoxMarginMM = m_BoxMarginMM;
+  c->m_FillValue = m_FillValue;
+  c->m_AutomaticFillValue = m_AutomaticFillValue;
+  c->m_FiniteDifferenceStep = m_FiniteDifferenceStep;
+  c->SetMaximumNumberOfThreads(m_MaximumNumberOfThreads);
+  if (m_Initialized)
+  {
+    c->m_EvalSize = m_EvalSize;
+    c->m_EvalOrigin = m_EvalOrigin;
+    c->m_EvalSpacing = m_EvalSpacing;
+    c->m_EvalU = m_EvalU;
+    c->m_EvalMask = m_EvalMask;
+    c->m_UMax = m_UMax;
+    c->m_Compositor = m_Compositor; // prepared and read-only: shared
+    c->PrepareKernel();
+    c->m_Initialized = true;
+  }
+  return c.GetPointer();
+}
+
+void
+GroupwiseLC2Metric::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "FixedImage: " << m_FixedImage.GetPointer() << std::endl;
+  os << indent << "MovingImage: " << m_MovingImage.GetPointer() << std::endl;
+  os << indent << "LabelImage: " << m_LabelImage.GetPointer() << std::endl;
+  os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
+  os << indent << "EvaluationShrinkFactor: " << m_EvaluationShrinkFactor << std::endl;
+  os << indent << "MinimumOverlapFraction: " << m_MinimumOverlapFraction << std::endl;
+  os << indent << "NoOverlapValue: " << m_NoOverlapValue << std::endl;
+  os << indent << "BoxMarginMM: " << m_BoxMarginMM << std::endl;
+  os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
+}
+} // namespace itk

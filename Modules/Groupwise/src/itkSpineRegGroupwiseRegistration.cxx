@@ -1,0 +1,210 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkSpineRegGroupwiseRegistration.h"
+
+#include "itkBCLC2Metric.h"
+#include "itkCMAEvolutionStrategyOptimizerv4.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkThreadPoolPopulationEvaluator.h"
+
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+namespace itk
+{
+namespace spinereg
+{
+UltrasoundGroupwiseRegistrationResult
+RegisterUltrasoundGroupwise(const CTImageType *                            ct,
+                            const UltrasoundImageType *                    us,
+                            const Vector<double, 3> &                      beamDirection,
+                            const LabelImageType *                         labels,
+                            const RigidTransformType *                     init,
+                            const UltrasoundGroupwiseRegistrationOptions & options)
+{
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!ct || !us)
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: the CT and the ultrasound volume are required");
+  }
+  if (!labels)
+  {
+    itkGenericExceptionMacro(<< "groupwise registration needs the CT's vertebra label map (--labels)");
+  }
+  if (options.ShrinkFactors.empty())
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: no resolution level");
+  }
+  if (!(options.Sigma >= 0.0) || !std::isfinite(options.Sigma))
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: sigma must be finite and >= 0; got " << options.Sigma);
+  }
+  if (!(options.InitialSigmaMM > 0.0) || !(options.InitialSigmaDegrees > 0.0) || !(options.SearchRangeMM > 0.0) ||
+      !(options.SearchRangeDegrees > 0.0))
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: step sizes and search ranges must be positive");
+  }
+  CheckLabelMapMatches(ct, labels);
+  const auto infos = ComputeLabelInfo(labels);
+  if (infos.empty())
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: the label map has no labelled voxel");
+  }
+  const UltrasoundProbeGeometry probe =
+    options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
+  probe.Validate();
+
+  UltrasoundGroupwiseRegistrationResult result;
+  // 1. Rigid initialisation.
+  RigidTransformType::Pointer rigid;
+  if (options.RigidInitialization)
+  {
+    UltrasoundRigidRegistrationOptions ro = options.Rigid;
+    ro.Mask = options.Mask;
+    ro.UseProbeGeometry = options.UseProbeGeometry;
+    ro.Probe = options.Probe;
+    ro.Simulation = options.Simulation;
+    if (ro.MaximumNumberOfThreads == 0)
+    {
+      ro.MaximumNumberOfThreads = options.MaximumNumberOfThreads;
+    }
+    const auto r = RegisterUltrasoundRigid(ct, us, beamDirection, labels, init, ro);
+    rigid = r.Transform;
+    result.RigidSeconds = r.Seconds;
+    result.Evaluations += r.Evaluations;
+  }
+  else
+  {
+    rigid = init ? ToRigidTransform(init, init->GetCenter()) : RigidTransformType::New();
+  }
+  result.Rigid = rigid;
+
+  // 2. One block per vertebra, all starting at the rigid pose.
+  auto param = VertebraRigidParameterization::New();
+  param->InitializeFromPose(infos, rigid);
+  std::vector<BiomechanicalConstraintTerm::PointType> centers;
+  for (const auto & i : infos)
+  {
+    centers.push_back(i.Centroid);
+  }
+  const auto                                      tg = std::chrono::steady_clock::now();
+  const auto                                      np = param->GetNumberOfParameters();
+  const double                                    rr = options.InitialSigmaDegrees * M_PI / 180.0;
+  const double                                    tr = options.InitialSigmaMM;
+  const auto                                      start = param->GetParameters();
+  CMAEvolutionStrategyOptimizerv4::ParametersType lower(np), upper(np);
+  CMAEvolutionStrategyOptimizerv4::ScalesType     scales(np);
+  for (unsigned i = 0; i < np; ++i)
+  {
+    const bool   rotation = (i % 6) < 3;
+    const double range = rotation ? options.SearchRangeDegrees * M_PI / 180.0 : options.SearchRangeMM;
+    lower[i] = start[i] - range;
+    upper[i] = start[i] + range;
+    // Scaled coordinates y = s x: rotations in rad, translations in units of tr/rr mm.
+    scales[i] = rotation ? 1.0 : rr / tr;
+  }
+  const unsigned threads = options.MaximumNumberOfThreads > 0 ? options.MaximumNumberOfThreads
+                                                              : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+  bool           allConverged = true;
+  std::string    stops;
+  for (size_t level = 0; level < options.ShrinkFactors.size(); ++level)
+  {
+    const bool finest = level + 1 == options.ShrinkFactors.size();
+    auto       lc2 = GroupwiseLC2Metric::New();
+    lc2->SetFixedImage(us);
+    lc2->SetMovingImage(ct);
+    lc2->SetLabelImage(labels);
+    if (options.Mask)
+    {
+      lc2->SetFixedImageMask(options.Mask);
+    }
+    lc2->SetParameterization(param);
+    lc2->SetProbeGeometry(probe);
+    lc2->SetSimulationParameters(options.Simulation);
+    lc2->SetEvaluationShrinkFactor(options.ShrinkFactors[level]);
+    lc2->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
+    lc2->SetBoxMarginMM(options.BoxMarginMM);
+    lc2->SetMaximumNumberOfThreads(threads);
+    auto term = BiomechanicalConstraintTerm::New();
+    term->SetParameterization(param);
+    term->SetCenters(centers);
+    term->SetStiffnessMatrices(options.Stiffness);
+    term->SetRestPose(options.RestPose);
+    auto metric = BCLC2Metric::New();
+    metric->SetSimilarityMetric(lc2);
+    metric->SetConstraintTerm(term);
+    metric->SetSigma(options.Sigma);
+    metric->Initialize();
+    if (level == 0 || finest)
+    {
+      const auto current = param->GetParameters();
+      param->SetParameters(start);
+      const double v = metric->GetValue();
+      if (finest)
+      {
+        result.MetricInitial = v;
+        result.LC2Initial = metric->GetLastLC2();
+        result.EnergyInitial = metric->GetLastEnergy();
+      }
+      param->SetParameters(current);
+    }
+
+    auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+    optimizer->SetScales(scales);
+    optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
+    optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level));
+    optimizer->SetPopulationSize(options.PopulationSize);
+    optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
+    const auto & budget = options.EvaluationsPerLevel;
+    optimizer->SetMaximumNumberOfEvaluations(budget.empty() ? 2000 : budget[std::min(level, budget.size() - 1)]);
+    optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
+    optimizer->SetFunctionTolerance(1e-7);
+    optimizer->SetLowerBounds(lower);
+    optimizer->SetUpperBounds(upper);
+    optimizer->SetMetric(metric);
+    ThreadPoolPopulationEvaluator::Pointer pool;
+    if (threads > 1)
+    {
+      pool = ThreadPoolPopulationEvaluator::New();
+      pool->SetNumberOfWorkUnits(threads);
+      BCLC2Metric * parent = metric;
+      pool->SetMetricFactory([parent]() {
+        BCLC2Metric::Pointer c = parent->Clone();
+        c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
+        return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+      });
+      optimizer->SetPopulationEvaluator(pool);
+    }
+    optimizer->StartOptimization();
+    const std::string stop = optimizer->GetStopConditionDescription();
+    allConverged = allConverged && stop.find("MaxEvaluations") == std::string::npos &&
+                   stop.find("MaxIterations") == std::string::npos;
+    result.Evaluations += optimizer->GetNumberOfEvaluations();
+    param->SetParameters(optimizer->GetBestPosition());
+    std::ostringstream os;
+    os << "groupwise level " << level << " (shrink " << options.ShrinkFactors[level] << "): " << stop;
+    stops += (stops.empty() ? "" : "; ") + os.str();
+    if (finest)
+    {
+      result.MetricFinal = metric->GetValue();
+      result.LC2Final = metric->GetLastLC2();
+      result.EnergyFinal = metric->GetLastEnergy();
+    }
+  }
+  result.Vertebrae = param;
+  result.Converged = allConverged;
+  result.StopReason = stops;
+  const auto t1 = std::chrono::steady_clock::now();
+  result.GroupwiseSeconds = std::chrono::duration<double>(t1 - tg).count();
+  result.Seconds = std::chrono::duration<double>(t1 - t0).count();
+  return result;
+}
+
+} // namespace spinereg
+} // namespace itk

@@ -1,0 +1,548 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkVertebraCompositingFilter.h"
+
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace itk
+{
+namespace
+{
+void
+IndexToPhysical(const ImageBase<3>::DirectionType & d, const ImageBase<3>::SpacingType & s, double * m)
+{
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      m[3 * i + j] = d(i, j) * s[j];
+    }
+  }
+}
+
+bool
+Inverse3(const double * a, double * inv)
+{
+  const double det =
+    a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6]) + a[2] * (a[3] * a[7] - a[4] * a[6]);
+  if (!(std::abs(det) > 1e-300) || !std::isfinite(det))
+  {
+    return false;
+  }
+  const double id = 1.0 / det;
+  inv[0] = (a[4] * a[8] - a[5] * a[7]) * id;
+  inv[1] = (a[2] * a[7] - a[1] * a[8]) * id;
+  inv[2] = (a[1] * a[5] - a[2] * a[4]) * id;
+  inv[3] = (a[5] * a[6] - a[3] * a[8]) * id;
+  inv[4] = (a[0] * a[8] - a[2] * a[6]) * id;
+  inv[5] = (a[2] * a[3] - a[0] * a[5]) * id;
+  inv[6] = (a[3] * a[7] - a[4] * a[6]) * id;
+  inv[7] = (a[1] * a[6] - a[0] * a[7]) * id;
+  inv[8] = (a[0] * a[4] - a[1] * a[3]) * id;
+  return true;
+}
+
+/** Integer candidates [i0, i1) within [a, b) of the line s + m i meeting the
+ * box [-0.5, hi_d) on every axis (a superset; callers test each voxel). */
+bool
+LineBoxInterval(const double * s, const double * m, const double * hi, long a, long b, long & i0, long & i1)
+{
+  double tlo = static_cast<double>(a), thi = static_cast<double>(b - 1);
+  for (int d = 0; d < 3; ++d)
+  {
+    if (std::abs(m[d]) < 1e-12)
+    {
+      if (s[d] < -0.5 || s[d] >= hi[d])
+      {
+        return false;
+      }
+      continue;
+    }
+    double t1 = (-0.5 - s[d]) / m[d], t2 = (hi[d] - s[d]) / m[d];
+    if (t1 > t2)
+    {
+      std::swap(t1, t2);
+    }
+    tlo = std::max(tlo, t1);
+    thi = std::min(thi, t2);
+  }
+  if (tlo > thi)
+  {
+    return false;
+  }
+  i0 = std::max(a, static_cast<long>(std::floor(tlo)) - 1);
+  i1 = std::min(b, static_cast<long>(std::ceil(thi)) + 2);
+  return i0 < i1;
+}
+
+inline bool
+Inside(double x, double y, double z, const double * hi)
+{
+  return x >= -0.5 && x < hi[0] && y >= -0.5 && y < hi[1] && z >= -0.5 && z < hi[2];
+}
+
+/** Edge-clamped trilinear sample of a buffer of size n at continuous index (x, y, z). */
+inline float
+Trilinear(const float * buf, const long * n, double x, double y, double z)
+{
+  x = std::min(std::max(x, 0.0), double(n[0] - 1));
+  y = std::min(std::max(y, 0.0), double(n[1] - 1));
+  z = std::min(std::max(z, 0.0), double(n[2] - 1));
+  const long    i = std::min(static_cast<long>(x), n[0] - 2);
+  const long    j = std::min(static_cast<long>(y), n[1] - 2);
+  const long    k = std::min(static_cast<long>(z), n[2] - 2);
+  const double  fx = x - i, fy = y - j, fz = z - k;
+  const long    s1 = n[0], s2 = n[0] * n[1];
+  const float * p = buf + i + j * s1 + k * s2;
+  const double  a00 = p[0] + fx * (p[1] - p[0]);
+  const double  a10 = p[s1] + fx * (p[s1 + 1] - p[s1]);
+  const double  a01 = p[s2] + fx * (p[s2 + 1] - p[s2]);
+  const double  a11 = p[s1 + s2] + fx * (p[s1 + s2 + 1] - p[s1 + s2]);
+  const double  b0 = a00 + fy * (a10 - a00);
+  const double  b1 = a01 + fy * (a11 - a01);
+  return static_cast<float>(b0 + fz * (b1 - b0));
+}
+} // namespace
+
+VertebraCompositingFilter::VertebraCompositingFilter()
+{
+  m_OutputOrigin.Fill(0.0);
+  m_OutputSpacing.Fill(1.0);
+  m_OutputDirection.SetIdentity();
+  this->SetNumberOfRequiredInputs(1);
+  this->AddRequiredInputName("LabelImage");
+}
+
+void
+VertebraCompositingFilter::SetOutputGrid(const ImageBase<3>::SizeType &      size,
+                                         const ImageBase<3>::PointType &     origin,
+                                         const ImageBase<3>::SpacingType &   spacing,
+                                         const ImageBase<3>::DirectionType & direction)
+{
+  m_OutputSize = size;
+  m_OutputOrigin = origin;
+  m_OutputSpacing = spacing;
+  m_OutputDirection = direction;
+  m_Prepared = false;
+  this->Modified();
+}
+
+void
+VertebraCompositingFilter::SetOutputGridFromImage(const ImageBase<3> * reference)
+{
+  if (!reference)
+  {
+    itkExceptionMacro(<< "compositing: null reference image for the output grid");
+  }
+  const auto              region = reference->GetLargestPossibleRegion();
+  ImageBase<3>::PointType origin;
+  reference->TransformIndexToPhysicalPoint(region.GetIndex(), origin);
+  SetOutputGrid(region.GetSize(), origin, reference->GetSpacing(), reference->GetDirection());
+}
+
+void
+VertebraCompositingFilter::Prepare()
+{
+  m_Prepared = false;
+  const CTImageType *    ct = this->GetInput();
+  const LabelImageType * labels = this->GetLabelImage();
+  if (!ct)
+  {
+    itkExceptionMacro(<< "compositing: no CT set");
+  }
+  if (!labels)
+  {
+    itkExceptionMacro(<< "compositing: no label map set");
+  }
+  if (!m_Parameterization || m_Parameterization->GetNumberOfBlocks() == 0)
+  {
+    itkExceptionMacro(<< "compositing: no per-vertebra blocks set");
+  }
+  spinereg::CheckImageIsUsable(ct, "CT");
+  spinereg::CheckLabelMapMatches(ct, labels);
+  if (ct->GetBufferedRegion() != ct->GetLargestPossibleRegion() ||
+      labels->GetBufferedRegion() != labels->GetLargestPossibleRegion())
+  {
+    itkExceptionMacro(<< "compositing: the CT and the label map must be fully buffered");
+  }
+  const auto ctSize = ct->GetBufferedRegion().GetSize();
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    m_CTSize[d] = static_cast<long>(ctSize[d]);
+    if (m_CTSize[d] < 2)
+    {
+      itkExceptionMacro(<< "compositing: the CT needs at least 2 voxels along every axis");
+    }
+    if (m_OutputSize[d] == 0)
+    {
+      itkExceptionMacro(<< "compositing: the output grid is empty (set it with SetOutputGrid)");
+    }
+    if (!(m_OutputSpacing[d] > 0.0) || !std::isfinite(m_OutputSpacing[d]))
+    {
+      itkExceptionMacro(<< "compositing: the output grid spacing must be positive");
+    }
+  }
+  IndexToPhysical(ct->GetDirection(), ct->GetSpacing(), m_CTIndexToPhysical);
+  if (!Inverse3(m_CTIndexToPhysical, m_CTPhysicalToIndex))
+  {
+    itkExceptionMacro(<< "compositing: the CT direction is singular");
+  }
+  double gridInv[9];
+  IndexToPhysical(m_OutputDirection, m_OutputSpacing, m_GridIndexToPhysical);
+  if (!Inverse3(m_GridIndexToPhysical, gridInv))
+  {
+    itkExceptionMacro(<< "compositing: the output grid direction is singular");
+  }
+  {
+    ImageBase<3>::PointType o;
+    ct->TransformIndexToPhysicalPoint(ct->GetBufferedRegion().GetIndex(), o);
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      m_CTOrigin[d] = o[d];
+    }
+  }
+
+  // Boxes: each block's label bounding box, grown by the margin, at least 2 voxels per axis.
+  const auto                       infos = spinereg::ComputeLabelInfo(labels);
+  const auto                       index0 = ct->GetBufferedRegion().GetIndex();
+  auto                             subs = std::make_shared<std::vector<SubVolume>>();
+  const unsigned                   nb = m_Parameterization->GetNumberOfBlocks();
+  const spinereg::LabelPixelType * lab = labels->GetBufferPointer();
+  const float *                    h = ct->GetBufferPointer();
+  std::vector<float>               soft;
+  const long                       n0 = m_CTSize[0], n1 = m_CTSize[1];
+  for (unsigned b = 0; b < nb; ++b)
+  {
+    const int label = m_Parameterization->GetLabel(b);
+    auto      it =
+      std::find_if(infos.begin(), infos.end(), [label](const spinereg::LabelInfo & i) { return i.Label == label; });
+    if (it == infos.end())
+    {
+      itkExceptionMacro(<< "compositing: vertebra label " << label << " is not in the label map");
+    }
+    SubVolume s;
+    s.Label = label;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      const long m = static_cast<long>(std::ceil(std::max(0.0, m_BoxMarginMM) / ct->GetSpacing()[d]));
+      long       lo = std::max(0L, static_cast<long>(it->LowerIndex[d] - index0[d]) - m);
+      long       hi = std::min(m_CTSize[d] - 1, static_cast<long>(it->UpperIndex[d] - index0[d]) + m);
+      if (hi - lo < 1)
+      {
+        if (hi + 1 < m_CTSize[d])
+        {
+          ++hi;
+        }
+        else
+        {
+          --lo;
+        }
+      }
+      s.Lower[d] = lo;
+      s.Size[d] = hi - lo + 1;
+    }
+    s.Data.resize(static_cast<size_t>(s.Size[0]) * s.Size[1] * s.Size[2]);
+    subs->push_back(std::move(s));
+  }
+  // Fill value: the soft tissue of the boxes.
+  m_EffectiveFillValue = m_FillValue;
+  if (m_AutomaticFillValue)
+  {
+    for (const auto & s : *subs)
+    {
+      for (long k = 0; k < s.Size[2]; ++k)
+      {
+        for (long j = 0; j < s.Size[1]; ++j)
+        {
+          const size_t base = static_cast<size_t>(s.Lower[0]) + n0 * (s.Lower[1] + j + n1 * (s.Lower[2] + k));
+          for (long i = 0; i < s.Size[0]; ++i)
+          {
+            const float v = h[base + i];
+            if (lab[base + i] == 0 && v >= -300.0f && v <= 300.0f)
+            {
+              soft.push_back(v);
+            }
+          }
+        }
+      }
+    }
+    if (!soft.empty())
+    {
+      auto mid = soft.begin() + soft.size() / 2;
+      std::nth_element(soft.begin(), mid, soft.end());
+      m_EffectiveFillValue = *mid;
+    }
+  }
+  const float fill = static_cast<float>(m_EffectiveFillValue);
+  for (auto & s : *subs)
+  {
+    for (long k = 0; k < s.Size[2]; ++k)
+    {
+      for (long j = 0; j < s.Size[1]; ++j)
+      {
+        const size_t base = static_cast<size_t>(s.Lower[0]) + n0 * (s.Lower[1] + j + n1 * (s.Lower[2] + k));
+        float *      out = s.Data.data() + s.Size[0] * (j + s.Size[1] * k);
+        for (long i = 0; i < s.Size[0]; ++i)
+        {
+          const auto l = lab[base + i];
+          out[i] = (l != 0 && static_cast<int>(l) != s.Label) ? fill : h[base + i];
+        }
+      }
+    }
+  }
+  m_SubVolumes = subs;
+  m_Prepared = true;
+  m_PreparedTime = this->GetMTime();
+}
+
+void
+VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType *> & transforms,
+                                     float *                                         hu,
+                                     unsigned char *                                 overlap,
+                                     const RowRangeFunctionType &                    rowRange,
+                                     MultiThreaderBase *                             threader) const
+{
+  if (!m_Prepared || !m_SubVolumes)
+  {
+    itkExceptionMacro(<< "compositing: Prepare() has not been called (or failed)");
+  }
+  const auto & subs = *m_SubVolumes;
+  if (transforms.size() != subs.size())
+  {
+    itkExceptionMacro(<< "compositing: " << transforms.size() << " transforms for " << subs.size()
+                      << " vertebra sub-volumes");
+  }
+  if (!hu)
+  {
+    itkExceptionMacro(<< "compositing: no output buffer");
+  }
+  // Per block: CT continuous index = c0 + M (i0, i1, i2) of the output grid index.
+  const size_t        nb = subs.size();
+  std::vector<double> maps(12 * nb);
+  for (size_t b = 0; b < nb; ++b)
+  {
+    const RigidTransformType * t = transforms[b];
+    if (!t)
+    {
+      itkExceptionMacro(<< "compositing: null transform for block " << b);
+    }
+    double A[9], tmp[9];
+    for (int i = 0; i < 3; ++i)
+    {
+      for (int j = 0; j < 3; ++j)
+      {
+        A[3 * i + j] = t->GetMatrix()(i, j);
+      }
+    }
+    const auto off = t->GetOffset();
+    double     v[3];
+    for (int i = 0; i < 3; ++i)
+    {
+      v[i] = off[i] - m_CTOrigin[i];
+      for (int j = 0; j < 3; ++j)
+      {
+        v[i] += A[3 * i + j] * m_OutputOrigin[j];
+      }
+    }
+    double * c0 = maps.data() + 12 * b;
+    double * M = c0 + 3;
+    for (int i = 0; i < 3; ++i)
+    {
+      c0[i] = 0.0;
+      for (int j = 0; j < 3; ++j)
+      {
+        c0[i] += m_CTPhysicalToIndex[3 * i + j] * v[j];
+      }
+    }
+    for (int i = 0; i < 3; ++i)
+    {
+      for (int j = 0; j < 3; ++j)
+      {
+        tmp[3 * i + j] = 0.0;
+        for (int k = 0; k < 3; ++k)
+        {
+          tmp[3 * i + j] += A[3 * i + k] * m_GridIndexToPhysical[3 * k + j];
+        }
+      }
+    }
+    for (int i = 0; i < 3; ++i)
+    {
+      for (int j = 0; j < 3; ++j)
+      {
+        M[3 * i + j] = 0.0;
+        for (int k = 0; k < 3; ++k)
+        {
+          M[3 * i + j] += m_CTPhysicalToIndex[3 * i + k] * tmp[3 * k + j];
+        }
+      }
+    }
+  }
+  const long                 n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
+  const float                fill = static_cast<float>(m_EffectiveFillValue);
+  const double               ctHi[3] = { m_CTSize[0] - 0.5, m_CTSize[1] - 0.5, m_CTSize[2] - 0.5 };
+  MultiThreaderBase::Pointer local;
+  if (!threader)
+  {
+    local = MultiThreaderBase::New();
+    threader = local;
+  }
+  threader->ParallelizeArray(
+    0,
+    static_cast<SizeValueType>(n1 * n2),
+    [&](SizeValueType r) {
+      int lo = 0, hi = static_cast<int>(n0);
+      if (rowRange)
+      {
+        rowRange(r, lo, hi);
+        lo = std::max(lo, 0);
+        hi = std::min(hi, static_cast<int>(n0));
+      }
+      if (lo >= hi)
+      {
+        return;
+      }
+      const long                     i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
+      float *                        h = hu + static_cast<size_t>(r) * n0;
+      unsigned char *                ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
+      thread_local std::vector<char> covered;
+      covered.assign(static_cast<size_t>(n0), 0);
+      for (long i = lo; i < hi; ++i)
+      {
+        h[i] = fill;
+      }
+      if (ov)
+      {
+        std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
+      }
+      for (size_t b = 0; b < nb; ++b)
+      {
+        const double *    c0 = maps.data() + 12 * b;
+        const double *    M = c0 + 3;
+        const SubVolume & sv = subs[b];
+        double            s[3], m[3];
+        for (int d = 0; d < 3; ++d)
+        {
+          s[d] = c0[d] + M[3 * d + 1] * i1 + M[3 * d + 2] * i2;
+          m[d] = M[3 * d];
+        }
+        long a0, a1;
+        if (ov && LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
+        {
+          for (long i = a0; i < a1; ++i)
+          {
+            if (Inside(s[0] + m[0] * i, s[1] + m[1] * i, s[2] + m[2] * i, ctHi))
+            {
+              ov[i] = 1;
+            }
+          }
+        }
+        const double ss[3] = { s[0] - sv.Lower[0], s[1] - sv.Lower[1], s[2] - sv.Lower[2] };
+        const double bhi[3] = { sv.Size[0] - 0.5, sv.Size[1] - 0.5, sv.Size[2] - 0.5 };
+        if (!LineBoxInterval(ss, m, bhi, lo, hi, a0, a1))
+        {
+          continue;
+        }
+        for (long i = a0; i < a1; ++i)
+        {
+          const double x = ss[0] + m[0] * i, y = ss[1] + m[1] * i, z = ss[2] + m[2] * i;
+          if (!Inside(x, y, z, bhi))
+          {
+            continue;
+          }
+          const float v = Trilinear(sv.Data.data(), sv.Size, x, y, z);
+          if (!covered[i])
+          {
+            h[i] = v;
+            covered[i] = 1;
+          }
+          else if (v > h[i])
+          {
+            h[i] = v;
+          }
+        }
+      }
+    },
+    nullptr);
+}
+
+void
+VertebraCompositingFilter::GenerateOutputInformation()
+{
+  CTImageType * out = this->GetOutput();
+  if (!out)
+  {
+    return;
+  }
+  CTImageType::RegionType region;
+  region.SetSize(m_OutputSize);
+  out->SetLargestPossibleRegion(region);
+  out->SetOrigin(m_OutputOrigin);
+  out->SetSpacing(m_OutputSpacing);
+  out->SetDirection(m_OutputDirection);
+}
+
+void
+VertebraCompositingFilter::GenerateInputRequestedRegion()
+{
+  Superclass::GenerateInputRequestedRegion();
+  auto * ct = const_cast<CTImageType *>(this->GetInput());
+  if (ct)
+  {
+    ct->SetRequestedRegionToLargestPossibleRegion();
+  }
+  auto * labels = const_cast<LabelImageType *>(this->GetLabelImage());
+  if (labels)
+  {
+    labels->SetRequestedRegionToLargestPossibleRegion();
+  }
+}
+
+void
+VertebraCompositingFilter::GenerateData()
+{
+  Prepare();
+  CTImageType * out = this->GetOutput();
+  out->SetBufferedRegion(out->GetRequestedRegion());
+  if (out->GetRequestedRegion() != out->GetLargestPossibleRegion())
+  {
+    out->SetBufferedRegion(out->GetLargestPossibleRegion());
+  }
+  out->Allocate();
+  m_OverlapImage = OverlapImageType::New();
+  m_OverlapImage->CopyInformation(out);
+  m_OverlapImage->SetRegions(out->GetLargestPossibleRegion());
+  m_OverlapImage->Allocate();
+  std::vector<const RigidTransformType *> transforms;
+  for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
+  {
+    transforms.push_back(m_Parameterization->GetTransform(b));
+  }
+  Composite(transforms,
+            out->GetBufferPointer(),
+            m_OverlapImage->GetBufferPointer(),
+            RowRangeFunctionType(),
+            this->GetMultiThreader());
+}
+
+void
+VertebraCompositingFilter::PrintSelf(std::ostream & os, Indent indent) const
+{
+  Superclass::PrintSelf(os, indent);
+  os << indent << "OutputSize: " << m_OutputSize << std::endl;
+  os << indent << "OutputOrigin: " << m_OutputOrigin << std::endl;
+  os << indent << "OutputSpacing: " << m_OutputSpacing << std::endl;
+  os << indent << "BoxMarginMM: " << m_BoxMarginMM << std::endl;
+  os << indent << "FillValue: " << m_FillValue << std::endl;
+  os << indent << "AutomaticFillValue: " << m_AutomaticFillValue << std::endl;
+  os << indent << "EffectiveFillValue: " << m_EffectiveFillValue << std::endl;
+  os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
+}
+} // namespace itk

@@ -1,0 +1,8 @@
+set(SpineRegGroupwiseGTests
+  itkGroupwiseGTest.cxx
+  )
+if(SPINEREG_STANDALONE)
+  spinereg_add_gtest_driver(SpineRegGroupwise SOURCES ${SpineRegGroupwiseGTests})
+else()
+  creategoogletestdriver(SpineRegGroupwise "${SpineRegGroupwise-Test_LIBRARIES}" "${SpineRegGroupwiseGTests}")
+endif()

@@ -1,0 +1,777 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#include "itkBCLC2Metric.h"
+#include "itkBiomechanicalConstraintTerm.h"
+#include "itkGroupwiseLC2Metric.h"
+#include "itkLC2Metric.h"
+#include "itkSpineRegGroupwiseRegistration.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkUltrasoundSimulationFilter.h"
+#include "itkVertebraCompositingFilter.h"
+#include "itkVertebraRigidParameterization.h"
+
+#include "itkAffineTransform.h"
+#include "itkImageRegionIteratorWithIndex.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+
+namespace
+{
+using itk::spinereg::CTImageType;
+using itk::spinereg::LabelImageType;
+using itk::spinereg::RigidTransformType;
+using itk::spinereg::UltrasoundImageType;
+using PointType = itk::Point<double, 3>;
+using VectorType = itk::Vector<double, 3>;
+using Param = itk::VertebraRigidParameterization;
+using Term = itk::BiomechanicalConstraintTerm;
+
+constexpr double kPi = 3.14159265358979323846;
+
+PointType
+Pt(double x, double y, double z)
+{
+  PointType p;
+  p[0] = x;
+  p[1] = y;
+  p[2] = z;
+  return p;
+}
+VectorType
+Vec(double x, double y, double z)
+{
+  VectorType v;
+  v[0] = x;
+  v[1] = y;
+  v[2] = z;
+  return v;
+}
+
+/** A CT with two box "vertebrae" (labels 20, 21) in soft tissue of 30 HU. */
+struct Scene
+{
+  CTImageType::Pointer    CT;
+  LabelImageType::Pointer Labels;
+};
+
+Scene
+MakeScene(double spacing = 1.0, bool rotatedDirection = false)
+{
+  Scene s;
+  s.CT = CTImageType::New();
+  s.Labels = LabelImageType::New();
+  CTImageType::RegionType region;
+  CTImageType::SizeType   size = { { 60, 60, 60 } };
+  region.SetSize(size);
+  CTImageType::SpacingType sp;
+  sp.Fill(spacing);
+  for (auto * img :
+       { static_cast<itk::ImageBase<3> *>(s.CT.GetPointer()), static_cast<itk::ImageBase<3> *>(s.Labels.GetPointer()) })
+  {
+    img->SetRegions(region);
+    img->SetSpacing(sp);
+    if (rotatedDirection)
+    {
+      CTImageType::DirectionType d;
+      d.Fill(0.0);
+      d(0, 1) = 1.0;
+      d(1, 0) = -1.0;
+      d(2, 2) = 1.0;
+      img->SetDirection(d);
+      img->SetOrigin(Pt(0.0, 59.0 * spacing, 0.0));
+    }
+  }
+  s.CT->Allocate();
+  s.Labels->Allocate();
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(s.CT, region); !it.IsAtEnd(); ++it)
+  {
+    const auto i = it.GetIndex();
+    float      v = 30.0f;
+    int        l = 0;
+    const bool inXY = i[0] >= 18 && i[0] <= 42 && i[1] >= 20 && i[1] <= 40;
+    if (inXY && i[2] >= 10 && i[2] <= 24)
+    {
+      v = 600.0f + 10.0f * (i[0] % 3) + 20.0f * (i[2] % 2);
+      l = 20;
+    }
+    else if (inXY && i[2] >= 31 && i[2] <= 45)
+    {
+      v = 900.0f - 15.0f * (i[1] % 4);
+      l = 21;
+    }
+    it.Set(v);
+    s.Labels->SetPixel(i, static_cast<unsigned char>(l));
+  }
+  return s;
+}
+
+/** Three passes of a 3-voxel box filter along each axis (a smooth, bone-like edge). */
+void
+Smooth(CTImageType * img)
+{
+  const auto         n = img->GetBufferedRegion().GetSize();
+  const long         st[3] = { 1, long(n[0]), long(n[0] * n[1]) };
+  float *            p = img->GetBufferPointer();
+  std::vector<float> tmp(n[0] * n[1] * n[2]);
+  for (int pass = 0; pass < 3; ++pass)
+  {
+    for (int a = 0; a < 3; ++a)
+    {
+      std::copy(p, p + tmp.size(), tmp.begin());
+      for (long k = 0; k < long(n[2]); ++k)
+        for (long j = 0; j < long(n[1]); ++j)
+          for (long i = 0; i < long(n[0]); ++i)
+          {
+            const long idx[3] = { i, j, k };
+            const long v = i + st[1] * j + st[2] * k;
+            const long lo = idx[a] > 0 ? v - st[a] : v, hi = idx[a] + 1 < long(n[a]) ? v + st[a] : v;
+            p[v] = (tmp[lo] + tmp[v] + tmp[hi]) / 3.0f;
+          }
+    }
+  }
+}
+
+Param::Pointer
+IdentityBlocks(const LabelImageType * labels)
+{
+  auto p = Param::New();
+  p->InitializeFromPose(itk::spinereg::ComputeLabelInfo(labels), nullptr);
+  return p;
+}
+
+/** Rotation matrix of a rotation vector. */
+itk::Matrix<double, 3, 3>
+ExpSO3(const VectorType & r)
+{
+  const double              th = r.GetNorm();
+  itk::Matrix<double, 3, 3> k, m;
+  k.Fill(0.0);
+  m.SetIdentity();
+  if (th < 1e-15)
+  {
+    return m;
+  }
+  const VectorType a = r / th;
+  k(0, 1) = -a[2];
+  k(0, 2) = a[1];
+  k(1, 0) = a[2];
+  k(1, 2) = -a[0];
+  k(2, 0) = -a[1];
+  k(2, 1) = a[0];
+  const itk::Matrix<double, 3, 3> k2 = k * k;
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      m(i, j) += std::sin(th) * k(i, j) + (1.0 - std::cos(th)) * k2(i, j);
+    }
+  }
+  return m;
+}
+
+/** Block transform T_1 with T_0 = identity such that Q = T_0 o T_1^-1 has
+ * rotation vector rv and moves the reference point r by t. */
+RigidTransformType::Pointer
+BlockFromRelativeMotion(const PointType & r, const VectorType & t, const VectorType & rv, const PointType & centre)
+{
+  auto q = itk::AffineTransform<double, 3>::New();
+  q->SetMatrix(ExpSO3(rv));
+  q->SetCenter(r);
+  q->SetTranslation(t);
+  auto inv = itk::AffineTransform<double, 3>::New();
+  q->GetInverse(inv);
+  return itk::spinereg::ToRigidTransform(inv, centre);
+}
+} // namespace
+
+// ---------------------------------------------------------------- parameterisation
+
+TEST(VertebraRigidParameterization, BlocksFollowThePoseAndRoundTripThroughFiles)
+{
+  auto scene = MakeScene();
+  auto infos = itk::spinereg::ComputeLabelInfo(scene.Labels);
+  auto pose = itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0.05, -0.03, 0.1, 2.0, -1.0, 3.0);
+  auto p = Param::New();
+  p->InitializeFromPose(infos, pose);
+  ASSERT_EQ(p->GetNumberOfBlocks(), 2u);
+  EXPECT_EQ(p->GetNumberOfParameters(), 12u);
+  EXPECT_EQ(p->GetLabel(0), 20);
+  EXPECT_EQ(p->GetBlockOfLabel(21), 1);
+  EXPECT_EQ(p->GetBlockOfLabel(7), -1);
+  const auto inv = itk::spinereg::InvertRigid(pose);
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    // Each block maps like the pose and rotates about its vertebra's centroid seen in the world.
+    const auto c = inv->TransformPoint(infos[b].Centroid);
+    EXPECT_LT((p->GetTransform(b)->GetCenter() - c).GetNorm(), 1e-9);
+    for (const auto & x : { Pt(0, 0, 0), Pt(10, 50, -20) })
+    {
+      EXPECT_LT((p->GetTransform(b)->TransformPoint(x) - pose->TransformPoint(x)).GetNorm(), 1e-9);
+    }
+  }
+  // Parameters: block by block, round trip, update, size checks.
+  auto         q = p->GetParameters();
+  const double ty = p->GetTransform(1)->GetTranslation()[1];
+  q[6 + 4] += 1.5;
+  p->SetParameters(q);
+  EXPECT_NEAR(p->GetTransform(1)->GetTranslation()[1], ty + 1.5, 1e-9);
+  EXPECT_NEAR(p->GetTransform(0)->GetTranslation()[1], q[4], 1e-12);
+  Param::ParametersType d(12);
+  d.Fill(0.0);
+  d[0] = 0.01;
+  p->UpdateParameters(d, 2.0);
+  EXPECT_NEAR(p->GetParameters()[0], q[0] + 0.02, 1e-12);
+  Param::ParametersType wrong(7);
+  wrong.Fill(0.0);
+  EXPECT_THROW(p->SetParameters(wrong), itk::ExceptionObject);
+  auto nan = p->GetParameters();
+  nan[3] = std::nan("");
+  EXPECT_THROW(p->SetParameters(nan), itk::ExceptionObject);
+
+  // Files: DIR/vertebra_<label>.tfm.
+  const std::string dir = std::string(::testing::TempDir()) + "/spinereg_gw_tfm_" + std::to_string(::getpid());
+  p->WriteTransforms(dir);
+  EXPECT_TRUE(itk::spinereg::FileIsReadable(dir + "/vertebra_20.tfm"));
+  auto r = Param::ReadTransforms(dir, { 21, 20 });
+  ASSERT_EQ(r->GetNumberOfBlocks(), 2u);
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    EXPECT_EQ(r->GetLabel(b), p->GetLabel(b));
+    const auto x = Pt(3, -4, 17);
+    EXPECT_LT((r->GetTransform(b)->TransformPoint(x) - p->GetTransform(b)->TransformPoint(x)).GetNorm(), 1e-6);
+  }
+  EXPECT_THROW(Param::ReadTransforms(dir, { 22 }), itk::ExceptionObject);
+  EXPECT_THROW(p->SetBlocks({ 20, 20 }, { pose, pose }), itk::ExceptionObject);
+}
+
+// ---------------------------------------------------------------- biomechanics
+
+namespace
+{
+Term::Pointer
+MakeTerm(Param * p, const std::vector<PointType> & centres, Term::RestPoseEnum rest = Term::RestPoseEnum::CT)
+{
+  auto t = Term::New();
+  t->SetParameterization(p);
+  t->SetCenters(centres);
+  t->SetRestPose(rest);
+  t->Initialize();
+  return t;
+}
+} // namespace
+
+TEST(BiomechanicalConstraintTerm, ZeroAtRestOneAtTheNormalisingDisplacementAveragedOverPairs)
+{
+  const std::vector<PointType> centres = { Pt(0, 0, 60), Pt(1, 2, 30), Pt(0, 4, 0) };
+  // All blocks equal (the spine moved rigidly, keeping its CT shape): E = 0.
+  auto common = itk::spinereg::MakeRigidTransform(Pt(5, 5, 30), 0.2, -0.1, 0.3, 7, -3, 2);
+  auto p = Param::New();
+  p->SetBlocks({ 20, 21, 22 }, { common, common, common });
+  auto term = MakeTerm(p, centres);
+  EXPECT_EQ(term->GetNumberOfPairs(), 2u);
+  EXPECT_NEAR(term->GetValue(), 0.0, 1e-20);
+
+  // Block 1 moved relative to block 0 by x_max exactly (10 mm, 10 deg on every
+  // axis), block 2 moving with block 1: pair 0 has E = 1, pair 1 has E = 0.
+  const double    a = 10.0 * kPi / 180.0;
+  const PointType mid = Pt(0.5, 1.0, 45.0);
+  auto            id = RigidTransformType::New();
+  auto            t1 = BlockFromRelativeMotion(mid, Vec(10, 10, 10), Vec(a, a, a), Pt(1, 2, 30));
+  p->SetBlocks({ 20, 21, 22 }, { id, t1, t1 });
+  term = MakeTerm(p, centres);
+  const auto x = term->ComputeRelativeMotion(0);
+  for (int i = 0; i < 3; ++i)
+  {
+    EXPECT_NEAR(x[i], 10.0, 1e-9);
+    EXPECT_NEAR(x[i + 3], a, 1e-9);
+  }
+  EXPECT_NEAR(term->ComputeNormalizedPairEnergy(0), 1.0, 1e-9);
+  EXPECT_NEAR(term->ComputeNormalizedPairEnergy(1), 0.0, 1e-12);
+  EXPECT_NEAR(term->GetValue(), 0.5, 1e-9);
+
+  // A pure 10 mm lateral shift with the default K: U = 1/2 100 N/mm 100 mm^2 over U_max.
+  auto t2 = BlockFromRelativeMotion(mid, Vec(10, 0, 0), Vec(0, 0, 0), Pt(1, 2, 30));
+  p->SetBlocks({ 20, 21 }, { id, t2 });
+  term = MakeTerm(p, { centres[0], centres[1] });
+  const auto   k = Term::GetDefaultStiffness();
+  double       umax = 0.0;
+  const double xm[6] = { 10, 10, 10, a, a, a };
+  for (int i = 0; i < 6; ++i)
+  {
+    umax += 0.5 * k(i, i) * xm[i] * xm[i];
+  }
+  EXPECT_NEAR(term->GetValue(), 0.5 * 100.0 * 100.0 / umax, 1e-9);
+  // Default K: 1.5 N m/deg = 1500 N mm/deg = 85943.7 N mm/rad.
+  EXPECT_NEAR(k(3, 3), 1500.0 * 180.0 / kPi, 1e-6);
+  EXPECT_NEAR(k(2, 2), 1000.0, 1e-12);
+
+  // A single vertebra has no pair: E = 0.
+  auto single = Param::New();
+  single->SetBlocks({ 20 }, { t1 });
+  EXPECT_EQ(MakeTerm(single, { centres[0] })->GetValue(), 0.0);
+}
+
+TEST(BiomechanicalConstraintTerm, ThesisRestPoseUsesTheAxialCentreDistance)
+{
+  // Centres 30 mm apart along z with a 4 mm AP offset: in the thesis' rest
+  // pose the CT itself is off-rest by (0, 4, 30 - |(0,4,30)|).
+  const std::vector<PointType> centres = { Pt(0, 0, 30), Pt(0, 4, 0) };
+  auto                         id = RigidTransformType::New();
+  auto                         p = Param::New();
+  p->SetBlocks({ 20, 21 }, { id, id });
+  auto       term = MakeTerm(p, centres, Term::RestPoseEnum::AxialDistance);
+  const auto x = term->ComputeRelativeMotion(0);
+  EXPECT_NEAR(x[0], 0.0, 1e-12);
+  EXPECT_NEAR(x[1], 4.0, 1e-12);
+  EXPECT_NEAR(x[2], -30.0 + std::sqrt(16.0 + 900.0), 1e-12);
+  EXPECT_GT(term->GetValue(), 0.0);
+  EXPECT_NEAR(MakeTerm(p, centres)->GetValue(), 0.0, 1e-20);
+}
+
+TEST(BiomechanicalConstraintTerm, StiffnessChecksAndUnits)
+{
+  // Symmetric PSD (B^T B, rank deficient) accepted; non-PSD and non-symmetric rejected.
+  Term::StiffnessMatrixType        b;
+  std::mt19937                     rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int i = 0; i < 6; ++i)
+  {
+    for (int j = 0; j < 6; ++j)
+    {
+      b(i, j) = i < 4 ? n(rng) : 0.0;
+    }
+  }
+  const Term::StiffnessMatrixType psd(b.GetTranspose() * b.GetVnlMatrix());
+  EXPECT_NO_THROW(Term::CheckStiffness(psd, "psd"));
+  Term::StiffnessMatrixType bad = Term::GetDefaultStiffness();
+  bad(0, 0) = -1.0;
+  EXPECT_THROW(Term::CheckStiffness(bad, "negative"), itk::ExceptionObject);
+  Term::StiffnessMatrixType asym = Term::GetDefaultStiffness();
+  asym(0, 1) = 5.0;
+  EXPECT_THROW(Term::CheckStiffness(asym, "asymmetric"), itk::ExceptionObject);
+  // Indefinite although every diagonal entry is positive.
+  Term::StiffnessMatrixType indef;
+  indef.SetIdentity();
+  indef(0, 1) = indef(1, 0) = 2.0;
+  EXPECT_THROW(Term::CheckStiffness(indef, "indefinite"), itk::ExceptionObject);
+
+  auto id = RigidTransformType::New();
+  auto p = Param::New();
+  p->SetBlocks({ 20, 21 }, { id, id });
+  auto t = Term::New();
+  t->SetParameterization(p);
+  t->SetCenters({ Pt(0, 0, 30), Pt(0, 0, 0) });
+  t->SetStiffnessMatrices({ indef });
+  EXPECT_THROW(t->Initialize(), itk::ExceptionObject);
+  t->SetStiffnessMatrices({ psd, psd });
+  EXPECT_THROW(t->Initialize(), itk::ExceptionObject); // two matrices for one pair
+  t->SetStiffnessMatrices({ psd });
+  EXPECT_NO_THROW(t->Initialize());
+
+  // File in m and deg: 100000 N/m = 100 N/mm; 1 N m/deg = 57295.8 N mm/rad;
+  // coupling 2 N/deg = 114.6 N/rad (row t, column r) and 114.6 N (row r, column t).
+  const std::string file = std::string(::testing::TempDir()) + "/spinereg_gw_k_" + std::to_string(::getpid()) + ".json";
+  {
+    std::ofstream o(file);
+    o << R"({"units": {"length": "m", "angle": "deg"},
+             "levels": {"L1-L2": {"matrix": [100000,0,0,0,2,0, 0,100000,0,0,0,0, 0,0,1000000,0,0,0,
+                                             0,0,0,1,0,0, 114.59155902616465,0,0,0,1,0, 0,0,0,0,0,3]}}})";
+  }
+  const auto ks = Term::ReadStiffnessFile(file, { 21, 20, 22 });
+  ASSERT_EQ(ks.size(), 2u);
+  EXPECT_NEAR(ks[0](0, 0), 100.0, 1e-9);
+  EXPECT_NEAR(ks[0](2, 2), 1000.0, 1e-9);
+  EXPECT_NEAR(ks[0](3, 3), 1000.0 * 180.0 / kPi, 1e-6);
+  EXPECT_NEAR(ks[0](0, 4), 2.0 * 180.0 / kPi, 1e-9);
+  EXPECT_NEAR(ks[0](4, 0), 2.0 * 180.0 / kPi, 1e-9);
+  // L2-L3 is not in the file: the default.
+  EXPECT_NEAR(ks[1](2, 2), Term::GetDefaultStiffness()(2, 2), 1e-12);
+  {
+    std::ofstream o(file);
+    o << R"({"levels": {"20-21": {"diagonal": [1, 1, -5, 1, 1, 1]}}})";
+  }
+  EXPECT_THROW(Term::ReadStiffnessFile(file, { 20, 21 }), itk::ExceptionObject);
+  std::remove(file.c_str());
+  EXPECT_THROW(Term::ReadStiffnessFile(file, { 20, 21 }), itk::ExceptionObject);
+}
+
+TEST(BiomechanicalConstraintTerm, AnalyticDerivativeMatchesFiniteDifferences)
+{
+  std::mt19937                             rng(11);
+  std::uniform_real_distribution<double>   u(-1.0, 1.0);
+  const std::vector<PointType>             centres = { Pt(2, -1, 65), Pt(0, 1, 33), Pt(-1, 3, 0), Pt(1, 6, -31) };
+  std::vector<RigidTransformType::Pointer> ts;
+  for (unsigned b = 0; b < centres.size(); ++b)
+  {
+    ts.push_back(itk::spinereg::MakeRigidTransform(
+      centres[b] + Vec(3, -2, 1), 0.2 * u(rng), 0.2 * u(rng), 0.2 * u(rng), 6 * u(rng), 6 * u(rng), 6 * u(rng)));
+  }
+  // A full (coupled) PSD stiffness for one pair.
+  Term::StiffnessMatrixType b;
+  for (int i = 0; i < 6; ++i)
+  {
+    for (int j = 0; j < 6; ++j)
+    {
+      b(i, j) = u(rng) * (i < 3 ? 10.0 : 300.0);
+    }
+  }
+  const Term::StiffnessMatrixType coupled(b.GetTranspose() * b.GetVnlMatrix());
+  for (auto rest : { Term::RestPoseEnum::CT, Term::RestPoseEnum::AxialDistance })
+  {
+    auto p = Param::New();
+    p->SetBlocks({ 20, 21, 22, 23 }, ts);
+    auto t = Term::New();
+    t->SetParameterization(p);
+    t->SetCenters(centres);
+    t->SetRestPose(rest);
+    t->SetStiffnessMatrices({ Term::GetDefaultStiffness(), coupled, Term::GetDefaultStiffness() });
+    t->Initialize();
+    Term::MeasureType    e;
+    Term::DerivativeType g, d;
+    t->GetValueAndGradient(e, g);
+    t->GetDerivative(d);
+    EXPECT_GT(e, 0.0);
+    const auto p0 = p->GetParameters();
+    ASSERT_EQ(g.GetSize(), p0.GetSize());
+    for (unsigned i = 0; i < p0.GetSize(); ++i)
+    {
+      const double h = (i % 6) < 3 ? 1e-6 : 1e-5;
+      auto         q = p0;
+      q[i] = p0[i] + h;
+      p->SetParameters(q);
+      const double fp = t->GetValue();
+      q[i] = p0[i] - h;
+      p->SetParameters(q);
+      const double fm = t->GetValue();
+      p->SetParameters(p0);
+      const double fd = (fp - fm) / (2.0 * h);
+      EXPECT_NEAR(g[i], fd, 1e-6 * std::max(1.0, std::abs(fd))) << "parameter " << i;
+      EXPECT_DOUBLE_EQ(d[i], -g[i]);
+    }
+  }
+}
+
+// ---------------------------------------------------------------- compositing
+
+TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGapsGetTheFill)
+{
+  for (bool rotated : { false, true })
+  {
+    auto scene = MakeScene(1.0, rotated);
+    auto p = IdentityBlocks(scene.Labels);
+    auto f = itk::VertebraCompositingFilter::New();
+    f->SetCT(scene.CT);
+    f->SetLabelImage(scene.Labels);
+    f->SetParameterization(p);
+    f->SetOutputGridFromImage(scene.CT);
+    f->Update();
+    EXPECT_NEAR(f->GetEffectiveFillValue(), 30.0, 1e-6); // the median soft tissue of the boxes
+    const CTImageType * out = f->GetOutput();
+    size_t              checked = 0;
+    for (itk::ImageRegionIteratorWithIndex<CTImageType> it(scene.CT, scene.CT->GetBufferedRegion()); !it.IsAtEnd();
+         ++it)
+    {
+      if (scene.Labels->GetPixel(it.GetIndex()) != 0)
+      {
+        ASSERT_NEAR(out->GetPixel(it.GetIndex()), it.Get(), 1e-3) << it.GetIndex();
+        ++checked;
+      }
+    }
+    EXPECT_GT(checked, 10000u);
+    EXPECT_EQ(f->GetOverlapImage()->GetPixel({ { 0, 0, 0 } }), 1);
+  }
+
+  auto scene = MakeScene();
+  auto p = IdentityBlocks(scene.Labels);
+  // Vertebra 21 (z 31..45) moved down by 12 mm in the world: T_21(p) = p + (0, 0, 12).
+  auto q = p->GetParameters();
+  q[6 + 5] = 12.0;
+  p->SetParameters(q);
+  auto f = itk::VertebraCompositingFilter::New();
+  f->SetCT(scene.CT);
+  f->SetLabelImage(scene.Labels);
+  f->SetParameterization(p);
+  f->SetOutputGridFromImage(scene.CT);
+  f->SetAutomaticFillValue(false);
+  f->SetFillValue(-42.0);
+  f->SetBoxMarginMM(2.0);
+  f->Update();
+  const CTImageType * out = f->GetOutput();
+  auto                at = [&](long i, long j, long k) {
+    CTImageType::IndexType idx = { { i, j, k } };
+    return out->GetPixel(idx);
+  };
+  auto ct = [&](long i, long j, long k) {
+    CTImageType::IndexType idx = { { i, j, k } };
+    return scene.CT->GetPixel(idx);
+  };
+  // z 19..24: both vertebrae; the maximum (21's 900 - 15 (j % 4) beats 20's <= 630).
+  for (long k : { 19, 21, 24 })
+  {
+    for (long j : { 20, 23, 33 })
+    {
+      EXPECT_NEAR(at(30, j, k), std::max(ct(30, j, k), ct(30, j, k + 12)), 1e-3) << j << " " << k;
+      EXPECT_NEAR(at(30, j, k), ct(30, j, k + 12), 1e-3);
+    }
+  }
+  // z 12: vertebra 20's bone against 21's box soft tissue (30 HU): the bone stays.
+  EXPECT_NEAR(at(30, 25, 12), ct(30, 25, 12), 1e-3);
+  // z 40: left by 21, outside 20's box (z <= 26 + margin) and 21's box seen through T_21 (z >= 17): fill.
+  EXPECT_NEAR(at(30, 30, 40), -42.0, 1e-6);
+  // z 5 (below both boxes... 20's box starts at z 8) is a gap too, but still inside the CT.
+  EXPECT_NEAR(at(30, 30, 5), -42.0, 1e-6);
+  EXPECT_EQ(f->GetOverlapImage()->GetPixel({ { 30, 30, 5 } }), 1);
+
+  // Row ranges: only the requested voxels are written; a grid beyond the CT has no overlap.
+  std::vector<float>                      hu(out->GetBufferedRegion().GetNumberOfPixels(), 12345.0f);
+  std::vector<unsigned char>              ov(hu.size(), 7);
+  std::vector<const RigidTransformType *> t = { p->GetTransform(0), p->GetTransform(1) };
+  f->Composite(
+    t,
+    hu.data(),
+    ov.data(),
+    [](itk::SizeValueType row, int & lo, int & hi) {
+      lo = row % 2 ? 10 : 0;
+      hi = row % 2 ? 20 : 0;
+    },
+    nullptr);
+  const size_t row0 = 30 + 60 * 12, row1 = 31 + 60 * 12;
+  EXPECT_EQ(hu[row0 * 60 + 15], 12345.0f);
+  EXPECT_EQ(ov[row0 * 60 + 15], 7);
+  EXPECT_EQ(hu[row1 * 60 + 9], 12345.0f);
+  EXPECT_NEAR(hu[row1 * 60 + 15], out->GetBufferPointer()[row1 * 60 + 15], 1e-4);
+  EXPECT_EQ(ov[row1 * 60 + 15], 1);
+
+  auto far = f->GetOutput();
+  (void)far;
+  auto g = itk::VertebraCompositingFilter::New();
+  g->SetCT(scene.CT);
+  g->SetLabelImage(scene.Labels);
+  g->SetParameterization(p);
+  CTImageType::SizeType    sz = { { 5, 5, 5 } };
+  CTImageType::SpacingType sp;
+  sp.Fill(1.0);
+  CTImageType::DirectionType dir;
+  dir.SetIdentity();
+  g->SetOutputGrid(sz, Pt(500, 500, 500), sp, dir);
+  g->Update();
+  EXPECT_EQ(g->GetOverlapImage()->GetPixel({ { 2, 2, 2 } }), 0);
+  EXPECT_NEAR(g->GetOutput()->GetPixel({ { 2, 2, 2 } }), g->GetEffectiveFillValue(), 1e-6);
+
+  // Bad input: a block label absent from the label map; no label map.
+  auto bad = Param::New();
+  bad->SetBlocks({ 20, 23 }, { p->GetTransform(0), p->GetTransform(1) });
+  g->SetParameterization(bad);
+  EXPECT_THROW(g->Update(), itk::ExceptionObject);
+  auto h = itk::VertebraCompositingFilter::New();
+  h->SetCT(scene.CT);
+  h->SetParameterization(p);
+  h->SetOutputGridFromImage(scene.CT);
+  EXPECT_THROW(h->Update(), itk::ExceptionObject);
+}
+
+// ---------------------------------------------------------------- metrics
+
+namespace
+{
+/** A synthetic ultrasound: the simulation of `ct` on a 50^3 grid inside it, plus mapped CT, plus noise. */
+UltrasoundImageType::Pointer
+MakeUltrasound(const CTImageType * ct, unsigned seed = 3)
+{
+  auto                            grid = UltrasoundImageType::New();
+  UltrasoundImageType::RegionType region;
+  UltrasoundImageType::SizeType   size = { { 50, 50, 50 } };
+  region.SetSize(size);
+  grid->SetRegions(region);
+  grid->SetOrigin(Pt(5, 5, 2));
+  grid->Allocate();
+  auto f = itk::UltrasoundSimulationFilter::New();
+  f->SetInput(ct);
+  f->SetReferenceImage(grid);
+  f->SetBeamDirection(Vec(0, 0, 1));
+  f->Update();
+  std::mt19937                     rng(seed);
+  std::normal_distribution<double> n(0.0, 0.02);
+  const float *                    r = f->GetReflectionOutput()->GetBufferPointer();
+  const float *                    m = f->GetMappedCTOutput()->GetBufferPointer();
+  const unsigned char *            c = f->GetLabelOutput()->GetBufferPointer();
+  float *                          u = grid->GetBufferPointer();
+  for (size_t v = 0; v < region.GetNumberOfPixels(); ++v)
+  {
+    double x = 0.8 * r[v] + 0.0003 * m[v] + 0.5;
+    if (c[v] == itk::spinereg::UltrasoundOccluded)
+    {
+      x = 0.1;
+    }
+    else if (c[v] == itk::spinereg::UltrasoundBoneInterface)
+    {
+      x = 1.5;
+    }
+    u[v] = static_cast<float>(x + n(rng));
+  }
+  return grid;
+}
+
+itk::GroupwiseLC2Metric::Pointer
+MakeGroupwiseMetric(const Scene & s, const UltrasoundImageType * us, Param * p)
+{
+  auto m = itk::GroupwiseLC2Metric::New();
+  m->SetFixedImage(us);
+  m->SetMovingImage(s.CT);
+  m->SetLabelImage(s.Labels);
+  m->SetParameterization(p);
+  m->SetBeamDirection(Vec(0, 0, 1));
+  m->SetEvaluationShrinkFactor(1);
+  m->SetMinimumOverlapFraction(0.05);
+  m->SetAutomaticFillValue(false);
+  m->SetFillValue(30.0);
+  m->Initialize();
+  return m;
+}
+} // namespace
+
+TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
+{
+  auto scene = MakeScene();
+  auto us = MakeUltrasound(scene.CT);
+  // With every block at the same pose (and soft tissue equal to the fill),
+  // the recomposed CT is the CT: the value is that of the rigid LC2Metric.
+  for (const auto & pose : { itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0, 0, 0, 0, 0, 0),
+                             itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0.03, -0.02, 0.05, 1.5, -1.0, 2.0) })
+  {
+    auto p = Param::New();
+    p->InitializeFromPose(itk::spinereg::ComputeLabelInfo(scene.Labels), pose);
+    auto gw = MakeGroupwiseMetric(scene, us, p);
+    auto rigid = itk::LC2Metric::New();
+    rigid->SetFixedImage(us);
+    rigid->SetMovingImage(scene.CT);
+    auto t = RigidTransformType::New();
+    t->SetFixedParameters(pose->GetFixedParameters());
+    t->SetParameters(pose->GetParameters());
+    rigid->SetMovingTransform(t);
+    rigid->SetBeamDirection(Vec(0, 0, 1));
+    rigid->SetMinimumOverlapFraction(0.05);
+    rigid->Initialize();
+    EXPECT_NEAR(gw->GetValue(), rigid->GetValue(), 2e-4);
+    if (pose->GetParameters()[3] == 0.0)
+    {
+      EXPECT_LT(gw->GetValue(), -0.9);
+    }
+  }
+
+  // An ultrasound of the spine with vertebra 21 moved: the true blocks score
+  // better than the rigid pose, and BCLC2 = -LC2 + sigma E.
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 2.0;
+  q[6 + 5] = -1.5;
+  q[6 + 1] = 0.04;
+  truth->SetParameters(q);
+  auto         moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
+  auto         us2 = MakeUltrasound(moved, 4);
+  auto         p = IdentityBlocks(scene.Labels);
+  auto         gw = MakeGroupwiseMetric(scene, us2, p);
+  const double rigidValue = gw->GetValue();
+  auto         qt = q;
+  gw->SetParameters(qt);
+  const double trueValue = gw->GetValue();
+  EXPECT_LT(trueValue, rigidValue - 0.02);
+
+  auto term = Term::New();
+  term->SetParameterization(p);
+  std::vector<PointType> centres;
+  for (const auto & i : itk::spinereg::ComputeLabelInfo(scene.Labels))
+  {
+    centres.push_back(i.Centroid);
+  }
+  term->SetCenters(centres);
+  auto bclc2 = itk::BCLC2Metric::New();
+  bclc2->SetSimilarityMetric(gw);
+  bclc2->SetConstraintTerm(term);
+  bclc2->SetSigma(2.0);
+  bclc2->Initialize();
+  bclc2->SetParameters(qt);
+  const double v = bclc2->GetValue();
+  EXPECT_GT(bclc2->GetLastEnergy(), 0.0);
+  EXPECT_NEAR(v, gw->GetValue() + 2.0 * term->GetValue(), 1e-12);
+  EXPECT_NEAR(bclc2->GetLastLC2(), -gw->GetValue(), 1e-12);
+  // A clone is independent and gives the same value.
+  itk::BCLC2Metric::Pointer c = bclc2->Clone();
+  c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
+  EXPECT_NEAR(c->GetValue(), v, 1e-9);
+  auto zero = p->GetParameters();
+  zero.Fill(0.0);
+  c->SetParameters(zero);
+  EXPECT_NEAR(bclc2->GetValue(), v, 1e-12);
+  EXPECT_NEAR(c->GetValue(), rigidValue, 1e-9);
+  // The two terms must share one parameterisation.
+  auto other = itk::BCLC2Metric::New();
+  auto term2 = Term::New();
+  term2->SetParameterization(p->DeepCopy());
+  term2->SetCenters(centres);
+  other->SetSimilarityMetric(gw);
+  other->SetConstraintTerm(term2);
+  EXPECT_THROW(other->Initialize(), itk::ExceptionObject);
+  other->SetConstraintTerm(term);
+  other->SetSigma(-1.0);
+  EXPECT_THROW(other->Initialize(), itk::ExceptionObject);
+}
+
+TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
+{
+  auto scene = MakeScene();
+  Smooth(scene.CT);
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 1.5;
+  q[6 + 5] = -2.0;
+  q[6 + 0] = 0.03;
+  truth->SetParameters(q);
+  auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
+  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
+  o.RigidInitialization = false;
+  o.Sigma = 0.0;
+  o.ShrinkFactors = { 1 };
+  o.EvaluationsPerLevel = { 600 };
+  o.InitialSigmaMM = 0.7;
+  o.InitialSigmaDegrees = 0.7;
+  o.MinimumOverlapFraction = 0.05;
+  o.Seed = 3;
+  auto run = [&](unsigned threads) {
+    o.MaximumNumberOfThreads = threads;
+    return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
+  };
+  const auto r = run(2);
+  ASSERT_EQ(r.Vertebrae->GetNumberOfBlocks(), 2u);
+  EXPECT_LT(r.MetricFinal, r.MetricInitial - 0.02);
+  const auto & infos = itk::spinereg::ComputeLabelInfo(scene.Labels);
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    const double tre = itk::spinereg::ComputeTargetRegistrationError(
+      r.Vertebrae->GetTransform(b), truth->GetTransform(b), infos[b].Corners);
+    EXPECT_LT(tre, 0.6) << "block " << b;
+  }
+  // The same result with one and with three threads (a shorter run).
+  o.EvaluationsPerLevel = { 100 };
+  const auto r1 = run(1);
+  const auto r3 = run(3);
+  EXPECT_EQ(r1.Evaluations, r3.Evaluations);
+  for (unsigned i = 0; i < 12; ++i)
+  {
+    EXPECT_DOUBLE_EQ(r1.Vertebrae->GetParameters()[i], r3.Vertebrae->GetParameters()[i]);
+  }
+  // Bad input: no labels.
+  EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), nullptr, nullptr, o),
+               itk::ExceptionObject);
+}
