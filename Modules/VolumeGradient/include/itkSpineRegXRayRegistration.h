@@ -9,6 +9,7 @@
 
 #include "SpineRegVolumeGradientExport.h"
 #include "itkGradientImageSimilarity.h"
+#include "itkGradientVolume.h"
 #include "itkSpineRegTypes.h"
 #include "itkXRayViewGeometry.h"
 
@@ -37,12 +38,16 @@ SpineRegVolumeGradient_EXPORT std::string
 enum class XRayOptimizerEnum
 {
   BestNeighbor,
-  Powell
+  Powell,
+  CMAES
 };
-/** "best-neighbor" (or "best-neighbour"), "powell"; throws on anything else
- * (CMA-ES lives in the Optimizers module). */
+/** "best-neighbor" (or "best-neighbour"), "powell", "cmaes"; throws on anything else. */
 SpineRegVolumeGradient_EXPORT XRayOptimizerEnum
-XRayOptimizerFromString(const std::string & name);
+                              XRayOptimizerFromString(const std::string & name);
+SpineRegVolumeGradient_EXPORT std::string
+                              XRayOptimizerToString(XRayOptimizerEnum o);
+
+class MPIContext;
 
 /** Settings of RegisterXRay(); the defaults are what the tests and the
  * evaluation use. */
@@ -55,8 +60,16 @@ struct XRayRegistrationOptions
   double WindowMaximumHU{ 1500.0 };
   /** mu_water (1/mm). */
   double MuWater{ 0.02 };
-  /** Fraction of the eligible voxels kept as significant. */
-  double SignificantVoxelFraction{ 0.05 };
+  /** Fraction of the eligible voxels (inside the dilated label mask, or the
+   * whole CT) kept as significant, the largest gradients first. With a label
+   * mask the eligible region is little more than the bone, and 0.05 of it kept
+   * only the strongest (outer cortical) edges: the X-ray still holds the
+   * weaker, opposite-signed inner edges next to them, which moved the VGC /
+   * NVGC optimum by 0.8 / 1.3 mm (along z, the spine's axis, on the full
+   * phantom, even on noise-free X-rays and on our own DRR). 0.15 keeps the
+   * edge pairs and puts the optimum within 0.05 mm of the truth
+   * (Testing/VolumeGradient/spinereg_vg_bias). */
+  double SignificantVoxelFraction{ 0.15 };
   /** Mask dilation (voxels) around the chosen vertebra. */
   unsigned int MaskDilationRadius{ 2 };
   /** Similarity for VRT, VGR and NVGC. */
@@ -77,7 +90,53 @@ struct XRayRegistrationOptions
   unsigned int MaximumEvaluations{ 4000 };
   /** Threads (0 = ITK's default). */
   unsigned int NumberOfThreads{ 0 };
+  /** CMA-ES: population per generation (0 = 12, which 1, 2, 3, 4, 6 and 12
+   * ranks or threads divide) and seed of its sampling. The initial sigma of
+   * each stage is InitialStep[stage] / 2 (1 = 1 mm / 1 degree); a stage ends
+   * when sigma falls below MinimumStep / 2 or the values stop changing. */
+  unsigned int CMAESPopulationSize{ 0 };
+  unsigned int Seed{ 1 };
+  /** MPI context of this process, or null. With several ranks, rank 0 runs
+   * RegisterXRay() and every other rank ServeXRayRegistration() with the same
+   * inputs: the population of every best-neighbour / CMA-ES iteration is then
+   * shared out over the ranks (each evaluates members k mod size == rank on
+   * NumberOfThreads threads); the result equals the one-process result. */
+  MPIContext * MPI{ nullptr };
 };
+
+/** The CT side of an X-ray registration, prepared once and reused for any
+ * number of RegisterXRay() calls (the evaluation protocol, several methods or
+ * views): the gradient volume (Sobel of the windowed attenuation, significant
+ * voxels, octree, and for VRT the attenuation image) and the rotation centre. */
+struct PreparedXRayCT
+{
+  GradientVolume::ConstPointer Volume;
+  /** Centroid of the registered region (the labelled vertebra, every label,
+   * or the CT's centre without labels), in CT space. */
+  Point<double, 3> CentroidCT;
+  /** Seconds PrepareXRayCT() took. */
+  double Seconds{ 0.0 };
+  /** The settings it was made with (RegisterXRay checks they match). */
+  double WindowMinimumHU{ 0.0 };
+  double WindowMaximumHU{ 0.0 };
+  double MuWater{ 0.0 };
+  double SignificantVoxelFraction{ 0.0 };
+};
+
+/** Builds the gradient volume and centroid once (GradientVolumeFilter with the
+ * window, mu_water, significant fraction and mask settings of options).
+ * \param ct CT in HU. \param labels label map on the CT grid, or null.
+ * \param level label to register (0 = every non-zero label).
+ * \param options the window, mu_water, fraction, mask dilation and threads.
+ * \param keepAttenuation also keep the windowed attenuation image (needed by VRT).
+ * Throws an itk::ExceptionObject on bad input (empty CT, NaN, label map on
+ * another grid, absent label, a threshold that keeps no voxel). */
+SpineRegVolumeGradient_EXPORT PreparedXRayCT
+PrepareXRayCT(const CTImageType *             ct,
+              const LabelImageType *          labels,
+              int                             level,
+              const XRayRegistrationOptions & options = XRayRegistrationOptions(),
+              bool                            keepAttenuation = true);
 
 /** What RegisterXRay() reports (the `--report` JSON fields). */
 struct XRayRegistrationResult
@@ -93,10 +152,15 @@ struct XRayRegistrationResult
   SizeValueType               NumberOfSignificantVoxels{ 0 };
   /** Seconds spent building the gradient volume (included in Seconds). */
   double PreprocessingSeconds{ 0.0 };
+  /** Processor time of this process (all its threads, std::clock) over the
+   * optimisation (not the CT preparation): on a busy machine the wall-clock time overstates
+   * the cost; with one thread this is the time an idle core would take. */
+  double CPUSeconds{ 0.0 };
 };
 
 /** Rigid 2D/3D registration of a CT (or one labelled vertebra) to one or more
- * X-ray views by the volume-gradient methods.
+ * X-ray views by the volume-gradient methods (PrepareXRayCT() then the
+ * overload below; Seconds includes the preparation).
  * \param ct CT in HU. \param labels label map on the CT grid, or null.
  * \param level label to register (0 = every non-zero label; ignored without labels).
  * \param xrays one image per view (line integrals or raw, as the view says).
@@ -115,6 +179,48 @@ RegisterXRay(const CTImageType *                                    ct,
              XRayOptimizerEnum                                      optimizer,
              const RigidTransformType *                             init,
              const XRayRegistrationOptions &                        options = XRayRegistrationOptions());
+
+/** The same with a prepared CT: only the optimisation is timed (Seconds,
+ * PreprocessingSeconds = 0); the X-ray gradient images are still computed per
+ * call (milliseconds).
+ * \param prepared from PrepareXRayCT() (with keepAttenuation for VRT).
+ * \param xrays one image per view. \param views the views.
+ * \param method VRT, VGR, VGC or NormalizedVGC. \param optimizer the search.
+ * \param init initial world-to-CT pose (null = identity).
+ * \param options the registration settings (the CT settings are those of prepared). */
+SpineRegVolumeGradient_EXPORT XRayRegistrationResult
+RegisterXRay(const PreparedXRayCT &                                 prepared,
+             const std::vector<ProjectionImageType::ConstPointer> & xrays,
+             const std::vector<XRayViewGeometry> &                  views,
+             XRayRegistrationMethodEnum                             method,
+             XRayOptimizerEnum                                      optimizer,
+             const RigidTransformType *                             init,
+             const XRayRegistrationOptions &                        options = XRayRegistrationOptions());
+
+/** On an MPI worker rank (options.MPI with rank > 0): builds the same metrics
+ * as RegisterXRay() on rank 0 from the same arguments and evaluates rank 0's
+ * populations until it shuts down. If the setup fails, rank 0's first batch
+ * fails with the reason. Returns 0 after a clean shutdown. */
+SpineRegVolumeGradient_EXPORT int
+ServeXRayRegistration(const PreparedXRayCT &                                 prepared,
+                      const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                      const std::vector<XRayViewGeometry> &                  views,
+                      XRayRegistrationMethodEnum                             method,
+                      const RigidTransformType *                             init,
+                      const XRayRegistrationOptions &                        options);
+
+/** Target registration error seen by one view: RMS over the points of the
+ * component of the error perpendicular to the view's ray through the point
+ * (what a single view can observe; the component along the ray, depth, is
+ * not). Errors are measured in the world: for each world point p (at the true
+ * pose), e = estimate^-1(truth(p)) - p.
+ * \param estimate, truth world-to-CT transforms. \param worldPoints targets in
+ * world space. \param view the view. Throws on an empty point list. */
+SpineRegVolumeGradient_EXPORT double
+ComputeInPlaneTargetRegistrationError(const RigidTransformType *            estimate,
+                                      const RigidTransformType *            truth,
+                                      const std::vector<Point<double, 3>> & worldPoints,
+                                      const XRayViewGeometry &              view);
 
 /** The report as JSON text (the fields of cli-contract.md plus extras). */
 SpineRegVolumeGradient_EXPORT std::string

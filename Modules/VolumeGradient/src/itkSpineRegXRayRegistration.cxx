@@ -6,18 +6,23 @@
  *=========================================================================*/
 #include "itkSpineRegXRayRegistration.h"
 #include "itkBestNeighborOptimizerv4.h"
+#include "itkCMAEvolutionStrategyOptimizerv4.h"
 #include "itkGradientVolumeFilter.h"
 #include "itkMultiThreaderBase.h"
 #include "itkPowellOptimizerv4.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegMPIContext.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkVolumeGradientImageToImageMetric.h"
 
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <ctime>
 #include <cmath>
+#include <exception>
+#include <mutex>
 
 namespace itk
 {
@@ -73,7 +78,26 @@ XRayOptimizerFromString(const std::string & name)
   {
     return XRayOptimizerEnum::Powell;
   }
-  itkGenericExceptionMacro(<< "unknown optimizer \"" << name << "\" for register-xray here (best-neighbor, powell)");
+  if (name == "cmaes" || name == "cma-es")
+  {
+    return XRayOptimizerEnum::CMAES;
+  }
+  itkGenericExceptionMacro(<< "unknown optimizer \"" << name << "\" for register-xray (best-neighbor, cmaes, powell)");
+}
+
+std::string
+XRayOptimizerToString(XRayOptimizerEnum o)
+{
+  switch (o)
+  {
+    case XRayOptimizerEnum::BestNeighbor:
+      return "best-neighbor";
+    case XRayOptimizerEnum::Powell:
+      return "powell";
+    case XRayOptimizerEnum::CMAES:
+      return "cmaes";
+  }
+  return "?";
 }
 
 namespace
@@ -138,6 +162,265 @@ RegionCentroid(const CTImageType * ct, const LabelImageType * labels, int level)
 }
 } // namespace
 
+PreparedXRayCT
+PrepareXRayCT(const CTImageType *             ct,
+              const LabelImageType *          labels,
+              int                             level,
+              const XRayRegistrationOptions & options,
+              bool                            keepAttenuation)
+{
+  const auto t0 = std::chrono::steady_clock::now();
+  CheckImageIsUsable(ct, "CT");
+  if (labels)
+  {
+    CheckLabelMapMatches(ct, labels);
+  }
+  const unsigned threads =
+    options.NumberOfThreads ? options.NumberOfThreads : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+  PreparedXRayCT p;
+  p.CentroidCT = RegionCentroid(ct, labels, labels ? level : 0);
+  auto gvf = GradientVolumeFilter::New();
+  gvf->SetInput(ct);
+  gvf->SetWindowMinimum(options.WindowMinimumHU);
+  gvf->SetWindowMaximum(options.WindowMaximumHU);
+  gvf->SetMuWater(options.MuWater);
+  gvf->SetThresholdMode(GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
+  gvf->SetThresholdValue(options.SignificantVoxelFraction);
+  gvf->SetKeepAttenuationImage(keepAttenuation);
+  gvf->SetNumberOfWorkUnits(threads);
+  if (labels)
+  {
+    gvf->SetMaskImage(labels);
+    gvf->SetMaskLabel(level);
+    gvf->SetMaskDilationRadius(options.MaskDilationRadius);
+  }
+  gvf->Update();
+  p.Volume = gvf->GetGradientVolume();
+  p.WindowMinimumHU = options.WindowMinimumHU;
+  p.WindowMaximumHU = options.WindowMaximumHU;
+  p.MuWater = options.MuWater;
+  p.SignificantVoxelFraction = options.SignificantVoxelFraction;
+  p.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return p;
+}
+
+namespace
+{
+/** Evaluates members of 7 entries (6 pose parameters + the stage index) on
+ * the stage's metric, member k on work unit k mod N, each with one internal
+ * work unit: the values do not depend on N (nor on the ranks an
+ * MPIPopulationEvaluator spreads the members over). */
+class XRayStageEvaluator : public PopulationEvaluator
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(XRayStageEvaluator);
+  using Self = XRayStageEvaluator;
+  using Superclass = PopulationEvaluator;
+  using Pointer = SmartPointer<Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(XRayStageEvaluator, PopulationEvaluator);
+
+  std::vector<VolumeGradientImageToImageMetric::Pointer> Metrics;
+  unsigned int                                           Threads{ 1 };
+
+  void
+  Evaluate(const PopulationType & population, ValuesType & values) override
+  {
+    this->CheckPopulation(population);
+    values.assign(population.size(), 0.0);
+    std::mutex         lock;
+    std::exception_ptr error;
+    std::string        which;
+    auto               one = [&](SizeValueType k) {
+      try
+      {
+        const auto & m = population[k];
+        const long   stage = std::lround(m[m.GetSize() - 1]);
+        if (stage < 0 || stage >= static_cast<long>(Metrics.size()))
+        {
+          itkGenericExceptionMacro(<< "stage " << stage << " does not exist");
+        }
+        ParametersType p(m.GetSize() - 1);
+        for (unsigned i = 0; i + 1 < m.GetSize(); ++i)
+        {
+          p[i] = m[i];
+        }
+        values[k] = Metrics[stage]->EvaluateAt(p, 1);
+      }
+      catch (const std::exception & e)
+      {
+        std::lock_guard<std::mutex> g(lock);
+        if (!error)
+        {
+          error = std::current_exception();
+          which = "member " + std::to_string(k) + ": " + e.what();
+        }
+      }
+    };
+    const unsigned n = std::max(1u, std::min<unsigned>(Threads, static_cast<unsigned>(population.size())));
+    if (n <= 1)
+    {
+      for (SizeValueType k = 0; k < population.size(); ++k)
+      {
+        one(k);
+      }
+    }
+    else
+    {
+      auto mt = MultiThreaderBase::New();
+      mt->SetNumberOfWorkUnits(n);
+      mt->ParallelizeArray(0, population.size(), one, nullptr);
+    }
+    if (error)
+    {
+      itkExceptionMacro(<< "X-ray metric evaluation failed (" << which << ")");
+    }
+    this->AddEvaluations(population.size());
+  }
+  unsigned int
+  GetNumberOfParameters() const override
+  {
+    return 7;
+  }
+  unsigned int
+  GetNumberOfWorkers() const override
+  {
+    return Threads;
+  }
+
+protected:
+  XRayStageEvaluator() = default;
+  ~XRayStageEvaluator() override = default;
+};
+
+/** What an optimiser of stage s sees: 6-parameter members, sent on with the
+ * stage index appended to the inner (local or MPI) evaluator. */
+class XRayStageSelector : public PopulationEvaluator
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(XRayStageSelector);
+  using Self = XRayStageSelector;
+  using Superclass = PopulationEvaluator;
+  using Pointer = SmartPointer<Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(XRayStageSelector, PopulationEvaluator);
+
+  PopulationEvaluator::Pointer Inner;
+  unsigned int                 Stage{ 0 };
+
+  void
+  Evaluate(const PopulationType & population, ValuesType & values) override
+  {
+    this->CheckPopulation(population);
+    PopulationType staged(population.size());
+    for (size_t k = 0; k < population.size(); ++k)
+    {
+      staged[k].SetSize(population[k].GetSize() + 1);
+      for (unsigned i = 0; i < population[k].GetSize(); ++i)
+      {
+        staged[k][i] = population[k][i];
+      }
+      staged[k][population[k].GetSize()] = Stage;
+    }
+    Inner->Evaluate(staged, values);
+    this->AddEvaluations(population.size());
+  }
+  unsigned int
+  GetNumberOfParameters() const override
+  {
+    return 6;
+  }
+  unsigned int
+  GetNumberOfWorkers() const override
+  {
+    return Inner->GetNumberOfWorkers();
+  }
+
+protected:
+  XRayStageSelector() = default;
+  ~XRayStageSelector() override = default;
+};
+
+void
+CheckRegistrationInputs(const PreparedXRayCT &                                 prepared,
+                        const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                        const std::vector<XRayViewGeometry> &                  views,
+                        XRayRegistrationMethodEnum                             method,
+                        const XRayRegistrationOptions &                        options)
+{
+  if (!prepared.Volume)
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: the prepared CT has no gradient volume (call PrepareXRayCT)");
+  }
+  if (method == XRayRegistrationMethodEnum::VRT && !prepared.Volume->AttenuationImage)
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: VRT needs a CT prepared with keepAttenuation = true");
+  }
+  if (xrays.empty() || xrays.size() != views.size())
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay needs one view per X-ray (got " << xrays.size() << " X-rays and "
+                             << views.size() << " views)");
+  }
+  if (options.SmoothingSigmaMM.empty() || options.SmoothingSigmaMM.size() != options.InitialStep.size())
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: SmoothingSigmaMM and InitialStep need one entry per stage");
+  }
+}
+
+RigidTransformType::Pointer
+InitialPose(const PreparedXRayCT & prepared, const RigidTransformType * init)
+{
+  if (init)
+  {
+    auto inv = InvertRigid(init);
+    return ToRigidTransform(init, inv->TransformPoint(prepared.CentroidCT));
+  }
+  return MakeRigidTransform(prepared.CentroidCT, 0, 0, 0, 0, 0, 0);
+}
+
+/** The metric of every coarse-to-fine stage, initialised, on the transform T. */
+std::vector<VolumeGradientImageToImageMetric::Pointer>
+MakeStageMetrics(const PreparedXRayCT &                                 prepared,
+                 const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                 const std::vector<XRayViewGeometry> &                  views,
+                 XRayRegistrationMethodEnum                             method,
+                 const XRayRegistrationOptions &                        options,
+                 RigidTransformType *                                   T,
+                 unsigned int                                           workUnits)
+{
+  std::vector<VolumeGradientImageToImageMetric::Pointer> metrics;
+  for (size_t s = 0; s < options.SmoothingSigmaMM.size(); ++s)
+  {
+    auto metric = VolumeGradientImageToImageMetric::New();
+    metric->SetGradientVolume(prepared.Volume);
+    metric->SetTransform(T);
+    metric->SetMode(ToMode(method));
+    metric->SetSimilarity(options.Similarity);
+    metric->SetStepLength(options.StepLengthMM);
+    const bool   rendered = method != XRayRegistrationMethodEnum::VGC;
+    const double targetPixel = s == 0 ? options.CoarsePixelMM : options.FinePixelMM;
+    const double pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
+    unsigned     shrink = rendered ? std::max(1u, static_cast<unsigned>(std::floor(targetPixel / pixel + 1e-9))) : 1u;
+    metric->SetDetectorShrinkFactor(shrink);
+    metric->SetXRaySmoothingSigma(options.SmoothingSigmaMM[s] / (pixel * shrink));
+    metric->SetNumberOfWorkUnits(workUnits);
+    for (size_t v = 0; v < views.size(); ++v)
+    {
+      metric->AddView(views[v], xrays[v]);
+    }
+    metric->Initialize();
+    metrics.push_back(metric);
+  }
+  return metrics;
+}
+
+bool
+UsesMPI(const XRayRegistrationOptions & options)
+{
+  return options.MPI && options.MPI->IsInitialized() && options.MPI->GetSize() > 1;
+}
+} // namespace
+
 XRayRegistrationResult
 RegisterXRay(const CTImageType *                                    ct,
              const LabelImageType *                                 labels,
@@ -149,59 +432,57 @@ RegisterXRay(const CTImageType *                                    ct,
              const RigidTransformType *                             init,
              const XRayRegistrationOptions &                        options)
 {
-  const auto t0 = std::chrono::steady_clock::now();
-  CheckImageIsUsable(ct, "CT");
   if (xrays.empty() || xrays.size() != views.size())
   {
     itkGenericExceptionMacro(<< "RegisterXRay needs one view per X-ray (got " << xrays.size() << " X-rays and "
                              << views.size() << " views)");
   }
-  if (labels)
+  const auto prepared = PrepareXRayCT(ct, labels, level, options, method == XRayRegistrationMethodEnum::VRT);
+  auto       result = RegisterXRay(prepared, xrays, views, method, optimizer, init, options);
+  result.PreprocessingSeconds = prepared.Seconds;
+  result.Seconds += prepared.Seconds;
+  return result;
+}
+
+XRayRegistrationResult
+RegisterXRay(const PreparedXRayCT &                                 prepared,
+             const std::vector<ProjectionImageType::ConstPointer> & xrays,
+             const std::vector<XRayViewGeometry> &                  views,
+             XRayRegistrationMethodEnum                             method,
+             XRayOptimizerEnum                                      optimizer,
+             const RigidTransformType *                             init,
+             const XRayRegistrationOptions &                        options)
+{
+  const auto         t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
+  CheckRegistrationInputs(prepared, xrays, views, method, options);
+  if (options.MPI && options.MPI->GetRank() != 0)
   {
-    CheckLabelMapMatches(ct, labels);
-  }
-  if (options.SmoothingSigmaMM.empty() || options.SmoothingSigmaMM.size() != options.InitialStep.size())
-  {
-    itkGenericExceptionMacro(<< "RegisterXRay: SmoothingSigmaMM and InitialStep need one entry per stage");
+    itkGenericExceptionMacro(<< "RegisterXRay runs on MPI rank 0; the other ranks call ServeXRayRegistration");
   }
   const unsigned threads =
     options.NumberOfThreads ? options.NumberOfThreads : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
 
   // Pose with its centre at the registered region's centroid (in world space).
-  const Point<double, 3>      centroidCT = RegionCentroid(ct, labels, labels ? level : 0);
-  RigidTransformType::Pointer T;
-  if (init)
-  {
-    auto inv = InvertRigid(init);
-    T = ToRigidTransform(init, inv->TransformPoint(centroidCT));
-  }
-  else
-  {
-    T = MakeRigidTransform(centroidCT, 0, 0, 0, 0, 0, 0);
-  }
+  RigidTransformType::Pointer              T = InitialPose(prepared, init);
   const RigidTransformType::ParametersType initialParameters = T->GetParameters();
 
-  auto gvf = GradientVolumeFilter::New();
-  gvf->SetInput(ct);
-  gvf->SetWindowMinimum(options.WindowMinimumHU);
-  gvf->SetWindowMaximum(options.WindowMaximumHU);
-  gvf->SetMuWater(options.MuWater);
-  gvf->SetThresholdMode(GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
-  gvf->SetThresholdValue(options.SignificantVoxelFraction);
-  gvf->SetKeepAttenuationImage(method == XRayRegistrationMethodEnum::VRT);
-  gvf->SetNumberOfWorkUnits(threads);
-  if (labels)
-  {
-    gvf->SetMaskImage(labels);
-    gvf->SetMaskLabel(level);
-    gvf->SetMaskDilationRadius(options.MaskDilationRadius);
-  }
-  gvf->Update();
-  GradientVolume::Pointer gv = gvf->GetGradientVolume();
-
   XRayRegistrationResult result;
-  result.NumberOfSignificantVoxels = gv->Voxels.size();
-  result.PreprocessingSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  result.NumberOfSignificantVoxels = prepared.Volume->Voxels.size();
+  result.PreprocessingSeconds = 0.0;
+
+  // Powell evaluates one pose at a time: its metric uses the threads inside
+  // each evaluation; the population optimisers spread their members instead.
+  const auto metrics =
+    MakeStageMetrics(prepared, xrays, views, method, options, T, optimizer == XRayOptimizerEnum::Powell ? threads : 1);
+  auto local = XRayStageEvaluator::New();
+  local->Metrics = metrics;
+  local->Threads = threads;
+  PopulationEvaluator::Pointer shared = local.GetPointer();
+  if (UsesMPI(options))
+  {
+    shared = MakePopulationEvaluator(*options.MPI, local);
+  }
 
   OptimizerParameters<double> scales(6);
   for (unsigned k = 0; k < 3; ++k)
@@ -209,29 +490,15 @@ RegisterXRay(const CTImageType *                                    ct,
     scales[k] = 180.0 / itk::Math::pi; // step 1 = one degree
     scales[k + 3] = 1.0;               // step 1 = one mm
   }
-  const unsigned                            stages = static_cast<unsigned>(options.SmoothingSigmaMM.size());
-  VolumeGradientImageToImageMetric::Pointer metric;
-  SizeValueType                             evaluations = 0;
+  const unsigned stages = static_cast<unsigned>(options.SmoothingSigmaMM.size());
+  SizeValueType  evaluations = 0;
   for (unsigned s = 0; s < stages; ++s)
   {
-    metric = VolumeGradientImageToImageMetric::New();
-    metric->SetGradientVolume(gv);
-    metric->SetTransform(T);
-    metric->SetMode(ToMode(method));
-    metric->SetSimilarity(options.Similarity);
-    metric->SetStepLength(options.StepLengthMM);
-    const bool   rendered = method != XRayRegistrationMethodEnum::VGC;
-    const double targetPixel = s == 0 ? options.CoarsePixelMM : options.FinePixelMM;
-    const double pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
-    unsigned     shrink = rendered ? std::max(1u, static_cast<unsigned>(std::floor(targetPixel / pixel + 1e-9))) : 1u;
-    metric->SetDetectorShrinkFactor(shrink);
-    metric->SetXRaySmoothingSigma(options.SmoothingSigmaMM[s] / (pixel * shrink));
-    metric->SetNumberOfWorkUnits(optimizer == XRayOptimizerEnum::Powell ? threads : 1);
-    for (size_t v = 0; v < views.size(); ++v)
-    {
-      metric->AddView(views[v], xrays[v]);
-    }
-    metric->Initialize();
+    const auto & metric = metrics[s];
+    metric->ResetNumberOfEvaluations();
+    auto selector = XRayStageSelector::New();
+    selector->Inner = shared;
+    selector->Stage = s;
     const SizeValueType budgetLeft =
       options.MaximumEvaluations > evaluations ? options.MaximumEvaluations - evaluations : 0;
     const double minStep = s + 1 < stages ? 0.5 * options.InitialStep[s + 1] : options.MinimumStep;
@@ -240,13 +507,33 @@ RegisterXRay(const CTImageType *                                    ct,
       auto opt = BestNeighborOptimizerv4::New();
       opt->SetMetric(metric);
       opt->SetScales(scales);
-      opt->SetNumberOfWorkUnits(threads);
+      opt->SetPopulationEvaluator(selector);
       opt->SetInitialStepLength(options.InitialStep[s]);
       opt->SetMinimumStepLength(minStep);
       opt->SetMaximumNumberOfEvaluations(budgetLeft);
       opt->StartOptimization();
       result.StopReason = opt->GetStopConditionDescription();
       result.Converged = opt->GetStopCondition() == BestNeighborOptimizerv4::StopConditionEnum::MinimumStepReached;
+      evaluations += opt->GetNumberOfEvaluations();
+    }
+    else if (optimizer == XRayOptimizerEnum::CMAES)
+    {
+      auto opt = CMAEvolutionStrategyOptimizerv4::New();
+      opt->SetMetric(metric);
+      opt->SetScales(scales);
+      opt->SetPopulationEvaluator(selector);
+      opt->SetPopulationSize(options.CMAESPopulationSize ? options.CMAESPopulationSize : 12u);
+      opt->SetInitialSigma(0.5 * options.InitialStep[s]);
+      opt->SetParametersTolerance(0.5 * minStep);
+      opt->SetFunctionTolerance(1e-7);
+      opt->SetSeed(static_cast<uint64_t>(options.Seed) * 1000003ull + s);
+      opt->SetMaximumNumberOfEvaluations(std::max<SizeValueType>(budgetLeft, 1));
+      opt->SetNumberOfIterations(0);
+      opt->StartOptimization();
+      result.StopReason = opt->GetStopConditionDescription();
+      result.Converged = opt->GetNumberOfEvaluations() < budgetLeft;
+      T->SetParameters(opt->GetBestPosition());
+      evaluations += opt->GetNumberOfEvaluations();
     }
     else
     {
@@ -262,17 +549,83 @@ RegisterXRay(const CTImageType *                                    ct,
       result.StopReason = opt->GetStopConditionDescription();
       result.Converged = opt->GetCurrentIteration() < 50;
       T->SetParameters(opt->GetCurrentPosition());
+      evaluations += metric->GetNumberOfEvaluations();
     }
-    evaluations += metric->GetNumberOfEvaluations();
   }
   // Report both values with the finest stage's metric.
-  result.MetricFinal = metric->GetValue();
-  const RigidTransformType::ParametersType finalParameters = T->GetParameters();
-  result.MetricInitial = metric->EvaluateAt(initialParameters);
+  const auto & last = metrics.back();
+  result.MetricFinal = last->EvaluateAt(T->GetParameters(), 1);
+  result.MetricInitial = last->EvaluateAt(initialParameters, 1);
   result.Evaluations = evaluations;
   result.Transform = T;
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  result.CPUSeconds = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
   return result;
+}
+
+int
+ServeXRayRegistration(const PreparedXRayCT &                                 prepared,
+                      const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                      const std::vector<XRayViewGeometry> &                  views,
+                      XRayRegistrationMethodEnum                             method,
+                      const RigidTransformType *                             init,
+                      const XRayRegistrationOptions &                        options)
+{
+  if (!options.MPI || options.MPI->IsMaster())
+  {
+    itkGenericExceptionMacro(<< "ServeXRayRegistration runs on MPI worker ranks (rank > 0) only");
+  }
+  XRayStageEvaluator::Pointer local;
+  std::string                 why;
+  try
+  {
+    CheckRegistrationInputs(prepared, xrays, views, method, options);
+    const unsigned threads =
+      options.NumberOfThreads ? options.NumberOfThreads : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+    auto T = InitialPose(prepared, init);
+    local = XRayStageEvaluator::New();
+    local->Metrics = MakeStageMetrics(prepared, xrays, views, method, options, T, 1);
+    local->Threads = threads;
+  }
+  catch (const std::exception & e)
+  {
+    local = nullptr;
+    why = std::string("rank ") + std::to_string(options.MPI->GetRank()) + " could not set up: " + e.what();
+  }
+  return options.MPI->WorkerLoop(local.GetPointer(), why);
+}
+
+double
+ComputeInPlaneTargetRegistrationError(const RigidTransformType *            estimate,
+                                      const RigidTransformType *            truth,
+                                      const std::vector<Point<double, 3>> & worldPoints,
+                                      const XRayViewGeometry &              view)
+{
+  if (!estimate || !truth)
+  {
+    itkGenericExceptionMacro(<< "ComputeInPlaneTargetRegistrationError: null transform");
+  }
+  if (worldPoints.empty())
+  {
+    itkGenericExceptionMacro(<< "ComputeInPlaneTargetRegistrationError: no target point");
+  }
+  auto   inverse = InvertRigid(estimate);
+  double sum = 0.0;
+  for (const auto & p : worldPoints)
+  {
+    const auto        q = inverse->TransformPoint(truth->TransformPoint(p));
+    Vector<double, 3> e = q - p;
+    Vector<double, 3> ray = p - view.GetSource();
+    const double      len = ray.GetNorm();
+    if (!(len > 0.0))
+    {
+      itkGenericExceptionMacro(<< "ComputeInPlaneTargetRegistrationError: a target point is at the source");
+    }
+    ray /= len;
+    e -= ray * (e * ray);
+    sum += e.GetSquaredNorm();
+  }
+  return std::sqrt(sum / worldPoints.size());
 }
 
 std::string
@@ -288,6 +641,7 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
   j["method"] = XRayRegistrationMethodToString(method);
   j["significant_voxels"] = r.NumberOfSignificantVoxels;
   j["preprocessing_seconds"] = r.PreprocessingSeconds;
+  j["cpu_seconds"] = r.CPUSeconds;
   if (r.Transform)
   {
     const auto p = r.Transform->GetParameters();

@@ -117,7 +117,19 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
   }
   else
   {
-    EXPECT_LT(tre, initTRE) << what;
+    // One view does not observe depth (the error along its rays, which may
+    // even grow): it must recover the pose across the rays.
+    PointListType world;
+    auto          it = InvertRigid(C.truth);
+    for (const auto & p : C.corners)
+    {
+      world.push_back(it->TransformPoint(p));
+    }
+    const double ip0 = ComputeInPlaneTargetRegistrationError(C.init, C.truth, world, vw[0]);
+    const double ip = ComputeInPlaneTargetRegistrationError(r.Transform, C.truth, world, vw[0]);
+    std::cout << what << ": in-plane TRE " << ip0 << " -> " << ip << " mm" << std::endl;
+    EXPECT_LT(ip, 1.0) << what;
+    EXPECT_LT(ip, 0.15 * ip0) << what;
   }
   std::cout << what << ": TRE " << initTRE << " -> " << tre << " mm, " << r.Evaluations << " evaluations, " << r.Seconds
             << " s" << std::endl;
@@ -182,4 +194,125 @@ TEST(RegisterXRay, BadInputThrows)
     itk::ExceptionObject);
   EXPECT_THROW(XRayRegistrationMethodFromString("drr"), itk::ExceptionObject);
   EXPECT_EQ(XRayRegistrationMethodFromString("vgr"), XRayRegistrationMethodEnum::VGR);
+}
+
+namespace
+{
+XRayRegistrationOptions
+FullRangeOptions(unsigned threads)
+{
+  XRayRegistrationOptions o;
+  o.NumberOfThreads = threads;
+  o.WindowMinimumHU = -1000.0;
+  o.WindowMaximumHU = 3000.0;
+  return o;
+}
+} // namespace
+
+TEST(RegisterXRay, PreparedCTGivesTheSameResult)
+{
+  // Preparing the gradient volume once and reusing it must not change the result.
+  const auto & C = GetCase();
+  const auto   o = FullRangeOptions(2);
+  auto         direct = RegisterXRay(
+    C.ct, nullptr, 0, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, C.init, o);
+  const auto prepared = PrepareXRayCT(C.ct, nullptr, 0, o, false);
+  ASSERT_TRUE(prepared.Volume);
+  EXPECT_EQ(prepared.Volume->Voxels.size(), direct.NumberOfSignificantVoxels);
+  EXPECT_GT(direct.PreprocessingSeconds, 0.0);
+  for (int k = 0; k < 2; ++k)
+  {
+    auto r = RegisterXRay(
+      prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, C.init, o);
+    EXPECT_EQ(r.PreprocessingSeconds, 0.0);
+    EXPECT_EQ(r.Evaluations, direct.Evaluations);
+    for (unsigned i = 0; i < 6; ++i)
+    {
+      EXPECT_EQ(r.Transform->GetParameters()[i], direct.Transform->GetParameters()[i]) << i;
+    }
+  }
+  // VRT needs the attenuation image, which this preparation did not keep.
+  EXPECT_THROW(
+    RegisterXRay(
+      prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VRT, XRayOptimizerEnum::BestNeighbor, C.init, o),
+    itk::ExceptionObject);
+}
+
+TEST(RegisterXRay, CMAESRecoversThePoseTheSameOnAnyNumberOfThreads)
+{
+  // CMA-ES through the thread-pool population evaluator: the seed fixes the
+  // result, whatever the number of threads.
+  const auto & C = GetCase();
+  const auto   prepared = PrepareXRayCT(C.ct, nullptr, 0, FullRangeOptions(2), false);
+  const double initTRE = ComputeTargetRegistrationError(C.init, C.truth, C.corners);
+  std::vector<RigidTransformType::ParametersType> results;
+  for (unsigned threads : { 1u, 2u, 3u })
+  {
+    auto o = FullRangeOptions(threads);
+    o.Seed = 11;
+    auto r =
+      RegisterXRay(prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::CMAES, C.init, o);
+    const double tre = ComputeTargetRegistrationError(r.Transform, C.truth, C.corners);
+    std::cout << "cmaes, " << threads << " thread(s): TRE " << initTRE << " -> " << tre << " mm, " << r.Evaluations
+              << " evaluations (" << r.StopReason << ")" << std::endl;
+    EXPECT_LT(tre, 1.5);
+    EXPECT_LT(r.MetricFinal, r.MetricInitial);
+    EXPECT_LE(r.Evaluations, o.MaximumEvaluations);
+    results.push_back(r.Transform->GetParameters());
+  }
+  for (size_t k = 1; k < results.size(); ++k)
+  {
+    for (unsigned i = 0; i < 6; ++i)
+    {
+      EXPECT_EQ(results[k][i], results[0][i]) << "threads run " << k << ", parameter " << i;
+    }
+  }
+  auto o = FullRangeOptions(1);
+  o.Seed = 12; // another seed: another path (the sampling really depends on it)
+  auto other =
+    RegisterXRay(prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::CMAES, C.init, o);
+  bool differs = false;
+  for (unsigned i = 0; i < 6; ++i)
+  {
+    differs = differs || other.Transform->GetParameters()[i] != results[0][i];
+  }
+  EXPECT_TRUE(differs);
+  EXPECT_EQ(XRayOptimizerFromString("cmaes"), XRayOptimizerEnum::CMAES);
+  EXPECT_EQ(XRayOptimizerToString(XRayOptimizerEnum::CMAES), "cmaes");
+}
+
+TEST(RegisterXRay, InPlaneErrorIgnoresDepthOnly)
+{
+  // View 0 looks along +y (source at y = -d): a translation along the ray
+  // through a point is invisible, one across it is seen in full.
+  const auto &                       C = GetCase();
+  const auto &                       view = C.views[0];
+  itk::Point<double, 3>              c(0.0);
+  const auto                         truth = MakeRigidTransform(c, 0, 0, 0, 0, 0, 0);
+  std::vector<itk::Point<double, 3>> one{ c };
+  // the ray from the source through the origin
+  auto ray = c - view.GetSource();
+  ray.Normalize();
+  // estimate^-1(truth(p)) - p = e  <=>  estimate(p + e) = p: a translation by -e
+  auto along = MakeRigidTransform(c, 0, 0, 0, -3.0 * ray[0], -3.0 * ray[1], -3.0 * ray[2]);
+  EXPECT_NEAR(ComputeInPlaneTargetRegistrationError(along, truth, one, view), 0.0, 1e-9);
+  EXPECT_NEAR(ComputeTargetRegistrationError(along, truth, one), 3.0, 1e-9);
+  // a unit vector across the ray
+  itk::Vector<double, 3> across;
+  across[0] = ray[1];
+  across[1] = -ray[0];
+  across[2] = 0.0;
+  across.Normalize();
+  auto side = MakeRigidTransform(c, 0, 0, 0, -2.0 * across[0], -2.0 * across[1], -2.0 * across[2]);
+  EXPECT_NEAR(ComputeInPlaneTargetRegistrationError(side, truth, one, view), 2.0, 1e-9);
+  // a mix: only the perpendicular part counts
+  auto mix = MakeRigidTransform(c,
+                                0,
+                                0,
+                                0,
+                                -(2.0 * across[0] + 5.0 * ray[0]),
+                                -(2.0 * across[1] + 5.0 * ray[1]),
+                                -(2.0 * across[2] + 5.0 * ray[2]));
+  EXPECT_NEAR(ComputeInPlaneTargetRegistrationError(mix, truth, one, view), 2.0, 1e-9);
+  EXPECT_THROW(ComputeInPlaneTargetRegistrationError(mix, truth, {}, view), itk::ExceptionObject);
 }
