@@ -23,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -125,7 +126,21 @@ struct Trial
   std::vector<double> TRE;
   double              Seconds{ 0 };
   bool                Success{ false };
+  // xray: pose errors about the region's centre, TRE perpendicular to the
+  // views' rays (what one view observes), evaluations.
+  double TranslationMM{ 0 };
+  double RotationDegrees{ 0 };
+  double InPlaneTRE{ 0 };
+  double Evaluations{ 0 };
+  double CPUSeconds{ 0 };
 };
+
+double
+median(std::vector<double> v)
+{
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
+}
 
 int
 runEvaluate(const Arguments & a, const std::string & mode)
@@ -159,6 +174,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
   UltrasoundImageType::Pointer                   us;
   itk::Vector<double, 3>                         beam;
   XRayRegistrationMethodEnum                     method = XRayRegistrationMethodEnum::VGC;
+  XRayOptimizerEnum                              xrayOptimizer = XRayOptimizerEnum::BestNeighbor;
+  std::string                                    viewNames;
   int                                            level = 0;
   if (mode == "xray" || mode == "gaussian")
   {
@@ -183,8 +200,37 @@ runEvaluate(const Arguments & a, const std::string & mode)
   if (mode == "xray")
   {
     method = XRayRegistrationMethodFromString(a.Get("method", "vgc"));
+    const std::string optimizerName = a.Get("optimizer", "best-neighbor");
+    try
+    {
+      xrayOptimizer = XRayOptimizerFromString(optimizerName);
+    }
+    catch (const itk::ExceptionObject &)
+    {
+      throw UsageError("--optimizer must be best-neighbor, cmaes or powell, not \"" + optimizerName + "\"");
+    }
+    // --views ap | lat | ap,lat (the case holds ap then lat)
+    viewNames = a.Get("views", "ap,lat");
+    std::vector<ProjectionImageType::ConstPointer> chosenXRays;
+    std::vector<itk::XRayViewGeometry>             chosenViews;
+    for (const std::string v : { "ap", "lat" })
+    {
+      if (viewNames == v || viewNames == "ap,lat" || viewNames == "lat,ap")
+      {
+        chosenXRays.push_back(xrays[v == "ap" ? 0 : 1]);
+        chosenViews.push_back(views[v == "ap" ? 0 : 1]);
+      }
+    }
+    if (chosenViews.empty())
+    {
+      throw UsageError("--views must be ap, lat or ap,lat, not \"" + viewNames + "\"");
+    }
+    xrays = chosenXRays;
+    views = chosenViews;
     successMM = 2.0;
-    protocol = "biplanar X-ray, " + XRayRegistrationMethodToString(method) + ", success = mTRE < 2 mm";
+    protocol = (views.size() == 1 ? "single-view (" + viewNames + ")" : std::string("biplanar")) + " X-ray, " +
+               XRayRegistrationMethodToString(method) + " with " + XRayOptimizerToString(xrayOptimizer) +
+               ", success = mTRE < 2 mm";
     if (level > 0)
     {
       levels = { level };
@@ -250,6 +296,27 @@ runEvaluate(const Arguments & a, const std::string & mode)
                                                                        : c.Truth.Global.GetPointer();
   const auto   centreWorld = InvertRigid(reference)->TransformPoint(centreCT);
 
+  // xray: the CT's gradient volume is built once for every trial.
+  XRayRegistrationOptions xrayOptions;
+  xrayOptions.NumberOfThreads = threads;
+  PreparedXRayCT xrayCT;
+  PointListType  xrayTargets; // the registered vertebrae's box corners in the world
+  if (mode == "xray")
+  {
+    xrayCT = PrepareXRayCT(c.CT, c.Labels, level, xrayOptions, method == XRayRegistrationMethodEnum::VRT);
+    auto inverse = InvertRigid(reference);
+    for (const auto & info : c.Info)
+    {
+      if (levels.empty() || std::find(levels.begin(), levels.end(), info.Label) != levels.end())
+      {
+        for (const auto & corner : info.Corners)
+        {
+          xrayTargets.push_back(inverse->TransformPoint(corner));
+        }
+      }
+    }
+  }
+
   std::mt19937             rng(static_cast<unsigned>(seed));
   std::vector<Trial>       results;
   ProgressPrinter::Pointer progress = ProgressPrinter::New();
@@ -263,10 +330,20 @@ runEvaluate(const Arguments & a, const std::string & mode)
     RigidTransformType::Pointer estimate;
     if (mode == "xray")
     {
-      XRayRegistrationOptions o;
-      o.NumberOfThreads = threads;
-      estimate =
-        RegisterXRay(c.CT, c.Labels, level, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o).Transform;
+      XRayRegistrationOptions o = xrayOptions;
+      o.Seed = static_cast<unsigned>(seed + t + 1);
+      const auto r = RegisterXRay(xrayCT, xrays, views, method, xrayOptimizer, start, o);
+      estimate = r.Transform;
+      trial.Evaluations = static_cast<double>(r.Evaluations);
+      trial.CPUSeconds = r.CPUSeconds;
+      const auto e = ComputeRigidPoseError(estimate, reference, centreWorld);
+      trial.TranslationMM = e.TranslationMM;
+      trial.RotationDegrees = e.RotationDegrees;
+      for (const auto & view : views)
+      {
+        trial.InPlaneTRE +=
+          ComputeInPlaneTargetRegistrationError(estimate, reference, xrayTargets, view) / views.size();
+      }
     }
     else if (mode == "us")
     {
@@ -380,6 +457,55 @@ runEvaluate(const Arguments & a, const std::string & mode)
     j["trial_success"].push_back(r.Success);
     j["trial_seconds"].push_back(r.Seconds);
   }
+  if (mode == "xray")
+  {
+    // The paper's table (Wein et al. 2005): pose errors, mTRE, success, time,
+    // evaluations; plus the error one view can observe (perpendicular to its rays).
+    std::vector<double> te, re, ip, ev, cpu;
+    size_t              inPlaneOK = 0;
+    for (const auto & r : results)
+    {
+      te.push_back(r.TranslationMM);
+      re.push_back(r.RotationDegrees);
+      ip.push_back(r.InPlaneTRE);
+      ev.push_back(r.Evaluations);
+      cpu.push_back(r.CPUSeconds);
+      inPlaneOK += r.InPlaneTRE < successMM ? 1 : 0;
+    }
+    md << "\n| X-ray measure | value |\n|---|---|\n"
+       << "| views | " << viewNames << " |\n"
+       << "| translation error mean (std) | " << FormatNumber(mean(te), 2) << " (" << FormatNumber(stddev(te), 2)
+       << ") mm |\n"
+       << "| rotation error mean (std) | " << FormatNumber(mean(re), 2) << " (" << FormatNumber(stddev(re), 2)
+       << ") deg |\n"
+       << "| mTRE mean (std) | " << FormatNumber(mean(final), 2) << " (" << FormatNumber(stddev(final), 2) << ") mm |\n"
+       << "| in-plane TRE mean (std) | " << FormatNumber(mean(ip), 2) << " (" << FormatNumber(stddev(ip), 2)
+       << ") mm |\n"
+       << "| in-plane success (in-plane TRE < " << FormatNumber(successMM, 0) << " mm) | "
+       << FormatNumber(100.0 * inPlaneOK / trials, 1) << " % |\n"
+       << "| median time per registration | " << FormatNumber(median(seconds), 3) << " s (CPU "
+       << FormatNumber(median(cpu), 3) << " s, " << threads << " thread(s) asked) |\n"
+       << "| mean evaluations | " << FormatNumber(mean(ev), 0) << " |\n"
+       << "| CT preparation (once, not in the times) | " << FormatNumber(xrayCT.Seconds, 2) << " s, "
+       << xrayCT.Volume->Voxels.size() << " significant voxels |\n";
+    j["views"] = viewNames;
+    j["optimizer"] = XRayOptimizerToString(xrayOptimizer);
+    j["translation_error_mean"] = mean(te);
+    j["translation_error_std"] = stddev(te);
+    j["rotation_error_mean"] = mean(re);
+    j["rotation_error_std"] = stddev(re);
+    j["in_plane_tre_mean"] = mean(ip);
+    j["in_plane_tre_std"] = stddev(ip);
+    j["in_plane_success_rate"] = double(inPlaneOK) / trials;
+    j["seconds_median"] = median(seconds);
+    j["cpu_seconds_median"] = median(cpu);
+    j["evaluations_mean"] = mean(ev);
+    j["preparation_seconds"] = xrayCT.Seconds;
+    for (const auto & r : results)
+    {
+      j["trial_in_plane_tre"].push_back(r.InPlaneTRE);
+    }
+  }
   std::cout << md.str();
   if (a.Has("out"))
   {
@@ -407,6 +533,8 @@ AddEvaluateCommand(CommandList & commands)
     { "range-mm", "X", "start offset bound per translation component", false, false, "10" },
     { "range-deg", "Y", "start offset bound per rotation angle", false, false, "10" },
     { "method", "M", "xray: vrt, vgr, vgc or nvgc", false, false, "vgc" },
+    { "views", "V", "xray: ap, lat or ap,lat", false, false, "ap,lat" },
+    { "optimizer", "NAME", "xray: best-neighbor, cmaes or powell", false, false, "best-neighbor" },
     { "level", "L3", "register one vertebra (xray, gaussian)", false, false, "xray: all; gaussian: the middle one" },
     { "threads", "N", "threads per registration", false, false, "0 = all cores" },
     { "out", "TABLE.md", "write the table as Markdown", false },

@@ -12,6 +12,7 @@
 #include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegMPIContext.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkSpineRegXRayRegistration.h"
@@ -120,6 +121,11 @@ writeResultTransform(const RigidTransformType * t, const std::string & out)
 int
 runRegisterXRay(const Arguments & a)
 {
+  // Under `mpirun -np K spinereg register-xray ...` every rank reads the same
+  // inputs and builds the same metrics; rank 0 optimises and writes the
+  // outputs, the others evaluate their share of each population (best-neighbor
+  // and cmaes). Launched without mpirun this is a one-process context.
+  MPIContext                                     mpi(nullptr, nullptr);
   const auto                                     in = readCTInputs(a, false);
   std::vector<ProjectionImageType::ConstPointer> xrays;
   std::vector<itk::XRayViewGeometry>             views;
@@ -133,7 +139,8 @@ runRegisterXRay(const Arguments & a)
   }
   catch (const itk::ExceptionObject &)
   {
-    throw UsageError("--optimizer must be best-neighbor or powell for register-xray, not \"" + optimizerName + "\"");
+    throw UsageError("--optimizer must be best-neighbor, cmaes or powell for register-xray, not \"" + optimizerName +
+                     "\"");
   }
   XRayRegistrationOptions options;
   options.NumberOfThreads = ParseThreads(a);
@@ -146,17 +153,32 @@ runRegisterXRay(const Arguments & a)
     }
     options.MaximumEvaluations = static_cast<unsigned>(n);
   }
-  const auto result = RegisterXRay(in.CT, in.Labels, in.Level, xrays, views, method, optimizer, in.Init, options);
+  const long seed = a.GetInt("seed", 1);
+  if (seed < 0 || seed > 0x7fffffffL)
+  {
+    throw UsageError("--seed must be in [0, 2147483647]");
+  }
+  options.Seed = static_cast<unsigned>(seed);
+  options.MPI = &mpi;
+  const auto prepared = PrepareXRayCT(in.CT, in.Labels, in.Level, options, method == XRayRegistrationMethodEnum::VRT);
+  if (!mpi.IsMaster())
+  {
+    return ServeXRayRegistration(prepared, xrays, views, method, in.Init, options);
+  }
+  auto result = RegisterXRay(prepared, xrays, views, method, optimizer, in.Init, options);
+  result.PreprocessingSeconds = prepared.Seconds;
+  result.Seconds += prepared.Seconds;
   writeResultTransform(result.Transform, a.Get("out"));
   if (a.Has("report"))
   {
     WriteTextFileAtomic(a.Get("report"), XRayRegistrationResultToJSON(result, method));
   }
   PrintStatus("register-xray",
-              "wrote " + a.Get("out") + " (" + XRayRegistrationMethodToString(method) + ", metric " +
-                std::to_string(result.MetricInitial) + " -> " + std::to_string(result.MetricFinal) + ", " +
-                std::to_string(result.Evaluations) + " evaluations, " + std::to_string(result.Seconds).substr(0, 5) +
-                " s)");
+              "wrote " + a.Get("out") + " (" + XRayRegistrationMethodToString(method) + ", " +
+                XRayOptimizerToString(optimizer) + ", metric " + std::to_string(result.MetricInitial) + " -> " +
+                std::to_string(result.MetricFinal) + ", " + std::to_string(result.Evaluations) + " evaluations, " +
+                std::to_string(result.Seconds).substr(0, 5) + " s" +
+                (mpi.GetSize() > 1 ? ", " + std::to_string(mpi.GetSize()) + " MPI ranks" : std::string()) + ")");
   return 0;
 }
 
@@ -275,9 +297,12 @@ AddRegisterCommands(CommandList & commands)
     Command c;
     c.Name = "register-xray";
     c.Synopsis = "Rigid 2D/3D registration of the CT (or one vertebra) to one or more X-ray views.";
-    c.Description = "Methods (Wein et al. 2005): vrt (ray-cast DRR + gradient correlation, the reference), vgr\n"
-                    "(volume gradient rendering), vgc (gradient splatting correlation, no DRR), nvgc (normalised\n"
-                    "VGC). OUT maps world (X-ray) points to CT points; its centre is the registered region's centroid.";
+    c.Description =
+      "Methods (Wein et al. 2005): vrt (ray-cast DRR + gradient correlation, the reference), vgr\n"
+      "(volume gradient rendering), vgc (gradient splatting correlation, no DRR), nvgc (normalised\n"
+      "VGC). OUT maps world (X-ray) points to CT points; its centre is the registered region's centroid.\n"
+      "Under mpirun -np K the populations of best-neighbor and cmaes are evaluated on all K ranks\n"
+      "(same result as one process).";
     c.Options = {
       { "ct", "CT", "CT in HU", true },
       { "xray", "A.mha", "X-ray image (give one --view per --xray)", true, true },
@@ -285,11 +310,12 @@ AddRegisterCommands(CommandList & commands)
       { "labels", "L", "label map on the CT grid", false },
       { "level", "N", "register one vertebra: its label value or name (L3)", false },
       { "method", "M", "vrt, vgr, vgc or nvgc", true },
-      { "optimizer", "NAME", "best-neighbor or powell", false, false, "best-neighbor" },
+      { "optimizer", "NAME", "best-neighbor, cmaes or powell", false, false, "best-neighbor" },
       { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
       { "out", "T", "output transform (.tfm, .h5)", true },
       { "report", "R.json", "write a JSON report", false },
       { "max-evaluations", "N", "metric evaluation budget", false, false, "4000" },
+      { "seed", "N", "seed of the cmaes sampling", false, false, "1" },
       kThreads,
     };
     c.Run = runRegisterXRay;

@@ -85,8 +85,19 @@ spinereg_cli_test(RegisterUSBadMode fail ${_w}/bad.tfm ${_sr} register-us --ct $
   --beam-direction 0,1,0 --mode sideways --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
 spinereg_cli_test(EvaluateNoMode fail - ${_sr} evaluate --data ${_w}/case)
+# register-xray with CMA-ES, a bad optimiser; evaluate xray with one view and a bad view list.
+spinereg_cli_test(RegisterXRayCMAES ok ${_w}/cmaes.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json
+  --method vgc --optimizer cmaes --seed 2 --out ${_w}/cmaes.tfm --report ${_w}/cmaes.json)
+spinereg_cli_test(RegisterXRayBadOptimizer fail ${_w}/bad.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
+  --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --method vgc --optimizer simplex --out ${_w}/bad.tfm)
+spinereg_cli_test(EvaluateXRaySingleView ok ${_w}/eval_lat.md ${_sr} evaluate xray --data ${_w}/case --views lat --trials 1
+  --out ${_w}/eval_lat.md)
+spinereg_cli_test(EvaluateXRayBadViews fail ${_w}/eval_bad.md ${_sr} evaluate xray --data ${_w}/case --views oblique
+  --trials 1 --out ${_w}/eval_bad.md)
 foreach(_t RegisterXRayVGC RegisterXRayViewCountMismatch RegisterXRayWrongView RegisterXRayBadMethod RegisterXRayMissingLevel
-    RegisterUSRigid RegisterUSZeroBeam RegisterUSBadMode EvaluateXRay)
+    RegisterUSRigid RegisterUSZeroBeam RegisterUSBadMode EvaluateXRay
+    RegisterXRayCMAES RegisterXRayBadOptimizer EvaluateXRaySingleView EvaluateXRayBadViews)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 spinereg_cli_test(PhantomL3 ok ${_w}/case_l3/labels.nii.gz ${_sr} phantom --out ${_w}/case_l3 --size small --levels L3 --no-ultrasound)
