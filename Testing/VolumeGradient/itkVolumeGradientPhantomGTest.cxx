@@ -182,22 +182,19 @@ RecoverPhantom(XRayRegistrationMethodEnum method, unsigned nViews, int level)
   }
   else
   {
-    // one view cannot resolve depth: judge the mean reprojection distance of
-    // the corners on the detector (mm), against about one pixel at the isocentre
-    auto   ie = InvertRigid(r.Transform), it = InvertRigid(truth);
-    double pd = 0, pd0 = 0;
-    auto   i0 = InvertRigid(init);
+    // One view cannot resolve depth (the error along its rays); what it can
+    // do is recover the pose across the rays: the in-plane TRE must be small
+    // and much smaller than at the start, and the depth part is what is left.
+    PointListType world;
+    auto          it = InvertRigid(truth);
     for (const auto & p : corners)
-    {
-      double a, b, c, d, e, f;
-      vw[0].Project(ie->TransformPoint(p), a, b);
-      vw[0].Project(it->TransformPoint(p), c, d);
-      vw[0].Project(i0->TransformPoint(p), e, f);
-      pd += std::hypot(a - c, b - d) * vw[0].GetSpacing()[0] / corners.size();
-      pd0 += std::hypot(e - c, f - d) * vw[0].GetSpacing()[0] / corners.size();
-    }
-    std::cout << "  reprojection distance " << pd0 << " -> " << pd << " mm on the detector" << std::endl;
-    EXPECT_LT(pd, 3.2) << XRayRegistrationMethodToString(method);
+      world.push_back(it->TransformPoint(p));
+    const double ip0 = ComputeInPlaneTargetRegistrationError(init, truth, world, vw[0]);
+    const double ip = ComputeInPlaneTargetRegistrationError(r.Transform, truth, world, vw[0]);
+    std::cout << "  in-plane TRE " << ip0 << " -> " << ip << " mm (3D TRE " << tre << " mm)" << std::endl;
+    EXPECT_GT(ip0, 5.0);
+    EXPECT_LT(ip, 2.0) << XRayRegistrationMethodToString(method);
+    EXPECT_LT(ip, 0.3 * ip0) << XRayRegistrationMethodToString(method);
   }
 }
 } // namespace
@@ -209,6 +206,10 @@ TEST(VolumeGradientIntegration, PhantomBiplanarVGC)
 TEST(VolumeGradientIntegration, PhantomSingleViewVGC)
 {
   RecoverPhantom(XRayRegistrationMethodEnum::VGC, 1, 0);
+}
+TEST(VolumeGradientIntegration, PhantomSingleViewNormalizedVGC)
+{
+  RecoverPhantom(XRayRegistrationMethodEnum::NormalizedVGC, 1, 0);
 }
 TEST(VolumeGradientIntegration, PhantomBiplanarNormalizedVGC)
 {

@@ -207,7 +207,7 @@ main(int argc, char * argv[])
 {
   std::string data, out = "/tmp/spinereg_bench_vg", preset = "full", methodsArg = "vgc,nvgc,vgr,vrt";
   unsigned    trials = 20, threads = 2, seed = 1;
-  double      range = 10.0, fraction = 0.05;
+  double      range = 10.0, fraction = XRayRegistrationOptions().SignificantVoxelFraction;
   bool        plastimatch = false, protocol = true;
   for (int i = 1; i < argc; ++i)
   {
@@ -280,7 +280,7 @@ main(int argc, char * argv[])
     // --- VGC cost against the number of voxels
     std::cout << "\n## VGC evaluation cost against significant voxels (one view, 1 thread)\n"
               << "| fraction | voxels | ms per evaluation | ns per voxel |\n|---|---|---|---|\n";
-    for (double f : { 0.005, 0.01, 0.02, 0.05, 0.1 })
+    for (double f : { 0.01, 0.02, 0.05, 0.1, 0.15, 0.3 })
     {
       auto   g = BuildGradientVolume(c, f, threads, false, nullptr);
       auto   m = MakeMetric(c, g, itk::VolumeGradientImageToImageMetric::ModeEnum::VGC, 1, 1, 1);
@@ -347,25 +347,34 @@ main(int argc, char * argv[])
     for (const auto & p : corners)
       for (unsigned d = 0; d < 3; ++d)
         centroidCT[d] += p[d] / corners.size();
-    const auto truth = c.truth.Global;
-    const auto centreWorld = InvertRigid(truth)->TransformPoint(centroidCT);
+    const auto    truth = c.truth.Global;
+    const auto    centreWorld = InvertRigid(truth)->TransformPoint(centroidCT);
+    PointListType worldCorners;
+    for (const auto & p : corners)
+      worldCorners.push_back(InvertRigid(truth)->TransformPoint(p));
     if (!protocol)
       return 0;
-    std::cout << "\n## Protocol: " << trials << " random starts, uniform +-" << range << " mm / +-" << range
-              << " deg per parameter (seed " << seed << "), success = mTRE < 2 mm\n"
-              << "| method | views | trans mm mean (std) | rot deg mean (std) | mTRE mm mean (std) | success | median "
-                 "s (optimisation only) "
-                 "| mean evaluations |\n|---|---|---|---|---|---|---|---|"
-              << std::endl;
+    std::cout
+      << "\n## Protocol: " << trials << " random starts, uniform +-" << range << " mm / +-" << range
+      << " deg per parameter (seed " << seed << "), success = mTRE < 2 mm\n"
+      << "| method | views | trans mm mean (std) | rot deg mean (std) | mTRE mm mean (std) | success | in-plane "
+         "TRE mm mean (std) | in-plane success | median s (CT prepared once) "
+         "| mean evaluations |\n|---|---|---|---|---|---|---|---|---|---|"
+      << std::endl;
     for (const auto & mname : methods)
     {
       const auto method = XRayRegistrationMethodFromString(mname);
+      // The CT is prepared once per method (VRT also keeps the attenuation image).
+      XRayRegistrationOptions po;
+      po.NumberOfThreads = threads;
+      po.SignificantVoxelFraction = fraction;
+      const auto prepared = PrepareXRayCT(c.ct, c.labels, 0, po, method == XRayRegistrationMethodEnum::VRT);
       for (unsigned nViews : { 1u, 2u })
       {
         std::mt19937                           rng(seed * 7919 + nViews);
         std::uniform_real_distribution<double> uni(-1.0, 1.0);
-        std::vector<double>                    te, re, tre, secs, opts, evals;
-        unsigned                               ok = 0;
+        std::vector<double>                    te, re, tre, secs, evals, inplane;
+        unsigned                               ok = 0, okInPlane = 0;
         for (unsigned t = 0; t < trials; ++t)
         {
           const double                                   d2r = M_PI / 180.0;
@@ -379,25 +388,26 @@ main(int argc, char * argv[])
           auto                                           init = ComposeRigid(truth, off);
           std::vector<ProjectionImageType::ConstPointer> xr(c.xrays.begin(), c.xrays.begin() + nViews);
           std::vector<itk::XRayViewGeometry>             vw(c.views.begin(), c.views.begin() + nViews);
-          XRayRegistrationOptions                        o;
-          o.NumberOfThreads = threads;
-          o.SignificantVoxelFraction = fraction;
-          auto         r = RegisterXRay(c.ct, c.labels, 0, xr, vw, method, XRayOptimizerEnum::BestNeighbor, init, o);
+          auto         r = RegisterXRay(prepared, xr, vw, method, XRayOptimizerEnum::BestNeighbor, init, po);
           const auto   e = ComputeRigidPoseError(r.Transform, truth, centreWorld);
           const double m = ComputeTargetRegistrationError(r.Transform, truth, corners);
+          double       ip = 0;
+          for (const auto & v : vw)
+            ip += ComputeInPlaneTargetRegistrationError(r.Transform, truth, worldCorners, v) / vw.size();
           te.push_back(e.TranslationMM);
           re.push_back(e.RotationDegrees);
           tre.push_back(m);
+          inplane.push_back(ip);
           secs.push_back(r.Seconds);
-          opts.push_back(r.Seconds - r.PreprocessingSeconds);
           evals.push_back(static_cast<double>(r.Evaluations));
           ok += m < 2.0 ? 1 : 0;
+          okInPlane += ip < 2.0 ? 1 : 0;
         }
         std::cout << std::fixed << std::setprecision(2) << "| " << mname << " | " << nViews << " | " << Mean(te) << " ("
                   << Std(te) << ") | " << Mean(re) << " (" << Std(re) << ") | " << Mean(tre) << " (" << Std(tre)
-                  << ") | " << 100.0 * ok / trials << "% | " << std::setprecision(3) << Median(secs) << " ("
-                  << Median(opts) << ") | " << std::setprecision(0) << Mean(evals) << " |" << std::defaultfloat
-                  << std::endl;
+                  << ") | " << 100.0 * ok / trials << "% | " << Mean(inplane) << " (" << Std(inplane) << ") | "
+                  << 100.0 * okInPlane / trials << "% | " << std::setprecision(3) << Median(secs) << " | "
+                  << std::setprecision(0) << Mean(evals) << " |" << std::defaultfloat << std::endl;
       }
     }
   }
