@@ -8,6 +8,7 @@ itk_module(SpineRegUltrasound
     ITKCommon
     ITKTransform
     ITKOptimizersv4
+    ITKSmoothing
   TEST_DEPENDS
     ITKTestKernel
     ITKGoogleTest

@@ -151,6 +151,13 @@ public:
   /** Poses overlapping fewer than this fraction of the mask voxels get NoOverlapValue. */
   itkSetClampMacro(MinimumOverlapFraction, double, 0.0, 1.0);
   itkGetConstMacro(MinimumOverlapFraction, double);
+  /** Bone-interface voxels: f = max U (Gill 2009; default, false) or f = the
+   * mean U over the bone-interface voxels (true: fitted by least squares like
+   * psi, so that an interface simulated where the ultrasound is dark costs
+   * its variance, not (max U - U)^2). */
+  itkSetMacro(FitBoneInterfaceValue, bool);
+  itkGetConstMacro(FitBoneInterfaceValue, bool);
+  itkBooleanMacro(FitBoneInterfaceValue);
   /** Value returned for poses without enough overlap (LC2 = -NoOverlapValue). */
   itkSetMacro(NoOverlapValue, MeasureType);
   itkGetConstMacro(NoOverlapValue, MeasureType);
@@ -239,6 +246,8 @@ protected:
 private:
   double
   PatchLC2() const;
+  double
+  BoneValue(const spinereg::LC2Moments & m) const;
   void
   CopySettingsTo(Self * other) const;
 
@@ -253,6 +262,7 @@ private:
   unsigned int                  m_PatchRadius{ 3 };
   unsigned int                  m_PatchStride{ 0 };
   double                        m_MinimumOverlapFraction{ 0.05 };
+  bool                          m_FitBoneInterfaceValue{ false };
   MeasureType                   m_NoOverlapValue{ 1.0 };
   double                        m_FiniteDifferenceStep{ 0.01 };
   std::vector<double>           m_ParameterSteps;

@@ -61,6 +61,25 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   UltrasoundProbeGeometry Probe;
   /** Optional ultrasound field-of-view mask (on the ultrasound grid). */
   const UltrasoundMaskImageType * Mask{ nullptr };
+  /** Without a Mask: treat the ultrasound's zero voxels as outside the field
+   * of view (the convention of scanner exports and of the phantom's us.nii.gz,
+   * whose field of view is 1..255). Without any mask, the air above the skin
+   * and the blank borders of a freehand sweep would enter the fit and the skin
+   * would be simulated as a fully reflecting (bone) interface. */
+  bool FieldOfViewFromNonZero{ true };
+  /** Optimise rotations about the field of view's centroid (the result is
+   * still expressed about the spine's centroid, see the result's Transform). */
+  bool RotateAboutFieldOfView{ true };
+  /** Sample a crop of the CT: the field of view's bounding box seen through the
+   * initial pose, padded by this (mm); 0 = the whole CT. */
+  double CropMarginMM{ 40.0 };
+  /** Coarse levels (shrink s > 1) sample the CT smoothed by a Gaussian of
+   * sigma = CoarseSmoothingFactor (s - 1) times the ultrasound spacing (mm);
+   * 0 = no smoothing. */
+  double CoarseSmoothingFactor{ 0.5 };
+  /** LC2Metric::FitBoneInterfaceValue: bone-interface voxels take the fitted
+   * mean of U over them instead of max U. */
+  bool FitBoneInterfaceValue{ true };
   /** Patch-wise LC2 on the finest level. */
   bool         UsePatchLC2{ false };
   unsigned int PatchRadius{ 3 };
@@ -85,6 +104,39 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationResult
   bool                        Converged{ false };
   std::string                 StopReason;
 };
+
+/** The field of view of an ultrasound volume: 1 where the intensity is
+ * non-zero (and finite), 0 elsewhere; same grid. Throws if no voxel is non-zero.
+ * \param us ultrasound volume
+ * \ingroup SpineRegUltrasound */
+SpineRegUltrasound_EXPORT UltrasoundMaskImageType::Pointer
+                          MakeUltrasoundFieldOfViewMask(const UltrasoundImageType * us);
+
+/** The centroid (world) of the field of view: the mask's voxels (all voxels
+ * without a mask). Throws if the mask is empty.
+ * \param us ultrasound volume (its grid)
+ * \param mask field of view on the ultrasound grid, or null
+ * \ingroup SpineRegUltrasound */
+SpineRegUltrasound_EXPORT Point<double, 3>
+ComputeFieldOfViewCentroid(const UltrasoundImageType * us, const UltrasoundMaskImageType * mask);
+
+/** A copy of the part of the CT that the field of view can reach: the
+ * bounding box of the field of view (ultrasound index space) mapped through
+ * `transform` (ultrasound world -> CT), padded by marginMM along every axis,
+ * clipped to the CT (at least 2 voxels per axis). Same spacing and direction;
+ * origin moved so that geometry is preserved.
+ * \param ct CT in HU
+ * \param us ultrasound volume (its grid)
+ * \param mask field of view, or null (the whole grid)
+ * \param transform ultrasound world -> CT
+ * \param marginMM padding (mm)
+ * \ingroup SpineRegUltrasound */
+SpineRegUltrasound_EXPORT CTImageType::Pointer
+                          CropCTToUltrasound(const CTImageType *             ct,
+                                             const UltrasoundImageType *     us,
+                                             const UltrasoundMaskImageType * mask,
+                                             const Transform<double, 3, 3> * transform,
+                                             double                          marginMM);
 
 /** Rigid ultrasound-to-CT registration with LC2 (Gill 2009) over the 6
  * Euler parameters, coarse evaluation grid first, each level starting from the

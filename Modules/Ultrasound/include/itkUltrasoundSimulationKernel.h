@@ -137,7 +137,13 @@ struct SpineRegUltrasound_EXPORT UltrasoundSimulationParameters
  * r = (d . g) |g| / (2 mu)^2 (clamped at 0: surfaces facing away reflect
  * nothing back), t = 1 - (|g| / (2 mu))^2 (clamped to [0, 1]), R = I_prev r,
  * I = I_prev t; |g| >= tau: bone interface, R = I_prev, everything after it
- * occluded. Outputs R' = log(1 + a R) / log(1 + a) and p = 1.36 HU - 1429.
+ * occluded. A steep edge is the interface on its bone side only: at the
+ * first voxel where also the second difference of HU along the sweep axis is
+ * <= 0 (at or past the edge's midpoint; the voxel before a step, whose
+ * central difference already exceeds tau, reflects by the formula above), so
+ * that the simulated surface lies at the bone's first voxel, where an
+ * ultrasound shows it; a voxel with (|g| / 2 mu)^2 >= 1 (nothing transmitted)
+ * is an interface wherever it lies. Outputs R' = log(1 + a R) / log(1 + a) and p = 1.36 HU - 1429.
  *
  * Not thread-safe (scratch buffers); use one kernel per thread.
  * \ingroup SpineRegUltrasound */

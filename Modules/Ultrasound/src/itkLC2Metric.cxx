@@ -70,6 +70,7 @@ LC2Metric::CopySettingsTo(Self * o) const
   o->m_PatchRadius = m_PatchRadius;
   o->m_PatchStride = m_PatchStride;
   o->m_MinimumOverlapFraction = m_MinimumOverlapFraction;
+  o->m_FitBoneInterfaceValue = m_FitBoneInterfaceValue;
   o->m_NoOverlapValue = m_NoOverlapValue;
   o->m_FiniteDifferenceStep = m_FiniteDifferenceStep;
   o->m_ParameterSteps = m_ParameterSteps;
@@ -254,9 +255,11 @@ LC2Metric::Initialize()
     const auto              cs = ct->GetBufferedRegion().GetSize();
     const long              c0 = cs[0], c1 = cs[1], c2 = cs[2];
     const float *           h = ct->GetBufferPointer();
-    const double            tau = m_SimulationParameters.BoneGradientThreshold;
-    bool                    found = false;
-    const auto              sp = ct->GetSpacing();
+    // The threshold the kernel applies on the evaluation grid (tau / s): a CT
+    // smoothed for a coarse level still has its edges, only less steep.
+    const double tau = m_SimulationParameters.BoneGradientThreshold / s;
+    bool         found = false;
+    const auto   sp = ct->GetSpacing();
     for (long k = 1; k + 1 < c2 && !found; ++k)
     {
       for (long j = 1; j + 1 < c1 && !found; ++j)
@@ -428,6 +431,16 @@ LC2Metric::PatchLC2() const
   return a > 0.0 ? b / a : 0.0;
 }
 
+double
+LC2Metric::BoneValue(const spinereg::LC2Moments & m) const
+{
+  if (m_FitBoneInterfaceValue && m.BoneN > 0.0)
+  {
+    return m.BoneSU / m.BoneN;
+  }
+  return m_UMax;
+}
+
 LC2Metric::MeasureType
 LC2Metric::GetValue() const
 {
@@ -457,7 +470,7 @@ LC2Metric::GetValue() const
     m_LastResult = spinereg::LC2Result();
     return m_NoOverlapValue;
   }
-  m_LastResult = spinereg::ComputeLC2FromMoments(mom, m_UMax);
+  m_LastResult = spinereg::ComputeLC2FromMoments(mom, BoneValue(mom));
   if (!m_LastResult.Valid)
   {
     m_LastNoOverlap = true;
@@ -571,8 +584,9 @@ LC2Metric::ComputeSimulatedUltrasound() const
   std::vector<unsigned char> L(nv);
   spinereg::LC2Moments       mom;
   m_Kernel.Run(m_MovingTransform, R.data(), P.data(), L.data(), m_EvalU.data(), &mom);
-  const auto res = spinereg::ComputeLC2FromMoments(mom, m_UMax);
-  float *    f = img->GetBufferPointer();
+  const double bone = BoneValue(mom);
+  const auto   res = spinereg::ComputeLC2FromMoments(mom, bone);
+  float *      f = img->GetBufferPointer();
   for (SizeValueType v = 0; v < nv; ++v)
   {
     switch (L[v])
@@ -584,7 +598,7 @@ LC2Metric::ComputeSimulatedUltrasound() const
         f[v] = static_cast<float>(res.Psi);
         break;
       case spinereg::UltrasoundBoneInterface:
-        f[v] = static_cast<float>(m_UMax);
+        f[v] = static_cast<float>(bone);
         break;
       default:
         f[v] = 0.0f;
@@ -606,6 +620,7 @@ LC2Metric::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "PatchRadius: " << m_PatchRadius << std::endl;
   os << indent << "PatchStride: " << m_PatchStride << std::endl;
   os << indent << "MinimumOverlapFraction: " << m_MinimumOverlapFraction << std::endl;
+  os << indent << "FitBoneInterfaceValue: " << m_FitBoneInterfaceValue << std::endl;
   os << indent << "NoOverlapValue: " << m_NoOverlapValue << std::endl;
   os << indent << "FiniteDifferenceStep: " << m_FiniteDifferenceStep << std::endl;
   os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;

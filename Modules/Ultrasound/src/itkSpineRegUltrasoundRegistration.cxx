@@ -13,14 +13,190 @@
 #include "itkOnePlusOneEvolutionaryOptimizerv4.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkSmoothingRecursiveGaussianImageFilter.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <sstream>
 
 namespace itk
 {
 namespace spinereg
 {
+UltrasoundMaskImageType::Pointer
+MakeUltrasoundFieldOfViewMask(const UltrasoundImageType * us)
+{
+  if (!us)
+  {
+    itkGenericExceptionMacro(<< "ultrasound field of view: the ultrasound volume is null");
+  }
+  auto mask = UltrasoundMaskImageType::New();
+  mask->CopyInformation(us);
+  mask->SetRegions(us->GetBufferedRegion());
+  mask->Allocate();
+  const float *       u = us->GetBufferPointer();
+  unsigned char *     m = mask->GetBufferPointer();
+  const SizeValueType n = us->GetBufferedRegion().GetNumberOfPixels();
+  SizeValueType       inside = 0;
+  for (SizeValueType v = 0; v < n; ++v)
+  {
+    m[v] = (u[v] != 0.0f && std::isfinite(u[v])) ? 1 : 0;
+    inside += m[v];
+  }
+  if (inside == 0)
+  {
+    itkGenericExceptionMacro(<< "ultrasound field of view: every voxel of the ultrasound volume is zero");
+  }
+  return mask;
+}
+
+Point<double, 3>
+ComputeFieldOfViewCentroid(const UltrasoundImageType * us, const UltrasoundMaskImageType * mask)
+{
+  const auto            region = us->GetLargestPossibleRegion();
+  const auto            size = region.GetSize();
+  double                acc[3] = { 0.0, 0.0, 0.0 }, n = 0.0;
+  const unsigned char * m = mask ? mask->GetBufferPointer() : nullptr;
+  SizeValueType         v = 0;
+  for (SizeValueType k = 0; k < size[2]; ++k)
+  {
+    for (SizeValueType j = 0; j < size[1]; ++j)
+    {
+      for (SizeValueType i = 0; i < size[0]; ++i, ++v)
+      {
+        if (!m || m[v])
+        {
+          acc[0] += static_cast<double>(i);
+          acc[1] += static_cast<double>(j);
+          acc[2] += static_cast<double>(k);
+          n += 1.0;
+        }
+      }
+    }
+  }
+  if (!(n > 0.0))
+  {
+    itkGenericExceptionMacro(<< "ultrasound field of view: the mask selects no voxel");
+  }
+  ContinuousIndex<double, 3> ci;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    ci[d] = region.GetIndex()[d] + acc[d] / n;
+  }
+  Point<double, 3> c;
+  us->TransformContinuousIndexToPhysicalPoint(ci, c);
+  return c;
+}
+
+CTImageType::Pointer
+CropCTToUltrasound(const CTImageType *             ct,
+                   const UltrasoundImageType *     us,
+                   const UltrasoundMaskImageType * mask,
+                   const Transform<double, 3, 3> * transform,
+                   double                          marginMM)
+{
+  if (!ct || !us || !transform)
+  {
+    itkGenericExceptionMacro(<< "CropCTToUltrasound: the CT, the ultrasound volume and a transform are required");
+  }
+  // Bounding box (ultrasound index space) of the field of view.
+  const auto            region = us->GetLargestPossibleRegion();
+  const auto            size = region.GetSize();
+  long                  lo[3] = { long(size[0]), long(size[1]), long(size[2]) }, hi[3] = { -1, -1, -1 };
+  const unsigned char * m = mask ? mask->GetBufferPointer() : nullptr;
+  SizeValueType         v = 0;
+  for (long k = 0; k < long(size[2]); ++k)
+  {
+    for (long j = 0; j < long(size[1]); ++j)
+    {
+      for (long i = 0; i < long(size[0]); ++i, ++v)
+      {
+        if (!m || m[v])
+        {
+          lo[0] = std::min(lo[0], i);
+          hi[0] = std::max(hi[0], i);
+          lo[1] = std::min(lo[1], j);
+          hi[1] = std::max(hi[1], j);
+          lo[2] = std::min(lo[2], k);
+          hi[2] = std::max(hi[2], k);
+        }
+      }
+    }
+  }
+  if (hi[0] < 0)
+  {
+    itkGenericExceptionMacro(<< "CropCTToUltrasound: the mask selects no voxel");
+  }
+  // Its 8 corners through the transform, in CT continuous index space, padded.
+  const auto ctRegion = ct->GetBufferedRegion();
+  double     clo[3] = { 1e300, 1e300, 1e300 }, chi[3] = { -1e300, -1e300, -1e300 };
+  for (int c = 0; c < 8; ++c)
+  {
+    ContinuousIndex<double, 3> ui;
+    ui[0] = region.GetIndex()[0] + ((c & 1) ? hi[0] : lo[0]);
+    ui[1] = region.GetIndex()[1] + ((c & 2) ? hi[1] : lo[1]);
+    ui[2] = region.GetIndex()[2] + ((c & 4) ? hi[2] : lo[2]);
+    Point<double, 3> p;
+    us->TransformContinuousIndexToPhysicalPoint(ui, p);
+    const auto q = transform->TransformPoint(p);
+    // Pad in physical space along every CT axis direction (a cube of +-margin around q).
+    for (int e = 0; e < 8; ++e)
+    {
+      Point<double, 3> r = q;
+      r[0] += (e & 1) ? marginMM : -marginMM;
+      r[1] += (e & 2) ? marginMM : -marginMM;
+      r[2] += (e & 4) ? marginMM : -marginMM;
+      const auto ci = ct->TransformPhysicalPointToContinuousIndex<double, double>(r);
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        clo[d] = std::min(clo[d], ci[d]);
+        chi[d] = std::max(chi[d], ci[d]);
+      }
+    }
+  }
+  CTImageType::RegionType crop;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    const long first = ctRegion.GetIndex()[d];
+    const long last = first + static_cast<long>(ctRegion.GetSize()[d]) - 1;
+    long       a = std::max(first, static_cast<long>(std::floor(clo[d])) - 1);
+    long       b = std::min(last, static_cast<long>(std::ceil(chi[d])) + 1);
+    if (b - a < 1)
+    {
+      // No overlap even with the margin: keep a minimal valid block (the metric reports the lack of overlap).
+      a = std::min(std::max(a, first), last - 1);
+      b = a + 1;
+    }
+    crop.SetIndex(d, a);
+    crop.SetSize(d, static_cast<SizeValueType>(b - a + 1));
+  }
+  auto                   out = CTImageType::New();
+  CTImageType::PointType origin;
+  ct->TransformIndexToPhysicalPoint(crop.GetIndex(), origin);
+  CTImageType::RegionType outRegion;
+  outRegion.SetSize(crop.GetSize());
+  out->SetRegions(outRegion);
+  out->SetOrigin(origin);
+  out->SetSpacing(ct->GetSpacing());
+  out->SetDirection(ct->GetDirection());
+  out->Allocate();
+  const long    sn0 = ctRegion.GetSize()[0], sn1 = ctRegion.GetSize()[1];
+  const float * src = ct->GetBufferPointer();
+  float *       dst = out->GetBufferPointer();
+  const long    n0 = crop.GetSize()[0], n1 = crop.GetSize()[1], n2 = crop.GetSize()[2];
+  const long    o0 = crop.GetIndex()[0] - ctRegion.GetIndex()[0], o1 = crop.GetIndex()[1] - ctRegion.GetIndex()[1],
+             o2 = crop.GetIndex()[2] - ctRegion.GetIndex()[2];
+  for (long k = 0; k < n2; ++k)
+  {
+    for (long j = 0; j < n1; ++j)
+    {
+      std::copy_n(src + o0 + sn0 * ((o1 + j) + sn1 * (o2 + k)), n0, dst + n0 * (j + n1 * k));
+    }
+  }
+  return out;
+}
+
 UltrasoundRigidRegistrationResult
 RegisterUltrasoundRigid(const CTImageType *                        ct,
                         const UltrasoundImageType *                us,
@@ -78,18 +254,38 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     }
     us->TransformContinuousIndexToPhysicalPoint(ci, center);
   }
+  UltrasoundMaskImageType::ConstPointer mask = options.Mask;
+  if (!mask && options.FieldOfViewFromNonZero)
+  {
+    mask = MakeUltrasoundFieldOfViewMask(us).GetPointer();
+  }
+  // The optimiser's rotation centre: the centroid of the field of view, so that
+  // rotations barely move what the ultrasound sees (rotations about the spine's
+  // centroid, some 40 mm anterior of the posterior elements, would couple each
+  // rotation with a large translation there). The result keeps `center`.
+  RigidTransformType::InputPointType optimizationCenter = center;
+  if (options.RotateAboutFieldOfView)
+  {
+    optimizationCenter = ComputeFieldOfViewCentroid(us, mask);
+  }
   RigidTransformType::Pointer transform;
   if (init)
   {
-    transform = ToRigidTransform(init, center);
+    transform = ToRigidTransform(init, optimizationCenter);
   }
   else
   {
     transform = RigidTransformType::New();
-    transform->SetCenter(center);
+    transform->SetCenter(optimizationCenter);
   }
-
   const RigidTransformType::ParametersType initialParameters = transform->GetParameters();
+  // Only the part of the CT the search can reach is sampled: a crop keeps the
+  // resampling's memory traffic small (a full-size CT is 150 MB).
+  CTImageType::ConstPointer movingCT = ct;
+  if (options.CropMarginMM > 0.0)
+  {
+    movingCT = CropCTToUltrasound(ct, us, mask, transform, options.CropMarginMM).GetPointer();
+  }
 
   UltrasoundRigidRegistrationResult result;
   auto                              generator = Statistics::NormalVariateGenerator::New();
@@ -101,19 +297,39 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     const bool finest = level + 1 == options.ShrinkFactors.size();
     auto       metric = LC2Metric::New();
     metric->SetFixedImage(us);
-    metric->SetMovingImage(ct);
+    // Coarse levels sample a CT smoothed to their resolution (anti-aliasing: a
+    // point-sampled CT on a grid of several mm misses or aliases thin bone,
+    // while the ultrasound there is block-averaged).
+    CTImageType::ConstPointer levelCT = movingCT;
+    const double              sigma = options.CoarseSmoothingFactor * (options.ShrinkFactors[level] - 1.0) *
+                         std::min({ us->GetSpacing()[0], us->GetSpacing()[1], us->GetSpacing()[2] });
+    if (sigma > 0.0)
+    {
+      using SmoothType = SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>;
+      auto smooth = SmoothType::New();
+      smooth->SetInput(movingCT);
+      smooth->SetSigma(sigma);
+      if (options.MaximumNumberOfThreads > 0)
+      {
+        smooth->SetNumberOfWorkUnits(options.MaximumNumberOfThreads);
+      }
+      smooth->Update();
+      levelCT = smooth->GetOutput();
+    }
+    metric->SetMovingImage(levelCT);
     metric->SetMovingTransform(transform);
     metric->SetProbeGeometry(probe);
     metric->SetSimulationParameters(options.Simulation);
     metric->SetEvaluationShrinkFactor(options.ShrinkFactors[level]);
-    if (options.Mask)
+    if (mask)
     {
-      metric->SetFixedImageMask(options.Mask);
+      metric->SetFixedImageMask(mask);
     }
     metric->SetUsePatchLC2(finest && options.UsePatchLC2);
     metric->SetPatchRadius(options.PatchRadius);
     metric->SetMaximumNumberOfThreads(options.MaximumNumberOfThreads);
     metric->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
+    metric->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
     metric->Initialize();
     if (level == 0)
     {
@@ -210,7 +426,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       }
     }
   }
-  result.Transform = transform;
+  result.Transform = ToRigidTransform(transform, center);
   result.Converged = allConverged;
   result.StopReason = lastStop;
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -780,11 +780,24 @@ UltrasoundSimulationKernel::March(const float *         hu,
       gI[a] = diff(ja > 0 ? sa : 0, ja < na - 1 ? sa : 0);
       gI[b] = diff(bMinus0, bPlus0);
       gI[k] = diff(kMinus0, kPlus0);
-      const float   g0 = Gf[0] * gI[0] + Gf[1] * gI[1] + Gf[2] * gI[2];
-      const float   g1 = Gf[3] * gI[0] + Gf[4] * gI[1] + Gf[5] * gI[2];
-      const float   g2c = Gf[6] * gI[0] + Gf[7] * gI[1] + Gf[8] * gI[2];
-      const float   g2 = g0 * g0 + g1 * g1 + g2c * g2c;
-      const float   mu = std::max(1.0f, huv + muOff);
+      const float g0 = Gf[0] * gI[0] + Gf[1] * gI[1] + Gf[2] * gI[2];
+      const float g1 = Gf[3] * gI[0] + Gf[4] * gI[1] + Gf[5] * gI[2];
+      const float g2c = Gf[6] * gI[0] + Gf[7] * gI[1] + Gf[8] * gI[2];
+      const float g2 = g0 * g0 + g1 * g1 + g2c * g2c;
+      const float mu = std::max(1.0f, huv + muOff);
+      // Where along the scan line a steep edge is a bone interface: on its bone
+      // side, i.e. where the second difference along the line is <= 0 (at or
+      // past the edge's midpoint). Central differences exceed tau one voxel
+      // before a step already (in the soft tissue); the bright surface of a
+      // real (and of the phantom's) ultrasound lies at the bone's first voxel.
+      // A voxel that would transmit nothing ((|g| / 2 mu)^2 >= 1) reflects
+      // fully wherever it lies.
+      auto onBoneSide = [&]() {
+        const long  up = (kMinus0 && mask[v - kMinus0]) ? kMinus0 : 0;
+        const long  down = (kPlus0 && mask[v + kPlus0]) ? kPlus0 : 0;
+        const float h0 = hu[v - up], h1 = hu[v + down];
+        return h0 + h1 <= 2.0f * huv;
+      };
       float         R = 0.0f, I = 0.0f, O = 0.0f;
       unsigned char cls;
       if (Oup >= 0.5f || !(Iup > 1e-6f))
@@ -792,7 +805,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
         cls = UltrasoundOccluded;
         O = 1.0f;
       }
-      else if (g2 >= tau2f)
+      else if (g2 >= tau2f && (g2 * 0.25f >= mu * mu || onBoneSide()))
       {
         cls = UltrasoundBoneInterface;
         R = Iup;

@@ -243,6 +243,10 @@ TEST(UltrasoundSimulation, FlatBoneSlabReflectsThenOccludes)
   auto f = Simulate(ct, ct, Vec(0, 0, 1));
   auto R = f->GetReflectionOutput();
   auto L = f->GetLabelOutput();
+  // k = 19 (last soft voxel): central difference (1000 - 0) / 2 = 500 HU/mm >= tau, but on the soft side of
+  // the edge: an ordinary (strong) reflection r = 500^2 / (2 * 1024)^2. k = 20 (first bone voxel): the
+  // interface, R = the beam left after k = 19.
+  const double r19 = 500.0 * 500.0 / (4.0 * 1024.0 * 1024.0);
   for (long i : { 3L, 8L, 12L })
   {
     for (long k = 0; k < 40; ++k)
@@ -255,9 +259,13 @@ TEST(UltrasoundSimulation, FlatBoneSlabReflectsThenOccludes)
       }
       else if (k == 19)
       {
-        // Central difference (1000 - 0) / 2 = 500 HU/mm >= 250: full reflection.
+        EXPECT_EQ(c, itk::spinereg::UltrasoundNormal);
+        EXPECT_NEAR(At(R, i, i, k), LogCompress(r19), 1e-6);
+      }
+      else if (k == 20)
+      {
         EXPECT_EQ(c, itk::spinereg::UltrasoundBoneInterface);
-        EXPECT_NEAR(At(R, i, i, k), 1.0, 1e-6);
+        EXPECT_NEAR(At(R, i, i, k), LogCompress(1.0 - r19), 1e-6);
       }
       else
       {
@@ -303,7 +311,8 @@ TEST(UltrasoundSimulation, ObliqueBeamShadowsFollowTheBeam)
   auto         f = Simulate(ct, ct, Vec(std::sin(th), 0, std::cos(th)));
   auto         L = f->GetLabelOutput();
   // The interface is still found, and what lies behind it along the beam is occluded.
-  EXPECT_EQ(At(L, 30, 20, 19), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(At(L, 30, 20, 19), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(At(L, 30, 20, 20), itk::spinereg::UltrasoundBoneInterface);
   EXPECT_EQ(At(L, 30, 20, 25), itk::spinereg::UltrasoundOccluded);
   // A voxel below the slab whose beam entered through the grid's side face below the slab
   // (x - (k - 19) tan(th) < 0) is not behind the interface.
@@ -337,10 +346,10 @@ TEST(UltrasoundSimulation, HonoursDirectionAndTransform)
   f->SetBeamDirection(Vec(0, 0, 2.0)); // not normalised on purpose
   f->Update();
   auto L = f->GetLabelOutput();
-  // CT interface voxel z = 14 -> ultrasound z = 11 -> index i = 11.
-  EXPECT_EQ(At(L, 10, 7, 9), itk::spinereg::UltrasoundNormal);
-  EXPECT_EQ(At(L, 11, 7, 9), itk::spinereg::UltrasoundBoneInterface);
-  EXPECT_EQ(At(L, 12, 7, 9), itk::spinereg::UltrasoundOccluded);
+  // First bone voxel of the CT z = 15 -> ultrasound z = 12 -> index i = 12 (the bone side of the edge).
+  EXPECT_EQ(At(L, 11, 7, 9), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(At(L, 12, 7, 9), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(At(L, 13, 7, 9), itk::spinereg::UltrasoundOccluded);
   EXPECT_EQ(L->GetDirection(), D);
 }
 
@@ -369,9 +378,12 @@ TEST(UltrasoundSimulation, CurvilinearFan)
   f->SetProbeGeometry(probe);
   f->Update();
   auto L = f->GetLabelOutput();
-  EXPECT_EQ(At(L, 20, 20, 29), itk::spinereg::UltrasoundBoneInterface);
+  // The interface is the bone's first voxel (z = 30); the voxel before reflects 500^2 / (2 1024)^2.
+  const double r29 = 500.0 * 500.0 / (4.0 * 1024.0 * 1024.0);
+  EXPECT_EQ(At(L, 20, 20, 29), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(At(L, 20, 20, 30), itk::spinereg::UltrasoundBoneInterface);
   EXPECT_EQ(At(L, 20, 20, 35), itk::spinereg::UltrasoundOccluded);
-  EXPECT_NEAR(At(f->GetReflectionOutput(), 20, 20, 29), 1.0, 1e-5);
+  EXPECT_NEAR(At(f->GetReflectionOutput(), 20, 20, 30), LogCompress(1.0 - r29), 1e-5);
   // Off-axis in the fan: shadow still behind the interface.
   EXPECT_EQ(At(L, 30, 20, 36), itk::spinereg::UltrasoundOccluded);
   // Outside the fan's angle: not simulated.
@@ -902,7 +914,8 @@ TEST(UltrasoundSimulation, AirOutsideTheMaskMakesNoInterface)
   EXPECT_EQ(at(2), itk::spinereg::UltrasoundOutside);
   EXPECT_EQ(at(5), itk::spinereg::UltrasoundNormal);
   EXPECT_EQ(at(12), itk::spinereg::UltrasoundNormal);
-  EXPECT_EQ(at(19), itk::spinereg::UltrasoundBoneInterface);
+  EXPECT_EQ(at(19), itk::spinereg::UltrasoundNormal);
+  EXPECT_EQ(at(20), itk::spinereg::UltrasoundBoneInterface);
   EXPECT_EQ(at(25), itk::spinereg::UltrasoundOccluded);
   // Without the mask the air-skin step (1000 HU) is itself a full reflector.
   kernel.SetMask(nullptr);

@@ -1,0 +1,405 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// The random-start protocol of `spinereg evaluate us` (Gill 2009: uniform
+// +-10 mm / +-10 deg about the spine's centre, TRE = RMS of the 8 bounding-box
+// corners of every vertebra, success = all vertebrae < 3 mm), with the
+// registration settings on the command line, and optionally elastix from the
+// very same starts in the same run (CT moving, ultrasound fixed, the start as
+// elastix's initial transform, EulerTransform + AdvancedMattesMutualInformation,
+// multi-resolution), so that both columns come from one command.
+//
+// Usage: spinereg_us_protocol --data DIR [--trials N] [--seed S]
+//          [--optimizer one-plus-one|cmaes] [--shrink 4,2] [--threads N]
+//          [--elastix] [--elastix-only] [--work DIR] [--verbose]
+// The starts are those of `spinereg evaluate us --data DIR --seed S` (same
+// generator and draw order as the CLI's PerturbedStart).
+#include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+
+#include "itkCastImageFilter.h"
+#include "itkImageFileWriter.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <random>
+#include <sstream>
+
+namespace
+{
+using namespace itk::spinereg;
+
+double
+Mean(const std::vector<double> & v)
+{
+  double s = 0.0;
+  for (double x : v)
+    s += x;
+  return v.empty() ? 0.0 : s / v.size();
+}
+double
+Std(const std::vector<double> & v)
+{
+  const double m = Mean(v);
+  double       s = 0.0;
+  for (double x : v)
+    s += (x - m) * (x - m);
+  return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
+}
+double
+Median(std::vector<double> v)
+{
+  if (v.empty())
+    return 0.0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct Column
+{
+  std::string                      Name;
+  std::vector<std::vector<double>> TRE; // per trial, per vertebra
+  std::vector<double>              Seconds;
+  std::vector<double>              Evaluations;
+  std::vector<bool>                Success;
+};
+
+/** Reads "(Name v1 v2 ...)" from an elastix TransformParameters file. */
+std::vector<double>
+ReadElastixValues(const std::string & file, const std::string & name)
+{
+  std::ifstream in(file);
+  std::string   line;
+  while (std::getline(in, line))
+  {
+    if (line.rfind("(" + name + " ", 0) == 0)
+    {
+      std::istringstream  is(line.substr(name.size() + 2));
+      std::vector<double> v;
+      double              x;
+      while (is >> x)
+        v.push_back(x);
+      return v;
+    }
+  }
+  itkGenericExceptionMacro(<< "no (" << name << " ...) in " << file);
+}
+
+void
+WriteElastixEuler(const std::string & file, const RigidTransformType * t, const UltrasoundImageType * us)
+{
+  const auto    p = t->GetParameters();
+  const auto    c = t->GetCenter();
+  const auto    size = us->GetLargestPossibleRegion().GetSize();
+  const auto    sp = us->GetSpacing();
+  const auto    o = us->GetOrigin();
+  const auto    D = us->GetDirection();
+  std::ofstream f(file);
+  f << std::setprecision(17);
+  f << "(Transform \"EulerTransform\")\n(NumberOfParameters 6)\n(TransformParameters";
+  for (unsigned i = 0; i < 6; ++i)
+    f << " " << p[i];
+  f << ")\n(InitialTransformParametersFileName \"NoInitialTransform\")\n(HowToCombineTransforms \"Compose\")\n"
+    << "(FixedImageDimension 3)\n(MovingImageDimension 3)\n(FixedInternalImagePixelType \"float\")\n"
+    << "(MovingInternalImagePixelType \"float\")\n(Size " << size[0] << " " << size[1] << " " << size[2] << ")\n"
+    << "(Index 0 0 0)\n(Spacing " << sp[0] << " " << sp[1] << " " << sp[2] << ")\n(Origin " << o[0] << " " << o[1]
+    << " " << o[2] << ")\n(Direction";
+  for (unsigned j = 0; j < 3; ++j)
+    for (unsigned i = 0; i < 3; ++i)
+      f << " " << D(i, j); // column-major, as elastix writes it
+  f << ")\n(UseDirectionCosines \"true\")\n(CenterOfRotationPoint " << c[0] << " " << c[1] << " " << c[2]
+    << ")\n(ComputeZYX \"false\")\n(ResampleInterpolator \"FinalBSplineInterpolatorFloat\")\n"
+    << "(FinalBSplineInterpolationOrder 1)\n(Resampler \"DefaultResampler\")\n(DefaultPixelValue 0)\n"
+    << "(ResultImageFormat \"nii.gz\")\n(ResultImagePixelType \"float\")\n";
+}
+
+void
+WriteElastixParameters(const std::string & file)
+{
+  std::ofstream f(file);
+  f << "// Rigid CT (moving) to ultrasound (fixed): Mattes mutual information, multi-resolution.\n"
+       "(FixedInternalImagePixelType \"float\")\n(MovingInternalImagePixelType \"float\")\n"
+       "(FixedImageDimension 3)\n(MovingImageDimension 3)\n(UseDirectionCosines \"true\")\n"
+       "(Registration \"MultiResolutionRegistration\")\n(Interpolator \"LinearInterpolator\")\n"
+       "(ResampleInterpolator \"FinalLinearInterpolator\")\n(Resampler \"DefaultResampler\")\n"
+       "(FixedImagePyramid \"FixedSmoothingImagePyramid\")\n(MovingImagePyramid \"MovingSmoothingImagePyramid\")\n"
+       "(Optimizer \"AdaptiveStochasticGradientDescent\")\n(Transform \"EulerTransform\")\n"
+       "(Metric \"AdvancedMattesMutualInformation\")\n(AutomaticScalesEstimation \"true\")\n"
+       "(AutomaticTransformInitialization \"false\")\n(HowToCombineTransforms \"Compose\")\n"
+       "(NumberOfHistogramBins 32)\n(ErodeMask \"false\")\n(NumberOfResolutions 3)\n"
+       "(MaximumNumberOfIterations 300)\n(NumberOfSpatialSamples 4000)\n(NewSamplesEveryIteration \"true\")\n"
+       "(ImageSampler \"RandomCoordinate\")\n(CheckNumberOfSamples \"true\")\n(BSplineInterpolationOrder 1)\n"
+       "(FinalBSplineInterpolationOrder 1)\n(DefaultPixelValue 0)\n(WriteResultImage \"false\")\n"
+       "(ResultImageFormat \"nii.gz\")\n(ShowExactMetricValue \"false\")\n(RandomSeed 1)\n";
+}
+} // namespace
+
+int
+main(int argc, char * argv[])
+{
+  std::string           dir, work = "/tmp/spinereg_us_protocol", optimizer = "default";
+  long                  trials = 10, seed = 1;
+  unsigned              threads = 0;
+  bool                  runElastix = false, runLC2 = true, verbose = false, maxBone = false;
+  double                smoothFactor = -1.0;
+  std::vector<unsigned> shrink;
+  for (int i = 1; i < argc; ++i)
+  {
+    const std::string a = argv[i];
+    auto              next = [&]() -> std::string {
+      if (i + 1 >= argc)
+      {
+        std::cerr << "missing value after " << a << std::endl;
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--data")
+      dir = next();
+    else if (a == "--trials")
+      trials = std::stol(next());
+    else if (a == "--seed")
+      seed = std::stol(next());
+    else if (a == "--optimizer")
+      optimizer = next();
+    else if (a == "--threads")
+      threads = static_cast<unsigned>(std::stoul(next()));
+    else if (a == "--work")
+      work = next();
+    else if (a == "--elastix")
+      runElastix = true;
+    else if (a == "--elastix-only")
+    {
+      runElastix = true;
+      runLC2 = false;
+    }
+    else if (a == "--max-bone")
+      maxBone = true;
+    else if (a == "--smooth-factor")
+      smoothFactor = std::stod(next());
+    else if (a == "--verbose")
+      verbose = true;
+    else if (a == "--shrink")
+    {
+      std::stringstream ss(next());
+      std::string       tok;
+      while (std::getline(ss, tok, ','))
+        shrink.push_back(static_cast<unsigned>(std::stoul(tok)));
+    }
+    else
+    {
+      std::cerr << "usage: spinereg_us_protocol --data DIR [--trials N] [--seed S] [--optimizer one-plus-one|cmaes] "
+                   "[--shrink 4,2] [--threads N] [--elastix] [--elastix-only] [--work DIR] [--verbose]"
+                << std::endl;
+      return 2;
+    }
+  }
+  if (dir.empty() || trials < 1)
+  {
+    std::cerr << "spinereg_us_protocol: --data DIR is required" << std::endl;
+    return 2;
+  }
+  try
+  {
+    auto           ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+    auto           labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
+    auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+    auto           truth = ReadCaseTruth(dir + "/truth.json");
+    nlohmann::json j;
+    std::ifstream(dir + "/us.json") >> j;
+    itk::Vector<double, 3> beam;
+    for (unsigned k = 0; k < 3; ++k)
+      beam[k] = j.at("beam_direction").at(k).get<double>();
+    const auto infos = ComputeLabelInfo(labels);
+
+    // As `spinereg evaluate us`: centre = mean of the vertebra centroids, seen through the truth.
+    itk::Point<double, 3> centreCT;
+    centreCT.Fill(0.0);
+    for (const auto & info : infos)
+      for (unsigned d = 0; d < 3; ++d)
+        centreCT[d] += info.Centroid[d] / infos.size();
+    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    std::mt19937 rng(static_cast<unsigned>(seed));
+    auto         perturbedStart = [&]() {
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      const double                           r = 10.0 * M_PI / 180.0;
+      const double                           ax = u(rng) * r, ay = u(rng) * r, az = u(rng) * r;
+      const double                           tx = u(rng) * 10.0, ty = u(rng) * 10.0, tz = u(rng) * 10.0;
+      return ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, ax, ay, az, tx, ty, tz));
+    };
+    auto tres = [&](const RigidTransformType * estimate) {
+      std::vector<double> out;
+      for (const auto & info : infos)
+      {
+        const auto    it = truth.Vertebrae.find(info.Label);
+        const auto *  t = it != truth.Vertebrae.end() ? it->second.GetPointer() : truth.Global.GetPointer();
+        auto          inverse = InvertRigid(t);
+        PointListType world;
+        for (const auto & c : info.Corners)
+          world.push_back(inverse->TransformPoint(c));
+        out.push_back(ComputeTargetRegistrationError(estimate, t, world));
+      }
+      return out;
+    };
+
+    UltrasoundRigidRegistrationOptions options;
+    options.MaximumNumberOfThreads = threads;
+    if (!shrink.empty())
+      options.ShrinkFactors = shrink;
+    if (maxBone)
+      options.FitBoneInterfaceValue = false;
+    if (smoothFactor >= 0.0)
+      options.CoarseSmoothingFactor = smoothFactor;
+    if (optimizer == "cmaes")
+      options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
+    else if (optimizer == "one-plus-one")
+      options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::OnePlusOne;
+    else if (optimizer != "default")
+    {
+      std::cerr << "unknown optimizer " << optimizer << std::endl;
+      return 2;
+    }
+
+    // elastix inputs, written once: the CT (moving), the ultrasound (fixed) and its field-of-view mask.
+    std::string ctFile, usFile, maskFile, paramFile;
+    if (runElastix)
+    {
+      MakeDirectories(work);
+      ctFile = work + "/ct.nii.gz";
+      usFile = work + "/us.nii.gz";
+      maskFile = work + "/us_mask.nii.gz";
+      paramFile = work + "/rigid_mi.txt";
+      // elastix reads the CT fastest uncompressed; the ultrasound keeps its grid (direction included).
+      ctFile = work + "/ct.nii";
+      WriteImageAtomic(ct.GetPointer(), ctFile);
+      WriteImageAtomic(us.GetPointer(), usFile);
+      WriteImageAtomic(MakeUltrasoundFieldOfViewMask(us).GetPointer(), maskFile);
+      WriteElastixParameters(paramFile);
+    }
+
+    std::vector<double> initialTRE;
+    Column              lc2, elx;
+    lc2.Name = "LC2 (" +
+               std::string(options.Optimizer == UltrasoundRigidRegistrationOptions::OptimizerType::CMAES ? "CMA-ES"
+                                                                                                         : "(1+1)-ES") +
+               ")";
+    elx.Name = "elastix (Mattes MI)";
+    for (long t = 0; t < trials; ++t)
+    {
+      auto start = perturbedStart();
+      initialTRE.push_back(Mean(tres(start)));
+      auto record = [&](Column & col, const RigidTransformType * estimate, double seconds, double evaluations) {
+        const auto e = tres(estimate);
+        bool       ok = true;
+        for (double x : e)
+          ok = ok && x < 3.0;
+        col.TRE.push_back(e);
+        col.Seconds.push_back(seconds);
+        col.Evaluations.push_back(evaluations);
+        col.Success.push_back(ok);
+        if (verbose)
+          std::cout << "trial " << t << " " << col.Name << ": start " << initialTRE.back() << " mm -> " << Mean(e)
+                    << " mm, " << seconds << " s, " << (ok ? "success" : "failure") << std::endl;
+      };
+      if (runLC2)
+      {
+        options.Seed = static_cast<unsigned>(seed + t + 1);
+        const auto r = RegisterUltrasoundRigid(ct, us, beam, labels, start, options);
+        record(lc2, r.Transform, r.Seconds, static_cast<double>(r.Evaluations));
+        if (verbose)
+        {
+          MakeDirectories(work);
+          WriteTransformAtomic(r.Transform, work + "/lc2_trial_" + std::to_string(t) + ".tfm");
+          WriteTransformAtomic(start, work + "/start_trial_" + std::to_string(t) + ".tfm");
+        }
+        if (verbose)
+          std::cout << "  " << r.StopReason << " -LC2 " << r.MetricInitial << " -> " << r.MetricFinal << std::endl;
+      }
+      if (runElastix)
+      {
+        const std::string out = work + "/trial_" + std::to_string(t);
+        MakeDirectories(out);
+        const std::string t0 = out + "/start.txt";
+        WriteElastixEuler(t0, start, us);
+        const std::string cmd = "elastix -f " + usFile + " -m " + ctFile + " -fMask " + maskFile + " -p " + paramFile +
+                                " -t0 " + t0 + " -out " + out +
+                                (threads > 0 ? " -threads " + std::to_string(threads) : "") + " > " + out +
+                                "/stdout.txt 2>&1";
+        const auto   c0 = std::chrono::steady_clock::now();
+        const int    rc = std::system(cmd.c_str());
+        const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
+        if (rc != 0)
+        {
+          std::cerr << "elastix failed (" << rc << "): see " << out << "/elastix.log" << std::endl;
+          return 1;
+        }
+        // Result: T(x) = T_opt(T_start(x)) ("Compose"), both Euler transforms about their centres.
+        const auto            p = ReadElastixValues(out + "/TransformParameters.0.txt", "TransformParameters");
+        const auto            c = ReadElastixValues(out + "/TransformParameters.0.txt", "CenterOfRotationPoint");
+        itk::Point<double, 3> centre;
+        for (unsigned d = 0; d < 3; ++d)
+          centre[d] = c.at(d);
+        auto opt = MakeRigidTransform(centre, p.at(0), p.at(1), p.at(2), p.at(3), p.at(4), p.at(5));
+        record(elx, ComposeRigid(opt, start), seconds, 0.0);
+      }
+    }
+
+    // The table (Gill 2009, Table 5.1 layout): per-vertebra TRE mean (std), success, time, evaluations.
+    std::ostringstream md;
+    md << std::fixed << std::setprecision(2);
+    md << "Case " << dir << ": " << trials << " starts, uniform +-10 mm / +-10 deg, seed " << seed << "; initial TRE "
+       << Mean(initialTRE) << " (" << Std(initialTRE) << ") mm, range "
+       << *std::min_element(initialTRE.begin(), initialTRE.end()) << "-"
+       << *std::max_element(initialTRE.begin(), initialTRE.end()) << " mm\n\n| method |";
+    for (const auto & info : infos)
+      md << " " << VertebraName(info.Label) << " TRE (mm) |";
+    md << " mean TRE (mm) | success | median time (s) | evaluations |\n|---|";
+    for (size_t k = 0; k < infos.size(); ++k)
+      md << "---|";
+    md << "---|---|---|---|\n";
+    for (const Column * col : { &lc2, &elx })
+    {
+      if (col->TRE.empty())
+        continue;
+      md << "| " << col->Name << " |";
+      for (size_t k = 0; k < infos.size(); ++k)
+      {
+        std::vector<double> v;
+        for (const auto & e : col->TRE)
+          v.push_back(e[k]);
+        md << " " << Mean(v) << " (" << Std(v) << ") |";
+      }
+      std::vector<double> all;
+      size_t              ok = 0;
+      for (size_t t = 0; t < col->TRE.size(); ++t)
+      {
+        all.push_back(Mean(col->TRE[t]));
+        ok += col->Success[t] ? 1 : 0;
+      }
+      md << " " << Mean(all) << " (" << Std(all) << ") | " << std::setprecision(1) << 100.0 * ok / col->TRE.size()
+         << " % (" << ok << "/" << col->TRE.size() << ") | " << std::setprecision(2) << Median(col->Seconds) << " | "
+         << std::setprecision(0) << Median(col->Evaluations) << " |\n"
+         << std::setprecision(2);
+    }
+    std::cout << md.str();
+  }
+  catch (const std::exception & e)
+  {
+    std::cerr << "spinereg_us_protocol: " << e.what() << std::endl;
+    return 1;
+  }
+  return 0;
+}
