@@ -65,6 +65,9 @@ struct PriorRefinementOptions
   double PoseRateTranslation{ 1.0 };
   /** Isotropic blur (mm) added to every Gaussian for the first 40% of stage 1 (wider capture). */
   double PoseBlurMM{ 2.0 };
+  /** Those blurred iterations render on a detector this many times coarser
+   * than TargetPixelMM (1 = the same detector). */
+  unsigned int PoseCoarseFactor{ 2 };
   /** Stage 2: iterations refining every Gaussian parameter (0 skips it). */
   unsigned int RefineIterations{ 10 };
   /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized density, prior pull. */

@@ -36,9 +36,11 @@ namespace itk
  * affine "splatting" approximation; the truncation to the source-detector
  * segment is negligible for Gaussians more than CutoffSigma from both.
  *
- * Culling: each Gaussian's CutoffSigma box is projected onto the detector; the
- * detector is cut into TileSize x TileSize tiles and each tile keeps the list of
- * Gaussians whose projected box meets it. Rays farther than CutoffSigma
+ * Culling: each Gaussian's CutoffSigma ellipsoid projects onto the detector as
+ * a conic (its outline); the conic's exact bounding box holds every pixel whose
+ * ray passes within CutoffSigma (Mahalanobis) of the centre. The detector is
+ * cut into TileSize x TileSize tiles and each tile keeps the list of
+ * Gaussians whose box meets it. Rays farther than CutoffSigma
  * (Mahalanobis) from a centre skip that Gaussian. Tiles run in parallel
  * (MultiThreaderBase::ParallelizeArray); each pixel sums its Gaussians in set
  * order, so the image does not depend on the number of threads.
@@ -141,6 +143,8 @@ private:
     double Rho;
     int    I0, I1, J0, J1; // inclusive pixel box; I0 > I1 when off the detector
   };
+  /** Prepares the per-Gaussian data (m_Prepared, m_RayData) and, after a
+   * SetView(), the ray table; does nothing when nothing changed since the last call. */
   void
   Prepare();
   /** Per-pixel unit ray direction and its products (9 numbers per pixel). */
@@ -158,16 +162,19 @@ private:
   std::vector<GaussianRayData>
   ComputeGaussianRayData(const Eigen::Vector3d & source) const;
 
-  RadiativeGaussianSet       m_Gaussians;
-  XRayViewGeometry           m_View;
-  PoseType::Pointer          m_Pose;
-  double                     m_CutoffSigma{ 3.5 };
-  unsigned int               m_TileSize{ 16 };
-  unsigned int               m_NumberOfWorkUnits{ 0 };
-  std::vector<Prepared>      m_Prepared;
-  SizeValueType              m_NumberOfPairs{ 0 };
-  SizeValueType              m_NumberOfVisibleGaussians{ 0 };
-  MultiThreaderBase::Pointer m_MultiThreader;
+  RadiativeGaussianSet         m_Gaussians;
+  XRayViewGeometry             m_View;
+  PoseType::Pointer            m_Pose;
+  double                       m_CutoffSigma{ 3.5 };
+  unsigned int                 m_TileSize{ 16 };
+  unsigned int                 m_NumberOfWorkUnits{ 0 };
+  std::vector<Prepared>        m_Prepared;
+  std::vector<GaussianRayData> m_RayData;
+  std::vector<double>          m_Rays; // ray table of m_View (empty after SetView)
+  ModifiedTimeType             m_PreparedTime{ 0 };
+  SizeValueType                m_NumberOfPairs{ 0 };
+  SizeValueType                m_NumberOfVisibleGaussians{ 0 };
+  MultiThreaderBase::Pointer   m_MultiThreader;
 };
 } // namespace itk
 

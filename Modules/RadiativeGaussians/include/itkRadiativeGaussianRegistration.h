@@ -31,11 +31,13 @@ struct Rigid3DRegistrationOptions
   /** Initial step (in units of the physical-shift scales, about mm) and the minimum step. */
   double LearningRate{ 1.0 };
   double MinimumStepLength{ 1e-3 };
-  /** Pyramid: shrink factors and smoothing sigmas (mm) per level. */
-  std::vector<unsigned int> ShrinkFactors{ 2, 1 };
-  std::vector<double>       SmoothingSigmasMM{ 1.0, 0.0 };
+  /** Pyramid: shrink factors and smoothing sigmas (mm) per level. One level by
+   * default: the reconstruction's own stage-1 pose is the start, within a few
+   * mm, and a second, smoothed level cost more than it gained on the phantom. */
+  std::vector<unsigned int> ShrinkFactors{ 1 };
+  std::vector<double>       SmoothingSigmasMM{ 0.0 };
   /** Fraction of the fixed voxels sampled by the metric (regular grid, fixed seed); 1 = all. */
-  double SamplingPercentage{ 0.3 };
+  double SamplingPercentage{ 0.2 };
 };
 
 /** What RegisterVolumes3D() returns. */
@@ -43,11 +45,13 @@ struct Rigid3DRegistrationResult
 {
   /** Fixed-to-moving (world-to-CT) Euler3D transform. */
   RigidTransformType::Pointer Transform;
-  double                      MetricInitial{ 0.0 };
-  double                      MetricFinal{ 0.0 };
-  unsigned int                Iterations{ 0 };
-  bool                        Converged{ false };
-  std::string                 StopReason;
+  /** The optimised v4 metric (on its sampled points, lower is better) at the
+   * start pose and at the result. */
+  double       MetricInitial{ 0.0 };
+  double       MetricFinal{ 0.0 };
+  unsigned int Iterations{ 0 };
+  bool         Converged{ false };
+  std::string  StopReason;
 };
 
 /** Rigid 3D/3D registration with ITK's v4 framework (Euler3DTransform,
@@ -68,10 +72,15 @@ struct GaussianRegistrationOptions
    * registers) the attenuation in excess of water: PriorFit.BackgroundHU = 0. */
   GaussianRegistrationOptions() { PriorFit.BackgroundHU = 0.0; }
   /** The prior: used as is when not empty (in CT coordinates), else fitted with PriorFit. */
-  RadiativeGaussianSet          Prior;
-  RadiativeGaussianPriorOptions PriorFit;
-  PriorRefinementOptions        Reconstruction;
-  Rigid3DRegistrationOptions    Registration;
+  RadiativeGaussianSet Prior;
+  /** The CT vertebra's attenuation the reconstruction is registered to (CT
+   * grid, cropped; see PrepareGaussianVertebra()): used as is when set, else
+   * computed from the CT and labels. Like the prior it is preoperative, a
+   * property of the CT vertebra: compute both once and reuse them. */
+  DensityImageType::ConstPointer Target;
+  RadiativeGaussianPriorOptions  PriorFit;
+  PriorRefinementOptions         Reconstruction;
+  Rigid3DRegistrationOptions     Registration;
   /** Voxel size of the voxelized reconstruction (mm; axis-aligned world grid). */
   double ReconstructionSpacing{ 2.0 };
   /** Start the 3D/3D registration from the reconstruction's rigid estimate
@@ -94,12 +103,15 @@ struct GaussianRegistrationResult
   /** Projector renders + optimiser iterations. */
   unsigned int Evaluations{ 0 };
   /** Reconstruction + registration wall time (the prior fit is preoperative and excluded). */
-  double       Seconds{ 0.0 };
-  bool         Converged{ false };
-  std::string  StopReason;
-  double       PriorSeconds{ 0.0 };
-  double       ReconstructionSeconds{ 0.0 };
-  double       RegistrationSeconds{ 0.0 };
+  double      Seconds{ 0.0 };
+  bool        Converged{ false };
+  std::string StopReason;
+  double      PriorSeconds{ 0.0 };
+  double      ReconstructionSeconds{ 0.0 };
+  double      RegistrationSeconds{ 0.0 };
+  /** Process CPU time (all threads) of the reconstruction and of the registration. */
+  double       ReconstructionCPUSeconds{ 0.0 };
+  double       RegistrationCPUSeconds{ 0.0 };
   double       PriorPSNR{ 0.0 };
   double       PriorSSIM{ 0.0 };
   unsigned int NumberOfGaussians{ 0 };
@@ -108,6 +120,33 @@ struct GaussianRegistrationResult
   double PoseLossFinal{ 0.0 };
   double ProjectionSSIM{ 0.0 };
 };
+
+/** The preoperative part of the route for one vertebra: the CT vertebra's
+ * attenuation (the 3D/3D target) and the fitted prior. */
+struct GaussianVertebraPreparation
+{
+  /** The prior (CT coordinates). */
+  RadiativeGaussianSet Prior;
+  /** The 3D/3D target: ComputeVertebraAttenuation(ct, labels, level, muWater, TargetMarginMM, backgroundHU). */
+  DensityImageType::Pointer Target;
+  /** Fit quality on the vertebra's attenuation (PriorFit.MarginMM crop) and the fit's wall time. */
+  double PriorPSNR{ 0.0 };
+  double PriorSSIM{ 0.0 };
+  double Seconds{ 0.0 };
+};
+
+/** Margin (mm) of the CT crop that RegisterGaussian() registers to. */
+constexpr double GaussianRegistrationTargetMarginMM = 6.0;
+
+/** Fits the prior of a vertebra and computes its 3D/3D target with the
+ * options' PriorFit settings (options.Prior, when not empty, is taken
+ * instead of a fit). Put the result in options.Prior and options.Target to
+ * run RegisterGaussian() many times on the same CT (the evaluation's trials). */
+SpineRegRadiativeGaussians_EXPORT GaussianVertebraPreparation
+PrepareGaussianVertebra(const CTImageType *                 ct,
+                        const LabelImageType *              labels,
+                        int                                 level,
+                        const GaussianRegistrationOptions & options = GaussianRegistrationOptions());
 
 /** The RadGS-Reg route for one vertebra: fit (or take) the prior, reconstruct
  * it from the X-rays with PriorRefinementGaussianPredictor starting at `init`,

@@ -13,6 +13,7 @@
 #include "itkSpineRegRigidPose.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -278,6 +279,21 @@ ProjectOut(const std::vector<std::vector<double>> & Q, std::vector<T> & v)
   }
 }
 
+// One detector resolution: per view the coarsened view and line-integral
+// image, the region of interest (rectangle and mask), the background basis,
+// the X-ray with its background projected out, a projector and an upstream image.
+struct DetectorLevel
+{
+  std::vector<XRayViewGeometry>                       Views;
+  std::vector<spinereg::ProjectionImageType::Pointer> Images;
+  std::vector<Rect>                                   Rects;
+  std::vector<std::vector<unsigned char>>             Masks;
+  std::vector<std::vector<std::vector<double>>>       Basis;
+  std::vector<std::vector<float>>                     Flat;
+  std::vector<RadiativeGaussianProjector::Pointer>    Projectors;
+  std::vector<spinereg::ProjectionImageType::Pointer> Upstream;
+};
+
 // Tiny Adam on a fixed-size vector.
 struct PoseAdam
 {
@@ -318,19 +334,6 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
   const PriorRefinementOptions & o = m_Options;
   const size_t                   nv = views.size();
 
-  // Coarse views and images.
-  std::vector<XRayViewGeometry>                       cviews;
-  std::vector<spinereg::ProjectionImageType::Pointer> cimages;
-  for (size_t v = 0; v < nv; ++v)
-  {
-    views[v].Validate();
-    auto         li = ToLineIntegral(xrays[v], views[v]);
-    const double s = std::min(views[v].GetSpacing()[0], views[v].GetSpacing()[1]);
-    const auto   f = static_cast<unsigned>(std::max(1.0, std::floor(o.TargetPixelMM / s + 1e-9)));
-    cviews.push_back(CoarsenView(views[v], f));
-    cimages.push_back(CoarsenProjection(li, f));
-  }
-
   // Initial pose: set (CT) -> world = inverse of the initial world -> CT, about the prior's centroid.
   const auto                    c = m_Prior.ComputeCentroid();
   TransformType::InputPointType centre;
@@ -339,57 +342,84 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     centre[d] = c[d];
   }
   m_Pose = spinereg::ToRigidTransform(spinereg::InvertRigid(m_Initial), centre);
-
-  // Regions of interest.
-  std::vector<Rect>                       rects(nv);
-  std::vector<std::vector<unsigned char>> masks(nv);
+  std::array<double, 3> roiLo, roiHi;
+  m_Prior.Transformed(m_Pose).ComputeBoundingBox(3.0, roiLo, roiHi);
+  for (int d = 0; d < 3; ++d)
   {
-    std::array<double, 3> lo, hi;
-    m_Prior.Transformed(m_Pose).ComputeBoundingBox(3.0, lo, hi);
-    for (int d = 0; d < 3; ++d)
-    {
-      lo[d] -= o.RoiMarginMM;
-      hi[d] += o.RoiMarginMM;
-    }
+    roiLo[d] -= o.RoiMarginMM;
+    roiHi[d] += o.RoiMarginMM;
+  }
+
+  // Detector levels: 0 = about TargetPixelMM (stage 2 and the end of stage 1),
+  // 1 = PoseCoarseFactor times coarser (the blurred start of stage 1).
+  std::vector<spinereg::ProjectionImageType::Pointer> lineIntegrals(nv);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    views[v].Validate();
+    lineIntegrals[v] = ToLineIntegral(xrays[v], views[v]);
+  }
+  auto makeLevel = [&](unsigned int extra) {
+    DetectorLevel L;
+    L.Views.resize(nv);
+    L.Images.resize(nv);
+    L.Rects.resize(nv);
+    L.Masks.resize(nv);
+    L.Basis.resize(nv);
+    L.Flat.resize(nv);
+    L.Projectors.resize(nv);
+    L.Upstream.resize(nv);
     for (size_t v = 0; v < nv; ++v)
     {
-      rects[v] = ProjectBox(cviews[v], lo, hi);
-      if (rects[v].I0 > rects[v].I1 || rects[v].J0 > rects[v].J1 || rects[v].Width() < 8 || rects[v].Height() < 8)
+      const double s = std::min(views[v].GetSpacing()[0], views[v].GetSpacing()[1]);
+      auto         f = static_cast<unsigned>(std::max(1.0, std::floor(o.TargetPixelMM / s + 1e-9)));
+      f = std::max(1u,
+                   std::min<unsigned>(
+                     f * extra, static_cast<unsigned>(std::min(views[v].GetSize()[0], views[v].GetSize()[1]) / 16)));
+      L.Views[v] = CoarsenView(views[v], f);
+      L.Images[v] = CoarsenProjection(lineIntegrals[v], f);
+      const Rect r = ProjectBox(L.Views[v], roiLo, roiHi);
+      if (r.I0 > r.I1 || r.J0 > r.J1 || r.Width() < 8 || r.Height() < 8)
       {
         itkExceptionMacro(<< "view " << v << " misses the vertebra: its region of interest is not on the detector");
       }
-      const int nu = static_cast<int>(cviews[v].GetSize()[0]);
-      masks[v].assign(cviews[v].GetSize()[0] * cviews[v].GetSize()[1], 0);
-      for (int j = rects[v].J0; j <= rects[v].J1; ++j)
+      L.Rects[v] = r;
+      const int nu = static_cast<int>(L.Views[v].GetSize()[0]);
+      L.Masks[v].assign(L.Views[v].GetSize()[0] * L.Views[v].GetSize()[1], 0);
+      for (int j = r.J0; j <= r.J1; ++j)
       {
-        for (int i = rects[v].I0; i <= rects[v].I1; ++i)
+        for (int i = r.I0; i <= r.I1; ++i)
         {
-          masks[v][static_cast<size_t>(j) * nu + i] = 1;
+          L.Masks[v][static_cast<size_t>(j) * nu + i] = 1;
         }
       }
+      // Background basis, and the X-ray with its smooth background projected out.
+      L.Basis[v] = BackgroundBasis(L.Masks[v], nu, r);
+      const float * x = L.Images[v]->GetBufferPointer();
+      L.Flat[v].assign(x, x + L.Masks[v].size());
+      ProjectOut(L.Basis[v], L.Flat[v]);
+      L.Projectors[v] = RadiativeGaussianProjector::New();
+      L.Projectors[v]->SetView(L.Views[v]);
+      L.Projectors[v]->SetCutoffSigma(o.CutoffSigma);
+      L.Upstream[v] = L.Views[v].AllocateImage();
     }
-  }
-
-  // Background basis per view, and the X-rays with their smooth background projected out.
-  std::vector<std::vector<std::vector<double>>> basis(nv);
-  std::vector<std::vector<float>>               flat(nv);
-  for (size_t v = 0; v < nv; ++v)
+    return L;
+  };
+  DetectorLevel fine = makeLevel(1);
+  DetectorLevel coarseLevel;
+  const bool    useCoarse = o.PoseCoarseFactor > 1 && o.PoseBlurMM > 0;
+  if (useCoarse)
   {
-    basis[v] = BackgroundBasis(masks[v], static_cast<int>(cviews[v].GetSize()[0]), rects[v]);
-    const float * x = cimages[v]->GetBufferPointer();
-    flat[v].assign(x, x + masks[v].size());
-    ProjectOut(basis[v], flat[v]);
+    coarseLevel = makeLevel(o.PoseCoarseFactor);
   }
-
-  std::vector<RadiativeGaussianProjector::Pointer>    projectors(nv);
-  std::vector<spinereg::ProjectionImageType::Pointer> upstream(nv);
-  for (size_t v = 0; v < nv; ++v)
-  {
-    projectors[v] = RadiativeGaussianProjector::New();
-    projectors[v]->SetView(cviews[v]);
-    projectors[v]->SetCutoffSigma(o.CutoffSigma);
-    upstream[v] = cviews[v].AllocateImage();
-  }
+  // Names used by stage 2 (the fine level).
+  std::vector<XRayViewGeometry> &                       cviews = fine.Views;
+  std::vector<spinereg::ProjectionImageType::Pointer> & cimages = fine.Images;
+  std::vector<Rect> &                                   rects = fine.Rects;
+  std::vector<std::vector<unsigned char>> &             masks = fine.Masks;
+  std::vector<std::vector<std::vector<double>>> &       basis = fine.Basis;
+  std::vector<std::vector<float>> &                     flat = fine.Flat;
+  std::vector<RadiativeGaussianProjector::Pointer> &    projectors = fine.Projectors;
+  std::vector<spinereg::ProjectionImageType::Pointer> & upstream = fine.Upstream;
   m_NumberOfEvaluations = 0;
 
   // ---- Stage 1: rigid pose of the whole set against the X-rays.
@@ -405,30 +435,31 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
   {
     const bool                   coarse = 5 * it < 2 * o.PoseIterations;
     const RadiativeGaussianSet & set = coarse ? blurred : m_Prior;
+    DetectorLevel &              L = coarse && useCoarse ? coarseLevel : fine;
     double                       loss = 0.0, grad[6] = { 0, 0, 0, 0, 0, 0 };
     for (size_t v = 0; v < nv; ++v)
     {
-      projectors[v]->SetGaussians(set);
-      projectors[v]->SetPose(m_Pose);
-      auto               r = projectors[v]->Render();
-      const size_t       n = masks[v].size();
+      L.Projectors[v]->SetGaussians(set);
+      L.Projectors[v]->SetPose(m_Pose);
+      auto               r = L.Projectors[v]->Render();
+      const size_t       n = L.Masks[v].size();
       std::vector<float> rf(r->GetBufferPointer(), r->GetBufferPointer() + n);
-      ProjectOut(basis[v], rf);
-      const double ncc = radgs::NormalizedCrossCorrelation(rf.data(), flat[v].data(), masks[v].data(), n, &g);
-      ProjectOut(basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
+      ProjectOut(L.Basis[v], rf);
+      const double ncc = radgs::NormalizedCrossCorrelation(rf.data(), L.Flat[v].data(), L.Masks[v].data(), n, &g);
+      ProjectOut(L.Basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
       loss += (1.0 - ncc) / nv;
       ++m_NumberOfEvaluations;
       if (it == o.PoseIterations)
       {
         continue;
       }
-      float * u = upstream[v]->GetBufferPointer();
+      float * u = L.Upstream[v]->GetBufferPointer();
       for (size_t k = 0; k < n; ++k)
       {
         u[k] = static_cast<float>(-g[k] / nv);
       }
       RadiativeGaussianProjector::PoseGradientType pg;
-      projectors[v]->ComputeGradient(upstream[v], setGrad, &pg);
+      L.Projectors[v]->ComputeGradient(L.Upstream[v], setGrad, &pg);
       for (int k = 0; k < 6; ++k)
       {
         grad[k] += pg[k];
@@ -641,6 +672,7 @@ PriorRefinementGaussianPredictor::PrintSelf(std::ostream & os, Indent indent) co
   Superclass::PrintSelf(os, indent);
   os << indent << "Prior: " << m_Prior.GetNumberOfGaussians() << " Gaussians" << std::endl;
   os << indent << "PoseIterations: " << m_Options.PoseIterations << std::endl;
+  os << indent << "PoseCoarseFactor: " << m_Options.PoseCoarseFactor << std::endl;
   os << indent << "RefineIterations: " << m_Options.RefineIterations << std::endl;
   os << indent << "InitialLoss: " << m_InitialLoss << std::endl;
   os << indent << "FinalPoseLoss: " << m_FinalPoseLoss << std::endl;

@@ -58,6 +58,7 @@ void
 RadiativeGaussianProjector::SetView(const XRayViewGeometry & view)
 {
   m_View = view;
+  m_Rays.clear();
   this->Modified();
 }
 
@@ -80,6 +81,10 @@ RadiativeGaussianProjector::SetPose(const PoseType * pose)
 void
 RadiativeGaussianProjector::Prepare()
 {
+  if (!m_Prepared.empty() && !m_Rays.empty() && m_PreparedTime == this->GetMTime())
+  {
+    return; // Render() then ComputeGradient() on the same state prepare once
+  }
   if (m_Gaussians.Empty())
   {
     itkExceptionMacro(<< "the Gaussian set is empty");
@@ -100,6 +105,13 @@ RadiativeGaussianProjector::Prepare()
   const unsigned int n = m_Gaussians.GetNumberOfGaussians();
   m_Prepared.resize(n);
   SizeValueType visible = 0;
+  // Detector homogeneous coordinates: x - source = B (i, j, 1) lambda, B = [su u, sv v, origin - source].
+  const Vec3 S = ToVec(m_View.GetSource());
+  Mat3       B;
+  B.col(0) = ToVec(m_View.GetDetectorU()) * m_View.GetSpacing()[0];
+  B.col(1) = ToVec(m_View.GetDetectorV()) * m_View.GetSpacing()[1];
+  B.col(2) = ToVec(m_View.GetDetectorOrigin()) - S;
+  const Mat3 Binv = B.inverse();
   for (unsigned int i = 0; i < n; ++i)
   {
     const double * q = m_Gaussians.GetGaussianParameters(i);
@@ -118,32 +130,20 @@ RadiativeGaussianProjector::Prepare()
         g.M[3 * d + e] = M(d, e);
       }
     }
-    // Project the corners of the k-sigma box; the box's projection contains
-    // the ellipsoid's when the box is in front of the source.
-    double iMin = std::numeric_limits<double>::infinity(), iMax = -iMin, jMin = iMin, jMax = -iMin;
-    bool   behind = false;
-    for (int corner = 0; corner < 8; ++corner)
+    // Exact detector bounding box of the k-sigma ellipsoid {x : (x-P)^T M (x-P) <= k^2},
+    // which is the set of rays with E <= k^2: the ellipsoid's outline on the
+    // detector is the conic C* = Binv (k^2 Sigma - D D^T) Binv^T (dual conic,
+    // D = P - source), and its vertical / horizontal tangents i, j solve
+    // C00 - 2 i C02 + i^2 C22 = 0 (and the same with C11, C12).
+    const Vec3   h = Binv * (P - S);
+    const Mat3   G = Binv * (k * k * Sigma) * Binv.transpose();
+    const double C22 = G(2, 2) - h[2] * h[2];
+    const double C00 = G(0, 0) - h[0] * h[0], C02 = G(0, 2) - h[0] * h[2];
+    const double C11 = G(1, 1) - h[1] * h[1], C12 = G(1, 2) - h[1] * h[2];
+    const double discI = C02 * C02 - C00 * C22, discJ = C12 * C12 - C11 * C22;
+    if (!(h[2] > 0.0) || !(C22 < -1e-12 * G(2, 2)) || !(discI >= 0.0) || !(discJ >= 0.0))
     {
-      XRayViewGeometry::PointType x;
-      for (int d = 0; d < 3; ++d)
-      {
-        const double h = k * std::sqrt(Sigma(d, d));
-        x[d] = P[d] + (((corner >> d) & 1) ? h : -h);
-      }
-      double pi = 0, pj = 0;
-      if (!m_View.Project(x, pi, pj))
-      {
-        behind = true;
-        break;
-      }
-      iMin = std::min(iMin, pi);
-      iMax = std::max(iMax, pi);
-      jMin = std::min(jMin, pj);
-      jMax = std::max(jMax, pj);
-    }
-    if (behind)
-    {
-      // Straddles the source plane: test every pixel (the exact integral still applies).
+      // The ellipsoid reaches the source plane: test every pixel (the exact integral still applies).
       g.I0 = 0;
       g.I1 = nu - 1;
       g.J0 = 0;
@@ -151,6 +151,9 @@ RadiativeGaussianProjector::Prepare()
     }
     else
     {
+      // C22 < 0: the roots (C02 -+ sqrt(disc)) / C22 in increasing order.
+      const double iMin = (C02 + std::sqrt(discI)) / C22, iMax = (C02 - std::sqrt(discI)) / C22;
+      const double jMin = (C12 + std::sqrt(discJ)) / C22, jMax = (C12 - std::sqrt(discJ)) / C22;
       g.I0 = static_cast<int>(std::max(0.0, std::ceil(iMin)));
       g.I1 = static_cast<int>(std::min(static_cast<double>(nu - 1), std::floor(iMax)));
       g.J0 = static_cast<int>(std::max(0.0, std::ceil(jMin)));
@@ -167,6 +170,12 @@ RadiativeGaussianProjector::Prepare()
     }
   }
   m_NumberOfVisibleGaussians = visible;
+  if (m_Rays.empty())
+  {
+    m_Rays = this->ComputeRayTable();
+  }
+  m_RayData = this->ComputeGaussianRayData(S);
+  m_PreparedTime = this->GetMTime();
 }
 
 std::vector<double>
@@ -258,11 +267,10 @@ RadiativeGaussianProjector::Render()
       }
     }
   }
-  const std::vector<double>          rays = this->ComputeRayTable();
-  const Vec3                         S = ToVec(m_View.GetSource());
-  const double                       maxE = m_CutoffSigma * m_CutoffSigma;
-  const std::vector<GaussianRayData> data = this->ComputeGaussianRayData(S);
-  std::atomic<SizeValueType>         pairs{ 0 };
+  const std::vector<double> &          rays = m_Rays;
+  const double                         maxE = m_CutoffSigma * m_CutoffSigma;
+  const std::vector<GaussianRayData> & data = m_RayData;
+  std::atomic<SizeValueType>           pairs{ 0 };
   m_MultiThreader->SetNumberOfWorkUnits(m_NumberOfWorkUnits);
   m_MultiThreader->ParallelizeArray(
     0,
@@ -273,35 +281,46 @@ RadiativeGaussianProjector::Render()
       {
         return;
       }
-      const int     tu = static_cast<int>(tile % ntu), tv = static_cast<int>(tile / ntu);
-      const int     i0 = tu * T, i1 = std::min(nu, i0 + T) - 1;
-      const int     j0 = tv * T, j1 = std::min(nv, j0 + T) - 1;
-      SizeValueType localPairs = 0;
-      for (int j = j0; j <= j1; ++j)
+      const int tu = static_cast<int>(tile % ntu), tv = static_cast<int>(tile / ntu);
+      const int i0 = tu * T, i1 = std::min(nu, i0 + T) - 1;
+      const int j0 = tv * T, j1 = std::min(nv, j0 + T) - 1;
+      // Gaussian by Gaussian over its box inside the tile, into a tile buffer:
+      // each pixel still sums its Gaussians in set order (the list is sorted).
+      const int           tw = i1 - i0 + 1;
+      std::vector<double> acc(static_cast<size_t>(tw) * (j1 - j0 + 1), 0.0);
+      SizeValueType       localPairs = 0;
+      for (unsigned int gi : list)
       {
-        for (int i = i0; i <= i1; ++i)
+        const Prepared &        g = m_Prepared[gi];
+        const GaussianRayData & rd = data[gi];
+        const int               gi0 = std::max(i0, g.I0), gi1 = std::min(i1, g.I1);
+        const int               gj0 = std::max(j0, g.J0), gj1 = std::min(j1, g.J1);
+        const double m0 = rd.M6[0], m1 = rd.M6[1], m2 = rd.M6[2], m3 = rd.M6[3], m4 = rd.M6[4], m5 = rd.M6[5];
+        const double d0 = rd.MDelta[0], d1 = rd.MDelta[1], d2 = rd.MDelta[2], C = rd.C, rho = g.Rho;
+        for (int j = gj0; j <= gj1; ++j)
         {
-          const double * r = rays.data() + RayStride * (static_cast<size_t>(j) * nu + i);
-          double         sum = 0.0;
-          for (unsigned int gi : list)
+          const double * r = rays.data() + RayStride * (static_cast<size_t>(j) * nu + gi0);
+          double *       out = acc.data() + static_cast<size_t>(j - j0) * tw + (gi0 - i0);
+          for (int i = gi0; i <= gi1; ++i, r += RayStride, ++out)
           {
-            const Prepared & g = m_Prepared[gi];
-            if (i < g.I0 || i > g.I1 || j < g.J0 || j > g.J1)
-            {
-              continue;
-            }
-            ++localPairs;
-            const GaussianRayData & rd = data[gi];
-            const double            a =
-              r[3] * rd.M6[0] + r[4] * rd.M6[1] + r[5] * rd.M6[2] + r[6] * rd.M6[3] + r[7] * rd.M6[4] + r[8] * rd.M6[5];
-            const double b = r[0] * rd.MDelta[0] + r[1] * rd.MDelta[1] + r[2] * rd.MDelta[2];
-            const double E = rd.C - b * b / a;
+            const double a = r[3] * m0 + r[4] * m1 + r[5] * m2 + r[6] * m3 + r[7] * m4 + r[8] * m5;
+            const double b = r[0] * d0 + r[1] * d1 + r[2] * d2;
+            const double E = C - b * b / a;
             if (E <= maxE)
             {
-              sum += g.Rho * std::sqrt(TwoPi / a) * std::exp(-0.5 * E);
+              *out += rho * std::sqrt(TwoPi / a) * std::exp(-0.5 * E);
             }
           }
-          buffer[static_cast<size_t>(j) * nu + i] = static_cast<float>(sum);
+          localPairs += static_cast<SizeValueType>(std::max(0, gi1 - gi0 + 1));
+        }
+      }
+      for (int j = j0; j <= j1; ++j)
+      {
+        const double * in = acc.data() + static_cast<size_t>(j - j0) * tw;
+        float *        row = buffer + static_cast<size_t>(j) * nu;
+        for (int i = i0; i <= i1; ++i)
+        {
+          row[i] = static_cast<float>(in[i - i0]);
         }
       }
       pairs += localPairs;
@@ -331,13 +350,12 @@ RadiativeGaussianProjector::ComputeGradient(const ImageType *     upstream,
   {
     c[d] = m_Pose->GetCenter()[d];
   }
-  const float *                      up = upstream->GetBufferPointer();
-  const int                          nu = static_cast<int>(m_View.GetSize()[0]);
-  const Vec3                         S = ToVec(m_View.GetSource());
-  const double                       maxE = m_CutoffSigma * m_CutoffSigma;
-  const std::vector<double>          rays = this->ComputeRayTable();
-  const std::vector<GaussianRayData> data = this->ComputeGaussianRayData(S);
-  std::atomic<SizeValueType>         pairs{ 0 };
+  const float *                        up = upstream->GetBufferPointer();
+  const int                            nu = static_cast<int>(m_View.GetSize()[0]);
+  const double                         maxE = m_CutoffSigma * m_CutoffSigma;
+  const std::vector<double> &          rays = m_Rays;
+  const std::vector<GaussianRayData> & data = m_RayData;
+  std::atomic<SizeValueType>           pairs{ 0 };
   m_MultiThreader->SetNumberOfWorkUnits(m_NumberOfWorkUnits);
   m_MultiThreader->ParallelizeArray(
     0,

@@ -18,6 +18,7 @@
 #include "itkRegularStepGradientDescentOptimizerv4.h"
 
 #include <chrono>
+#include <ctime>
 
 namespace itk
 {
@@ -57,40 +58,69 @@ namespace
 using OptimizerType = RegularStepGradientDescentOptimizerv4<double>;
 using MetricBaseType = ImageToImageMetricv4<DensityImageType, DensityImageType>;
 
+// The v4 metrics split their points into as many work units as the threader
+// has threads, and sum the per-unit results: a different thread count
+// changes the summation order (and the last bits of every value). These
+// subclasses fix the number of work units, so that the result does not depend
+// on the number of threads.
+constexpr ThreadIdType MetricWorkUnits = 8;
+
+class FixedUnitsCorrelationMetric : public CorrelationImageToImageMetricv4<DensityImageType, DensityImageType>
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(FixedUnitsCorrelationMetric);
+  using Self = FixedUnitsCorrelationMetric;
+  using Superclass = CorrelationImageToImageMetricv4<DensityImageType, DensityImageType>;
+  using Pointer = SmartPointer<Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(FixedUnitsCorrelationMetric, CorrelationImageToImageMetricv4);
+
+protected:
+  FixedUnitsCorrelationMetric()
+  {
+    this->m_DenseGetValueAndDerivativeThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+    this->m_SparseGetValueAndDerivativeThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+    this->m_HelperDenseThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+    this->m_HelperSparseThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+  }
+  ~FixedUnitsCorrelationMetric() override = default;
+};
+
+class FixedUnitsMattesMetric : public MattesMutualInformationImageToImageMetricv4<DensityImageType, DensityImageType>
+{
+public:
+  ITK_DISALLOW_COPY_AND_MOVE(FixedUnitsMattesMetric);
+  using Self = FixedUnitsMattesMetric;
+  using Superclass = MattesMutualInformationImageToImageMetricv4<DensityImageType, DensityImageType>;
+  using Pointer = SmartPointer<Self>;
+  itkNewMacro(Self);
+  itkTypeMacro(FixedUnitsMattesMetric, MattesMutualInformationImageToImageMetricv4);
+
+protected:
+  FixedUnitsMattesMetric()
+  {
+    this->m_DenseGetValueAndDerivativeThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+    this->m_SparseGetValueAndDerivativeThreader->SetNumberOfWorkUnits(MetricWorkUnits);
+  }
+  ~FixedUnitsMattesMetric() override = default;
+};
+
 MetricBaseType::Pointer
 MakeMetric(const std::string & name)
 {
   if (name == "correlation")
   {
-    return CorrelationImageToImageMetricv4<DensityImageType, DensityImageType>::New().GetPointer();
+    return FixedUnitsCorrelationMetric::New().GetPointer();
   }
   if (name == "mattes")
   {
-    auto m = MattesMutualInformationImageToImageMetricv4<DensityImageType, DensityImageType>::New();
+    auto m = FixedUnitsMattesMetric::New();
     m->SetNumberOfHistogramBins(32);
     return m.GetPointer();
   }
   itkGenericExceptionMacro(<< "unknown 3D/3D metric \"" << name << "\" (correlation or mattes)");
 }
 
-double
-EvaluateMetric(const std::string &        name,
-               const DensityImageType *   fixed,
-               const DensityImageType *   moving,
-               const RigidTransformType * t)
-{
-  auto metric = MakeMetric(name);
-  auto copy = RigidTransformType::New();
-  copy->SetFixedParameters(t->GetFixedParameters());
-  copy->SetParameters(t->GetParameters());
-  metric->SetFixedImage(fixed);
-  metric->SetMovingImage(moving);
-  metric->SetMovingTransform(copy);
-  metric->SetUseFixedImageGradientFilter(false);
-  metric->SetUseMovingImageGradientFilter(false);
-  metric->Initialize();
-  return metric->GetValue();
-}
 } // namespace
 
 Rigid3DRegistrationResult
@@ -125,7 +155,6 @@ RegisterVolumes3D(const DensityImageType *           fixed,
     start->SetCenter(centre);
   }
   Rigid3DRegistrationResult result;
-  result.MetricInitial = EvaluateMetric(options.Metric, fixed, moving, start);
 
   using RegistrationType = ImageRegistrationMethodv4<DensityImageType, DensityImageType, RigidTransformType>;
   auto registration = RegistrationType::New();
@@ -145,7 +174,16 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   optimizer->SetDoEstimateLearningRateOnce(false);
   optimizer->SetDoEstimateLearningRateAtEachIteration(false);
   unsigned int iterations = 0;
-  optimizer->AddObserver(IterationEvent(), [&iterations](const EventObject &) { ++iterations; });
+  bool         haveInitial = false;
+  optimizer->AddObserver(IterationEvent(), [&](const EventObject &) {
+    ++iterations;
+    if (!haveInitial)
+    {
+      // The value the first iteration computed, at the start pose (before its step).
+      result.MetricInitial = optimizer->GetValue();
+      haveInitial = true;
+    }
+  });
   auto tx = RigidTransformType::New();
   tx->SetFixedParameters(start->GetFixedParameters());
   tx->SetParameters(start->GetParameters());
@@ -180,8 +218,39 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   result.Iterations = iterations;
   result.StopReason = optimizer->GetStopConditionDescription();
   result.Converged = result.StopReason.find("Maximum number of iterations") == std::string::npos;
-  result.MetricFinal = EvaluateMetric(options.Metric, fixed, moving, result.Transform);
+  // The optimised (sampled) metric at the final pose; the moving transform holds it (in place).
+  result.MetricFinal = metric->GetValue();
+  if (!haveInitial)
+  {
+    result.MetricInitial = result.MetricFinal;
+  }
   return result;
+}
+
+GaussianVertebraPreparation
+PrepareGaussianVertebra(const CTImageType *                 ct,
+                        const LabelImageType *              labels,
+                        int                                 level,
+                        const GaussianRegistrationOptions & options)
+{
+  const auto                  t0 = std::chrono::steady_clock::now();
+  GaussianVertebraPreparation out;
+  out.Target = ComputeVertebraAttenuation(
+    ct, labels, level, options.PriorFit.MuWater, GaussianRegistrationTargetMarginMM, options.PriorFit.BackgroundHU);
+  if (options.Prior.Empty())
+  {
+    auto fit = FitRadiativeGaussianPrior(ct, labels, level, options.PriorFit);
+    out.Prior = fit.Gaussians;
+    out.PriorPSNR = fit.PSNR;
+    out.PriorSSIM = fit.SSIM;
+  }
+  else
+  {
+    out.Prior = options.Prior;
+  }
+  out.Prior.Validate();
+  out.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
 }
 
 GaussianRegistrationResult
@@ -195,25 +264,41 @@ RegisterGaussian(const CTImageType *                                    ct,
 {
   using Clock = std::chrono::steady_clock;
   GaussianRegistrationResult result;
-  // The CT side (preoperative): the vertebra's attenuation and its prior.
-  auto t0 = Clock::now();
-  auto target =
-    ComputeVertebraAttenuation(ct, labels, level, options.PriorFit.MuWater, 6.0, options.PriorFit.BackgroundHU);
-  RadiativeGaussianSet prior = options.Prior;
-  if (prior.Empty())
+  // The CT side (preoperative): the vertebra's attenuation and its prior, unless given.
+  auto                           t0 = Clock::now();
+  RadiativeGaussianSet           prior = options.Prior;
+  DensityImageType::ConstPointer target = options.Target;
+  if (prior.Empty() || !target)
   {
-    auto fit = FitRadiativeGaussianPrior(ct, labels, level, options.PriorFit);
-    prior = fit.Gaussians;
-    result.PriorPSNR = fit.PSNR;
-    result.PriorSSIM = fit.SSIM;
+    GaussianRegistrationOptions o = options;
+    if (target)
+    {
+      o.Prior.Clear(); // fit it below
+    }
+    auto prep = PrepareGaussianVertebra(ct, labels, level, o);
+    if (prior.Empty())
+    {
+      prior = prep.Prior;
+      result.PriorPSNR = prep.PriorPSNR;
+      result.PriorSSIM = prep.PriorSSIM;
+    }
+    if (!target)
+    {
+      target = prep.Target.GetPointer();
+    }
+  }
+  else
+  {
+    CheckImageIsUsable(target.GetPointer(), "CT vertebra");
   }
   prior.Validate();
   result.NumberOfGaussians = prior.GetNumberOfGaussians();
   result.PriorSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
 
   // Intraoperative: reconstruction from the X-rays, then 3D/3D.
-  auto t1 = Clock::now();
-  auto predictor = PriorRefinementGaussianPredictor::New();
+  auto               t1 = Clock::now();
+  const std::clock_t c1 = std::clock();
+  auto               predictor = PriorRefinementGaussianPredictor::New();
   predictor->SetPrior(prior);
   predictor->SetInitialTransform(init);
   predictor->SetOptions(options.Reconstruction);
@@ -222,8 +307,10 @@ RegisterGaussian(const CTImageType *                                    ct,
   result.PoseLossInitial = predictor->GetInitialLoss();
   result.PoseLossFinal = predictor->GetFinalPoseLoss();
   result.ProjectionSSIM = predictor->GetFinalProjectionSSIM();
-  auto t2 = Clock::now();
+  auto               t2 = Clock::now();
+  const std::clock_t c2 = std::clock();
   result.ReconstructionSeconds = std::chrono::duration<double>(t2 - t1).count();
+  result.ReconstructionCPUSeconds = static_cast<double>(c2 - c1) / CLOCKS_PER_SEC;
 
   RigidTransformType::Pointer start;
   if (options.InitializeFromReconstruction)
@@ -241,6 +328,7 @@ RegisterGaussian(const CTImageType *                                    ct,
   }
   auto reg = RegisterVolumes3D(result.Reconstruction, target, start, options.Registration);
   result.RegistrationSeconds = std::chrono::duration<double>(Clock::now() - t2).count();
+  result.RegistrationCPUSeconds = static_cast<double>(std::clock() - c2) / CLOCKS_PER_SEC;
   result.Seconds = result.ReconstructionSeconds + result.RegistrationSeconds;
   result.Transform = reg.Transform;
   result.MetricInitial = reg.MetricInitial;

@@ -177,6 +177,85 @@ TEST(RadiativeGaussianProjector, TilingAndThreadsDoNotChangeTheImage)
   }
 }
 
+TEST(RadiativeGaussianProjector, ConicCullingKeepsEveryRayWithinTheCutoff)
+{
+  // Elongated, rotated Gaussians on an oblique view with a short cut-off: every
+  // pixel must get exactly the Gaussians whose ray passes within the cut-off
+  // (brute force over all Gaussians and pixels), no more, no fewer.
+  itk::RadiativeGaussianSet        set;
+  std::mt19937                     rng(5);
+  std::uniform_real_distribution<> u(-1, 1);
+  for (int k = 0; k < 40; ++k)
+  {
+    itk::RadiativeGaussianSet::Gaussian g;
+    g.Density = 0.02;
+    g.Center = { { 2 + 25 * u(rng), -1 + 25 * u(rng), 10 + 25 * u(rng) } };
+    g.Quaternion = { { u(rng), u(rng), u(rng), u(rng) } };
+    g.LogScale = { { std::log(6.0), std::log(0.7), std::log(1.5) + 0.5 * u(rng) } };
+    set.AddGaussian(g);
+  }
+  const auto   view = ObliqueView(47.0, 21.0);
+  const double k = 2.0;
+  auto         projector = ProjectorType::New();
+  projector->SetGaussians(set);
+  projector->SetView(view);
+  projector->SetCutoffSigma(k);
+  projector->SetTileSize(8);
+  const auto image = projector->Render();
+  size_t     within = 0;
+  for (unsigned j = 0; j < 60; ++j)
+  {
+    for (unsigned i = 0; i < 72; ++i)
+    {
+      XRayViewGeometry::PointType  s;
+      XRayViewGeometry::VectorType d;
+      view.GetRay(i, j, s, d);
+      const itk::radgs::Vec3 S(s[0], s[1], s[2]);
+      const itk::radgs::Vec3 w = itk::radgs::Vec3(d[0], d[1], d[2]).normalized();
+      double                 expected = 0;
+      for (unsigned g = 0; g < set.GetNumberOfGaussians(); ++g)
+      {
+        const double *         q = set.GetGaussianParameters(g);
+        const itk::radgs::Mat3 M =
+          itk::radgs::InverseCovariance(itk::radgs::QuaternionToRotation(itk::radgs::Vec4(q[4], q[5], q[6], q[7])),
+                                        itk::radgs::Vec3(q[8], q[9], q[10]));
+        itk::radgs::LineIntegralTerms terms;
+        if (itk::radgs::GaussianLineIntegral(q[0], itk::radgs::Vec3(q[1], q[2], q[3]), M, S, w, k * k, terms))
+        {
+          expected += terms.Value;
+          ++within;
+        }
+      }
+      itk::Index<2> idx = { { i, j } };
+      ASSERT_NEAR(image->GetPixel(idx), expected, 1e-6 * (1 + expected)) << i << "," << j;
+    }
+  }
+  EXPECT_GT(within, 500u);
+  // The boxes are tight: the pairs tested are within a few times those inside the cut-off.
+  EXPECT_LT(projector->GetNumberOfPairs(), 3 * within);
+}
+
+TEST(RadiativeGaussianProjector, ChangingTheSetOrViewAfterARenderIsSeen)
+{
+  const auto setA = SomeGaussians(8, 3);
+  const auto setB = SomeGaussians(8, 4);
+  auto       p = ProjectorType::New();
+  p->SetView(ObliqueView());
+  p->SetGaussians(setA);
+  p->Render();
+  p->SetGaussians(setB);
+  p->SetView(ObliqueView(40.0, -10.0));
+  const auto again = p->Render();
+  auto       fresh = ProjectorType::New();
+  fresh->SetView(ObliqueView(40.0, -10.0));
+  fresh->SetGaussians(setB);
+  const auto expected = fresh->Render();
+  for (size_t k = 0; k < 72 * 60; ++k)
+  {
+    ASSERT_EQ(again->GetBufferPointer()[k], expected->GetBufferPointer()[k]) << k;
+  }
+}
+
 TEST(RadiativeGaussianProjector, GradientsMatchFiniteDifferencesForEveryParameterAndThePose)
 {
   const auto set = SomeGaussians(3, 21);

@@ -244,3 +244,79 @@ TEST(RadiativeGaussianRegistration, BadInputThrows)
   copy->GetBufferPointer()[5] = std::numeric_limits<float>::quiet_NaN();
   EXPECT_THROW(RegisterGaussian(copy, s.Case.Labels, 22, s.XRays, s.Views, s.Truth, options), itk::ExceptionObject);
 }
+
+TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount)
+{
+  // Fixed: an asymmetric Gaussian blob voxelized on a 2 mm world grid; moving:
+  // the same blob moved by a known rigid transform, on a finer oblique grid.
+  itk::RadiativeGaussianSet        set;
+  std::mt19937                     rng(11);
+  std::uniform_real_distribution<> u(-1, 1);
+  for (int k = 0; k < 25; ++k)
+  {
+    itk::RadiativeGaussianSet::Gaussian g;
+    g.Density = 0.02 + 0.01 * u(rng);
+    g.Center = { { 14 * u(rng), 10 * u(rng), 100 + 8 * u(rng) } };
+    g.Quaternion = { { 1.0, 0.3 * u(rng), 0.3 * u(rng), 0.3 * u(rng) } };
+    g.LogScale = { { std::log(3.0), std::log(2.0), std::log(4.0) } };
+    set.AddGaussian(g);
+  }
+  RigidTransformType::InputPointType c;
+  c[0] = 0;
+  c[1] = 0;
+  c[2] = 100;
+  const auto worldToCT = MakeRigidTransform(c, 0.05, -0.08, 0.04, 3.0, -2.0, 1.5);
+  const auto fixed = VoxelizeOnBoundingGrid(set, 2.0, 3.0);
+  auto       source = itk::RadiativeGaussianSource::New();
+  source->SetGaussians(set.Transformed(worldToCT));
+  itk::RadiativeGaussianSource::SizeType size = { { 50, 45, 40 } };
+  source->SetSize(size);
+  itk::RadiativeGaussianSource::SpacingType spacing;
+  spacing[0] = 0.9;
+  spacing[1] = 0.8;
+  spacing[2] = 1.1;
+  source->SetSpacing(spacing);
+  const auto rot = MakeRigidTransform(c, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0)->GetMatrix();
+  source->SetDirection(rot);
+  itk::RadiativeGaussianSource::PointType origin;
+  for (int d = 0; d < 3; ++d)
+  {
+    origin[d] = worldToCT->TransformPoint(c)[d];
+  }
+  for (int d = 0; d < 3; ++d)
+  {
+    for (int e = 0; e < 3; ++e)
+    {
+      origin[d] -= rot[d][e] * spacing[e] * 0.5 * (size[e] - 1);
+    }
+  }
+  source->SetOrigin(origin);
+  source->Update();
+  DensityImageType::Pointer                       moving = source->GetOutput();
+  const auto                                      start = Perturbed(worldToCT, 4.0, 3.0);
+  const int                                       saved = itk::MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+  std::vector<RigidTransformType::ParametersType> results;
+  for (int threads : { 1, 3 })
+  {
+    itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
+    const auto r = RegisterVolumes3D(fixed, moving, start);
+    results.push_back(r.Transform->GetParameters());
+    EXPECT_LT(r.MetricFinal, r.MetricInitial);
+    // The error at the blob's corners.
+    double worst = 0;
+    for (int k = 0; k < 8; ++k)
+    {
+      RigidTransformType::InputPointType p;
+      p[0] = (k & 1) ? 15 : -15;
+      p[1] = (k & 2) ? 10 : -10;
+      p[2] = (k & 4) ? 110 : 90;
+      worst = std::max(worst, (r.Transform->TransformPoint(p) - worldToCT->TransformPoint(p)).GetNorm());
+    }
+    EXPECT_LT(worst, 0.5) << threads << " threads";
+  }
+  itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(saved);
+  for (unsigned k = 0; k < 6; ++k)
+  {
+    EXPECT_EQ(results[0][k], results[1][k]) << "parameter " << k;
+  }
+}

@@ -7,7 +7,7 @@
 // Benchmark and random-start evaluation of the radiative-Gaussian route.
 //
 //   spineregRadiativeGaussianBenchmark [--trials N] [--seed S] [--range-mm X] [--range-deg Y]
-//                                      [--data DIR --level L]
+//                                      [--data DIR --level L] [--prior FILE.radgs] [--throughput 0|1]
 //
 // Prints the rasterizer throughput (Gaussian-pixel pairs per second, render
 // and gradient), the voxelizer throughput (Gaussian-voxel pairs per second),
@@ -18,7 +18,9 @@
 // time per vertebra. Without --data it uses the in-code test vertebra with
 // ray-cast X-rays; with --data it reads a phantom case directory (ct.nii.gz,
 // labels.nii.gz, xray_ap.mha, xray_lat.mha, view_ap.json, view_lat.json,
-// truth.json).
+// truth.json). --prior reads the prior from FILE when it exists and otherwise
+// fits it and writes it there (the prior is a property of the CT vertebra:
+// fitted once, reused across runs); --throughput 0 skips the throughput part.
 
 #include "itkRadiativeGaussianProjector.h"
 #include "itkRadiativeGaussianRegistration.h"
@@ -36,6 +38,7 @@
 #include <cstdio>
 #include <ctime>
 #include <cstring>
+#include <fstream>
 #include <iostream>
 #include <numeric>
 #include <random>
@@ -85,6 +88,10 @@ main(int argc, char * argv[])
   double      rangeMM = 10, rangeDeg = 10;
   std::string data;
   int         level = 22;
+  std::string priorFile;
+  bool        throughput = true;
+  // Option overrides (negative = keep the default).
+  double poseIters = -1, refineIters = -1, regIters = -1, sampling = -1, coarse = -1, shrink0 = -1, lattice = -1;
   for (int a = 1; a + 1 < argc; a += 2)
   {
     const std::string k = argv[a];
@@ -100,6 +107,24 @@ main(int argc, char * argv[])
       data = argv[a + 1];
     else if (k == "--level")
       level = std::atoi(argv[a + 1]);
+    else if (k == "--prior")
+      priorFile = argv[a + 1];
+    else if (k == "--throughput")
+      throughput = std::atoi(argv[a + 1]) != 0;
+    else if (k == "--pose-iterations")
+      poseIters = std::atof(argv[a + 1]);
+    else if (k == "--refine-iterations")
+      refineIters = std::atof(argv[a + 1]);
+    else if (k == "--registration-iterations")
+      regIters = std::atof(argv[a + 1]);
+    else if (k == "--sampling")
+      sampling = std::atof(argv[a + 1]);
+    else if (k == "--pose-coarse-factor")
+      coarse = std::atof(argv[a + 1]);
+    else if (k == "--coarse-shrink")
+      shrink0 = std::atof(argv[a + 1]);
+    else if (k == "--lattice")
+      lattice = std::atof(argv[a + 1]);
     else
     {
       std::cerr << "unknown option " << k << std::endl;
@@ -151,13 +176,50 @@ main(int argc, char * argv[])
 
     // ---- Prior (preoperative).
     GaussianRegistrationOptions options;
-    auto                        t0 = Clock::now();
-    auto                        prior = FitRadiativeGaussianPrior(ct, labels, level, options.PriorFit);
-    std::cout << "prior fit: N = " << prior.Gaussians.GetNumberOfGaussians() << ", PSNR " << prior.PSNR << " dB, SSIM "
-              << prior.SSIM << ", " << Seconds(t0) << " s" << std::endl;
+    if (poseIters >= 0)
+      options.Reconstruction.PoseIterations = static_cast<unsigned>(poseIters);
+    if (refineIters >= 0)
+      options.Reconstruction.RefineIterations = static_cast<unsigned>(refineIters);
+    if (coarse >= 0)
+      options.Reconstruction.PoseCoarseFactor = static_cast<unsigned>(coarse);
+    if (regIters >= 0)
+      options.Registration.Iterations = static_cast<unsigned>(regIters);
+    if (sampling >= 0)
+      options.Registration.SamplingPercentage = sampling;
+    if (shrink0 == 0)
+    {
+      options.Registration.ShrinkFactors = { 1 };
+      options.Registration.SmoothingSigmasMM = { 0.0 };
+    }
+    else if (shrink0 > 0)
+      options.Registration.ShrinkFactors[0] = static_cast<unsigned>(shrink0);
+    if (lattice > 0)
+      options.PriorFit.LatticeSpacing = lattice;
+    auto                         t0 = Clock::now();
+    RadiativeGaussianPriorResult prior;
+    if (!priorFile.empty() && std::ifstream(priorFile).good())
+    {
+      prior.Gaussians = itk::RadiativeGaussianSet::Read(priorFile);
+      prior.Target = ComputeVertebraAttenuation(
+        ct, labels, level, options.PriorFit.MuWater, options.PriorFit.MarginMM, options.PriorFit.BackgroundHU);
+      std::cout << "prior read from " << priorFile << ": N = " << prior.Gaussians.GetNumberOfGaussians() << std::endl;
+    }
+    else
+    {
+      prior = FitRadiativeGaussianPrior(ct, labels, level, options.PriorFit);
+      std::cout << "prior fit: N = " << prior.Gaussians.GetNumberOfGaussians() << ", PSNR " << prior.PSNR
+                << " dB, SSIM " << prior.SSIM << ", " << Seconds(t0) << " s" << std::endl;
+      if (!priorFile.empty())
+      {
+        prior.Gaussians.Write(priorFile);
+      }
+    }
     options.Prior = prior.Gaussians;
+    // The 3D/3D target, also preoperative: computed once, reused by every trial.
+    options.Target = PrepareGaussianVertebra(ct, labels, level, options).Target.GetPointer();
 
     // ---- Rasterizer throughput.
+    if (throughput)
     {
       auto projector = itk::RadiativeGaussianProjector::New();
       projector->SetGaussians(prior.Gaussians.Transformed(InvertRigid(truth)));
@@ -185,6 +247,7 @@ main(int argc, char * argv[])
                 << itk::MultiThreaderBase::GetGlobalDefaultNumberOfThreads() << " threads" << std::endl;
     }
     // ---- Voxelizer throughput.
+    if (throughput)
     {
       auto src = itk::RadiativeGaussianSource::New();
       src->SetReferenceImage(prior.Target);
@@ -247,8 +310,8 @@ main(int argc, char * argv[])
       psnrs.push_back(psnr);
       success += e < 2.0;
       std::printf(
-        "trial %2d: mTRE %6.2f -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s, "
-        "evals %u, %s\n",
+        "trial %2d: mTRE %6.2f -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s "
+        "(recon %.3f + reg %.3f), evals %u, %s\n",
         t,
         e0,
         e,
@@ -258,6 +321,8 @@ main(int argc, char * argv[])
         r.ReconstructionSeconds,
         r.RegistrationSeconds,
         cpu,
+        r.ReconstructionCPUSeconds,
+        r.RegistrationCPUSeconds,
         r.Evaluations,
         r.Converged ? "converged" : "not converged");
     }
