@@ -58,6 +58,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   BiomechanicalConstraintTerm::RestPoseEnum RestPose{ BiomechanicalConstraintTerm::RestPoseEnum::CT };
   /** Optional ultrasound field-of-view mask. */
   const UltrasoundMaskImageType * Mask{ nullptr };
+  /** Without a Mask: the ultrasound's zero voxels are outside the field of
+   * view (the phantom's and most scanners' convention). */
+  bool FieldOfViewFromNonZero{ true };
   /** Linear probe beam direction is an argument; or a probe geometry here. */
   bool                    UseProbeGeometry{ false };
   UltrasoundProbeGeometry Probe;

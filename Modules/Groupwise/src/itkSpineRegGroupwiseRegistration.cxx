@@ -8,6 +8,7 @@
 
 #include "itkBCLC2Metric.h"
 #include "itkCMAEvolutionStrategyOptimizerv4.h"
+#include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkThreadPoolPopulationEvaluator.h"
@@ -20,6 +21,33 @@ namespace itk
 {
 namespace spinereg
 {
+namespace
+{
+/** 1 where the ultrasound is non-zero. */
+UltrasoundMaskImageType::Pointer
+NonZeroMask(const UltrasoundImageType * us)
+{
+  auto mask = UltrasoundMaskImageType::New();
+  mask->CopyInformation(us);
+  mask->SetRegions(us->GetLargestPossibleRegion());
+  mask->Allocate();
+  const float *       u = us->GetBufferPointer();
+  unsigned char *     m = mask->GetBufferPointer();
+  const SizeValueType n = us->GetBufferedRegion().GetNumberOfPixels();
+  SizeValueType       inside = 0;
+  for (SizeValueType v = 0; v < n; ++v)
+  {
+    m[v] = (u[v] != 0.0f && std::isfinite(u[v])) ? 1 : 0;
+    inside += m[v];
+  }
+  if (inside == 0)
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: the ultrasound volume is zero everywhere (no field of view)");
+  }
+  return mask;
+}
+} // namespace
+
 UltrasoundGroupwiseRegistrationResult
 RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                             const UltrasoundImageType *                    us,
@@ -60,13 +88,20 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
   probe.Validate();
 
+  UltrasoundMaskImageType::ConstPointer mask = options.Mask;
+  if (!mask && options.FieldOfViewFromNonZero)
+  {
+    CheckImageIsUsable(us, "ultrasound volume");
+    mask = NonZeroMask(us);
+  }
+
   UltrasoundGroupwiseRegistrationResult result;
   // 1. Rigid initialisation.
   RigidTransformType::Pointer rigid;
   if (options.RigidInitialization)
   {
     UltrasoundRigidRegistrationOptions ro = options.Rigid;
-    ro.Mask = options.Mask;
+    ro.Mask = mask;
     ro.UseProbeGeometry = options.UseProbeGeometry;
     ro.Probe = options.Probe;
     ro.Simulation = options.Simulation;
@@ -120,9 +155,9 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     lc2->SetFixedImage(us);
     lc2->SetMovingImage(ct);
     lc2->SetLabelImage(labels);
-    if (options.Mask)
+    if (mask)
     {
-      lc2->SetFixedImageMask(options.Mask);
+      lc2->SetFixedImageMask(mask);
     }
     lc2->SetParameterization(param);
     lc2->SetProbeGeometry(probe);

@@ -1,0 +1,17 @@
+# Groupwise (per-vertebra) ultrasound registration on the phantom: the
+# integration test and spinereg_gw_case, which writes the evaluation cases
+# (per-vertebra perturbations, curvature change between CT and ultrasound).
+if(NOT TARGET SpineRegGroupwise OR NOT TARGET SpineRegPhantom)
+  return()
+endif()
+add_executable(spinereg_gw_case spinereg_gw_case.cxx)
+target_link_libraries(spinereg_gw_case PRIVATE SpineRegGroupwise SpineRegPhantom nlohmann_json::nlohmann_json)
+if(BUILD_TESTING)
+  add_executable(SpineRegGroupwiseIntegrationGTest itkGroupwisePhantomGTest.cxx)
+  target_link_libraries(SpineRegGroupwiseIntegrationGTest PRIVATE
+    SpineRegGroupwise SpineRegPhantom nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(SpineRegGroupwiseIntegrationGTest TEST_PREFIX "SpineRegGroupwise.Integration."
+    DISCOVERY_MODE PRE_TEST PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)
+endif()
+add_executable(spinereg_gw_scan spinereg_gw_scan.cxx)
+target_link_libraries(spinereg_gw_scan PRIVATE SpineRegGroupwise nlohmann_json::nlohmann_json)
