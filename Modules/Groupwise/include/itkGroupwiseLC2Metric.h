@@ -105,6 +105,11 @@ public:
   /** Poses overlapping fewer than this fraction of the mask voxels get NoOverlapValue. */
   itkSetClampMacro(MinimumOverlapFraction, double, 0.0, 1.0);
   itkGetConstMacro(MinimumOverlapFraction, double);
+  /** Bone-interface voxels: f = the mean U over them (true, default; as
+   * RegisterUltrasoundRigid does) or f = max U (false, Gill 2009). */
+  itkSetMacro(FitBoneInterfaceValue, bool);
+  itkGetConstMacro(FitBoneInterfaceValue, bool);
+  itkBooleanMacro(FitBoneInterfaceValue);
   itkSetMacro(NoOverlapValue, MeasureType);
   itkGetConstMacro(NoOverlapValue, MeasureType);
   /** Compositing: box margin (mm), fill value (HU) and whether it is automatic. */
@@ -200,6 +205,7 @@ private:
   unsigned int                             m_EvaluationShrinkFactor{ 2 };
   double                                   m_MinimumOverlapFraction{ 0.5 };
   MeasureType                              m_NoOverlapValue{ 1.0 };
+  bool                                     m_FitBoneInterfaceValue{ true };
   double                                   m_BoxMarginMM{ 3.0 };
   double                                   m_FillValue{ 20.0 };
   bool                                     m_AutomaticFillValue{ true };

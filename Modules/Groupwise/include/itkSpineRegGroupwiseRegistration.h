@@ -50,6 +50,8 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   unsigned int MaximumNumberOfThreads{ 0 };
   /** Poses overlapping fewer than this fraction of the field of view are rejected. */
   double MinimumOverlapFraction{ 0.5 };
+  /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
+  bool FitBoneInterfaceValue{ true };
   /** Compositing: margin of each vertebra's box (mm). */
   double BoxMarginMM{ 3.0 };
   /** Stiffness per pair of adjacent vertebrae (internal units); empty = default. */

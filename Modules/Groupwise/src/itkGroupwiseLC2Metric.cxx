@@ -245,7 +245,8 @@ GroupwiseLC2Metric::GetValue() const
     m_LastResult = spinereg::LC2Result();
     return m_NoOverlapValue;
   }
-  m_LastResult = spinereg::ComputeLC2FromMoments(mom, m_UMax);
+  const double bone = (m_FitBoneInterfaceValue && mom.BoneN > 0.0) ? mom.BoneSU / mom.BoneN : m_UMax;
+  m_LastResult = spinereg::ComputeLC2FromMoments(mom, bone);
   if (!m_LastResult.Valid)
   {
     m_LastNoOverlap = true;
@@ -359,6 +360,7 @@ GroupwiseLC2Metric::InternalClone() const
   c->m_EvaluationShrinkFactor = m_EvaluationShrinkFactor;
   c->m_MinimumOverlapFraction = m_MinimumOverlapFraction;
   c->m_NoOverlapValue = m_NoOverlapValue;
+  c->m_FitBoneInterfaceValue = m_FitBoneInterfaceValue;
   c->m_BoxMarginMM = m_BoxMarginMM;
   c->m_FillValue = m_FillValue;
   c->m_AutomaticFillValue = m_AutomaticFillValue;

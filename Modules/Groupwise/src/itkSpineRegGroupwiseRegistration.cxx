@@ -165,6 +165,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     lc2->SetEvaluationShrinkFactor(options.ShrinkFactors[level]);
     lc2->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     lc2->SetBoxMarginMM(options.BoxMarginMM);
+    lc2->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
     lc2->SetMaximumNumberOfThreads(threads);
     auto term = BiomechanicalConstraintTerm::New();
     term->SetParameterization(param);

@@ -636,6 +636,7 @@ MakeGroupwiseMetric(const Scene & s, const UltrasoundImageType * us, Param * p)
   m->SetMinimumOverlapFraction(0.05);
   m->SetAutomaticFillValue(false);
   m->SetFillValue(30.0);
+  m->SetFitBoneInterfaceValue(false); // as LC2Metric's default: bone voxels take max U
   m->Initialize();
   return m;
 }
