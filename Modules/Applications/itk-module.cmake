@@ -7,6 +7,7 @@ itk_module(SpineRegApplications
     SpineRegPhantom
     SpineRegVolumeGradient
     SpineRegUltrasound
+    SpineRegGroupwise
     SpineRegRadiativeGaussians
   TEST_DEPENDS
     ITKGoogleTest

@@ -8,6 +8,7 @@ set(_spinereg_cli_srcs
   spineregDemoCommand.cxx
   spineregRegisterCommands.cxx
   spineregEvaluateCommand.cxx
+  spineregGroupwiseCommands.cxx
   spineregReport.cxx
   )
 add_executable(spinereg ${_spinereg_cli_srcs})

@@ -11,6 +11,7 @@
 // the TRE of every vertebra (RMS over the 8 corners of its bounding box).
 #include "spineregArguments.h"
 #include "spineregEvaluate.h"
+#include "spineregGroupwise.h"
 #include "spineregReport.h"
 
 #include "itkRadiativeGaussianRegistration.h"
@@ -145,6 +146,10 @@ median(std::vector<double> v)
 int
 runEvaluate(const Arguments & a, const std::string & mode)
 {
+  if (mode == "groupwise")
+  {
+    return RunEvaluateGroupwise(a);
+  }
   const std::string dir = a.Get("data");
   const long        trials = a.GetInt("trials", 10);
   if (trials < 1 || trials > 100000)

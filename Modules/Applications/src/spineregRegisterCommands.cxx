@@ -8,6 +8,7 @@
 // library's registration functions (VolumeGradient, Ultrasound,
 // RadiativeGaussians), with the argument checks and outputs of cli-contract.md.
 #include "spineregArguments.h"
+#include "spineregGroupwise.h"
 
 #include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegIO.h"
@@ -192,7 +193,7 @@ runRegisterUS(const Arguments & a)
   }
   if (mode == "groupwise")
   {
-    throw UsageError("--mode groupwise is not in this build yet (it needs the Groupwise module); use --mode rigid");
+    return RunRegisterUSGroupwise(a);
   }
   if (a.Has("sigma"))
   {

@@ -104,3 +104,19 @@ spinereg_cli_test(PhantomL3 ok ${_w}/case_l3/labels.nii.gz ${_sr} phantom --out 
 set_tests_properties(SpineRegApplications.CLI.PhantomL3 PROPERTIES FIXTURES_SETUP cli_case_l3)
 set_tests_properties(SpineRegApplications.CLI.RegisterXRayLabelsMismatch PROPERTIES FIXTURES_REQUIRED "cli_case;cli_case_l3")
 set_tests_properties(SpineRegApplications.CLI.RegisterXRayWrongView PROPERTIES DEPENDS SpineRegApplications.CLI.GeometryAP)
+
+# Groupwise ultrasound registration (rigid initialisation, then per-vertebra BCLC2).
+spinereg_cli_test(RegisterUSGroupwise ok ${_w}/gw/vertebra_22.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,-1,0 --mode groupwise --sigma 1
+  --out ${_w}/gw --report ${_w}/gw_report.json)
+spinereg_cli_test(RegisterUSGroupwiseNoLabels fail ${_w}/gw_bad/rigid.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --beam-direction 0,-1,0 --mode groupwise --out ${_w}/gw_bad)
+spinereg_cli_test(RegisterUSGroupwiseNegativeSigma fail ${_w}/gw_bad/rigid.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,-1,0 --mode groupwise --sigma -1
+  --out ${_w}/gw_bad)
+spinereg_cli_test(RegisterUSRigidWithSigma fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --beam-direction 0,-1,0 --mode rigid --sigma 1 --out ${_w}/bad.tfm)
+spinereg_cli_test(EvaluateGroupwiseMissingCase fail - ${_sr} evaluate groupwise --data ${_w}/no_such_case --trials 1)
+foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma)
+  set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
+endforeach()

@@ -1,0 +1,375 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// spinereg register-us --mode groupwise and spinereg evaluate groupwise
+// (Gill 2009: groupwise per-vertebra registration with the biomechanical
+// constraint, BCLC2 = LC2 - sigma E).
+#include "spineregGroupwise.h"
+#include "spineregEvaluate.h"
+#include "spineregReport.h"
+
+#include "itkSpineRegGroupwiseRegistration.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+namespace spinereg
+{
+using namespace itk::spinereg;
+
+namespace
+{
+itk::Vector<double, 3>
+beamFromArguments(const Arguments & a)
+{
+  const auto             d = a.GetNumbers("beam-direction", 3);
+  itk::Vector<double, 3> beam;
+  for (unsigned k = 0; k < 3; ++k)
+  {
+    beam[k] = d[k];
+  }
+  if (!(beam.GetNorm() > 1e-9))
+  {
+    throw UsageError("--beam-direction must be a non-zero vector");
+  }
+  beam.Normalize();
+  return beam;
+}
+
+double
+sigmaFromArguments(const Arguments & a)
+{
+  const double s = a.GetDouble("sigma", 1.0);
+  if (!std::isfinite(s) || s < 0.0 || s > 1000.0)
+  {
+    throw UsageError("--sigma must be a number in [0, 1000]");
+  }
+  return s;
+}
+
+/** The settings shared by the command and the evaluation. */
+UltrasoundGroupwiseRegistrationOptions
+defaultGroupwiseOptions(unsigned threads, unsigned seed, double sigma)
+{
+  UltrasoundGroupwiseRegistrationOptions o;
+  o.Sigma = sigma;
+  o.MaximumNumberOfThreads = threads;
+  o.Seed = seed;
+  o.Rigid.Seed = seed;
+  o.Rigid.MaximumNumberOfThreads = threads;
+  return o;
+}
+
+double
+mean(const std::vector<double> & v)
+{
+  double s = 0;
+  for (double x : v)
+  {
+    s += x;
+  }
+  return v.empty() ? 0.0 : s / v.size();
+}
+
+double
+stddev(const std::vector<double> & v)
+{
+  const double m = mean(v);
+  double       s = 0;
+  for (double x : v)
+  {
+    s += (x - m) * (x - m);
+  }
+  return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
+}
+} // namespace
+
+int
+RunRegisterUSGroupwise(const Arguments & a)
+{
+  const double sigma = sigmaFromArguments(a);
+  auto         ct = ReadImage<CTImageType>(a.Get("ct"), "CT");
+  CheckImageIsUsable(ct.GetPointer(), "CT \"" + a.Get("ct") + "\"");
+  if (!a.Has("labels"))
+  {
+    throw UsageError("--mode groupwise needs --labels (one rigid block per labelled vertebra)");
+  }
+  auto labels = ReadImage<LabelImageType>(a.Get("labels"), "label map");
+  CheckLabelMapMatches(ct, labels);
+  auto us = ReadImage<UltrasoundImageType>(a.Get("us"), "ultrasound");
+  CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + a.Get("us") + "\"");
+  const auto                  beam = beamFromArguments(a);
+  RigidTransformType::Pointer init;
+  if (a.Has("init"))
+  {
+    init = ReadRigidTransform(a.Get("init"));
+  }
+  const long seed = a.GetInt("seed", 1);
+  if (seed < 0)
+  {
+    throw UsageError("--seed must be >= 0");
+  }
+  auto              o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
+  const std::string optimizer = a.Get("optimizer", "one-plus-one");
+  if (optimizer == "cmaes")
+  {
+    o.Rigid.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
+  }
+  else if (optimizer != "one-plus-one")
+  {
+    throw UsageError("--optimizer (of the rigid initialisation; the groupwise step is CMA-ES) must be one-plus-one or "
+                     "cmaes, not \"" +
+                     optimizer + "\"");
+  }
+  const std::string out = a.Get("out");
+  if (FileIsReadable(out) && !FileIsReadable(out + "/."))
+  {
+    throw UsageError("--out must be a directory for --mode groupwise; \"" + out + "\" is a file");
+  }
+  const auto result = RegisterUltrasoundGroupwise(ct, us, beam, labels, init, o);
+  // Everything is computed: now the files, each written atomically.
+  MakeDirectories(out);
+  WriteTransformAtomic(result.Rigid, out + "/rigid.tfm");
+  result.Vertebrae->WriteTransforms(out);
+  if (a.Has("report"))
+  {
+    RegistrationReport r;
+    r.MetricInitial = result.MetricInitial;
+    r.MetricFinal = result.MetricFinal;
+    r.Evaluations = static_cast<long>(result.Evaluations);
+    r.Seconds = result.Seconds;
+    r.Converged = result.Converged;
+    r.StopReason = result.StopReason;
+    r.ExtraText["mode"] = "groupwise";
+    r.ExtraText["metric"] = "-BCLC2 = -LC2 + sigma E";
+    r.Extra["sigma"] = sigma;
+    r.Extra["lc2_initial"] = result.LC2Initial;
+    r.Extra["lc2_final"] = result.LC2Final;
+    r.Extra["energy_initial"] = result.EnergyInitial;
+    r.Extra["energy_final"] = result.EnergyFinal;
+    r.Extra["rigid_seconds"] = result.RigidSeconds;
+    r.Extra["groupwise_seconds"] = result.GroupwiseSeconds;
+    r.Extra["vertebrae"] = result.Vertebrae->GetNumberOfBlocks();
+    WriteReportJSON(a.Get("report"), r);
+  }
+  std::ostringstream msg;
+  msg << "wrote " << out << "/rigid.tfm and " << result.Vertebrae->GetNumberOfBlocks()
+      << " vertebra_<label>.tfm (-BCLC2 " << result.MetricInitial << " -> " << result.MetricFinal << ", LC2 "
+      << result.LC2Final << ", E " << result.EnergyFinal << ", " << result.Evaluations << " evaluations, "
+      << FormatNumber(result.Seconds, 3) << " s)";
+  PrintStatus("register-us", msg.str());
+  return 0;
+}
+
+int
+RunEvaluateGroupwise(const Arguments & a)
+{
+  const std::string dir = a.Get("data");
+  const long        trials = a.GetInt("trials", 10);
+  if (trials < 1 || trials > 100000)
+  {
+    throw UsageError("--trials must be in [1, 100000]");
+  }
+  const long seed = a.GetInt("seed", 1);
+  if (seed < 0)
+  {
+    throw UsageError("--seed must be >= 0");
+  }
+  const double rangeMM = a.GetDouble("range-mm", 10.0);
+  const double rangeDeg = a.GetDouble("range-deg", 10.0);
+  if (!(rangeMM >= 0) || !(rangeDeg >= 0))
+  {
+    throw UsageError("--range-mm and --range-deg must be >= 0");
+  }
+  const unsigned threads = ParseThreads(a);
+  auto           c = LoadEvaluationCase(dir);
+  auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+  CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
+  itk::Vector<double, 3> beam;
+  {
+    std::ifstream  in(dir + "/us.json");
+    nlohmann::json j;
+    try
+    {
+      in >> j;
+      for (unsigned k = 0; k < 3; ++k)
+      {
+        beam[k] = j.at("beam_direction").at(k).get<double>();
+      }
+    }
+    catch (const std::exception & e)
+    {
+      itkGenericExceptionMacro(<< "cannot read the beam direction from \"" << dir << "/us.json\": " << e.what());
+    }
+  }
+  std::string caseInfo;
+  {
+    std::istringstream is(c.Truth.InfoJSON);
+    nlohmann::json     info;
+    try
+    {
+      is >> info;
+      std::ostringstream os;
+      os << "perturbation +-" << info.value("perturb_mm", 0.0) << " mm / +-" << info.value("perturb_deg", 0.0)
+         << " deg per vertebra, lordosis " << info.value("curvature_deg", 0.0) << " deg";
+      if (info.contains("curvature_change_deg"))
+      {
+        os << ", curvature change " << info["curvature_change_deg"].get<double>() << " deg per level";
+      }
+      caseInfo = os.str();
+    }
+    catch (const std::exception &)
+    {
+      caseInfo = "(no case description)";
+    }
+  }
+
+  // Random global starts about the spine's centre (the truth's global pose).
+  itk::Point<double, 3> centreCT;
+  centreCT.Fill(0.0);
+  for (const auto & info : c.Info)
+  {
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      centreCT[d] += info.Centroid[d] / c.Info.size();
+    }
+  }
+  const auto centreWorld = InvertRigid(c.Truth.Global)->TransformPoint(centreCT);
+
+  const std::vector<double> sigmas = { 0.0, 0.5, 1.0, 2.0 };
+  const size_t              nv = c.Info.size();
+  const size_t              nrows = 1 + sigmas.size();
+  std::vector<std::string>  rowNames = { "rigid only" };
+  for (double s : sigmas)
+  {
+    rowNames.push_back("groupwise, sigma = " + FormatNumber(s, 2));
+  }
+  // tre[row][trial][vertebra], seconds[row][trial]
+  std::vector<std::vector<std::vector<double>>> tre(nrows);
+  std::vector<std::vector<double>>              seconds(nrows);
+  std::vector<double>                           initialTRE;
+  std::mt19937                                  rng(static_cast<unsigned>(seed));
+  ProgressPrinter::Pointer                      progress = ProgressPrinter::New();
+  progress->SetStage("evaluate groupwise", std::to_string(trials) + " trials x " + std::to_string(nrows) + " methods");
+  for (long t = 0; t < trials; ++t)
+  {
+    auto start = PerturbedStart(c.Truth.Global, centreWorld, rangeMM, rangeDeg, rng);
+    initialTRE.push_back(mean(VertebraTREs(c, start, {})));
+    const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
+    // Rigid (the shared initialisation of every groupwise row).
+    auto       o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
+    const auto rigid = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o.Rigid);
+    tre[0].push_back(VertebraTREs(c, rigid.Transform, {}));
+    seconds[0].push_back(rigid.Seconds);
+    for (size_t s = 0; s < sigmas.size(); ++s)
+    {
+      auto og = defaultGroupwiseOptions(threads, trialSeed, sigmas[s]);
+      og.RigidInitialization = false;
+      const auto          r = RegisterUltrasoundGroupwise(c.CT, us, beam, c.Labels, rigid.Transform, og);
+      std::vector<double> e;
+      for (const auto & info : c.Info)
+      {
+        const int b = r.Vertebrae->GetBlockOfLabel(info.Label);
+        e.push_back(VertebraTREs(c, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
+      }
+      tre[1 + s].push_back(e);
+      seconds[1 + s].push_back(rigid.Seconds + r.GroupwiseSeconds);
+    }
+    progress->Report(double(t + 1) / trials);
+  }
+  progress->Done();
+
+  std::ostringstream md;
+  nlohmann::json     j;
+  md << "# spinereg evaluate groupwise\n\n"
+     << "Case `" << dir << "` (" << caseInfo << "); " << trials << " starts, uniform +-" << rangeMM << " mm / +-"
+     << rangeDeg << " deg about the spine's centre, seed " << seed
+     << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
+        "the rigid row's result; their time includes it.\n\n"
+     << "Initial TRE mean (std): " << FormatNumber(mean(initialTRE), 2) << " (" << FormatNumber(stddev(initialTRE), 2)
+     << ") mm.\n\n| method |";
+  for (const auto & info : c.Info)
+  {
+    md << " " << VertebraName(info.Label) << " TRE mm (std), successful |";
+  }
+  md << " overall TRE mm (std), all | success | time s (std) |\n|---|";
+  for (size_t v = 0; v < nv; ++v)
+  {
+    md << "---|";
+  }
+  md << "---|---|---|\n";
+  j["data"] = dir;
+  j["case"] = caseInfo;
+  j["trials"] = trials;
+  j["seed"] = seed;
+  j["range_mm"] = rangeMM;
+  j["range_deg"] = rangeDeg;
+  j["initial_tre_mean"] = mean(initialTRE);
+  for (size_t row = 0; row < nrows; ++row)
+  {
+    size_t                           successes = 0;
+    std::vector<double>              overall;
+    std::vector<std::vector<double>> okPer(nv);
+    for (const auto & e : tre[row])
+    {
+      bool ok = true;
+      for (double x : e)
+      {
+        ok = ok && x < 3.0;
+      }
+      successes += ok ? 1 : 0;
+      overall.push_back(mean(e));
+      for (size_t v = 0; v < nv; ++v)
+      {
+        if (ok)
+        {
+          okPer[v].push_back(e[v]);
+        }
+      }
+    }
+    md << "| " << rowNames[row] << " |";
+    nlohmann::json jr;
+    jr["method"] = rowNames[row];
+    for (size_t v = 0; v < nv; ++v)
+    {
+      md << " "
+         << (okPer[v].empty() ? std::string("-")
+                              : FormatNumber(mean(okPer[v]), 2) + " (" + FormatNumber(stddev(okPer[v]), 2) + ")")
+         << " |";
+      jr["vertebrae"][VertebraName(c.Info[v].Label)] = { { "tre_mean_successful", mean(okPer[v]) },
+                                                         { "tre_std_successful", stddev(okPer[v]) } };
+    }
+    md << " " << FormatNumber(mean(overall), 2) << " (" << FormatNumber(stddev(overall), 2) << ") | "
+       << FormatNumber(100.0 * successes / trials, 1) << " % (" << successes << "/" << trials << ") | "
+       << FormatNumber(mean(seconds[row]), 2) << " (" << FormatNumber(stddev(seconds[row]), 2) << ") |\n";
+    jr["success_rate"] = double(successes) / trials;
+    jr["overall_tre_mean"] = mean(overall);
+    jr["overall_tre_std"] = stddev(overall);
+    jr["seconds_mean"] = mean(seconds[row]);
+    jr["trial_tre"] = tre[row];
+    jr["trial_seconds"] = seconds[row];
+    j["rows"].push_back(jr);
+  }
+  std::cout << md.str();
+  if (a.Has("out"))
+  {
+    WriteTextFileAtomic(a.Get("out"), md.str());
+  }
+  if (a.Has("json"))
+  {
+    WriteTextFileAtomic(a.Get("json"), j.dump(2) + "\n");
+  }
+  return 0;
+}
+} // namespace spinereg
