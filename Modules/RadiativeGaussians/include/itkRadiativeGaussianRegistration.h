@@ -133,6 +133,8 @@ struct GaussianVertebraPreparation
   double PriorPSNR{ 0.0 };
   double PriorSSIM{ 0.0 };
   double Seconds{ 0.0 };
+  /** True when the prior was read from a cache file rather than fitted. */
+  bool PriorFromFile{ false };
 };
 
 /** Margin (mm) of the CT crop that RegisterGaussian() registers to. */
@@ -147,6 +149,17 @@ PrepareGaussianVertebra(const CTImageType *                 ct,
                         const LabelImageType *              labels,
                         int                                 level,
                         const GaussianRegistrationOptions & options = GaussianRegistrationOptions());
+
+/** The same with the prior cached in a file (the RadiativeGaussianSet text
+ * format): when priorFile exists it is read (and must lie on the vertebra:
+ * its centroid within 10 mm of the label's, else an exception), otherwise the
+ * prior is fitted and written there atomically. An empty name never caches. */
+SpineRegRadiativeGaussians_EXPORT GaussianVertebraPreparation
+PrepareGaussianVertebra(const CTImageType *                 ct,
+                        const LabelImageType *              labels,
+                        int                                 level,
+                        const GaussianRegistrationOptions & options,
+                        const std::string &                 priorFile);
 
 /** The RadGS-Reg route for one vertebra: fit (or take) the prior, reconstruct
  * it from the X-rays with PriorRefinementGaussianPredictor starting at `init`,
@@ -164,6 +177,39 @@ RegisterGaussian(const CTImageType *                                    ct,
                  const std::vector<XRayViewGeometry> &                  views,
                  const RigidTransformType *                             init,
                  const GaussianRegistrationOptions &                    options = GaussianRegistrationOptions());
+
+/** Evaluation of a registration against the truth: the physical points (CT
+ * space) of the voxels of one label, every stride-th voxel in raster order
+ * (stride 1 = all). Throws on an empty label. */
+SpineRegRadiativeGaussians_EXPORT std::vector<Point<double, 3>>
+                                  LabelVoxelPoints(const LabelImageType * labels, int label, unsigned int stride = 1);
+
+/** Mean target registration error (mm) over CT-space points: each point p is
+ * placed in the world by the truth (w = truth^-1(p)) and mapped back by the
+ * estimate; the error is |estimate(w) - p|. Both are world-to-CT transforms.
+ * Throws on an empty point list. */
+SpineRegRadiativeGaussians_EXPORT double
+MeanTargetRegistrationError(const RigidTransformType *            estimate,
+                            const RigidTransformType *            truth,
+                            const std::vector<Point<double, 3>> & ctPoints);
+
+/** Reconstruction quality against the truth vertebra: SSIM and PSNR (ComputeImageSSIM / PSNR). */
+struct ReconstructionQuality
+{
+  double SSIM{ 0.0 };
+  double PSNR{ 0.0 };
+};
+
+/** Maps a reconstruction (world grid) into the CT by the true world-to-CT
+ * transform (linear interpolation, 0 outside) on the truth vertebra's grid and
+ * scores it against the truth vertebra (e.g. ComputeVertebraAttenuation with
+ * the route's BackgroundHU).
+ * \param reconstruction voxelized reconstruction in the world.
+ * \param truth true world-to-CT transform. \param truthVertebra the reference. */
+SpineRegRadiativeGaussians_EXPORT ReconstructionQuality
+ComputeReconstructionQuality(const DensityImageType *   reconstruction,
+                             const RigidTransformType * truth,
+                             const DensityImageType *   truthVertebra);
 
 /** Voxelizes a set on an axis-aligned world grid covering its k-sigma box. */
 SpineRegRadiativeGaussians_EXPORT DensityImageType::Pointer

@@ -12,12 +12,16 @@
 
 #include "itkCorrelationImageToImageMetricv4.h"
 #include "itkImageMomentsCalculator.h"
+#include "itkImageRegionConstIteratorWithIndex.h"
 #include "itkImageRegistrationMethodv4.h"
+#include "itkLinearInterpolateImageFunction.h"
+#include "itkResampleImageFilter.h"
 #include "itkMattesMutualInformationImageToImageMetricv4.h"
 #include "itkRegistrationParameterScalesFromPhysicalShift.h"
 #include "itkRegularStepGradientDescentOptimizerv4.h"
 
 #include <chrono>
+#include <fstream>
 #include <ctime>
 
 namespace itk
@@ -227,6 +231,82 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   return result;
 }
 
+std::vector<Point<double, 3>>
+LabelVoxelPoints(const LabelImageType * labels, int label, unsigned int stride)
+{
+  if (!labels)
+  {
+    itkGenericExceptionMacro(<< "LabelVoxelPoints: null label map");
+  }
+  stride = std::max(1u, stride);
+  std::vector<Point<double, 3>>                     points;
+  ImageRegionConstIteratorWithIndex<LabelImageType> it(labels, labels->GetBufferedRegion());
+  size_t                                            k = 0;
+  for (; !it.IsAtEnd(); ++it)
+  {
+    if (static_cast<int>(it.Get()) != label)
+    {
+      continue;
+    }
+    if (k++ % stride == 0)
+    {
+      Point<double, 3> p;
+      labels->TransformIndexToPhysicalPoint(it.GetIndex(), p);
+      points.push_back(p);
+    }
+  }
+  if (points.empty())
+  {
+    itkGenericExceptionMacro(<< "LabelVoxelPoints: label " << label << " has no voxel");
+  }
+  return points;
+}
+
+double
+MeanTargetRegistrationError(const RigidTransformType *            estimate,
+                            const RigidTransformType *            truth,
+                            const std::vector<Point<double, 3>> & ctPoints)
+{
+  if (!estimate || !truth || ctPoints.empty())
+  {
+    itkGenericExceptionMacro(<< "MeanTargetRegistrationError: null transform or no point");
+  }
+  const auto inverse = InvertRigid(truth);
+  double     sum = 0.0;
+  for (const auto & p : ctPoints)
+  {
+    sum += (estimate->TransformPoint(inverse->TransformPoint(p)) - p).GetNorm();
+  }
+  return sum / static_cast<double>(ctPoints.size());
+}
+
+ReconstructionQuality
+ComputeReconstructionQuality(const DensityImageType *   reconstruction,
+                             const RigidTransformType * truth,
+                             const DensityImageType *   truthVertebra)
+{
+  CheckImageIsUsable(reconstruction, "reconstruction");
+  CheckImageIsUsable(truthVertebra, "truth vertebra");
+  if (!truth)
+  {
+    itkGenericExceptionMacro(<< "ComputeReconstructionQuality: null transform");
+  }
+  // Output (CT) point x samples the reconstruction at truth^-1(x).
+  using ResampleType = ResampleImageFilter<DensityImageType, DensityImageType>;
+  auto resample = ResampleType::New();
+  resample->SetInput(reconstruction);
+  resample->SetReferenceImage(truthVertebra);
+  resample->UseReferenceImageOn();
+  resample->SetTransform(InvertRigid(truth));
+  resample->SetInterpolator(LinearInterpolateImageFunction<DensityImageType, double>::New());
+  resample->SetDefaultPixelValue(0.0f);
+  resample->Update();
+  ReconstructionQuality q;
+  q.SSIM = ComputeImageSSIM(resample->GetOutput(), truthVertebra);
+  q.PSNR = ComputeImagePSNR(resample->GetOutput(), truthVertebra);
+  return q;
+}
+
 GaussianVertebraPreparation
 PrepareGaussianVertebra(const CTImageType *                 ct,
                         const LabelImageType *              labels,
@@ -251,6 +331,45 @@ PrepareGaussianVertebra(const CTImageType *                 ct,
   out.Prior.Validate();
   out.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
+}
+
+GaussianVertebraPreparation
+PrepareGaussianVertebra(const CTImageType *                 ct,
+                        const LabelImageType *              labels,
+                        int                                 level,
+                        const GaussianRegistrationOptions & options,
+                        const std::string &                 priorFile)
+{
+  if (priorFile.empty() || !std::ifstream(priorFile).good())
+  {
+    auto prep = PrepareGaussianVertebra(ct, labels, level, options);
+    if (!priorFile.empty())
+    {
+      prep.Prior.Write(priorFile);
+    }
+    return prep;
+  }
+  const auto                  t0 = std::chrono::steady_clock::now();
+  GaussianRegistrationOptions o = options;
+  o.Prior = RadiativeGaussianSet::Read(priorFile);
+  if (o.Prior.Empty())
+  {
+    itkGenericExceptionMacro(<< "the prior file \"" << priorFile << "\" holds no Gaussian");
+  }
+  auto         prep = PrepareGaussianVertebra(ct, labels, level, o);
+  const auto   info = GetLabelInfo(labels, level);
+  const auto   c = prep.Prior.ComputeCentroid();
+  const double d = std::sqrt((c[0] - info.Centroid[0]) * (c[0] - info.Centroid[0]) +
+                             (c[1] - info.Centroid[1]) * (c[1] - info.Centroid[1]) +
+                             (c[2] - info.Centroid[2]) * (c[2] - info.Centroid[2]));
+  if (!(d < 10.0))
+  {
+    itkGenericExceptionMacro(<< "the prior in \"" << priorFile << "\" does not lie on vertebra " << level
+                             << " of this CT (its centroid is " << d << " mm from the label's)");
+  }
+  prep.PriorFromFile = true;
+  prep.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return prep;
 }
 
 GaussianRegistrationResult

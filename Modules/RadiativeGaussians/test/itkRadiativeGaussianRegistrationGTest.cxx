@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <iostream>
 #include <random>
 
@@ -319,4 +320,100 @@ TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount
   {
     EXPECT_EQ(results[0][k], results[1][k]) << "parameter " << k;
   }
+}
+
+TEST(RadiativeGaussianRegistration, EvaluationHelpers)
+{
+  // Label voxels: a 3x4x5 block of label 7 in a 10^3 map with spacing 2.
+  auto                     labels = LabelImageType::New();
+  LabelImageType::SizeType size = { { 10, 10, 10 } };
+  labels->SetRegions(size);
+  LabelImageType::SpacingType sp;
+  sp.Fill(2.0);
+  labels->SetSpacing(sp);
+  labels->Allocate();
+  labels->FillBuffer(0);
+  for (int z = 2; z < 7; ++z)
+    for (int y = 3; y < 7; ++y)
+      for (int x = 1; x < 4; ++x)
+      {
+        LabelImageType::IndexType idx = { { x, y, z } };
+        labels->SetPixel(idx, 7);
+      }
+  EXPECT_EQ(LabelVoxelPoints(labels, 7).size(), 60u);
+  EXPECT_EQ(LabelVoxelPoints(labels, 7, 7).size(), 9u); // voxels 0, 7, ..., 56
+  EXPECT_THROW(LabelVoxelPoints(labels, 8), itk::ExceptionObject);
+  const auto pts = LabelVoxelPoints(labels, 7);
+  EXPECT_DOUBLE_EQ(pts.front()[0], 2.0);
+  EXPECT_DOUBLE_EQ(pts.front()[2], 4.0);
+
+  // TRE: an estimate off the truth by a pure translation d has error |d| everywhere;
+  // by a rotation about a point, the mean distance of the points' rotation.
+  RigidTransformType::InputPointType c;
+  c.Fill(5.0);
+  const auto truth = MakeRigidTransform(c, 0.1, 0.2, -0.1, 4.0, 1.0, -2.0);
+  auto       shifted = RigidTransformType::New();
+  shifted->SetFixedParameters(truth->GetFixedParameters());
+  auto p = truth->GetParameters();
+  p[3] += 3.0;
+  p[5] += 4.0;
+  shifted->SetParameters(p);
+  EXPECT_NEAR(MeanTargetRegistrationError(shifted, truth, pts), 5.0, 1e-9);
+  EXPECT_NEAR(MeanTargetRegistrationError(truth, truth, pts), 0.0, 1e-12);
+  EXPECT_THROW(MeanTargetRegistrationError(truth, truth, {}), itk::ExceptionObject);
+
+  // Reconstruction quality: a set voxelized in the world, scored against the same set
+  // moved into the CT by the truth, is near perfect; against a wrong truth it is not.
+  itk::RadiativeGaussianSet set;
+  for (int k = 0; k < 6; ++k)
+  {
+    itk::RadiativeGaussianSet::Gaussian g;
+    g.Density = 0.03;
+    g.Center = { { 6.0 * (k % 3), 5.0 * (k / 3), 3.0 * k } };
+    g.LogScale = { { std::log(2.5), std::log(2.0), std::log(3.0) } };
+    set.AddGaussian(g);
+  }
+  const auto recon = VoxelizeOnBoundingGrid(set, 1.0, 3.5);
+  auto       source = itk::RadiativeGaussianSource::New();
+  source->SetGaussians(set.Transformed(truth));
+  itk::RadiativeGaussianSource::SizeType vs = { { 60, 60, 60 } };
+  source->SetSize(vs);
+  itk::RadiativeGaussianSource::PointType org;
+  org.Fill(-25.0);
+  source->SetOrigin(org);
+  source->Update();
+  const auto good = ComputeReconstructionQuality(recon, truth, source->GetOutput());
+  const auto bad = ComputeReconstructionQuality(recon, shifted, source->GetOutput());
+  EXPECT_GT(good.SSIM, 0.99);
+  EXPECT_GT(good.PSNR, 35.0);
+  EXPECT_LT(bad.SSIM, good.SSIM - 0.03); // mostly empty background keeps SSIM high
+  EXPECT_LT(bad.PSNR, good.PSNR - 10.0);
+}
+
+TEST(RadiativeGaussianRegistration, PriorCacheFile)
+{
+  const auto &                s = GetScene();
+  GaussianRegistrationOptions options;
+  options.PriorFit = FastPrior();
+  options.PriorFit.Iterations = 10;
+  const std::string file = "radgs_prior_cache_test.radgs";
+  std::remove(file.c_str());
+  const auto fitted = PrepareGaussianVertebra(s.Case.CT, s.Case.Labels, 22, options, file);
+  EXPECT_FALSE(fitted.PriorFromFile);
+  ASSERT_TRUE(fitted.Target);
+  const auto read = PrepareGaussianVertebra(s.Case.CT, s.Case.Labels, 22, options, file);
+  EXPECT_TRUE(read.PriorFromFile);
+  ASSERT_EQ(read.Prior.GetParameters().size(), fitted.Prior.GetParameters().size());
+  for (size_t k = 0; k < read.Prior.GetParameters().size(); ++k)
+  {
+    ASSERT_NEAR(read.Prior.GetParameters()[k],
+                fitted.Prior.GetParameters()[k],
+                1e-12 * (1 + std::abs(fitted.Prior.GetParameters()[k])));
+  }
+  // A prior of another place (30 mm away) is refused.
+  RigidTransformType::InputPointType c;
+  c.Fill(0.0);
+  fitted.Prior.Transformed(MakeRigidTransform(c, 0, 0, 0, 30.0, 0, 0)).Write(file);
+  EXPECT_THROW(PrepareGaussianVertebra(s.Case.CT, s.Case.Labels, 22, options, file), itk::ExceptionObject);
+  std::remove(file.c_str());
 }
