@@ -134,7 +134,7 @@ WriteElastixParameters(const std::string & file)
        "(FixedInternalImagePixelType \"float\")\n(MovingInternalImagePixelType \"float\")\n"
        "(FixedImageDimension 3)\n(MovingImageDimension 3)\n(UseDirectionCosines \"true\")\n"
        "(Registration \"MultiResolutionRegistration\")\n(Interpolator \"LinearInterpolator\")\n"
-       "(ResampleInterpolator \"FinalLinearInterpolator\")\n(Resampler \"DefaultResampler\")\n"
+       "(ResampleInterpolator \"FinalBSplineInterpolator\")\n(Resampler \"DefaultResampler\")\n"
        "(FixedImagePyramid \"FixedSmoothingImagePyramid\")\n(MovingImagePyramid \"MovingSmoothingImagePyramid\")\n"
        "(Optimizer \"AdaptiveStochasticGradientDescent\")\n(Transform \"EulerTransform\")\n"
        "(Metric \"AdvancedMattesMutualInformation\")\n(AutomaticScalesEstimation \"true\")\n"
@@ -154,7 +154,10 @@ main(int argc, char * argv[])
   long                  trials = 10, seed = 1;
   unsigned              threads = 0;
   bool                  runElastix = false, runLC2 = true, verbose = false, maxBone = false;
-  double                smoothFactor = -1.0;
+  double                smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
+  std::vector<long>     only;
+  int                   restarts = -1, population = -1;
+  std::vector<unsigned> evals;
   std::vector<unsigned> shrink;
   for (int i = 1; i < argc; ++i)
   {
@@ -190,6 +193,34 @@ main(int argc, char * argv[])
       maxBone = true;
     else if (a == "--smooth-factor")
       smoothFactor = std::stod(next());
+    else if (a == "--only")
+    {
+      std::stringstream ss(next());
+      std::string       tok;
+      while (std::getline(ss, tok, ','))
+        only.push_back(std::stol(tok));
+    }
+    else if (a == "--radius")
+    {
+      radiusMM = std::stod(next());
+      radiusRad = std::stod(next());
+    }
+    else if (a == "--bounds")
+    {
+      boundMM = std::stod(next());
+      boundRad = std::stod(next());
+    }
+    else if (a == "--restarts")
+      restarts = std::stoi(next());
+    else if (a == "--population")
+      population = std::stoi(next());
+    else if (a == "--evals")
+    {
+      std::stringstream ss(next());
+      std::string       tok;
+      while (std::getline(ss, tok, ','))
+        evals.push_back(static_cast<unsigned>(std::stoul(tok)));
+    }
     else if (a == "--verbose")
       verbose = true;
     else if (a == "--shrink")
@@ -259,6 +290,22 @@ main(int argc, char * argv[])
     options.MaximumNumberOfThreads = threads;
     if (!shrink.empty())
       options.ShrinkFactors = shrink;
+    if (radiusMM > 0.0)
+    {
+      options.InitialTranslationRadius = radiusMM;
+      options.InitialRotationRadius = radiusRad;
+    }
+    if (boundMM > 0.0)
+    {
+      options.SearchRangeMM = boundMM;
+      options.SearchRangeRadians = boundRad;
+    }
+    if (restarts >= 0)
+      options.NumberOfRestarts = static_cast<unsigned>(restarts);
+    if (population >= 0)
+      options.PopulationSize = static_cast<unsigned>(population);
+    if (!evals.empty())
+      options.EvaluationsPerLevel = evals;
     if (maxBone)
       options.FitBoneInterfaceValue = false;
     if (smoothFactor >= 0.0)
@@ -300,6 +347,8 @@ main(int argc, char * argv[])
     for (long t = 0; t < trials; ++t)
     {
       auto start = perturbedStart();
+      if (!only.empty() && std::find(only.begin(), only.end(), t) == only.end())
+        continue;
       initialTRE.push_back(Mean(tres(start)));
       auto record = [&](Column & col, const RigidTransformType * estimate, double seconds, double evaluations) {
         const auto e = tres(estimate);
@@ -360,8 +409,8 @@ main(int argc, char * argv[])
     // The table (Gill 2009, Table 5.1 layout): per-vertebra TRE mean (std), success, time, evaluations.
     std::ostringstream md;
     md << std::fixed << std::setprecision(2);
-    md << "Case " << dir << ": " << trials << " starts, uniform +-10 mm / +-10 deg, seed " << seed << "; initial TRE "
-       << Mean(initialTRE) << " (" << Std(initialTRE) << ") mm, range "
+    md << "Case " << dir << ": " << initialTRE.size() << " starts, uniform +-10 mm / +-10 deg, seed " << seed
+       << "; initial TRE " << Mean(initialTRE) << " (" << Std(initialTRE) << ") mm, range "
        << *std::min_element(initialTRE.begin(), initialTRE.end()) << "-"
        << *std::max_element(initialTRE.begin(), initialTRE.end()) << " mm\n\n| method |";
     for (const auto & info : infos)

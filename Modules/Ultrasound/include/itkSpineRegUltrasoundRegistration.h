@@ -31,15 +31,15 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   double InitialTranslationRadius{ 4.0 };
   double InitialRotationRadius{ 0.07 };
   double LevelRadiusFactor{ 0.35 };
-  /** Optimiser: ITK's (1+1)-ES (default: a local search, which is what
-   * works with LC2's landscape on the test data) or CMA-ES (SpineRegOptimizers;
-   * its wider sampling found spurious LC2 optima far from the truth there). */
+  /** Optimiser: CMA-ES (SpineRegOptimizers; default: on the full phantom it
+   * recovered 5 of 6 random +-10 mm / +-10 deg starts, the (1+1)-ES 3 of 6,
+   * see Testing/Ultrasound/README) or ITK's (1+1)-ES (a local search). */
   enum class OptimizerType
   {
     CMAES,
     OnePlusOne
   };
-  OptimizerType Optimizer{ OptimizerType::OnePlusOne };
+  OptimizerType Optimizer{ OptimizerType::CMAES };
   /** Maximum metric evaluations per level (CMA-ES). */
   std::vector<unsigned int> EvaluationsPerLevel{ 600, 300 };
   /** CMA-ES bounds: the search stays within these of the initial pose (mm, rad). */

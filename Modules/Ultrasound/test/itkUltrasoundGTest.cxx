@@ -17,6 +17,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <random>
 
@@ -998,4 +999,97 @@ TEST(UltrasoundSimulation, RunOnSampledCTEqualsRunThroughTheTransform)
   EXPECT_THROW(kernel.RunOnSampledCT(nullptr, ov.data(), r2.data(), nullptr, nullptr), itk::ExceptionObject);
   int lo, hi;
   EXPECT_THROW(kernel.GetRowRange(n, lo, hi), itk::ExceptionObject);
+}
+
+TEST(LC2Metric, FittedBoneValueIsExactWhereMaxUIsNot)
+{
+  // Bone-interface voxels at 90 while max U is the bright tissue elsewhere: with
+  // f = max U (Gill 2009) LC2 < 1; with the bone value fitted (its mean U) the
+  // exact simulation gives LC2 = 1 again.
+  auto      scene = MakeSpineScene();
+  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
+  PointType o;
+  o[0] = 15;
+  o[1] = 15;
+  o[2] = 5;
+  grid->SetOrigin(o);
+  auto identity = itk::Euler3DTransform<double>::New();
+  auto us = ExactUltrasound(scene.CT, grid, identity, Vec(0, 0, 1), 0.05, 120.0, 140.0, 12.0, 90.0);
+  auto m = MakeMetric(scene.CT, us, identity, Vec(0, 0, 1));
+  ASSERT_GT(m->GetUltrasoundMaximum(), 95.0);
+  const double withMax = -m->GetValue();
+  m->SetFitBoneInterfaceValue(true);
+  const double fitted = -m->GetValue();
+  EXPECT_LT(withMax, 0.99);
+  EXPECT_NEAR(fitted, 1.0, 1e-6);
+  // Misalignment still costs with the fitted value.
+  auto p = identity->GetParameters();
+  p[4] += 3.0;
+  identity->SetParameters(p);
+  EXPECT_LT(-m->GetValue(), fitted - 0.05);
+  // Clones keep the setting.
+  itk::LC2Metric::Pointer c = m->Clone();
+  EXPECT_TRUE(c->GetFitBoneInterfaceValue());
+}
+
+TEST(UltrasoundRigidRegistration, FieldOfViewMaskCentroidAndCrop)
+{
+  // Field of view = the non-zero voxels; the centroid is that of the mask in the world
+  // (direction and origin honoured); the CT crop samples like the CT it came from.
+  auto                               us = MakeImage<UltrasoundImageType>(20, 10, 8, 2.0, 0.0f);
+  UltrasoundImageType::DirectionType D;
+  D.Fill(0.0);
+  D(0, 1) = 1.0;
+  D(1, 0) = -1.0;
+  D(2, 2) = 1.0;
+  us->SetDirection(D);
+  PointType o;
+  o[0] = 10;
+  o[1] = 60;
+  o[2] = 5;
+  us->SetOrigin(o);
+  for (long k = 0; k < 8; ++k)
+    for (long j = 0; j < 10; ++j)
+      for (long i = 5; i < 15; ++i)
+        us->SetPixel({ { i, j, k } }, 1.0f + i);
+  auto   mask = itk::spinereg::MakeUltrasoundFieldOfViewMask(us);
+  size_t inside = 0;
+  for (size_t v = 0; v < 20 * 10 * 8; ++v)
+    inside += mask->GetBufferPointer()[v];
+  EXPECT_EQ(inside, 10u * 10u * 8u);
+  EXPECT_EQ(mask->GetDirection(), D);
+  const auto                      c = itk::spinereg::ComputeFieldOfViewCentroid(us, mask);
+  PointType                       expected;
+  itk::ContinuousIndex<double, 3> mid;
+  mid[0] = 9.5; // i = 5..14
+  mid[1] = 4.5;
+  mid[2] = 3.5;
+  us->TransformContinuousIndexToPhysicalPoint(mid, expected);
+  for (unsigned d = 0; d < 3; ++d)
+    EXPECT_NEAR(c[d], expected[d], 1e-9);
+  auto blank = MakeImage<UltrasoundImageType>(4, 4, 4, 1.0, 0.0f);
+  EXPECT_THROW(itk::spinereg::MakeUltrasoundFieldOfViewMask(blank), itk::ExceptionObject);
+
+  auto       scene = MakeSpineScene();
+  auto       t = itk::spinereg::MakeRigidTransform(c, 0.05, -0.03, 0.02, 20.0, -20.0, 25.0);
+  auto       crop = itk::spinereg::CropCTToUltrasound(scene.CT, us, mask, t, 5.0);
+  const auto full = scene.CT->GetLargestPossibleRegion().GetSize();
+  const auto part = crop->GetLargestPossibleRegion().GetSize();
+  EXPECT_LT(part[0] * part[1] * part[2], full[0] * full[1] * full[2]);
+  // Same HU at the same physical points.
+  for (long i = 0; i < static_cast<long>(part[0]); i += 3)
+  {
+    PointType p;
+    crop->TransformIndexToPhysicalPoint({ { i, long(part[1] / 2), long(part[2] / 2) } }, p);
+    const auto idx = scene.CT->TransformPhysicalPointToIndex(p);
+    EXPECT_EQ(crop->GetPixel({ { i, long(part[1] / 2), long(part[2] / 2) } }), scene.CT->GetPixel(idx));
+  }
+  // The field of view's corners through the transform lie in the crop.
+  PointType corner;
+  us->TransformIndexToPhysicalPoint({ { 5, 0, 0 } }, corner);
+  const auto q = t->TransformPoint(corner);
+  EXPECT_TRUE(
+    crop->GetLargestPossibleRegion().IsInside(crop->TransformPhysicalPointToContinuousIndex<double, double>(q)) ||
+    !scene.CT->GetLargestPossibleRegion().IsInside(
+      scene.CT->TransformPhysicalPointToContinuousIndex<double, double>(q)));
 }
