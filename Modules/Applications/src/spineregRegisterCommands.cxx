@@ -216,10 +216,19 @@ runRegisterUS(const Arguments & a)
   UltrasoundRigidRegistrationOptions options;
   options.MaximumNumberOfThreads = ParseThreads(a);
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
-  const std::string optimizer = a.Get("optimizer", "one-plus-one");
-  if (optimizer != "one-plus-one")
+  // CMA-ES by default: 5/6 successes against 3/6 for the (1+1)-ES on the full phantom (see Testing/Ultrasound).
+  const std::string optimizer = a.Get("optimizer", "cmaes");
+  if (optimizer == "cmaes")
   {
-    throw UsageError("--optimizer for register-us supports one-plus-one in this build, not \"" + optimizer + "\"");
+    options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
+  }
+  else if (optimizer == "one-plus-one")
+  {
+    options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::OnePlusOne;
+  }
+  else
+  {
+    throw UsageError("--optimizer must be cmaes or one-plus-one for register-us, not \"" + optimizer + "\"");
   }
   const auto result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
   writeResultTransform(result.Transform, a.Get("out"));
@@ -334,7 +343,7 @@ AddRegisterCommands(CommandList & commands)
       { "labels", "L", "label map on the CT grid (rotation centre)", false },
       { "mode", "MODE", "rigid or groupwise", true },
       { "sigma", "S", "weight of the biomechanical term (groupwise)", false, false, "1" },
-      { "optimizer", "NAME", "one-plus-one", false, false, "one-plus-one" },
+      { "optimizer", "NAME", "rigid: cmaes or one-plus-one", false, false, "cmaes" },
       { "init", "T0", "initial ultrasound-to-CT transform", false, false, "identity" },
       { "out", "OUT", "output transform (rigid) or directory (groupwise)", true },
       { "report", "R.json", "write a JSON report", false },

@@ -83,6 +83,11 @@ spinereg_cli_test(RegisterUSZeroBeam fail ${_w}/bad.tfm ${_sr} register-us --ct 
   --beam-direction 0,0,0 --mode rigid --out ${_w}/bad.tfm)
 spinereg_cli_test(RegisterUSBadMode fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
   --beam-direction 0,1,0 --mode sideways --out ${_w}/bad.tfm)
+spinereg_cli_test(RegisterUSRigidOnePlusOne ok ${_w}/us11.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,1,0 --mode rigid
+  --optimizer one-plus-one --out ${_w}/us11.tfm)
+spinereg_cli_test(RegisterUSBadOptimizer fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
+  --us ${_w}/case/us.nii.gz --beam-direction 0,1,0 --mode rigid --optimizer powell --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
 spinereg_cli_test(EvaluateNoMode fail - ${_sr} evaluate --data ${_w}/case)
 # register-xray with CMA-ES, a bad optimiser; evaluate xray with one view and a bad view list.
@@ -96,7 +101,7 @@ spinereg_cli_test(EvaluateXRaySingleView ok ${_w}/eval_lat.md ${_sr} evaluate xr
 spinereg_cli_test(EvaluateXRayBadViews fail ${_w}/eval_bad.md ${_sr} evaluate xray --data ${_w}/case --views oblique
   --trials 1 --out ${_w}/eval_bad.md)
 foreach(_t RegisterXRayVGC RegisterXRayViewCountMismatch RegisterXRayWrongView RegisterXRayBadMethod RegisterXRayMissingLevel
-    RegisterUSRigid RegisterUSZeroBeam RegisterUSBadMode EvaluateXRay
+    RegisterUSRigid RegisterUSZeroBeam RegisterUSBadMode RegisterUSRigidOnePlusOne RegisterUSBadOptimizer EvaluateXRay
     RegisterXRayCMAES RegisterXRayBadOptimizer EvaluateXRaySingleView EvaluateXRayBadViews)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
