@@ -21,6 +21,20 @@
 #include "itkUltrasoundAcquisitionSimulator.h"
 #include "spineregEvaluate.h"
 
+#include "itkBestNeighborOptimizerv4.h"
+#include "itkGradientVolumeFilter.h"
+#include "itkImageRegionConstIteratorWithIndex.h"
+#include "itkLinearInterpolateImageFunction.h"
+#include "itkRadiativeGaussianPriorFit.h"
+#include "itkResampleImageFilter.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkVolumeGradientImageToImageMetric.h"
+#ifdef SPINEREG_HAVE_VISUALIZATION
+#  include "itkSpineRegSurfaceRendering.h"
+#  include "itkSpineRegVertebraSurface.h"
+#endif
+
 #include <fstream>
 #include <random>
 #include <nlohmann/json.hpp>
@@ -31,6 +45,7 @@
 #include <cmath>
 #include <iomanip>
 #include <iostream>
+#include <map>
 
 namespace spinereg
 {
@@ -83,6 +98,221 @@ gradientCorrelation(const ProjectionImageType * a, const ProjectionImageType * b
     total += (va > 0 && vb > 0) ? (sab - sa * sb / n) / std::sqrt(va * vb) : 0.0;
   }
   return 0.5 * total;
+}
+
+/** Metric against evaluations of one X-ray registration. */
+struct ConvergenceTrace
+{
+  std::vector<double> Evaluations;
+  std::vector<double> Values;
+  double              FinalValue{ 0.0 };
+};
+
+/** RegisterXRay() does not expose its optimiser's history, so the demo runs
+ * the same pipeline (gradient volume, coarse-to-fine metric stages,
+ * best-neighbour search, RegisterXRay's default options) with an observer on
+ * the optimiser's IterationEvent that records the metric value against the
+ * metric's running evaluation count. */
+ConvergenceTrace
+traceXRayConvergence(const CTImageType *                                    ct,
+                     const LabelImageType *                                 labels,
+                     const std::vector<ProjectionImageType::ConstPointer> & xrays,
+                     const std::vector<itk::XRayViewGeometry> &             views,
+                     XRayRegistrationMethodEnum                             method,
+                     const RigidTransformType *                             start,
+                     unsigned int                                           threads)
+{
+  const XRayRegistrationOptions o;
+  const auto                    infos = ComputeLabelInfo(labels);
+  itk::Point<double, 3>         centroid;
+  centroid.Fill(0.0);
+  double n = 0.0;
+  for (const auto & i : infos)
+  {
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      centroid[d] += i.Centroid[d] * i.NumberOfVoxels;
+    }
+    n += i.NumberOfVoxels;
+  }
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    centroid[d] /= std::max(1.0, n);
+  }
+  auto T = ToRigidTransform(start, InvertRigid(start)->TransformPoint(centroid));
+  auto gvf = itk::GradientVolumeFilter::New();
+  gvf->SetInput(ct);
+  gvf->SetWindowMinimum(o.WindowMinimumHU);
+  gvf->SetWindowMaximum(o.WindowMaximumHU);
+  gvf->SetMuWater(o.MuWater);
+  gvf->SetThresholdMode(itk::GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
+  gvf->SetThresholdValue(o.SignificantVoxelFraction);
+  gvf->SetMaskImage(labels);
+  gvf->SetMaskLabel(0);
+  gvf->SetMaskDilationRadius(o.MaskDilationRadius);
+  if (threads)
+  {
+    gvf->SetNumberOfWorkUnits(threads);
+  }
+  gvf->Update();
+  itk::OptimizerParameters<double> scales(6);
+  for (unsigned k = 0; k < 3; ++k)
+  {
+    scales[k] = 180.0 / itk::Math::pi;
+    scales[k + 3] = 1.0;
+  }
+  using MetricType = itk::VolumeGradientImageToImageMetric;
+  ConvergenceTrace trace;
+  double           evaluationsBefore = 0.0;
+  const unsigned   stages = static_cast<unsigned>(o.SmoothingSigmaMM.size());
+  for (unsigned s = 0; s < stages; ++s)
+  {
+    auto metric = MetricType::New();
+    metric->SetGradientVolume(gvf->GetGradientVolume());
+    metric->SetTransform(T);
+    metric->SetMode(method == XRayRegistrationMethodEnum::VGC ? MetricType::ModeEnum::VGC
+                                                              : MetricType::ModeEnum::NormalizedVGC);
+    metric->SetSimilarity(o.Similarity);
+    const double   pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
+    const double   target = s == 0 ? o.CoarsePixelMM : o.FinePixelMM;
+    const unsigned shrink = method == XRayRegistrationMethodEnum::VGC
+                              ? 1u
+                              : std::max(1u, static_cast<unsigned>(std::floor(target / pixel + 1e-9)));
+    metric->SetDetectorShrinkFactor(shrink);
+    metric->SetXRaySmoothingSigma(o.SmoothingSigmaMM[s] / (pixel * shrink));
+    metric->SetNumberOfWorkUnits(1);
+    for (size_t v = 0; v < views.size(); ++v)
+    {
+      metric->AddView(views[v], xrays[v]);
+    }
+    metric->Initialize();
+    auto opt = itk::BestNeighborOptimizerv4::New();
+    opt->SetMetric(metric);
+    opt->SetScales(scales);
+    if (threads)
+    {
+      opt->SetNumberOfWorkUnits(threads);
+    }
+    opt->SetInitialStepLength(o.InitialStep[s]);
+    opt->SetMinimumStepLength(s + 1 < stages ? 0.5 * o.InitialStep[s + 1] : o.MinimumStep);
+    opt->SetMaximumNumberOfEvaluations(o.MaximumEvaluations);
+    auto record = [&](const itk::EventObject &) {
+      trace.Evaluations.push_back(evaluationsBefore + metric->GetNumberOfEvaluations());
+      trace.Values.push_back(opt->GetValue());
+    };
+    opt->AddObserver(itk::StartEvent(), record);
+    opt->AddObserver(itk::IterationEvent(), record);
+    opt->StartOptimization();
+    evaluationsBefore += metric->GetNumberOfEvaluations();
+    trace.FinalValue = metric->GetValue();
+  }
+  return trace;
+}
+
+/** The CT resampled through a world-to-CT pose onto a reference grid. */
+CTImageType::Pointer
+resampleThrough(const CTImageType * ct, const RigidTransformType * pose, const itk::ImageBase<3> * reference)
+{
+  auto resample = itk::ResampleImageFilter<CTImageType, CTImageType>::New();
+  resample->SetInput(ct);
+  resample->SetTransform(pose);
+  resample->SetInterpolator(itk::LinearInterpolateImageFunction<CTImageType, double>::New());
+  resample->SetSize(reference->GetLargestPossibleRegion().GetSize());
+  resample->SetOutputOrigin(reference->GetOrigin());
+  resample->SetOutputSpacing(reference->GetSpacing());
+  resample->SetOutputDirection(reference->GetDirection());
+  resample->SetOutputStartIndex(reference->GetLargestPossibleRegion().GetIndex());
+  resample->SetDefaultPixelValue(-1000.0f);
+  resample->Update();
+  return resample->GetOutput();
+}
+
+/** A contour drawn over slices: volume on the base grid, threshold, colour. */
+struct SliceContour
+{
+  const CTImageType * Volume;
+  double              Threshold;
+  unsigned char       R, G, B;
+};
+
+/** How one slice is cut and shown (see ExtractSlice). */
+struct SliceSpec
+{
+  unsigned    Normal, Column, Row;
+  bool        FlipRows;
+  std::string Name;
+};
+
+/** The three orthogonal slices of an axis-aligned LPS volume: sagittal
+ * (posterior right), coronal and axial (anterior up), superior up. */
+std::vector<SliceSpec>
+anatomicalSlices()
+{
+  return { { 0, 1, 2, true, "sagittal" }, { 1, 0, 2, true, "coronal" }, { 2, 0, 1, false, "axial" } };
+}
+
+/** Slices of `base` through index `centre`, with contours; grey window
+ * [low, high] (percentiles 1-99.5 when low >= high); returns the PNG names. */
+std::vector<std::string>
+writeSlices(const std::string &               dir,
+            const std::string &               prefix,
+            const CTImageType *               base,
+            const itk::Index<3> &             centre,
+            const std::vector<SliceContour> & contours,
+            const std::vector<SliceSpec> &    specs,
+            double                            low = 0.0,
+            double                            high = 0.0)
+{
+  std::vector<std::string> names;
+  for (const auto & s : specs)
+  {
+    auto slice = ExtractSlice(base, s.Normal, centre[s.Normal], s.Column, s.Row, s.FlipRows);
+    auto rgb = low < high ? ToRGBWindow(slice, low, high) : ToRGB(slice, 1.0, 99.5);
+    for (const auto & c : contours)
+    {
+      auto contour = ExtractSlice(c.Volume, s.Normal, centre[s.Normal], s.Column, s.Row, s.FlipRows);
+      OverlayEdges(rgb, MaskContour(contour, c.Threshold), 0.5, c.R, c.G, c.B);
+    }
+    const unsigned    width = static_cast<unsigned>(rgb->GetBufferedRegion().GetSize()[0]);
+    const unsigned    height = static_cast<unsigned>(rgb->GetBufferedRegion().GetSize()[1]);
+    const std::string name = prefix + "_" + s.Name + ".png";
+    WritePNG(Magnify(rgb, std::max(1u, std::min(380u / std::max(1u, width), 380u / std::max(1u, height)))),
+             dir + "/" + name);
+    names.push_back(name);
+  }
+  return names;
+}
+
+/** Slices of an ultrasound volume in its own index grid, named by anatomy:
+ * the index axis closest to the beam is depth (shown downwards, as on a
+ * scanner), the remaining one closest to world z is superior-inferior. */
+std::vector<SliceSpec>
+ultrasoundSlices(const UltrasoundImageType * us, const itk::Vector<double, 3> & beam)
+{
+  const auto & D = us->GetDirection();
+  unsigned     depth = 0;
+  for (unsigned a = 1; a < 3; ++a)
+  {
+    auto dot = [&](unsigned c) { return std::abs(D(0, c) * beam[0] + D(1, c) * beam[1] + D(2, c) * beam[2]); };
+    if (dot(a) > dot(depth))
+    {
+      depth = a;
+    }
+  }
+  unsigned si = depth == 0 ? 1 : 0;
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    if (a != depth && std::abs(D(2, a)) > std::abs(D(2, si)))
+    {
+      si = a;
+    }
+  }
+  const unsigned lr = 3 - depth - si;
+  const bool     depthFlip = (D(0, depth) * beam[0] + D(1, depth) * beam[1] + D(2, depth) * beam[2]) < 0;
+  const bool     superiorUp = D(2, si) > 0; // index grows superiorly: flip rows to put it up
+  return { { lr, si, depth, depthFlip, "longitudinal" },
+           { si, lr, depth, depthFlip, "transverse" },
+           { depth, lr, si, superiorUp, "coronal" } };
 }
 
 struct SummaryRow
@@ -217,6 +447,16 @@ runDemo(const Arguments & a)
     return m;
   };
   const double startTRE = meanTRE(start, {});
+  // Per-vertebra TRE of every method (bars), in evalCase.Info order.
+  std::vector<std::string>         treSeries{ "start" };
+  std::vector<std::vector<double>> treValues{ VertebraTREs(evalCase, start, {}) };
+  UltrasoundImageType::Pointer     usImage;
+  RigidTransformType::Pointer      usResult;
+  GaussianRegistrationResult       gaussian;
+  int                              gaussianLevel = 0;
+  RigidTransformType::Pointer      vgcResult;
+  std::map<std::string, double>    libraryFinalMetric; // RegisterXRay's MetricFinal per method
+  itk::Vector<double, 3>           usBeam;
   report.Section("Registration",
                  "Every method starts from the same displaced pose (mean TRE " + FormatNumber(startTRE, 1) +
                    " mm over the vertebrae); TRE is the RMS error over the 8 bounding-box corners of each vertebra, "
@@ -254,6 +494,9 @@ runDemo(const Arguments & a)
       const auto r =
         RegisterXRay(ct, evalCase.Labels, 0, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o);
       const double tre = meanTRE(r.Transform, {});
+      treSeries.push_back(XRayRegistrationMethodToString(method) + " (X-ray)");
+      libraryFinalMetric[XRayRegistrationMethodToString(method)] = r.MetricFinal;
+      treValues.push_back(VertebraTREs(evalCase, r.Transform, {}));
       regRows.push_back({ name,
                           FormatNumber(startTRE, 2),
                           FormatNumber(tre, 2),
@@ -269,6 +512,7 @@ runDemo(const Arguments & a)
         OverlayEdges(overlay, GradientMagnitude(after), 0.25, 40, 220, 60);
         WritePNG(overlay, out + "/registration_xray_ap.png");
         WriteTransformAtomic(r.Transform, out + "/xray_vgc.tfm");
+        vgcResult = r.Transform;
       }
       return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm, " +
              std::to_string(r.Evaluations) + " evaluations";
@@ -290,6 +534,11 @@ runDemo(const Arguments & a)
       o.MaximumNumberOfThreads = options.NumberOfWorkUnits;
       const auto   r = RegisterUltrasoundRigid(ct, us, beam, evalCase.Labels, start, o);
       const double tre = meanTRE(r.Transform, {});
+      usImage = us;
+      usBeam = beam;
+      usResult = r.Transform;
+      treSeries.push_back("LC2 rigid (US)");
+      treValues.push_back(VertebraTREs(evalCase, r.Transform, {}));
       regRows.push_back({ "ultrasound rigid (LC2)",
                           FormatNumber(startTRE, 2),
                           FormatNumber(tre, 2),
@@ -306,6 +555,18 @@ runDemo(const Arguments & a)
       const auto   r = RegisterGaussian(ct, evalCase.Labels, level, xrays, views, start, GaussianRegistrationOptions());
       const double before = meanTRE(start, { level });
       const double tre = meanTRE(r.Transform, { level });
+      gaussian = r;
+      gaussianLevel = level;
+      auto perVertebra = VertebraTREs(evalCase, r.Transform, {});
+      for (size_t k = 0; k < perVertebra.size(); ++k)
+      {
+        if (evalCase.Info[k].Label != level)
+        {
+          perVertebra[k] = std::nan("");
+        }
+      }
+      treSeries.push_back("Gaussian route (" + VertebraName(level) + " only)");
+      treValues.push_back(perVertebra);
       regRows.push_back({ name,
                           FormatNumber(before, 2),
                           FormatNumber(tre, 2),
@@ -322,6 +583,267 @@ runDemo(const Arguments & a)
                   { "AP X-ray with DRR edges at the start (red) and after biplanar VGC registration (green)" });
   }
 
+  // 4. Per-vertebra errors.
+  {
+    std::vector<std::string> groups;
+    for (const auto & info : evalCase.Info)
+    {
+      groups.push_back(VertebraName(info.Label));
+    }
+    report.Section("Per-vertebra error",
+                   "TRE of each vertebra (RMS over its 8 bounding-box corners) at the common start and after each "
+                   "method. The Gaussian route registers one vertebra only.");
+    report.RawFigure(SvgBarChart(groups, treSeries, treValues, "TRE (mm)"),
+                     "TRE per vertebra and method (hover a bar for its value)");
+  }
+
+  // 5. Convergence: metric against evaluations (X-ray methods).
+  {
+    std::vector<std::string>              names;
+    std::vector<std::vector<double>>      xs, ys;
+    std::vector<std::vector<std::string>> traceRows;
+    for (const auto method : { XRayRegistrationMethodEnum::VGC, XRayRegistrationMethodEnum::NormalizedVGC })
+    {
+      const std::string name = "convergence trace " + XRayRegistrationMethodToString(method);
+      runStage(name, [&]() {
+        const auto trace =
+          traceXRayConvergence(ct, evalCase.Labels, xrays, views, method, start, options.NumberOfWorkUnits);
+        names.push_back(XRayRegistrationMethodToString(method) + " biplanar");
+        xs.push_back(trace.Evaluations);
+        ys.push_back(trace.Values);
+        traceRows.push_back({ XRayRegistrationMethodToString(method),
+                              FormatNumber(trace.Values.empty() ? 0.0 : trace.Values.front(), 4),
+                              FormatNumber(trace.FinalValue, 4),
+                              libraryFinalMetric.count(XRayRegistrationMethodToString(method))
+                                ? FormatNumber(libraryFinalMetric[XRayRegistrationMethodToString(method)], 4)
+                                : std::string("-"),
+                              FormatNumber(trace.Evaluations.empty() ? 0.0 : trace.Evaluations.back(), 0) });
+        return std::to_string(trace.Values.size()) + " iterations recorded";
+      });
+    }
+    report.Section("Optimiser convergence",
+                   "Metric value (negated similarity, minimised) after each best-neighbour iteration against the "
+                   "number of metric evaluations, both stages (X-ray gradients smoothed by 2 mm, then 0.75 mm; the "
+                   "metric is re-normalised at the stage change). RegisterXRay does not expose its history, so these "
+                   "curves come from the same pipeline and default options run with an ITK observer on the optimiser. "
+                   "The ultrasound and Gaussian routes do not expose an optimiser history yet.");
+    if (!xs.empty())
+    {
+      report.RawFigure(SvgLinePlot(names, xs, ys, "metric evaluations", "metric value"),
+                       "X-ray registration: metric against evaluations");
+      report.Table({ "method", "metric at start", "metric at end", "RegisterXRay's final metric", "evaluations" },
+                   traceRows);
+    }
+  }
+
+  // 6. Ultrasound slices with CT bone contours before and after.
+  if (usImage && usResult)
+  {
+    runStage("ultrasound slices", [&]() {
+      const auto    beforeCT = resampleThrough(ct, start, usImage);
+      const auto    afterCT = resampleThrough(ct, usResult, usImage);
+      const auto    truthCT = resampleThrough(ct, truth.Global, usImage);
+      itk::Index<3> centre;
+      usImage->TransformPhysicalPointToIndex(worldCentre, centre);
+      const double bone = 250.0;
+      const auto   names = writeSlices(
+        out,
+        "us_slices",
+        usImage,
+        centre,
+        { { beforeCT, bone, 230, 40, 40 }, { truthCT, bone, 60, 120, 255 }, { afterCT, bone, 40, 220, 60 } },
+        ultrasoundSlices(usImage, usBeam));
+      report.Section("Ultrasound with CT bone contours",
+                     "Three orthogonal slices of the ultrasound volume through the spine's centre, with the contour "
+                     "of the CT's bone (> 250 HU) resampled through the start pose (red), the true pose (blue) and "
+                     "the LC2 rigid result (green).");
+      report.Figure(names,
+                    { "longitudinal: along the spine, depth downwards",
+                      "transverse: across the spine, depth downwards",
+                      "coronal: at the spine's depth, superior up" });
+      return "3 slices";
+    });
+  }
+
+  // 7. Gaussian reconstruction beside the truth.
+  if (gaussian.Reconstruction)
+  {
+    runStage("reconstruction slices", [&]() {
+      const auto * pose = truth.Vertebrae.count(gaussianLevel) ? truth.Vertebrae.at(gaussianLevel).GetPointer()
+                                                               : truth.Global.GetPointer();
+      GaussianRegistrationOptions go;
+      auto target = ComputeVertebraAttenuation(ct, evalCase.Labels, gaussianLevel, go.PriorFit.MuWater, 4.0, 0.0);
+      auto resample = itk::ResampleImageFilter<DensityImageType, DensityImageType>::New();
+      resample->SetInput(target);
+      resample->SetTransform(pose);
+      resample->SetInterpolator(itk::LinearInterpolateImageFunction<DensityImageType, double>::New());
+      resample->SetOutputParametersFromImage(gaussian.Reconstruction);
+      resample->SetDefaultPixelValue(0.0f);
+      resample->Update();
+      DensityImageType::Pointer truthVolume = resample->GetOutput();
+      WriteImageAtomic(gaussian.Reconstruction.GetPointer(), out + "/gaussian_reconstruction.nii.gz");
+      WriteImageAtomic(truthVolume.GetPointer(), out + "/gaussian_truth.nii.gz");
+      const double psnr = ComputeImagePSNR(gaussian.Reconstruction, truthVolume);
+      const double ssim = ComputeImageSSIM(gaussian.Reconstruction, truthVolume);
+      float        high = 0.0f;
+      for (size_t k = 0; k < truthVolume->GetBufferedRegion().GetNumberOfPixels(); ++k)
+      {
+        high = std::max(high, truthVolume->GetBufferPointer()[k]);
+      }
+      const auto    size = gaussian.Reconstruction->GetLargestPossibleRegion().GetSize();
+      itk::Index<3> centre;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        centre[d] = static_cast<itk::IndexValueType>(size[d] / 2);
+      }
+      const auto rec =
+        writeSlices(out, "gaussian_reconstruction", gaussian.Reconstruction, centre, {}, anatomicalSlices(), 0.0, high);
+      const auto tru = writeSlices(out, "gaussian_truth", truthVolume, centre, {}, anatomicalSlices(), 0.0, high);
+      report.Section("Gaussian reconstruction of " + VertebraName(gaussianLevel),
+                     "Central slices of the voxelized reconstruction from the two X-rays (top) and of the truth, the "
+                     "CT vertebra's attenuation above water seen through the true pose on the same world grid "
+                     "(bottom), on one grey scale. PSNR " +
+                       FormatNumber(psnr, 2) + " dB, SSIM " + FormatNumber(ssim, 3) + "; " +
+                       std::to_string(gaussian.NumberOfGaussians) + " Gaussians.");
+      report.Figure(rec, { "reconstruction, sagittal", "reconstruction, coronal", "reconstruction, axial" });
+      report.Figure(tru, { "truth, sagittal", "truth, coronal", "truth, axial" });
+      return "PSNR " + FormatNumber(psnr, 1) + " dB, SSIM " + FormatNumber(ssim, 3);
+    });
+  }
+
+  // 8. 3D: vertebra surfaces in world space and off-screen renderings.
+#ifdef SPINEREG_HAVE_VISUALIZATION
+  if (vgcResult)
+  {
+    runStage("3D surfaces and renderings", [&]() {
+      const auto ctSurfaces = ExtractVertebraSurfaces(evalCase.Labels);
+      MakeDirectories(out + "/surfaces");
+      std::vector<SurfaceMesh> registered, atStart, atTruth, atUS;
+      for (const auto & s : ctSurfaces)
+      {
+        registered.push_back(SurfaceToWorld(s, vgcResult));
+        atStart.push_back(SurfaceToWorld(s, start));
+        atTruth.push_back(SurfaceToWorld(s, truth.Global));
+        if (usResult)
+        {
+          atUS.push_back(SurfaceToWorld(s, usResult));
+        }
+        const std::string base = out + "/surfaces/" + VertebraName(s.Label) + "_xray_vgc";
+        WriteSurface(registered.back(), base + ".vtp");
+        WriteSurface(registered.back(), base + ".stl");
+      }
+      std::string why;
+      report.Section("3D: registered vertebrae",
+                     "Vertebra surfaces from the label map (discrete flying edges, windowed-sinc smoothing, quadric "
+                     "decimation) placed in the X-ray world by the biplanar VGC result (the inverse of its "
+                     "world-to-CT transform): surfaces/<level>_xray_vgc.vtp and .stl open in ParaView or 3D Slicer "
+                     "in the X-rays' world frame.");
+      if (!OffScreenRenderingAvailable(&why))
+      {
+        report.Paragraph("3D renderings skipped: " + why + ".");
+        return std::to_string(ctSurfaces.size()) + " surfaces written, no renderings (" + why + ")";
+      }
+      const std::array<double, 3> colours[] = {
+        { { 0.90, 0.55, 0.45 } }, { { 0.55, 0.75, 0.90 } }, { { 0.60, 0.85, 0.55 } },
+        { { 0.90, 0.80, 0.45 } }, { { 0.75, 0.60, 0.90 } }, { { 0.55, 0.85, 0.80 } },
+      };
+      auto scene = [&](const std::vector<SurfaceMesh> & meshes, double opacity) {
+        std::vector<RenderedSurface> s;
+        for (size_t k = 0; k < meshes.size(); ++k)
+        {
+          RenderedSurface r;
+          r.Mesh = &meshes[k];
+          r.Colour = colours[k % 6];
+          r.Opacity = opacity;
+          s.push_back(r);
+        }
+        return s;
+      };
+      const auto     apCamera = CameraFromXRayView(views[0]);
+      const auto     size = views[0].GetSize();
+      const unsigned w = 380, h = static_cast<unsigned>(std::lround(380.0 * size[1] / size[0]));
+      WritePNG(RenderScene(scene(atStart, 1.0), {}, apCamera, w, h), out + "/render_ap_start.png");
+      WritePNG(RenderScene(scene(registered, 1.0), {}, apCamera, w, h), out + "/render_ap_vgc.png");
+      report.Figure({ "xray_ap.png", "render_ap_start.png", "render_ap_vgc.png" },
+                    { "AP X-ray",
+                      "vertebrae at the start pose, seen from the AP source",
+                      "vertebrae after biplanar VGC, seen from the AP source (compare with the X-ray)" });
+      if (usImage && usResult)
+      {
+        // Bright ultrasound echoes (the top 0.5% of the field of view) as the
+        // ultrasound's view of the bone surface, in the ultrasound world.
+        std::vector<float> values;
+        const float *      p = usImage->GetBufferPointer();
+        const size_t       n = usImage->GetBufferedRegion().GetNumberOfPixels();
+        for (size_t k = 0; k < n; ++k)
+        {
+          if (p[k] > 0.0f)
+          {
+            values.push_back(p[k]);
+          }
+        }
+        RenderedPoints echoes;
+        if (!values.empty())
+        {
+          std::nth_element(
+            values.begin(), values.begin() + static_cast<long>(0.995 * (values.size() - 1)), values.end());
+          const float threshold = values[static_cast<size_t>(0.995 * (values.size() - 1))];
+          itk::ImageRegionConstIteratorWithIndex<UltrasoundImageType> it(usImage, usImage->GetBufferedRegion());
+          for (; !it.IsAtEnd(); ++it)
+          {
+            if (it.Get() >= threshold && it.Get() > 0.0f)
+            {
+              itk::Point<double, 3> q;
+              usImage->TransformIndexToPhysicalPoint(it.GetIndex(), q);
+              echoes.Points.push_back(q);
+            }
+          }
+        }
+        echoes.Colour = { { 0.85, 0.1, 0.1 } };
+        echoes.PointSize = 4.0;
+        // Camera on the probe's side, looking along the beam at the spine.
+        RenderCamera probe;
+        probe.FocalPoint = worldCentre;
+        itk::Vector<double, 3> beam = usBeam;
+        beam.Normalize();
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          probe.Position[d] = worldCentre[d] - 500.0 * beam[d];
+        }
+        // Up: the world axis least aligned with the beam, made orthogonal to it.
+        itk::Vector<double, 3> up;
+        up.Fill(0.0);
+        unsigned axis = 0;
+        for (unsigned d = 1; d < 3; ++d)
+        {
+          if (std::abs(beam[d]) < std::abs(beam[axis]))
+          {
+            axis = d;
+          }
+        }
+        up[axis] = 1.0;
+        up -= (up * beam) * beam;
+        probe.ViewUp = up;
+        probe.ViewAngleDegrees = 20.0;
+        WritePNG(RenderScene(scene(atTruth, 0.6), { echoes }, probe, 380, 380), out + "/render_us_truth.png");
+        WritePNG(RenderScene(scene(atUS, 0.6), { echoes }, probe, 380, 380), out + "/render_us_lc2.png");
+        report.Section("3D: ultrasound bone echoes against the CT surfaces",
+                       "Red points: the brightest 0.5% of the ultrasound's field of view (" +
+                         std::to_string(echoes.Points.size()) +
+                         " voxels, mostly bone echoes), seen from the probe's side along the beam; the CT vertebra "
+                         "surfaces placed by the true pose (left) and by the LC2 rigid result (right).");
+        report.Figure({ "render_us_truth.png", "render_us_lc2.png" },
+                      { "CT surfaces at the true pose", "CT surfaces at the LC2 rigid result" });
+      }
+      return std::to_string(ctSurfaces.size()) + " surfaces written, renderings done";
+    });
+  }
+#else
+  report.Section("3D",
+                 "This spinereg was built without the Visualization module (VTK 9 not found): no surfaces "
+                 "or 3D renderings.");
+#endif
+
   report.Section("Summary");
   std::vector<std::vector<std::string>> rows;
   for (const auto & r : summary)
@@ -334,7 +856,7 @@ runDemo(const Arguments & a)
   std::cout << "\nSummary\n";
   for (const auto & r : summary)
   {
-    std::cout << "  " << std::left << std::setw(34) << r.Stage << std::setw(56) << r.Result << r.Time << "\n";
+    std::cout << "  " << std::left << std::setw(34) << r.Stage << std::setw(56) << r.Result << " " << r.Time << "\n";
   }
   std::cout << "\nspinereg demo: report written to " << out << "/report.html" << std::endl;
   return 0;

@@ -40,6 +40,66 @@ GradientMagnitude(const FloatImage2D * image);
 void
 WritePNG(const RGBImage2D * rgb, const std::string & fileName);
 
+/** Grey-level rendering with a fixed window: `low` maps to black, `high` to
+ * white (to show several images on one scale, e.g. a reconstruction beside
+ * its truth). */
+RGBImage2D::Pointer
+ToRGBWindow(const FloatImage2D * image, double low, double high);
+
+using FloatImage3D = itk::Image<float, 3>;
+
+/** One slice of a volume, normal to index axis `axis` (0, 1 or 2) at index
+ * `index` (clamped to the volume), as a 2D image oriented for display: for
+ * axis 2 the columns run along index x and the rows along index y; for axes 0
+ * and 1 the rows run along index z from its last slice to its first (so that
+ * superior is up in an LPS volume whose z grows superiorly). Spacing follows
+ * the two in-plane axes. */
+FloatImage2D::Pointer
+ExtractSlice(const FloatImage3D * volume, unsigned int axis, itk::IndexValueType index);
+
+/** The general form: the slice normal to index axis `axis` at `index`, with
+ * columns along index axis `columnAxis` and rows along `rowAxis` (the two
+ * others), rows from the last index to the first when `flipRows`. */
+FloatImage2D::Pointer
+ExtractSlice(const FloatImage3D * volume,
+             unsigned int         axis,
+             itk::IndexValueType  index,
+             unsigned int         columnAxis,
+             unsigned int         rowAxis,
+             bool                 flipRows);
+
+/** Nearest-neighbour magnification by an integer factor (small slices
+ * would otherwise be blurred by the browser). */
+RGBImage2D::Pointer
+Magnify(const RGBImage2D * rgb, unsigned int factor);
+
+/** 1 on the boundary pixels of {pixel > threshold} (inside pixels with an
+ * outside 4-neighbour), 0 elsewhere: a contour for OverlayEdges(.., 0.5, ..). */
+FloatImage2D::Pointer
+MaskContour(const FloatImage2D * image, double threshold);
+
+/** A grouped bar chart as inline SVG: one group per entry of `groups`, one
+ * bar per series (`values[s][g]`, NaN = no bar), with axes, ticks, a legend
+ * and the y-axis label. */
+std::string
+SvgBarChart(const std::vector<std::string> &         groups,
+            const std::vector<std::string> &         series,
+            const std::vector<std::vector<double>> & values,
+            const std::string &                      yLabel,
+            unsigned                                 width = 760,
+            unsigned                                 height = 300);
+
+/** Line plots as inline SVG: series s is the points (xs[s][k], ys[s][k]),
+ * with axes, ticks, a legend and axis labels. */
+std::string
+SvgLinePlot(const std::vector<std::string> &         series,
+            const std::vector<std::vector<double>> & xs,
+            const std::vector<std::vector<double>> & ys,
+            const std::string &                      xLabel,
+            const std::string &                      yLabel,
+            unsigned                                 width = 560,
+            unsigned                                 height = 300);
+
 /** A line plot (e.g. metric against evaluations) drawn into an RGB image,
  * with axes ticks marked by their values in the caption. */
 RGBImage2D::Pointer
@@ -59,6 +119,9 @@ public:
   /** Images side by side in one row, each with a caption; paths relative to the report. */
   void
   Figure(const std::vector<std::string> & images, const std::vector<std::string> & captions);
+  /** Inserts HTML as it is (e.g. an SvgBarChart), inside a figure with a caption. */
+  void
+  RawFigure(const std::string & html, const std::string & caption);
   void
   Write(const std::string & fileName) const;
 
