@@ -134,6 +134,14 @@ struct Trial
   double InPlaneTRE{ 0 };
   double Evaluations{ 0 };
   double CPUSeconds{ 0 };
+  // gaussian: mTRE over the vertebra's voxels (the success criterion), the
+  // reconstruction's quality, and the same start registered by VGR (--compare-vgr).
+  double VoxelTRE{ 0 };
+  double ReconSSIM{ 0 };
+  double ReconPSNR{ 0 };
+  double VgrVoxelTRE{ 0 };
+  double VgrSeconds{ 0 };
+  double VgrCPUSeconds{ 0 };
 };
 
 double
@@ -269,7 +277,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
     levels = { level };
     successMM = 2.0;
-    protocol = "Gaussian reconstruction + 3D/3D, vertebra " + VertebraName(level) + ", success = mTRE < 2 mm";
+    protocol = "Gaussian reconstruction + 3D/3D, vertebra " + VertebraName(level) +
+               ", success = mTRE over the vertebra's voxels < 2 mm";
   }
   else
   {
@@ -322,6 +331,39 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
   }
 
+  // gaussian: the preoperative part (prior fit, 3D/3D target) once for every
+  // trial (--prior caches the fit across runs), the truth vertebra, its voxels;
+  // with --compare-vgr the CT's gradient volume for VGR on the same vertebra.
+  GaussianRegistrationOptions        gaussianOptions;
+  GaussianVertebraPreparation        gaussianCT;
+  DensityImageType::Pointer          truthVertebra;
+  std::vector<itk::Point<double, 3>> vertebraVoxels;
+  const bool                         compareVGR = mode == "gaussian" && a.Has("compare-vgr");
+  PreparedXRayCT                     vgrCT;
+  XRayRegistrationOptions            vgrOptions;
+  vgrOptions.NumberOfThreads = threads;
+  if (mode == "gaussian")
+  {
+    if (threads > 0)
+    {
+      // The route's projectors, voxelizers and v4 metric take ITK's default thread count.
+      itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
+    }
+    gaussianCT = PrepareGaussianVertebra(c.CT, c.Labels, level, gaussianOptions, a.Get("prior", ""));
+    gaussianOptions.Prior = gaussianCT.Prior;
+    gaussianOptions.Target = gaussianCT.Target.GetPointer();
+    truthVertebra = gaussianCT.Target;
+    vertebraVoxels = LabelVoxelPoints(c.Labels, level, 1);
+    if (vertebraVoxels.size() > 20000)
+    {
+      vertebraVoxels = LabelVoxelPoints(c.Labels, level, static_cast<unsigned>(vertebraVoxels.size() / 20000 + 1));
+    }
+    if (compareVGR)
+    {
+      vgrCT = PrepareXRayCT(c.CT, c.Labels, level, vgrOptions, false);
+    }
+  }
+
   std::mt19937             rng(static_cast<unsigned>(seed));
   std::vector<Trial>       results;
   ProgressPrinter::Pointer progress = ProgressPrinter::New();
@@ -359,10 +401,24 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
     else
     {
-      GaussianRegistrationOptions o;
-      estimate = RegisterGaussian(c.CT, c.Labels, level, xrays, views, start, o).Transform;
+      const auto r = RegisterGaussian(c.CT, c.Labels, level, xrays, views, start, gaussianOptions);
+      estimate = r.Transform;
+      trial.CPUSeconds = r.ReconstructionCPUSeconds + r.RegistrationCPUSeconds;
+      trial.Evaluations = r.Evaluations;
+      trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, vertebraVoxels);
+      const auto q = ComputeReconstructionQuality(r.Reconstruction, reference, truthVertebra);
+      trial.ReconSSIM = q.SSIM;
+      trial.ReconPSNR = q.PSNR;
+      if (compareVGR)
+      {
+        const auto v = RegisterXRay(
+          vgrCT, xrays, views, XRayRegistrationMethodEnum::VGR, XRayOptimizerEnum::BestNeighbor, start, vgrOptions);
+        trial.VgrVoxelTRE = MeanTargetRegistrationError(v.Transform, reference, vertebraVoxels);
+        trial.VgrSeconds = v.Seconds;
+        trial.VgrCPUSeconds = v.CPUSeconds;
+      }
     }
-    trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() - trial.VgrSeconds;
     trial.TRE = VertebraTREs(c, estimate, levels);
     trial.Success = true;
     for (double e : trial.TRE)
@@ -372,6 +428,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
     if (mode != "us")
     {
       trial.Success = mean(trial.TRE) < successMM;
+    }
+    if (mode == "gaussian")
+    {
+      trial.Success = trial.VoxelTRE < successMM;
     }
     results.push_back(trial);
     progress->Report(double(t + 1) / trials);
@@ -511,6 +571,96 @@ runEvaluate(const Arguments & a, const std::string & mode)
       j["trial_in_plane_tre"].push_back(r.InPlaneTRE);
     }
   }
+  if (mode == "gaussian")
+  {
+    // The RadGS-Reg table, and on the same starts the biplanar VGR registration of the vertebra.
+    std::vector<double> vt, ss, ps, cpu, ev, vvt, vsec, vcpu;
+    size_t              vgrOK = 0;
+    double              capture = 0, vgrCapture = 0;
+    for (const auto & r : results)
+    {
+      vt.push_back(r.VoxelTRE);
+      ss.push_back(r.ReconSSIM);
+      ps.push_back(r.ReconPSNR);
+      cpu.push_back(r.CPUSeconds);
+      ev.push_back(r.Evaluations);
+      vvt.push_back(r.VgrVoxelTRE);
+      vsec.push_back(r.VgrSeconds);
+      vcpu.push_back(r.VgrCPUSeconds);
+      vgrOK += r.VgrVoxelTRE < successMM ? 1 : 0;
+      if (r.Success)
+      {
+        capture = std::max(capture, r.InitialTRE);
+      }
+      if (compareVGR && r.VgrVoxelTRE < successMM)
+      {
+        vgrCapture = std::max(vgrCapture, r.InitialTRE);
+      }
+    }
+    const std::string vgrCol = compareVGR ? " VGR (biplanar, best-neighbour) |" : "";
+    const std::string vgrSep = compareVGR ? "---|" : "";
+    auto              cell = [&](const std::string & s) { return compareVGR ? " " + s + " |" : std::string(); };
+    md << "\n| Gaussian route (and VGR on the same starts) | RadGS-Reg (prior refinement + 3D/3D) |" << vgrCol
+       << "\n|---|---|" << vgrSep << "\n"
+       << "| success (mTRE over the vertebra's voxels < " << FormatNumber(successMM, 0) << " mm) | "
+       << FormatNumber(100.0 * successes / trials, 1) << " % |" << cell(FormatNumber(100.0 * vgrOK / trials, 1) + " %")
+       << "\n"
+       << "| mTRE over the vertebra's voxels mean (std) | " << FormatNumber(mean(vt), 2) << " ("
+       << FormatNumber(stddev(vt), 2) << ") mm |"
+       << cell(FormatNumber(mean(vvt), 2) + " (" + FormatNumber(stddev(vvt), 2) + ") mm") << "\n"
+       << "| median mTRE | " << FormatNumber(median(vt), 2) << " mm |" << cell(FormatNumber(median(vvt), 2) + " mm")
+       << "\n"
+       << "| capture range (largest initial TRE of a success) | " << FormatNumber(capture, 2) << " mm |"
+       << cell(FormatNumber(vgrCapture, 2) + " mm") << "\n"
+       << "| reconstruction SSIM mean (std) | " << FormatNumber(mean(ss), 3) << " (" << FormatNumber(stddev(ss), 3)
+       << ") |" << cell("-") << "\n"
+       << "| reconstruction PSNR mean (std) | " << FormatNumber(mean(ps), 2) << " (" << FormatNumber(stddev(ps), 2)
+       << ") dB |" << cell("-") << "\n"
+       << "| time per vertebra, wall mean (median) | " << FormatNumber(mean(seconds), 3) << " ("
+       << FormatNumber(median(seconds), 3) << ") s |"
+       << cell(FormatNumber(mean(vsec), 3) + " (" + FormatNumber(median(vsec), 3) + ") s") << "\n"
+       << "| time per vertebra, CPU (all threads) mean (median) | " << FormatNumber(mean(cpu), 3) << " ("
+       << FormatNumber(median(cpu), 3) << ") s |"
+       << cell(FormatNumber(mean(vcpu), 3) + " (" + FormatNumber(median(vcpu), 3) + ") s") << "\n"
+       << "| mean evaluations (renders + 3D/3D iterations) | " << FormatNumber(mean(ev), 0) << " |" << cell("-") << "\n"
+       << "| preoperative (once, not in the times) | prior " << (gaussianCT.PriorFromFile ? "read" : "fitted") << ", "
+       << gaussianCT.Prior.GetNumberOfGaussians() << " Gaussians, " << FormatNumber(gaussianCT.Seconds, 2) << " s |"
+       << cell(compareVGR ? "gradient volume " + FormatNumber(vgrCT.Seconds, 2) + " s" : "") << "\n"
+       << "\nThreads asked: " << threads << " (0 = all cores). Wall time counts a busy machine's waits; CPU time is "
+       << "the process's processor time during the registration.\n";
+    j["voxel_tre_mean"] = mean(vt);
+    j["voxel_tre_std"] = stddev(vt);
+    j["voxel_tre_median"] = median(vt);
+    j["capture_range_mm"] = capture;
+    j["reconstruction_ssim_mean"] = mean(ss);
+    j["reconstruction_ssim_std"] = stddev(ss);
+    j["reconstruction_psnr_mean"] = mean(ps);
+    j["reconstruction_psnr_std"] = stddev(ps);
+    j["cpu_seconds_mean"] = mean(cpu);
+    j["cpu_seconds_median"] = median(cpu);
+    j["seconds_median"] = median(seconds);
+    j["evaluations_mean"] = mean(ev);
+    j["number_of_gaussians"] = gaussianCT.Prior.GetNumberOfGaussians();
+    j["preparation_seconds"] = gaussianCT.Seconds;
+    for (const auto & r : results)
+    {
+      j["trial_voxel_tre"].push_back(r.VoxelTRE);
+      j["trial_reconstruction_ssim"].push_back(r.ReconSSIM);
+      j["trial_cpu_seconds"].push_back(r.CPUSeconds);
+    }
+    if (compareVGR)
+    {
+      j["vgr"] = { { "success_rate", double(vgrOK) / trials },
+                   { "voxel_tre_mean", mean(vvt) },
+                   { "voxel_tre_std", stddev(vvt) },
+                   { "voxel_tre_median", median(vvt) },
+                   { "capture_range_mm", vgrCapture },
+                   { "seconds_mean", mean(vsec) },
+                   { "cpu_seconds_mean", mean(vcpu) },
+                   { "preparation_seconds", vgrCT.Seconds },
+                   { "trial_voxel_tre", vvt } };
+    }
+  }
   std::cout << md.str();
   if (a.Has("out"))
   {
@@ -542,6 +692,8 @@ AddEvaluateCommand(CommandList & commands)
     { "optimizer", "NAME", "xray: best-neighbor, cmaes or powell", false, false, "best-neighbor" },
     { "level", "L3", "register one vertebra (xray, gaussian)", false, false, "xray: all; gaussian: the middle one" },
     { "threads", "N", "threads per registration", false, false, "0 = all cores" },
+    { "compare-vgr", "", "gaussian: also register every start by biplanar VGR (same vertebra)", false },
+    { "prior", "P.radgs", "gaussian: prior cache, read when it exists, else fitted and written", false },
     { "out", "TABLE.md", "write the table as Markdown", false },
     { "json", "TABLE.json", "write the results as JSON", false },
   };

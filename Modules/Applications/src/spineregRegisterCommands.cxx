@@ -267,7 +267,14 @@ runRegisterGaussian(const Arguments & a)
     throw UsageError("register-gaussian needs exactly two views (AP and lateral)");
   }
   GaussianRegistrationOptions options;
-  const auto                  result = RegisterGaussian(in.CT, in.Labels, in.Level, xrays, views, in.Init, options);
+  // The preoperative part (prior fit, 3D/3D target) once per CT vertebra: --prior caches the fit.
+  const auto prep = PrepareGaussianVertebra(in.CT, in.Labels, in.Level, options, a.Get("prior", ""));
+  options.Prior = prep.Prior;
+  options.Target = prep.Target.GetPointer();
+  auto result = RegisterGaussian(in.CT, in.Labels, in.Level, xrays, views, in.Init, options);
+  result.PriorSeconds = prep.Seconds;
+  result.PriorPSNR = prep.PriorPSNR;
+  result.PriorSSIM = prep.PriorSSIM;
   if (a.Has("reconstruction"))
   {
     WriteImageAtomic(result.Reconstruction.GetPointer(), a.Get("reconstruction"));
@@ -287,6 +294,9 @@ runRegisterGaussian(const Arguments & a)
     r.Extra["prior_seconds"] = result.PriorSeconds;
     r.Extra["prior_psnr"] = result.PriorPSNR;
     r.Extra["prior_ssim"] = result.PriorSSIM;
+    r.Extra["prior_from_file"] = prep.PriorFromFile ? 1.0 : 0.0;
+    r.Extra["reconstruction_cpu_seconds"] = result.ReconstructionCPUSeconds;
+    r.Extra["registration_cpu_seconds"] = result.RegistrationCPUSeconds;
     r.Extra["number_of_gaussians"] = result.NumberOfGaussians;
     r.Extra["projection_ssim"] = result.ProjectionSSIM;
     WriteReportJSON(a.Get("report"), r);
@@ -367,6 +377,12 @@ AddRegisterCommands(CommandList & commands)
       { "out", "T", "output transform", true },
       { "reconstruction", "R.nii.gz", "write the voxelized reconstruction (world grid)", false },
       { "report", "R.json", "write a JSON report", false },
+      { "prior",
+        "P.radgs",
+        "the vertebra's Gaussian prior: read when the file exists, else fitted and written there",
+        false,
+        false,
+        "fitted, not kept" },
     };
     c.Run = runRegisterGaussian;
     commands.push_back(c);

@@ -125,3 +125,24 @@ spinereg_cli_test(EvaluateGroupwiseMissingCase fail - ${_sr} evaluate groupwise 
 foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
+
+# Gaussian route: register-gaussian fits the prior and caches it (--prior), a second run reads it,
+# a file that is no prior is refused; evaluate gaussian with the VGR comparison.
+spinereg_cli_test(RegisterGaussianFitsPrior ok ${_w}/gs_prior.radgs ${_sr} register-gaussian --ct ${_w}/case/ct.nii.gz
+  --labels ${_w}/case/labels.nii.gz --level L3 --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json
+  --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json --prior ${_w}/gs_prior.radgs --out ${_w}/gs.tfm
+  --report ${_w}/gs_report.json)
+spinereg_cli_test(RegisterGaussianReadsPrior ok ${_w}/gs2.tfm ${_sr} register-gaussian --ct ${_w}/case/ct.nii.gz
+  --labels ${_w}/case/labels.nii.gz --level L3 --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json
+  --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json --prior ${_w}/gs_prior.radgs --out ${_w}/gs2.tfm
+  --reconstruction ${_w}/gs2_recon.nii.gz)
+spinereg_cli_test(RegisterGaussianBadPrior fail ${_w}/gs_bad.tfm ${_sr} register-gaussian --ct ${_w}/case/ct.nii.gz
+  --labels ${_w}/case/labels.nii.gz --level L3 --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json
+  --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json --prior ${_w}/not_an_image.nii.gz --out ${_w}/gs_bad.tfm)
+spinereg_cli_test(EvaluateGaussianCompareVGR ok ${_w}/eval_gs.md ${_sr} evaluate gaussian --data ${_w}/case --level L3
+  --trials 1 --prior ${_w}/gs_prior.radgs --compare-vgr --out ${_w}/eval_gs.md --json ${_w}/eval_gs.json)
+foreach(_t RegisterGaussianFitsPrior RegisterGaussianReadsPrior RegisterGaussianBadPrior EvaluateGaussianCompareVGR)
+  set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
+endforeach()
+set_tests_properties(SpineRegApplications.CLI.RegisterGaussianReadsPrior SpineRegApplications.CLI.EvaluateGaussianCompareVGR
+  PROPERTIES DEPENDS SpineRegApplications.CLI.RegisterGaussianFitsPrior)
