@@ -1,0 +1,123 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+// Example 04: rigid CT-to-ultrasound registration with LC2.
+//
+// Linear Correlation of Linear Combination (LC2, Wein 2008; Gill 2009 for the
+// spine) asks how well the ultrasound U can be written, voxel by voxel, as
+// alpha p + beta R' + gamma: a linear combination of the mapped CT p and the
+// simulated reflection R' of example 03. alpha, beta and gamma are fitted by
+// least squares at every evaluation, so LC2 = 1 - residual / variance is
+// invariant to the unknown gain and contrast of the scanner. Rigid
+// registration searches the 6 pose parameters that maximise it (SpineReg
+// minimises -LC2), coarse grid first.
+//
+// This example reports what the method gets on the phantom, honestly: the
+// metric always improves, but on this data the LC2 optimum need not be at the
+// true pose (see the printed TRE).
+//
+// Usage: Example04_RigidLC2Registration [caseDir] [result.tfm]
+#include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegPhantomCase.h"
+#include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
+#include "itkUltrasoundAcquisitionSimulator.h"
+
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+
+using namespace itk::spinereg;
+
+int
+main(int argc, char * argv[])
+{
+  const std::string caseDir = argc > 1 ? argv[1] : "case";
+  const std::string output = argc > 2 ? argv[2] : "us_rigid.tfm";
+  try
+  {
+    // 1. The data: CT, labels, 3D ultrasound and its beam direction, truth.
+    if (!FileIsReadable(caseDir + "/us.nii.gz"))
+    {
+      PhantomCaseOptions phantom;
+      phantom.Preset = "small";
+      phantom.Seed = 4;
+      WritePhantomCase(caseDir, phantom);
+      WriteUltrasoundCase(caseDir, phantom);
+    }
+    auto            ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
+    auto            labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
+    auto            us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
+    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
+    nlohmann::json  probe;
+    std::ifstream(caseDir + "/us.json") >> probe;
+    itk::Vector<double, 3> beam;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      beam[d] = probe.at("beam_direction").at(d).get<double>();
+    }
+
+    // 2. A start 5 mm / 4 degrees away from the truth, about the spine's centre.
+    const auto            info = ComputeLabelInfo(labels);
+    itk::Point<double, 3> centreCT;
+    centreCT.Fill(0.0);
+    for (const auto & i : info)
+    {
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        centreCT[d] += i.Centroid[d] / info.size();
+      }
+    }
+    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    const double deg = itk::Math::pi / 180.0;
+    auto         start =
+      ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, 2 * deg, 4 * deg, -3 * deg, -4.0, 3.0, 2.0));
+    auto meanTRE = [&](const RigidTransformType * estimate) {
+      double sum = 0.0;
+      for (const auto & i : info)
+      {
+        auto          inverse = InvertRigid(truth.Global);
+        PointListType corners;
+        for (const auto & c : i.Corners)
+        {
+          corners.push_back(inverse->TransformPoint(c));
+        }
+        sum += ComputeTargetRegistrationError(estimate, truth.Global, corners) / info.size();
+      }
+      return sum;
+    };
+
+    // 3. Register with the module's defaults: coarse-to-fine evaluation grids,
+    //    a seeded optimiser (the run is reproducible) and the Gill 2009
+    //    simulation constants; the stop reason names the optimiser. The labels only give the rotation
+    //    centre (the spine's centroid).
+    UltrasoundRigidRegistrationOptions options;
+    const auto                         result = RegisterUltrasoundRigid(ct, us, beam, labels, start, options);
+    std::cout << std::fixed << std::setprecision(3);
+    std::cout << "-LC2 (lower is better): " << result.MetricInitial << " -> " << result.MetricFinal << " after "
+              << result.Evaluations << " evaluations, " << result.Seconds << " s; stop: " << result.StopReason << "\n";
+    std::cout << "mean TRE over the vertebrae: " << meanTRE(start) << " mm at the start, " << meanTRE(result.Transform)
+              << " mm after registration\n";
+    if (result.MetricFinal < result.MetricInitial)
+    {
+      std::cout << "LC2 improved\n";
+    }
+
+    // 4. The result maps ultrasound world points to the CT.
+    WriteTransformAtomic(result.Transform, output);
+    std::cout << "wrote " << output << "\n";
+  }
+  catch (const std::exception & e)
+  {
+    std::cerr << "Example04_RigidLC2Registration: " << e.what() << std::endl;
+    return 1;
+  }
+  return 0;
+}
