@@ -14,7 +14,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 # and make the rendering tests fail rather than skip when it is there.
 display=()
 if [ -z "${DISPLAY:-}" ] && command -v xvfb-run >/dev/null 2>&1; then
-  display=(xvfb-run -a -s "-screen 0 1280x1024x24")
+  display=(xvfb-run -a -s "-screen 0 1280x1024x24 -noreset")
 fi
 if [ -n "${DISPLAY:-}" ] || [ ${#display[@]} -gt 0 ]; then
   export SPINEREG_REQUIRE_RENDERING=1

@@ -56,7 +56,9 @@ struct RenderedPoints
 
 /** True if this process can open an off-screen OpenGL render window. With
  * Debian's VTK 9.1 (X11 only, no OSMesa/EGL) that needs an X display: run
- * under `xvfb-run` on a machine without one. `why` receives the reason when
+ * under `xvfb-run -s "-noreset"` on a machine without one (without -noreset
+ * the server resets whenever its last client leaves; the check retries for a
+ * few seconds). `why` receives the reason when
  * false. Never aborts (VTK would, on a missing display). */
 SpineRegVisualization_EXPORT bool
 OffScreenRenderingAvailable(std::string * why = nullptr);

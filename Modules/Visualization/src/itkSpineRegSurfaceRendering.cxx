@@ -26,8 +26,10 @@
 #  include <X11/Xlib.h>
 #endif
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <thread>
 
 namespace itk
 {
@@ -60,7 +62,17 @@ OffScreenRenderingAvailable(std::string * why)
     }
     return false;
   }
-  Display * d = XOpenDisplay(nullptr);
+  // An X server resets when its last client disconnects (Xvfb without
+  // -noreset) and refuses connections meanwhile: retry for up to 3 s.
+  Display * d = nullptr;
+  for (int attempt = 0; attempt < 30 && !d; ++attempt)
+  {
+    d = XOpenDisplay(nullptr);
+    if (!d)
+    {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  }
   if (!d)
   {
     if (why)
