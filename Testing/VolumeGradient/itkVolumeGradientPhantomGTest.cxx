@@ -159,6 +159,7 @@ RecoverPhantom(XRayRegistrationMethodEnum method, unsigned nViews, int level)
   o.CoarsePixelMM = 4.0; // the small preset's detector has 3.2 mm pixels
   o.FinePixelMM = 3.2;
   o.SmoothingSigmaMM = { 4.0, 2.0 };
+  o.InitialStep = { 4.0, 1.0 };
   auto r = RegisterXRay(
     C.ct, level ? C.labels.GetPointer() : nullptr, level, xr, vw, method, XRayOptimizerEnum::BestNeighbor, init, o);
   PointListType corners;

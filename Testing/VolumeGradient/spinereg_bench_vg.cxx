@@ -33,6 +33,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -152,9 +153,12 @@ TimeEvaluation(const itk::VolumeGradientImageToImageMetric * m, unsigned threads
   {
     auto q = p;
     q[3] += 0.01 * r;
-    auto a = Clock::now();
+    auto          a = Clock::now();
+    const clock_t c = std::clock();
     (void)m->EvaluateAt(q, threads);
-    t.push_back(Seconds(a));
+    // one thread: the processor time (what an idle core takes; the wall clock
+    // on a shared, busy machine overstates it); several: the wall clock
+    t.push_back(threads == 1 ? static_cast<double>(std::clock() - c) / CLOCKS_PER_SEC : Seconds(a));
   }
   return Median(t);
 }
@@ -278,7 +282,7 @@ main(int argc, char * argv[])
               << " MiB" << std::endl;
 
     // --- VGC cost against the number of voxels
-    std::cout << "\n## VGC evaluation cost against significant voxels (one view, 1 thread)\n"
+    std::cout << "\n## VGC evaluation cost against significant voxels (one view, 1 thread, CPU time)\n"
               << "| fraction | voxels | ms per evaluation | ns per voxel |\n|---|---|---|---|\n";
     for (double f : { 0.01, 0.02, 0.05, 0.1, 0.15, 0.3 })
     {

@@ -70,6 +70,12 @@ struct XRayRegistrationOptions
    * edge pairs and puts the optimum within 0.05 mm of the truth
    * (Testing/VolumeGradient/spinereg_vg_bias). */
   double SignificantVoxelFraction{ 0.15 };
+  /** VGC and NVGC, every stage but the last (the coarse ones): only the
+   * strongest voxels, this fraction of the eligible ones (at most
+   * SignificantVoxelFraction). The outer cortical edges alone give the wider
+   * capture range; the last stage uses every significant voxel for an unbiased
+   * optimum. */
+  double CoarseSignificantVoxelFraction{ 0.05 };
   /** Mask dilation (voxels) around the chosen vertebra. */
   unsigned int MaskDilationRadius{ 2 };
   /** Similarity for VRT, VGR and NVGC. */
@@ -82,7 +88,12 @@ struct XRayRegistrationOptions
   std::vector<double> SmoothingSigmaMM{ 2.0, 0.75 };
   double              CoarsePixelMM{ 4.0 };
   double              FinePixelMM{ 2.0 };
-  /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree). */
+  /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree). These
+   * defaults suit one vertebra or a small object; for the whole lumbar spine
+   * (about 180 mm long) from +-10 mm / +-10 degree starts a wider first stage,
+   * SmoothingSigmaMM {4, 2, 0.75} with InitialStep {8, 4, 1}, captured 18 of
+   * 20 starts instead of 15 (`spinereg evaluate xray` uses it for the whole
+   * spine). */
   std::vector<double> InitialStep{ 4.0, 1.0 };
   /** Final step (1 = 1 mm / 1 degree). */
   double MinimumStep{ 0.05 };
@@ -111,6 +122,10 @@ struct XRayRegistrationOptions
 struct PreparedXRayCT
 {
   GradientVolume::ConstPointer Volume;
+  /** The same volume restricted to the strongest voxels
+   * (CoarseSignificantVoxelFraction of the eligible ones), for the coarse
+   * stages of VGC and NVGC; shares the dense images and the octree. */
+  GradientVolume::ConstPointer CoarseVolume;
   /** Centroid of the registered region (the labelled vertebra, every label,
    * or the CT's centre without labels), in CT space. */
   Point<double, 3> CentroidCT;

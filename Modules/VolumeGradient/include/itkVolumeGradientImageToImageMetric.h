@@ -225,6 +225,7 @@ private:
     XRayImageType::ConstPointer XRay;     // as given
     XRayViewGeometry            Compared; // shrunk view (VRT/VGR/NVGC)
     std::vector<float>          Xu, Xv;   // full-resolution X-ray gradients (VGC)
+    std::vector<float>          Xuv;      // the same interleaved (u, v per pixel): one cache line per splat
     std::vector<float>          Cu, Cv;   // compared-detector X-ray gradients
     double                      VGCNormalisation{ 1.0 };
   };

@@ -18,6 +18,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <cmath>
@@ -196,6 +197,40 @@ PrepareXRayCT(const CTImageType *             ct,
   }
   gvf->Update();
   p.Volume = gvf->GetGradientVolume();
+  {
+    // The coarse stages' subset: the strongest voxels, in the same raster order.
+    const auto & all = p.Volume->Voxels;
+    const double wanted = std::min(options.CoarseSignificantVoxelFraction, options.SignificantVoxelFraction) *
+                          static_cast<double>(p.Volume->NumberOfEligibleVoxels);
+    const SizeValueType keep =
+      std::max<SizeValueType>(1, std::min<SizeValueType>(all.size(), static_cast<SizeValueType>(wanted)));
+    std::vector<float> mag(all.size());
+    for (size_t k = 0; k < all.size(); ++k)
+    {
+      const auto & g = all[k].Gradient;
+      mag[k] = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+    }
+    std::vector<float> sorted = mag;
+    std::nth_element(sorted.begin(), sorted.begin() + (all.size() - keep), sorted.end());
+    const float cut = sorted[all.size() - keep];
+    auto        coarse = GradientVolume::New();
+    coarse->GradientImage = p.Volume->GradientImage;
+    coarse->AttenuationImage = p.Volume->AttenuationImage;
+    coarse->Octree = p.Volume->Octree;
+    coarse->Threshold = std::sqrt(static_cast<double>(cut));
+    coarse->MaximumMagnitude = p.Volume->MaximumMagnitude;
+    coarse->NumberOfEligibleVoxels = p.Volume->NumberOfEligibleVoxels;
+    coarse->DenseGradientMemorySize = p.Volume->DenseGradientMemorySize;
+    coarse->Voxels.reserve(keep);
+    for (size_t k = 0; k < all.size(); ++k)
+    {
+      if (mag[k] >= cut)
+      {
+        coarse->Voxels.push_back(all[k]);
+      }
+    }
+    p.CoarseVolume = coarse;
+  }
   p.WindowMinimumHU = options.WindowMinimumHU;
   p.WindowMaximumHU = options.WindowMaximumHU;
   p.MuWater = options.MuWater;
@@ -391,8 +426,10 @@ MakeStageMetrics(const PreparedXRayCT &                                 prepared
   std::vector<VolumeGradientImageToImageMetric::Pointer> metrics;
   for (size_t s = 0; s < options.SmoothingSigmaMM.size(); ++s)
   {
-    auto metric = VolumeGradientImageToImageMetric::New();
-    metric->SetGradientVolume(prepared.Volume);
+    auto       metric = VolumeGradientImageToImageMetric::New();
+    const bool splat = method == XRayRegistrationMethodEnum::VGC || method == XRayRegistrationMethodEnum::NormalizedVGC;
+    const bool coarse = s + 1 < options.SmoothingSigmaMM.size() && prepared.CoarseVolume;
+    metric->SetGradientVolume(splat && coarse ? prepared.CoarseVolume : prepared.Volume);
     metric->SetTransform(T);
     metric->SetMode(ToMode(method));
     metric->SetSimilarity(options.Similarity);

@@ -322,6 +322,12 @@ VolumeGradientImageToImageMetric::Initialize()
     vd.View.CheckImageMatches(vd.XRay, "X-ray of view " + std::to_string(k));
     CheckImageIsUsable(vd.XRay.GetPointer(), "X-ray of view " + std::to_string(k));
     GradientsOf(vd.XRay, vd.View, m_XRaySmoothingSigma, vd.Xu, vd.Xv, k);
+    vd.Xuv.resize(2 * vd.Xu.size());
+    for (size_t i = 0; i < vd.Xu.size(); ++i)
+    {
+      vd.Xuv[2 * i] = vd.Xu[i];
+      vd.Xuv[2 * i + 1] = vd.Xv[i];
+    }
     double ss = 0.0;
     for (size_t i = 0; i < vd.Xu.size(); ++i)
     {
@@ -417,8 +423,7 @@ VolumeGradientImageToImageMetric::SplatVGC(const ViewData &      vd,
   const SizeValueType     nChunks = (nvox + chunk - 1) / chunk;
   const unsigned          stride = 1 + (withD ? np : 0);
   std::vector<double>     partial(nChunks * stride, 0.0);
-  const float *           Xu = vd.Xu.data();
-  const float *           Xv = vd.Xv.data();
+  const float *           Xuv = vd.Xuv.data();
   ParallelChunks(nChunks, workUnits, [&](SizeValueType c) {
     double *            acc = partial.data() + c * stride;
     const SizeValueType end = std::min(nvox, (c + 1) * chunk);
@@ -444,16 +449,17 @@ VolumeGradientImageToImageMetric::SplatVGC(const ViewData &      vd,
       long j0 = std::min<long>(static_cast<long>(pj), nv - 2);
       i0 = std::max<long>(i0, 0);
       j0 = std::max<long>(j0, 0);
-      const double fx = pi - i0, fy = pj - j0;
-      const long   o = j0 * nu + i0;
-      const double u00 = Xu[o], u10 = Xu[o + 1], u01 = Xu[o + nu], u11 = Xu[o + nu + 1];
-      const double v00 = Xv[o], v10 = Xv[o + 1], v01 = Xv[o + nu], v11 = Xv[o + nu + 1];
-      const double xu = (1 - fy) * ((1 - fx) * u00 + fx * u10) + fy * ((1 - fx) * u01 + fx * u11);
-      const double xv = (1 - fy) * ((1 - fx) * v00 + fx * v10) + fy * ((1 - fx) * v01 + fx * v11);
-      const double g[3] = { v.Gradient[0], v.Gradient[1], v.Gradient[2] };
-      const double gu = g[0] * s.AU[0] + g[1] * s.AU[1] + g[2] * s.AU[2];
-      const double gv = g[0] * s.AV[0] + g[1] * s.AV[1] + g[2] * s.AV[2];
-      const double inner = gu * xu + gv * xv;
+      const double  fx = pi - i0, fy = pj - j0;
+      const float * r0 = Xuv + 2 * (j0 * nu + i0); // (u, v) of pixels (i0, j0) and (i0 + 1, j0)
+      const float * r1 = r0 + 2 * nu;              // the row below
+      const double  u00 = r0[0], u10 = r0[2], u01 = r1[0], u11 = r1[2];
+      const double  v00 = r0[1], v10 = r0[3], v01 = r1[1], v11 = r1[3];
+      const double  xu = (1 - fy) * ((1 - fx) * u00 + fx * u10) + fy * ((1 - fx) * u01 + fx * u11);
+      const double  xv = (1 - fy) * ((1 - fx) * v00 + fx * v10) + fy * ((1 - fx) * v01 + fx * v11);
+      const double  g[3] = { v.Gradient[0], v.Gradient[1], v.Gradient[2] };
+      const double  gu = g[0] * s.AU[0] + g[1] * s.AU[1] + g[2] * s.AU[2];
+      const double  gv = g[0] * s.AV[0] + g[1] * s.AV[1] + g[2] * s.AV[2];
+      const double  inner = gu * xu + gv * xv;
       acc[0] += h[2] * inner;
       if (withD)
       {
