@@ -21,6 +21,9 @@
 // truth.json). --prior reads the prior from FILE when it exists and otherwise
 // fits it and writes it there (the prior is a property of the CT vertebra:
 // fitted once, reused across runs); --throughput 0 skips the throughput part.
+// Option overrides for experiments: --pose-iterations N, --refine-iterations N,
+// --pose-coarse-factor F, --pose-blur MM, --registration-iterations N,
+// --sampling P, --coarse-shrink F (0 = one level), --lattice MM (prior fit).
 
 #include "itkRadiativeGaussianProjector.h"
 #include "itkRadiativeGaussianRegistration.h"
@@ -91,7 +94,8 @@ main(int argc, char * argv[])
   std::string priorFile;
   bool        throughput = true;
   // Option overrides (negative = keep the default).
-  double poseIters = -1, refineIters = -1, regIters = -1, sampling = -1, coarse = -1, shrink0 = -1, lattice = -1;
+  double poseIters = -1, refineIters = -1, regIters = -1, sampling = -1, coarse = -1, shrink0 = -1, lattice = -1,
+         blur = -1;
   for (int a = 1; a + 1 < argc; a += 2)
   {
     const std::string k = argv[a];
@@ -123,6 +127,8 @@ main(int argc, char * argv[])
       coarse = std::atof(argv[a + 1]);
     else if (k == "--coarse-shrink")
       shrink0 = std::atof(argv[a + 1]);
+    else if (k == "--pose-blur")
+      blur = std::atof(argv[a + 1]);
     else if (k == "--lattice")
       lattice = std::atof(argv[a + 1]);
     else
@@ -193,6 +199,8 @@ main(int argc, char * argv[])
     }
     else if (shrink0 > 0)
       options.Registration.ShrinkFactors[0] = static_cast<unsigned>(shrink0);
+    if (blur >= 0)
+      options.Reconstruction.PoseBlurMM = blur;
     if (lattice > 0)
       options.PriorFit.LatticeSpacing = lattice;
     auto                         t0 = Clock::now();
