@@ -4,11 +4,19 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg_gw_scan CASE_DIR: LC2 of the recomposed CT at the case's global
-// (rigid) pose and at its true per-vertebra poses, on evaluation grids
-// 1, 2 and 4 times coarser than the ultrasound (diagnosis: where the
-// groupwise similarity's optimum lies on a phantom case).
+// spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background]: LC2 of the
+// recomposed CT at the case's global (rigid) pose and at its true
+// per-vertebra poses, on evaluation grids 1, 2 and 4 times coarser than the
+// ultrasound, and the rigid LC2Metric at the global pose (the whole CT, no
+// compositing) for comparison (diagnosis: where the groupwise similarity's
+// optimum lies on a phantom case). --margin: box margin (default 3 mm);
+// --fill: a fixed fill value instead of the automatic one; --smooth: coarse
+// grids sample a CT smoothed by F (s - 1) ultrasound voxels (as the
+// registration's CoarseSmoothingFactor; default 0.5); --background: the soft
+// tissue stays at the global pose, each block carries only its vertebra.
 #include "itkGroupwiseLC2Metric.h"
+#include "itkLC2Metric.h"
+#include "itkSmoothingRecursiveGaussianImageFilter.h"
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
@@ -25,12 +33,39 @@ main(int argc, char * argv[])
   using namespace itk::spinereg;
   if (argc < 2)
   {
-    std::cerr << "usage: spinereg_gw_scan CASE_DIR" << std::endl;
+    std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background]" << std::endl;
     return 2;
   }
   try
   {
-    const std::string      dir = argv[1];
+    const std::string dir = argv[1];
+    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5;
+    bool              fixedFill = false, background = false;
+    for (int i = 2; i < argc; ++i)
+    {
+      const std::string k = argv[i];
+      if (k == "--background")
+      {
+        background = true;
+        continue;
+      }
+      if (i + 1 >= argc)
+      {
+        throw std::runtime_error(k + " needs a value");
+      }
+      const double v = std::stod(argv[++i]);
+      if (k == "--margin")
+        margin = v;
+      else if (k == "--fill")
+      {
+        fill = v;
+        fixedFill = true;
+      }
+      else if (k == "--smooth")
+        smoothFactor = v;
+      else
+        throw std::runtime_error("unknown option " + k);
+    }
     auto                   ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
     auto                   labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
     auto                   us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
@@ -54,12 +89,42 @@ main(int argc, char * argv[])
     const auto infos = ComputeLabelInfo(labels);
     for (unsigned shrink : { 1u, 2u, 4u })
     {
-      auto p = itk::VertebraRigidParameterization::New();
+      CTImageType::ConstPointer levelCT = ct;
+      const double              sigma = smoothFactor * (shrink - 1.0) * us->GetSpacing()[0];
+      if (sigma > 0.0)
+      {
+        auto smooth = itk::SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>::New();
+        smooth->SetInput(ct);
+        smooth->SetSigma(sigma);
+        smooth->Update();
+        levelCT = smooth->GetOutput();
+      }
+      auto rigid = itk::LC2Metric::New();
+      rigid->SetFixedImage(us);
+      rigid->SetFixedImageMask(mask);
+      rigid->SetMovingImage(levelCT);
+      auto global = ToRigidTransform(truth.Global, truth.Global->GetCenter());
+      rigid->SetMovingTransform(global);
+      rigid->SetBeamDirection(beam);
+      rigid->SetEvaluationShrinkFactor(shrink);
+      rigid->Initialize();
+      const double rigidLC2 = -rigid->GetValue();
+      auto         p = itk::VertebraRigidParameterization::New();
       p->InitializeFromPose(infos, truth.Global);
       auto m = itk::GroupwiseLC2Metric::New();
       m->SetFixedImage(us);
       m->SetFixedImageMask(mask);
-      m->SetMovingImage(ct);
+      m->SetMovingImage(levelCT);
+      m->SetBoxMarginMM(margin);
+      if (background)
+      {
+        m->SetBackgroundTransform(global);
+      }
+      if (fixedFill)
+      {
+        m->SetAutomaticFillValue(false);
+        m->SetFillValue(fill);
+      }
       m->SetLabelImage(labels);
       m->SetParameterization(p);
       m->SetBeamDirection(beam);
@@ -77,7 +142,8 @@ main(int argc, char * argv[])
       const double atTruth = -m->GetValue();
       std::cout << "shrink " << shrink << ": LC2 at the global pose " << atRigid << ", at the true per-vertebra poses "
                 << atTruth << " (alpha " << m->GetLastResult().Alpha << ", beta " << m->GetLastResult().Beta << ", N "
-                << m->GetLastResult().NumberOfVoxels << ")" << std::endl;
+                << m->GetLastResult().NumberOfVoxels << "); rigid LC2Metric at the global pose " << rigidLC2
+                << std::endl;
     }
   }
   catch (const std::exception & e)

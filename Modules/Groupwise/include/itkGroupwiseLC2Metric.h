@@ -117,6 +117,14 @@ public:
   itkGetConstMacro(BoxMarginMM, double);
   itkSetMacro(FillValue, double);
   itkGetConstMacro(FillValue, double);
+  /** Soft-tissue background pose (world -> CT) for the compositing
+   * (VertebraCompositingFilter::SetBackgroundTransform), or null (none). Set before Initialize(). */
+  void
+  SetBackgroundTransform(const spinereg::RigidTransformType * t)
+  {
+    m_BackgroundTransform = t;
+    this->Modified();
+  }
   itkSetMacro(AutomaticFillValue, bool);
   itkGetConstMacro(AutomaticFillValue, bool);
   /** Finite-difference step of the derivative (parameter units). */
@@ -195,22 +203,23 @@ private:
   void
   PrepareKernel();
 
-  FixedImageType::ConstPointer             m_FixedImage;
-  MovingImageType::ConstPointer            m_MovingImage;
-  LabelImageType::ConstPointer             m_LabelImage;
-  MaskImageType::ConstPointer              m_FixedImageMask;
-  VertebraRigidParameterization::Pointer   m_Parameterization;
-  spinereg::UltrasoundProbeGeometry        m_ProbeGeometry;
-  spinereg::UltrasoundSimulationParameters m_SimulationParameters;
-  unsigned int                             m_EvaluationShrinkFactor{ 2 };
-  double                                   m_MinimumOverlapFraction{ 0.5 };
-  MeasureType                              m_NoOverlapValue{ 1.0 };
-  bool                                     m_FitBoneInterfaceValue{ true };
-  double                                   m_BoxMarginMM{ 3.0 };
-  double                                   m_FillValue{ 20.0 };
-  bool                                     m_AutomaticFillValue{ true };
-  double                                   m_FiniteDifferenceStep{ 0.01 };
-  unsigned int                             m_MaximumNumberOfThreads{ 0 };
+  FixedImageType::ConstPointer               m_FixedImage;
+  MovingImageType::ConstPointer              m_MovingImage;
+  LabelImageType::ConstPointer               m_LabelImage;
+  MaskImageType::ConstPointer                m_FixedImageMask;
+  VertebraRigidParameterization::Pointer     m_Parameterization;
+  spinereg::UltrasoundProbeGeometry          m_ProbeGeometry;
+  spinereg::UltrasoundSimulationParameters   m_SimulationParameters;
+  unsigned int                               m_EvaluationShrinkFactor{ 2 };
+  double                                     m_MinimumOverlapFraction{ 0.5 };
+  MeasureType                                m_NoOverlapValue{ 1.0 };
+  bool                                       m_FitBoneInterfaceValue{ true };
+  double                                     m_BoxMarginMM{ 3.0 };
+  double                                     m_FillValue{ 20.0 };
+  bool                                       m_AutomaticFillValue{ true };
+  spinereg::RigidTransformType::ConstPointer m_BackgroundTransform;
+  double                                     m_FiniteDifferenceStep{ 0.01 };
+  unsigned int                               m_MaximumNumberOfThreads{ 0 };
 
   bool                                         m_Initialized{ false };
   ImageBase<3>::SizeType                       m_EvalSize{ { 0, 0, 0 } };

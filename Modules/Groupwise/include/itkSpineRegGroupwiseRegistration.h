@@ -52,6 +52,11 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   double MinimumOverlapFraction{ 0.5 };
   /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
   bool FitBoneInterfaceValue{ true };
+  /** Compositing: the soft tissue stays at the rigid pose (the CT with its
+   * vertebrae filled, sampled at the rigid result) and each block carries only
+   * its own vertebra (VertebraCompositingFilter::SetBackgroundTransform).
+   * Without it, each box's soft tissue moves with its vertebra. */
+  bool SoftTissueBackground{ true };
   /** Compositing: margin of each vertebra's box (mm). */
   double BoxMarginMM{ 3.0 };
   /** Stiffness per pair of adjacent vertebrae (internal units); empty = default. */

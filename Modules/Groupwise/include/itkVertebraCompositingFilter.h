@@ -37,6 +37,16 @@ namespace itk
  * samples; voxels no box reaches (gaps) get the fill value. The overlap flag
  * of a voxel is 1 if T_b(x) lies inside the CT for at least one block.
  *
+ * Soft-tissue background (SetBackgroundTransform, off by default): the
+ * anatomy around the spine (skin, fat, muscle) does not move with the
+ * vertebrae, so with a background transform T_0 (e.g. the rigid
+ * registration's pose) every output voxel starts from the CT sampled at
+ * T_0(x) with every labelled voxel replaced by the fill value, and each
+ * block contributes only its own vertebra's labelled voxels (its other box
+ * voxels are transparent), by the same voxel-wise maximum. Without it the
+ * soft tissue in each box moves with its vertebra and, at the true
+ * per-vertebra poses, creates interfaces the ultrasound does not have.
+ *
  * The fill value is a soft-tissue HU: FillValue, or (AutomaticFillValue, the
  * default) the median CT value of the unlabelled voxels of the boxes with HU
  * in [-300, 300] (FillValue if there is none).
@@ -106,6 +116,24 @@ public:
   itkSetMacro(AutomaticFillValue, bool);
   itkGetConstMacro(AutomaticFillValue, bool);
   itkBooleanMacro(AutomaticFillValue);
+  /** Soft-tissue background pose (world -> CT), or null (none, the default);
+   * see the class description. Read at every Composite; Prepare() again after
+   * switching it on or off. */
+  void
+  SetBackgroundTransform(const RigidTransformType * t)
+  {
+    if (t != m_BackgroundTransform.GetPointer())
+    {
+      m_BackgroundTransform = t;
+      m_Prepared = false;
+      this->Modified();
+    }
+  }
+  const RigidTransformType *
+  GetBackgroundTransform() const
+  {
+    return m_BackgroundTransform.GetPointer();
+  }
   /** The fill value in use (after Prepare). */
   itkGetConstMacro(EffectiveFillValue, double);
 
@@ -172,11 +200,13 @@ private:
   double                      m_EffectiveFillValue{ 20.0 };
 
   VertebraRigidParameterization::Pointer m_Parameterization;
+  RigidTransformType::ConstPointer       m_BackgroundTransform;
 
   // Prepared state.
   bool                                          m_Prepared{ false };
   ModifiedTimeType                              m_PreparedTime{ 0 };
   std::shared_ptr<const std::vector<SubVolume>> m_SubVolumes;
+  std::shared_ptr<const SubVolume>              m_Background; // whole CT, labels filled (background mode)
   std::vector<int>                              m_BlockToSubVolume;
   double                                        m_CTIndexToPhysical[9];
   double                                        m_CTPhysicalToIndex[9];

@@ -184,6 +184,7 @@ GroupwiseLC2Metric::Initialize()
   m_Compositor->SetBoxMarginMM(m_BoxMarginMM);
   m_Compositor->SetFillValue(m_FillValue);
   m_Compositor->SetAutomaticFillValue(m_AutomaticFillValue);
+  m_Compositor->SetBackgroundTransform(m_BackgroundTransform);
   m_Compositor->Prepare();
   PrepareKernel();
   m_Initialized = true;
@@ -364,6 +365,7 @@ GroupwiseLC2Metric::InternalClone() const
   c->m_BoxMarginMM = m_BoxMarginMM;
   c->m_FillValue = m_FillValue;
   c->m_AutomaticFillValue = m_AutomaticFillValue;
+  c->m_BackgroundTransform = m_BackgroundTransform;
   c->m_FiniteDifferenceStep = m_FiniteDifferenceStep;
   c->SetMaximumNumberOfThreads(m_MaximumNumberOfThreads);
   if (m_Initialized)

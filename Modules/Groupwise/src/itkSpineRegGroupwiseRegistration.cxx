@@ -165,6 +165,10 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     lc2->SetEvaluationShrinkFactor(options.ShrinkFactors[level]);
     lc2->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     lc2->SetBoxMarginMM(options.BoxMarginMM);
+    if (options.SoftTissueBackground)
+    {
+      lc2->SetBackgroundTransform(rigid);
+    }
     lc2->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
     lc2->SetMaximumNumberOfThreads(threads);
     auto term = BiomechanicalConstraintTerm::New();

@@ -16,6 +16,8 @@ namespace itk
 {
 namespace
 {
+/** Sub-volume value outside a vertebra in background mode: loses every maximum. */
+constexpr float kTransparent = -4000.0f;
 void
 IndexToPhysical(const ImageBase<3>::DirectionType & d, const ImageBase<3>::SpacingType & s, double * m)
 {
@@ -282,6 +284,23 @@ VertebraCompositingFilter::Prepare()
     }
   }
   const float fill = static_cast<float>(m_EffectiveFillValue);
+  const bool  background = m_BackgroundTransform.IsNotNull();
+  m_Background.reset();
+  if (background)
+  {
+    auto bg = std::make_shared<SubVolume>();
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      bg->Size[d] = m_CTSize[d];
+    }
+    const size_t nv = static_cast<size_t>(m_CTSize[0]) * m_CTSize[1] * m_CTSize[2];
+    bg->Data.resize(nv);
+    for (size_t v = 0; v < nv; ++v)
+    {
+      bg->Data[v] = lab[v] != 0 ? fill : h[v];
+    }
+    m_Background = bg;
+  }
   for (auto & s : *subs)
   {
     for (long k = 0; k < s.Size[2]; ++k)
@@ -293,7 +312,15 @@ VertebraCompositingFilter::Prepare()
         for (long i = 0; i < s.Size[0]; ++i)
         {
           const auto l = lab[base + i];
-          out[i] = (l != 0 && static_cast<int>(l) != s.Label) ? fill : h[base + i];
+          if (background)
+          {
+            // Only the vertebra's own voxels; the rest shows the background.
+            out[i] = static_cast<int>(l) == s.Label ? h[base + i] : kTransparent;
+          }
+          else
+          {
+            out[i] = (l != 0 && static_cast<int>(l) != s.Label) ? fill : h[base + i];
+          }
         }
       }
     }
@@ -324,16 +351,9 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
   {
     itkExceptionMacro(<< "compositing: no output buffer");
   }
-  // Per block: CT continuous index = c0 + M (i0, i1, i2) of the output grid index.
-  const size_t        nb = subs.size();
-  std::vector<double> maps(12 * nb);
-  for (size_t b = 0; b < nb; ++b)
-  {
-    const RigidTransformType * t = transforms[b];
-    if (!t)
-    {
-      itkExceptionMacro(<< "compositing: null transform for block " << b);
-    }
+  const size_t nb = subs.size();
+  // CT continuous index = c0 + M (i0, i1, i2) of the output grid index, c0 = map[0..2], M = map[3..11].
+  auto BlockMap = [this](const RigidTransformType * t, double * c0) {
     double A[9], tmp[9];
     for (int i = 0; i < 3; ++i)
     {
@@ -352,7 +372,6 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
         v[i] += A[3 * i + j] * m_OutputOrigin[j];
       }
     }
-    double * c0 = maps.data() + 12 * b;
     double * M = c0 + 3;
     for (int i = 0; i < 3; ++i)
     {
@@ -384,6 +403,26 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
         }
       }
     }
+  };
+  std::vector<double> maps(12 * nb);
+  for (size_t b = 0; b < nb; ++b)
+  {
+    const RigidTransformType * t = transforms[b];
+    if (!t)
+    {
+      itkExceptionMacro(<< "compositing: null transform for block " << b);
+    }
+    BlockMap(t, maps.data() + 12 * b);
+  }
+  const SubVolume * bg = m_Background.get();
+  if (m_BackgroundTransform && !bg)
+  {
+    itkExceptionMacro(<< "compositing: the background transform was set after Prepare()");
+  }
+  double bgMap[12];
+  if (bg)
+  {
+    BlockMap(m_BackgroundTransform, bgMap);
   }
   const long                 n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
   const float                fill = static_cast<float>(m_EffectiveFillValue);
@@ -421,6 +460,29 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
       if (ov)
       {
         std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
+      }
+      if (bg)
+      {
+        // Every voxel takes part in the maximum, starting from the background (or the fill).
+        std::fill(covered.begin() + lo, covered.begin() + hi, static_cast<char>(1));
+        double s[3], m[3];
+        for (int d = 0; d < 3; ++d)
+        {
+          s[d] = bgMap[d] + bgMap[3 + 3 * d + 1] * i1 + bgMap[3 + 3 * d + 2] * i2;
+          m[d] = bgMap[3 + 3 * d];
+        }
+        long a0, a1;
+        if (LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
+        {
+          for (long i = a0; i < a1; ++i)
+          {
+            const double x = s[0] + m[0] * i, y = s[1] + m[1] * i, z = s[2] + m[2] * i;
+            if (Inside(x, y, z, ctHi))
+            {
+              h[i] = Trilinear(bg->Data.data(), bg->Size, x, y, z);
+            }
+          }
+        }
       }
       for (size_t b = 0; b < nb; ++b)
       {
@@ -544,5 +606,6 @@ VertebraCompositingFilter::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "AutomaticFillValue: " << m_AutomaticFillValue << std::endl;
   os << indent << "EffectiveFillValue: " << m_EffectiveFillValue << std::endl;
   os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
+  os << indent << "BackgroundTransform: " << m_BackgroundTransform.GetPointer() << std::endl;
 }
 } // namespace itk

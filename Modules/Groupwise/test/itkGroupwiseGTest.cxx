@@ -581,6 +581,75 @@ TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGap
   EXPECT_THROW(h->Update(), itk::ExceptionObject);
 }
 
+TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVertebra)
+{
+  auto scene = MakeScene();
+  auto p = IdentityBlocks(scene.Labels);
+  // Vertebra 21 moved down by 12 mm in the world: T_21(p) = p + (0, 0, 12); the background stays (identity).
+  auto q = p->GetParameters();
+  q[6 + 5] = 12.0;
+  p->SetParameters(q);
+  auto identity = RigidTransformType::New();
+  auto f = itk::VertebraCompositingFilter::New();
+  f->SetCT(scene.CT);
+  f->SetLabelImage(scene.Labels);
+  f->SetParameterization(p);
+  f->SetOutputGridFromImage(scene.CT);
+  f->SetAutomaticFillValue(false);
+  f->SetFillValue(-42.0);
+  f->SetBoxMarginMM(2.0);
+  f->SetBackgroundTransform(identity);
+  f->Update();
+  const CTImageType *    out = f->GetOutput();
+  const auto             size = scene.CT->GetBufferedRegion().GetSize();
+  const long             nz = static_cast<long>(size[2]);
+  size_t                 movedBone = 0, keptSoftTissue = 0, vacated = 0;
+  CTImageType::IndexType idx;
+  for (long k = 0; k < nz; ++k)
+  {
+    for (long j = 0; j < static_cast<long>(size[1]); ++j)
+    {
+      for (long i = 0; i < static_cast<long>(size[0]); ++i)
+      {
+        idx = { { i, j, k } };
+        const int   l = scene.Labels->GetPixel(idx);
+        const float v = scene.CT->GetPixel(idx);
+        // Background: the CT with every vertebra filled; block 20: its own voxels; block 21: its own voxels 12 mm up.
+        float expected = l != 0 ? -42.0f : v;
+        if (l == 20)
+        {
+          expected = std::max(expected, v);
+        }
+        if (k + 12 < nz)
+        {
+          CTImageType::IndexType up = { { i, j, k + 12 } };
+          if (scene.Labels->GetPixel(up) == 21)
+          {
+            expected = std::max(expected, scene.CT->GetPixel(up));
+            ++movedBone;
+          }
+        }
+        if (l == 0 && expected == v)
+        {
+          ++keptSoftTissue;
+        }
+        if (l == 21 && expected == -42.0f)
+        {
+          ++vacated;
+        }
+        ASSERT_NEAR(out->GetPixel(idx), expected, 1e-3) << idx;
+      }
+    }
+  }
+  EXPECT_GT(movedBone, 1000u);
+  EXPECT_GT(keptSoftTissue, 10000u);
+  EXPECT_GT(vacated, 100u);
+  // Switching the background off again restores the boxes' own soft tissue (a gap gets the fill).
+  f->SetBackgroundTransform(nullptr);
+  f->Update();
+  EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
+}
+
 // ---------------------------------------------------------------- metrics
 
 namespace
@@ -624,9 +693,13 @@ MakeUltrasound(const CTImageType * ct, unsigned seed = 3)
 }
 
 itk::GroupwiseLC2Metric::Pointer
-MakeGroupwiseMetric(const Scene & s, const UltrasoundImageType * us, Param * p)
+MakeGroupwiseMetric(const Scene &                             s,
+                    const UltrasoundImageType *               us,
+                    Param *                                   p,
+                    const itk::spinereg::RigidTransformType * background = nullptr)
 {
   auto m = itk::GroupwiseLC2Metric::New();
+  m->SetBackgroundTransform(background);
   m->SetFixedImage(us);
   m->SetMovingImage(s.CT);
   m->SetLabelImage(s.Labels);
@@ -742,6 +815,9 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
   itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
   o.RigidInitialization = false;
+  // This scene's ultrasound is made from the box compositing (each box's soft tissue moves with its
+  // vertebra); the soft-tissue background is tested with the compositing filter and on the phantom.
+  o.SoftTissueBackground = false;
   o.Sigma = 0.0;
   o.ShrinkFactors = { 1 };
   o.EvaluationsPerLevel = { 600 };
