@@ -107,6 +107,7 @@ main(int argc, char * argv[])
       rigid->SetMovingTransform(global);
       rigid->SetBeamDirection(beam);
       rigid->SetEvaluationShrinkFactor(shrink);
+      rigid->SetFitBoneInterfaceValue(true); // as the groupwise metric and the registration
       rigid->Initialize();
       const double rigidLC2 = -rigid->GetValue();
       auto         p = itk::VertebraRigidParameterization::New();
