@@ -13,7 +13,9 @@
 // --fill: a fixed fill value instead of the automatic one; --smooth: coarse
 // grids sample a CT smoothed by F (s - 1) ultrasound voxels (as the
 // registration's CoarseSmoothingFactor; default 0.5); --background: the soft
-// tissue stays at the global pose, each block carries only its vertebra.
+// tissue stays at the global pose, each block carries only its vertebra;
+// --result DIR: also LC2 at a groupwise result (DIR/vertebra_<label>.tfm), and
+// DIR/rigid.tfm as the background of every groupwise value (as the registration).
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -33,7 +35,8 @@ main(int argc, char * argv[])
   using namespace itk::spinereg;
   if (argc < 2)
   {
-    std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background]" << std::endl;
+    std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--result DIR]"
+              << std::endl;
     return 2;
   }
   try
@@ -41,6 +44,7 @@ main(int argc, char * argv[])
     const std::string dir = argv[1];
     double            margin = 3.0, fill = 0.0, smoothFactor = 0.5;
     bool              fixedFill = false, background = false;
+    std::string       resultDir;
     for (int i = 2; i < argc; ++i)
     {
       const std::string k = argv[i];
@@ -52,6 +56,12 @@ main(int argc, char * argv[])
       if (i + 1 >= argc)
       {
         throw std::runtime_error(k + " needs a value");
+      }
+      if (k == "--result")
+      {
+        resultDir = argv[++i];
+        background = true;
+        continue;
       }
       const double v = std::stod(argv[++i]);
       if (k == "--margin")
@@ -104,6 +114,12 @@ main(int argc, char * argv[])
       rigid->SetFixedImageMask(mask);
       rigid->SetMovingImage(levelCT);
       auto global = ToRigidTransform(truth.Global, truth.Global->GetCenter());
+      // With --result: the registration's background (its rigid.tfm) for every groupwise value.
+      RigidTransformType::Pointer bgPose = global;
+      if (!resultDir.empty())
+      {
+        bgPose = ReadRigidTransform(resultDir + "/rigid.tfm");
+      }
       rigid->SetMovingTransform(global);
       rigid->SetBeamDirection(beam);
       rigid->SetEvaluationShrinkFactor(shrink);
@@ -119,7 +135,7 @@ main(int argc, char * argv[])
       m->SetBoxMarginMM(margin);
       if (background)
       {
-        m->SetBackgroundTransform(global);
+        m->SetBackgroundTransform(bgPose);
       }
       if (fixedFill)
       {
@@ -145,6 +161,19 @@ main(int argc, char * argv[])
                 << atTruth << " (alpha " << m->GetLastResult().Alpha << ", beta " << m->GetLastResult().Beta << ", N "
                 << m->GetLastResult().NumberOfVoxels << "); rigid LC2Metric at the global pose " << rigidLC2
                 << std::endl;
+      if (!resultDir.empty())
+      {
+        auto                                     r = itk::VertebraRigidParameterization::ReadTransforms(resultDir, ls);
+        std::vector<RigidTransformType::Pointer> rt;
+        for (unsigned b = 0; b < r->GetNumberOfBlocks(); ++b)
+        {
+          rt.push_back(ToRigidTransform(r->GetTransform(b), p->GetTransform(p->GetBlockOfLabel(ls[b]))->GetCenter()));
+        }
+        p->SetBlocks(ls, rt);
+        const double atResult = -m->GetValue();
+        std::cout << "  at the result's per-vertebra poses " << atResult << " (background: " << resultDir
+                  << "/rigid.tfm)" << std::endl;
+      }
     }
   }
   catch (const std::exception & e)
