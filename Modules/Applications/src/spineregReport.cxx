@@ -647,7 +647,8 @@ HtmlReport::Write(const std::string & fileName) const
                      "</title>\n<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
                      "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 10px;"
                      "text-align:right}th{background:#eee}.row{display:flex;flex-wrap:wrap;gap:12px}"
-                     "figure{margin:0}img{width:380px;max-width:100%;max-height:420px;object-fit:contain;image-rendering:pixelated;border:1px solid #ccc}"
+                     "figure{margin:0}img{width:380px;max-width:100%;max-height:420px;object-fit:contain;image-"
+                     "rendering:pixelated;border:1px solid #ccc}"
                      "figcaption{font-size:85%;color:#555;max-width:380px}figure>svg+figcaption{max-width:none}</"
                      "style></head><body>\n<h1>" +
                      HtmlEscape(m_Title) + "</h1>\n" + m_Body + "</body></html>\n";
