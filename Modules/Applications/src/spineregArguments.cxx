@@ -221,6 +221,23 @@ ParseThreads(const Arguments & a)
   return static_cast<unsigned>(t);
 }
 
+itk::Vector<double, 3>
+ParseBeamDirection(const Arguments & a)
+{
+  const auto             d = a.GetNumbers("beam-direction", 3);
+  itk::Vector<double, 3> beam;
+  for (unsigned k = 0; k < 3; ++k)
+  {
+    beam[k] = d[k];
+  }
+  if (!(beam.GetNorm() > 1e-9))
+  {
+    throw UsageError("--beam-direction must be a non-zero vector");
+  }
+  beam.Normalize();
+  return beam;
+}
+
 // ------------------------------------------------------------ progress
 
 ProgressPrinter::ProgressPrinter()

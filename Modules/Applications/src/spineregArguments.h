@@ -89,6 +89,10 @@ private:
 unsigned
 ParseThreads(const Arguments & a);
 
+/** --beam-direction X,Y,Z: a non-zero vector, returned normalised; throws UsageError otherwise. */
+itk::Vector<double, 3>
+ParseBeamDirection(const Arguments & a);
+
 /** Parses a double strictly (the whole string, finite); throws UsageError naming `what`. */
 double
 ParseDouble(const std::string & text, const std::string & what);

@@ -521,15 +521,8 @@ runDemo(const Arguments & a)
   if (std::ifstream(caseDir + "/us.json"))
   {
     runStage("ultrasound rigid (LC2)", [&]() {
-      auto           us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
-      std::ifstream  in(caseDir + "/us.json");
-      nlohmann::json j;
-      in >> j;
-      itk::Vector<double, 3> beam;
-      for (unsigned k = 0; k < 3; ++k)
-      {
-        beam[k] = j.at("beam_direction").at(k).get<double>();
-      }
+      auto                               us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
+      const auto                         beam = ReadCaseBeamDirection(caseDir);
       UltrasoundRigidRegistrationOptions o;
       o.MaximumNumberOfThreads = options.NumberOfWorkUnits;
       const auto   r = RegisterUltrasoundRigid(ct, us, beam, evalCase.Labels, start, o);

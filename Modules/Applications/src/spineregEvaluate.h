@@ -10,8 +10,10 @@
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegTypes.h"
+#include "itkVector.h"
 
 #include <random>
+#include <string>
 #include <vector>
 
 namespace spinereg
@@ -42,6 +44,17 @@ PerturbedStart(const itk::spinereg::RigidTransformType * truth,
                double                                    rangeMM,
                double                                    rangeDeg,
                std::mt19937 &                            rng);
+/** Mean of v (0 when empty) and its sample standard deviation (0 below 2 values). */
+double
+Mean(const std::vector<double> & v);
+double
+StandardDeviation(const std::vector<double> & v);
+
+/** The linear probe's beam direction of a case directory (DIR/us.json's
+ * "beam_direction"); throws an ExceptionObject naming the file if it is
+ * missing or malformed. */
+itk::Vector<double, 3>
+ReadCaseBeamDirection(const std::string & dir);
 } // namespace spinereg
 
 #endif

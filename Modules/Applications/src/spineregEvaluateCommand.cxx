@@ -37,10 +37,8 @@ namespace spinereg
 {
 using namespace itk::spinereg;
 
-namespace
-{
 double
-mean(const std::vector<double> & v)
+Mean(const std::vector<double> & v)
 {
   double s = 0;
   for (double x : v)
@@ -51,9 +49,9 @@ mean(const std::vector<double> & v)
 }
 
 double
-stddev(const std::vector<double> & v)
+StandardDeviation(const std::vector<double> & v)
 {
-  const double m = mean(v);
+  const double m = Mean(v);
   double       s = 0;
   for (double x : v)
   {
@@ -61,7 +59,27 @@ stddev(const std::vector<double> & v)
   }
   return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
 }
-} // namespace
+
+itk::Vector<double, 3>
+ReadCaseBeamDirection(const std::string & dir)
+{
+  itk::Vector<double, 3> beam;
+  std::ifstream          in(dir + "/us.json");
+  nlohmann::json         j;
+  try
+  {
+    in >> j;
+    for (unsigned k = 0; k < 3; ++k)
+    {
+      beam[k] = j.at("beam_direction").at(k).get<double>();
+    }
+  }
+  catch (const std::exception & e)
+  {
+    itkGenericExceptionMacro(<< "cannot read the beam direction from \"" << dir << "/us.json\": " << e.what());
+  }
+  return beam;
+}
 
 EvaluationCase
 LoadEvaluationCase(const std::string & dir)
@@ -252,20 +270,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   else if (mode == "us")
   {
     us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    std::ifstream  in(dir + "/us.json");
-    nlohmann::json j;
-    try
-    {
-      in >> j;
-      for (unsigned k = 0; k < 3; ++k)
-      {
-        beam[k] = j.at("beam_direction").at(k).get<double>();
-      }
-    }
-    catch (const std::exception & e)
-    {
-      itkGenericExceptionMacro(<< "cannot read the beam direction from \"" << dir << "/us.json\": " << e.what());
-    }
+    beam = ReadCaseBeamDirection(dir);
     successMM = 3.0;
     protocol = "rigid ultrasound (LC2), success = every vertebra's TRE < 3 mm";
   }
@@ -378,7 +383,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   {
     Trial trial;
     auto  start = PerturbedStart(reference, centreWorld, rangeMM, rangeDeg, rng);
-    trial.InitialTRE = mean(VertebraTREs(c, start, levels));
+    trial.InitialTRE = Mean(VertebraTREs(c, start, levels));
     const auto                  t0 = std::chrono::steady_clock::now();
     RigidTransformType::Pointer estimate;
     if (mode == "xray")
@@ -433,7 +438,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
     if (mode != "us")
     {
-      trial.Success = mean(trial.TRE) < successMM;
+      trial.Success = Mean(trial.TRE) < successMM;
     }
     if (mode == "gaussian")
     {
@@ -458,7 +463,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   for (const auto & r : results)
   {
     initial.push_back(r.InitialTRE);
-    final.push_back(mean(r.TRE));
+    final.push_back(Mean(r.TRE));
     seconds.push_back(r.Seconds);
     successes += r.Success ? 1 : 0;
   }
@@ -469,12 +474,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
      << "| measure | value |\n|---|---|\n"
      << "| success rate | " << FormatNumber(100.0 * successes / trials, 1) << " % (" << successes << "/" << trials
      << ") |\n"
-     << "| initial TRE mean (std) | " << FormatNumber(mean(initial), 2) << " (" << FormatNumber(stddev(initial), 2)
-     << ") mm |\n"
-     << "| final TRE mean (std), all trials | " << FormatNumber(mean(final), 2) << " ("
-     << FormatNumber(stddev(final), 2) << ") mm |\n"
-     << "| time per registration mean (std) | " << FormatNumber(mean(seconds), 2) << " ("
-     << FormatNumber(stddev(seconds), 2) << ") s |\n\n"
+     << "| initial TRE mean (std) | " << FormatNumber(Mean(initial), 2) << " ("
+     << FormatNumber(StandardDeviation(initial), 2) << ") mm |\n"
+     << "| final TRE mean (std), all trials | " << FormatNumber(Mean(final), 2) << " ("
+     << FormatNumber(StandardDeviation(final), 2) << ") mm |\n"
+     << "| time per registration mean (std) | " << FormatNumber(Mean(seconds), 2) << " ("
+     << FormatNumber(StandardDeviation(seconds), 2) << ") s |\n\n"
      << "| vertebra | final TRE mean (mm) | std (mm) | successful trials' mean (mm) |\n|---|---|---|---|\n";
   nlohmann::json j;
   j["mode"] = mode;
@@ -485,10 +490,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
   j["range_mm"] = rangeMM;
   j["range_deg"] = rangeDeg;
   j["success_rate"] = double(successes) / trials;
-  j["initial_tre_mean"] = mean(initial);
-  j["final_tre_mean"] = mean(final);
-  j["final_tre_std"] = stddev(final);
-  j["seconds_mean"] = mean(seconds);
+  j["initial_tre_mean"] = Mean(initial);
+  j["final_tre_mean"] = Mean(final);
+  j["final_tre_std"] = StandardDeviation(final);
+  j["seconds_mean"] = Mean(seconds);
   for (size_t k = 0; k < shown.size(); ++k)
   {
     std::vector<double> all, ok;
@@ -500,9 +505,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
         ok.push_back(r.TRE[k]);
       }
     }
-    md << "| " << VertebraName(shown[k]) << " | " << FormatNumber(mean(all), 2) << " | " << FormatNumber(stddev(all), 2)
-       << " | " << (ok.empty() ? std::string("-") : FormatNumber(mean(ok), 2)) << " |\n";
-    j["vertebrae"][VertebraName(shown[k])] = { { "tre_mean", mean(all) }, { "tre_std", stddev(all) } };
+    md << "| " << VertebraName(shown[k]) << " | " << FormatNumber(Mean(all), 2) << " | "
+       << FormatNumber(StandardDeviation(all), 2) << " | "
+       << (ok.empty() ? std::string("-") : FormatNumber(Mean(ok), 2)) << " |\n";
+    j["vertebrae"][VertebraName(shown[k])] = { { "tre_mean", Mean(all) }, { "tre_std", StandardDeviation(all) } };
   }
   // Capture range: success by initial TRE.
   md << "\n| initial TRE (mm) | trials | success |\n|---|---|---|\n";
@@ -524,7 +530,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   for (const auto & r : results)
   {
     j["trial_initial_tre"].push_back(r.InitialTRE);
-    j["trial_final_tre"].push_back(mean(r.TRE));
+    j["trial_final_tre"].push_back(Mean(r.TRE));
     j["trial_success"].push_back(r.Success);
     j["trial_seconds"].push_back(r.Seconds);
   }
@@ -545,32 +551,33 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
     md << "\n| X-ray measure | value |\n|---|---|\n"
        << "| views | " << viewNames << " |\n"
-       << "| translation error mean (std) | " << FormatNumber(mean(te), 2) << " (" << FormatNumber(stddev(te), 2)
+       << "| translation error mean (std) | " << FormatNumber(Mean(te), 2) << " ("
+       << FormatNumber(StandardDeviation(te), 2) << ") mm |\n"
+       << "| rotation error mean (std) | " << FormatNumber(Mean(re), 2) << " ("
+       << FormatNumber(StandardDeviation(re), 2) << ") deg |\n"
+       << "| mTRE mean (std) | " << FormatNumber(Mean(final), 2) << " (" << FormatNumber(StandardDeviation(final), 2)
        << ") mm |\n"
-       << "| rotation error mean (std) | " << FormatNumber(mean(re), 2) << " (" << FormatNumber(stddev(re), 2)
-       << ") deg |\n"
-       << "| mTRE mean (std) | " << FormatNumber(mean(final), 2) << " (" << FormatNumber(stddev(final), 2) << ") mm |\n"
-       << "| in-plane TRE mean (std) | " << FormatNumber(mean(ip), 2) << " (" << FormatNumber(stddev(ip), 2)
+       << "| in-plane TRE mean (std) | " << FormatNumber(Mean(ip), 2) << " (" << FormatNumber(StandardDeviation(ip), 2)
        << ") mm |\n"
        << "| in-plane success (in-plane TRE < " << FormatNumber(successMM, 0) << " mm) | "
        << FormatNumber(100.0 * inPlaneOK / trials, 1) << " % |\n"
        << "| median time per registration | " << FormatNumber(median(seconds), 3) << " s (CPU "
        << FormatNumber(median(cpu), 3) << " s, " << threads << " thread(s) asked) |\n"
-       << "| mean evaluations | " << FormatNumber(mean(ev), 0) << " |\n"
+       << "| mean evaluations | " << FormatNumber(Mean(ev), 0) << " |\n"
        << "| CT preparation (once, not in the times) | " << FormatNumber(xrayCT.Seconds, 2) << " s, "
        << xrayCT.Volume->Voxels.size() << " significant voxels |\n";
     j["views"] = viewNames;
     j["optimizer"] = XRayOptimizerToString(xrayOptimizer);
-    j["translation_error_mean"] = mean(te);
-    j["translation_error_std"] = stddev(te);
-    j["rotation_error_mean"] = mean(re);
-    j["rotation_error_std"] = stddev(re);
-    j["in_plane_tre_mean"] = mean(ip);
-    j["in_plane_tre_std"] = stddev(ip);
+    j["translation_error_mean"] = Mean(te);
+    j["translation_error_std"] = StandardDeviation(te);
+    j["rotation_error_mean"] = Mean(re);
+    j["rotation_error_std"] = StandardDeviation(re);
+    j["in_plane_tre_mean"] = Mean(ip);
+    j["in_plane_tre_std"] = StandardDeviation(ip);
     j["in_plane_success_rate"] = double(inPlaneOK) / trials;
     j["seconds_median"] = median(seconds);
     j["cpu_seconds_median"] = median(cpu);
-    j["evaluations_mean"] = mean(ev);
+    j["evaluations_mean"] = Mean(ev);
     j["preparation_seconds"] = xrayCT.Seconds;
     for (const auto & r : results)
     {
@@ -611,41 +618,41 @@ runEvaluate(const Arguments & a, const std::string & mode)
        << "| success (mTRE over the vertebra's voxels < " << FormatNumber(successMM, 0) << " mm) | "
        << FormatNumber(100.0 * successes / trials, 1) << " % |" << cell(FormatNumber(100.0 * vgrOK / trials, 1) + " %")
        << "\n"
-       << "| mTRE over the vertebra's voxels mean (std) | " << FormatNumber(mean(vt), 2) << " ("
-       << FormatNumber(stddev(vt), 2) << ") mm |"
-       << cell(FormatNumber(mean(vvt), 2) + " (" + FormatNumber(stddev(vvt), 2) + ") mm") << "\n"
+       << "| mTRE over the vertebra's voxels mean (std) | " << FormatNumber(Mean(vt), 2) << " ("
+       << FormatNumber(StandardDeviation(vt), 2) << ") mm |"
+       << cell(FormatNumber(Mean(vvt), 2) + " (" + FormatNumber(StandardDeviation(vvt), 2) + ") mm") << "\n"
        << "| median mTRE | " << FormatNumber(median(vt), 2) << " mm |" << cell(FormatNumber(median(vvt), 2) + " mm")
        << "\n"
        << "| capture range (largest initial TRE of a success) | " << FormatNumber(capture, 2) << " mm |"
        << cell(FormatNumber(vgrCapture, 2) + " mm") << "\n"
-       << "| reconstruction SSIM mean (std) | " << FormatNumber(mean(ss), 3) << " (" << FormatNumber(stddev(ss), 3)
-       << ") |" << cell("-") << "\n"
-       << "| reconstruction PSNR mean (std) | " << FormatNumber(mean(ps), 2) << " (" << FormatNumber(stddev(ps), 2)
-       << ") dB |" << cell("-") << "\n"
-       << "| time per vertebra, wall mean (median) | " << FormatNumber(mean(seconds), 3) << " ("
+       << "| reconstruction SSIM mean (std) | " << FormatNumber(Mean(ss), 3) << " ("
+       << FormatNumber(StandardDeviation(ss), 3) << ") |" << cell("-") << "\n"
+       << "| reconstruction PSNR mean (std) | " << FormatNumber(Mean(ps), 2) << " ("
+       << FormatNumber(StandardDeviation(ps), 2) << ") dB |" << cell("-") << "\n"
+       << "| time per vertebra, wall mean (median) | " << FormatNumber(Mean(seconds), 3) << " ("
        << FormatNumber(median(seconds), 3) << ") s |"
-       << cell(FormatNumber(mean(vsec), 3) + " (" + FormatNumber(median(vsec), 3) + ") s") << "\n"
-       << "| time per vertebra, CPU (all threads) mean (median) | " << FormatNumber(mean(cpu), 3) << " ("
+       << cell(FormatNumber(Mean(vsec), 3) + " (" + FormatNumber(median(vsec), 3) + ") s") << "\n"
+       << "| time per vertebra, CPU (all threads) mean (median) | " << FormatNumber(Mean(cpu), 3) << " ("
        << FormatNumber(median(cpu), 3) << ") s |"
-       << cell(FormatNumber(mean(vcpu), 3) + " (" + FormatNumber(median(vcpu), 3) + ") s") << "\n"
-       << "| mean evaluations (renders + 3D/3D iterations) | " << FormatNumber(mean(ev), 0) << " |" << cell("-") << "\n"
+       << cell(FormatNumber(Mean(vcpu), 3) + " (" + FormatNumber(median(vcpu), 3) + ") s") << "\n"
+       << "| mean evaluations (renders + 3D/3D iterations) | " << FormatNumber(Mean(ev), 0) << " |" << cell("-") << "\n"
        << "| preoperative (once, not in the times) | prior " << (gaussianCT.PriorFromFile ? "read" : "fitted") << ", "
        << gaussianCT.Prior.GetNumberOfGaussians() << " Gaussians, " << FormatNumber(gaussianCT.Seconds, 2) << " s |"
        << cell(compareVGR ? "gradient volume " + FormatNumber(vgrCT.Seconds, 2) + " s" : "") << "\n"
        << "\nThreads asked: " << threads << " (0 = all cores). Wall time counts a busy machine's waits; CPU time is "
        << "the process's processor time during the registration.\n";
-    j["voxel_tre_mean"] = mean(vt);
-    j["voxel_tre_std"] = stddev(vt);
+    j["voxel_tre_mean"] = Mean(vt);
+    j["voxel_tre_std"] = StandardDeviation(vt);
     j["voxel_tre_median"] = median(vt);
     j["capture_range_mm"] = capture;
-    j["reconstruction_ssim_mean"] = mean(ss);
-    j["reconstruction_ssim_std"] = stddev(ss);
-    j["reconstruction_psnr_mean"] = mean(ps);
-    j["reconstruction_psnr_std"] = stddev(ps);
-    j["cpu_seconds_mean"] = mean(cpu);
+    j["reconstruction_ssim_mean"] = Mean(ss);
+    j["reconstruction_ssim_std"] = StandardDeviation(ss);
+    j["reconstruction_psnr_mean"] = Mean(ps);
+    j["reconstruction_psnr_std"] = StandardDeviation(ps);
+    j["cpu_seconds_mean"] = Mean(cpu);
     j["cpu_seconds_median"] = median(cpu);
     j["seconds_median"] = median(seconds);
-    j["evaluations_mean"] = mean(ev);
+    j["evaluations_mean"] = Mean(ev);
     j["number_of_gaussians"] = gaussianCT.Prior.GetNumberOfGaussians();
     j["preparation_seconds"] = gaussianCT.Seconds;
     for (const auto & r : results)
@@ -657,12 +664,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
     if (compareVGR)
     {
       j["vgr"] = { { "success_rate", double(vgrOK) / trials },
-                   { "voxel_tre_mean", mean(vvt) },
-                   { "voxel_tre_std", stddev(vvt) },
+                   { "voxel_tre_mean", Mean(vvt) },
+                   { "voxel_tre_std", StandardDeviation(vvt) },
                    { "voxel_tre_median", median(vvt) },
                    { "capture_range_mm", vgrCapture },
-                   { "seconds_mean", mean(vsec) },
-                   { "cpu_seconds_mean", mean(vcpu) },
+                   { "seconds_mean", Mean(vsec) },
+                   { "cpu_seconds_mean", Mean(vcpu) },
                    { "preparation_seconds", vgrCT.Seconds },
                    { "trial_voxel_tre", vvt } };
     }

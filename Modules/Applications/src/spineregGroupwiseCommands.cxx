@@ -30,23 +30,6 @@ using namespace itk::spinereg;
 
 namespace
 {
-itk::Vector<double, 3>
-beamFromArguments(const Arguments & a)
-{
-  const auto             d = a.GetNumbers("beam-direction", 3);
-  itk::Vector<double, 3> beam;
-  for (unsigned k = 0; k < 3; ++k)
-  {
-    beam[k] = d[k];
-  }
-  if (!(beam.GetNorm() > 1e-9))
-  {
-    throw UsageError("--beam-direction must be a non-zero vector");
-  }
-  beam.Normalize();
-  return beam;
-}
-
 double
 sigmaFromArguments(const Arguments & a)
 {
@@ -71,28 +54,6 @@ defaultGroupwiseOptions(unsigned threads, unsigned seed, double sigma)
   return o;
 }
 
-double
-mean(const std::vector<double> & v)
-{
-  double s = 0;
-  for (double x : v)
-  {
-    s += x;
-  }
-  return v.empty() ? 0.0 : s / v.size();
-}
-
-double
-stddev(const std::vector<double> & v)
-{
-  const double m = mean(v);
-  double       s = 0;
-  for (double x : v)
-  {
-    s += (x - m) * (x - m);
-  }
-  return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
-}
 } // namespace
 
 int
@@ -109,7 +70,7 @@ RunRegisterUSGroupwise(const Arguments & a)
   CheckLabelMapMatches(ct, labels);
   auto us = ReadImage<UltrasoundImageType>(a.Get("us"), "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + a.Get("us") + "\"");
-  const auto                  beam = beamFromArguments(a);
+  const auto                  beam = ParseBeamDirection(a);
   RigidTransformType::Pointer init;
   if (a.Has("init"))
   {
@@ -196,23 +157,7 @@ RunEvaluateGroupwise(const Arguments & a)
   auto           c = LoadEvaluationCase(dir);
   auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
-  itk::Vector<double, 3> beam;
-  {
-    std::ifstream  in(dir + "/us.json");
-    nlohmann::json j;
-    try
-    {
-      in >> j;
-      for (unsigned k = 0; k < 3; ++k)
-      {
-        beam[k] = j.at("beam_direction").at(k).get<double>();
-      }
-    }
-    catch (const std::exception & e)
-    {
-      itkGenericExceptionMacro(<< "cannot read the beam direction from \"" << dir << "/us.json\": " << e.what());
-    }
-  }
+  const auto  beam = ReadCaseBeamDirection(dir);
   std::string caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
@@ -265,7 +210,7 @@ RunEvaluateGroupwise(const Arguments & a)
   for (long t = 0; t < trials; ++t)
   {
     auto start = PerturbedStart(c.Truth.Global, centreWorld, rangeMM, rangeDeg, rng);
-    initialTRE.push_back(mean(VertebraTREs(c, start, {})));
+    initialTRE.push_back(Mean(VertebraTREs(c, start, {})));
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
     // Rigid (the shared initialisation of every groupwise row).
     auto       o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
@@ -297,8 +242,8 @@ RunEvaluateGroupwise(const Arguments & a)
      << rangeDeg << " deg about the spine's centre, seed " << seed
      << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it.\n\n"
-     << "Initial TRE mean (std): " << FormatNumber(mean(initialTRE), 2) << " (" << FormatNumber(stddev(initialTRE), 2)
-     << ") mm.\n\n| method |";
+     << "Initial TRE mean (std): " << FormatNumber(Mean(initialTRE), 2) << " ("
+     << FormatNumber(StandardDeviation(initialTRE), 2) << ") mm.\n\n| method |";
   for (const auto & info : c.Info)
   {
     md << " " << VertebraName(info.Label) << " TRE mm (std), successful |";
@@ -315,7 +260,7 @@ RunEvaluateGroupwise(const Arguments & a)
   j["seed"] = seed;
   j["range_mm"] = rangeMM;
   j["range_deg"] = rangeDeg;
-  j["initial_tre_mean"] = mean(initialTRE);
+  j["initial_tre_mean"] = Mean(initialTRE);
   for (size_t row = 0; row < nrows; ++row)
   {
     size_t                           successes = 0;
@@ -329,7 +274,7 @@ RunEvaluateGroupwise(const Arguments & a)
         ok = ok && x < 3.0;
       }
       successes += ok ? 1 : 0;
-      overall.push_back(mean(e));
+      overall.push_back(Mean(e));
       for (size_t v = 0; v < nv; ++v)
       {
         if (ok)
@@ -344,19 +289,20 @@ RunEvaluateGroupwise(const Arguments & a)
     for (size_t v = 0; v < nv; ++v)
     {
       md << " "
-         << (okPer[v].empty() ? std::string("-")
-                              : FormatNumber(mean(okPer[v]), 2) + " (" + FormatNumber(stddev(okPer[v]), 2) + ")")
+         << (okPer[v].empty()
+               ? std::string("-")
+               : FormatNumber(Mean(okPer[v]), 2) + " (" + FormatNumber(StandardDeviation(okPer[v]), 2) + ")")
          << " |";
-      jr["vertebrae"][VertebraName(c.Info[v].Label)] = { { "tre_mean_successful", mean(okPer[v]) },
-                                                         { "tre_std_successful", stddev(okPer[v]) } };
+      jr["vertebrae"][VertebraName(c.Info[v].Label)] = { { "tre_mean_successful", Mean(okPer[v]) },
+                                                         { "tre_std_successful", StandardDeviation(okPer[v]) } };
     }
-    md << " " << FormatNumber(mean(overall), 2) << " (" << FormatNumber(stddev(overall), 2) << ") | "
+    md << " " << FormatNumber(Mean(overall), 2) << " (" << FormatNumber(StandardDeviation(overall), 2) << ") | "
        << FormatNumber(100.0 * successes / trials, 1) << " % (" << successes << "/" << trials << ") | "
-       << FormatNumber(mean(seconds[row]), 2) << " (" << FormatNumber(stddev(seconds[row]), 2) << ") |\n";
+       << FormatNumber(Mean(seconds[row]), 2) << " (" << FormatNumber(StandardDeviation(seconds[row]), 2) << ") |\n";
     jr["success_rate"] = double(successes) / trials;
-    jr["overall_tre_mean"] = mean(overall);
-    jr["overall_tre_std"] = stddev(overall);
-    jr["seconds_mean"] = mean(seconds[row]);
+    jr["overall_tre_mean"] = Mean(overall);
+    jr["overall_tre_std"] = StandardDeviation(overall);
+    jr["seconds_mean"] = Mean(seconds[row]);
     jr["trial_tre"] = tre[row];
     jr["trial_seconds"] = seconds[row];
     j["rows"].push_back(jr);

@@ -202,17 +202,7 @@ runRegisterUS(const Arguments & a)
   const auto in = readCTInputs(a, false);
   auto       us = ReadImage<UltrasoundImageType>(a.Get("us"), "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + a.Get("us") + "\"");
-  const auto             d = a.GetNumbers("beam-direction", 3);
-  itk::Vector<double, 3> beam;
-  for (unsigned k = 0; k < 3; ++k)
-  {
-    beam[k] = d[k];
-  }
-  if (!(beam.GetNorm() > 1e-9))
-  {
-    throw UsageError("--beam-direction must be a non-zero vector");
-  }
-  beam.Normalize();
+  const auto                         beam = ParseBeamDirection(a);
   UltrasoundRigidRegistrationOptions options;
   options.MaximumNumberOfThreads = ParseThreads(a);
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
