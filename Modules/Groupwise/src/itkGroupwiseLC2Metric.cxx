@@ -98,82 +98,15 @@ GroupwiseLC2Metric::Initialize()
   {
     spinereg::CheckLabelMapMatches(m_FixedImage.GetPointer(), m_FixedImageMask.GetPointer());
   }
-  const auto     n = usRegion.GetSize();
-  const unsigned s = m_EvaluationShrinkFactor;
-  for (unsigned d = 0; d < 3; ++d)
   {
-    m_EvalSize[d] = std::max<SizeValueType>(1, n[d] / s);
-    m_EvalSpacing[d] = m_FixedImage->GetSpacing()[d] * s;
-  }
-  {
-    ContinuousIndex<double, 3> c;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      c[d] = usRegion.GetIndex()[d] + 0.5 * (s - 1.0);
-    }
-    m_FixedImage->TransformContinuousIndexToPhysicalPoint(c, m_EvalOrigin);
-  }
-  // Block averages of U over the field of view (a block counts if at least half of it is inside).
-  const long            e0 = m_EvalSize[0], e1 = m_EvalSize[1], e2 = m_EvalSize[2];
-  const SizeValueType   ne = static_cast<SizeValueType>(e0) * e1 * e2;
-  const float *         u = m_FixedImage->GetBufferPointer();
-  const unsigned char * mk = m_FixedImageMask ? m_FixedImageMask->GetBufferPointer() : nullptr;
-  m_EvalU.assign(ne, 0.0f);
-  m_EvalMask.assign(ne, 0);
-  const long n0 = n[0], n1 = n[1], n2 = n[2];
-  for (long k = 0; k < e2; ++k)
-  {
-    for (long j = 0; j < e1; ++j)
-    {
-      for (long i = 0; i < e0; ++i)
-      {
-        double sum = 0.0;
-        long   cnt = 0, all = 0;
-        for (long z = k * s; z < std::min<long>(n2, (k + 1) * s); ++z)
-        {
-          for (long y = j * s; y < std::min<long>(n1, (j + 1) * s); ++y)
-          {
-            for (long x = i * s; x < std::min<long>(n0, (i + 1) * s); ++x)
-            {
-              const SizeValueType v = x + n0 * (y + n1 * z);
-              ++all;
-              if (!mk || mk[v])
-              {
-                sum += u[v];
-                ++cnt;
-              }
-            }
-          }
-        }
-        const SizeValueType ev = i + e0 * (j + e1 * k);
-        if (cnt > 0 && 2 * cnt >= all)
-        {
-          m_EvalU[ev] = static_cast<float>(sum / cnt);
-          m_EvalMask[ev] = 1;
-        }
-      }
-    }
-  }
-  double sum = 0.0, sum2 = 0.0, cnt = 0.0;
-  m_UMax = -std::numeric_limits<double>::infinity();
-  for (SizeValueType v = 0; v < ne; ++v)
-  {
-    if (m_EvalMask[v])
-    {
-      sum += m_EvalU[v];
-      sum2 += double(m_EvalU[v]) * m_EvalU[v];
-      cnt += 1.0;
-      m_UMax = std::max(m_UMax, double(m_EvalU[v]));
-    }
-  }
-  if (cnt == 0.0)
-  {
-    itkExceptionMacro(<< "groupwise LC2: the ultrasound mask selects no voxel");
-  }
-  const double mean = sum / cnt;
-  if (!(sum2 / cnt - mean * mean > 1e-8 * std::max(1.0, mean * mean)))
-  {
-    itkExceptionMacro(<< "groupwise LC2: the ultrasound volume has constant intensity in its field of view");
+    auto grid =
+      spinereg::MakeLC2EvaluationGrid(m_FixedImage, m_FixedImageMask, m_EvaluationShrinkFactor, "groupwise LC2");
+    m_EvalSize = grid.Size;
+    m_EvalOrigin = grid.Origin;
+    m_EvalSpacing = grid.Spacing;
+    m_EvalU = std::move(grid.U);
+    m_EvalMask = std::move(grid.Mask);
+    m_UMax = grid.UMax;
   }
 
   m_Compositor = VertebraCompositingFilter::New();

@@ -21,33 +21,6 @@ namespace itk
 {
 namespace spinereg
 {
-namespace
-{
-/** 1 where the ultrasound is non-zero. */
-UltrasoundMaskImageType::Pointer
-NonZeroMask(const UltrasoundImageType * us)
-{
-  auto mask = UltrasoundMaskImageType::New();
-  mask->CopyInformation(us);
-  mask->SetRegions(us->GetLargestPossibleRegion());
-  mask->Allocate();
-  const float *       u = us->GetBufferPointer();
-  unsigned char *     m = mask->GetBufferPointer();
-  const SizeValueType n = us->GetBufferedRegion().GetNumberOfPixels();
-  SizeValueType       inside = 0;
-  for (SizeValueType v = 0; v < n; ++v)
-  {
-    m[v] = (u[v] != 0.0f && std::isfinite(u[v])) ? 1 : 0;
-    inside += m[v];
-  }
-  if (inside == 0)
-  {
-    itkGenericExceptionMacro(<< "groupwise registration: the ultrasound volume is zero everywhere (no field of view)");
-  }
-  return mask;
-}
-} // namespace
-
 UltrasoundGroupwiseRegistrationResult
 RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                             const UltrasoundImageType *                    us,
@@ -92,7 +65,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   if (!mask && options.FieldOfViewFromNonZero)
   {
     CheckImageIsUsable(us, "ultrasound volume");
-    mask = NonZeroMask(us);
+    mask = MakeUltrasoundFieldOfViewMask(us);
   }
 
   UltrasoundGroupwiseRegistrationResult result;

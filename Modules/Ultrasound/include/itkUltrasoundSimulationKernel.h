@@ -13,6 +13,7 @@
 #include "itkMultiThreaderBase.h"
 #include "itkTransform.h"
 
+#include <string>
 #include <vector>
 
 namespace itk
@@ -118,6 +119,35 @@ struct SpineRegUltrasound_EXPORT UltrasoundSimulationParameters
   double MappedCTScale{ 1.36 };
   double MappedCTOffset{ -1429.0 };
 };
+
+/** The ultrasound on an LC2 evaluation grid: blocks of s^3 voxels averaged
+ * over the field of view (a block counts if at least half of it is inside),
+ * with the statistics of U that the LC2 metrics need. */
+struct SpineRegUltrasound_EXPORT LC2EvaluationGrid
+{
+  ImageBase<3>::SizeType     Size{ { 0, 0, 0 } };
+  ImageBase<3>::PointType    Origin;
+  ImageBase<3>::SpacingType  Spacing;
+  std::vector<float>         U;    // block means (0 outside the mask)
+  std::vector<unsigned char> Mask; // 1 = the block is in the field of view
+  double                     UMax{ 0.0 };
+  double                     UMean{ 0.0 };
+  double                     UVariance{ 0.0 };
+};
+
+/** Builds the evaluation grid of an ultrasound volume (fully buffered) for
+ * shrink factor s >= 1; block centres are the centres of their s^3 voxels.
+ * Throws an ExceptionObject (message prefixed with `what`) when the mask
+ * selects no block or U is constant over the selected blocks.
+ * \param us the ultrasound volume
+ * \param mask optional field-of-view mask on the ultrasound grid (null = all)
+ * \param shrink the factor s
+ * \param what the caller's name for messages ("LC2", "groupwise LC2") */
+SpineRegUltrasound_EXPORT LC2EvaluationGrid
+MakeLC2EvaluationGrid(const UltrasoundImageType *     us,
+                      const UltrasoundMaskImageType * mask,
+                      unsigned int                    shrink,
+                      const std::string &             what);
 
 /** \brief The ultrasound simulation of Gill 2009 on raw buffers.
  *

@@ -163,7 +163,6 @@ LC2Metric::Initialize()
   {
     itkExceptionMacro(<< "LC2: the ultrasound volume must be fully buffered");
   }
-  const auto n = usRegion.GetSize();
   if (m_FixedImageMask)
   {
     spinereg::CheckLabelMapMatches(m_FixedImage.GetPointer(), m_FixedImageMask.GetPointer());
@@ -171,82 +170,15 @@ LC2Metric::Initialize()
 
   // Evaluation grid: blocks of s^3 ultrasound voxels.
   const unsigned s = m_EvaluationShrinkFactor;
-  for (unsigned d = 0; d < 3; ++d)
   {
-    m_EvalSize[d] = std::max<SizeValueType>(1, n[d] / s);
-    m_EvalSpacing[d] = m_FixedImage->GetSpacing()[d] * s;
-  }
-  {
-    ContinuousIndex<double, 3> c;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      c[d] = usRegion.GetIndex()[d] + 0.5 * (s - 1.0);
-    }
-    m_FixedImage->TransformContinuousIndexToPhysicalPoint(c, m_EvalOrigin);
-  }
-  const long            e0 = m_EvalSize[0], e1 = m_EvalSize[1], e2 = m_EvalSize[2];
-  const SizeValueType   ne = static_cast<SizeValueType>(e0) * e1 * e2;
-  const float *         u = m_FixedImage->GetBufferPointer();
-  const unsigned char * mk = m_FixedImageMask ? m_FixedImageMask->GetBufferPointer() : nullptr;
-  m_EvalU.assign(ne, 0.0f);
-  m_EvalMask.assign(ne, 0);
-  const long n0 = n[0], n1 = n[1];
-  for (long k = 0; k < e2; ++k)
-  {
-    for (long j = 0; j < e1; ++j)
-    {
-      for (long i = 0; i < e0; ++i)
-      {
-        double sum = 0.0;
-        long   cnt = 0, all = 0;
-        for (long z = k * s; z < std::min<long>(n[2], (k + 1) * s); ++z)
-        {
-          for (long y = j * s; y < std::min<long>(n1, (j + 1) * s); ++y)
-          {
-            for (long x = i * s; x < std::min<long>(n0, (i + 1) * s); ++x)
-            {
-              const SizeValueType v = x + n0 * (y + n1 * z);
-              ++all;
-              if (!mk || mk[v])
-              {
-                sum += u[v];
-                ++cnt;
-              }
-            }
-          }
-        }
-        const SizeValueType ev = i + e0 * (j + e1 * k);
-        if (cnt > 0 && 2 * cnt >= all)
-        {
-          m_EvalU[ev] = static_cast<float>(sum / cnt);
-          m_EvalMask[ev] = 1;
-        }
-      }
-    }
-  }
-  // Statistics of U over the evaluation mask.
-  double sum = 0.0, sum2 = 0.0, cnt = 0.0;
-  m_UMax = -std::numeric_limits<double>::infinity();
-  for (SizeValueType v = 0; v < ne; ++v)
-  {
-    if (m_EvalMask[v])
-    {
-      sum += m_EvalU[v];
-      sum2 += double(m_EvalU[v]) * m_EvalU[v];
-      cnt += 1.0;
-      m_UMax = std::max(m_UMax, double(m_EvalU[v]));
-    }
-  }
-  if (cnt == 0.0)
-  {
-    itkExceptionMacro(<< "LC2: the ultrasound mask selects no voxel");
-  }
-  m_UMean = sum / cnt;
-  const double var = sum2 / cnt - m_UMean * m_UMean;
-  if (!(var > 1e-8 * std::max(1.0, m_UMean * m_UMean)))
-  {
-    itkExceptionMacro(<< "LC2: the ultrasound volume has constant intensity (" << m_UMean
-                      << ") in its field of view; LC2 is undefined");
+    auto grid = spinereg::MakeLC2EvaluationGrid(m_FixedImage, m_FixedImageMask, s, "LC2");
+    m_EvalSize = grid.Size;
+    m_EvalOrigin = grid.Origin;
+    m_EvalSpacing = grid.Spacing;
+    m_EvalU = std::move(grid.U);
+    m_EvalMask = std::move(grid.Mask);
+    m_UMax = grid.UMax;
+    m_UMean = grid.UMean;
   }
 
   // The CT must contain at least one bone interface (|grad HU| >= tau, HU/mm).
