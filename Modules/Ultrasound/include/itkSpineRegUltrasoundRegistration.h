@@ -12,6 +12,7 @@
 #include "itkUltrasoundSimulationKernel.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace itk
@@ -103,6 +104,17 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationResult
   double                      Seconds{ 0.0 };
   bool                        Converged{ false };
   std::string                 StopReason;
+  /** Convergence: after each optimiser iteration / CMA-ES generation, the number of
+   * metric evaluations used so far and the best value so far of the optimised
+   * measure (-LC2, lower is better, as the optimiser sees it). Non-increasing
+   * within a level. Levels follow each other in order, evaluations cumulative;
+   * each level starts with one entry for its start pose (the previous level's
+   * result, evaluated once on this level's grid, an evaluation counted in
+   * Evaluations), since -LC2 on different grids is not comparable. The last
+   * entry is MetricFinal. */
+  std::vector<std::pair<SizeValueType, double>> History;
+  /** Index into History of each level's first entry (one per ShrinkFactors entry). */
+  std::vector<size_t> HistoryLevelStarts;
 };
 
 /** The field of view of an ultrasound volume: 1 where the intensity is

@@ -331,10 +331,18 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     metric->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     metric->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
     metric->Initialize();
+    // The level's start pose on its own grid: the first History entry of the level.
+    const RigidTransformType::ParametersType levelStartParameters = transform->GetParameters();
+    const double                             levelStartValue = metric->GetValue();
+    result.Evaluations += 1;
     if (level == 0)
     {
-      result.MetricInitial = metric->GetValue();
+      result.MetricInitial = levelStartValue;
     }
+    const SizeValueType levelStartEvaluations = result.Evaluations;
+    result.HistoryLevelStarts.push_back(result.History.size());
+    result.History.emplace_back(levelStartEvaluations, levelStartValue);
+    double levelBest = levelStartValue;
 
     const double radiusFactor = std::pow(options.LevelRadiusFactor, static_cast<double>(level));
     const double tr = options.InitialTranslationRadius * radiusFactor;
@@ -380,11 +388,25 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
         });
         optimizer->SetPopulationEvaluator(pool);
       }
+      // History: one entry per generation (the optimiser's best value so far).
+      CMAEvolutionStrategyOptimizerv4 * cma = optimizer;
+      auto                              record = [&]() {
+        levelBest = std::min(levelBest, cma->GetBestValue());
+        const SizeValueType evaluations = levelStartEvaluations + cma->GetNumberOfEvaluations();
+        if (result.History.back().first != evaluations || result.History.back().second != levelBest)
+        {
+          result.History.emplace_back(evaluations, levelBest);
+        }
+      };
+      optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
       optimizer->StartOptimization();
+      record();
       stop = optimizer->GetStopConditionDescription();
       converged = stop.find("MaxEvaluations") == std::string::npos && stop.find("MaxIterations") == std::string::npos;
       result.Evaluations += optimizer->GetNumberOfEvaluations();
-      transform->SetParameters(optimizer->GetBestPosition());
+      // Never leave a level worse than it started (the start pose is an evaluated point too).
+      transform->SetParameters(optimizer->GetBestValue() <= levelStartValue ? optimizer->GetBestPosition()
+                                                                            : levelStartParameters);
     }
     else
     {
@@ -403,11 +425,27 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       optimizer->SetMaximumIteration(pick(options.IterationsPerLevel, 200));
       optimizer->SetMetric(metric);
       optimizer->SetCatchGetValueException(false);
+      // History: one entry per iteration (the (1+1)-ES parent is its best point so far).
+      const SizeValueType                         metricEvaluationsBefore = metric->GetNumberOfEvaluations();
+      OnePlusOneEvolutionaryOptimizerv4<double> * es = optimizer;
+      LC2Metric *                                 levelMetric = metric;
+      auto                                        record = [&]() {
+        levelBest = std::min(levelBest, es->GetCurrentCost());
+        const SizeValueType evaluations =
+          levelStartEvaluations + levelMetric->GetNumberOfEvaluations() - metricEvaluationsBefore;
+        if (result.History.back().first != evaluations || result.History.back().second != levelBest)
+        {
+          result.History.emplace_back(evaluations, levelBest);
+        }
+      };
+      optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
       optimizer->StartOptimization();
+      record();
       stop = optimizer->GetStopConditionDescription();
       converged = stop.find("Epsilon") != std::string::npos;
-      result.Evaluations += metric->GetNumberOfEvaluations();
-      transform->SetParameters(optimizer->GetCurrentPosition());
+      result.Evaluations += metric->GetNumberOfEvaluations() - metricEvaluationsBefore;
+      transform->SetParameters(optimizer->GetCurrentCost() <= levelStartValue ? optimizer->GetCurrentPosition()
+                                                                              : levelStartParameters);
     }
     allConverged = allConverged && converged;
     std::ostringstream os;
@@ -415,7 +453,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     lastStop += (lastStop.empty() ? "" : "; ") + os.str();
     if (finest)
     {
-      result.MetricFinal = metric->GetValue();
+      result.MetricFinal = levelBest;
       if (options.ShrinkFactors.size() > 1)
       {
         // Report the initial value on the same (finest) grid as the final one.

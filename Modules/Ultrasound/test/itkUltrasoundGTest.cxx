@@ -18,6 +18,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -820,6 +821,35 @@ TEST(LC2Metric, BadInput)
 
 // --- Rigid registration ---------------------------------------------------------------
 
+namespace
+{
+/** The History contract: one level start per level, evaluations non-decreasing
+ * (cumulative), values non-increasing within a level, ending at MetricFinal. */
+void
+ExpectValidHistory(const itk::spinereg::UltrasoundRigidRegistrationResult & result, size_t levels)
+{
+  ASSERT_FALSE(result.History.empty());
+  ASSERT_EQ(result.HistoryLevelStarts.size(), levels);
+  EXPECT_EQ(result.HistoryLevelStarts[0], 0u);
+  EXPECT_GT(result.History.size(), 2 * levels); // more than the level starts: one entry per generation
+  for (size_t k = 1; k < result.History.size(); ++k)
+  {
+    EXPECT_GE(result.History[k].first, result.History[k - 1].first) << k;
+    const bool levelStart = std::find(result.HistoryLevelStarts.begin(), result.HistoryLevelStarts.end(), k) !=
+                            result.HistoryLevelStarts.end();
+    if (!levelStart)
+    {
+      EXPECT_LE(result.History[k].second, result.History[k - 1].second) << k;
+    }
+  }
+  EXPECT_EQ(result.History.back().first, result.Evaluations);
+  EXPECT_DOUBLE_EQ(result.History.back().second, result.MetricFinal);
+  // The first entry is the start pose on the coarse grid; the first level improves on it.
+  const size_t firstLevelEnd = levels > 1 ? result.HistoryLevelStarts[1] - 1 : result.History.size() - 1;
+  EXPECT_LT(result.History[firstLevelEnd].second, result.History[0].second);
+}
+} // namespace
+
 TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
 {
   auto scene = MakeSpineScene();
@@ -847,6 +877,7 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
   EXPECT_LT(tre, 3.0); // the protocol's success criterion
   EXPECT_LT(result.MetricFinal, result.MetricInitial);
   EXPECT_GT(result.Evaluations, 10u);
+  ExpectValidHistory(result, options.ShrinkFactors.size());
 }
 
 TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
@@ -883,6 +914,12 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   EXPECT_LT(tre, 1.0);
   EXPECT_LT(result.MetricFinal, result.MetricInitial);
   EXPECT_LE(result.Evaluations, 400u + 20u);
+  ExpectValidHistory(result, 1);
+  // The (1+1)-ES path records its iterations the same way.
+  options.Optimizer = itk::spinereg::UltrasoundRigidRegistrationOptions::OptimizerType::OnePlusOne;
+  options.IterationsPerLevel = { 60 };
+  const auto es = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  ExpectValidHistory(es, 1);
 }
 
 TEST(UltrasoundSimulation, AirOutsideTheMaskMakesNoInterface)
