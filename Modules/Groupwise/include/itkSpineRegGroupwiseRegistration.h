@@ -13,6 +13,7 @@
 #include "itkVertebraRigidParameterization.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace itk
@@ -96,6 +97,16 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
   double      GroupwiseSeconds{ 0.0 };
   bool        Converged{ false };
   std::string StopReason;
+  /** Convergence of the groupwise step: after each CMA-ES generation, the
+   * number of metric evaluations used so far and the best value so far of
+   * -BCLC2 (lower is better, as the optimiser sees it). Evaluations are
+   * cumulative over the rigid step (whose evaluations come first, so the last
+   * entry's count is Evaluations) and over the groupwise levels in order.
+   * Levels differ in their evaluation grid, hence in the measure: each level
+   * starts with one entry (the evaluations so far, the value at the level's
+   * start pose on its own grid), and values are comparable, and
+   * non-increasing, within one level only. The last entry is MetricFinal. */
+  std::vector<std::pair<SizeValueType, double>> History;
 };
 
 /** Groupwise ultrasound-to-CT registration with the biomechanical constraint

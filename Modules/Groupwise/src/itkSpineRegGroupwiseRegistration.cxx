@@ -13,6 +13,7 @@
 #include "itkSpineRegRigidPose.h"
 #include "itkThreadPoolPopulationEvaluator.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -154,19 +155,20 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     metric->SetConstraintTerm(term);
     metric->SetSigma(options.Sigma);
     metric->Initialize();
-    if (level == 0 || finest)
+    if (finest)
     {
       const auto current = param->GetParameters();
       param->SetParameters(start);
-      const double v = metric->GetValue();
-      if (finest)
-      {
-        result.MetricInitial = v;
-        result.LC2Initial = metric->GetLastLC2();
-        result.EnergyInitial = metric->GetLastEnergy();
-      }
+      result.MetricInitial = metric->GetValue();
+      result.LC2Initial = metric->GetLastLC2();
+      result.EnergyInitial = metric->GetLastEnergy();
       param->SetParameters(current);
     }
+    // History: the level's start value on its own grid, then one entry per generation.
+    const SizeValueType evaluationsBefore = result.Evaluations;
+    const auto          levelStart = param->GetParameters();
+    const double        levelStartValue = metric->GetValue();
+    result.History.emplace_back(evaluationsBefore, levelStartValue);
 
     auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
     optimizer->SetScales(scales);
@@ -194,12 +196,24 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       });
       optimizer->SetPopulationEvaluator(pool);
     }
+    {
+      const CMAEvolutionStrategyOptimizerv4 * opt = optimizer;
+      auto &                                  history = result.History;
+      optimizer->AddObserver(IterationEvent(),
+                             [opt, &history, evaluationsBefore, levelStartValue](const EventObject &) {
+                               history.emplace_back(evaluationsBefore + opt->GetNumberOfEvaluations(),
+                                                    std::min(levelStartValue, opt->GetBestValue()));
+                             });
+    }
     optimizer->StartOptimization();
     const std::string stop = optimizer->GetStopConditionDescription();
     allConverged = allConverged && stop.find("MaxEvaluations") == std::string::npos &&
                    stop.find("MaxIterations") == std::string::npos;
     result.Evaluations += optimizer->GetNumberOfEvaluations();
-    param->SetParameters(optimizer->GetBestPosition());
+    // CMA-ES does not evaluate its mean: a level that finds nothing better
+    // than its start keeps the start.
+    const bool improved = optimizer->GetBestValue() < levelStartValue;
+    param->SetParameters(improved ? optimizer->GetBestPosition() : levelStart);
     std::ostringstream os;
     os << "groupwise level " << level << " (shrink " << options.ShrinkFactors[level] << "): " << stop;
     stops += (stops.empty() ? "" : "; ") + os.str();
@@ -208,6 +222,12 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       result.MetricFinal = metric->GetValue();
       result.LC2Final = metric->GetLastLC2();
       result.EnergyFinal = metric->GetLastEnergy();
+    }
+    // The level's end: its best value (the last generation may not have
+    // reported the run's final evaluations).
+    if (result.History.back().first != result.Evaluations)
+    {
+      result.History.emplace_back(result.Evaluations, std::min(levelStartValue, optimizer->GetBestValue()));
     }
   }
   result.Vertebrae = param;

@@ -839,7 +839,41 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
       r.Vertebrae->GetTransform(b), truth->GetTransform(b), infos[b].Corners);
     EXPECT_LT(tre, 0.6) << "block " << b;
   }
+  // History: one level; starts at the initial value, non-increasing, ends at
+  // the final metric after all the evaluations.
+  ASSERT_GE(r.History.size(), 3u);
+  EXPECT_EQ(r.History.front().first, 0u);
+  EXPECT_NEAR(r.History.front().second, r.MetricInitial, 1e-9);
+  for (size_t k = 1; k < r.History.size(); ++k)
+  {
+    EXPECT_GT(r.History[k].first, r.History[k - 1].first) << k;
+    EXPECT_LE(r.History[k].second, r.History[k - 1].second) << k;
+  }
+  EXPECT_EQ(r.History.back().first, r.Evaluations);
+  EXPECT_NEAR(r.History.back().second, r.MetricFinal, 1e-9);
+  // Two levels: one start entry per level, non-increasing within each level.
+  o.ShrinkFactors = { 2, 1 };
+  o.EvaluationsPerLevel = { 60, 60 };
+  const auto r2 = run(2);
+  size_t     levelStart = 0;
+  for (size_t k = 1; k < r2.History.size(); ++k)
+  {
+    EXPECT_GE(r2.History[k].first, r2.History[k - 1].first) << k;
+    if (r2.History[k].first == r2.History[k - 1].first)
+    {
+      ASSERT_EQ(levelStart, 0u) << "a second level start at " << k;
+      levelStart = k;
+    }
+    else
+    {
+      EXPECT_LE(r2.History[k].second, r2.History[k - 1].second) << k;
+    }
+  }
+  EXPECT_GT(levelStart, 1u);
+  EXPECT_EQ(r2.History.back().first, r2.Evaluations);
+  EXPECT_NEAR(r2.History.back().second, r2.MetricFinal, 1e-9);
   // The same result with one and with three threads (a shorter run).
+  o.ShrinkFactors = { 1 };
   o.EvaluationsPerLevel = { 100 };
   const auto r1 = run(1);
   const auto r3 = run(3);
