@@ -14,6 +14,7 @@
 #include "itkXRayViewGeometry.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace itk
@@ -95,6 +96,14 @@ struct XRayRegistrationOptions
    * 20 starts instead of 15 (`spinereg evaluate xray` uses it for the whole
    * spine). */
   std::vector<double> InitialStep{ 4.0, 1.0 };
+  /** First stage (of several) from more starts: the start moved by
+   * +-FirstStageStartOffset (1 = 1 mm / 1 degree) along each translation, then
+   * each rotation parameter (up to 12 extra starts, in that order); the start
+   * with the best first-stage value goes on to the next stages. */
+  unsigned int FirstStageExtraStarts{ 0 };
+  double       FirstStageStartOffset{ 8.0 };
+  /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
+  bool CMAESFirstStage{ false };
   /** Final step (1 = 1 mm / 1 degree). */
   double MinimumStep{ 0.05 };
   /** Evaluation budget over all stages. */
@@ -171,6 +180,18 @@ struct XRayRegistrationResult
    * optimisation (not the CT preparation): on a busy machine the wall-clock time overstates
    * the cost; with one thread this is the time an idle core would take. */
   double CPUSeconds{ 0.0 };
+  /** Convergence: after each optimiser iteration / CMA-ES generation, the number of
+   * metric evaluations used so far and the best value so far of the optimised
+   * measure (lower is better, as the optimiser sees it). Non-increasing within
+   * one coarse-to-fine stage; evaluations are cumulative over the stages, in
+   * order. The stages differ in measure (X-ray smoothing, detector grid,
+   * significant-voxel set), so values are comparable within one stage only:
+   * each stage starts with one entry (best-neighbour and Powell: its initial
+   * value; CMA-ES: its first generation's best), and HistoryStageStarts holds
+   * the index of that entry. The last entry is (Evaluations, MetricFinal). */
+  std::vector<std::pair<SizeValueType, double>> History;
+  /** Index into History of the first entry of each stage. */
+  std::vector<SizeValueType> HistoryStageStarts;
 };
 
 /** Rigid 2D/3D registration of a CT (or one labelled vertebra) to one or more

@@ -7,6 +7,7 @@
 #include "itkSpineRegXRayRegistration.h"
 #include "itkBestNeighborOptimizerv4.h"
 #include "itkCMAEvolutionStrategyOptimizerv4.h"
+#include "itkCommand.h"
 #include "itkGradientVolumeFilter.h"
 #include "itkMultiThreaderBase.h"
 #include "itkPowellOptimizerv4.h"
@@ -23,6 +24,7 @@
 #include <ctime>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <mutex>
 
 namespace itk
@@ -529,8 +531,22 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   }
   const unsigned stages = static_cast<unsigned>(options.SmoothingSigmaMM.size());
   SizeValueType  evaluations = 0;
-  for (unsigned s = 0; s < stages; ++s)
-  {
+  // History: one entry per iteration / generation, the first of each stage marked.
+  bool stageStarted = false;
+  auto record = [&](SizeValueType runEvaluations, double value) {
+    const SizeValueType n = evaluations + runEvaluations;
+    if (!stageStarted)
+    {
+      result.HistoryStageStarts.push_back(result.History.size());
+      result.History.emplace_back(n, value);
+      stageStarted = true;
+      return;
+    }
+    result.History.emplace_back(n, std::min(value, result.History.back().second));
+  };
+  // One optimiser run of stage s from T's parameters; leaves T at its result,
+  // adds its evaluations and returns its final value.
+  auto runStage = [&](unsigned s, XRayOptimizerEnum which) -> double {
     const auto & metric = metrics[s];
     metric->ResetNumberOfEvaluations();
     auto selector = XRayStageSelector::New();
@@ -539,7 +555,8 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     const SizeValueType budgetLeft =
       options.MaximumEvaluations > evaluations ? options.MaximumEvaluations - evaluations : 0;
     const double minStep = s + 1 < stages ? 0.5 * options.InitialStep[s + 1] : options.MinimumStep;
-    if (optimizer == XRayOptimizerEnum::BestNeighbor)
+    double       value = 0.0;
+    if (which == XRayOptimizerEnum::BestNeighbor)
     {
       auto opt = BestNeighborOptimizerv4::New();
       opt->SetMetric(metric);
@@ -548,12 +565,19 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetInitialStepLength(options.InitialStep[s]);
       opt->SetMinimumStepLength(minStep);
       opt->SetMaximumNumberOfEvaluations(budgetLeft);
+      const BestNeighborOptimizerv4 * o = opt;
+      auto                            onEvent = [&record, o](const EventObject &) {
+        record(o->GetNumberOfEvaluations(), o->GetCurrentMetricValue());
+      };
+      opt->AddObserver(StartEvent(), onEvent);
+      opt->AddObserver(IterationEvent(), onEvent);
       opt->StartOptimization();
       result.StopReason = opt->GetStopConditionDescription();
       result.Converged = opt->GetStopCondition() == BestNeighborOptimizerv4::StopConditionEnum::MinimumStepReached;
       evaluations += opt->GetNumberOfEvaluations();
+      value = opt->GetCurrentMetricValue();
     }
-    else if (optimizer == XRayOptimizerEnum::CMAES)
+    else if (which == XRayOptimizerEnum::CMAES)
     {
       auto opt = CMAEvolutionStrategyOptimizerv4::New();
       opt->SetMetric(metric);
@@ -566,11 +590,15 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetSeed(static_cast<uint64_t>(options.Seed) * 1000003ull + s);
       opt->SetMaximumNumberOfEvaluations(std::max<SizeValueType>(budgetLeft, 1));
       opt->SetNumberOfIterations(0);
+      const CMAEvolutionStrategyOptimizerv4 * o = opt;
+      opt->AddObserver(IterationEvent(),
+                       [&record, o](const EventObject &) { record(o->GetNumberOfEvaluations(), o->GetBestValue()); });
       opt->StartOptimization();
       result.StopReason = opt->GetStopConditionDescription();
       result.Converged = opt->GetNumberOfEvaluations() < budgetLeft;
       T->SetParameters(opt->GetBestPosition());
       evaluations += opt->GetNumberOfEvaluations();
+      value = opt->GetBestValue();
     }
     else
     {
@@ -582,12 +610,57 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetValueTolerance(1e-6);
       opt->SetMaximumIteration(50);
       opt->SetMaximumLineIteration(12);
+      const PowellOptimizerv4<double> *        o = opt;
+      const VolumeGradientImageToImageMetric * m = metric;
+      record(0, metric->EvaluateAt(T->GetParameters(), threads));
+      opt->AddObserver(IterationEvent(), [&record, o, m](const EventObject &) {
+        record(m->GetNumberOfEvaluations(), o->GetCurrentCost());
+      });
       opt->StartOptimization();
       result.StopReason = opt->GetStopConditionDescription();
       result.Converged = opt->GetCurrentIteration() < 50;
       T->SetParameters(opt->GetCurrentPosition());
       evaluations += metric->GetNumberOfEvaluations();
+      value = opt->GetCurrentCost();
     }
+    return value;
+  };
+  for (unsigned s = 0; s < stages; ++s)
+  {
+    stageStarted = false;
+    const bool first = s == 0 && stages > 1;
+    const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
+    if (!first || options.FirstStageExtraStarts == 0)
+    {
+      runStage(s, which);
+      continue;
+    }
+    // The first stage from the start and from the start moved by
+    // +-FirstStageStartOffset along each translation, then each rotation
+    // parameter: the best first-stage result goes on to the next stages.
+    const RigidTransformType::ParametersType from = T->GetParameters();
+    RigidTransformType::ParametersType       best = from;
+    double                                   bestValue = std::numeric_limits<double>::infinity();
+    const unsigned                           extra = std::min(12u, options.FirstStageExtraStarts);
+    for (unsigned k = 0; k <= extra; ++k)
+    {
+      RigidTransformType::ParametersType p = from;
+      if (k > 0)
+      {
+        const unsigned j = (k - 1) / 2;                   // 0..5: tx, ty, tz, rx, ry, rz
+        const unsigned parameter = j < 3 ? j + 3 : j - 3; // Euler3D: angles 0..2, translation 3..5
+        const double   sign = (k - 1) % 2 == 0 ? 1.0 : -1.0;
+        p[parameter] += sign * options.FirstStageStartOffset / scales[parameter];
+      }
+      T->SetParameters(p);
+      const double v = runStage(s, which);
+      if (v < bestValue)
+      {
+        bestValue = v;
+        best = T->GetParameters();
+      }
+    }
+    T->SetParameters(best);
   }
   // Report both values with the finest stage's metric.
   const auto & last = metrics.back();
@@ -595,6 +668,15 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   result.MetricInitial = last->EvaluateAt(initialParameters, 1);
   result.Evaluations = evaluations;
   result.Transform = T;
+  // The last entry: the final pose's value (the best of the last stage).
+  if (result.History.empty() || result.History.back().first != evaluations)
+  {
+    result.History.emplace_back(evaluations, result.MetricFinal);
+  }
+  else
+  {
+    result.History.back().second = result.MetricFinal;
+  }
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   result.CPUSeconds = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
   return result;
@@ -679,6 +761,12 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
   j["significant_voxels"] = r.NumberOfSignificantVoxels;
   j["preprocessing_seconds"] = r.PreprocessingSeconds;
   j["cpu_seconds"] = r.CPUSeconds;
+  j["history"] = nlohmann::json::array();
+  for (const auto & h : r.History)
+  {
+    j["history"].push_back({ h.first, h.second });
+  }
+  j["history_stage_starts"] = r.HistoryStageStarts;
   if (r.Transform)
   {
     const auto p = r.Transform->GetParameters();

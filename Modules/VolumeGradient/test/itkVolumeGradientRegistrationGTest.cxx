@@ -198,6 +198,37 @@ TEST(RegisterXRay, BadInputThrows)
 
 namespace
 {
+/** The convergence history: one entry per stage start (cumulative, increasing
+ * evaluation counts), values non-increasing within each stage, the last entry
+ * the result's final value after all its evaluations; and it is in the JSON. */
+void
+CheckHistory(const XRayRegistrationResult & r, size_t stages)
+{
+  ASSERT_FALSE(r.History.empty());
+  ASSERT_EQ(r.HistoryStageStarts.size(), stages);
+  EXPECT_EQ(r.HistoryStageStarts[0], 0u);
+  EXPECT_GT(r.History.size(), 2 * stages); // iterations are recorded, not only the stage ends
+  size_t stage = 0;
+  for (size_t k = 1; k < r.History.size(); ++k)
+  {
+    EXPECT_GT(r.History[k].first, r.History[k - 1].first) << k;
+    if (stage + 1 < stages && k == r.HistoryStageStarts[stage + 1])
+    {
+      ++stage;
+      continue;
+    }
+    EXPECT_LE(r.History[k].second, r.History[k - 1].second) << k;
+  }
+  EXPECT_EQ(stage + 1, stages);
+  EXPECT_EQ(r.History.back().first, r.Evaluations);
+  EXPECT_DOUBLE_EQ(r.History.back().second, r.MetricFinal);
+  // a stage's optimiser improves on its start
+  EXPECT_LT(r.History.back().second, r.History[r.HistoryStageStarts.back()].second + 1e-12);
+  const std::string json = XRayRegistrationResultToJSON(r, XRayRegistrationMethodEnum::VGC);
+  EXPECT_NE(json.find("\"history\""), std::string::npos);
+  EXPECT_NE(json.find("\"history_stage_starts\""), std::string::npos);
+}
+
 XRayRegistrationOptions
 FullRangeOptions(unsigned threads)
 {
@@ -220,6 +251,7 @@ TEST(RegisterXRay, PreparedCTGivesTheSameResult)
   ASSERT_TRUE(prepared.Volume);
   EXPECT_EQ(prepared.Volume->Voxels.size(), direct.NumberOfSignificantVoxels);
   EXPECT_GT(direct.PreprocessingSeconds, 0.0);
+  CheckHistory(direct, o.SmoothingSigmaMM.size());
   for (int k = 0; k < 2; ++k)
   {
     auto r = RegisterXRay(
@@ -258,6 +290,7 @@ TEST(RegisterXRay, CMAESRecoversThePoseTheSameOnAnyNumberOfThreads)
     EXPECT_LT(tre, 1.5);
     EXPECT_LT(r.MetricFinal, r.MetricInitial);
     EXPECT_LE(r.Evaluations, o.MaximumEvaluations);
+    CheckHistory(r, o.SmoothingSigmaMM.size());
     results.push_back(r.Transform->GetParameters());
   }
   for (size_t k = 1; k < results.size(); ++k)
