@@ -143,6 +143,21 @@ public:
   itkGetConstMacro(NumberOfEvaluations, unsigned int);
   /** Mean SSIM of the final renders against the (gain/offset-mapped) X-rays in the ROI. */
   itkGetConstMacro(FinalProjectionSSIM, double);
+  /** Convergence (valid after Predict): after each iteration, the projector
+   * renders so far and the best loss so far of its level. Levels (each its
+   * own measure; the best value restarts at each): stage 1 blurred/coarse,
+   * stage 1 fine, stage 2. GetHistoryLevelStarts(): index of each level's
+   * first entry (a level without iterations has none). */
+  const std::vector<std::pair<SizeValueType, double>> &
+  GetHistory() const
+  {
+    return m_History;
+  }
+  const std::vector<size_t> &
+  GetHistoryLevelStarts() const
+  {
+    return m_HistoryLevelStarts;
+  }
 
 protected:
   PriorRefinementGaussianPredictor() = default;
@@ -151,15 +166,17 @@ protected:
   PrintSelf(std::ostream & os, Indent indent) const override;
 
 private:
-  RadiativeGaussianSet   m_Prior;
-  TransformType::Pointer m_Initial;
-  TransformType::Pointer m_Pose; // set (CT) to world
-  PriorRefinementOptions m_Options;
-  double                 m_InitialLoss{ 0.0 };
-  double                 m_FinalPoseLoss{ 0.0 };
-  double                 m_FinalRefineLoss{ 0.0 };
-  double                 m_FinalProjectionSSIM{ 0.0 };
-  unsigned int           m_NumberOfEvaluations{ 0 };
+  RadiativeGaussianSet                          m_Prior;
+  TransformType::Pointer                        m_Initial;
+  TransformType::Pointer                        m_Pose; // set (CT) to world
+  PriorRefinementOptions                        m_Options;
+  double                                        m_InitialLoss{ 0.0 };
+  double                                        m_FinalPoseLoss{ 0.0 };
+  double                                        m_FinalRefineLoss{ 0.0 };
+  double                                        m_FinalProjectionSSIM{ 0.0 };
+  unsigned int                                  m_NumberOfEvaluations{ 0 };
+  std::vector<std::pair<SizeValueType, double>> m_History;
+  std::vector<size_t>                           m_HistoryLevelStarts;
 };
 
 /** A view and its image block-averaged by an integer factor (pixel centres

@@ -52,18 +52,34 @@ struct Rigid3DRegistrationResult
   unsigned int Iterations{ 0 };
   bool         Converged{ false };
   std::string  StopReason;
+  /** Convergence: after each optimiser iteration, the number of metric
+   * evaluations used so far (cumulative over the levels, plus
+   * HistoryEvaluationOffset) and the best value so far of the optimised
+   * metric (lower is better). The pyramid levels differ in measure (their
+   * smoothing): HistoryLevelStarts holds the index of each level's first
+   * entry, and the best value restarts there; non-increasing within a level.
+   * The last entry is the evaluation at the returned pose: its value is
+   * MetricFinal (the returned pose is the best one of the last level). */
+  std::vector<std::pair<SizeValueType, double>> History;
+  std::vector<size_t>                           HistoryLevelStarts;
 };
 
 /** Rigid 3D/3D registration with ITK's v4 framework (Euler3DTransform,
  * correlation or Mattes MI, multi-resolution): finds T with fixed(x) ~ moving(T(x)).
+ * Returns the best pose the last level visited (the regular-step descent's
+ * last step may go uphill).
  * \param fixed the reconstruction (world).
  * \param moving the CT vertebra's attenuation.
- * \param initial world-to-CT start (null = identity); its centre is replaced by the fixed image's centroid. */
+ * \param initial world-to-CT start (null = identity); its centre is replaced by the fixed image's centroid.
+ * \param options optimiser, metric and pyramid settings.
+ * \param historyEvaluationOffset added to the evaluation counts of the result's History (the
+ *        evaluations spent before this registration, e.g. by a reconstruction). */
 SpineRegRadiativeGaussians_EXPORT Rigid3DRegistrationResult
 RegisterVolumes3D(const DensityImageType *           fixed,
                   const DensityImageType *           moving,
                   const RigidTransformType *         initial,
-                  const Rigid3DRegistrationOptions & options = Rigid3DRegistrationOptions());
+                  const Rigid3DRegistrationOptions & options = Rigid3DRegistrationOptions(),
+                  SizeValueType                      historyEvaluationOffset = 0);
 
 /** Options of RegisterGaussian(). */
 struct GaussianRegistrationOptions
@@ -93,6 +109,8 @@ struct GaussianRegistrationResult
 {
   /** World-to-CT transform (p_ct = T(p_world)), centre = the vertebra's centroid in the world. */
   RigidTransformType::Pointer Transform;
+  /** World-to-CT transform estimated by the reconstruction's rigid stage (the 3D/3D start). */
+  RigidTransformType::Pointer ReconstructionTransform;
   /** The voxelized reconstruction (world grid). */
   DensityImageType::Pointer Reconstruction;
   /** The reconstructed Gaussians (world). */
@@ -119,6 +137,23 @@ struct GaussianRegistrationResult
   double PoseLossInitial{ 0.0 };
   double PoseLossFinal{ 0.0 };
   double ProjectionSSIM{ 0.0 };
+  /** Convergence of the 3D/3D registration (the final measure of the route):
+   * after each optimiser iteration, the number of evaluations used so far by
+   * the whole route (the reconstruction's projector renders first, then the
+   * 3D/3D metric evaluations) and the best value so far of the 3D/3D metric
+   * (lower is better). Non-increasing within a pyramid level (HistoryLevelStarts:
+   * index of each level's first entry; one level by default); ends at MetricFinal. */
+  std::vector<std::pair<SizeValueType, double>> History;
+  std::vector<size_t>                           HistoryLevelStarts;
+  /** Convergence of the reconstruction (PriorRefinementGaussianPredictor):
+   * after each iteration, the projector renders so far and the best value so
+   * far of its loss. Three levels, each with its own measure (and restarting
+   * best value): stage 1 on the blurred set and coarse detector (1 - NCC),
+   * stage 1 on the prior at the fine detector (1 - NCC), stage 2 (L1 + D-SSIM
+   * + TV + prior pull); ReconstructionHistoryLevelStarts holds the index of each
+   * level's first entry. Non-increasing within a level. */
+  std::vector<std::pair<SizeValueType, double>> ReconstructionHistory;
+  std::vector<size_t>                           ReconstructionHistoryLevelStarts;
 };
 
 /** The preoperative part of the route for one vertebra: the CT vertebra's

@@ -421,6 +421,21 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
   std::vector<RadiativeGaussianProjector::Pointer> &    projectors = fine.Projectors;
   std::vector<spinereg::ProjectionImageType::Pointer> & upstream = fine.Upstream;
   m_NumberOfEvaluations = 0;
+  m_History.clear();
+  m_HistoryLevelStarts.clear();
+  int    historyLevel = -1;
+  double historyBest = 0.0;
+  // One history entry per iteration: renders so far, best loss so far of its level.
+  auto record = [&](int level, double loss) {
+    if (level != historyLevel)
+    {
+      m_HistoryLevelStarts.push_back(m_History.size());
+      historyLevel = level;
+      historyBest = loss;
+    }
+    historyBest = std::min(historyBest, loss);
+    m_History.emplace_back(m_NumberOfEvaluations, historyBest);
+  };
 
   // ---- Stage 1: rigid pose of the whole set against the X-rays.
   const RadiativeGaussianSet blurred = o.PoseBlurMM > 0 ? Blurred(m_Prior, o.PoseBlurMM) : m_Prior;
@@ -470,6 +485,7 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
       m_InitialLoss = loss;
     }
     m_FinalPoseLoss = loss;
+    record(coarse && o.PoseBlurMM > 0 ? 0 : 1, loss);
     if (it == o.PoseIterations)
     {
       break;
@@ -655,6 +671,7 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     }
     m_FinalRefineLoss = loss;
     m_FinalProjectionSSIM = ssimSum;
+    record(2, loss);
     if (last)
     {
       break;

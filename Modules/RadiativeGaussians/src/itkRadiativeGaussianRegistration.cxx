@@ -21,8 +21,9 @@
 #include "itkRegularStepGradientDescentOptimizerv4.h"
 
 #include <chrono>
-#include <fstream>
 #include <ctime>
+#include <fstream>
+#include <limits>
 
 namespace itk
 {
@@ -131,7 +132,8 @@ Rigid3DRegistrationResult
 RegisterVolumes3D(const DensityImageType *           fixed,
                   const DensityImageType *           moving,
                   const RigidTransformType *         initial,
-                  const Rigid3DRegistrationOptions & options)
+                  const Rigid3DRegistrationOptions & options,
+                  SizeValueType                      historyEvaluationOffset)
 {
   CheckImageIsUsable(fixed, "reconstruction");
   CheckImageIsUsable(moving, "CT vertebra");
@@ -179,18 +181,42 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   optimizer->SetDoEstimateLearningRateAtEachIteration(false);
   unsigned int iterations = 0;
   bool         haveInitial = false;
+  auto         tx = RigidTransformType::New();
+  tx->SetFixedParameters(start->GetFixedParameters());
+  tx->SetParameters(start->GetParameters());
+  // The value an iteration reports was computed at the pose before its step:
+  // the pose the previous iteration left (or the level's start).
+  RigidTransformType::ParametersType evaluated = tx->GetParameters();
+  RigidTransformType::ParametersType best = tx->GetParameters();
+  double                             bestValue = std::numeric_limits<double>::infinity();
+  SizeValueType                      evaluations = historyEvaluationOffset;
+  bool                               levelStart = true;
+  registration->AddObserver(MultiResolutionIterationEvent(), [&](const EventObject &) { levelStart = true; });
   optimizer->AddObserver(IterationEvent(), [&](const EventObject &) {
     ++iterations;
+    ++evaluations;
+    const double value = optimizer->GetValue();
     if (!haveInitial)
     {
       // The value the first iteration computed, at the start pose (before its step).
-      result.MetricInitial = optimizer->GetValue();
+      result.MetricInitial = value;
       haveInitial = true;
     }
+    if (levelStart)
+    {
+      // A new pyramid level: a new measure, the best value restarts.
+      result.HistoryLevelStarts.push_back(result.History.size());
+      bestValue = std::numeric_limits<double>::infinity();
+      levelStart = false;
+    }
+    if (value < bestValue)
+    {
+      bestValue = value;
+      best = evaluated;
+    }
+    result.History.emplace_back(evaluations, bestValue);
+    evaluated = tx->GetParameters();
   });
-  auto tx = RigidTransformType::New();
-  tx->SetFixedParameters(start->GetFixedParameters());
-  tx->SetParameters(start->GetParameters());
   registration->SetFixedImage(fixed);
   registration->SetMovingImage(moving);
   registration->SetMetric(metric);
@@ -216,14 +242,29 @@ RegisterVolumes3D(const DensityImageType *           fixed,
     registration->MetricSamplingReinitializeSeed(20250828);
   }
   registration->Update();
-  result.Transform = RigidTransformType::New();
-  result.Transform->SetFixedParameters(tx->GetFixedParameters());
-  result.Transform->SetParameters(tx->GetParameters());
   result.Iterations = iterations;
   result.StopReason = optimizer->GetStopConditionDescription();
   result.Converged = result.StopReason.find("Maximum number of iterations") == std::string::npos;
   // The optimised (sampled) metric at the final pose; the moving transform holds it (in place).
   result.MetricFinal = metric->GetValue();
+  ++evaluations;
+  if (levelStart)
+  {
+    // The last level made no iteration (stopped at once): the final pose is its only evaluation.
+    result.HistoryLevelStarts.push_back(result.History.size());
+    bestValue = std::numeric_limits<double>::infinity();
+  }
+  if (bestValue < result.MetricFinal)
+  {
+    // The last step went uphill: return the best pose of the last level.
+    tx->SetParameters(best);
+    result.MetricFinal = metric->GetValue();
+    ++evaluations;
+  }
+  result.History.emplace_back(evaluations, result.MetricFinal);
+  result.Transform = RigidTransformType::New();
+  result.Transform->SetFixedParameters(tx->GetFixedParameters());
+  result.Transform->SetParameters(tx->GetParameters());
   if (!haveInitial)
   {
     result.MetricInitial = result.MetricFinal;
@@ -431,6 +472,7 @@ RegisterGaussian(const CTImageType *                                    ct,
   result.ReconstructionSeconds = std::chrono::duration<double>(t2 - t1).count();
   result.ReconstructionCPUSeconds = static_cast<double>(c2 - c1) / CLOCKS_PER_SEC;
 
+  result.ReconstructionTransform = predictor->GetEstimatedTransform();
   RigidTransformType::Pointer start;
   if (options.InitializeFromReconstruction)
   {
@@ -445,7 +487,8 @@ RegisterGaussian(const CTImageType *                                    ct,
       start->SetParameters(init->GetParameters());
     }
   }
-  auto reg = RegisterVolumes3D(result.Reconstruction, target, start, options.Registration);
+  auto reg =
+    RegisterVolumes3D(result.Reconstruction, target, start, options.Registration, predictor->GetNumberOfEvaluations());
   result.RegistrationSeconds = std::chrono::duration<double>(Clock::now() - t2).count();
   result.RegistrationCPUSeconds = static_cast<double>(std::clock() - c2) / CLOCKS_PER_SEC;
   result.Seconds = result.ReconstructionSeconds + result.RegistrationSeconds;
@@ -453,6 +496,10 @@ RegisterGaussian(const CTImageType *                                    ct,
   result.MetricInitial = reg.MetricInitial;
   result.MetricFinal = reg.MetricFinal;
   result.Evaluations = predictor->GetNumberOfEvaluations() + reg.Iterations;
+  result.History = reg.History;
+  result.HistoryLevelStarts = reg.HistoryLevelStarts;
+  result.ReconstructionHistory = predictor->GetHistory();
+  result.ReconstructionHistoryLevelStarts = predictor->GetHistoryLevelStarts();
   result.Converged = reg.Converged;
   result.StopReason = reg.StopReason;
   return result;

@@ -15,6 +15,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -86,6 +87,26 @@ FastPrior()
   o.ShrinkFactor = 2;
   o.Iterations = 80;
   return o;
+}
+
+// A convergence history: non-empty, evaluations increasing, best value
+// non-increasing within each level (levels start at the given indices, the first at 0).
+void
+CheckHistory(const std::vector<std::pair<itk::SizeValueType, double>> & history,
+             const std::vector<size_t> &                                levelStarts,
+             const char *                                               what)
+{
+  ASSERT_FALSE(history.empty()) << what;
+  ASSERT_FALSE(levelStarts.empty()) << what;
+  EXPECT_EQ(levelStarts[0], 0u) << what;
+  for (size_t k = 1; k < history.size(); ++k)
+  {
+    EXPECT_GT(history[k].first, history[k - 1].first) << what << " entry " << k;
+    if (std::find(levelStarts.begin(), levelStarts.end(), k) == levelStarts.end())
+    {
+      EXPECT_LE(history[k].second, history[k - 1].second) << what << " entry " << k;
+    }
+  }
 }
 
 double
@@ -203,6 +224,18 @@ TEST(RadiativeGaussianRegistration, RecoversAKnownPose)
   EXPECT_GT(treStart, 8.0);
   EXPECT_LT(tre, 1.5);
   EXPECT_LE(r.MetricFinal, r.MetricInitial);
+  // Convergence histories: the 3D/3D one continues the reconstruction's
+  // evaluation count and ends at the final metric; the reconstruction's has
+  // its three levels (stage 1 blurred, stage 1 fine, stage 2).
+  CheckHistory(r.History, r.HistoryLevelStarts, "3D/3D history");
+  CheckHistory(r.ReconstructionHistory, r.ReconstructionHistoryLevelStarts, "reconstruction history");
+  EXPECT_EQ(r.History.back().second, r.MetricFinal);
+  EXPECT_LE(r.History.back().second, r.History.front().second);
+  EXPECT_EQ(r.HistoryLevelStarts.size(), 1u);
+  EXPECT_EQ(r.ReconstructionHistoryLevelStarts.size(), 3u);
+  EXPECT_GT(r.History.front().first, r.ReconstructionHistory.back().first);
+  EXPECT_LE(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossFinal);
+  EXPECT_LT(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossInitial);
   ASSERT_TRUE(r.Reconstruction);
   EXPECT_GT(r.Reconstruction->GetBufferedRegion().GetNumberOfPixels(), 1000u);
 }
@@ -303,6 +336,9 @@ TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount
     const auto r = RegisterVolumes3D(fixed, moving, start);
     results.push_back(r.Transform->GetParameters());
     EXPECT_LT(r.MetricFinal, r.MetricInitial);
+    CheckHistory(r.History, r.HistoryLevelStarts, "RegisterVolumes3D history");
+    EXPECT_EQ(r.History.back().second, r.MetricFinal);
+    EXPECT_EQ(r.History.size(), r.Iterations + 1u);
     // The error at the blob's corners.
     double worst = 0;
     for (int k = 0; k < 8; ++k)
@@ -320,6 +356,16 @@ TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount
   {
     EXPECT_EQ(results[0][k], results[1][k]) << "parameter " << k;
   }
+  // Two pyramid levels: one history level each, evaluations cumulative over them.
+  Rigid3DRegistrationOptions two;
+  two.ShrinkFactors = { 2, 1 };
+  two.SmoothingSigmasMM = { 2.0, 0.0 };
+  const auto r2 = RegisterVolumes3D(fixed, moving, start, two, 100);
+  CheckHistory(r2.History, r2.HistoryLevelStarts, "two-level history");
+  ASSERT_EQ(r2.HistoryLevelStarts.size(), 2u);
+  EXPECT_GT(r2.HistoryLevelStarts[1], 0u);
+  EXPECT_EQ(r2.History.front().first, 101u);
+  EXPECT_EQ(r2.History.back().second, r2.MetricFinal);
 }
 
 TEST(RadiativeGaussianRegistration, EvaluationHelpers)

@@ -300,6 +300,7 @@ main(int argc, char * argv[])
       cpus.push_back(cpu);
       const double e0 = MeanTRE(init, truth, labels, level);
       const double e = MeanTRE(r.Transform, truth, labels, level);
+      const double e1 = MeanTRE(r.ReconstructionTransform, truth, labels, level);
       // Reconstruction quality: the reconstruction mapped into the CT by the truth, on the truth vertebra's grid.
       using ResampleType = itk::ResampleImageFilter<DensityImageType, DensityImageType>;
       auto resample = ResampleType::New();
@@ -318,10 +319,13 @@ main(int argc, char * argv[])
       psnrs.push_back(psnr);
       success += e < 2.0;
       std::printf(
-        "trial %2d: mTRE %6.2f -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s "
+        "trial %2d: mTRE %6.2f -> (stage 1 %6.2f, pose loss %.3f -> %.3f) -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s "
         "(recon %.3f + reg %.3f), evals %u, %s\n",
         t,
         e0,
+        e1,
+        r.PoseLossInitial,
+        r.PoseLossFinal,
         e,
         ssim,
         psnr,
