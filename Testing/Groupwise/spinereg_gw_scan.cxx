@@ -15,7 +15,9 @@
 // registration's CoarseSmoothingFactor; default 0.5); --background: the soft
 // tissue stays at the global pose, each block carries only its vertebra;
 // --result DIR: also LC2 at a groupwise result (DIR/vertebra_<label>.tfm), and
-// DIR/rigid.tfm as the background of every groupwise value (as the registration).
+// DIR/rigid.tfm as the background of every groupwise value (as the registration);
+// --scan: at shrink 2, 1D scans through the truth of every block parameter and
+// of the background pose.
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -42,8 +44,8 @@ main(int argc, char * argv[])
   try
   {
     const std::string dir = argv[1];
-    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5;
-    bool              fixedFill = false, background = false;
+    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30;
+    bool              fixedFill = false, background = false, paramScan = false;
     std::string       resultDir;
     for (int i = 2; i < argc; ++i)
     {
@@ -51,6 +53,11 @@ main(int argc, char * argv[])
       if (k == "--background")
       {
         background = true;
+        continue;
+      }
+      if (k == "--scan")
+      {
+        paramScan = true;
         continue;
       }
       if (i + 1 >= argc)
@@ -73,10 +80,21 @@ main(int argc, char * argv[])
       }
       else if (k == "--smooth")
         smoothFactor = v;
+      else if (k == "--gel")
+        gel = v;
       else
         throw std::runtime_error("unknown option " + k);
     }
-    auto                   ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+    auto ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+    if (gel < 1e29)
+    {
+      // Experiment: air (< -500 HU) replaced by the coupling gel's HU.
+      for (size_t v = 0; v < ct->GetBufferedRegion().GetNumberOfPixels(); ++v)
+      {
+        float & h = ct->GetBufferPointer()[v];
+        h = h < -500.0f ? static_cast<float>(gel) : h;
+      }
+    }
     auto                   labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
     auto                   us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
     const auto             truth = ReadCaseTruth(dir + "/truth.json");
@@ -161,6 +179,50 @@ main(int argc, char * argv[])
                 << atTruth << " (alpha " << m->GetLastResult().Alpha << ", beta " << m->GetLastResult().Beta << ", N "
                 << m->GetLastResult().NumberOfVoxels << "); rigid LC2Metric at the global pose " << rigidLC2
                 << std::endl;
+      if (paramScan && shrink == 2)
+      {
+        // Noise-free 1D scans through the truth at shrink 2: each block's 6 parameters
+        // (the others at the truth), then the background pose's (blocks at the truth).
+        const auto                truthParams = p->GetParameters();
+        const std::vector<double> steps{ -4, -2, -1, 0, 1, 2, 4 };
+        const char *              names[6] = { "rx", "ry", "rz", "tx", "ty", "tz" };
+        for (unsigned b = 0; b < p->GetNumberOfBlocks(); ++b)
+        {
+          for (unsigned q = 0; q < 6; ++q)
+          {
+            std::cout << "  scan vertebra " << p->GetLabel(b) << " " << names[q] << " (deg|mm):";
+            for (double st : steps)
+            {
+              auto x = truthParams;
+              x[6 * b + q] += q < 3 ? st * M_PI / 180.0 : st;
+              p->SetParameters(x);
+              std::cout << " " << st << ":" << -m->GetValue();
+            }
+            std::cout << std::endl;
+          }
+        }
+        p->SetParameters(truthParams);
+        const auto bgParams = bgPose->GetParameters();
+        for (unsigned q = 0; q < 6; ++q)
+        {
+          std::cout << "  scan background " << names[q] << " (deg|mm):";
+          for (double st : steps)
+          {
+            auto bg = ToRigidTransform(bgPose, bgPose->GetCenter());
+            auto x = bgParams;
+            x[q] += q < 3 ? 2.0 * st * M_PI / 180.0 : 2.0 * st;
+            bg->SetParameters(x);
+            m->SetBackgroundTransform(bg);
+            m->Initialize();
+            rigid->SetMovingTransform(bg);
+            rigid->Initialize();
+            std::cout << " " << 2.0 * st << ":" << -m->GetValue() << "/" << -rigid->GetValue();
+          }
+          std::cout << "   (groupwise at the true blocks / rigid LC2Metric)" << std::endl;
+        }
+        m->SetBackgroundTransform(bgPose);
+        m->Initialize();
+      }
       if (!resultDir.empty())
       {
         auto                                     r = itk::VertebraRigidParameterization::ReadTransforms(resultDir, ls);

@@ -58,6 +58,19 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * its own vertebra (VertebraCompositingFilter::SetBackgroundTransform).
    * Without it, each box's soft tissue moves with its vertebra. */
   bool SoftTissueBackground{ true };
+  /** Coupling gel: the air around the body (CT voxels below AirThresholdHU
+   * connected to the CT's border) becomes CouplingGelHU before both steps
+   * (ReplaceOutsideAirWithCouplingGel). The probe couples through gel, so an
+   * ultrasound shows no air above the skin (the phantom's field of view
+   * starts at the skin); left as air, the skin-air step (|grad mu| far above
+   * tau) is a total reflector wherever it falls inside the dilated field of
+   * view and occludes whole scan lines, which makes LC2 jump with sub-voxel
+   * shifts of the soft tissue along the beam (full perturbed phantom, shrink
+   * 2, blocks at the truth: background ty -2/0/+2 mm gave LC2 0.250/0.166/0.110
+   * as air, 0.250/0.325/0.302 with gel). */
+  bool   CouplingGel{ true };
+  double AirThresholdHU{ -500.0 };
+  double CouplingGelHU{ 0.0 };
   /** Compositing: margin of each vertebra's box (mm). */
   double BoxMarginMM{ 3.0 };
   /** Stiffness per pair of adjacent vertebrae (internal units); empty = default. */
@@ -108,6 +121,21 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
    * non-increasing, within one level only. The last entry is MetricFinal. */
   std::vector<std::pair<SizeValueType, double>> History;
 };
+
+/** The CT as an ultrasound probe sees it through coupling gel: every voxel
+ * below airThresholdHU that is connected (6-neighbourhood, through such
+ * voxels) to a face of the CT's grid is set to gelHU; air inside the body
+ * (bowel gas, lungs) is kept. Returns a new image on the CT's grid.
+ * \param ct CT in HU (fully buffered)
+ * \param airThresholdHU voxels below this are air
+ * \param gelHU the HU given to the outside air
+ * \param replaced receives the number of voxels replaced (or null)
+ * Throws an ExceptionObject for a null or unusable CT or non-finite values. */
+SpineRegGroupwise_EXPORT CTImageType::Pointer
+                         ReplaceOutsideAirWithCouplingGel(const CTImageType * ct,
+                                                          double              airThresholdHU = -500.0,
+                                                          double              gelHU = 0.0,
+                                                          SizeValueType *     replaced = nullptr);
 
 /** Groupwise ultrasound-to-CT registration with the biomechanical constraint
  * (Gill 2009): a rigid LC2 registration (RegisterUltrasoundRigid) from

@@ -802,6 +802,66 @@ TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
   EXPECT_THROW(other->Initialize(), itk::ExceptionObject);
 }
 
+TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
+{
+  // A body (40 HU) with an enclosed air pocket, air around it, on a rotated anisotropic grid.
+  auto                                 ct = itk::spinereg::CTImageType::New();
+  itk::spinereg::CTImageType::SizeType size{ { 12, 10, 8 } };
+  ct->SetRegions(itk::spinereg::CTImageType::RegionType(size));
+  itk::spinereg::CTImageType::SpacingType sp;
+  sp[0] = 0.7;
+  sp[1] = 1.1;
+  sp[2] = 2.0;
+  ct->SetSpacing(sp);
+  itk::spinereg::CTImageType::PointType origin;
+  origin[0] = -3.0;
+  origin[1] = 5.0;
+  origin[2] = 1.5;
+  ct->SetOrigin(origin);
+  itk::spinereg::CTImageType::DirectionType dir;
+  dir.Fill(0.0);
+  dir(0, 1) = 1.0;
+  dir(1, 0) = -1.0;
+  dir(2, 2) = 1.0;
+  ct->SetDirection(dir);
+  ct->Allocate();
+  auto   inBody = [](long i, long j, long k) { return i >= 2 && i <= 9 && j >= 2 && j <= 7 && k >= 1 && k <= 6; };
+  auto   inPocket = [](long i, long j, long k) { return i >= 4 && i <= 6 && j >= 4 && j <= 5 && k >= 3 && k <= 4; };
+  size_t outside = 0;
+  for (long k = 0; k < 8; ++k)
+    for (long j = 0; j < 10; ++j)
+      for (long i = 0; i < 12; ++i)
+      {
+        const bool body = inBody(i, j, k);
+        outside += body ? 0 : 1;
+        ct->SetPixel({ { i, j, k } }, body && !inPocket(i, j, k) ? 40.0f : -1000.0f);
+      }
+  itk::SizeValueType replaced = 0;
+  auto               gel = itk::spinereg::ReplaceOutsideAirWithCouplingGel(ct, -500.0, 5.0, &replaced);
+  EXPECT_EQ(replaced, outside);
+  EXPECT_EQ(gel->GetOrigin(), ct->GetOrigin());
+  EXPECT_EQ(gel->GetSpacing(), ct->GetSpacing());
+  EXPECT_EQ(gel->GetDirection(), ct->GetDirection());
+  for (long k = 0; k < 8; ++k)
+    for (long j = 0; j < 10; ++j)
+      for (long i = 0; i < 12; ++i)
+      {
+        const float expected = !inBody(i, j, k) ? 5.0f : (inPocket(i, j, k) ? -1000.0f : 40.0f);
+        ASSERT_EQ(gel->GetPixel({ { i, j, k } }), expected) << i << " " << j << " " << k;
+      }
+  // The input is untouched; a channel from the pocket to the border lets the gel in.
+  EXPECT_EQ(ct->GetPixel({ { 0, 0, 0 } }), -1000.0f);
+  for (long i = 2; i <= 4; ++i)
+  {
+    ct->SetPixel({ { i, 4, 3 } }, -1000.0f);
+  }
+  gel = itk::spinereg::ReplaceOutsideAirWithCouplingGel(ct, -500.0, 5.0, &replaced);
+  EXPECT_EQ(replaced, outside + 3 * 2 * 2 + 2);
+  EXPECT_EQ(gel->GetPixel({ { 5, 4, 4 } }), 5.0f);
+  EXPECT_THROW(itk::spinereg::ReplaceOutsideAirWithCouplingGel(nullptr), itk::ExceptionObject);
+  EXPECT_THROW(itk::spinereg::ReplaceOutsideAirWithCouplingGel(ct, std::nan(""), 0.0), itk::ExceptionObject);
+}
+
 TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
 {
   auto scene = MakeScene();
