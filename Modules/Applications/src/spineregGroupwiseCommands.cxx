@@ -192,6 +192,11 @@ RunEvaluateGroupwise(const Arguments & a)
   }
   const auto centreWorld = InvertRigid(c.Truth.Global)->TransformPoint(centreCT);
 
+  // The CT through coupling gel once, for the rigid row and every groupwise row
+  // (RegisterUltrasoundGroupwise does the same with its default CouplingGel).
+  const UltrasoundGroupwiseRegistrationOptions gelOptions;
+  const auto gelCT = ReplaceOutsideAirWithCouplingGel(c.CT, gelOptions.AirThresholdHU, gelOptions.CouplingGelHU);
+
   const std::vector<double> sigmas = { 0.0, 0.5, 1.0, 2.0 };
   const size_t              nv = c.Info.size();
   const size_t              nrows = 1 + sigmas.size();
@@ -214,14 +219,15 @@ RunEvaluateGroupwise(const Arguments & a)
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
     // Rigid (the shared initialisation of every groupwise row).
     auto       o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
-    const auto rigid = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o.Rigid);
+    const auto rigid = RegisterUltrasoundRigid(gelCT, us, beam, c.Labels, start, o.Rigid);
     tre[0].push_back(VertebraTREs(c, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
     for (size_t s = 0; s < sigmas.size(); ++s)
     {
       auto og = defaultGroupwiseOptions(threads, trialSeed, sigmas[s]);
       og.RigidInitialization = false;
-      const auto          r = RegisterUltrasoundGroupwise(c.CT, us, beam, c.Labels, rigid.Transform, og);
+      og.CouplingGel = false; // gelCT has it
+      const auto          r = RegisterUltrasoundGroupwise(gelCT, us, beam, c.Labels, rigid.Transform, og);
       std::vector<double> e;
       for (const auto & info : c.Info)
       {
