@@ -150,13 +150,14 @@ WriteElastixParameters(const std::string & file)
 int
 main(int argc, char * argv[])
 {
-  std::string           dir, work = "/tmp/spinereg_us_protocol", optimizer = "default";
-  long                  trials = 10, seed = 1;
-  unsigned              threads = 0;
-  bool                  runElastix = false, runLC2 = true, verbose = false, maxBone = false;
-  double                smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
+  std::string dir, work = "/tmp/spinereg_us_protocol", optimizer = "default";
+  long        trials = 10, seed = 1;
+  unsigned    threads = 0;
+  bool        shrinkCT = false, runElastix = false, runLC2 = true, verbose = false, maxBone = false;
+  double      levelFactor = 0.0, smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
   std::vector<long>     only;
-  int                   restarts = -1, population = -1;
+  int                   restarts = -1;
+  std::vector<unsigned> population;
   std::vector<unsigned> evals;
   std::vector<unsigned> shrink;
   for (int i = 1; i < argc; ++i)
@@ -189,6 +190,8 @@ main(int argc, char * argv[])
       runElastix = true;
       runLC2 = false;
     }
+    else if (a == "--shrink-ct")
+      shrinkCT = true;
     else if (a == "--max-bone")
       maxBone = true;
     else if (a == "--smooth-factor")
@@ -210,10 +213,17 @@ main(int argc, char * argv[])
       boundMM = std::stod(next());
       boundRad = std::stod(next());
     }
+    else if (a == "--level-factor")
+      levelFactor = std::stod(next());
     else if (a == "--restarts")
       restarts = std::stoi(next());
     else if (a == "--population")
-      population = std::stoi(next());
+    {
+      std::stringstream ss(next());
+      std::string       tok;
+      while (std::getline(ss, tok, ','))
+        population.push_back(static_cast<unsigned>(std::stoul(tok)));
+    }
     else if (a == "--evals")
     {
       std::stringstream ss(next());
@@ -300,12 +310,16 @@ main(int argc, char * argv[])
       options.SearchRangeMM = boundMM;
       options.SearchRangeRadians = boundRad;
     }
+    if (levelFactor > 0.0)
+      options.LevelRadiusFactor = levelFactor;
     if (restarts >= 0)
       options.NumberOfRestarts = static_cast<unsigned>(restarts);
-    if (population >= 0)
-      options.PopulationSize = static_cast<unsigned>(population);
+    if (!population.empty())
+      options.PopulationPerLevel = population;
     if (!evals.empty())
       options.EvaluationsPerLevel = evals;
+    if (shrinkCT)
+      options.ShrinkCTForCoarseLevels = true;
     if (maxBone)
       options.FitBoneInterfaceValue = false;
     if (smoothFactor >= 0.0)

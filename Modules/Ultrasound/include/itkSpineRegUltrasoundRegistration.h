@@ -11,6 +11,7 @@
 #include "itkSpineRegTypes.h"
 #include "itkUltrasoundSimulationKernel.h"
 
+#include <array>
 #include <string>
 #include <utility>
 #include <vector>
@@ -28,10 +29,15 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   /** Maximum (1+1)-ES iterations per level (last value repeats if shorter). */
   std::vector<unsigned int> IterationsPerLevel{ 300, 200 };
   /** Initial search radii of the first level (mm, rad); later levels start at
-   * LevelRadiusFactor times these. */
-  double InitialTranslationRadius{ 4.0 };
-  double InitialRotationRadius{ 0.07 };
-  double LevelRadiusFactor{ 0.35 };
+   * LevelRadiusFactor times these. CMA-ES: sigma of the first level. A wide
+   * first level (8 mm / 8 deg with a population of 24) is what captures
+   * +-10 mm / +-10 deg starts: with 4 mm / 4 deg and the default population
+   * (9), 3 of the first 10 protocol starts of the full phantom ended in the
+   * same false optimum (coarse -LC2 -0.216 against -0.39 near the truth),
+   * with 8 mm / 8 deg and 24 none (Testing/Ultrasound/README). */
+  double InitialTranslationRadius{ 8.0 };
+  double InitialRotationRadius{ 0.14 };
+  double LevelRadiusFactor{ 0.2 };
   /** Optimiser: CMA-ES (SpineRegOptimizers; default: on the full phantom it
    * recovered 5 of 6 random +-10 mm / +-10 deg starts, the (1+1)-ES 3 of 6,
    * see Testing/Ultrasound/README) or ITK's (1+1)-ES (a local search). */
@@ -42,15 +48,16 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   };
   OptimizerType Optimizer{ OptimizerType::CMAES };
   /** Maximum metric evaluations per level (CMA-ES). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 600, 300 };
+  std::vector<unsigned int> EvaluationsPerLevel{ 1000, 450 };
   /** CMA-ES bounds: the search stays within these of the initial pose (mm, rad). */
   double SearchRangeMM{ 25.0 };
   double SearchRangeRadians{ 0.44 };
   /** Poses whose overlap with the CT is below this fraction of the field of
    * view are rejected (LC2Metric::MinimumOverlapFraction). */
   double MinimumOverlapFraction{ 0.5 };
-  /** CMA-ES population size (0 = 4 + 3 ln 6 = 9) and IPOP restarts per level. */
-  unsigned int PopulationSize{ 0 };
+  /** CMA-ES population size per level (0 = 4 + 3 ln 6 = 9; last value repeats). */
+  std::vector<unsigned int> PopulationPerLevel{ 24, 0 };
+  /** CMA-ES IPOP restarts per level. */
   unsigned int NumberOfRestarts{ 0 };
   /** Stop a level when the search step falls below this (mm; rotations
    * measured as InitialTranslationRadius/InitialRotationRadius mm per rad). */
@@ -78,6 +85,13 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * sigma = CoarseSmoothingFactor (s - 1) times the ultrasound spacing (mm);
    * 0 = no smoothing. */
   double CoarseSmoothingFactor{ 0.5 };
+  /** Coarse levels sample the (cropped) CT averaged over blocks (ShrinkCTByAveraging)
+   * of about half their grid spacing, the Gaussian above reduced by the
+   * blocks' own blur: about the same anti-aliased CT with 8 times fewer voxels
+   * (the shrink-4 level ran 2.2 times faster) but, measured on the full
+   * phantom's first 10 protocol starts at shrink 4 alone, it captured 7 of 10
+   * against 10 of 10 for the full-resolution crop: off by default. */
+  bool ShrinkCTForCoarseLevels{ false };
   /** LC2Metric::FitBoneInterfaceValue: bone-interface voxels take the fitted
    * mean of U over them instead of max U. */
   bool FitBoneInterfaceValue{ true };
@@ -149,6 +163,16 @@ SpineRegUltrasound_EXPORT CTImageType::Pointer
                                              const UltrasoundMaskImageType * mask,
                                              const Transform<double, 3, 3> * transform,
                                              double                          marginMM);
+
+/** A CT averaged over blocks of f[0] x f[1] x f[2] voxels (the last, partial
+ * block of an axis averages what is there): spacing times f, same direction,
+ * each output voxel at the physical centre of its block. Coarse registration
+ * levels sample this smaller image (fewer cache misses, cheaper smoothing).
+ * \param ct CT (fully buffered)
+ * \param factors block size per axis (>= 1; all 1 gives a copy)
+ * \ingroup SpineRegUltrasound */
+SpineRegUltrasound_EXPORT CTImageType::Pointer
+                          ShrinkCTByAveraging(const CTImageType * ct, const std::array<unsigned int, 3> & factors);
 
 /** Rigid ultrasound-to-CT registration with LC2 (Gill 2009) over the 6
  * Euler parameters, coarse evaluation grid first, each level starting from the

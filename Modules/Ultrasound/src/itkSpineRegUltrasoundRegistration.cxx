@@ -197,6 +197,85 @@ CropCTToUltrasound(const CTImageType *             ct,
   return out;
 }
 
+CTImageType::Pointer
+ShrinkCTByAveraging(const CTImageType * ct, const std::array<unsigned int, 3> & factors)
+{
+  if (!ct)
+  {
+    itkGenericExceptionMacro(<< "ShrinkCTByAveraging: the CT is null");
+  }
+  const auto region = ct->GetBufferedRegion();
+  long       n[3], m[3], f[3];
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    if (factors[d] < 1)
+    {
+      itkGenericExceptionMacro(<< "ShrinkCTByAveraging: factor " << d << " is 0");
+    }
+    n[d] = static_cast<long>(region.GetSize()[d]);
+    f[d] = static_cast<long>(factors[d]);
+    m[d] = (n[d] + f[d] - 1) / f[d];
+  }
+  if (n[0] * n[1] * n[2] == 0)
+  {
+    itkGenericExceptionMacro(<< "ShrinkCTByAveraging: the CT is empty");
+  }
+  auto                       out = CTImageType::New();
+  CTImageType::RegionType    outRegion;
+  CTImageType::SpacingType   spacing;
+  ContinuousIndex<double, 3> firstCentre;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    outRegion.SetSize(d, static_cast<SizeValueType>(m[d]));
+    spacing[d] = ct->GetSpacing()[d] * f[d];
+    firstCentre[d] = region.GetIndex()[d] + 0.5 * (f[d] - 1);
+  }
+  CTImageType::PointType origin;
+  ct->TransformContinuousIndexToPhysicalPoint(firstCentre, origin);
+  out->SetRegions(outRegion);
+  out->SetSpacing(spacing);
+  out->SetOrigin(origin);
+  out->SetDirection(ct->GetDirection());
+  out->Allocate();
+  const float * src = ct->GetBufferPointer();
+  float *       dst = out->GetBufferPointer();
+  // Sums per output voxel (double), then divided by the number of voxels each block holds.
+  std::vector<double> sum(static_cast<size_t>(m[0] * m[1] * m[2]), 0.0);
+  std::vector<double> rowSum(static_cast<size_t>(m[0]));
+  for (long k = 0; k < n[2]; ++k)
+  {
+    for (long j = 0; j < n[1]; ++j)
+    {
+      const float * row = src + n[0] * (j + n[1] * k);
+      std::fill(rowSum.begin(), rowSum.end(), 0.0);
+      for (long i = 0; i < n[0]; ++i)
+      {
+        rowSum[i / f[0]] += row[i];
+      }
+      double * o = sum.data() + m[0] * (j / f[1] + m[1] * (k / f[2]));
+      for (long i = 0; i < m[0]; ++i)
+      {
+        o[i] += rowSum[i];
+      }
+    }
+  }
+  for (long k = 0; k < m[2]; ++k)
+  {
+    const long ck = std::min(f[2], n[2] - k * f[2]);
+    for (long j = 0; j < m[1]; ++j)
+    {
+      const long cj = std::min(f[1], n[1] - j * f[1]);
+      for (long i = 0; i < m[0]; ++i)
+      {
+        const long   ci = std::min(f[0], n[0] - i * f[0]);
+        const size_t v = static_cast<size_t>(i + m[0] * (j + m[1] * k));
+        dst[v] = static_cast<float>(sum[v] / static_cast<double>(ci * cj * ck));
+      }
+    }
+  }
+  return out;
+}
+
 UltrasoundRigidRegistrationResult
 RegisterUltrasoundRigid(const CTImageType *                        ct,
                         const UltrasoundImageType *                us,
@@ -301,14 +380,38 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     // point-sampled CT on a grid of several mm misses or aliases thin bone,
     // while the ultrasound there is block-averaged).
     CTImageType::ConstPointer levelCT = movingCT;
-    const double              sigma = options.CoarseSmoothingFactor * (options.ShrinkFactors[level] - 1.0) *
-                         std::min({ us->GetSpacing()[0], us->GetSpacing()[1], us->GetSpacing()[2] });
+    const double              usSpacing = std::min({ us->GetSpacing()[0], us->GetSpacing()[1], us->GetSpacing()[2] });
+    const double              sigma = options.CoarseSmoothingFactor * (options.ShrinkFactors[level] - 1.0) * usSpacing;
+    SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>::SigmaArrayType sigmas;
+    sigmas.Fill(sigma);
+    if (options.ShrinkCTForCoarseLevels && options.ShrinkFactors[level] > 1)
+    {
+      // Blocks of about half the level's grid spacing; a box of f voxels of
+      // spacing h blurs by a variance (f^2 - 1) h^2 / 12, which the Gaussian
+      // then need not add.
+      std::array<unsigned int, 3> factors;
+      bool                        shrink = false;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        const double h = movingCT->GetSpacing()[d];
+        factors[d] =
+          static_cast<unsigned>(std::max(1L, std::lround(0.5 * options.ShrinkFactors[level] * usSpacing / h)));
+        shrink = shrink || factors[d] > 1;
+        const double boxVariance = (double(factors[d]) * factors[d] - 1.0) * h * h / 12.0;
+        // At least a tenth of the new spacing (the recursive Gaussian needs sigma > 0).
+        sigmas[d] = std::max(0.1 * h * factors[d], std::sqrt(std::max(0.0, sigma * sigma - boxVariance)));
+      }
+      if (shrink)
+      {
+        levelCT = ShrinkCTByAveraging(movingCT, factors).GetPointer();
+      }
+    }
     if (sigma > 0.0)
     {
       using SmoothType = SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>;
       auto smooth = SmoothType::New();
-      smooth->SetInput(movingCT);
-      smooth->SetSigma(sigma);
+      smooth->SetInput(levelCT);
+      smooth->SetSigmaArray(sigmas);
       if (options.MaximumNumberOfThreads > 0)
       {
         smooth->SetNumberOfWorkUnits(options.MaximumNumberOfThreads);
@@ -364,8 +467,23 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       }
       optimizer->SetScales(scales);
       optimizer->SetInitialSigma(rr);
+      // The search stays within SearchRange of the initial pose (rotations in
+      // rad, translations in mm; Euler3DTransform parameters are rx, ry, rz, tx, ty, tz).
+      if (options.SearchRangeMM > 0.0 && options.SearchRangeRadians > 0.0)
+      {
+        CMAEvolutionStrategyOptimizerv4::ParametersType lower(6), upper(6);
+        for (unsigned i = 0; i < 3; ++i)
+        {
+          lower[i] = initialParameters[i] - options.SearchRangeRadians;
+          upper[i] = initialParameters[i] + options.SearchRangeRadians;
+          lower[i + 3] = initialParameters[i + 3] - options.SearchRangeMM;
+          upper[i + 3] = initialParameters[i + 3] + options.SearchRangeMM;
+        }
+        optimizer->SetLowerBounds(lower);
+        optimizer->SetUpperBounds(upper);
+      }
       optimizer->SetSeed(options.Seed + 1000u * static_cast<unsigned>(level));
-      optimizer->SetPopulationSize(options.PopulationSize);
+      optimizer->SetPopulationSize(pick(options.PopulationPerLevel, 0));
       optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
       optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
       optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);

@@ -905,6 +905,7 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   options.EvaluationsPerLevel = { 400 };
   options.InitialTranslationRadius = 2.0;
   options.InitialRotationRadius = 0.03;
+  options.PopulationPerLevel = { 0 }; // a local search from close by: the default population
   options.MaximumNumberOfThreads = 2;
   auto         result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
   const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 30, 15), c + Vec(20, 30, 15));
@@ -1129,4 +1130,63 @@ TEST(UltrasoundRigidRegistration, FieldOfViewMaskCentroidAndCrop)
     crop->GetLargestPossibleRegion().IsInside(crop->TransformPhysicalPointToContinuousIndex<double, double>(q)) ||
     !scene.CT->GetLargestPossibleRegion().IsInside(
       scene.CT->TransformPhysicalPointToContinuousIndex<double, double>(q)));
+}
+
+TEST(UltrasoundRigidRegistration, ShrinkCTByAveragingKeepsGeometry)
+{
+  // A CT linear in physical space (oblique direction, anisotropic spacing): the
+  // mean of a linear function over a full block is its value at the block's
+  // centre, so every full output voxel equals the function at its own centre.
+  auto                     ct = MakeImage<CTImageType>(13, 10, 7, 1.0, 0.0f);
+  CTImageType::SpacingType sp;
+  sp[0] = 0.7;
+  sp[1] = 0.9;
+  sp[2] = 1.3;
+  ct->SetSpacing(sp);
+  PointType o;
+  o[0] = -4.0;
+  o[1] = 7.5;
+  o[2] = 2.0;
+  ct->SetOrigin(o);
+  auto rot = itk::Euler3DTransform<double>::New();
+  rot->SetRotation(0.3, -0.2, 0.5);
+  ct->SetDirection(rot->GetMatrix());
+  auto f = [](const PointType & p) { return 3.0 * p[0] - 2.0 * p[1] + 0.5 * p[2] + 10.0; };
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(ct, ct->GetLargestPossibleRegion()); !it.IsAtEnd(); ++it)
+  {
+    PointType p;
+    ct->TransformIndexToPhysicalPoint(it.GetIndex(), p);
+    it.Set(static_cast<float>(f(p)));
+  }
+  const std::array<unsigned, 3> factors{ { 3, 2, 1 } };
+  auto                          small = itk::spinereg::ShrinkCTByAveraging(ct, factors);
+  const auto                    size = small->GetLargestPossibleRegion().GetSize();
+  EXPECT_EQ(size[0], 5u); // ceil(13 / 3)
+  EXPECT_EQ(size[1], 5u);
+  EXPECT_EQ(size[2], 7u);
+  EXPECT_NEAR(small->GetSpacing()[0], 2.1, 1e-12);
+  EXPECT_NEAR(small->GetSpacing()[1], 1.8, 1e-12);
+  EXPECT_NEAR(small->GetSpacing()[2], 1.3, 1e-12);
+  EXPECT_EQ(small->GetDirection(), ct->GetDirection());
+  for (long k = 0; k < 7; ++k)
+  {
+    for (long j = 0; j < 5; ++j)
+    {
+      for (long i = 0; i < 4; ++i) // i = 4 is a partial block (voxel 12 only)
+      {
+        PointType p;
+        small->TransformIndexToPhysicalPoint({ { i, j, k } }, p);
+        EXPECT_NEAR(small->GetPixel({ { i, j, k } }), f(p), 1e-3) << i << " " << j << " " << k;
+      }
+      // The partial block averages what is there: input voxel (12, 2j..2j+1, k).
+      const double partial = 0.5 * (ct->GetPixel({ { 12, 2 * j, k } }) + ct->GetPixel({ { 12, 2 * j + 1, k } }));
+      EXPECT_NEAR(small->GetPixel({ { 4, j, k } }), partial, 1e-3);
+    }
+  }
+  // Factors of 1: a copy.
+  auto copy = itk::spinereg::ShrinkCTByAveraging(ct, { { 1, 1, 1 } });
+  EXPECT_EQ(copy->GetOrigin(), ct->GetOrigin());
+  EXPECT_EQ(copy->GetPixel({ { 5, 6, 3 } }), ct->GetPixel({ { 5, 6, 3 } }));
+  EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(ct, { { 0, 1, 1 } }), itk::ExceptionObject);
+  EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(nullptr, { { 1, 1, 1 } }), itk::ExceptionObject);
 }
