@@ -68,6 +68,14 @@ struct PriorRefinementOptions
   /** Those blurred iterations render on a detector this many times coarser
    * than TargetPixelMM (1 = the same detector). */
   unsigned int PoseCoarseFactor{ 2 };
+  /** Extra starts of stage 1 (with two or more views): the initial pose rotated
+   * by +-this (degrees) about the axis the views see worst (normal to the
+   * first two views' central rays; a vertebra's axial rotation in AP + lateral
+   * views). 0 = the initial pose only. */
+  double PoseStartRotationDegrees{ 10.0 };
+  /** Each start runs this many stage-1 iterations; the one with the lowest
+   * loss then goes on (its iterations count in PoseIterations). */
+  unsigned int PoseStartIterations{ 20 };
   /** Stage 2: iterations refining every Gaussian parameter (0 skips it). */
   unsigned int RefineIterations{ 10 };
   /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized density, prior pull. */
@@ -93,8 +101,11 @@ struct PriorRefinementOptions
  * views of 1 - NCC(P render, P X-ray) inside the region of interest, where P
  * projects out the quadratic polynomials of the pixel coordinates over the
  * ROI (the smooth background of soft tissue and scatter; NCC also ignores the
- * detector's gain), with the projector's analytic pose gradient; the first half
- * the first 40% of the iterations use Gaussians blurred by PoseBlurMM.
+ * detector's gain), with the projector's analytic pose gradient; the first 40%
+ * of the iterations use Gaussians blurred by PoseBlurMM on a coarser detector.
+ * With two views it starts from three poses (the initial one and +-
+ * PoseStartRotationDegrees about the axis normal to both views' rays), runs
+ * PoseStartIterations iterations from each and goes on from the best.
  * Stage 2 refines every parameter of every Gaussian against each X-ray mapped
  * into the render's units by a least-squares gain and quadratic background: (1 - w) L1 + w (1 -
  * SSIM) per view, + TV of the voxelized density, + a quadratic pull towards

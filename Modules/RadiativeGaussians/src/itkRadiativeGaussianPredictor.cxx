@@ -11,6 +11,7 @@
 #include "itkRadiativeGaussianSource.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkVersor.h"
 
 #include <algorithm>
 #include <array>
@@ -439,19 +440,17 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
 
   // ---- Stage 1: rigid pose of the whole set against the X-rays.
   const RadiativeGaussianSet blurred = o.PoseBlurMM > 0 ? Blurred(m_Prior, o.PoseBlurMM) : m_Prior;
-  PoseAdam                   adam;
   std::vector<double>        setGrad, g;
-  double                     params[6];
-  for (int k = 0; k < 6; ++k)
-  {
-    params[k] = m_Pose->GetParameters()[k];
-  }
-  for (unsigned it = 0; it <= o.PoseIterations; ++it)
-  {
+  // The loss (mean 1 - NCC over the views) at the current m_Pose, and its pose gradient when asked.
+  auto poseLoss = [&](unsigned it, double * grad, bool recorded = true) {
     const bool                   coarse = 5 * it < 2 * o.PoseIterations;
     const RadiativeGaussianSet & set = coarse ? blurred : m_Prior;
     DetectorLevel &              L = coarse && useCoarse ? coarseLevel : fine;
-    double                       loss = 0.0, grad[6] = { 0, 0, 0, 0, 0, 0 };
+    double                       loss = 0.0;
+    for (int k = 0; k < 6 && grad; ++k)
+    {
+      grad[k] = 0.0;
+    }
     for (size_t v = 0; v < nv; ++v)
     {
       L.Projectors[v]->SetGaussians(set);
@@ -464,7 +463,7 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
       ProjectOut(L.Basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
       loss += (1.0 - ncc) / nv;
       ++m_NumberOfEvaluations;
-      if (it == o.PoseIterations)
+      if (!grad)
       {
         continue;
       }
@@ -480,27 +479,122 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
         grad[k] += pg[k];
       }
     }
+    if (recorded)
+    {
+      record(coarse && o.PoseBlurMM > 0 ? 0 : 1, loss);
+    }
+    return loss;
+  };
+  auto setPose = [&](const double * x) {
+    auto p = m_Pose->GetParameters();
+    for (int k = 0; k < 6; ++k)
+    {
+      p[k] = x[k];
+    }
+    m_Pose->SetParameters(p);
+  };
+  // One Adam step of iteration `it` (cosine-decayed rates).
+  auto poseStep = [&](unsigned it, PoseAdam & adam, double * x, const double * grad) {
+    const double decay = 0.1 + 0.9 * 0.5 * (1 + std::cos(M_PI * it / std::max(1u, o.PoseIterations)));
+    const double rates[6] = { decay * o.PoseRateRotation,    decay * o.PoseRateRotation,
+                              decay * o.PoseRateRotation,    decay * o.PoseRateTranslation,
+                              decay * o.PoseRateTranslation, decay * o.PoseRateTranslation };
+    adam.Step(x, grad, rates);
+    setPose(x);
+  };
+
+  // The starts: the initial pose, and with two or more views, the pose
+  // rotated by +-PoseStartRotationDegrees about the axis seen worst (normal to
+  // the first two views' central rays, through the posed prior's centroid: the
+  // axial rotation of a vertebra in AP + lateral views), where a start 10 deg
+  // off fell into a local minimum of the NCC about 11 deg away. Each runs the
+  // first PoseStartIterations iterations; the one with the lowest loss on the
+  // final measure (the prior on the fine detector) goes on.
+  std::vector<std::array<double, 6>> starts(1);
+  for (int k = 0; k < 6; ++k)
+  {
+    starts[0][k] = m_Pose->GetParameters()[k];
+  }
+  const unsigned selectIterations = std::min(o.PoseStartIterations, o.PoseIterations);
+  if (nv >= 2 && o.PoseStartRotationDegrees > 0 && selectIterations > 0)
+  {
+    const auto                  w = m_Pose->TransformPoint(centre);
+    XRayViewGeometry::PointType cw;
+    for (int d = 0; d < 3; ++d)
+    {
+      cw[d] = w[d];
+    }
+    const auto   a = views[0].GetSource() - cw, b = views[1].GetSource() - cw;
+    auto         axis = CrossProduct(a, b);
+    const double norm = axis.GetNorm();
+    if (norm > 0.5 * a.GetNorm() * b.GetNorm()) // the views are at least 30 deg apart
+    {
+      axis /= norm;
+      for (double sign : { 1.0, -1.0 })
+      {
+        const double   angle = sign * o.PoseStartRotationDegrees * M_PI / 180.0;
+        Versor<double> versor;
+        versor.Set(axis, angle);
+        auto candidate = TransformType::New();
+        candidate->SetFixedParameters(m_Pose->GetFixedParameters());
+        // Rotating about the posed centroid: the rotation matrix is composed,
+        // the translation (the centroid's image) kept.
+        candidate->SetMatrix(versor.GetMatrix() * m_Pose->GetMatrix(), 1e-6);
+        candidate->SetTranslation(m_Pose->GetTranslation());
+        std::array<double, 6> x;
+        for (int k = 0; k < 6; ++k)
+        {
+          x[k] = candidate->GetParameters()[k];
+        }
+        starts.push_back(x);
+      }
+    }
+  }
+  double   params[6];
+  PoseAdam adam;
+  double   bestStartLoss = std::numeric_limits<double>::infinity();
+  for (size_t s = 0; s < starts.size(); ++s)
+  {
+    double   x[6], grad[6], loss = 0.0;
+    PoseAdam candidateAdam;
+    std::copy(starts[s].begin(), starts[s].end(), x);
+    setPose(x);
+    for (unsigned it = 0; it < selectIterations; ++it)
+    {
+      loss = poseLoss(it, grad);
+      if (s == 0 && it == 0)
+      {
+        m_InitialLoss = loss;
+      }
+      poseStep(it, candidateAdam, x, grad);
+    }
+    if (starts.size() > 1)
+    {
+      // Judged by the final measure (the prior, unblurred, on the fine detector) at the candidate's pose.
+      loss = poseLoss(o.PoseIterations, nullptr, false);
+    }
+    if (s == 0 || loss < bestStartLoss)
+    {
+      bestStartLoss = loss;
+      std::copy(x, x + 6, params);
+      adam = candidateAdam;
+    }
+  }
+  setPose(params);
+  for (unsigned it = selectIterations; it <= o.PoseIterations; ++it)
+  {
+    double       grad[6];
+    const double loss = poseLoss(it, it == o.PoseIterations ? nullptr : grad);
     if (it == 0)
     {
       m_InitialLoss = loss;
     }
     m_FinalPoseLoss = loss;
-    record(coarse && o.PoseBlurMM > 0 ? 0 : 1, loss);
     if (it == o.PoseIterations)
     {
       break;
     }
-    const double decay = 0.1 + 0.9 * 0.5 * (1 + std::cos(M_PI * it / std::max(1u, o.PoseIterations)));
-    const double rates[6] = { decay * o.PoseRateRotation,    decay * o.PoseRateRotation,
-                              decay * o.PoseRateRotation,    decay * o.PoseRateTranslation,
-                              decay * o.PoseRateTranslation, decay * o.PoseRateTranslation };
-    adam.Step(params, grad, rates);
-    auto p = m_Pose->GetParameters();
-    for (int k = 0; k < 6; ++k)
-    {
-      p[k] = params[k];
-    }
-    m_Pose->SetParameters(p);
+    poseStep(it, adam, params, grad);
   }
 
   // ---- Stage 2: every Gaussian parameter, in world coordinates.
@@ -690,6 +784,8 @@ PriorRefinementGaussianPredictor::PrintSelf(std::ostream & os, Indent indent) co
   os << indent << "Prior: " << m_Prior.GetNumberOfGaussians() << " Gaussians" << std::endl;
   os << indent << "PoseIterations: " << m_Options.PoseIterations << std::endl;
   os << indent << "PoseCoarseFactor: " << m_Options.PoseCoarseFactor << std::endl;
+  os << indent << "PoseStartRotationDegrees: " << m_Options.PoseStartRotationDegrees << std::endl;
+  os << indent << "PoseStartIterations: " << m_Options.PoseStartIterations << std::endl;
   os << indent << "RefineIterations: " << m_Options.RefineIterations << std::endl;
   os << indent << "InitialLoss: " << m_InitialLoss << std::endl;
   os << indent << "FinalPoseLoss: " << m_FinalPoseLoss << std::endl;

@@ -12,6 +12,7 @@
 #include "itkRadiativeGaussianTestVertebra.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkVersor.h"
 
 #include <gtest/gtest.h>
 
@@ -205,6 +206,62 @@ TEST(RadiativeGaussianPredictor, ReconstructionFromOwnProjectionsImprovesSSIM)
   EXPECT_GT(ssimEnd, ssimStart + 0.1);
   EXPECT_LT(predictor->GetFinalPoseLoss(), predictor->GetInitialLoss());
   EXPECT_GT(predictor->GetFinalProjectionSSIM(), 0.8);
+}
+
+TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSeenAxis)
+{
+  // The start: the truth rotated by 43 deg about the axis normal to both
+  // views' rays (a vertebra's axial rotation in AP + lateral views, seen
+  // worst) through the vertebra's centroid, and moved by 3 mm. From the
+  // initial pose alone stage 1 ends in a local minimum (8 mm off); from the
+  // three starts (+-10 deg about that axis) it lands on the vertebra. (On the
+  // phantom's vertebra, +-10 mm/deg starts met such a minimum 11 deg off; the
+  // smooth test vertebra needs a larger rotation.)
+  const auto &                     s = GetScene();
+  const auto                       fit = FitRadiativeGaussianPrior(s.Case.CT, s.Case.Labels, 22, FastPrior());
+  const auto                       info = GetLabelInfo(s.Case.Labels, 22);
+  const auto                       centroid = InvertRigid(s.Truth)->TransformPoint(info.Centroid);
+  itk::XRayViewGeometry::PointType c;
+  for (int d = 0; d < 3; ++d)
+  {
+    c[d] = centroid[d];
+  }
+  auto axis = itk::CrossProduct(s.Views[0].GetSource() - c, s.Views[1].GetSource() - c);
+  axis.Normalize();
+  itk::Versor<double> versor;
+  versor.Set(axis, 43.0 * M_PI / 180.0);
+  auto motion = RigidTransformType::New();
+  motion->SetCenter(centroid);
+  motion->SetMatrix(versor.GetMatrix());
+  RigidTransformType::OutputVectorType shift;
+  shift[0] = 2.0;
+  shift[1] = -2.0;
+  shift[2] = 1.0;
+  motion->SetTranslation(shift);
+  motion->Compose(s.Truth, false); // world -> (moved) world -> CT
+  const double treStart = VertebraTRE(motion, s.Truth, s.Case.Labels);
+  double       tre[2];
+  for (int multi = 0; multi < 2; ++multi)
+  {
+    auto predictor = itk::PriorRefinementGaussianPredictor::New();
+    predictor->SetPrior(fit.Gaussians);
+    predictor->SetInitialTransform(motion);
+    itk::PriorRefinementOptions o;
+    o.RefineIterations = 0; // stage 1 only
+    if (!multi)
+    {
+      o.PoseStartRotationDegrees = 0.0;
+    }
+    predictor->SetOptions(o);
+    predictor->Predict(s.XRays, s.Views);
+    tre[multi] = VertebraTRE(predictor->GetEstimatedTransform(), s.Truth, s.Case.Labels);
+    std::cout << (multi ? "three starts" : "one start") << ": stage-1 TRE " << treStart << " -> " << tre[multi]
+              << " mm, loss " << predictor->GetInitialLoss() << " -> " << predictor->GetFinalPoseLoss() << ", "
+              << predictor->GetNumberOfEvaluations() << " renders" << std::endl;
+  }
+  EXPECT_GT(treStart, 20.0);
+  EXPECT_GT(tre[0], 3.0);
+  EXPECT_LT(tre[1], 1.0);
 }
 
 TEST(RadiativeGaussianRegistration, RecoversAKnownPose)

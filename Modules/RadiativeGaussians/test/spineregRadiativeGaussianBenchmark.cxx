@@ -23,7 +23,8 @@
 // fitted once, reused across runs); --throughput 0 skips the throughput part.
 // Option overrides for experiments: --pose-iterations N, --refine-iterations N,
 // --pose-coarse-factor F, --pose-blur MM, --registration-iterations N,
-// --sampling P, --coarse-shrink F (0 = one level), --lattice MM (prior fit).
+// --sampling P, --coarse-shrink F (0 = one level), --lattice MM (prior fit), --only K (run trial K alone),
+// --pose-start-deg D (0 = one start), --pose-start-iterations N.
 
 #include "itkRadiativeGaussianProjector.h"
 #include "itkRadiativeGaussianRegistration.h"
@@ -93,9 +94,10 @@ main(int argc, char * argv[])
   int         level = 22;
   std::string priorFile;
   bool        throughput = true;
+  int         only = -1; // run only this trial (the others' starts are drawn and skipped)
   // Option overrides (negative = keep the default).
   double poseIters = -1, refineIters = -1, regIters = -1, sampling = -1, coarse = -1, shrink0 = -1, lattice = -1,
-         blur = -1;
+         blur = -1, startDeg = -1, startIters = -1;
   for (int a = 1; a + 1 < argc; a += 2)
   {
     const std::string k = argv[a];
@@ -129,6 +131,12 @@ main(int argc, char * argv[])
       shrink0 = std::atof(argv[a + 1]);
     else if (k == "--pose-blur")
       blur = std::atof(argv[a + 1]);
+    else if (k == "--pose-start-deg")
+      startDeg = std::atof(argv[a + 1]);
+    else if (k == "--pose-start-iterations")
+      startIters = std::atof(argv[a + 1]);
+    else if (k == "--only")
+      only = std::atoi(argv[a + 1]);
     else if (k == "--lattice")
       lattice = std::atof(argv[a + 1]);
     else
@@ -201,6 +209,10 @@ main(int argc, char * argv[])
       options.Registration.ShrinkFactors[0] = static_cast<unsigned>(shrink0);
     if (blur >= 0)
       options.Reconstruction.PoseBlurMM = blur;
+    if (startDeg >= 0)
+      options.Reconstruction.PoseStartRotationDegrees = startDeg;
+    if (startIters >= 0)
+      options.Reconstruction.PoseStartIterations = static_cast<unsigned>(startIters);
     if (lattice > 0)
       options.PriorFit.LatticeSpacing = lattice;
     auto                         t0 = Clock::now();
@@ -294,6 +306,10 @@ main(int argc, char * argv[])
       auto init = RigidTransformType::New();
       init->SetFixedParameters(truth->GetFixedParameters());
       init->SetParameters(p);
+      if (only >= 0 && t != only)
+      {
+        continue;
+      }
       const std::clock_t c0 = std::clock();
       const auto         r = RegisterGaussian(ct, labels, level, xrays, views, init, options);
       const double       cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
@@ -301,6 +317,34 @@ main(int argc, char * argv[])
       const double e0 = MeanTRE(init, truth, labels, level);
       const double e = MeanTRE(r.Transform, truth, labels, level);
       const double e1 = MeanTRE(r.ReconstructionTransform, truth, labels, level);
+      if (e1 > 2.0)
+      {
+        // The stage-1 error in the world: E = truth^-1 o estimate, its rotation
+        // vector (deg) and its displacement at the vertebra's centroid.
+        const auto   info = GetLabelInfo(labels, level);
+        const auto   inv = InvertRigid(truth);
+        const auto   w = inv->TransformPoint(info.Centroid);
+        const auto   dE = inv->TransformPoint(r.ReconstructionTransform->TransformPoint(w)) - w;
+        const auto   R = inv->GetMatrix() * r.ReconstructionTransform->GetMatrix();
+        const double angle = std::acos(std::max(-1.0, std::min(1.0, 0.5 * (R[0][0] + R[1][1] + R[2][2] - 1))));
+        const double sn = std::max(1e-12, 2 * std::sin(angle));
+        std::printf(
+          "  stage-1 error: rotation %.2f deg about (%.2f %.2f %.2f), displacement at the centroid (%.2f %.2f "
+          "%.2f) mm; AP source (%.0f %.0f %.0f), lateral source (%.0f %.0f %.0f)\n",
+          angle * 180 / M_PI,
+          (R[2][1] - R[1][2]) / sn,
+          (R[0][2] - R[2][0]) / sn,
+          (R[1][0] - R[0][1]) / sn,
+          dE[0],
+          dE[1],
+          dE[2],
+          views[0].GetSource()[0] - w[0],
+          views[0].GetSource()[1] - w[1],
+          views[0].GetSource()[2] - w[2],
+          views[1].GetSource()[0] - w[0],
+          views[1].GetSource()[1] - w[1],
+          views[1].GetSource()[2] - w[2]);
+      }
       // Reconstruction quality: the reconstruction mapped into the CT by the truth, on the truth vertebra's grid.
       using ResampleType = itk::ResampleImageFilter<DensityImageType, DensityImageType>;
       auto resample = ResampleType::New();
@@ -318,25 +362,25 @@ main(int argc, char * argv[])
       ssims.push_back(ssim);
       psnrs.push_back(psnr);
       success += e < 2.0;
-      std::printf(
-        "trial %2d: mTRE %6.2f -> (stage 1 %6.2f, pose loss %.3f -> %.3f) -> %6.3f mm, recon SSIM %.3f PSNR %.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s "
-        "(recon %.3f + reg %.3f), evals %u, %s\n",
-        t,
-        e0,
-        e1,
-        r.PoseLossInitial,
-        r.PoseLossFinal,
-        e,
-        ssim,
-        psnr,
-        r.Seconds,
-        r.ReconstructionSeconds,
-        r.RegistrationSeconds,
-        cpu,
-        r.ReconstructionCPUSeconds,
-        r.RegistrationCPUSeconds,
-        r.Evaluations,
-        r.Converged ? "converged" : "not converged");
+      std::printf("trial %2d: mTRE %6.2f -> (stage 1 %6.2f, pose loss %.3f -> %.3f) -> %6.3f mm, recon SSIM %.3f PSNR "
+                  "%.1f dB, %.3f s (recon %.3f + reg %.3f), CPU %.3f s "
+                  "(recon %.3f + reg %.3f), evals %u, %s\n",
+                  t,
+                  e0,
+                  e1,
+                  r.PoseLossInitial,
+                  r.PoseLossFinal,
+                  e,
+                  ssim,
+                  psnr,
+                  r.Seconds,
+                  r.ReconstructionSeconds,
+                  r.RegistrationSeconds,
+                  cpu,
+                  r.ReconstructionCPUSeconds,
+                  r.RegistrationCPUSeconds,
+                  r.Evaluations,
+                  r.Converged ? "converged" : "not converged");
     }
     if (trials > 0)
     {
