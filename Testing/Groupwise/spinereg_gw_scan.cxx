@@ -16,8 +16,8 @@
 // tissue stays at the global pose, each block carries only its vertebra;
 // --result DIR: also LC2 at a groupwise result (DIR/vertebra_<label>.tfm), and
 // DIR/rigid.tfm as the background of every groupwise value (as the registration);
-// --scan: at shrink 2, 1D scans through the truth of every block parameter and
-// of the background pose.
+// --scan: at shrink 2 (--scan-shrink S), 1D scans through the truth of every block parameter and
+// of the background pose; --patch R: patch-wise groupwise LC2 with radius R.
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -44,7 +44,7 @@ main(int argc, char * argv[])
   try
   {
     const std::string dir = argv[1];
-    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30;
+    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30, scanShrink = 2, patch = 0;
     bool              fixedFill = false, background = false, paramScan = false;
     std::string       resultDir;
     for (int i = 2; i < argc; ++i)
@@ -82,6 +82,10 @@ main(int argc, char * argv[])
         smoothFactor = v;
       else if (k == "--gel")
         gel = v;
+      else if (k == "--scan-shrink")
+        scanShrink = v;
+      else if (k == "--patch")
+        patch = v;
       else
         throw std::runtime_error("unknown option " + k);
     }
@@ -161,6 +165,11 @@ main(int argc, char * argv[])
         m->SetFillValue(fill);
       }
       m->SetLabelImage(labels);
+      if (patch > 0)
+      {
+        m->SetUsePatchLC2(true);
+        m->SetPatchRadius(static_cast<unsigned>(patch));
+      }
       m->SetParameterization(p);
       m->SetBeamDirection(beam);
       m->SetEvaluationShrinkFactor(shrink);
@@ -179,9 +188,9 @@ main(int argc, char * argv[])
                 << atTruth << " (alpha " << m->GetLastResult().Alpha << ", beta " << m->GetLastResult().Beta << ", N "
                 << m->GetLastResult().NumberOfVoxels << "); rigid LC2Metric at the global pose " << rigidLC2
                 << std::endl;
-      if (paramScan && shrink == 2)
+      if (paramScan && shrink == static_cast<unsigned>(scanShrink))
       {
-        // Noise-free 1D scans through the truth at shrink 2: each block's 6 parameters
+        // Noise-free 1D scans through the truth: each block's 6 parameters
         // (the others at the truth), then the background pose's (blocks at the truth).
         const auto                truthParams = p->GetParameters();
         const std::vector<double> steps{ -4, -2, -1, 0, 1, 2, 4 };

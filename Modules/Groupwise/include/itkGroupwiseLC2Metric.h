@@ -110,6 +110,20 @@ public:
   itkSetMacro(FitBoneInterfaceValue, bool);
   itkGetConstMacro(FitBoneInterfaceValue, bool);
   itkBooleanMacro(FitBoneInterfaceValue);
+  /** Patch-wise LC2 (Gill 2009 ch. 3-4; Wein 2013): the fit and LC2 per
+   * (2r+1)^3 patch of evaluation voxels, centres every PatchStride voxels,
+   * averaged weighted by each patch's standard deviation of U; a patch counts
+   * when at least half of it overlaps. The bone-interface value is the global
+   * one (FitBoneInterfaceValue). Off by default (global LC2). */
+  itkSetMacro(UsePatchLC2, bool);
+  itkGetConstMacro(UsePatchLC2, bool);
+  itkBooleanMacro(UsePatchLC2);
+  /** Patch half-size r in evaluation voxels (default 3: 7^3 patches). */
+  itkSetClampMacro(PatchRadius, unsigned int, 1, 32);
+  itkGetConstMacro(PatchRadius, unsigned int);
+  /** Distance between patch centres in evaluation voxels (0 = PatchRadius). */
+  itkSetMacro(PatchStride, unsigned int);
+  itkGetConstMacro(PatchStride, unsigned int);
   itkSetMacro(NoOverlapValue, MeasureType);
   itkGetConstMacro(NoOverlapValue, MeasureType);
   /** Compositing: box margin (mm), fill value (HU) and whether it is automatic. */
@@ -202,6 +216,9 @@ protected:
 private:
   void
   PrepareKernel();
+  /** Patch-weighted LC2 from the last simulation's buffers. \param bone the bone-interface value */
+  double
+  PatchLC2(double bone) const;
 
   FixedImageType::ConstPointer               m_FixedImage;
   MovingImageType::ConstPointer              m_MovingImage;
@@ -214,6 +231,9 @@ private:
   double                                     m_MinimumOverlapFraction{ 0.5 };
   MeasureType                                m_NoOverlapValue{ 1.0 };
   bool                                       m_FitBoneInterfaceValue{ true };
+  bool                                       m_UsePatchLC2{ false };
+  unsigned int                               m_PatchRadius{ 3 };
+  unsigned int                               m_PatchStride{ 0 };
   double                                     m_BoxMarginMM{ 3.0 };
   double                                     m_FillValue{ 20.0 };
   bool                                       m_AutomaticFillValue{ true };
@@ -228,11 +248,14 @@ private:
   std::vector<float>                           m_EvalU;
   std::vector<unsigned char>                   m_EvalMask;
   double                                       m_UMax{ 0.0 };
+  double                                       m_UMean{ 0.0 };
   VertebraCompositingFilter::Pointer           m_Compositor;
   MultiThreaderBase::Pointer                   m_Threader;
   mutable spinereg::UltrasoundSimulationKernel m_Kernel;
   mutable std::vector<float>                   m_HU;
   mutable std::vector<unsigned char>           m_Overlap;
+  mutable std::vector<float>                   m_BufR, m_BufP, m_Channels;
+  mutable std::vector<unsigned char>           m_BufLabel;
   mutable spinereg::LC2Result                  m_LastResult;
   mutable SizeValueType                        m_NumberOfEvaluations{ 0 };
   mutable bool                                 m_LastNoOverlap{ false };

@@ -51,6 +51,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   unsigned int MaximumNumberOfThreads{ 0 };
   /** Poses overlapping fewer than this fraction of the field of view are rejected. */
   double MinimumOverlapFraction{ 0.5 };
+  /** Patch-wise LC2 (GroupwiseLC2Metric::UsePatchLC2) with (2r+1)^3 patches of evaluation voxels. */
+  bool         UsePatchLC2{ false };
+  unsigned int PatchRadius{ 3 };
   /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
   bool FitBoneInterfaceValue{ true };
   /** Compositing: the soft tissue stays at the rigid pose (the CT with its

@@ -240,6 +240,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       lc2->SetBackgroundTransform(rigid);
     }
     lc2->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
+    lc2->SetUsePatchLC2(options.UsePatchLC2);
+    lc2->SetPatchRadius(options.PatchRadius);
     lc2->SetMaximumNumberOfThreads(threads);
     auto term = BiomechanicalConstraintTerm::New();
     term->SetParameterization(param);

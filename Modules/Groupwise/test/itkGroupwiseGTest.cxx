@@ -802,6 +802,57 @@ TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
   EXPECT_THROW(other->Initialize(), itk::ExceptionObject);
 }
 
+TEST(GroupwiseLC2Metric, PatchWiseLC2MatchesTheRigidPatchLC2AndTheTrueBlocksWin)
+{
+  auto scene = MakeScene();
+  auto us = MakeUltrasound(scene.CT, 5);
+  // Equal blocks at a pose: the patch-wise value is the rigid LC2Metric's patch-wise value.
+  const auto pose = itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0.03, -0.02, 0.05, 1.5, -1.0, 2.0);
+  auto       p = Param::New();
+  p->InitializeFromPose(itk::spinereg::ComputeLabelInfo(scene.Labels), pose);
+  auto         gw = MakeGroupwiseMetric(scene, us, p);
+  const double globalValue = gw->GetValue();
+  gw->SetUsePatchLC2(true);
+  gw->SetPatchRadius(2);
+  gw->Initialize();
+  const double patchValue = gw->GetValue();
+  auto         rigid = itk::LC2Metric::New();
+  rigid->SetFixedImage(us);
+  rigid->SetMovingImage(scene.CT);
+  auto t = RigidTransformType::New();
+  t->SetFixedParameters(pose->GetFixedParameters());
+  t->SetParameters(pose->GetParameters());
+  rigid->SetMovingTransform(t);
+  rigid->SetBeamDirection(Vec(0, 0, 1));
+  rigid->SetMinimumOverlapFraction(0.05);
+  rigid->SetUsePatchLC2(true);
+  rigid->SetPatchRadius(2);
+  rigid->Initialize();
+  EXPECT_NEAR(patchValue, rigid->GetValue(), 5e-4);
+  EXPECT_GT(std::abs(patchValue - globalValue), 1e-3); // the patch value is not the global one
+  // One thread (a clone) gives the same value.
+  itk::GroupwiseLC2Metric::Pointer c = gw->Clone();
+  c->SetMaximumNumberOfThreads(1);
+  EXPECT_DOUBLE_EQ(c->GetValue(), patchValue);
+
+  // Vertebra 21 moved in the ultrasound: the true blocks win in patch mode too.
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 2.0;
+  q[6 + 5] = -1.5;
+  q[6 + 1] = 0.04;
+  truth->SetParameters(q);
+  auto moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
+  auto us2 = MakeUltrasound(moved, 4);
+  auto p2 = IdentityBlocks(scene.Labels);
+  auto gw2 = MakeGroupwiseMetric(scene, us2, p2);
+  gw2->SetUsePatchLC2(true);
+  gw2->Initialize();
+  const double rigidValue = gw2->GetValue();
+  gw2->SetParameters(q);
+  EXPECT_LT(gw2->GetValue(), rigidValue - 0.02);
+}
+
 TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
 {
   // A body (40 HU) with an enclosed air pocket, air around it, on a rotated anisotropic grid.
