@@ -85,12 +85,13 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * sigma = CoarseSmoothingFactor (s - 1) times the ultrasound spacing (mm);
    * 0 = no smoothing. */
   double CoarseSmoothingFactor{ 0.5 };
-  /** Coarse levels sample the (cropped) CT averaged over blocks (ShrinkCTByAveraging)
-   * of about half their grid spacing, the Gaussian above reduced by the
-   * blocks' own blur: about the same anti-aliased CT with 8 times fewer voxels
-   * (the shrink-4 level ran 2.2 times faster) but, measured on the full
-   * phantom's first 10 protocol starts at shrink 4 alone, it captured 7 of 10
-   * against 10 of 10 for the full-resolution crop: off by default. */
+  /** Coarse levels sample the smoothed (cropped) CT averaged over blocks
+   * (ShrinkCTByAveraging) of about half their grid spacing (2 x 2 x 2 on the
+   * full phantom at shrink 4): 8 times fewer voxels to sample, the shrink-4
+   * level 2.3 times faster, but on the full phantom's first 10 protocol starts
+   * (shrink 4 alone) it captured 7 of 10 (the same 3 starts failed whether the
+   * blocks were averaged before or after the Gaussian) against 10 of 10 for
+   * the full-resolution crop: off by default. */
   bool ShrinkCTForCoarseLevels{ false };
   /** LC2Metric::FitBoneInterfaceValue: bone-interface voxels take the fitted
    * mean of U over them instead of max U. */

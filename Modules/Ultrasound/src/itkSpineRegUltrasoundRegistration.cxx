@@ -384,28 +384,6 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     const double              sigma = options.CoarseSmoothingFactor * (options.ShrinkFactors[level] - 1.0) * usSpacing;
     SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>::SigmaArrayType sigmas;
     sigmas.Fill(sigma);
-    if (options.ShrinkCTForCoarseLevels && options.ShrinkFactors[level] > 1)
-    {
-      // Blocks of about half the level's grid spacing; a box of f voxels of
-      // spacing h blurs by a variance (f^2 - 1) h^2 / 12, which the Gaussian
-      // then need not add.
-      std::array<unsigned int, 3> factors;
-      bool                        shrink = false;
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        const double h = movingCT->GetSpacing()[d];
-        factors[d] =
-          static_cast<unsigned>(std::max(1L, std::lround(0.5 * options.ShrinkFactors[level] * usSpacing / h)));
-        shrink = shrink || factors[d] > 1;
-        const double boxVariance = (double(factors[d]) * factors[d] - 1.0) * h * h / 12.0;
-        // At least a tenth of the new spacing (the recursive Gaussian needs sigma > 0).
-        sigmas[d] = std::max(0.1 * h * factors[d], std::sqrt(std::max(0.0, sigma * sigma - boxVariance)));
-      }
-      if (shrink)
-      {
-        levelCT = ShrinkCTByAveraging(movingCT, factors).GetPointer();
-      }
-    }
     if (sigma > 0.0)
     {
       using SmoothType = SmoothingRecursiveGaussianImageFilter<CTImageType, CTImageType>;
@@ -418,6 +396,24 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       }
       smooth->Update();
       levelCT = smooth->GetOutput();
+    }
+    if (options.ShrinkCTForCoarseLevels && options.ShrinkFactors[level] > 1)
+    {
+      // The smoothed CT averaged over blocks of about half the level's grid
+      // spacing: a smaller image to sample (the crop no longer fits in cache).
+      std::array<unsigned int, 3> factors;
+      bool                        shrink = false;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        const double h = movingCT->GetSpacing()[d];
+        factors[d] =
+          static_cast<unsigned>(std::max(1L, std::lround(0.5 * options.ShrinkFactors[level] * usSpacing / h)));
+        shrink = shrink || factors[d] > 1;
+      }
+      if (shrink)
+      {
+        levelCT = ShrinkCTByAveraging(levelCT, factors).GetPointer();
+      }
     }
     metric->SetMovingImage(levelCT);
     metric->SetMovingTransform(transform);
