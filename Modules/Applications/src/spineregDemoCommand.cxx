@@ -15,21 +15,19 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegPhantomCase.h"
 #include "itkRadiativeGaussianRegistration.h"
+#include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkGradientImageSimilarity.h"
 #include "itkSpineRegXRayRegistration.h"
 #include "itkUltrasoundAcquisitionSimulator.h"
 #include "spineregEvaluate.h"
 
-#include "itkBestNeighborOptimizerv4.h"
-#include "itkGradientVolumeFilter.h"
 #include "itkImageRegionConstIteratorWithIndex.h"
 #include "itkLinearInterpolateImageFunction.h"
 #include "itkRadiativeGaussianPriorFit.h"
 #include "itkResampleImageFilter.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
-#include "itkVolumeGradientImageToImageMetric.h"
 #ifdef SPINEREG_HAVE_VISUALIZATION
 #  include "itkSpineRegSurfaceRendering.h"
 #  include "itkSpineRegVertebraSurface.h"
@@ -40,6 +38,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <functional>
 #include <cmath>
@@ -98,115 +97,6 @@ gradientCorrelation(const ProjectionImageType * a, const ProjectionImageType * b
     total += (va > 0 && vb > 0) ? (sab - sa * sb / n) / std::sqrt(va * vb) : 0.0;
   }
   return 0.5 * total;
-}
-
-/** Metric against evaluations of one X-ray registration. */
-struct ConvergenceTrace
-{
-  std::vector<double> Evaluations;
-  std::vector<double> Values;
-  double              FinalValue{ 0.0 };
-};
-
-/** RegisterXRay() does not expose its optimiser's history, so the demo runs
- * the same pipeline (gradient volume, coarse-to-fine metric stages,
- * best-neighbour search, RegisterXRay's default options) with an observer on
- * the optimiser's IterationEvent that records the metric value against the
- * metric's running evaluation count. */
-ConvergenceTrace
-traceXRayConvergence(const CTImageType *                                    ct,
-                     const LabelImageType *                                 labels,
-                     const std::vector<ProjectionImageType::ConstPointer> & xrays,
-                     const std::vector<itk::XRayViewGeometry> &             views,
-                     XRayRegistrationMethodEnum                             method,
-                     const RigidTransformType *                             start,
-                     unsigned int                                           threads)
-{
-  const XRayRegistrationOptions o;
-  const auto                    infos = ComputeLabelInfo(labels);
-  itk::Point<double, 3>         centroid;
-  centroid.Fill(0.0);
-  double n = 0.0;
-  for (const auto & i : infos)
-  {
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      centroid[d] += i.Centroid[d] * i.NumberOfVoxels;
-    }
-    n += i.NumberOfVoxels;
-  }
-  for (unsigned d = 0; d < 3; ++d)
-  {
-    centroid[d] /= std::max(1.0, n);
-  }
-  auto T = ToRigidTransform(start, InvertRigid(start)->TransformPoint(centroid));
-  auto gvf = itk::GradientVolumeFilter::New();
-  gvf->SetInput(ct);
-  gvf->SetWindowMinimum(o.WindowMinimumHU);
-  gvf->SetWindowMaximum(o.WindowMaximumHU);
-  gvf->SetMuWater(o.MuWater);
-  gvf->SetThresholdMode(itk::GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
-  gvf->SetThresholdValue(o.SignificantVoxelFraction);
-  gvf->SetMaskImage(labels);
-  gvf->SetMaskLabel(0);
-  gvf->SetMaskDilationRadius(o.MaskDilationRadius);
-  if (threads)
-  {
-    gvf->SetNumberOfWorkUnits(threads);
-  }
-  gvf->Update();
-  itk::OptimizerParameters<double> scales(6);
-  for (unsigned k = 0; k < 3; ++k)
-  {
-    scales[k] = 180.0 / itk::Math::pi;
-    scales[k + 3] = 1.0;
-  }
-  using MetricType = itk::VolumeGradientImageToImageMetric;
-  ConvergenceTrace trace;
-  double           evaluationsBefore = 0.0;
-  const unsigned   stages = static_cast<unsigned>(o.SmoothingSigmaMM.size());
-  for (unsigned s = 0; s < stages; ++s)
-  {
-    auto metric = MetricType::New();
-    metric->SetGradientVolume(gvf->GetGradientVolume());
-    metric->SetTransform(T);
-    metric->SetMode(method == XRayRegistrationMethodEnum::VGC ? MetricType::ModeEnum::VGC
-                                                              : MetricType::ModeEnum::NormalizedVGC);
-    metric->SetSimilarity(o.Similarity);
-    const double   pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
-    const double   target = s == 0 ? o.CoarsePixelMM : o.FinePixelMM;
-    const unsigned shrink = method == XRayRegistrationMethodEnum::VGC
-                              ? 1u
-                              : std::max(1u, static_cast<unsigned>(std::floor(target / pixel + 1e-9)));
-    metric->SetDetectorShrinkFactor(shrink);
-    metric->SetXRaySmoothingSigma(o.SmoothingSigmaMM[s] / (pixel * shrink));
-    metric->SetNumberOfWorkUnits(1);
-    for (size_t v = 0; v < views.size(); ++v)
-    {
-      metric->AddView(views[v], xrays[v]);
-    }
-    metric->Initialize();
-    auto opt = itk::BestNeighborOptimizerv4::New();
-    opt->SetMetric(metric);
-    opt->SetScales(scales);
-    if (threads)
-    {
-      opt->SetNumberOfWorkUnits(threads);
-    }
-    opt->SetInitialStepLength(o.InitialStep[s]);
-    opt->SetMinimumStepLength(s + 1 < stages ? 0.5 * o.InitialStep[s + 1] : o.MinimumStep);
-    opt->SetMaximumNumberOfEvaluations(o.MaximumEvaluations);
-    auto record = [&](const itk::EventObject &) {
-      trace.Evaluations.push_back(evaluationsBefore + metric->GetNumberOfEvaluations());
-      trace.Values.push_back(opt->GetValue());
-    };
-    opt->AddObserver(itk::StartEvent(), record);
-    opt->AddObserver(itk::IterationEvent(), record);
-    opt->StartOptimization();
-    evaluationsBefore += metric->GetNumberOfEvaluations();
-    trace.FinalValue = metric->GetValue();
-  }
-  return trace;
 }
 
 /** The CT resampled through a world-to-CT pose onto a reference grid. */
@@ -455,13 +345,35 @@ runDemo(const Arguments & a)
   GaussianRegistrationResult       gaussian;
   int                              gaussianLevel = 0;
   RigidTransformType::Pointer      vgcResult;
-  std::map<std::string, double>    libraryFinalMetric; // RegisterXRay's MetricFinal per method
   itk::Vector<double, 3>           usBeam;
   report.Section("Registration",
                  "Every method starts from the same displaced pose (mean TRE " + FormatNumber(startTRE, 1) +
                    " mm over the vertebrae); TRE is the RMS error over the 8 bounding-box corners of each vertebra, "
                    "against the phantom's ground truth.");
   std::vector<std::vector<std::string>> regRows;
+  // Convergence of every method: its optimiser's history (evaluations, best
+  // value so far), the index of each stage's first entry, and the measure.
+  struct MethodConvergence
+  {
+    std::string                            Name;
+    std::vector<std::pair<double, double>> Points;
+    std::vector<size_t>                    StageStarts;
+    std::string                            Measure;
+    double                                 Final;
+  };
+  std::vector<MethodConvergence> convergence;
+  auto                           addConvergence = [&](const std::string &                                        name,
+                            const std::vector<std::pair<itk::SizeValueType, double>> & history,
+                            const std::vector<size_t> &                                starts,
+                            const std::string &                                        measure,
+                            double                                                     final) {
+    MethodConvergence c{ name, {}, starts, measure, final };
+    for (const auto & h : history)
+    {
+      c.Points.emplace_back(static_cast<double>(h.first), h.second);
+    }
+    convergence.push_back(c);
+  };
   auto runStage = [&](const std::string & name, const std::function<std::string()> & body) {
     progress->SetStage("demo", name);
     const auto t = std::chrono::steady_clock::now();
@@ -482,27 +394,91 @@ runDemo(const Arguments & a)
       }
       std::replace(why.begin(), why.end(), '\n', ' ');
       summary.push_back({ name, "failed: " + why.substr(0, 120), FormatNumber(seconds(t), 1) + " s" });
-      regRows.push_back({ name, FormatNumber(startTRE, 2), "failed", "-", FormatNumber(seconds(t), 1) });
+      regRows.push_back({ name, FormatNumber(startTRE, 2), "failed", "-", "-", FormatNumber(seconds(t), 1) });
     }
   };
-  for (const auto method : { XRayRegistrationMethodEnum::VGC, XRayRegistrationMethodEnum::NormalizedVGC })
+
+  // 3a. X-ray: the CT side (gradient volume, and the attenuation image for
+  //     VRT) prepared once for every X-ray method, then each method from the
+  //     same start; biplanar, and VGC on the AP view alone, which sees only the
+  //     in-plane part of the error (its TRE includes the unobservable depth).
+  XRayRegistrationOptions xrayOptions;
+  xrayOptions.NumberOfThreads = options.NumberOfWorkUnits;
+  PreparedXRayCT xrayCT;
+  runStage("X-ray CT preparation", [&]() {
+    xrayCT = PrepareXRayCT(ct, evalCase.Labels, 0, xrayOptions, true);
+    return std::to_string(xrayCT.Volume->Voxels.size()) + " significant voxels (gradient volume for every method)";
+  });
+  std::vector<itk::Point<double, 3>> xrayTargets; // every vertebra's bounding-box corners, world
   {
-    const std::string name = "X-ray " + XRayRegistrationMethodToString(method) + " biplanar";
+    const auto inverse = InvertRigid(truth.Global);
+    for (const auto & info : evalCase.Info)
+    {
+      for (const auto & corner : info.Corners)
+      {
+        xrayTargets.push_back(inverse->TransformPoint(corner));
+      }
+    }
+  }
+  struct XRayRun
+  {
+    XRayRegistrationMethodEnum Method;
+    std::vector<size_t>        Views; // into views / xrays
+    std::string                Label;
+  };
+  // VRT renders a DRR (every ray through the attenuation volume) per
+  // evaluation: the demo samples its rays every 2 mm instead of every CT voxel
+  // (StepLengthMM; the registration tests and evaluation use the default).
+  const double vrtStepMM = 2.0;
+  for (const XRayRun & run : { XRayRun{ XRayRegistrationMethodEnum::VRT, { 0, 1 }, "biplanar" },
+                               XRayRun{ XRayRegistrationMethodEnum::VGR, { 0, 1 }, "biplanar" },
+                               XRayRun{ XRayRegistrationMethodEnum::VGC, { 0, 1 }, "biplanar" },
+                               XRayRun{ XRayRegistrationMethodEnum::NormalizedVGC, { 0, 1 }, "biplanar" },
+                               XRayRun{ XRayRegistrationMethodEnum::VGC, { 0 }, "AP only" } })
+  {
+    const std::string method = XRayRegistrationMethodToString(run.Method);
+    std::string       upper = method;
+    std::transform(upper.begin(), upper.end(), upper.begin(), [](unsigned char ch) { return std::toupper(ch); });
+    const std::string name = "X-ray " + upper + " " + run.Label;
     runStage(name, [&]() {
-      XRayRegistrationOptions o;
-      o.NumberOfThreads = options.NumberOfWorkUnits;
-      const auto r =
-        RegisterXRay(ct, evalCase.Labels, 0, xrays, views, method, XRayOptimizerEnum::BestNeighbor, start, o);
+      if (!xrayCT.Volume)
+      {
+        throw std::runtime_error("no prepared CT (the X-ray CT preparation failed)");
+      }
+      XRayRegistrationOptions o = xrayOptions;
+      if (run.Method == XRayRegistrationMethodEnum::VRT)
+      {
+        o.StepLengthMM = vrtStepMM;
+      }
+      std::vector<ProjectionImageType::ConstPointer> runXRays;
+      std::vector<itk::XRayViewGeometry>             runViews;
+      for (size_t v : run.Views)
+      {
+        runXRays.push_back(xrays[v]);
+        runViews.push_back(views[v]);
+      }
+      const auto   r = RegisterXRay(xrayCT, runXRays, runViews, run.Method, XRayOptimizerEnum::BestNeighbor, start, o);
       const double tre = meanTRE(r.Transform, {});
-      treSeries.push_back(XRayRegistrationMethodToString(method) + " (X-ray)");
-      libraryFinalMetric[XRayRegistrationMethodToString(method)] = r.MetricFinal;
+      double       inPlane = 0.0;
+      for (const auto & view : runViews)
+      {
+        inPlane +=
+          ComputeInPlaneTargetRegistrationError(r.Transform, truth.Global, xrayTargets, view) / runViews.size();
+      }
+      treSeries.push_back(upper + " " + run.Label);
       treValues.push_back(VertebraTREs(evalCase, r.Transform, {}));
       regRows.push_back({ name,
                           FormatNumber(startTRE, 2),
                           FormatNumber(tre, 2),
+                          FormatNumber(inPlane, 2),
                           std::to_string(r.Evaluations),
                           FormatNumber(r.Seconds, 1) });
-      if (method == XRayRegistrationMethodEnum::VGC)
+      addConvergence(name,
+                     r.History,
+                     std::vector<size_t>(r.HistoryStageStarts.begin(), r.HistoryStageStarts.end()),
+                     run.Method == XRayRegistrationMethodEnum::VGC ? "-VGC" : "-gradient correlation",
+                     r.MetricFinal);
+      if (run.Method == XRayRegistrationMethodEnum::VGC && run.Views.size() == 2)
       {
         // Overlay of DRR edges before (red) and after (green) on the AP X-ray.
         auto before = RenderDRR(ct, views[0], start, DRROptions());
@@ -514,10 +490,24 @@ runDemo(const Arguments & a)
         WriteTransformAtomic(r.Transform, out + "/xray_vgc.tfm");
         vgcResult = r.Transform;
       }
-      return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm, " +
-             std::to_string(r.Evaluations) + " evaluations";
+      if (run.Views.size() == 1 && views.size() > 1)
+      {
+        // The AP-only result seen on the lateral X-ray, which it did not use:
+        // its depth error (along the AP rays) shows there.
+        auto after = RenderDRR(ct, views[1], r.Transform, DRROptions());
+        auto truthDRR = RenderDRR(ct, views[1], truth.Global, DRROptions());
+        auto overlay = ToRGB(xrays[1], 1, 99.5);
+        OverlayEdges(overlay, GradientMagnitude(truthDRR), 0.25, 60, 120, 255);
+        OverlayEdges(overlay, GradientMagnitude(after), 0.25, 40, 220, 60);
+        WritePNG(overlay, out + "/registration_xray_lat_aponly.png");
+      }
+      return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm (in-plane " +
+             FormatNumber(inPlane, 2) + "), " + std::to_string(r.Evaluations) + " evaluations";
     });
   }
+
+  // 3b. Ultrasound: rigid LC2, then groupwise (one rigid block per vertebra)
+  //     from the rigid result, without the spine model (sigma = 0) and with it.
   if (std::ifstream(caseDir + "/us.json"))
   {
     runStage("ultrasound rigid (LC2)", [&]() {
@@ -535,12 +525,55 @@ runDemo(const Arguments & a)
       regRows.push_back({ "ultrasound rigid (LC2)",
                           FormatNumber(startTRE, 2),
                           FormatNumber(tre, 2),
+                          "-",
                           std::to_string(r.Evaluations),
                           FormatNumber(r.Seconds, 1) });
+      addConvergence("ultrasound rigid (LC2)", r.History, r.HistoryLevelStarts, "-LC2", r.MetricFinal);
       return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm, -LC2 " +
              FormatNumber(r.MetricInitial, 3) + " -> " + FormatNumber(r.MetricFinal, 3);
     });
   }
+  if (usImage && usResult)
+  {
+    const double rigidTRE = meanTRE(usResult, {});
+    for (const double sigma : { 0.0, UltrasoundGroupwiseRegistrationOptions().Sigma })
+    {
+      const std::string name =
+        "US groupwise, sigma = " + FormatNumber(sigma, 1) + (sigma > 0 ? " (spine model)" : " (no model)");
+      runStage(name, [&]() {
+        UltrasoundGroupwiseRegistrationOptions o;
+        o.Sigma = sigma;
+        o.RigidInitialization = false; // from the LC2 rigid result above
+        o.MaximumNumberOfThreads = options.NumberOfWorkUnits;
+        const auto          r = RegisterUltrasoundGroupwise(ct, usImage, usBeam, evalCase.Labels, usResult, o);
+        std::vector<double> perVertebra;
+        for (const auto & info : evalCase.Info)
+        {
+          const int b = r.Vertebrae->GetBlockOfLabel(info.Label);
+          perVertebra.push_back(
+            VertebraTREs(evalCase, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
+        }
+        const double tre = Mean(perVertebra);
+        treSeries.push_back("groupwise sigma " + FormatNumber(sigma, 1) + " (US)");
+        treValues.push_back(perVertebra);
+        regRows.push_back({ name + ", from the LC2 result",
+                            FormatNumber(rigidTRE, 2),
+                            FormatNumber(tre, 2),
+                            "-",
+                            std::to_string(r.Evaluations),
+                            FormatNumber(r.GroupwiseSeconds, 1) });
+        addConvergence("groupwise sigma = " + FormatNumber(sigma, 1), r.History, {}, "-LC2 + sigma E", r.MetricFinal);
+        const std::string dir = out + "/groupwise_sigma_" + FormatNumber(sigma, 1);
+        MakeDirectories(dir);
+        r.Vertebrae->WriteTransforms(dir);
+        return "TRE " + FormatNumber(rigidTRE, 2) + " -> " + FormatNumber(tre, 2) + " mm, LC2 " +
+               FormatNumber(r.LC2Initial, 3) + " -> " + FormatNumber(r.LC2Final, 3) + ", E " +
+               FormatNumber(r.EnergyFinal, 3);
+      });
+    }
+  }
+
+  // 3c. The Gaussian route on the middle vertebra.
   {
     const int         level = evalCase.Info[evalCase.Info.size() / 2].Label;
     const std::string name = "Gaussian route " + VertebraName(level);
@@ -559,21 +592,49 @@ runDemo(const Arguments & a)
         }
       }
       treSeries.push_back("Gaussian route (" + VertebraName(level) + " only)");
+      addConvergence(name + ": reconstruction",
+                     r.ReconstructionHistory,
+                     r.ReconstructionHistoryLevelStarts,
+                     "reconstruction loss",
+                     r.ReconstructionHistory.empty() ? 0.0 : r.ReconstructionHistory.back().second);
+      addConvergence(name + ": 3D/3D", r.History, r.HistoryLevelStarts, "3D/3D metric", r.MetricFinal);
       treValues.push_back(perVertebra);
       regRows.push_back({ name,
                           FormatNumber(before, 2),
                           FormatNumber(tre, 2),
+                          "-",
                           std::to_string(r.Evaluations),
                           FormatNumber(r.Seconds, 1) });
       return "TRE " + FormatNumber(before, 1) + " -> " + FormatNumber(tre, 2) + " mm, " +
              std::to_string(r.NumberOfGaussians) + " Gaussians";
     });
   }
-  report.Table({ "method", "start TRE (mm)", "final TRE (mm)", "evaluations", "time (s)" }, regRows);
-  if (std::ifstream(out + "/registration_xray_ap.png"))
+  report.Table({ "method", "start TRE (mm)", "final TRE (mm)", "in-plane TRE (mm)", "evaluations", "time (s)" },
+               regRows);
+  report.Paragraph("In-plane TRE: the part of the error perpendicular to each X-ray's rays (mean over the views "
+                   "used), what a view can observe; with the AP view alone the depth along its rays is "
+                   "unconstrained. VRT samples its rays every " +
+                   FormatNumber(vrtStepMM, 1) +
+                   " mm in the demo (the default is the CT's voxel size). The groupwise rows start from the LC2 "
+                   "rigid result (their start TRE is its TRE) and their time excludes it; their TRE is each "
+                   "vertebra's own transform's.");
   {
-    report.Figure({ "registration_xray_ap.png" },
-                  { "AP X-ray with DRR edges at the start (red) and after biplanar VGC registration (green)" });
+    std::vector<std::string> images, captions;
+    if (std::ifstream(out + "/registration_xray_ap.png"))
+    {
+      images.push_back("registration_xray_ap.png");
+      captions.push_back("AP X-ray with DRR edges at the start (red) and after biplanar VGC registration (green)");
+    }
+    if (std::ifstream(out + "/registration_xray_lat_aponly.png"))
+    {
+      images.push_back("registration_xray_lat_aponly.png");
+      captions.push_back("lateral X-ray with DRR edges at the truth (blue) and after VGC on the AP view alone "
+                         "(green): the AP view does not see the depth error");
+    }
+    if (!images.empty())
+    {
+      report.Figure(images, captions);
+    }
   }
 
   // 4. Per-vertebra errors.
@@ -585,50 +646,35 @@ runDemo(const Arguments & a)
     }
     report.Section("Per-vertebra error",
                    "TRE of each vertebra (RMS over its 8 bounding-box corners) at the common start and after each "
-                   "method. The Gaussian route registers one vertebra only.");
-    report.RawFigure(SvgBarChart(groups, treSeries, treValues, "TRE (mm)"),
+                   "method; the groupwise methods move each vertebra by its own transform. The Gaussian route "
+                   "registers one vertebra only.");
+    report.RawFigure(SvgBarChart(groups, treSeries, treValues, "TRE (mm)", 1100, 340),
                      "TRE per vertebra and method (hover a bar for its value)");
   }
 
-  // 5. Convergence: metric against evaluations (X-ray methods).
+  // 5. Convergence: metric against evaluations, from each result's History.
+  report.Section("Optimiser convergence",
+                 "Best value so far of each optimiser's measure (lower is better, as the optimiser sees it) against "
+                 "the number of metric evaluations, from the History of each registration result. Colours and "
+                 "dashed lines mark stages (coarse-to-fine levels) whose measure differs (smoothing, grid, voxel "
+                 "set), so values compare within a stage only.");
   {
-    std::vector<std::string>              names;
-    std::vector<std::vector<double>>      xs, ys;
-    std::vector<std::vector<std::string>> traceRows;
-    for (const auto method : { XRayRegistrationMethodEnum::VGC, XRayRegistrationMethodEnum::NormalizedVGC })
+    std::vector<std::string>              plots, captions;
+    std::vector<std::vector<std::string>> rows;
+    for (const auto & c : convergence)
     {
-      const std::string name = "convergence trace " + XRayRegistrationMethodToString(method);
-      runStage(name, [&]() {
-        const auto trace =
-          traceXRayConvergence(ct, evalCase.Labels, xrays, views, method, start, options.NumberOfWorkUnits);
-        names.push_back(XRayRegistrationMethodToString(method) + " biplanar");
-        xs.push_back(trace.Evaluations);
-        ys.push_back(trace.Values);
-        traceRows.push_back({ XRayRegistrationMethodToString(method),
-                              FormatNumber(trace.Values.empty() ? 0.0 : trace.Values.front(), 4),
-                              FormatNumber(trace.FinalValue, 4),
-                              libraryFinalMetric.count(XRayRegistrationMethodToString(method))
-                                ? FormatNumber(libraryFinalMetric[XRayRegistrationMethodToString(method)], 4)
-                                : std::string("-"),
-                              FormatNumber(trace.Evaluations.empty() ? 0.0 : trace.Evaluations.back(), 0) });
-        return std::to_string(trace.Values.size()) + " iterations recorded";
-      });
+      plots.push_back(SvgConvergencePlot(c.Name, c.Points, c.StageStarts, "metric evaluations", c.Measure));
+      captions.push_back(c.Name + ": " + std::to_string(c.StageStarts.empty() ? 1 : c.StageStarts.size()) +
+                         " stage(s), " + std::to_string(c.Points.size()) + " records");
+      rows.push_back({ c.Name,
+                       c.Measure,
+                       c.Points.empty() ? "-" : FormatNumber(c.Points.front().second, 4),
+                       FormatNumber(c.Final, 4),
+                       c.Points.empty() ? "-" : FormatNumber(c.Points.back().first, 0) });
     }
-    report.Section("Optimiser convergence",
-                   "Metric value (negated similarity, minimised) after each best-neighbour iteration against the "
-                   "number of metric evaluations, both stages (X-ray gradients smoothed by 2 mm, then 0.75 mm; the "
-                   "metric is re-normalised at the stage change). RegisterXRay does not expose its history, so these "
-                   "curves come from the same pipeline and default options run with an ITK observer on the optimiser. "
-                   "The ultrasound and Gaussian routes do not expose an optimiser history yet.");
-    if (!xs.empty())
-    {
-      report.RawFigure(SvgLinePlot(names, xs, ys, "metric evaluations", "metric value"),
-                       "X-ray registration: metric against evaluations");
-      report.Table({ "method", "metric at start", "metric at end", "RegisterXRay's final metric", "evaluations" },
-                   traceRows);
-    }
+    report.RawFigures(plots, captions);
+    report.Table({ "method", "measure", "first record", "final value", "evaluations" }, rows);
   }
-
   // 6. Ultrasound slices with CT bone contours before and after.
   if (usImage && usResult)
   {
@@ -763,7 +809,7 @@ runDemo(const Arguments & a)
                       "vertebrae after biplanar VGC, seen from the AP source (compare with the X-ray)" });
       if (usImage && usResult)
       {
-        // Bright ultrasound echoes (the top 0.5% of the field of view) as the
+        // Bright ultrasound echoes (the top 0.2% of the field of view) as the
         // ultrasound's view of the bone surface, in the ultrasound world.
         std::vector<float> values;
         const float *      p = usImage->GetBufferPointer();
@@ -779,8 +825,8 @@ runDemo(const Arguments & a)
         if (!values.empty())
         {
           std::nth_element(
-            values.begin(), values.begin() + static_cast<long>(0.995 * (values.size() - 1)), values.end());
-          const float threshold = values[static_cast<size_t>(0.995 * (values.size() - 1))];
+            values.begin(), values.begin() + static_cast<long>(0.998 * (values.size() - 1)), values.end());
+          const float threshold = values[static_cast<size_t>(0.998 * (values.size() - 1))];
           itk::ImageRegionConstIteratorWithIndex<UltrasoundImageType> it(usImage, usImage->GetBufferedRegion());
           for (; !it.IsAtEnd(); ++it)
           {
@@ -793,7 +839,7 @@ runDemo(const Arguments & a)
           }
         }
         echoes.Colour = { { 0.85, 0.1, 0.1 } };
-        echoes.PointSize = 4.0;
+        echoes.PointSize = 3.0;
         // Camera on the probe's side, looking along the beam at the spine.
         RenderCamera probe;
         probe.FocalPoint = worldCentre;
@@ -821,7 +867,7 @@ runDemo(const Arguments & a)
         WritePNG(RenderScene(scene(atTruth, 0.6), { echoes }, probe, 380, 380), out + "/render_us_truth.png");
         WritePNG(RenderScene(scene(atUS, 0.6), { echoes }, probe, 380, 380), out + "/render_us_lc2.png");
         report.Section("3D: ultrasound bone echoes against the CT surfaces",
-                       "Red points: the brightest 0.5% of the ultrasound's field of view (" +
+                       "Red points: the brightest 0.2% of the ultrasound's field of view (" +
                          std::to_string(echoes.Points.size()) +
                          " voxels, mostly bone echoes), seen from the probe's side along the beam; the CT vertebra "
                          "surfaces placed by the true pose (left) and by the LC2 rigid result (right).");
@@ -846,10 +892,17 @@ runDemo(const Arguments & a)
   report.Table({ "stage", "result", "time" }, rows);
   report.Write(out + "/report.html");
 
+  size_t stageWidth = 0, resultWidth = 0;
+  for (const auto & r : summary)
+  {
+    stageWidth = std::max(stageWidth, r.Stage.size());
+    resultWidth = std::max(resultWidth, r.Result.size());
+  }
   std::cout << "\nSummary\n";
   for (const auto & r : summary)
   {
-    std::cout << "  " << std::left << std::setw(34) << r.Stage << std::setw(56) << r.Result << " " << r.Time << "\n";
+    std::cout << "  " << std::left << std::setw(static_cast<int>(stageWidth + 2)) << r.Stage
+              << std::setw(static_cast<int>(resultWidth + 2)) << r.Result << r.Time << "\n";
   }
   std::cout << "\nspinereg demo: report written to " << out << "/report.html" << std::endl;
   return 0;

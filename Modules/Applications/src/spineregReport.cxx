@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <iomanip>
 #include <sstream>
 
@@ -254,7 +255,10 @@ MaskContour(const FloatImage2D * image, double threshold)
 
 namespace
 {
-const char * const svgColours[] = { "#888888", "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b" };
+// Grey (the "start" bars) then the ten Tableau colours, so that ten methods get distinct bars.
+const char * const svgColours[] = { "#888888", "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e",
+                                    "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#393b79" };
+constexpr size_t   svgColourCount = sizeof(svgColours) / sizeof(svgColours[0]);
 
 /** About 5 round tick values covering [lo, hi]. */
 std::vector<double>
@@ -304,7 +308,7 @@ svgLegend(const std::vector<std::string> & series, double x, double y)
   for (size_t k = 0; k < series.size(); ++k)
   {
     s << "<rect x=\"" << x << "\" y=\"" << y + 16 * k - 9 << "\" width=\"10\" height=\"10\" fill=\""
-      << svgColours[k % 7] << "\"/>" << svgText(x + 14, y + 16 * k, series[k], "start");
+      << svgColours[k % svgColourCount] << "\"/>" << svgText(x + 14, y + 16 * k, series[k], "start");
   }
   return s.str();
 }
@@ -364,7 +368,7 @@ SvgBarChart(const std::vector<std::string> &         groups,
       }
       const double x = left + g * groupW + 0.1 * groupW + k * barW;
       s << "<rect x=\"" << x << "\" y=\"" << yOf(v) << "\" width=\"" << std::max(1.0, barW - 1) << "\" height=\""
-        << std::max(0.0, upper + plotH - yOf(v)) << "\" fill=\"" << svgColours[k % 7] << "\"><title>"
+        << std::max(0.0, upper + plotH - yOf(v)) << "\" fill=\"" << svgColours[k % svgColourCount] << "\"><title>"
         << HtmlEscape(series[k] + " " + groups[g] + ": " + tickLabel(v)) << "</title></rect>";
     }
     s << svgText(left + (g + 0.5) * groupW, upper + plotH + 16, groups[g], "middle");
@@ -436,7 +440,8 @@ SvgLinePlot(const std::vector<std::string> &         series,
   }
   for (size_t k = 0; k < xs.size() && k < ys.size(); ++k)
   {
-    s << "<polyline fill=\"none\" stroke-width=\"2\" stroke=\"" << svgColours[(k + 1) % 7] << "\" points=\"";
+    s << "<polyline fill=\"none\" stroke-width=\"2\" stroke=\"" << svgColours[(k + 1) % svgColourCount]
+      << "\" points=\"";
     for (size_t i = 0; i < xs[k].size() && i < ys[k].size(); ++i)
     {
       if (std::isfinite(xs[k][i]) && std::isfinite(ys[k][i]))
@@ -460,10 +465,132 @@ SvgLinePlot(const std::vector<std::string> &         series,
   for (size_t k = 0; k < series.size(); ++k)
   {
     legend << "<rect x=\"" << left + plotW + 16 << "\" y=\"" << upper + 12 + 16 * k - 9
-           << "\" width=\"10\" height=\"10\" fill=\"" << svgColours[(k + 1) % 7] << "\"/>"
+           << "\" width=\"10\" height=\"10\" fill=\"" << svgColours[(k + 1) % svgColourCount] << "\"/>"
            << svgText(left + plotW + 30, upper + 12 + 16 * k, series[k], "start");
   }
   s << legend.str() << "</svg>";
+  return s.str();
+}
+
+std::string
+SvgConvergencePlot(const std::string &                            title,
+                   const std::vector<std::pair<double, double>> & points,
+                   const std::vector<size_t> &                    stageStarts,
+                   const std::string &                            xLabel,
+                   const std::string &                            yLabel,
+                   unsigned                                       width,
+                   unsigned                                       height)
+{
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+  for (const auto & p : points)
+  {
+    if (std::isfinite(p.first) && std::isfinite(p.second))
+    {
+      x0 = std::min(x0, p.first);
+      x1 = std::max(x1, p.first);
+      y0 = std::min(y0, p.second);
+      y1 = std::max(y1, p.second);
+    }
+  }
+  if (!(x1 >= x0))
+  {
+    x0 = 0.0;
+    x1 = 1.0;
+    y0 = 0.0;
+    y1 = 1.0;
+  }
+  // The evaluation axis starts at 0 unless the records start late (a route
+  // whose earlier evaluations belong to another stage of its own).
+  if (x0 > 0.0 && x0 < 0.25 * (x1 - x0))
+  {
+    x0 = 0.0;
+  }
+  if (!(x1 > x0))
+  {
+    x1 = x0 + 1.0;
+  }
+  if (!(y1 > y0))
+  {
+    const double h = std::max(1e-6, 0.05 * std::abs(y0));
+    y0 -= h;
+    y1 += h;
+  }
+  const double pad = 0.05 * (y1 - y0);
+  y0 -= pad;
+  y1 += pad;
+  // Stages: [begin, end) index ranges; every stage starts at a listed index.
+  std::vector<size_t> starts;
+  for (size_t s : stageStarts)
+  {
+    if (s < points.size() && (starts.empty() || s > starts.back()))
+    {
+      starts.push_back(s);
+    }
+  }
+  if (starts.empty() || starts.front() != 0)
+  {
+    starts.insert(starts.begin(), 0);
+  }
+  const double       left = 64, right = 12, upper = 28, bottom = 44;
+  const double       plotW = width - left - right, plotH = height - upper - bottom;
+  auto               xOf = [&](double v) { return left + plotW * (v - x0) / (x1 - x0); };
+  auto               yOf = [&](double v) { return upper + plotH * (1.0 - (v - y0) / (y1 - y0)); };
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1);
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
+    << "\" font-family=\"sans-serif\">";
+  s << svgText(left + plotW / 2, 16, title, "middle", " font-weight=\"bold\"");
+  for (double t : niceTicks(y0, y1))
+  {
+    s << "<line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << yOf(t) << "\" y2=\"" << yOf(t)
+      << "\" stroke=\"#ddd\"/>" << svgText(left - 6, yOf(t) + 4, tickLabel(t), "end");
+  }
+  for (double t : niceTicks(x0, x1))
+  {
+    s << "<line x1=\"" << xOf(t) << "\" x2=\"" << xOf(t) << "\" y1=\"" << upper + plotH << "\" y2=\""
+      << upper + plotH + 4 << "\" stroke=\"#000\"/>" << svgText(xOf(t), upper + plotH + 16, tickLabel(t), "middle");
+  }
+  for (size_t k = 0; k < starts.size(); ++k)
+  {
+    const size_t begin = starts[k], end = k + 1 < starts.size() ? starts[k + 1] : points.size();
+    if (k > 0)
+    {
+      const double x = xOf(points[begin].first);
+      s << "<line x1=\"" << x << "\" x2=\"" << x << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
+        << "\" stroke=\"#999\" stroke-dasharray=\"4 3\"/>";
+    }
+    // Staircase: the best value so far holds until the next record.
+    s << "<polyline fill=\"none\" stroke-width=\"2\" stroke=\"" << svgColours[(k + 1) % svgColourCount]
+      << "\" points=\"";
+    bool   first = true;
+    double lastY = 0.0;
+    for (size_t i = begin; i < end; ++i)
+    {
+      if (!std::isfinite(points[i].first) || !std::isfinite(points[i].second))
+      {
+        continue;
+      }
+      if (!first)
+      {
+        s << xOf(points[i].first) << "," << lastY << " ";
+      }
+      lastY = yOf(points[i].second);
+      s << xOf(points[i].first) << "," << lastY << " ";
+      first = false;
+    }
+    s << "\"><title>" << HtmlEscape(title + (starts.size() > 1 ? ", stage " + std::to_string(k + 1) : std::string()))
+      << "</title></polyline>";
+  }
+  s << "<line x1=\"" << left << "\" x2=\"" << left << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
+    << "\" stroke=\"#000\"/><line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << upper + plotH
+    << "\" y2=\"" << upper + plotH << "\" stroke=\"#000\"/>";
+  s << svgText(left + plotW / 2, height - 6, xLabel, "middle");
+  s << svgText(14,
+               upper + plotH / 2,
+               yLabel,
+               "middle",
+               " transform=\"rotate(-90 14 " + FormatNumber(upper + plotH / 2, 1) + ")\"");
+  s << "</svg>";
   return s.str();
 }
 
@@ -614,7 +741,11 @@ HtmlReport::Table(const std::vector<std::string> & header, const std::vector<std
     m_Body += "<tr>";
     for (const auto & c : r)
     {
-      m_Body += "<td>" + HtmlEscape(c) + "</td>";
+      // Numbers (with an optional unit after a space: "3.2 s") right-aligned, text left-aligned.
+      char *       end = nullptr;
+      const double v = std::strtod(c.c_str(), &end);
+      const bool   numeric = !c.empty() && end != c.c_str() && (*end == '\0' || *end == ' ') && std::isfinite(v);
+      m_Body += (numeric || c == "-" ? "<td>" : "<td class=\"text\">") + HtmlEscape(c) + "</td>";
     }
     m_Body += "</tr>\n";
   }
@@ -641,17 +772,30 @@ HtmlReport::RawFigure(const std::string & html, const std::string & caption)
 }
 
 void
+HtmlReport::RawFigures(const std::vector<std::string> & htmls, const std::vector<std::string> & captions)
+{
+  m_Body += "<div class=\"row\">";
+  for (size_t k = 0; k < htmls.size(); ++k)
+  {
+    m_Body += "<figure>" + htmls[k] + "<figcaption>" + HtmlEscape(k < captions.size() ? captions[k] : "") +
+              "</figcaption></figure>";
+  }
+  m_Body += "</div>\n";
+}
+
+void
 HtmlReport::Write(const std::string & fileName) const
 {
-  std::string html = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + HtmlEscape(m_Title) +
-                     "</title>\n<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
-                     "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 10px;"
-                     "text-align:right}th{background:#eee}.row{display:flex;flex-wrap:wrap;gap:12px}"
-                     "figure{margin:0}img{width:380px;max-width:100%;max-height:420px;object-fit:contain;image-"
-                     "rendering:pixelated;border:1px solid #ccc}"
-                     "figcaption{font-size:85%;color:#555;max-width:380px}figure>svg+figcaption{max-width:none}</"
-                     "style></head><body>\n<h1>" +
-                     HtmlEscape(m_Title) + "</h1>\n" + m_Body + "</body></html>\n";
+  std::string html =
+    "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + HtmlEscape(m_Title) +
+    "</title>\n<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
+    "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 10px;"
+    "text-align:right}th{background:#eee}td.text{text-align:left}.row{display:flex;flex-wrap:wrap;gap:12px}"
+    "figure{margin:0}img{width:380px;max-width:100%;max-height:420px;object-fit:contain;image-"
+    "rendering:pixelated;border:1px solid #ccc}"
+    "figcaption{font-size:85%;color:#555;max-width:380px}figure>svg+figcaption{max-width:none}</"
+    "style></head><body>\n<h1>" +
+    HtmlEscape(m_Title) + "</h1>\n" + m_Body + "</body></html>\n";
   itk::spinereg::WriteTextFileAtomic(fileName, html);
 }
 

@@ -11,6 +11,7 @@
 #include "itkRGBPixel.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace spinereg
@@ -100,6 +101,21 @@ SvgLinePlot(const std::vector<std::string> &         series,
             unsigned                                 width = 560,
             unsigned                                 height = 300);
 
+/** A convergence plot as inline SVG: the best value so far against the
+ * number of evaluations (points[k] = (evaluations, value)), drawn as a
+ * staircase. `stageStarts` holds the index of each stage's first point, for
+ * optimisers whose stages (levels) differ in measure: each stage has its own
+ * colour, the line breaks between stages and a dashed vertical line marks
+ * each change; empty = one stage. `title` is written above the plot. */
+std::string
+SvgConvergencePlot(const std::string &                            title,
+                   const std::vector<std::pair<double, double>> & points,
+                   const std::vector<size_t> &                    stageStarts,
+                   const std::string &                            xLabel,
+                   const std::string &                            yLabel,
+                   unsigned                                       width = 380,
+                   unsigned                                       height = 250);
+
 /** A line plot (e.g. metric against evaluations) drawn into an RGB image,
  * with axes ticks marked by their values in the caption. */
 RGBImage2D::Pointer
@@ -122,6 +138,9 @@ public:
   /** Inserts HTML as it is (e.g. an SvgBarChart), inside a figure with a caption. */
   void
   RawFigure(const std::string & html, const std::string & caption);
+  /** Several inline HTML figures side by side (wrapping), each with a caption. */
+  void
+  RawFigures(const std::vector<std::string> & htmls, const std::vector<std::string> & captions);
   void
   Write(const std::string & fileName) const;
 
