@@ -4,18 +4,25 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// Groupwise registration on the small phantom: an ultrasound of L2-L4 with
-// known per-vertebra offsets (the CT is the natural spine), starting from the
+// Groupwise registration on the phantom: an ultrasound of L2-L4 with known
+// per-vertebra offsets (the CT is the natural spine), starting from the
 // spine's true global pose (what an ideal rigid registration gives).
 //
-// RecoversPerVertebraOffsetsBetterThanRigid asserts what the issue asks: every
-// vertebra closer to its own true pose than the rigid pose. It is DISABLED for
-// now: on the phantom the LC2 of the simulation is ~0.05 and its optimum lies
-// away from the truth (printed by the test: the registration finds a higher
-// LC2 than the truth's), the open rigid-LC2 problem of the ultrasound issue;
-// run it with --gtest_also_run_disabled_tests once that is fixed.
-// OptimisesBCLC2OnThePhantom checks what holds today: the pipeline runs on a
-// phantom case and the optimiser raises BCLC2 above its value at the start.
+// OptimisesBCLC2OnThePhantom (small preset) checks what holds today: the
+// pipeline runs on a phantom case and the optimiser raises BCLC2 above its
+// value at the start.
+//
+// The strict tests assert what the issue asks (every vertebra within 3 mm of
+// its own true pose, the TRE sum below 0.6 of the rigid pose's); both are
+// DISABLED (run them with --gtest_also_run_disabled_tests):
+// - small preset (2 mm CT, 1.6 mm ultrasound): too coarse; with the coupling
+//   gel the noise-free 1D scans through the truth at shrink 1 change LC2 by
+//   only ~0.005 over +-4 mm per vertebra (spinereg_gw_scan --scan).
+// - full preset (RecoversPerVertebraOffsetsOnTheFullPhantom, patch-wise LC2,
+//   shrink 2): rigid-pose TREs 5.3/5.8/5.6 mm -> groupwise 4.0/3.7/2.8 mm
+//   (global LC2: 5.1/4.2/4.0 mm, its LC2 0.365 above the truth's 0.353);
+//   groupwise 177 s for 2088 evaluations at load ~12 on 2 cores, so it is too
+//   slow for the suite as well.
 #include "itkGroupwiseLC2Metric.h"
 #include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegIO.h"
@@ -24,23 +31,33 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <fstream>
 #include <unistd.h>
 
 namespace
 {
 void
-RunPhantomCase(bool assertTRE)
+RunPhantomCase(bool assertTRE, bool full = false)
 {
   using namespace itk::spinereg;
   const std::string  dir = std::string(::testing::TempDir()) + "/spinereg_gw_phantom_" + std::to_string(::getpid());
   PhantomCaseOptions o;
-  o.Preset = "small";
+  o.Preset = full ? "full" : "small";
+  if (full)
+  {
+    // The X-rays are not used here: a small, coarse detector keeps the case cheap.
+    o.DetectorSize = 48;
+    o.DetectorSpacingMM = 6.4;
+    o.MaterialSpacingMM = 4.0;
+  }
   o.Levels = "L2-L4";
   o.Seed = 4;
   o.PerturbMM = 4.0;
   o.PerturbDegrees = 4.0;
+  const auto t0 = std::chrono::steady_clock::now();
   spinereg::WriteCurvatureChangeCase(dir, o, 0.0);
+  const double           caseSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   auto                   ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
   auto                   labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
   auto                   us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
@@ -55,7 +72,9 @@ RunPhantomCase(bool assertTRE)
       beam[k] = j.at("beam_direction").at(k).get<double>();
     }
   }
-  // LC2 at the true per-vertebra poses and at the rigid pose (diagnostics).
+  // LC2 at the true per-vertebra poses and at the rigid pose (diagnostics), on
+  // the CT through coupling gel (as the registration sees it).
+  const auto gel = ReplaceOutsideAirWithCouplingGel(ct);
   for (unsigned shrink : { 1u, 2u })
   {
     auto infos0 = ComputeLabelInfo(labels);
@@ -72,7 +91,8 @@ RunPhantomCase(bool assertTRE)
     auto m = itk::GroupwiseLC2Metric::New();
     m->SetFixedImage(us);
     m->SetFixedImageMask(mask);
-    m->SetMovingImage(ct);
+    m->SetMovingImage(gel);
+    m->SetBackgroundTransform(truth.Global);
     m->SetLabelImage(labels);
     m->SetParameterization(p);
     m->SetBeamDirection(beam);
@@ -94,6 +114,8 @@ RunPhantomCase(bool assertTRE)
   opt.RigidInitialization = false;
   opt.Sigma = 1.0;
   opt.Seed = 2;
+  // The full case: patch-wise LC2 (better than global LC2 there, see the top).
+  opt.UsePatchLC2 = full;
   const auto r = RegisterUltrasoundGroupwise(ct, us, beam, labels, truth.Global, opt);
   const auto infos = ComputeLabelInfo(labels);
   ASSERT_EQ(infos.size(), 3u);
@@ -119,8 +141,9 @@ RunPhantomCase(bool assertTRE)
       EXPECT_LT(group, 3.0) << VertebraName(info.Label);
     }
   }
-  std::cout << "groupwise " << r.GroupwiseSeconds << " s, " << r.Evaluations << " evaluations, LC2 " << r.LC2Initial
-            << " -> " << r.LC2Final << ", E " << r.EnergyInitial << " -> " << r.EnergyFinal << std::endl;
+  std::cout << "case written in " << caseSeconds << " s; groupwise " << r.GroupwiseSeconds << " s, " << r.Evaluations
+            << " evaluations, LC2 " << r.LC2Initial << " -> " << r.LC2Final << ", E " << r.EnergyInitial << " -> "
+            << r.EnergyFinal << std::endl;
   if (assertTRE)
   {
     EXPECT_LT(groupSum, 0.6 * rigidSum);
@@ -138,4 +161,9 @@ TEST(GroupwisePhantom, OptimisesBCLC2OnThePhantom)
 TEST(GroupwisePhantom, DISABLED_RecoversPerVertebraOffsetsBetterThanRigid)
 {
   RunPhantomCase(true);
+}
+
+TEST(GroupwisePhantom, DISABLED_RecoversPerVertebraOffsetsOnTheFullPhantom)
+{
+  RunPhantomCase(true, true);
 }
