@@ -156,7 +156,7 @@ main(int argc, char * argv[])
   bool        shrinkCT = false, runElastix = false, runLC2 = true, verbose = false, maxBone = false;
   double      levelFactor = 0.0, smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
   std::vector<long>     only;
-  int                   restarts = -1;
+  int                   restarts = -1, runs = -1;
   std::vector<unsigned> population;
   std::vector<unsigned> evals;
   std::vector<unsigned> shrink;
@@ -215,6 +215,8 @@ main(int argc, char * argv[])
     }
     else if (a == "--level-factor")
       levelFactor = std::stod(next());
+    else if (a == "--runs")
+      runs = std::stoi(next());
     else if (a == "--restarts")
       restarts = std::stoi(next());
     else if (a == "--population")
@@ -312,6 +314,8 @@ main(int argc, char * argv[])
     }
     if (levelFactor > 0.0)
       options.LevelRadiusFactor = levelFactor;
+    if (runs >= 1)
+      options.FirstLevelRuns = static_cast<unsigned>(runs);
     if (restarts >= 0)
       options.NumberOfRestarts = static_cast<unsigned>(restarts);
     if (!population.empty())

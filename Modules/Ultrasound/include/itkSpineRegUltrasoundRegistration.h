@@ -57,6 +57,13 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   double MinimumOverlapFraction{ 0.5 };
   /** CMA-ES population size per level (0 = 4 + 3 ln 6 = 9; last value repeats). */
   std::vector<unsigned int> PopulationPerLevel{ 24, 0 };
+  /** CMA-ES: independent runs of the first level from the start pose (seeds
+   * differ; run 0 is the single run of FirstLevelRuns = 1), the best kept. On
+   * the full phantom every failed start (4 of the 30 protocol starts 0-29 with
+   * one run) ended in one false optimum (coarse -LC2 -0.216, against
+   * -0.386 ... -0.394 for the successes); a second run rescued 3 of them, a
+   * third the last (Testing/Ultrasound/README). */
+  unsigned int FirstLevelRuns{ 3 };
   /** CMA-ES IPOP restarts per level. */
   unsigned int NumberOfRestarts{ 0 };
   /** Stop a level when the search step falls below this (mm; rotations

@@ -453,74 +453,92 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     bool        converged = false;
     if (options.Optimizer == UltrasoundRigidRegistrationOptions::OptimizerType::CMAES)
     {
-      auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
-      // Scaled coordinates y = s x: rotations in rad, translations in units of tr/rr mm.
-      CMAEvolutionStrategyOptimizerv4::ScalesType scales(6);
-      for (unsigned i = 0; i < 3; ++i)
+      // The first level runs FirstLevelRuns independent searches from the
+      // start (different seeds) and keeps the best; later levels one.
+      const unsigned                     runs = level == 0 ? std::max(1u, options.FirstLevelRuns) : 1u;
+      RigidTransformType::ParametersType bestParameters = levelStartParameters;
+      double                             bestValue = levelStartValue;
+      SizeValueType                      runEvaluations = 0; // evaluations of the level's earlier runs
+      converged = true;
+      for (unsigned run = 0; run < runs; ++run)
       {
-        scales[i] = 1.0;
-        scales[i + 3] = rr / tr;
-      }
-      optimizer->SetScales(scales);
-      optimizer->SetInitialSigma(rr);
-      // The search stays within SearchRange of the initial pose (rotations in
-      // rad, translations in mm; Euler3DTransform parameters are rx, ry, rz, tx, ty, tz).
-      if (options.SearchRangeMM > 0.0 && options.SearchRangeRadians > 0.0)
-      {
-        CMAEvolutionStrategyOptimizerv4::ParametersType lower(6), upper(6);
+        transform->SetParameters(levelStartParameters);
+        auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+        // Scaled coordinates y = s x: rotations in rad, translations in units of tr/rr mm.
+        CMAEvolutionStrategyOptimizerv4::ScalesType scales(6);
         for (unsigned i = 0; i < 3; ++i)
         {
-          lower[i] = initialParameters[i] - options.SearchRangeRadians;
-          upper[i] = initialParameters[i] + options.SearchRangeRadians;
-          lower[i + 3] = initialParameters[i + 3] - options.SearchRangeMM;
-          upper[i + 3] = initialParameters[i + 3] + options.SearchRangeMM;
+          scales[i] = 1.0;
+          scales[i + 3] = rr / tr;
         }
-        optimizer->SetLowerBounds(lower);
-        optimizer->SetUpperBounds(upper);
-      }
-      optimizer->SetSeed(options.Seed + 1000u * static_cast<unsigned>(level));
-      optimizer->SetPopulationSize(pick(options.PopulationPerLevel, 0));
-      optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-      optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
-      optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
-      optimizer->SetFunctionTolerance(1e-6);
-      optimizer->SetMetric(metric);
-      const unsigned                         threads = options.MaximumNumberOfThreads > 0
-                                                         ? options.MaximumNumberOfThreads
-                                                         : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
-      ThreadPoolPopulationEvaluator::Pointer pool;
-      if (threads > 1)
-      {
-        // One single-threaded metric clone per thread evaluates the population members.
-        pool = ThreadPoolPopulationEvaluator::New();
-        pool->SetNumberOfWorkUnits(threads);
-        LC2Metric * parent = metric;
-        pool->SetMetricFactory([parent]() {
-          LC2Metric::Pointer c = parent->Clone();
-          c->SetMaximumNumberOfThreads(1);
-          return ObjectToObjectMetricBase::Pointer(c.GetPointer());
-        });
-        optimizer->SetPopulationEvaluator(pool);
-      }
-      // History: one entry per generation (the optimiser's best value so far).
-      CMAEvolutionStrategyOptimizerv4 * cma = optimizer;
-      auto                              record = [&]() {
-        levelBest = std::min(levelBest, cma->GetBestValue());
-        const SizeValueType evaluations = levelStartEvaluations + cma->GetNumberOfEvaluations();
-        if (result.History.back().first != evaluations || result.History.back().second != levelBest)
+        optimizer->SetScales(scales);
+        optimizer->SetInitialSigma(rr);
+        // The search stays within SearchRange of the initial pose (rotations in
+        // rad, translations in mm; Euler3DTransform parameters are rx, ry, rz, tx, ty, tz).
+        if (options.SearchRangeMM > 0.0 && options.SearchRangeRadians > 0.0)
         {
-          result.History.emplace_back(evaluations, levelBest);
+          CMAEvolutionStrategyOptimizerv4::ParametersType lower(6), upper(6);
+          for (unsigned i = 0; i < 3; ++i)
+          {
+            lower[i] = initialParameters[i] - options.SearchRangeRadians;
+            upper[i] = initialParameters[i] + options.SearchRangeRadians;
+            lower[i + 3] = initialParameters[i + 3] - options.SearchRangeMM;
+            upper[i + 3] = initialParameters[i + 3] + options.SearchRangeMM;
+          }
+          optimizer->SetLowerBounds(lower);
+          optimizer->SetUpperBounds(upper);
         }
-      };
-      optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
-      optimizer->StartOptimization();
-      record();
-      stop = optimizer->GetStopConditionDescription();
-      converged = stop.find("MaxEvaluations") == std::string::npos && stop.find("MaxIterations") == std::string::npos;
-      result.Evaluations += optimizer->GetNumberOfEvaluations();
-      // Never leave a level worse than it started (the start pose is an evaluated point too).
-      transform->SetParameters(optimizer->GetBestValue() <= levelStartValue ? optimizer->GetBestPosition()
-                                                                            : levelStartParameters);
+        optimizer->SetSeed(options.Seed + 1000u * static_cast<unsigned>(level) + 7919u * run);
+        optimizer->SetPopulationSize(pick(options.PopulationPerLevel, 0));
+        optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
+        optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
+        optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
+        optimizer->SetFunctionTolerance(1e-6);
+        optimizer->SetMetric(metric);
+        const unsigned                         threads = options.MaximumNumberOfThreads > 0
+                                                           ? options.MaximumNumberOfThreads
+                                                           : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+        ThreadPoolPopulationEvaluator::Pointer pool;
+        if (threads > 1)
+        {
+          // One single-threaded metric clone per thread evaluates the population members.
+          pool = ThreadPoolPopulationEvaluator::New();
+          pool->SetNumberOfWorkUnits(threads);
+          LC2Metric * parent = metric;
+          pool->SetMetricFactory([parent]() {
+            LC2Metric::Pointer c = parent->Clone();
+            c->SetMaximumNumberOfThreads(1);
+            return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+          });
+          optimizer->SetPopulationEvaluator(pool);
+        }
+        // History: one entry per generation (the optimiser's best value so far).
+        CMAEvolutionStrategyOptimizerv4 * cma = optimizer;
+        auto                              record = [&]() {
+          levelBest = std::min(levelBest, cma->GetBestValue());
+          const SizeValueType evaluations = levelStartEvaluations + runEvaluations + cma->GetNumberOfEvaluations();
+          if (result.History.back().first != evaluations || result.History.back().second != levelBest)
+          {
+            result.History.emplace_back(evaluations, levelBest);
+          }
+        };
+        optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
+        optimizer->StartOptimization();
+        record();
+        const std::string runStop = optimizer->GetStopConditionDescription();
+        stop += (runs > 1 ? (run == 0 ? "run 0: " : "; run " + std::to_string(run) + ": ") : "") + runStop;
+        converged = converged && runStop.find("MaxEvaluations") == std::string::npos &&
+                    runStop.find("MaxIterations") == std::string::npos;
+        result.Evaluations += optimizer->GetNumberOfEvaluations();
+        runEvaluations += optimizer->GetNumberOfEvaluations();
+        // Never leave a level worse than it started (the start pose is an evaluated point too).
+        if (optimizer->GetBestValue() < bestValue)
+        {
+          bestValue = optimizer->GetBestValue();
+          bestParameters = optimizer->GetBestPosition();
+        }
+      }
+      transform->SetParameters(bestParameters);
     }
     else
     {

@@ -877,6 +877,8 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
   EXPECT_LT(tre, 3.0); // the protocol's success criterion
   EXPECT_LT(result.MetricFinal, result.MetricInitial);
   EXPECT_GT(result.Evaluations, 10u);
+  // The first level's independent runs: their evaluations all count, the History spans them.
+  EXPECT_GT(result.Evaluations, static_cast<itk::SizeValueType>(options.FirstLevelRuns) * 900u);
   ExpectValidHistory(result, options.ShrinkFactors.size());
 }
 
@@ -906,6 +908,7 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   options.InitialTranslationRadius = 2.0;
   options.InitialRotationRadius = 0.03;
   options.PopulationPerLevel = { 0 }; // a local search from close by: the default population
+  options.FirstLevelRuns = 1;
   options.MaximumNumberOfThreads = 2;
   auto         result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
   const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 30, 15), c + Vec(20, 30, 15));
