@@ -867,9 +867,11 @@ runDemo(const Arguments & a)
         WritePNG(RenderScene(scene(atTruth, 0.6), { echoes }, probe, 380, 380), out + "/render_us_truth.png");
         WritePNG(RenderScene(scene(atUS, 0.6), { echoes }, probe, 380, 380), out + "/render_us_lc2.png");
         report.Section("3D: ultrasound bone echoes against the CT surfaces",
-                       "Red points: the brightest 0.2% of the ultrasound's field of view (" +
+                       "Red points: the brightest voxels of the ultrasound's field of view (its top 0.2%, with every "
+                       "voxel tied at the top value of the 8-bit image: " +
                          std::to_string(echoes.Points.size()) +
-                         " voxels, mostly bone echoes), seen from the probe's side along the beam; the CT vertebra "
+                         " voxels, bone echoes and saturated speckle), seen from the probe's side along the beam; "
+                         "the CT vertebra "
                          "surfaces placed by the true pose (left) and by the LC2 rigid result (right).");
         report.Figure({ "render_us_truth.png", "render_us_lc2.png" },
                       { "CT surfaces at the true pose", "CT surfaces at the LC2 rigid result" });

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <iomanip>
 #include <sstream>
 
@@ -741,10 +742,11 @@ HtmlReport::Table(const std::vector<std::string> & header, const std::vector<std
     m_Body += "<tr>";
     for (const auto & c : r)
     {
-      // Numbers (with an optional unit after a space: "3.2 s") right-aligned, text left-aligned.
+      // Numbers (with an optional short unit after a space) right-aligned, text left-aligned.
       char *       end = nullptr;
       const double v = std::strtod(c.c_str(), &end);
-      const bool   numeric = !c.empty() && end != c.c_str() && (*end == '\0' || *end == ' ') && std::isfinite(v);
+      const bool   numeric = !c.empty() && end != c.c_str() && std::isfinite(v) &&
+                           (*end == '\0' || (*end == ' ' && std::strlen(end + 1) <= 3)); // "3.2 s", "12 ms"
       m_Body += (numeric || c == "-" ? "<td>" : "<td class=\"text\">") + HtmlEscape(c) + "</td>";
     }
     m_Body += "</tr>\n";
