@@ -4,7 +4,7 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background]: LC2 of the
+// spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--gel HU]: LC2 of the
 // recomposed CT at the case's global (rigid) pose and at its true
 // per-vertebra poses, on evaluation grids 1, 2 and 4 times coarser than the
 // ultrasound, and the rigid LC2Metric at the global pose (the whole CT, no
@@ -17,7 +17,9 @@
 // --result DIR: also LC2 at a groupwise result (DIR/vertebra_<label>.tfm), and
 // DIR/rigid.tfm as the background of every groupwise value (as the registration);
 // --scan: at shrink 2 (--scan-shrink S), 1D scans through the truth of every block parameter and
-// of the background pose; --patch R: patch-wise groupwise LC2 with radius R.
+// of the background pose; --patch R: patch-wise groupwise LC2 with radius R;
+// --gel HU: CT voxels below -500 HU set to HU (as the registration's coupling
+// gel; this tool replaces all air, the registration only the outside air).
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -37,7 +39,8 @@ main(int argc, char * argv[])
   using namespace itk::spinereg;
   if (argc < 2)
   {
-    std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--result DIR]"
+    std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--result "
+                 "DIR] [--scan] [--scan-shrink S] [--gel HU] [--patch R]"
               << std::endl;
     return 2;
   }
