@@ -83,31 +83,45 @@ struct XRayRegistrationOptions
   GradientSimilarityEnum Similarity{ GradientSimilarityEnum::GradientCorrelation };
   /** Ray step (mm) for VRT and VGR; 0 = CT's smallest spacing. */
   double StepLengthMM{ 0.0 };
+  /** VRT and VGR, every stage but the last: the ray step times this (>= 1;
+   * the coarse stages compare on a coarser, smoother detector). */
+  double CoarseRenderStepFactor{ 2.0 };
   /** Coarse-to-fine: one stage per entry, each the X-ray smoothing sigma in
    * mm on the detector; the rendered modes compare on a detector shrunk so
-   * that its pixel is at most CoarsePixelMM (first stage) / FinePixelMM. */
+   * that its pixel is at most CoarsePixelMM (every stage but the last) /
+   * FinePixelMM (the last stage). */
   std::vector<double> SmoothingSigmaMM{ 2.0, 0.75 };
   double              CoarsePixelMM{ 4.0 };
   double              FinePixelMM{ 2.0 };
   /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree). These
-   * defaults suit one vertebra or a small object; for the whole lumbar spine
-   * (about 180 mm long) from +-10 mm / +-10 degree starts a wider first stage,
+   * defaults suit one vertebra or a small object (the unit tests' object is
+   * lost with the wide schedule below); for the whole lumbar spine (about
+   * 180 mm long) from +-10 mm / +-10 degree starts a wider first stage,
    * SmoothingSigmaMM {4, 2, 0.75} with InitialStep {8, 4, 1}, captured 18 of
    * 20 starts instead of 15 (`spinereg evaluate xray` uses it for the whole
    * spine). */
   std::vector<double> InitialStep{ 4.0, 1.0 };
-  /** First stage (of several) from more starts: the start moved by
-   * +-FirstStageStartOffset (1 = 1 mm / 1 degree) along each translation, then
-   * each rotation parameter (up to 12 extra starts, in that order); the start
-   * with the best first-stage value goes on to the next stages. */
-  unsigned int FirstStageExtraStarts{ 0 };
+  /** VGC and NVGC (whose coarse stages splat only the strongest voxels, so a
+   * first-stage run is cheap): the first stage (of several) also runs from
+   * the start moved by +-FirstStageStartOffset (1 = 1 mm / 1 degree) along
+   * each translation, then each rotation parameter (up to 12 extra starts, in
+   * that order), and the start with the best first-stage value goes on to
+   * the next stages. The rendered modes (VRT, VGR) and single-view
+   * registrations ignore it (one view does not observe depth: starts that
+   * differ along its rays end at nearly the same value, and the single-view
+   * time stays that of one start). On the full
+   * phantom, biplanar VGC from 100 starts at +-10 mm / +-10 degree, 6 extra
+   * starts at 8 mm recovered the 7 starts (15-20 mm initial mTRE) that the
+   * single start lost; a CMA-ES first stage (CMAESFirstStage) instead kept
+   * 93 of 100 (it lost others). */
+  unsigned int FirstStageExtraStarts{ 6 };
   double       FirstStageStartOffset{ 8.0 };
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
   /** Final step (1 = 1 mm / 1 degree). */
   double MinimumStep{ 0.05 };
   /** Evaluation budget over all stages. */
-  unsigned int MaximumEvaluations{ 4000 };
+  unsigned int MaximumEvaluations{ 8000 };
   /** Threads (0 = ITK's default). */
   unsigned int NumberOfThreads{ 0 };
   /** CMA-ES: population per generation (0 = 12, which 1, 2, 3, 4, 6 and 12

@@ -435,9 +435,25 @@ MakeStageMetrics(const PreparedXRayCT &                                 prepared
     metric->SetTransform(T);
     metric->SetMode(ToMode(method));
     metric->SetSimilarity(options.Similarity);
-    metric->SetStepLength(options.StepLengthMM);
+    {
+      // Rendered modes: the coarse stages sample the rays RenderStepFactor times more sparsely.
+      double               step = options.StepLengthMM;
+      const ImageBase<3> * img = prepared.Volume->GradientImage
+                                   ? static_cast<const ImageBase<3> *>(prepared.Volume->GradientImage.GetPointer())
+                                   : static_cast<const ImageBase<3> *>(prepared.Volume->AttenuationImage.GetPointer());
+      if (!(step > 0.0) && img)
+      {
+        const auto & sp = img->GetSpacing();
+        step = std::min(sp[0], std::min(sp[1], sp[2]));
+      }
+      if (s + 1 < options.SmoothingSigmaMM.size() && step > 0.0)
+      {
+        step *= std::max(1.0, options.CoarseRenderStepFactor);
+      }
+      metric->SetStepLength(step);
+    }
     const bool   rendered = method != XRayRegistrationMethodEnum::VGC;
-    const double targetPixel = s == 0 ? options.CoarsePixelMM : options.FinePixelMM;
+    const double targetPixel = s + 1 < options.SmoothingSigmaMM.size() ? options.CoarsePixelMM : options.FinePixelMM;
     const double pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
     unsigned     shrink = rendered ? std::max(1u, static_cast<unsigned>(std::floor(targetPixel / pixel + 1e-9))) : 1u;
     metric->SetDetectorShrinkFactor(shrink);
@@ -630,7 +646,8 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     stageStarted = false;
     const bool first = s == 0 && stages > 1;
     const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
-    if (!first || options.FirstStageExtraStarts == 0)
+    const bool splat = method == XRayRegistrationMethodEnum::VGC || method == XRayRegistrationMethodEnum::NormalizedVGC;
+    if (!first || !splat || views.size() < 2 || options.FirstStageExtraStarts == 0)
     {
       runStage(s, which);
       continue;

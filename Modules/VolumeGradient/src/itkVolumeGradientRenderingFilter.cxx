@@ -136,8 +136,19 @@ MakeRaySetup(const TImage * image, const XRayViewGeometry & view, const LinearTr
 /** Index-space ray of pixel (i, j): c(lambda) = C0 + lambda e; world length
  * L = |d - s|; the lambda grid indices [k0, k1] inside the volume; false if
  * the ray misses it. */
+/** Index-space ray of pixel (i, j): c(lambda) = C0 + lambda e; world length
+ * L = |d - s|; the lambda grid indices [k0, k1] inside the index box
+ * [lower, upper] (within the volume); false if the ray misses it. */
 inline bool
-PixelRay(const RaySetup & r, unsigned i, unsigned j, double e[3], double & dlambda, long & k0, long & k1)
+PixelRayInBox(const RaySetup & r,
+              unsigned         i,
+              unsigned         j,
+              const double     lower[3],
+              const double     upper[3],
+              double           e[3],
+              double &         dlambda,
+              long &           k0,
+              long &           k1)
 {
   double dw[3];
   for (unsigned d = 0; d < 3; ++d)
@@ -152,14 +163,14 @@ PixelRay(const RaySetup & r, unsigned i, unsigned j, double e[3], double & dlamb
   {
     if (std::abs(e[d]) < 1e-15)
     {
-      if (r.C0[d] < 0.0 || r.C0[d] > r.Upper[d])
+      if (r.C0[d] < lower[d] || r.C0[d] > upper[d])
       {
         return false;
       }
       continue;
     }
-    double t0 = (0.0 - r.C0[d]) / e[d];
-    double t1 = (r.Upper[d] - r.C0[d]) / e[d];
+    double t0 = (lower[d] - r.C0[d]) / e[d];
+    double t1 = (upper[d] - r.C0[d]) / e[d];
     if (t0 > t1)
     {
       std::swap(t0, t1);
@@ -174,6 +185,13 @@ PixelRay(const RaySetup & r, unsigned i, unsigned j, double e[3], double & dlamb
   k0 = static_cast<long>(std::ceil(tmin / dlambda));
   k1 = static_cast<long>(std::floor(tmax / dlambda));
   return k1 >= k0;
+}
+
+inline bool
+PixelRay(const RaySetup & r, unsigned i, unsigned j, double e[3], double & dlambda, long & k0, long & k1)
+{
+  const double lower[3] = { 0.0, 0.0, 0.0 };
+  return PixelRayInBox(r, i, j, lower, r.Upper, e, dlambda, k0, k1);
 }
 
 inline void
@@ -230,11 +248,52 @@ RenderGradientImages(const GradientVolume &      volume,
   {
     itkGenericExceptionMacro(<< "VGR with octree skipping needs a built octree");
   }
-  const RaySetup             r = MakeRaySetup(gimg, view, worldToCT, stepMM);
-  const float *              g = reinterpret_cast<const float *>(gimg->GetBufferPointer());
-  const long                 sx = 3, sy = 3 * r.N[0], sz = 3 * r.N[0] * r.N[1];
-  const GradientOctree &     oct = volume.Octree;
-  const long                 baseBlock = useOctree ? static_cast<long>(oct.GetBaseBlockSize()) : 1;
+  const RaySetup         r = MakeRaySetup(gimg, view, worldToCT, stepMM);
+  const float *          g = reinterpret_cast<const float *>(gimg->GetBufferPointer());
+  const long             sx = 3, sy = 3 * r.N[0], sz = 3 * r.N[0] * r.N[1];
+  const GradientOctree & oct = volume.Octree;
+  const long             baseBlock = useOctree ? static_cast<long>(oct.GetBaseBlockSize()) : 1;
+  // The gradient image is zero outside the significant voxels: rays are clipped
+  // to their index-space bounding box grown by one voxel (a trilinear sample
+  // outside it is exactly zero), which leaves the samples on the lambda grid.
+  double boxLo[3], boxHi[3];
+  {
+    const auto & D = gimg->GetDirection();
+    const auto & sp = gimg->GetSpacing();
+    const auto & org = gimg->GetOrigin();
+    const auto   Dinv = D.GetInverse();
+    double       Q[3][3];
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      for (unsigned b = 0; b < 3; ++b)
+      {
+        Q[a][b] = Dinv(a, b) / sp[a];
+      }
+      boxLo[a] = 1e300;
+      boxHi[a] = -1e300;
+    }
+    for (const auto & v : volume.Voxels)
+    {
+      const double x[3] = { v.Position[0] - org[0], v.Position[1] - org[1], v.Position[2] - org[2] };
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        const double c = Q[a][0] * x[0] + Q[a][1] * x[1] + Q[a][2] * x[2];
+        boxLo[a] = std::min(boxLo[a], c);
+        boxHi[a] = std::max(boxHi[a], c);
+      }
+    }
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      if (volume.Voxels.empty())
+      {
+        boxLo[a] = 0.0;
+        boxHi[a] = r.Upper[a];
+        continue;
+      }
+      boxLo[a] = std::max(0.0, std::floor(boxLo[a] + 0.5) - 1.5);
+      boxHi[a] = std::min(r.Upper[a], std::floor(boxHi[a] + 0.5) + 1.5);
+    }
+  }
   std::vector<SizeValueType> samples(r.NV, 0);
   ForEachRow(r.NV, workUnits, [&](unsigned j) {
     SizeValueType ns = 0;
@@ -245,7 +304,7 @@ RenderGradientImages(const GradientVolume &      volume,
       double acc[3] = { 0.0, 0.0, 0.0 };
       // The occupied level-0 cell the last sample was in (no query while inside it).
       long occLo[3] = { -1, -1, -1 };
-      if (PixelRay(r, i, j, e, dl, k0, k1))
+      if (PixelRayInBox(r, i, j, boxLo, boxHi, e, dl, k0, k1))
       {
         for (long k = k0; k <= k1; ++k)
         {
