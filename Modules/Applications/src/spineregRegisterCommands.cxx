@@ -324,7 +324,7 @@ AddRegisterCommands(CommandList & commands)
       { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
       { "out", "T", "output transform (.tfm, .h5)", true },
       { "report", "R.json", "write a JSON report", false },
-      { "max-evaluations", "N", "metric evaluation budget", false, false, "4000" },
+      { "max-evaluations", "N", "metric evaluation budget", false, false, "8000" },
       { "seed", "N", "seed of the cmaes sampling", false, false, "1" },
       kThreads,
     };
