@@ -46,6 +46,10 @@ printHelp(const spinereg::Command & c)
   std::cout << "usage: spinereg " << c.Name;
   for (const auto & o : c.Options)
   {
+    if (o.Hidden)
+    {
+      continue;
+    }
     std::string s = "--" + o.Name + (o.ValueName.empty() ? "" : " " + o.ValueName);
     std::cout << " " << (o.Required ? s : "[" + s + "]");
   }
@@ -57,6 +61,10 @@ printHelp(const spinereg::Command & c)
   std::cout << "\noptions:\n";
   for (const auto & o : c.Options)
   {
+    if (o.Hidden)
+    {
+      continue;
+    }
     std::string s = "  --" + o.Name + (o.ValueName.empty() ? "" : " " + o.ValueName);
     std::cout << s << std::string(s.size() < 28 ? 28 - s.size() : 1, ' ') << o.Help;
     if (!o.Default.empty())

@@ -43,7 +43,8 @@ struct OptionSpec
   std::string Help;
   bool        Required{ false };
   bool        Repeatable{ false };
-  std::string Default; // shown in --help; empty for none
+  std::string Default;         // shown in --help; empty for none
+  bool        Hidden{ false }; // internal (set by main(), not typed by users): left out of --help
 };
 
 /** The parsed options of one command, checked against its specs. */

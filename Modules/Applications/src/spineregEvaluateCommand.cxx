@@ -4,7 +4,7 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg evaluate xray|us|gaussian: the seeds' random-start protocols on a
+// spinereg evaluate xray|us|groupwise|gaussian: the seeds' random-start protocols on a
 // phantom case directory. Each trial starts from the true pose composed with a
 // random rigid offset (uniform in +-range per translation and rotation
 // component, about the registered region's centre), registers, and measures
@@ -693,7 +693,7 @@ AddEvaluateCommand(CommandList & commands)
   Command c;
   c.Name = "evaluate";
   c.Synopsis = "Random-start protocol on a case: success rate, TRE per vertebra, capture range, time.";
-  c.Description = "usage: spinereg evaluate xray|us|gaussian --data DIR [options]";
+  c.Description = "usage: spinereg evaluate xray|us|groupwise|gaussian --data DIR [options]";
   c.Options = {
     { "data", "DIR", "case directory written by spinereg phantom", true },
     { "trials", "N", "number of random starts", false, false, "10" },
@@ -714,11 +714,11 @@ AddEvaluateCommand(CommandList & commands)
   c.Run = [](const Arguments & a) {
     if (!a.Has("mode-word"))
     {
-      throw UsageError("say what to evaluate: spinereg evaluate xray|us|gaussian --data DIR");
+      throw UsageError("say what to evaluate: spinereg evaluate xray|us|groupwise|gaussian --data DIR");
     }
     return runEvaluate(a, a.Get("mode-word"));
   };
-  c.Options.push_back({ "mode-word", "MODE", "(the word after evaluate)", false });
+  c.Options.push_back({ "mode-word", "MODE", "(the word after evaluate)", false, false, "", true });
   commands.push_back(c);
 }
 
