@@ -287,7 +287,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   }
   else
   {
-    throw UsageError("evaluate " + mode + " is not available in this build (xray, us, gaussian)");
+    throw UsageError(mode + " is not a mode of evaluate (xray, us, groupwise, gaussian)");
   }
 
   // The rotation centre of the random offsets: the registered region's centre in the world.

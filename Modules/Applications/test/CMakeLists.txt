@@ -60,6 +60,7 @@ set_tests_properties(SpineRegApplications.CLI.DRRWrongDimension PROPERTIES DEPEN
 spinereg_cli_test(DRRMissesCT fail ${_w}/drr_miss.mha ${_sr} drr --ct ${_w}/case/ct.nii.gz --view ${_w}/miss_view.json --out ${_w}/drr_miss.mha)
 set_tests_properties(SpineRegApplications.CLI.DRRMissesCT PROPERTIES FIXTURES_REQUIRED cli_case)
 spinereg_cli_test(DemoSmall ok ${_w}/demo/report.html ${_sr} demo --out ${_w}/demo --size small)
+spinereg_cli_test(DemoBadSize fail ${_w}/demo_bad/report.html ${_sr} demo --out ${_w}/demo_bad --size huge)
 
 # Registration commands on the small case: a real run each, then bad inputs.
 spinereg_cli_test(RegisterXRayVGC ok ${_w}/vgc.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
@@ -90,6 +91,7 @@ spinereg_cli_test(RegisterUSBadOptimizer fail ${_w}/bad.tfm ${_sr} register-us -
   --us ${_w}/case/us.nii.gz --beam-direction 0,1,0 --mode rigid --optimizer powell --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
 spinereg_cli_test(EvaluateNoMode fail - ${_sr} evaluate --data ${_w}/case)
+spinereg_cli_test(EvaluateUnknownMode fail - ${_sr} evaluate frob --data ${_w}/case)
 # register-xray with CMA-ES, a bad optimiser; evaluate xray with one view and a bad view list.
 spinereg_cli_test(RegisterXRayCMAES ok ${_w}/cmaes.tfm ${_sr} register-xray --ct ${_w}/case/ct.nii.gz
   --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json
