@@ -125,20 +125,7 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
   std::vector<std::pair<SizeValueType, double>> History;
 };
 
-/** The CT as an ultrasound probe sees it through coupling gel: every voxel
- * below airThresholdHU that is connected (6-neighbourhood, through such
- * voxels) to a face of the CT's grid is set to gelHU; air inside the body
- * (bowel gas, lungs) is kept. Returns a new image on the CT's grid.
- * \param ct CT in HU (fully buffered)
- * \param airThresholdHU voxels below this are air
- * \param gelHU the HU given to the outside air
- * \param replaced receives the number of voxels replaced (or null)
- * Throws an ExceptionObject for a null or unusable CT or non-finite values. */
-SpineRegGroupwise_EXPORT CTImageType::Pointer
-                         ReplaceOutsideAirWithCouplingGel(const CTImageType * ct,
-                                                          double              airThresholdHU = -500.0,
-                                                          double              gelHU = 0.0,
-                                                          SizeValueType *     replaced = nullptr);
+/* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */
 
 /** Groupwise ultrasound-to-CT registration with the biomechanical constraint
  * (Gill 2009): a rigid LC2 registration (RegisterUltrasoundRigid) from

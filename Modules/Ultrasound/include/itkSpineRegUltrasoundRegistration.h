@@ -88,6 +88,16 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   /** Sample a crop of the CT: the field of view's bounding box seen through the
    * initial pose, padded by this (mm); 0 = the whole CT. */
   double CropMarginMM{ 40.0 };
+  /** Coupling gel: the air around the body in the sampled CT (the crop, when
+   * CropMarginMM > 0) becomes CouplingGelHU (ReplaceOutsideAirWithCouplingGel
+   * with AirThresholdHU). The probe couples through gel, so an ultrasound shows
+   * no air above the skin; left as air, the skin-air step is a total reflector
+   * wherever it falls inside the dilated field of view and occludes whole scan
+   * lines (full phantom at the true pose: LC2 0.133 as air, 0.268 with gel;
+   * -2/0/+2 mm along y: 0.181/0.133/0.114 as air, 0.181/0.268/0.238 with gel). */
+  bool   CouplingGel{ true };
+  double AirThresholdHU{ -500.0 };
+  double CouplingGelHU{ 0.0 };
   /** Coarse levels (shrink s > 1) sample the CT smoothed by a Gaussian of
    * sigma = CoarseSmoothingFactor (s - 1) times the ultrasound spacing (mm);
    * 0 = no smoothing. */
@@ -138,6 +148,21 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationResult
   /** Index into History of each level's first entry (one per ShrinkFactors entry). */
   std::vector<size_t> HistoryLevelStarts;
 };
+
+/** The CT as an ultrasound probe sees it through coupling gel: every voxel
+ * below airThresholdHU that is connected (6-neighbourhood, through such
+ * voxels) to a face of the CT's grid is set to gelHU; air inside the body
+ * (bowel gas, lungs) is kept. Returns a new image on the CT's grid.
+ * \param ct CT in HU (fully buffered)
+ * \param airThresholdHU voxels below this are air
+ * \param gelHU the HU given to the outside air
+ * \param replaced receives the number of voxels replaced (or null)
+ * Throws an ExceptionObject for a null or unusable CT or non-finite values. */
+SpineRegUltrasound_EXPORT CTImageType::Pointer
+                          ReplaceOutsideAirWithCouplingGel(const CTImageType * ct,
+                                                           double              airThresholdHU = -500.0,
+                                                           double              gelHU = 0.0,
+                                                           SizeValueType *     replaced = nullptr);
 
 /** The field of view of an ultrasound volume: 1 where the intensity is
  * non-zero (and finite), 0 elsewhere; same grid. Throws if no voxel is non-zero.

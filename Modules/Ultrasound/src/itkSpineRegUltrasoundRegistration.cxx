@@ -11,6 +11,7 @@
 #include "itkThreadPoolPopulationEvaluator.h"
 #include "itkNormalVariateGenerator.h"
 #include "itkOnePlusOneEvolutionaryOptimizerv4.h"
+#include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -24,6 +25,93 @@ namespace itk
 {
 namespace spinereg
 {
+CTImageType::Pointer
+ReplaceOutsideAirWithCouplingGel(const CTImageType * ct, double airThresholdHU, double gelHU, SizeValueType * replaced)
+{
+  if (!ct)
+  {
+    itkGenericExceptionMacro(<< "coupling gel: no CT");
+  }
+  if (!std::isfinite(airThresholdHU) || !std::isfinite(gelHU))
+  {
+    itkGenericExceptionMacro(<< "coupling gel: the air threshold and the gel HU must be finite; got " << airThresholdHU
+                             << " and " << gelHU);
+  }
+  CheckImageIsUsable(ct, "CT");
+  if (ct->GetBufferedRegion() != ct->GetLargestPossibleRegion())
+  {
+    itkGenericExceptionMacro(<< "coupling gel: the CT must be fully buffered");
+  }
+  auto out = CTImageType::New();
+  out->CopyInformation(ct);
+  out->SetRegions(ct->GetLargestPossibleRegion());
+  out->Allocate();
+  const auto    size = ct->GetLargestPossibleRegion().GetSize();
+  const long    n0 = static_cast<long>(size[0]), n1 = static_cast<long>(size[1]), n2 = static_cast<long>(size[2]);
+  const size_t  nv = static_cast<size_t>(n0) * n1 * n2;
+  const float * in = ct->GetBufferPointer();
+  float *       o = out->GetBufferPointer();
+  std::copy(in, in + nv, o);
+  const float         threshold = static_cast<float>(airThresholdHU);
+  const float         gel = static_cast<float>(gelHU);
+  std::vector<char>   seen(nv, 0);
+  std::vector<size_t> queue;
+  auto                push = [&](size_t v) {
+    if (!seen[v] && in[v] < threshold)
+    {
+      seen[v] = 1;
+      queue.push_back(v);
+    }
+  };
+  // Seeds: the air on the grid's six faces.
+  for (long k = 0; k < n2; ++k)
+  {
+    for (long j = 0; j < n1; ++j)
+    {
+      const size_t row = static_cast<size_t>(n0) * (j + n1 * k);
+      if (k == 0 || k == n2 - 1 || j == 0 || j == n1 - 1)
+      {
+        for (long i = 0; i < n0; ++i)
+        {
+          push(row + i);
+        }
+      }
+      else
+      {
+        push(row);
+        push(row + n0 - 1);
+      }
+    }
+  }
+  SizeValueType count = 0;
+  while (!queue.empty())
+  {
+    const size_t v = queue.back();
+    queue.pop_back();
+    o[v] = gel;
+    ++count;
+    const long i = static_cast<long>(v % n0), j = static_cast<long>((v / n0) % n1),
+               k = static_cast<long>(v / (n0 * n1));
+    if (i > 0)
+      push(v - 1);
+    if (i + 1 < n0)
+      push(v + 1);
+    if (j > 0)
+      push(v - n0);
+    if (j + 1 < n1)
+      push(v + n0);
+    if (k > 0)
+      push(v - static_cast<size_t>(n0) * n1);
+    if (k + 1 < n2)
+      push(v + static_cast<size_t>(n0) * n1);
+  }
+  if (replaced)
+  {
+    *replaced = count;
+  }
+  return out;
+}
+
 UltrasoundMaskImageType::Pointer
 MakeUltrasoundFieldOfViewMask(const UltrasoundImageType * us)
 {
@@ -364,6 +452,10 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   if (options.CropMarginMM > 0.0)
   {
     movingCT = CropCTToUltrasound(ct, us, mask, transform, options.CropMarginMM).GetPointer();
+  }
+  if (options.CouplingGel)
+  {
+    movingCT = ReplaceOutsideAirWithCouplingGel(movingCT, options.AirThresholdHU, options.CouplingGelHU).GetPointer();
   }
 
   UltrasoundRigidRegistrationResult result;
