@@ -385,6 +385,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     auto  start = PerturbedStart(reference, centreWorld, rangeMM, rangeDeg, rng);
     trial.InitialTRE = Mean(VertebraTREs(c, start, levels));
     const auto                  t0 = std::chrono::steady_clock::now();
+    double                      gaussianSeconds = -1.0; // RegisterGaussian's Seconds (gaussian mode)
     RigidTransformType::Pointer estimate;
     if (mode == "xray")
     {
@@ -414,6 +415,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     {
       const auto r = RegisterGaussian(c.CT, c.Labels, level, xrays, views, start, gaussianOptions);
       estimate = r.Transform;
+      gaussianSeconds = r.Seconds;
       trial.CPUSeconds = r.ReconstructionCPUSeconds + r.RegistrationCPUSeconds;
       trial.Evaluations = r.Evaluations;
       trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, vertebraVoxels);
@@ -430,6 +432,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
       }
     }
     trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() - trial.VgrSeconds;
+    if (gaussianSeconds >= 0.0)
+    {
+      // The route's own time (reconstruction + registration), not the scoring
+      // above (voxel TRE, SSIM and PSNR of the reconstruction against the truth).
+      trial.Seconds = gaussianSeconds;
+    }
     trial.TRE = VertebraTREs(c, estimate, levels);
     trial.Success = true;
     for (double e : trial.TRE)
