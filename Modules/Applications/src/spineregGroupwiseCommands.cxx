@@ -218,7 +218,8 @@ RunEvaluateGroupwise(const Arguments & a)
     initialTRE.push_back(Mean(VertebraTREs(c, start, {})));
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
     // Rigid (the shared initialisation of every groupwise row).
-    auto       o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
+    auto o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
+    o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
     const auto rigid = RegisterUltrasoundRigid(gelCT, us, beam, c.Labels, start, o.Rigid);
     tre[0].push_back(VertebraTREs(c, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
