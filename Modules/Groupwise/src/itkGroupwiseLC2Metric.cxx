@@ -6,6 +6,8 @@
  *=========================================================================*/
 #include "itkGroupwiseLC2Metric.h"
 
+#include "itkPatchLC2.h"
+
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 
@@ -28,36 +30,6 @@ MakeThreader(unsigned int n)
   }
   return threader;
 }
-
-/** Sum over the window [i - r, i + r] (clipped) of every line along one axis, in place. */
-void
-BoxFilterAxis(float * data, const long * n, unsigned axis, long r, MultiThreaderBase * threader)
-{
-  const long     st[3] = { 1, n[0], n[0] * n[1] };
-  const unsigned a = axis == 0 ? 1 : 0;
-  const unsigned b = axis == 2 ? 1 : 2;
-  const long     len = n[axis];
-  threader->ParallelizeArray(
-    0,
-    static_cast<SizeValueType>(n[a] * n[b]),
-    [&](SizeValueType line) {
-      const long                       ia = static_cast<long>(line) % n[a], ib = static_cast<long>(line) / n[a];
-      float *                          p = data + ia * st[a] + ib * st[b];
-      thread_local std::vector<double> prefix;
-      prefix.assign(static_cast<size_t>(len + 1), 0.0);
-      for (long i = 0; i < len; ++i)
-      {
-        prefix[i + 1] = prefix[i] + p[i * st[axis]];
-      }
-      for (long i = 0; i < len; ++i)
-      {
-        const long lo = std::max(0L, i - r), hi = std::min(len, i + r + 1);
-        p[i * st[axis]] = static_cast<float>(prefix[hi] - prefix[lo]);
-      }
-    },
-    nullptr);
-}
-constexpr unsigned kNumberOfChannels = 16;
 } // namespace
 
 GroupwiseLC2Metric::GroupwiseLC2Metric()
@@ -239,115 +211,21 @@ GroupwiseLC2Metric::GetValue() const
 double
 GroupwiseLC2Metric::PatchLC2(double bone) const
 {
-  const long          n[3] = { static_cast<long>(m_EvalSize[0]),
-                               static_cast<long>(m_EvalSize[1]),
-                               static_cast<long>(m_EvalSize[2]) };
-  const SizeValueType nv = static_cast<SizeValueType>(n[0]) * n[1] * n[2];
-  m_Channels.assign(kNumberOfChannels * nv, 0.0f);
-  // Shifted values keep the float sums well conditioned.
-  const float pShift = static_cast<float>(m_SimulationParameters.MappedCTOffset);
-  const float uShift = static_cast<float>(m_UMean);
-  for (SizeValueType v = 0; v < nv; ++v)
-  {
-    const unsigned char c = m_BufLabel[v];
-    if (c == spinereg::UltrasoundOutside)
-    {
-      continue;
-    }
-    const float u = m_EvalU[v] - uShift;
-    float *     ch = m_Channels.data() + v;
-    if (c == spinereg::UltrasoundNormal)
-    {
-      const float p = m_BufP[v] - pShift, r = m_BufR[v];
-      ch[0] = 1.0f;
-      ch[nv] = p;
-      ch[2 * nv] = r;
-      ch[3 * nv] = p * p;
-      ch[4 * nv] = p * r;
-      ch[5 * nv] = r * r;
-      ch[6 * nv] = u;
-      ch[7 * nv] = u * p;
-      ch[8 * nv] = u * r;
-      ch[9 * nv] = u * u;
-    }
-    else if (c == spinereg::UltrasoundOccluded)
-    {
-      ch[10 * nv] = 1.0f;
-      ch[11 * nv] = u;
-      ch[12 * nv] = u * u;
-    }
-    else
-    {
-      ch[13 * nv] = 1.0f;
-      ch[14 * nv] = u;
-      ch[15 * nv] = u * u;
-    }
-  }
-  const long r = m_PatchRadius;
-  for (unsigned c = 0; c < kNumberOfChannels; ++c)
-  {
-    for (unsigned axis = 0; axis < 3; ++axis)
-    {
-      BoxFilterAxis(m_Channels.data() + c * nv, n, axis, r, m_Threader);
-    }
-  }
-  const long          stride = m_PatchStride > 0 ? m_PatchStride : std::max(1L, r);
-  const double        minCount = 0.5 * std::pow(2.0 * r + 1.0, 3);
-  const double        uBone = bone - m_UMean;
-  const long          nz = (n[2] + stride - 1) / stride;
-  std::vector<double> sw(nz, 0.0), swl(nz, 0.0);
-  m_Threader->ParallelizeArray(
-    0,
-    static_cast<SizeValueType>(nz),
-    [&](SizeValueType zi) {
-      const long k = static_cast<long>(zi) * stride;
-      for (long j = 0; j < n[1]; j += stride)
-      {
-        for (long i = 0; i < n[0]; i += stride)
-        {
-          const SizeValueType  v = i + n[0] * (j + n[1] * k);
-          const float *        ch = m_Channels.data() + v;
-          spinereg::LC2Moments m;
-          m.N = ch[0];
-          m.Sp = ch[nv];
-          m.SR = ch[2 * nv];
-          m.Spp = ch[3 * nv];
-          m.SpR = ch[4 * nv];
-          m.SRR = ch[5 * nv];
-          m.SU = ch[6 * nv];
-          m.SUp = ch[7 * nv];
-          m.SUR = ch[8 * nv];
-          m.SUU = ch[9 * nv];
-          m.OccN = ch[10 * nv];
-          m.OccSU = ch[11 * nv];
-          m.OccSUU = ch[12 * nv];
-          m.BoneN = ch[13 * nv];
-          m.BoneSU = ch[14 * nv];
-          m.BoneSUU = ch[15 * nv];
-          if (m.GetTotalCount() < minCount)
-          {
-            continue;
-          }
-          const auto res = spinereg::ComputeLC2FromMoments(m, uBone, 1e-6);
-          if (!res.Valid)
-          {
-            continue;
-          }
-          const double w = std::sqrt(res.VarianceU);
-          sw[zi] += w;
-          swl[zi] += w * res.LC2;
-        }
-      }
-    },
-    nullptr);
-  // Fixed-order reduction: the same value for any number of threads.
-  double a = 0.0, b = 0.0;
-  for (long z = 0; z < nz; ++z)
-  {
-    a += sw[z];
-    b += swl[z];
-  }
-  return a > 0.0 ? b / a : 0.0;
+  const long n[3] = { static_cast<long>(m_EvalSize[0]),
+                      static_cast<long>(m_EvalSize[1]),
+                      static_cast<long>(m_EvalSize[2]) };
+  return spinereg::ComputePatchLC2(m_EvalU.data(),
+                                   m_BufP.data(),
+                                   m_BufR.data(),
+                                   m_BufLabel.data(),
+                                   n,
+                                   static_cast<float>(m_SimulationParameters.MappedCTOffset),
+                                   static_cast<float>(m_UMean),
+                                   m_PatchRadius,
+                                   m_PatchStride,
+                                   bone - m_UMean,
+                                   m_Threader,
+                                   m_Channels);
 }
 
 spinereg::CTImageType::Pointer

@@ -1,5 +1,6 @@
 set(SpineRegUltrasound_SRCS
   itkLC2Moments.cxx
+  itkPatchLC2.cxx
   itkUltrasoundSimulationKernel.cxx
   itkUltrasoundSimulationFilter.cxx
   itkLC2Metric.cxx
