@@ -50,6 +50,10 @@ struct Rigid3DRegistrationResult
   double       MetricInitial{ 0.0 };
   double       MetricFinal{ 0.0 };
   unsigned int Iterations{ 0 };
+  /** Metric evaluations: one per iteration, plus the evaluation at the final
+   * pose and, where the last step went uphill, the one at the best pose
+   * returned instead (the History's last count, less its offset). */
+  unsigned int Evaluations{ 0 };
   bool         Converged{ false };
   std::string  StopReason;
   /** Convergence: after each optimiser iteration, the number of metric
@@ -118,7 +122,7 @@ struct GaussianRegistrationResult
   /** 3D/3D metric before and after (the v4 metric's value, lower is better). */
   double MetricInitial{ 0.0 };
   double MetricFinal{ 0.0 };
-  /** Projector renders + optimiser iterations. */
+  /** Projector renders + 3D/3D metric evaluations (Rigid3DRegistrationResult::Evaluations). */
   unsigned int Evaluations{ 0 };
   /** Reconstruction + registration wall time (the prior fit is preoperative and excluded). */
   double      Seconds{ 0.0 };

@@ -262,6 +262,7 @@ RegisterVolumes3D(const DensityImageType *           fixed,
     ++evaluations;
   }
   result.History.emplace_back(evaluations, result.MetricFinal);
+  result.Evaluations = static_cast<unsigned int>(evaluations - historyEvaluationOffset);
   result.Transform = RigidTransformType::New();
   result.Transform->SetFixedParameters(tx->GetFixedParameters());
   result.Transform->SetParameters(tx->GetParameters());
@@ -495,7 +496,7 @@ RegisterGaussian(const CTImageType *                                    ct,
   result.Transform = reg.Transform;
   result.MetricInitial = reg.MetricInitial;
   result.MetricFinal = reg.MetricFinal;
-  result.Evaluations = predictor->GetNumberOfEvaluations() + reg.Iterations;
+  result.Evaluations = predictor->GetNumberOfEvaluations() + reg.Evaluations;
   result.History = reg.History;
   result.HistoryLevelStarts = reg.HistoryLevelStarts;
   result.ReconstructionHistory = predictor->GetHistory();

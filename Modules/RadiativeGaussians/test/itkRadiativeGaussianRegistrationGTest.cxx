@@ -291,6 +291,7 @@ TEST(RadiativeGaussianRegistration, RecoversAKnownPose)
   EXPECT_EQ(r.HistoryLevelStarts.size(), 1u);
   EXPECT_EQ(r.ReconstructionHistoryLevelStarts.size(), 3u);
   EXPECT_GT(r.History.front().first, r.ReconstructionHistory.back().first);
+  EXPECT_EQ(r.History.back().first, r.Evaluations); // the route's count includes the final 3D/3D evaluations
   EXPECT_LE(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossFinal);
   EXPECT_LT(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossInitial);
   ASSERT_TRUE(r.Reconstruction);
@@ -396,6 +397,8 @@ TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount
     CheckHistory(r.History, r.HistoryLevelStarts, "RegisterVolumes3D history");
     EXPECT_EQ(r.History.back().second, r.MetricFinal);
     EXPECT_EQ(r.History.size(), r.Iterations + 1u);
+    EXPECT_EQ(r.History.back().first, r.Evaluations);
+    EXPECT_GE(r.Evaluations, r.Iterations + 1u);
     // The error at the blob's corners.
     double worst = 0;
     for (int k = 0; k < 8; ++k)
