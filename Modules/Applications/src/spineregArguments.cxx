@@ -339,6 +339,12 @@ WriteReportJSON(const std::string & fileName, const RegistrationReport & r)
   j["seconds"] = r.Seconds;
   j["converged"] = r.Converged;
   j["stop_reason"] = r.StopReason;
+  j["history"] = nlohmann::json::array();
+  for (const auto & h : r.History)
+  {
+    j["history"].push_back({ h.first, h.second });
+  }
+  j["history_stage_starts"] = r.HistoryStageStarts;
   for (const auto & [k, v] : r.Extra)
   {
     j[k] = v;

@@ -153,17 +153,22 @@ PrintStatus(const std::string & command, const std::string & message);
 itk::XRayViewGeometry
 ReadView(const std::string & fileName);
 
-/** Writes a --report JSON with at least the contract's keys. */
+/** Writes a --report JSON with at least the contract's keys, plus the
+ * convergence history as register-xray writes it: "history" is the list of
+ * [evaluations, best value so far] pairs, "history_stage_starts" the index in
+ * it of each stage's (level's) first entry (values compare within a stage). */
 struct RegistrationReport
 {
-  double                             MetricInitial{ 0.0 };
-  double                             MetricFinal{ 0.0 };
-  long                               Evaluations{ 0 };
-  double                             Seconds{ 0.0 };
-  bool                               Converged{ false };
-  std::string                        StopReason;
-  std::map<std::string, double>      Extra; // additional numeric fields
-  std::map<std::string, std::string> ExtraText;
+  double                                             MetricInitial{ 0.0 };
+  double                                             MetricFinal{ 0.0 };
+  long                                               Evaluations{ 0 };
+  double                                             Seconds{ 0.0 };
+  bool                                               Converged{ false };
+  std::string                                        StopReason;
+  std::vector<std::pair<itk::SizeValueType, double>> History;
+  std::vector<size_t>                                HistoryStageStarts;
+  std::map<std::string, double>                      Extra; // additional numeric fields
+  std::map<std::string, std::string>                 ExtraText;
 };
 void
 WriteReportJSON(const std::string & fileName, const RegistrationReport & report);

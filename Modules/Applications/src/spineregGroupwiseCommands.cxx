@@ -112,6 +112,7 @@ RunRegisterUSGroupwise(const Arguments & a)
     r.Seconds = result.Seconds;
     r.Converged = result.Converged;
     r.StopReason = result.StopReason;
+    r.History = result.History;
     r.ExtraText["mode"] = "groupwise";
     r.ExtraText["metric"] = "-BCLC2 = -LC2 + sigma E";
     r.Extra["sigma"] = sigma;

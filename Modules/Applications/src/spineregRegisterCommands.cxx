@@ -231,6 +231,8 @@ runRegisterUS(const Arguments & a)
     r.Seconds = result.Seconds;
     r.Converged = result.Converged;
     r.StopReason = result.StopReason;
+    r.History = result.History;
+    r.HistoryStageStarts = result.HistoryLevelStarts;
     r.ExtraText["mode"] = mode;
     r.ExtraText["metric"] = "-LC2";
     WriteReportJSON(a.Get("report"), r);
@@ -279,6 +281,8 @@ runRegisterGaussian(const Arguments & a)
     r.Seconds = result.Seconds;
     r.Converged = result.Converged;
     r.StopReason = result.StopReason;
+    r.History = result.History; // the 3D/3D registration (metric_initial/final are its values)
+    r.HistoryStageStarts = result.HistoryLevelStarts;
     r.Extra["reconstruction_seconds"] = result.ReconstructionSeconds;
     r.Extra["registration_seconds"] = result.RegistrationSeconds;
     r.Extra["prior_seconds"] = result.PriorSeconds;

@@ -148,3 +148,17 @@ foreach(_t RegisterGaussianFitsPrior RegisterGaussianReadsPrior RegisterGaussian
 endforeach()
 set_tests_properties(SpineRegApplications.CLI.RegisterGaussianReadsPrior SpineRegApplications.CLI.EvaluateGaussianCompareVGR
   PROPERTIES DEPENDS SpineRegApplications.CLI.RegisterGaussianFitsPrior)
+
+# The --report JSON of every register command: the contract's keys and a
+# consistent convergence history (python3's json module; Debian's python3 is a
+# dependency).
+if(EXISTS /usr/bin/python3)
+  add_test(NAME SpineRegApplications.CLI.ReportContents
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/spinereg_report_check.py
+      ${_w}/vgc.json ${_w}/cmaes.json ${_w}/us_report.json ${_w}/gw_report.json ${_w}/gs_report.json)
+  set_tests_properties(SpineRegApplications.CLI.ReportContents PROPERTIES LABELS "cli" FIXTURES_REQUIRED cli_reports)
+  foreach(_t RegisterXRayVGC RegisterXRayCMAES RegisterUSRigid RegisterUSGroupwise RegisterGaussianFitsPrior)
+    set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_SETUP cli_reports)
+  endforeach()
+endif()
+
