@@ -18,6 +18,22 @@
 
 namespace spinereg
 {
+class Arguments;
+
+/** The random-start protocol options every `evaluate` mode takes: --trials
+ * (in [1, 100000], default 10), --seed (>= 0, default 1), --range-mm and
+ * --range-deg (the uniform start range per parameter, >= 0, default 10).
+ * Throws UsageError on a bad value. */
+struct EvaluationProtocol
+{
+  long   Trials{ 10 };
+  long   Seed{ 1 };
+  double RangeMM{ 10.0 };
+  double RangeDeg{ 10.0 };
+};
+EvaluationProtocol
+ParseEvaluationProtocol(const Arguments & a);
+
 /** A phantom case as the evaluation protocols use it. */
 struct EvaluationCase
 {

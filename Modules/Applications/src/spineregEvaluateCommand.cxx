@@ -81,6 +81,29 @@ ReadCaseBeamDirection(const std::string & dir)
   return beam;
 }
 
+EvaluationProtocol
+ParseEvaluationProtocol(const Arguments & a)
+{
+  EvaluationProtocol p;
+  p.Trials = a.GetInt("trials", p.Trials);
+  if (p.Trials < 1 || p.Trials > 100000)
+  {
+    throw UsageError("--trials must be in [1, 100000]");
+  }
+  p.Seed = a.GetInt("seed", p.Seed);
+  if (p.Seed < 0)
+  {
+    throw UsageError("--seed must be >= 0");
+  }
+  p.RangeMM = a.GetDouble("range-mm", p.RangeMM);
+  p.RangeDeg = a.GetDouble("range-deg", p.RangeDeg);
+  if (!(p.RangeMM >= 0) || !(p.RangeDeg >= 0)) // NaN too
+  {
+    throw UsageError("--range-mm and --range-deg must be >= 0");
+  }
+  return p;
+}
+
 EvaluationCase
 LoadEvaluationCase(const std::string & dir)
 {
@@ -177,24 +200,13 @@ runEvaluate(const Arguments & a, const std::string & mode)
     return RunEvaluateGroupwise(a);
   }
   const std::string dir = a.Get("data");
-  const long        trials = a.GetInt("trials", 10);
-  if (trials < 1 || trials > 100000)
-  {
-    throw UsageError("--trials must be in [1, 100000]");
-  }
-  const long seed = a.GetInt("seed", 1);
-  if (seed < 0)
-  {
-    throw UsageError("--seed must be >= 0");
-  }
-  const double rangeMM = a.GetDouble("range-mm", 10.0);
-  const double rangeDeg = a.GetDouble("range-deg", 10.0);
-  if (rangeMM < 0 || rangeDeg < 0)
-  {
-    throw UsageError("--range-mm and --range-deg must be >= 0");
-  }
-  const unsigned threads = ParseThreads(a);
-  auto           c = LoadEvaluationCase(dir);
+  const auto        protocolOptions = ParseEvaluationProtocol(a);
+  const long        trials = protocolOptions.Trials;
+  const long        seed = protocolOptions.Seed;
+  const double      rangeMM = protocolOptions.RangeMM;
+  const double      rangeDeg = protocolOptions.RangeDeg;
+  const unsigned    threads = ParseThreads(a);
+  auto              c = LoadEvaluationCase(dir);
 
   // What is registered, and what counts as success.
   std::vector<int>                               levels;

@@ -138,25 +138,14 @@ int
 RunEvaluateGroupwise(const Arguments & a)
 {
   const std::string dir = a.Get("data");
-  const long        trials = a.GetInt("trials", 10);
-  if (trials < 1 || trials > 100000)
-  {
-    throw UsageError("--trials must be in [1, 100000]");
-  }
-  const long seed = a.GetInt("seed", 1);
-  if (seed < 0)
-  {
-    throw UsageError("--seed must be >= 0");
-  }
-  const double rangeMM = a.GetDouble("range-mm", 10.0);
-  const double rangeDeg = a.GetDouble("range-deg", 10.0);
-  if (!(rangeMM >= 0) || !(rangeDeg >= 0))
-  {
-    throw UsageError("--range-mm and --range-deg must be >= 0");
-  }
-  const unsigned threads = ParseThreads(a);
-  auto           c = LoadEvaluationCase(dir);
-  auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+  const auto        protocolOptions = ParseEvaluationProtocol(a);
+  const long        trials = protocolOptions.Trials;
+  const long        seed = protocolOptions.Seed;
+  const double      rangeMM = protocolOptions.RangeMM;
+  const double      rangeDeg = protocolOptions.RangeDeg;
+  const unsigned    threads = ParseThreads(a);
+  auto              c = LoadEvaluationCase(dir);
+  auto              us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
   const auto  beam = ReadCaseBeamDirection(dir);
   std::string caseInfo;

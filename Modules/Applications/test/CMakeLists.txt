@@ -162,3 +162,7 @@ if(EXISTS /usr/bin/python3)
   endforeach()
 endif()
 
+# The protocol options every evaluate mode shares (parsed before the case is read).
+spinereg_cli_test(EvaluateNegativeRange fail - ${_sr} evaluate xray --data ${_w}/case --range-mm -1)
+spinereg_cli_test(EvaluateGroupwiseNaNRange fail - ${_sr} evaluate groupwise --data ${_w}/case --range-deg nan)
+spinereg_cli_test(EvaluateUSZeroTrials fail - ${_sr} evaluate us --data ${_w}/case --trials 0)
