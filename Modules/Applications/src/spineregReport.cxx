@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <iomanip>
 #include <sstream>
 
@@ -313,6 +314,48 @@ svgLegend(const std::vector<std::string> & series, double x, double y)
   }
   return s.str();
 }
+
+/** Horizontal grid lines at `ticks`, labelled left of the plot area. */
+std::string
+svgYGrid(const std::vector<double> & ticks, double left, double plotW, const std::function<double(double)> & yOf)
+{
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1);
+  for (double t : ticks)
+  {
+    s << "<line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << yOf(t) << "\" y2=\"" << yOf(t)
+      << "\" stroke=\"#ddd\"/>" << svgText(left - 6, yOf(t) + 4, tickLabel(t), "end");
+  }
+  return s.str();
+}
+
+/** The left and bottom axes of the plot area, the x label under it (none when
+ * empty) and the y label rotated along its left side. */
+std::string
+svgAxes(double              left,
+        double              upper,
+        double              plotW,
+        double              plotH,
+        unsigned            height,
+        const std::string & xLabel,
+        const std::string & yLabel)
+{
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1);
+  s << "<line x1=\"" << left << "\" x2=\"" << left << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
+    << "\" stroke=\"#000\"/><line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << upper + plotH
+    << "\" y2=\"" << upper + plotH << "\" stroke=\"#000\"/>";
+  if (!xLabel.empty())
+  {
+    s << svgText(left + plotW / 2, height - 6.0, xLabel, "middle");
+  }
+  s << svgText(14,
+               upper + plotH / 2,
+               yLabel,
+               "middle",
+               " transform=\"rotate(-90 14 " + FormatNumber(upper + plotH / 2, 1) + ")\"");
+  return s.str();
+}
 } // namespace
 
 std::string
@@ -351,11 +394,7 @@ SvgBarChart(const std::vector<std::string> &         groups,
   s << std::fixed << std::setprecision(1);
   s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
     << "\" font-family=\"sans-serif\">";
-  for (double t : ticks)
-  {
-    s << "<line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << yOf(t) << "\" y2=\"" << yOf(t)
-      << "\" stroke=\"#ddd\"/>" << svgText(left - 6, yOf(t) + 4, tickLabel(t), "end");
-  }
+  s << svgYGrid(ticks, left, plotW, yOf);
   const double groupW = plotW / std::max<size_t>(1, groups.size());
   const double barW = 0.8 * groupW / std::max<size_t>(1, series.size());
   for (size_t g = 0; g < groups.size(); ++g)
@@ -374,102 +413,8 @@ SvgBarChart(const std::vector<std::string> &         groups,
     }
     s << svgText(left + (g + 0.5) * groupW, upper + plotH + 16, groups[g], "middle");
   }
-  s << "<line x1=\"" << left << "\" x2=\"" << left << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
-    << "\" stroke=\"#000\"/><line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << upper + plotH
-    << "\" y2=\"" << upper + plotH << "\" stroke=\"#000\"/>";
-  s << svgText(14,
-               upper + plotH / 2,
-               yLabel,
-               "middle",
-               " transform=\"rotate(-90 14 " + FormatNumber(upper + plotH / 2, 1) + ")\"");
+  s << svgAxes(left, upper, plotW, plotH, height, "", yLabel);
   s << svgLegend(series, left + plotW + 16, upper + 12) << "</svg>";
-  return s.str();
-}
-
-std::string
-SvgLinePlot(const std::vector<std::string> &         series,
-            const std::vector<std::vector<double>> & xs,
-            const std::vector<std::vector<double>> & ys,
-            const std::string &                      xLabel,
-            const std::string &                      yLabel,
-            unsigned                                 width,
-            unsigned                                 height)
-{
-  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-  for (size_t k = 0; k < xs.size() && k < ys.size(); ++k)
-  {
-    for (size_t i = 0; i < xs[k].size() && i < ys[k].size(); ++i)
-    {
-      if (std::isfinite(xs[k][i]) && std::isfinite(ys[k][i]))
-      {
-        x0 = std::min(x0, xs[k][i]);
-        x1 = std::max(x1, xs[k][i]);
-        y0 = std::min(y0, ys[k][i]);
-        y1 = std::max(y1, ys[k][i]);
-      }
-    }
-  }
-  if (!(x1 > x0))
-  {
-    x0 = std::min(x0, 0.0);
-    x1 = x0 + 1.0;
-  }
-  if (!(y1 > y0))
-  {
-    y1 = y0 + 1.0;
-  }
-  const double pad = 0.05 * (y1 - y0);
-  y0 -= pad;
-  y1 += pad;
-  const double       left = 64, right = 170, upper = 12, bottom = 44;
-  const double       plotW = width - left - right, plotH = height - upper - bottom;
-  auto               xOf = [&](double v) { return left + plotW * (v - x0) / (x1 - x0); };
-  auto               yOf = [&](double v) { return upper + plotH * (1.0 - (v - y0) / (y1 - y0)); };
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(1);
-  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
-    << "\" font-family=\"sans-serif\">";
-  for (double t : niceTicks(y0, y1))
-  {
-    s << "<line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << yOf(t) << "\" y2=\"" << yOf(t)
-      << "\" stroke=\"#ddd\"/>" << svgText(left - 6, yOf(t) + 4, tickLabel(t), "end");
-  }
-  for (double t : niceTicks(x0, x1))
-  {
-    s << "<line x1=\"" << xOf(t) << "\" x2=\"" << xOf(t) << "\" y1=\"" << upper + plotH << "\" y2=\""
-      << upper + plotH + 4 << "\" stroke=\"#000\"/>" << svgText(xOf(t), upper + plotH + 16, tickLabel(t), "middle");
-  }
-  for (size_t k = 0; k < xs.size() && k < ys.size(); ++k)
-  {
-    s << "<polyline fill=\"none\" stroke-width=\"2\" stroke=\"" << svgColours[(k + 1) % svgColourCount]
-      << "\" points=\"";
-    for (size_t i = 0; i < xs[k].size() && i < ys[k].size(); ++i)
-    {
-      if (std::isfinite(xs[k][i]) && std::isfinite(ys[k][i]))
-      {
-        s << xOf(xs[k][i]) << "," << yOf(ys[k][i]) << " ";
-      }
-    }
-    s << "\"/>";
-  }
-  s << "<line x1=\"" << left << "\" x2=\"" << left << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
-    << "\" stroke=\"#000\"/><line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << upper + plotH
-    << "\" y2=\"" << upper + plotH << "\" stroke=\"#000\"/>";
-  s << svgText(left + plotW / 2, height - 6, xLabel, "middle");
-  s << svgText(14,
-               upper + plotH / 2,
-               yLabel,
-               "middle",
-               " transform=\"rotate(-90 14 " + FormatNumber(upper + plotH / 2, 1) + ")\"");
-  // Legend colours follow the polylines (offset by one: grey is kept for "start" bars).
-  std::ostringstream legend;
-  for (size_t k = 0; k < series.size(); ++k)
-  {
-    legend << "<rect x=\"" << left + plotW + 16 << "\" y=\"" << upper + 12 + 16 * k - 9
-           << "\" width=\"10\" height=\"10\" fill=\"" << svgColours[(k + 1) % svgColourCount] << "\"/>"
-           << svgText(left + plotW + 30, upper + 12 + 16 * k, series[k], "start");
-  }
-  s << legend.str() << "</svg>";
   return s.str();
 }
 
@@ -541,11 +486,7 @@ SvgConvergencePlot(const std::string &                            title,
   s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
     << "\" font-family=\"sans-serif\">";
   s << svgText(left + plotW / 2, 16, title, "middle", " font-weight=\"bold\"");
-  for (double t : niceTicks(y0, y1))
-  {
-    s << "<line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << yOf(t) << "\" y2=\"" << yOf(t)
-      << "\" stroke=\"#ddd\"/>" << svgText(left - 6, yOf(t) + 4, tickLabel(t), "end");
-  }
+  s << svgYGrid(niceTicks(y0, y1), left, plotW, yOf);
   for (double t : niceTicks(x0, x1))
   {
     s << "<line x1=\"" << xOf(t) << "\" x2=\"" << xOf(t) << "\" y1=\"" << upper + plotH << "\" y2=\""
@@ -582,95 +523,8 @@ SvgConvergencePlot(const std::string &                            title,
     s << "\"><title>" << HtmlEscape(title + (starts.size() > 1 ? ", stage " + std::to_string(k + 1) : std::string()))
       << "</title></polyline>";
   }
-  s << "<line x1=\"" << left << "\" x2=\"" << left << "\" y1=\"" << upper << "\" y2=\"" << upper + plotH
-    << "\" stroke=\"#000\"/><line x1=\"" << left << "\" x2=\"" << left + plotW << "\" y1=\"" << upper + plotH
-    << "\" y2=\"" << upper + plotH << "\" stroke=\"#000\"/>";
-  s << svgText(left + plotW / 2, height - 6, xLabel, "middle");
-  s << svgText(14,
-               upper + plotH / 2,
-               yLabel,
-               "middle",
-               " transform=\"rotate(-90 14 " + FormatNumber(upper + plotH / 2, 1) + ")\"");
-  s << "</svg>";
+  s << svgAxes(left, upper, plotW, plotH, height, xLabel, yLabel) << "</svg>";
   return s.str();
-}
-
-RGBImage2D::Pointer
-PlotSeries(const std::vector<std::vector<double>> & ys, unsigned width, unsigned height)
-{
-  auto                   img = RGBImage2D::New();
-  RGBImage2D::SizeType   size = { { width, height } };
-  RGBImage2D::RegionType region;
-  region.SetSize(size);
-  img->SetRegions(region);
-  img->Allocate();
-  RGBImage2D::PixelType white;
-  white.Set(255, 255, 255);
-  img->FillBuffer(white);
-  double lo = 1e300, hi = -1e300;
-  size_t nmax = 1;
-  for (const auto & y : ys)
-  {
-    for (double v : y)
-    {
-      if (std::isfinite(v))
-      {
-        lo = std::min(lo, v);
-        hi = std::max(hi, v);
-      }
-    }
-    nmax = std::max(nmax, y.size());
-  }
-  if (!(hi > lo))
-  {
-    hi = lo + 1.0;
-  }
-  const int margin = 8;
-  auto *    q = img->GetBufferPointer();
-  auto      put = [&](int x, int y, unsigned char r, unsigned char g, unsigned char b) {
-    if (x >= 0 && y >= 0 && x < int(width) && y < int(height))
-    {
-      q[y * width + x].Set(r, g, b);
-    }
-  };
-  for (int x = margin; x < int(width) - margin; ++x)
-  {
-    put(x, height - margin, 0, 0, 0);
-  }
-  for (int y = margin; y <= int(height) - margin; ++y)
-  {
-    put(margin, y, 0, 0, 0);
-  }
-  const unsigned char colours[4][3] = { { 200, 30, 30 }, { 30, 90, 200 }, { 20, 150, 60 }, { 150, 60, 170 } };
-  for (size_t s = 0; s < ys.size(); ++s)
-  {
-    const auto & y = ys[s];
-    const auto * c = colours[s % 4];
-    int          px = -1, py = -1;
-    for (size_t k = 0; k < y.size(); ++k)
-    {
-      if (!std::isfinite(y[k]))
-      {
-        continue;
-      }
-      const int x = margin + int(std::lround((width - 2.0 * margin) * (nmax > 1 ? double(k) / (nmax - 1) : 0.0)));
-      const int yy = height - margin - int(std::lround((height - 2.0 * margin) * (y[k] - lo) / (hi - lo)));
-      if (px >= 0)
-      {
-        const int steps = std::max(std::abs(x - px), std::abs(yy - py)) + 1;
-        for (int t = 0; t <= steps; ++t)
-        {
-          const int xi = px + (x - px) * t / steps;
-          const int yi = py + (yy - py) * t / steps;
-          put(xi, yi, c[0], c[1], c[2]);
-          put(xi, yi + 1, c[0], c[1], c[2]);
-        }
-      }
-      px = x;
-      py = yy;
-    }
-  }
-  return img;
 }
 
 std::string

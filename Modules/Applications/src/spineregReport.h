@@ -90,17 +90,6 @@ SvgBarChart(const std::vector<std::string> &         groups,
             unsigned                                 width = 760,
             unsigned                                 height = 300);
 
-/** Line plots as inline SVG: series s is the points (xs[s][k], ys[s][k]),
- * with axes, ticks, a legend and axis labels. */
-std::string
-SvgLinePlot(const std::vector<std::string> &         series,
-            const std::vector<std::vector<double>> & xs,
-            const std::vector<std::vector<double>> & ys,
-            const std::string &                      xLabel,
-            const std::string &                      yLabel,
-            unsigned                                 width = 560,
-            unsigned                                 height = 300);
-
 /** A convergence plot as inline SVG: the best value so far against the
  * number of evaluations (points[k] = (evaluations, value)), drawn as a
  * staircase. `stageStarts` holds the index of each stage's first point, for
@@ -115,11 +104,6 @@ SvgConvergencePlot(const std::string &                            title,
                    const std::string &                            yLabel,
                    unsigned                                       width = 380,
                    unsigned                                       height = 250);
-
-/** A line plot (e.g. metric against evaluations) drawn into an RGB image,
- * with axes ticks marked by their values in the caption. */
-RGBImage2D::Pointer
-PlotSeries(const std::vector<std::vector<double>> & ys, unsigned width = 480, unsigned height = 240);
 
 /** A small self-contained HTML report: sections of text, tables and images. */
 class HtmlReport
