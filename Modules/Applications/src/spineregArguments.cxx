@@ -27,7 +27,7 @@ Arguments::Arguments(const std::string &              command,
 {
   for (const auto & s : specs)
   {
-    m_Specs[s.Name] = s;
+    m_Specs.insert_or_assign(s.Name, s);
   }
   for (size_t k = 0; k < args.size(); ++k)
   {

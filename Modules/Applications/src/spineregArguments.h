@@ -15,6 +15,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace itk
@@ -38,6 +39,24 @@ public:
 /** One option of a command: `--name VALUE` (or a flag without value). */
 struct OptionSpec
 {
+  /** Every spec is written `{ name, value, help[, required, repeatable, default, hidden] }`; the constructor
+   * (rather than aggregate initialisation) gives the left-out trailing fields their defaults without
+   * -Wmissing-field-initializers warnings. */
+  OptionSpec(std::string name,
+             std::string valueName,
+             std::string help,
+             bool        required = false,
+             bool        repeatable = false,
+             std::string defaultValue = std::string(),
+             bool        hidden = false)
+    : Name(std::move(name))
+    , ValueName(std::move(valueName))
+    , Help(std::move(help))
+    , Required(required)
+    , Repeatable(repeatable)
+    , Default(std::move(defaultValue))
+    , Hidden(hidden)
+  {}
   std::string Name;      // without the leading "--"
   std::string ValueName; // e.g. "FILE"; empty for a flag
   std::string Help;
