@@ -200,13 +200,9 @@ runEvaluate(const Arguments & a, const std::string & mode)
     return RunEvaluateGroupwise(a);
   }
   const std::string dir = a.Get("data");
-  const auto        protocolOptions = ParseEvaluationProtocol(a);
-  const long        trials = protocolOptions.Trials;
-  const long        seed = protocolOptions.Seed;
-  const double      rangeMM = protocolOptions.RangeMM;
-  const double      rangeDeg = protocolOptions.RangeDeg;
-  const unsigned    threads = ParseThreads(a);
-  auto              c = LoadEvaluationCase(dir);
+  const auto [trials, seed, rangeMM, rangeDeg] = ParseEvaluationProtocol(a);
+  const unsigned threads = ParseThreads(a);
+  auto           c = LoadEvaluationCase(dir);
 
   // What is registered, and what counts as success.
   std::vector<int>                               levels;

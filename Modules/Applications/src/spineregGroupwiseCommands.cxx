@@ -138,14 +138,10 @@ int
 RunEvaluateGroupwise(const Arguments & a)
 {
   const std::string dir = a.Get("data");
-  const auto        protocolOptions = ParseEvaluationProtocol(a);
-  const long        trials = protocolOptions.Trials;
-  const long        seed = protocolOptions.Seed;
-  const double      rangeMM = protocolOptions.RangeMM;
-  const double      rangeDeg = protocolOptions.RangeDeg;
-  const unsigned    threads = ParseThreads(a);
-  auto              c = LoadEvaluationCase(dir);
-  auto              us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+  const auto [trials, seed, rangeMM, rangeDeg] = ParseEvaluationProtocol(a);
+  const unsigned threads = ParseThreads(a);
+  auto           c = LoadEvaluationCase(dir);
+  auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
   const auto  beam = ReadCaseBeamDirection(dir);
   std::string caseInfo;
