@@ -305,6 +305,9 @@ private:
   std::vector<unsigned char> m_Mask;               // mask & fan
   std::vector<int>           m_RowLo;              // per grid row (i1 + n1 i2): needed range [lo, hi)
   std::vector<int>           m_RowHi;
+  std::vector<unsigned char> m_Interior; // mask voxel whose 6 neighbours are in the grid and the mask
+  std::vector<int>           m_SpanLo;   // per marched row (ks + nk jb): mask voxels along axis a in [lo, hi)
+  std::vector<int>           m_SpanHi;
   unsigned                   m_SweepAxis{ 2 };
   int                        m_SweepSign{ 1 };
 

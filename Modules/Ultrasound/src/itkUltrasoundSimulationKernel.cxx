@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 namespace itk
 {
@@ -84,26 +85,11 @@ Norm(const Vector<double, 3> & v)
   return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
 }
 
-/** Trilinear sample with edge clamping; `inside` = the point lies in the
- * buffer's extent (continuous index within [-0.5, n - 0.5)). `hi` = n - 1,
- * `cell` = n - 2 (the last cell's lower corner). */
+/** Trilinear interpolation in the cell with lower corner (i0, i1, i2) at
+ * fractions (c - i) of continuous index c; the cell must lie in the buffer. */
 inline float
-SampleTrilinear(const float * buf,
-                const float * hi,
-                const long *  cell,
-                const long *  st,
-                float         c0,
-                float         c1,
-                float         c2,
-                bool &        inside)
+InterpolateInCell(const float * buf, const long * st, long i0, long i1, long i2, float c0, float c1, float c2)
 {
-  inside = c0 >= -0.5f && c0 < hi[0] + 0.5f && c1 >= -0.5f && c1 < hi[1] + 0.5f && c2 >= -0.5f && c2 < hi[2] + 0.5f;
-  c0 = std::min(std::max(c0, 0.0f), hi[0]);
-  c1 = std::min(std::max(c1, 0.0f), hi[1]);
-  c2 = std::min(std::max(c2, 0.0f), hi[2]);
-  const long    i0 = std::min(static_cast<long>(c0), cell[0]);
-  const long    i1 = std::min(static_cast<long>(c1), cell[1]);
-  const long    i2 = std::min(static_cast<long>(c2), cell[2]);
   const float   f0 = c0 - i0;
   const float   f1 = c1 - i1;
   const float   f2 = c2 - i2;
@@ -116,6 +102,40 @@ SampleTrilinear(const float * buf,
   const float   b0 = a00 + f1 * (a10 - a00);
   const float   b1 = a01 + f1 * (a11 - a01);
   return b0 + f2 * (b1 - b0);
+}
+
+/** Trilinear sample with edge clamping; `inside` = the point lies in the
+ * buffer's extent (continuous index within [-0.5, n - 0.5)). `hi` = n - 1,
+ * `cell` = n - 2 (the last cell's lower corner). A point with 0 <= c < n - 1
+ * on every axis (no clamping needed, inside) takes the short path: same value. */
+inline float
+SampleTrilinear(const float * buf,
+                const float * hi,
+                const long *  cell,
+                const long *  st,
+                float         c0,
+                float         c1,
+                float         c2,
+                bool &        inside)
+{
+  if (c0 >= 0.0f && c0 < hi[0] && c1 >= 0.0f && c1 < hi[1] && c2 >= 0.0f && c2 < hi[2])
+  {
+    inside = true;
+    return InterpolateInCell(
+      buf, st, static_cast<long>(c0), static_cast<long>(c1), static_cast<long>(c2), c0, c1, c2);
+  }
+  inside = c0 >= -0.5f && c0 < hi[0] + 0.5f && c1 >= -0.5f && c1 < hi[1] + 0.5f && c2 >= -0.5f && c2 < hi[2] + 0.5f;
+  c0 = std::min(std::max(c0, 0.0f), hi[0]);
+  c1 = std::min(std::max(c1, 0.0f), hi[1]);
+  c2 = std::min(std::max(c2, 0.0f), hi[2]);
+  return InterpolateInCell(buf,
+                           st,
+                           std::min(static_cast<long>(c0), cell[0]),
+                           std::min(static_cast<long>(c1), cell[1]),
+                           std::min(static_cast<long>(c2), cell[2]),
+                           c0,
+                           c1,
+                           c2);
 }
 } // namespace
 
@@ -519,6 +539,54 @@ UltrasoundSimulationKernel::Prepare()
   m_OPrev.assign(sliceSize, 0.0f);
   m_OCur.assign(sliceSize, 0.0f);
   m_RowMoments.assign(m_Size[b], LC2Moments());
+
+  // The march's precomputed mask handling: per voxel whether it and its six
+  // neighbours all lie in the grid and in the mask (then the gradient is a plain
+  // central difference, no per-neighbour mask test), and per marched row (slice
+  // ks, row jb along axis a) the span [lo, hi) of its mask voxels (outside it
+  // the beam is just reset, no per-voxel work).
+  {
+    const long ns[3] = { n0, n1, n2 };
+    const long st[3] = { 1, n0, n0 * n1 };
+    m_Interior.assign(m_NumberOfVoxels, 0);
+    for (long i2 = 1; i2 + 1 < n2; ++i2)
+    {
+      for (long i1 = 1; i1 + 1 < n1; ++i1)
+      {
+        const SizeValueType   r = static_cast<SizeValueType>(n0) * (i1 + n1 * i2);
+        const unsigned char * m = m_Mask.data() + r;
+        unsigned char *       in = m_Interior.data() + r;
+        for (long i0 = 1; i0 + 1 < n0; ++i0)
+        {
+          in[i0] = (m[i0] && m[i0 - 1] && m[i0 + 1] && m[i0 - st[1]] && m[i0 + st[1]] && m[i0 - st[2]] &&
+                    m[i0 + st[2]])
+                     ? 1
+                     : 0;
+        }
+      }
+    }
+    const long na = ns[a], nb = ns[b], nk = ns[k];
+    m_SpanLo.assign(static_cast<SizeValueType>(nk) * nb, 0);
+    m_SpanHi.assign(static_cast<SizeValueType>(nk) * nb, 0);
+    for (long jb = 0; jb < nb; ++jb)
+    {
+      for (long ks = 0; ks < nk; ++ks)
+      {
+        const unsigned char * m = m_Mask.data() + jb * st[b] + ks * st[k];
+        long                  lo = na, hi = 0;
+        for (long ja = 0; ja < na; ++ja)
+        {
+          if (m[ja * st[a]])
+          {
+            lo = std::min(lo, ja);
+            hi = ja + 1;
+          }
+        }
+        m_SpanLo[ks + nk * jb] = static_cast<int>(std::min(lo, hi));
+        m_SpanHi[ks + nk * jb] = static_cast<int>(hi);
+      }
+    }
+  }
   if (!m_Threader)
   {
     m_Threader = MultiThreaderBase::New();
@@ -585,19 +653,26 @@ UltrasoundSimulationKernel::Resample(const TransformType * transform)
       if (linear)
       {
         // Row start in double, then the row in float (exact enough: |error| << 1e-3 voxel).
-        double cs[3];
-        for (int i = 0; i < 3; ++i)
-        {
-          cs[i] = c0[i] + cm[3 * i + 1] * i1 + cm[3 * i + 2] * i2;
-        }
+        // Everything the loop reads is a local (the byte stores to the
+        // overlap flags could alias the captured variables and force reloads).
+        const double    cs0 = c0[0] + cm[1] * i1 + cm[2] * i2;
+        const double    cs1 = c0[1] + cm[4] * i1 + cm[5] * i2;
+        const double    cs2 = c0[2] + cm[7] * i1 + cm[8] * i2;
+        const double    dx = cm[0], dy = cm[3], dz = cm[6];
+        const float     lhi[3] = { chi[0], chi[1], chi[2] };
+        const long      lcell[3] = { ccell[0], ccell[1], ccell[2] };
+        const long      lst[3] = { cst[0], cst[1], cst[2] };
+        const float *   lct = ct;
+        float *         lhu = hu + base;
+        unsigned char * lov = ov + base;
         for (long i0 = lo; i0 < hi; ++i0)
         {
           bool        inside;
-          const float x = static_cast<float>(cs[0] + cm[0] * i0);
-          const float y = static_cast<float>(cs[1] + cm[3] * i0);
-          const float z = static_cast<float>(cs[2] + cm[6] * i0);
-          hu[base + i0] = SampleTrilinear(ct, chi, ccell, cst, x, y, z, inside);
-          ov[base + i0] = inside ? 1 : 0;
+          const float x = static_cast<float>(cs0 + dx * i0);
+          const float y = static_cast<float>(cs1 + dy * i0);
+          const float z = static_cast<float>(cs2 + dz * i0);
+          lhu[i0] = SampleTrilinear(lct, lhi, lcell, lst, x, y, z, inside);
+          lov[i0] = inside ? 1 : 0;
         }
       }
       else
@@ -714,6 +789,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
   const auto            org = m_Origin;
   const auto            apex = m_Probe.Apex;
   const unsigned char * mask = m_Mask.data();
+  const unsigned char * interior = m_Interior.data();
   const bool            wantMoments = ultrasound && moments;
   if (wantMoments)
   {
@@ -723,6 +799,8 @@ UltrasoundSimulationKernel::March(const float *         hu,
   // Float constants of the hot loop.
   const float Gf[9] = { float(G[0]), float(G[1]), float(G[2]), float(G[3]), float(G[4]),
                         float(G[5]), float(G[6]), float(G[7]), float(G[8]) };
+  const bool  diagonalG = Gf[1] == 0.0f && Gf[2] == 0.0f && Gf[3] == 0.0f && Gf[5] == 0.0f && Gf[6] == 0.0f &&
+                         Gf[7] == 0.0f;
   const float tau2f = static_cast<float>(tau2);
   const float muOff = static_cast<float>(muOffset);
   // Upstream weights of a linear probe (constant lateral offset in the previous slice).
@@ -733,15 +811,49 @@ UltrasoundSimulationKernel::March(const float *         hu,
   // One row (fixed jb) of slice ks: upstream values from Iprev/Oprev, results to Icur/Ocur
   // (the same arrays for scan lines along a grid axis, which are independent).
   // `aligned`: the upstream voxel is the same (ja, jb) of the previous slice.
-  auto processRow = [&](long          ks,
+  // Compile-time sweep axis K, `Aligned`, `Fan` and `Outputs` (any output
+  // image requested): the voxel loop indexes fixed axes and keeps its values
+  // in registers.
+  auto processRow = [&](auto          K,
+                        auto          Aligned,
+                        auto          Fan,
+                        auto          Outputs,
+                        long          ks,
                         bool          firstSlice,
                         long          jb,
                         const float * Iprev,
                         const float * Oprev,
                         float *       Icur,
                         float *       Ocur,
-                        LC2Moments &  local,
-                        bool          aligned) {
+                        LC2Moments &  localOut) {
+    // Locals for everything the voxel loop reads: captured by reference, the
+    // values would be reloaded after every store through a float or byte
+    // pointer (which may alias them); the moments too stay in registers.
+    LC2Moments            local = localOut;
+    constexpr unsigned    rk = decltype(K)::value;
+    constexpr unsigned    ra = (rk == 0) ? 1 : 0;
+    constexpr unsigned    rb = (rk == 2) ? 1 : 2;
+    constexpr bool        aligned = decltype(Aligned)::value;
+    constexpr bool        outputs = decltype(Outputs)::value;
+    const long            lSt[3] = { st[0], st[1], st[2] };
+    const long            lNa = na, lNb = nb, lNk = nk;
+    constexpr bool        lFan = decltype(Fan)::value;
+    const float           lGf[9] = { Gf[0], Gf[1], Gf[2], Gf[3], Gf[4], Gf[5], Gf[6], Gf[7], Gf[8] };
+    const float           lTau2 = tau2f, lMuOff = muOff, lLogA = logA, lLogNorm = logNorm;
+    const float           lPScale = pScale, lPOffset = pOffset;
+    const float *         lHu = hu;
+    const unsigned char * lOv = ov;
+    const unsigned char * lMask = mask;
+    const unsigned char * lInterior = interior;
+    float *               lReflection = outputs ? reflection : nullptr;
+    float *               lMapped = outputs ? mapped : nullptr;
+    unsigned char *       lLabel = outputs ? label : nullptr;
+    const float *         lUltrasound = ultrasound;
+    const bool            lWantMoments = wantMoments;
+    const long            lLinA0 = linA0, lLinB0 = linB0;
+    const float           lLinWa = linWa, lLinWb = linWb;
+    const bool            lDiagonalG = diagonalG;
+    const float           lBeam[3] = { static_cast<float>(beam[0]), static_cast<float>(beam[1]), static_cast<float>(beam[2]) };
     // Bilinear upstream sample at lateral position (a0 + wa, b0 + wb); outside the grid = fresh beam.
     auto upstream = [&](long a0, float wa, long b0, float wb, float & I, float & O) {
       float sI = 0.0f, sO = 0.0f;
@@ -757,14 +869,14 @@ UltrasoundSimulationKernel::March(const float *         hu,
           if (w == 0.0f)
             continue;
           const long aa = a0 + ea;
-          if (aa < 0 || aa >= na || bb < 0 || bb >= nb)
+          if (aa < 0 || aa >= lNa || bb < 0 || bb >= lNb)
           {
             sI += w;
           }
           else
           {
-            sI += w * Iprev[aa + na * bb];
-            sO += w * Oprev[aa + na * bb];
+            sI += w * Iprev[aa + lNa * bb];
+            sO += w * Oprev[aa + lNa * bb];
           }
         }
       }
@@ -772,28 +884,39 @@ UltrasoundSimulationKernel::March(const float *         hu,
       O = sO;
     };
     long idx[3];
-    idx[k] = ks;
-    idx[b] = jb;
-    idx[a] = 0;
-    const long base = idx[0] + st[1] * idx[1] + st[2] * idx[2];
-    const long sa = st[a];
+    idx[rk] = ks;
+    idx[rb] = jb;
+    idx[ra] = 0;
+    const long base = idx[0] + lSt[1] * idx[1] + lSt[2] * idx[2];
+    const long sa = lSt[ra];
     // Neighbours along k and b that exist in the grid (whether they are in the mask is checked per voxel).
-    const long kMinus0 = ks > 0 ? st[k] : 0, kPlus0 = ks < nk - 1 ? st[k] : 0;
-    const long bMinus0 = jb > 0 ? st[b] : 0, bPlus0 = jb < nb - 1 ? st[b] : 0;
-    for (long ja = 0; ja < na; ++ja)
+    const long kMinus0 = ks > 0 ? lSt[rk] : 0, kPlus0 = ks < lNk - 1 ? lSt[rk] : 0;
+    const long bMinus0 = jb > 0 ? lSt[rb] : 0, bPlus0 = jb < lNb - 1 ? lSt[rb] : 0;
+    // Outside the mask: a fresh beam, empty outputs.
+    auto outside = [&](long ja0, long ja1) {
+      std::fill(Icur + ja0 + lNa * jb, Icur + ja1 + lNa * jb, 1.0f);
+      std::fill(Ocur + ja0 + lNa * jb, Ocur + ja1 + lNa * jb, 0.0f);
+      for (long ja = ja0; ja < ja1 && (lReflection || lMapped || lLabel); ++ja)
+      {
+        const long v = base + ja * sa;
+        if (lReflection)
+          lReflection[v] = 0.0f;
+        if (lMapped)
+          lMapped[v] = 0.0f;
+        if (lLabel)
+          lLabel[v] = UltrasoundOutside;
+      }
+    };
+    const long spanLo = m_SpanLo[ks + lNk * jb], spanHi = m_SpanHi[ks + lNk * jb];
+    outside(0, spanLo);
+    outside(spanHi, lNa);
+    for (long ja = spanLo; ja < spanHi; ++ja)
     {
       const long v = base + ja * sa;
-      const long li = ja + na * jb;
-      if (!mask[v])
+      const long li = ja + lNa * jb;
+      if (!lMask[v])
       {
-        Icur[li] = 1.0f;
-        Ocur[li] = 0.0f;
-        if (reflection)
-          reflection[v] = 0.0f;
-        if (mapped)
-          mapped[v] = 0.0f;
-        if (label)
-          label[v] = UltrasoundOutside;
+        outside(ja, ja + 1);
         continue;
       }
       // Beam direction here (physical) and the beam arriving from upstream.
@@ -808,9 +931,9 @@ UltrasoundSimulationKernel::March(const float *         hu,
         Iup = Iprev[li];
         Oup = Oprev[li];
       }
-      if (fan)
+      if (lFan)
       {
-        idx[a] = ja;
+        idx[ra] = ja;
         double x[3], dphys[3];
         for (int r = 0; r < 3; ++r)
         {
@@ -829,10 +952,10 @@ UltrasoundSimulationKernel::March(const float *         hu,
         {
           double dI[3];
           Mat3Vec(Minv, dphys, dI);
-          const double dk = dI[k] * m_SweepSign;
+          const double dk = dI[rk] * m_SweepSign;
           if (dk > 1e-6)
           {
-            const double ua = ja - dI[a] / dk, ub = jb - dI[b] / dk;
+            const double ua = ja - dI[ra] / dk, ub = jb - dI[rb] / dk;
             const double fa = std::floor(ua), fb = std::floor(ub);
             upstream(static_cast<long>(fa),
                      static_cast<float>(ua - fa),
@@ -850,89 +973,104 @@ UltrasoundSimulationKernel::March(const float *         hu,
       }
       else
       {
-        d0 = static_cast<float>(beam[0]);
-        d1 = static_cast<float>(beam[1]);
-        d2 = static_cast<float>(beam[2]);
+        d0 = lBeam[0];
+        d1 = lBeam[1];
+        d2 = lBeam[2];
         if (!firstSlice && !aligned)
         {
-          upstream(ja + linA0, linWa, jb + linB0, linWb, Iup, Oup);
+          upstream(ja + lLinA0, lLinWa, jb + lLinB0, lLinWb, Iup, Oup);
         }
       }
 
-      const float huv = hu[v];
-      // Index-space gradient: central differences over neighbours inside the field of
-      // view (mask), one-sided where a neighbour is outside it or outside the grid, so
-      // that what lies outside the field of view (air above the skin, say) never makes
-      // an interface.
-      auto diff = [&](long minus, long plus) {
-        minus = (minus && mask[v - minus]) ? minus : 0;
-        plus = (plus && mask[v + plus]) ? plus : 0;
-        const float scale = (minus && plus) ? 0.5f : ((minus || plus) ? 1.0f : 0.0f);
-        return (hu[v + plus] - hu[v - minus]) * scale;
-      };
-      float gI[3];
-      gI[a] = diff(ja > 0 ? sa : 0, ja < na - 1 ? sa : 0);
-      gI[b] = diff(bMinus0, bPlus0);
-      gI[k] = diff(kMinus0, kPlus0);
-      const float g0 = Gf[0] * gI[0] + Gf[1] * gI[1] + Gf[2] * gI[2];
-      const float g1 = Gf[3] * gI[0] + Gf[4] * gI[1] + Gf[5] * gI[2];
-      const float g2c = Gf[6] * gI[0] + Gf[7] * gI[1] + Gf[8] * gI[2];
-      const float g2 = g0 * g0 + g1 * g1 + g2c * g2c;
-      const float mu = std::max(1.0f, huv + muOff);
-      // Where along the scan line a steep edge is a bone interface: on its bone
-      // side, i.e. where the second difference along the line is <= 0 (at or
-      // past the edge's midpoint). Central differences exceed tau one voxel
-      // before a step already (in the soft tissue); the bright surface of a
-      // real (and of the phantom's) ultrasound lies at the bone's first voxel.
-      // A voxel that would transmit nothing ((|g| / 2 mu)^2 >= 1) reflects
-      // fully wherever it lies.
-      auto onBoneSide = [&]() {
-        const long  up = (kMinus0 && mask[v - kMinus0]) ? kMinus0 : 0;
-        const long  down = (kPlus0 && mask[v + kPlus0]) ? kPlus0 : 0;
-        const float h0 = hu[v - up], h1 = hu[v + down];
-        return h0 + h1 <= 2.0f * huv;
-      };
+      const float   huv = lHu[v];
       float         R = 0.0f, I = 0.0f, O = 0.0f;
       unsigned char cls;
       if (Oup >= 0.5f || !(Iup > 1e-6f))
       {
+        // Occluded: nothing of the gradient is needed.
         cls = UltrasoundOccluded;
-        O = 1.0f;
-      }
-      else if (g2 >= tau2f && (g2 * 0.25f >= mu * mu || onBoneSide()))
-      {
-        cls = UltrasoundBoneInterface;
-        R = Iup;
         O = 1.0f;
       }
       else
       {
-        cls = UltrasoundNormal;
-        const float inv4mu2 = 0.25f / (mu * mu);
-        const float q = g2 * inv4mu2; // (|g| / 2 mu)^2
-        const float dg = d0 * g0 + d1 * g1 + d2 * g2c;
-        if (dg > 0.0f)
+        // Index-space gradient: central differences over neighbours inside the field of
+        // view (mask), one-sided where a neighbour is outside it or outside the grid, so
+        // that what lies outside the field of view (air above the skin, say) never makes
+        // an interface.
+        auto diff = [&](long minus, long plus) {
+          minus = (minus && lMask[v - minus]) ? minus : 0;
+          plus = (plus && lMask[v + plus]) ? plus : 0;
+          const float scale = (minus && plus) ? 0.5f : ((minus || plus) ? 1.0f : 0.0f);
+          return (lHu[v + plus] - lHu[v - minus]) * scale;
+        };
+        float gI[3];
+        if (lInterior[v])
         {
-          R = Iup * std::min(1.0f, dg * std::sqrt(g2) * inv4mu2);
+          // All six neighbours in the grid and the mask: plain central differences.
+          gI[ra] = (lHu[v + sa] - lHu[v - sa]) * 0.5f;
+          gI[rb] = (lHu[v + lSt[rb]] - lHu[v - lSt[rb]]) * 0.5f;
+          gI[rk] = (lHu[v + lSt[rk]] - lHu[v - lSt[rk]]) * 0.5f;
         }
-        I = Iup * std::min(1.0f, std::max(0.0f, 1.0f - q));
+        else
+        {
+          gI[ra] = diff(ja > 0 ? sa : 0, ja < lNa - 1 ? sa : 0);
+          gI[rb] = diff(bMinus0, bPlus0);
+          gI[rk] = diff(kMinus0, kPlus0);
+        }
+        // Physical gradient (a diagonal matrix, an axis-aligned grid, skips the zero terms: same values).
+        const float g0 = lDiagonalG ? lGf[0] * gI[0] : lGf[0] * gI[0] + lGf[1] * gI[1] + lGf[2] * gI[2];
+        const float g1 = lDiagonalG ? lGf[4] * gI[1] : lGf[3] * gI[0] + lGf[4] * gI[1] + lGf[5] * gI[2];
+        const float g2c = lDiagonalG ? lGf[8] * gI[2] : lGf[6] * gI[0] + lGf[7] * gI[1] + lGf[8] * gI[2];
+        const float g2 = g0 * g0 + g1 * g1 + g2c * g2c;
+        const float mu = std::max(1.0f, huv + lMuOff);
+        // Where along the scan line a steep edge is a bone interface: on its bone
+        // side, i.e. where the second difference along the line is <= 0 (at or
+        // past the edge's midpoint). Central differences exceed tau one voxel
+        // before a step already (in the soft tissue); the bright surface of a
+        // real (and of the phantom's) ultrasound lies at the bone's first voxel.
+        // A voxel that would transmit nothing ((|g| / 2 mu)^2 >= 1) reflects
+        // fully wherever it lies.
+        auto onBoneSide = [&]() {
+          const long  up = (kMinus0 && lMask[v - kMinus0]) ? kMinus0 : 0;
+          const long  down = (kPlus0 && lMask[v + kPlus0]) ? kPlus0 : 0;
+          const float h0 = lHu[v - up], h1 = lHu[v + down];
+          return h0 + h1 <= 2.0f * huv;
+        };
+        if (g2 >= lTau2 && (g2 * 0.25f >= mu * mu || onBoneSide()))
+        {
+          cls = UltrasoundBoneInterface;
+          R = Iup;
+          O = 1.0f;
+        }
+        else
+        {
+          cls = UltrasoundNormal;
+          const float inv4mu2 = 0.25f / (mu * mu);
+          const float q = g2 * inv4mu2; // (|g| / 2 mu)^2
+          const float dg = d0 * g0 + d1 * g1 + d2 * g2c;
+          if (dg > 0.0f)
+          {
+            R = Iup * std::min(1.0f, dg * std::sqrt(g2) * inv4mu2);
+          }
+          I = Iup * std::min(1.0f, std::max(0.0f, 1.0f - q));
+        }
       }
       Icur[li] = I;
       Ocur[li] = O;
       // log(1 + a R) / log(1 + a): a short series where a R is small (|error| < 3e-9).
-      const float x = logA * R;
-      const float Rl = (x < 0.01f ? x * (1.0f - x * (0.5f - x * (1.0f / 3.0f))) : std::log1p(x)) * logNorm;
-      const float p = pScale * huv + pOffset;
-      const bool  overlap = ov[v] != 0;
-      if (reflection)
-        reflection[v] = Rl;
-      if (mapped)
-        mapped[v] = p;
-      if (label)
-        label[v] = overlap ? cls : static_cast<unsigned char>(UltrasoundOutside);
-      if (wantMoments && overlap)
+      const float x = lLogA * R;
+      const float Rl = (x < 0.01f ? x * (1.0f - x * (0.5f - x * (1.0f / 3.0f))) : std::log1p(x)) * lLogNorm;
+      const float p = lPScale * huv + lPOffset;
+      const bool  overlap = lOv[v] != 0;
+      if (lReflection)
+        lReflection[v] = Rl;
+      if (lMapped)
+        lMapped[v] = p;
+      if (lLabel)
+        lLabel[v] = overlap ? cls : static_cast<unsigned char>(UltrasoundOutside);
+      if (lWantMoments && overlap)
       {
-        const double u = ultrasound[v];
+        const double u = lUltrasound[v];
         if (cls == UltrasoundNormal)
           local.AddFit(p, Rl, u);
         else if (cls == UltrasoundOccluded)
@@ -941,6 +1079,31 @@ UltrasoundSimulationKernel::March(const float *         hu,
           local.AddBone(u);
       }
     }
+    localOut = local;
+  };
+
+  // processRow for the run-time sweep axis, probe and outputs.
+  const bool anyOutput = reflection || mapped || label;
+  auto       runRow = [&](auto aligned, long ks, bool firstSlice, long jb, const float * Iprev, const float * Oprev,
+                    float * Icur, float * Ocur, LC2Moments & local) {
+    auto withAxis = [&](auto K) {
+      auto withFan = [&](auto F) {
+        if (anyOutput)
+          processRow(K, aligned, F, std::true_type(), ks, firstSlice, jb, Iprev, Oprev, Icur, Ocur, local);
+        else
+          processRow(K, aligned, F, std::false_type(), ks, firstSlice, jb, Iprev, Oprev, Icur, Ocur, local);
+      };
+      if (fan)
+        withFan(std::true_type());
+      else
+        withFan(std::false_type());
+    };
+    if (k == 0)
+      withAxis(std::integral_constant<unsigned, 0>());
+    else if (k == 1)
+      withAxis(std::integral_constant<unsigned, 1>());
+    else
+      withAxis(std::integral_constant<unsigned, 2>());
   };
 
   const bool independentLines = !fan && std::abs(linDa) < 1e-12 && std::abs(linDb) < 1e-12;
@@ -960,7 +1123,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
         for (long s = 0; s < nk; ++s)
         {
           const long ks = m_SweepSign > 0 ? s : nk - 1 - s;
-          processRow(ks, s == 0, jb, I, O, I, O, local, true);
+          runRow(std::true_type(), ks, s == 0, jb, I, O, I, O, local);
         }
         if (wantMoments)
         {
@@ -985,7 +1148,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
         [&](SizeValueType jbu) {
           const long jb = static_cast<long>(jbu);
           LC2Moments local;
-          processRow(ks, s == 0, jb, Iprev, Oprev, Icur, Ocur, local, false);
+          runRow(std::false_type(), ks, s == 0, jb, Iprev, Oprev, Icur, Ocur, local);
           if (wantMoments)
           {
             m_RowMoments[jb] += local;
