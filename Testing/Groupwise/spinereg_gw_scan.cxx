@@ -7,8 +7,8 @@
 // spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--gel HU]: LC2 of the
 // recomposed CT at the case's global (rigid) pose and at its true
 // per-vertebra poses, on evaluation grids 1, 2 and 4 times coarser than the
-// ultrasound, and the rigid LC2Metric at the global pose (the whole CT, no
-// compositing) for comparison (diagnosis: where the groupwise similarity's
+// ultrasound, the rigid LC2Metric at the global pose (the whole CT, no
+// compositing) for comparison, and the biomechanical energy E of the true poses (diagnosis: where the groupwise similarity's
 // optimum lies on a phantom case). --margin: box margin (default 3 mm);
 // --fill: a fixed fill value instead of the automatic one; --smooth: coarse
 // grids sample a CT smoothed by F (s - 1) ultrasound voxels (as the
@@ -16,10 +16,13 @@
 // tissue stays at the global pose, each block carries only its vertebra;
 // --result DIR: also LC2 at a groupwise result (DIR/vertebra_<label>.tfm), and
 // DIR/rigid.tfm as the background of every groupwise value (as the registration);
+// --line (with --result): LC2 along the straight parameter path from the true
+// poses to the result's, all blocks together and each block alone;
 // --scan: at shrink 2 (--scan-shrink S), 1D scans through the truth of every block parameter and
 // of the background pose; --patch R: patch-wise groupwise LC2 with radius R;
 // --gel HU: CT voxels below -500 HU set to HU (as the registration's coupling
 // gel; this tool replaces all air, the registration only the outside air).
+#include "itkBiomechanicalConstraintTerm.h"
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
@@ -40,7 +43,7 @@ main(int argc, char * argv[])
   if (argc < 2)
   {
     std::cerr << "usage: spinereg_gw_scan CASE_DIR [--margin MM] [--fill HU] [--smooth F] [--background] [--result "
-                 "DIR] [--scan] [--scan-shrink S] [--gel HU] [--patch R]"
+                 "DIR [--line]] [--scan] [--scan-shrink S] [--gel HU] [--patch R]"
               << std::endl;
     return 2;
   }
@@ -48,7 +51,7 @@ main(int argc, char * argv[])
   {
     const std::string dir = argv[1];
     double            margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30, scanShrink = 2, patch = 0;
-    bool              fixedFill = false, background = false, paramScan = false;
+    bool              fixedFill = false, background = false, paramScan = false, line = false;
     std::string       resultDir;
     for (int i = 2; i < argc; ++i)
     {
@@ -61,6 +64,11 @@ main(int argc, char * argv[])
       if (k == "--scan")
       {
         paramScan = true;
+        continue;
+      }
+      if (k == "--line")
+      {
+        line = true;
         continue;
       }
       if (i + 1 >= argc)
@@ -187,6 +195,35 @@ main(int argc, char * argv[])
       }
       p->SetBlocks(ls, ts);
       const double atTruth = -m->GetValue();
+      if (shrink == 1u)
+      {
+        // The biomechanical energy of the true poses (CT rest pose, default
+        // stiffness): BCLC2 = LC2 - sigma E pays sigma E for the truth.
+        auto term = itk::BiomechanicalConstraintTerm::New();
+        term->SetParameterization(p);
+        std::vector<itk::BiomechanicalConstraintTerm::PointType> centers;
+        for (const auto & info : infos)
+        {
+          centers.push_back(info.Centroid);
+        }
+        term->SetCenters(centers);
+        term->Initialize();
+        std::cout << "biomechanical energy E at the true per-vertebra poses " << term->GetValue() << std::endl;
+        // What a perfect rigid result (the global pose) leaves per vertebra.
+        std::cout << "TRE of the global pose per vertebra (mm):";
+        for (const auto & info : infos)
+        {
+          const auto *  t = truth.Vertebrae.at(info.Label).GetPointer();
+          auto          inv = InvertRigid(t);
+          PointListType world;
+          for (const auto & c : info.Corners)
+          {
+            world.push_back(inv->TransformPoint(c));
+          }
+          std::cout << " " << VertebraName(info.Label) << " " << ComputeTargetRegistrationError(truth.Global, t, world);
+        }
+        std::cout << std::endl;
+      }
       std::cout << "shrink " << shrink << ": LC2 at the global pose " << atRigid << ", at the true per-vertebra poses "
                 << atTruth << " (alpha " << m->GetLastResult().Alpha << ", beta " << m->GetLastResult().Beta << ", N "
                 << m->GetLastResult().NumberOfVoxels << "); rigid LC2Metric at the global pose " << rigidLC2
@@ -243,10 +280,38 @@ main(int argc, char * argv[])
         {
           rt.push_back(ToRigidTransform(r->GetTransform(b), p->GetTransform(p->GetBlockOfLabel(ls[b]))->GetCenter()));
         }
+        const auto truthParams = p->GetParameters();
         p->SetBlocks(ls, rt);
         const double atResult = -m->GetValue();
         std::cout << "  at the result's per-vertebra poses " << atResult << " (background: " << resultDir
                   << "/rigid.tfm)" << std::endl;
+        if (line)
+        {
+          // The straight parameter path truth -> result: all blocks together,
+          // then each block alone (the others at the truth).
+          const auto                resultParams = p->GetParameters();
+          const std::vector<double> ws{ 0.0, 0.25, 0.5, 0.75, 1.0 };
+          for (int b = -1; b < static_cast<int>(p->GetNumberOfBlocks()); ++b)
+          {
+            std::cout << "  line truth->result, "
+                      << (b < 0 ? std::string("all blocks") : "vertebra " + std::to_string(p->GetLabel(b))) << ":";
+            for (double w : ws)
+            {
+              auto x = truthParams;
+              for (unsigned q = 0; q < x.GetSize(); ++q)
+              {
+                if (b < 0 || static_cast<int>(q / 6) == b)
+                {
+                  x[q] = (1.0 - w) * truthParams[q] + w * resultParams[q];
+                }
+              }
+              p->SetParameters(x);
+              std::cout << " " << w << ":" << -m->GetValue();
+            }
+            std::cout << std::endl;
+          }
+          p->SetParameters(resultParams);
+        }
       }
     }
   }
