@@ -21,7 +21,9 @@ RunRegisterUSGroupwise(const Arguments & a);
  * with per-vertebra perturbations (or a curvature change); per start, rigid
  * alone and groupwise for sigma = 0, 0.5, 1, 2 from the same rigid result;
  * per-vertebra TRE mean/std, overall, success rate (every vertebra < 3 mm),
- * time. */
+ * time. --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
+ * change the rows' settings (defaults: the library's, the levels' shrink
+ * factors from the ultrasound's spacing, ShrinkFactorsForSpacing). */
 int
 RunEvaluateGroupwise(const Arguments & a);
 } // namespace spinereg

@@ -54,6 +54,57 @@ defaultGroupwiseOptions(unsigned threads, unsigned seed, double sigma)
   return o;
 }
 
+/** A comma-separated list of numbers (at least one), each in [lo, hi]. */
+std::vector<double>
+numberList(const Arguments & a, const std::string & name, const std::string & fallback, double lo, double hi)
+{
+  const std::string   text = a.Get(name, fallback);
+  std::vector<double> out;
+  std::stringstream   in(text);
+  std::string         tok;
+  while (std::getline(in, tok, ','))
+  {
+    const double v = ParseDouble(tok, "--" + name);
+    if (!(v >= lo && v <= hi))
+    {
+      throw UsageError("--" + name + " takes numbers in [" + FormatNumber(lo, 6) + ", " + FormatNumber(hi, 6) +
+                       "]; got \"" + text + "\"");
+    }
+    out.push_back(v);
+  }
+  if (out.empty())
+  {
+    throw UsageError("--" + name + " needs at least one number");
+  }
+  return out;
+}
+
+std::vector<unsigned int>
+unsignedList(const Arguments & a, const std::string & name, const std::string & fallback, double lo, double hi)
+{
+  std::vector<unsigned int> out;
+  for (double v : numberList(a, name, fallback, lo, hi))
+  {
+    if (v != std::floor(v))
+    {
+      throw UsageError("--" + name + " takes whole numbers; got " + FormatNumber(v, 6));
+    }
+    out.push_back(static_cast<unsigned int>(v));
+  }
+  return out;
+}
+
+std::string
+joinList(const std::vector<unsigned int> & v)
+{
+  std::string s;
+  for (auto x : v)
+  {
+    s += (s.empty() ? "" : ",") + std::to_string(x);
+  }
+  return s;
+}
+
 } // namespace
 
 int
@@ -143,7 +194,21 @@ RunEvaluateGroupwise(const Arguments & a)
   auto           c = LoadEvaluationCase(dir);
   auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
-  const auto  beam = ReadCaseBeamDirection(dir);
+  const auto beam = ReadCaseBeamDirection(dir);
+  // The rows' settings (defaults: the library's, the levels from the ultrasound's spacing).
+  const UltrasoundGroupwiseRegistrationOptions defaults;
+  const std::vector<double>                    sigmas = numberList(a, "sigmas", "0,0.5,1,2", 0.0, 1000.0);
+  const std::vector<unsigned int>              rigidShrinks =
+    unsignedList(a, "rigid-shrink", joinList(ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us)), 1, 16);
+  const std::vector<unsigned int> shrinks =
+    unsignedList(a, "gw-shrink", joinList(ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)), 1, 16);
+  const std::vector<unsigned int> budgets =
+    unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
+  const long patch = a.GetInt("patch", 0);
+  if (patch < 0 || patch > 20)
+  {
+    throw UsageError("--patch must be in [0, 20] (0: global LC2)");
+  }
   std::string caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
@@ -183,10 +248,9 @@ RunEvaluateGroupwise(const Arguments & a)
   const UltrasoundGroupwiseRegistrationOptions gelOptions;
   const auto gelCT = ReplaceOutsideAirWithCouplingGel(c.CT, gelOptions.AirThresholdHU, gelOptions.CouplingGelHU);
 
-  const std::vector<double> sigmas = { 0.0, 0.5, 1.0, 2.0 };
-  const size_t              nv = c.Info.size();
-  const size_t              nrows = 1 + sigmas.size();
-  std::vector<std::string>  rowNames = { "rigid only" };
+  const size_t             nv = c.Info.size();
+  const size_t             nrows = 1 + sigmas.size();
+  std::vector<std::string> rowNames = { "rigid only" };
   for (double s : sigmas)
   {
     rowNames.push_back("groupwise, sigma = " + FormatNumber(s, 2));
@@ -206,6 +270,7 @@ RunEvaluateGroupwise(const Arguments & a)
     // Rigid (the shared initialisation of every groupwise row).
     auto o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
     o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
+    o.Rigid.ShrinkFactors = rigidShrinks;
     const auto rigid = RegisterUltrasoundRigid(gelCT, us, beam, c.Labels, start, o.Rigid);
     tre[0].push_back(VertebraTREs(c, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
@@ -214,6 +279,10 @@ RunEvaluateGroupwise(const Arguments & a)
       auto og = defaultGroupwiseOptions(threads, trialSeed, sigmas[s]);
       og.RigidInitialization = false;
       og.CouplingGel = false; // gelCT has it
+      og.ShrinkFactors = shrinks;
+      og.EvaluationsPerLevel = budgets;
+      og.UsePatchLC2 = patch > 0;
+      og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       const auto          r = RegisterUltrasoundGroupwise(gelCT, us, beam, c.Labels, rigid.Transform, og);
       std::vector<double> e;
       for (const auto & info : c.Info)
@@ -234,7 +303,9 @@ RunEvaluateGroupwise(const Arguments & a)
      << "Case `" << dir << "` (" << caseInfo << "); " << trials << " starts, uniform +-" << rangeMM << " mm / +-"
      << rangeDeg << " deg about the spine's centre, seed " << seed
      << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
-        "the rigid row's result; their time includes it.\n\n"
+        "the rigid row's result; their time includes it. Groupwise levels: shrink "
+     << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << ", "
+     << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2")) << ".\n\n"
      << "Initial TRE mean (std): " << FormatNumber(Mean(initialTRE), 2) << " ("
      << FormatNumber(StandardDeviation(initialTRE), 2) << ") mm.\n\n| method |";
   for (const auto & info : c.Info)
@@ -253,6 +324,10 @@ RunEvaluateGroupwise(const Arguments & a)
   j["seed"] = seed;
   j["range_mm"] = rangeMM;
   j["range_deg"] = rangeDeg;
+  j["rigid_shrink"] = rigidShrinks;
+  j["gw_shrink"] = shrinks;
+  j["gw_evaluations"] = budgets;
+  j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
   for (size_t row = 0; row < nrows; ++row)
   {

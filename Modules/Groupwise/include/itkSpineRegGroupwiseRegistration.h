@@ -30,8 +30,32 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   bool RigidInitialization{ true };
   /** Weight of the biomechanical energy: BCLC2 = LC2 - Sigma E. */
   double Sigma{ 1.0 };
-  /** Evaluation-grid shrink factors of the groupwise levels, coarse to fine. */
+  /** Evaluation-grid shrink factors of the groupwise levels, coarse to fine;
+   * empty: ShrinkFactorsForSpacing(LevelSpacingMM, the ultrasound). */
   std::vector<unsigned int> ShrinkFactors{ 2 };
+  /** Evaluation-grid spacing (mm) of the groupwise levels, coarse to fine,
+   * used when ShrinkFactors is empty (off by default). On the small phantom
+   * (1.6 mm ultrasound) shrink 2 (3.2 mm) scores the global pose above the
+   * true per-vertebra poses (blocks through the gel CT, gw_small_p5 0.2449
+   * against 0.2444, gw_small_curved 0.282 against 0.254) and shrink 1 the
+   * truth above it (0.130 against 0.118; 0.147 against 0.135;
+   * spinereg_gw_scan --background --gel 0 --smooth 0), but registering at
+   * shrink 1 (a 1.6 mm grid) did not help: gw_small_curved, 4 starts, 1500
+   * evaluations, mean TRE sigma = 0 9.45 mm (shrink 2: 8.11), sigma = 1
+   * 6.35 mm (7.35), 0/4 successes either way, at about 5 times the
+   * groupwise time. */
+  std::vector<double> LevelSpacingMM;
+  /** Evaluation-grid spacing (mm) of the rigid step's levels, coarse to
+   * fine: when non-empty (clear it to use Rigid.ShrinkFactors as given),
+   * Rigid.ShrinkFactors becomes ShrinkFactorsForSpacing(this, the
+   * ultrasound). RegisterUltrasoundRigid's {4, 2} were chosen on the full
+   * phantom (0.8 mm ultrasound: 3.2 and 1.6 mm grids, unchanged here); on the
+   * small phantom (1.6 mm) they made a 6.4 mm first grid with a false optimum:
+   * 6 protocol starts of gw_small_p5 ended at 31.9 (0.4) mm mean TRE with
+   * {4, 2}, at 8.0 (0.4) mm with {2, 1} (the global pose, a perfect rigid
+   * result, leaves 8.8 / 6.0 / 8.6 mm there); gw_small_curved 35.6 (5.7) mm
+   * on 6 starts with {4, 2}, 5.9 (3.0) mm on 4 with {2, 1}. */
+  std::vector<double> RigidLevelSpacingMM{ 3.2, 1.6 };
   /** CMA-ES evaluation budget per level (the last value repeats). */
   std::vector<unsigned int> EvaluationsPerLevel{ 3000 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
@@ -126,6 +150,15 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
 };
 
 /* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */
+
+/** Evaluation-grid shrink factors that give grids of about the given spacings
+ * on an ultrasound volume: max(1, round(mm / s)) per level, s = the smallest
+ * ultrasound spacing. Throws for a null volume, an empty list or a spacing
+ * that is not finite and positive.
+ * \param spacingMM grid spacing per level (mm), coarse to fine
+ * \param us the ultrasound volume (its spacing) */
+SpineRegGroupwise_EXPORT std::vector<unsigned int>
+                         ShrinkFactorsForSpacing(const std::vector<double> & spacingMM, const UltrasoundImageType * us);
 
 /** Groupwise ultrasound-to-CT registration with the biomechanical constraint
  * (Gill 2009): a rigid LC2 registration (RegisterUltrasoundRigid) from

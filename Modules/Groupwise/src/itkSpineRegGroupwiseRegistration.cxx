@@ -23,6 +23,35 @@ namespace itk
 {
 namespace spinereg
 {
+std::vector<unsigned int>
+ShrinkFactorsForSpacing(const std::vector<double> & spacingMM, const UltrasoundImageType * us)
+{
+  if (!us)
+  {
+    itkGenericExceptionMacro(<< "ShrinkFactorsForSpacing: no ultrasound volume");
+  }
+  if (spacingMM.empty())
+  {
+    itkGenericExceptionMacro(<< "ShrinkFactorsForSpacing: no level spacing");
+  }
+  const auto   sp = us->GetSpacing();
+  const double s = std::min({ sp[0], sp[1], sp[2] });
+  if (!(s > 0.0) || !std::isfinite(s))
+  {
+    itkGenericExceptionMacro(<< "ShrinkFactorsForSpacing: the ultrasound spacing must be positive");
+  }
+  std::vector<unsigned int> out;
+  for (double mm : spacingMM)
+  {
+    if (!(mm > 0.0) || !std::isfinite(mm))
+    {
+      itkGenericExceptionMacro(<< "ShrinkFactorsForSpacing: level spacings must be finite and positive; got " << mm);
+    }
+    out.push_back(static_cast<unsigned int>(std::max(1.0, std::round(mm / s))));
+  }
+  return out;
+}
+
 UltrasoundGroupwiseRegistrationResult
 RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                             const UltrasoundImageType *                    us,
@@ -40,9 +69,12 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   {
     itkGenericExceptionMacro(<< "groupwise registration needs the CT's vertebra label map (--labels)");
   }
-  if (options.ShrinkFactors.empty())
+  const std::vector<unsigned int> shrinkFactors = !options.ShrinkFactors.empty() || options.LevelSpacingMM.empty()
+                                                    ? options.ShrinkFactors
+                                                    : ShrinkFactorsForSpacing(options.LevelSpacingMM, us);
+  if (shrinkFactors.empty())
   {
-    itkGenericExceptionMacro(<< "groupwise registration: no resolution level");
+    itkGenericExceptionMacro(<< "groupwise registration: no resolution level (ShrinkFactors and LevelSpacingMM empty)");
   }
   if (!(options.Sigma >= 0.0) || !std::isfinite(options.Sigma))
   {
@@ -88,6 +120,10 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     ro.UseProbeGeometry = options.UseProbeGeometry;
     ro.Probe = options.Probe;
     ro.Simulation = options.Simulation;
+    if (!options.RigidLevelSpacingMM.empty())
+    {
+      ro.ShrinkFactors = ShrinkFactorsForSpacing(options.RigidLevelSpacingMM, us);
+    }
     // The gel is this function's option: applied above to the whole CT (or off).
     ro.CouplingGel = false;
     if (ro.MaximumNumberOfThreads == 0)
@@ -133,9 +169,9 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                                                               : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
   bool           allConverged = true;
   std::string    stops;
-  for (size_t level = 0; level < options.ShrinkFactors.size(); ++level)
+  for (size_t level = 0; level < shrinkFactors.size(); ++level)
   {
-    const bool finest = level + 1 == options.ShrinkFactors.size();
+    const bool finest = level + 1 == shrinkFactors.size();
     auto       lc2 = GroupwiseLC2Metric::New();
     lc2->SetFixedImage(us);
     lc2->SetMovingImage(ct);
@@ -147,7 +183,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     lc2->SetParameterization(param);
     lc2->SetProbeGeometry(probe);
     lc2->SetSimulationParameters(options.Simulation);
-    lc2->SetEvaluationShrinkFactor(options.ShrinkFactors[level]);
+    lc2->SetEvaluationShrinkFactor(shrinkFactors[level]);
     lc2->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     lc2->SetBoxMarginMM(options.BoxMarginMM);
     if (options.SoftTissueBackground)
@@ -228,7 +264,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     const bool improved = optimizer->GetBestValue() < levelStartValue;
     param->SetParameters(improved ? optimizer->GetBestPosition() : levelStart);
     std::ostringstream os;
-    os << "groupwise level " << level << " (shrink " << options.ShrinkFactors[level] << "): " << stop;
+    os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << "): " << stop;
     stops += (stops.empty() ? "" : "; ") + os.str();
     if (finest)
     {

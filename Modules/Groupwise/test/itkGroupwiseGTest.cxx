@@ -997,3 +997,27 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), nullptr, nullptr, o),
                itk::ExceptionObject);
 }
+
+TEST(GroupwiseRegistration, ShrinkFactorsForSpacingRoundTheGridSpacingToTheUltrasound)
+{
+  using itk::spinereg::ShrinkFactorsForSpacing;
+  auto                                         us = itk::spinereg::UltrasoundImageType::New();
+  itk::spinereg::UltrasoundImageType::SizeType size;
+  size.Fill(4);
+  us->SetRegions(size);
+  itk::spinereg::UltrasoundImageType::SpacingType sp;
+  sp[0] = 0.8;
+  sp[1] = 0.9;
+  sp[2] = 1.2;
+  us->SetSpacing(sp);
+  // The smallest spacing decides: the full phantom's 0.8 mm gives RegisterUltrasoundRigid's {4, 2}.
+  EXPECT_EQ(ShrinkFactorsForSpacing({ 3.2, 1.6 }, us), (std::vector<unsigned int>{ 4, 2 }));
+  sp.Fill(1.6);
+  us->SetSpacing(sp);
+  EXPECT_EQ(ShrinkFactorsForSpacing({ 3.2, 1.6 }, us), (std::vector<unsigned int>{ 2, 1 }));
+  // Rounded, never below 1.
+  EXPECT_EQ(ShrinkFactorsForSpacing({ 4.1, 0.5 }, us), (std::vector<unsigned int>{ 3, 1 }));
+  EXPECT_THROW(ShrinkFactorsForSpacing({}, us), itk::ExceptionObject);
+  EXPECT_THROW(ShrinkFactorsForSpacing({ 1.6, -1.0 }, us), itk::ExceptionObject);
+  EXPECT_THROW(ShrinkFactorsForSpacing({ 1.6 }, nullptr), itk::ExceptionObject);
+}
