@@ -735,7 +735,7 @@ AddEvaluateCommand(CommandList & commands)
       "groupwise: evaluation-grid shrink factor of each groupwise level, coarse to fine",
       false,
       false,
-      "a grid of 1.6 mm" },
+      "2" },
     { "gw-evaluations",
       "LIST",
       "groupwise: CMA-ES evaluations per groupwise level (the last repeats)",

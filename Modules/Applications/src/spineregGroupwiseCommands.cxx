@@ -201,7 +201,12 @@ RunEvaluateGroupwise(const Arguments & a)
   const std::vector<unsigned int>              rigidShrinks =
     unsignedList(a, "rigid-shrink", joinList(ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us)), 1, 16);
   const std::vector<unsigned int> shrinks =
-    unsignedList(a, "gw-shrink", joinList(ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)), 1, 16);
+    unsignedList(a,
+                 "gw-shrink",
+                 joinList(defaults.ShrinkFactors.empty() ? ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)
+                                                         : defaults.ShrinkFactors),
+                 1,
+                 16);
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
   const long patch = a.GetInt("patch", 0);

@@ -124,7 +124,13 @@ spinereg_cli_test(RegisterUSGroupwiseNegativeSigma fail ${_w}/gw_bad/rigid.tfm $
 spinereg_cli_test(RegisterUSRigidWithSigma fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
   --us ${_w}/case/us.nii.gz --beam-direction 0,-1,0 --mode rigid --sigma 1 --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateGroupwiseMissingCase fail - ${_sr} evaluate groupwise --data ${_w}/no_such_case --trials 1)
-foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma)
+# One start with the default levels (the rigid ones from the ultrasound spacing) and a token groupwise budget.
+spinereg_cli_test(EvaluateGroupwiseOneStart ok ${_w}/eval_gw.json ${_sr} evaluate groupwise --data ${_w}/case
+  --trials 1 --sigmas 0 --gw-evaluations 10 --threads 2 --json ${_w}/eval_gw.json)
+spinereg_cli_test(EvaluateGroupwiseBadSigmas fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --sigmas 0,-1)
+foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma
+    EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 
