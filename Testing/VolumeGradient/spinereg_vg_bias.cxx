@@ -122,6 +122,7 @@ main(int argc, char * argv[])
       }
       o.NumberOfThreads = threads;
       const auto    prepared = PrepareXRayCT(ct, useLabels ? labels.GetPointer() : nullptr, 0, o, false);
+      const double  fineSigmaMM = ResolveXRayStageSchedule(prepared, o).SmoothingSigmaMM.back();
       PointListType corners;
       for (const auto & li : ComputeLabelInfo(labels))
         corners.insert(corners.end(), li.Corners.begin(), li.Corners.end());
@@ -159,7 +160,7 @@ main(int argc, char * argv[])
             const unsigned shrink =
               method == XRayRegistrationMethodEnum::VGC ? 1u : static_cast<unsigned>(std::floor(o.FinePixelMM / pixel));
             metric->SetDetectorShrinkFactor(std::max(1u, shrink));
-            metric->SetXRaySmoothingSigma(o.SmoothingSigmaMM.back() / (pixel * std::max(1u, shrink)));
+            metric->SetXRaySmoothingSigma(fineSigmaMM / (pixel * std::max(1u, shrink)));
             metric->SetNumberOfWorkUnits(threads);
             for (unsigned v = 0; v < nViews; ++v)
               metric->AddView(vw[v], xr[v]);
@@ -180,7 +181,7 @@ main(int argc, char * argv[])
               arg[k] = ArgMin(xs, fs);
             }
             XRayRegistrationOptions fine = o;
-            fine.SmoothingSigmaMM = { o.SmoothingSigmaMM.back() };
+            fine.SmoothingSigmaMM = { fineSigmaMM };
             fine.InitialStep = { 0.5 };
             fine.MinimumStep = 0.02;
             auto         r = RegisterXRay(prepared, xr, vw, method, XRayOptimizerEnum::BestNeighbor, truthC, fine);

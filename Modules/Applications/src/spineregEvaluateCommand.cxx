@@ -326,12 +326,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
   // xray: the CT's gradient volume is built once for every trial.
   XRayRegistrationOptions xrayOptions;
   xrayOptions.NumberOfThreads = threads;
-  if (mode == "xray" && level == 0)
-  {
-    // the whole lumbar spine: a wider first coarse-to-fine stage (see XRayRegistrationOptions)
-    xrayOptions.SmoothingSigmaMM = { 4.0, 2.0, 0.75 };
-    xrayOptions.InitialStep = { 8.0, 4.0, 1.0 };
-  }
+  // The stage schedule is RegisterXRay's, from the registered region's size:
+  // the wide one for the whole spine, the narrow one for a vertebra.
   PreparedXRayCT xrayCT;
   PointListType  xrayTargets; // the registered vertebrae's box corners in the world
   if (mode == "xray")

@@ -84,6 +84,18 @@ public:
   itkSetMacro(MaximumNumberOfIterations, SizeValueType);
   itkGetConstMacro(MaximumNumberOfIterations, SizeValueType);
 
+  /** Pattern moves (off by default): after two successful moves in a row
+   * (positions a, then b, then x), also try x + (x - a), the direction of the
+   * last two moves (a diagonal of two parameters, or one parameter at twice
+   * the step), and while that improves keep going along it with the length
+   * doubled; one extra evaluation per attempt. A best-neighbour search that
+   * moves one parameter at a time crawls along a valley diagonal to the
+   * parameter axes; these moves follow the valley. The path stays the same
+   * for any number of threads. */
+  itkSetMacro(PatternMoves, bool);
+  itkGetConstMacro(PatternMoves, bool);
+  itkBooleanMacro(PatternMoves);
+
   /** Optional population evaluator (takes precedence over the batch evaluator). */
   itkSetObjectMacro(PopulationEvaluator, PopulationEvaluator);
   itkGetModifiableObjectMacro(PopulationEvaluator, PopulationEvaluator);
@@ -136,6 +148,7 @@ private:
   MeasureType                  m_InitialValue{ 0.0 };
   StopConditionEnum            m_StopCondition{ StopConditionEnum::NotStarted };
   bool                         m_Stop{ false };
+  bool                         m_PatternMoves{ false };
   BatchEvaluatorType           m_BatchEvaluator;
   PopulationEvaluator::Pointer m_PopulationEvaluator;
 };

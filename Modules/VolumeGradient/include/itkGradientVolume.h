@@ -38,12 +38,15 @@ public:
    * \param nonZero one byte per voxel (x fastest), non-zero where the gradient is kept.
    * \param size the volume size in voxels.
    * \param baseBlockSize edge of a level-0 cell in voxels (>= 1).
-   * \param numberOfLevels number of pyramid levels (>= 1). */
+   * \param numberOfLevels number of pyramid levels (>= 1).
+   * \param gradient optional: 3 floats per voxel (x fastest), zero where
+   * nonZero is 0; given, the occupied cells' bricks are built (see HasBricks). */
   void
   Build(const std::vector<std::uint8_t> &    nonZero,
         const std::array<SizeValueType, 3> & size,
         unsigned int                         baseBlockSize = 4,
-        unsigned int                         numberOfLevels = 4);
+        unsigned int                         numberOfLevels = 4,
+        const float *                        gradient = nullptr);
 
   /** True once Build() ran. */
   bool
@@ -59,6 +62,79 @@ public:
    * \param lower receives the lower corner (voxel index) of the empty cell. */
   unsigned int
   EmptyCellAt(const std::array<long, 3> & index, std::array<long, 3> & lower) const;
+
+  /** Chessboard distance, in level-0 cells, from the level-0 cell at `cell`
+   * (cell coordinates, not voxels) to the nearest occupied level-0 cell: 0 if
+   * that cell is occupied, at most 255 (also when no cell is occupied). Every
+   * level-0 cell whose coordinates differ from `cell` by less than the
+   * distance along each axis is empty, so a ray in an empty cell can leave the
+   * whole cube of (2 distance - 1)^3 cells centred on it in one step. */
+  unsigned int
+  EmptyDistance(const std::array<long, 3> & cell) const
+  {
+    return m_Distance[(cell[2] * m_Levels[0].Size[1] + cell[1]) * m_Levels[0].Size[0] + cell[0]];
+  }
+  /** The distances above, one byte per level-0 cell, x fastest, on a grid of
+   * GetCellGridSize() cells. */
+  const std::uint8_t *
+  GetEmptyDistanceBuffer() const
+  {
+    return m_Distance.data();
+  }
+  /** Size of the level-0 cell grid. */
+  const std::array<SizeValueType, 3> &
+  GetCellGridSize() const
+  {
+    return m_Levels[0].Size;
+  }
+
+  /** Bricks: with the gradient given to Build(), every occupied level-0 cell
+   * keeps a copy of its gradient voxels grown by one voxel on the upper side
+   * ((BaseBlockSize + 1)^3 voxels, 3 floats each, x fastest; zero outside the
+   * volume), so that a trilinear sample whose floor index lies in the cell
+   * reads one contiguous block instead of the dense volume (VGR's rays stay
+   * in cache). BrickOfCell() is the brick of a level-0 cell (linear cell
+   * index, x fastest) or -1 for an empty cell; the brick's mask has one bit
+   * per voxel v of the cell (local index, x fastest), set when one of the
+   * eight voxels v + {0, 1}^3 is non-zero, i.e. when a trilinear sample with
+   * floor index v can be non-zero. */
+  bool
+  HasBricks() const
+  {
+    return !m_BrickOfCell.empty();
+  }
+  std::int32_t
+  BrickOfCell(SizeValueType cellLinearIndex) const
+  {
+    return m_BrickOfCell[cellLinearIndex];
+  }
+  const std::int32_t *
+  GetBrickOfCellBuffer() const
+  {
+    return m_BrickOfCell.data();
+  }
+  /** Gradient voxels of brick b (3 (BaseBlockSize + 1)^3 floats). */
+  const float *
+  GetBrick(std::int32_t b) const
+  {
+    return m_BrickData.data() + static_cast<size_t>(b) * m_BrickFloats;
+  }
+  /** Non-zero trilinear cells of brick b (GetBrickMaskWords() words). */
+  const std::uint64_t *
+  GetBrickMask(std::int32_t b) const
+  {
+    return m_BrickMasks.data() + static_cast<size_t>(b) * m_BrickMaskWords;
+  }
+  unsigned int
+  GetBrickMaskWords() const
+  {
+    return m_BrickMaskWords;
+  }
+  SizeValueType
+  GetNumberOfBricks() const
+  {
+    return m_BrickFloats ? m_BrickData.size() / m_BrickFloats : 0;
+  }
 
   /** True when the level-0 cell containing the voxel is occupied.
    * \param index a voxel index inside the volume. */
@@ -90,6 +166,12 @@ private:
     std::vector<std::uint8_t>    Occupied;
   };
   std::vector<Level>           m_Levels;
+  std::vector<std::uint8_t>    m_Distance;
+  std::vector<std::int32_t>    m_BrickOfCell;
+  std::vector<float>           m_BrickData;
+  std::vector<std::uint64_t>   m_BrickMasks;
+  SizeValueType                m_BrickFloats{ 0 };
+  unsigned int                 m_BrickMaskWords{ 0 };
   std::array<SizeValueType, 3> m_VolumeSize{ { 0, 0, 0 } };
   unsigned int                 m_BaseBlockSize{ 4 };
 };

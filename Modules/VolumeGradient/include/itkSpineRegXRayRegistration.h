@@ -89,18 +89,29 @@ struct XRayRegistrationOptions
   /** Coarse-to-fine: one stage per entry, each the X-ray smoothing sigma in
    * mm on the detector; the rendered modes compare on a detector shrunk so
    * that its pixel is at most CoarsePixelMM (every stage but the last) /
-   * FinePixelMM (the last stage). */
-  std::vector<double> SmoothingSigmaMM{ 2.0, 0.75 };
+   * FinePixelMM (the last stage). Empty (the default, with InitialStep empty
+   * too) picks the schedule from the size of the registered region
+   * (ResolveXRayStageSchedule): the largest edge of the significant voxels'
+   * bounding box (PreparedXRayCT::RegionExtentMM) below WideScheduleExtentMM
+   * (one vertebra, a small object) gives SmoothingSigmaMM {2, 0.75} with
+   * InitialStep {4, 1}; at or above it (the whole lumbar spine, about 180 mm
+   * long) the wider first stage SmoothingSigmaMM {4, 2, 0.75} with
+   * InitialStep {8, 4, 1}. The wide schedule captured 18 of 20 whole-spine
+   * starts at +-10 mm / +-10 degree where the narrow one captured 15; as the
+   * schedule of a small object (the unit tests' 54 mm one) it diverged to
+   * 14-18 mm.
+   * Set both vectors (one entry per stage) to fix the schedule. */
+  std::vector<double> SmoothingSigmaMM{};
   double              CoarsePixelMM{ 4.0 };
   double              FinePixelMM{ 2.0 };
-  /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree). These
-   * defaults suit one vertebra or a small object (the unit tests' object is
-   * lost with the wide schedule below); for the whole lumbar spine (about
-   * 180 mm long) from +-10 mm / +-10 degree starts a wider first stage,
-   * SmoothingSigmaMM {4, 2, 0.75} with InitialStep {8, 4, 1}, captured 18 of
-   * 20 starts instead of 15 (`spinereg evaluate xray` uses it for the whole
-   * spine). */
-  std::vector<double> InitialStep{ 4.0, 1.0 };
+  /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree); empty =
+   * from the region's size, as SmoothingSigmaMM. */
+  std::vector<double> InitialStep{};
+  /** The region size (mm, largest bounding-box edge of the significant
+   * voxels) from which the automatic schedule is the wide one (see
+   * SmoothingSigmaMM). On the full phantom: the whole lumbar spine (L1-L5)
+   * 176 mm, L3 alone 92 mm. */
+  double WideScheduleExtentMM{ 120.0 };
   /** VGC and NVGC (whose coarse stages splat only the strongest voxels, so a
    * first-stage run is cheap): the first stage (of several) also runs from
    * the start moved by +-FirstStageStartOffset (1 = 1 mm / 1 degree) along
@@ -118,6 +129,13 @@ struct XRayRegistrationOptions
   double       FirstStageStartOffset{ 8.0 };
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
+  /** Best-neighbour search: pattern moves along the direction of the last
+   * two moves (BestNeighborOptimizerv4::PatternMoves). Measured on the full
+   * phantom: biplanar VGR from one start 2139 -> 668 evaluations (the fine
+   * stage had crawled along a valley diagonal to the parameter axes for 1861
+   * evaluations; 380 with the moves), same final value; single-view AP VGC,
+   * 10 starts, 1382 -> 766 mean evaluations, the same in-plane success. */
+  bool PatternMoves{ true };
   /** Final step (1 = 1 mm / 1 degree). */
   double MinimumStep{ 0.05 };
   /** Evaluation budget over all stages. */
@@ -152,6 +170,9 @@ struct PreparedXRayCT
   /** Centroid of the registered region (the labelled vertebra, every label,
    * or the CT's centre without labels), in CT space. */
   Point<double, 3> CentroidCT;
+  /** Largest edge (mm, CT space) of the significant voxels' bounding box:
+   * the size of the registered region that picks the automatic stage schedule. */
+  double RegionExtentMM{ 0.0 };
   /** Seconds PrepareXRayCT() took. */
   double Seconds{ 0.0 };
   /** The settings it was made with (RegisterXRay checks they match). */
@@ -175,6 +196,14 @@ PrepareXRayCT(const CTImageType *             ct,
               int                             level,
               const XRayRegistrationOptions & options = XRayRegistrationOptions(),
               bool                            keepAttenuation = true);
+
+/** The options with the coarse-to-fine schedule filled in: unchanged where
+ * SmoothingSigmaMM and InitialStep are set, else the narrow or the wide
+ * schedule by prepared.RegionExtentMM against options.WideScheduleExtentMM
+ * (see XRayRegistrationOptions::SmoothingSigmaMM). Throws when only one of
+ * the two vectors is set or their sizes differ. */
+SpineRegVolumeGradient_EXPORT XRayRegistrationOptions
+ResolveXRayStageSchedule(const PreparedXRayCT & prepared, const XRayRegistrationOptions & options);
 
 /** What RegisterXRay() reports (the `--report` JSON fields). */
 struct XRayRegistrationResult
@@ -206,6 +235,12 @@ struct XRayRegistrationResult
   std::vector<std::pair<SizeValueType, double>> History;
   /** Index into History of the first entry of each stage. */
   std::vector<SizeValueType> HistoryStageStarts;
+  /** The stage schedule used (ResolveXRayStageSchedule): X-ray smoothing
+   * sigma (mm) and initial step of each stage. */
+  std::vector<double> StageSmoothingSigmaMM;
+  std::vector<double> StageInitialStep;
+  /** PreparedXRayCT::RegionExtentMM, from which the schedule was chosen. */
+  double RegionExtentMM{ 0.0 };
 };
 
 /** Rigid 2D/3D registration of a CT (or one labelled vertebra) to one or more

@@ -130,6 +130,8 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
   this->InvokeEvent(StartEvent());
   PopulationType neighbours(2 * n, x);
   ValuesType     values;
+  // Pattern moves: the positions before the last two successful moves.
+  std::vector<ParametersType> moved;
   while (true)
   {
     if (m_Stop)
@@ -171,12 +173,43 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
     }
     if (values[best] < this->m_CurrentMetricValue)
     {
+      moved.push_back(x);
       x = neighbours[best];
       this->m_CurrentMetricValue = values[best];
+      if (m_PatternMoves && moved.size() >= 2)
+      {
+        ParametersType direction = x;
+        for (unsigned k = 0; k < n; ++k)
+        {
+          direction[k] -= moved[moved.size() - 2][k];
+        }
+        while (m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations)
+        {
+          PopulationType one(1, x);
+          for (unsigned k = 0; k < n; ++k)
+          {
+            one[0][k] += direction[k];
+          }
+          ValuesType v;
+          this->EvaluateBatch(one, v);
+          if (!(v[0] < this->m_CurrentMetricValue))
+          {
+            break;
+          }
+          x = one[0];
+          this->m_CurrentMetricValue = v[0];
+          for (unsigned k = 0; k < n; ++k)
+          {
+            direction[k] *= 2.0;
+          }
+        }
+        moved.erase(moved.begin());
+      }
     }
     else
     {
       m_CurrentStepLength *= m_StepReductionFactor;
+      moved.clear();
     }
     this->m_Metric->SetParameters(x);
     this->InvokeEvent(IterationEvent());
@@ -219,6 +252,7 @@ BestNeighborOptimizerv4::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "StepReductionFactor: " << m_StepReductionFactor << std::endl;
   os << indent << "MaximumNumberOfEvaluations: " << m_MaximumNumberOfEvaluations << std::endl;
   os << indent << "MaximumNumberOfIterations: " << m_MaximumNumberOfIterations << std::endl;
+  os << indent << "PatternMoves: " << m_PatternMoves << std::endl;
   os << indent << "CurrentStepLength: " << m_CurrentStepLength << std::endl;
   os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
   os << indent << "StopCondition: " << GetStopConditionDescription() << std::endl;

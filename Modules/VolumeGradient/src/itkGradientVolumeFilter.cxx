@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace itk
 {
@@ -20,7 +21,8 @@ void
 GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
                       const std::array<SizeValueType, 3> & size,
                       unsigned int                         baseBlockSize,
-                      unsigned int                         numberOfLevels)
+                      unsigned int                         numberOfLevels,
+                      const float *                        gradient)
 {
   if (baseBlockSize < 1 || numberOfLevels < 1)
   {
@@ -79,6 +81,138 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
         }
       }
     }
+  }
+  // Bricks of the occupied level-0 cells: their voxels grown by one on the
+  // upper side, and the mask of the trilinear cells that can be non-zero.
+  m_BrickOfCell.clear();
+  m_BrickData.clear();
+  m_BrickMasks.clear();
+  m_BrickFloats = 0;
+  m_BrickMaskWords = 0;
+  if (gradient)
+  {
+    const long e = bs + 1; // brick edge in voxels
+    m_BrickFloats = static_cast<SizeValueType>(3 * e * e * e);
+    m_BrickMaskWords = static_cast<unsigned>((bs * bs * bs + 63) / 64);
+    m_BrickOfCell.assign(L0.Occupied.size(), -1);
+    const SizeValueType occupied = static_cast<SizeValueType>(std::count(L0.Occupied.begin(), L0.Occupied.end(), 1));
+    if (occupied > static_cast<SizeValueType>(std::numeric_limits<std::int32_t>::max()))
+    {
+      itkGenericExceptionMacro(<< "GradientOctree: too many occupied cells for the bricks (" << occupied << ")");
+    }
+    m_BrickData.assign(occupied * m_BrickFloats, 0.0f);
+    m_BrickMasks.assign(occupied * m_BrickMaskWords, 0);
+    std::int32_t b = 0;
+    for (SizeValueType cz = 0; cz < L0.Size[2]; ++cz)
+    {
+      for (SizeValueType cy = 0; cy < L0.Size[1]; ++cy)
+      {
+        for (SizeValueType cx = 0; cx < L0.Size[0]; ++cx)
+        {
+          const SizeValueType cell = (cz * L0.Size[1] + cy) * L0.Size[0] + cx;
+          if (!L0.Occupied[cell])
+          {
+            continue;
+          }
+          m_BrickOfCell[cell] = b;
+          float *         out = m_BrickData.data() + static_cast<size_t>(b) * m_BrickFloats;
+          std::uint64_t * mask = m_BrickMasks.data() + static_cast<size_t>(b) * m_BrickMaskWords;
+          const long x0 = static_cast<long>(cx) * bs, y0 = static_cast<long>(cy) * bs, z0 = static_cast<long>(cz) * bs;
+          for (long lz = 0; lz < e; ++lz)
+          {
+            for (long ly = 0; ly < e; ++ly)
+            {
+              for (long lx = 0; lx < e; ++lx)
+              {
+                const long x = x0 + lx, y = y0 + ly, z = z0 + lz;
+                if (x >= static_cast<long>(nx) || y >= static_cast<long>(ny) || z >= static_cast<long>(nz))
+                {
+                  continue;
+                }
+                const SizeValueType k = (static_cast<SizeValueType>(z) * ny + y) * nx + x;
+                if (!nonZero[k])
+                {
+                  continue;
+                }
+                const float * gk = gradient + 3 * k;
+                float *       o = out + 3 * ((lz * e + ly) * e + lx);
+                o[0] = gk[0];
+                o[1] = gk[1];
+                o[2] = gk[2];
+                // the trilinear cells of the brick (floor index in [0, bs)^3) with this corner
+                for (long tz = std::max(0L, lz - 1); tz <= std::min(bs - 1, lz); ++tz)
+                {
+                  for (long ty = std::max(0L, ly - 1); ty <= std::min(bs - 1, ly); ++ty)
+                  {
+                    for (long tx = std::max(0L, lx - 1); tx <= std::min(bs - 1, lx); ++tx)
+                    {
+                      const long bit = (tz * bs + ty) * bs + tx;
+                      mask[bit >> 6] |= std::uint64_t{ 1 } << (bit & 63);
+                    }
+                  }
+                }
+              }
+            }
+          }
+          ++b;
+        }
+      }
+    }
+  }
+  // Chessboard distance to the nearest occupied level-0 cell: the two-pass
+  // chamfer transform with unit weights on all 26 neighbours is exact for it.
+  {
+    const long cx = static_cast<long>(L0.Size[0]), cy = static_cast<long>(L0.Size[1]),
+               cz = static_cast<long>(L0.Size[2]);
+    m_Distance.assign(L0.Occupied.size(), 255);
+    for (size_t c = 0; c < L0.Occupied.size(); ++c)
+    {
+      if (L0.Occupied[c])
+      {
+        m_Distance[c] = 0;
+      }
+    }
+    auto pass = [&](long dir) {
+      const long zb = dir > 0 ? 0 : cz - 1, yb = dir > 0 ? 0 : cy - 1, xb = dir > 0 ? 0 : cx - 1;
+      for (long z = zb; z >= 0 && z < cz; z += dir)
+      {
+        for (long y = yb; y >= 0 && y < cy; y += dir)
+        {
+          for (long x = xb; x >= 0 && x < cx; x += dir)
+          {
+            std::uint8_t & d = m_Distance[(z * cy + y) * cx + x];
+            if (d == 0)
+            {
+              continue;
+            }
+            unsigned best = d;
+            // the 13 neighbours that this pass has already visited
+            for (long dz = -1; dz <= 0; ++dz)
+            {
+              for (long dy = -1; dy <= 1; ++dy)
+              {
+                for (long dx = -1; dx <= 1; ++dx)
+                {
+                  if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0)))
+                  {
+                    continue;
+                  }
+                  const long nx2 = x + dir * dx, ny2 = y + dir * dy, nz2 = z + dir * dz;
+                  if (nx2 < 0 || ny2 < 0 || nz2 < 0 || nx2 >= cx || ny2 >= cy || nz2 >= cz)
+                  {
+                    continue;
+                  }
+                  best = std::min<unsigned>(best, m_Distance[(nz2 * cy + ny2) * cx + nx2] + 1u);
+                }
+              }
+            }
+            d = static_cast<std::uint8_t>(std::min(255u, best));
+          }
+        }
+      }
+    };
+    pass(1);
+    pass(-1);
   }
   for (unsigned l = 1; l < numberOfLevels; ++l)
   {
@@ -147,6 +281,8 @@ GradientOctree::GetMemorySize() const
   {
     n += L.Occupied.size();
   }
+  n += m_Distance.size() + m_BrickOfCell.size() * sizeof(std::int32_t) + m_BrickData.size() * sizeof(float) +
+       m_BrickMasks.size() * sizeof(std::uint64_t);
   return n;
 }
 
@@ -448,7 +584,11 @@ GradientVolumeFilter::GenerateData()
       }
     }
   }
-  gv->Octree.Build(keep, { { nx, ny, nz } }, m_OctreeBaseBlockSize, m_OctreeLevels);
+  gv->Octree.Build(keep,
+                   { { nx, ny, nz } },
+                   m_OctreeBaseBlockSize,
+                   m_OctreeLevels,
+                   reinterpret_cast<const float *>(out->GetBufferPointer()));
   gv->Threshold = threshold;
   gv->MaximumMagnitude = maxMag;
   gv->NumberOfEligibleVoxels = nEligible;

@@ -233,12 +233,52 @@ PrepareXRayCT(const CTImageType *             ct,
     }
     p.CoarseVolume = coarse;
   }
+  {
+    // The registered region's size: the significant voxels' bounding box.
+    float lo[3] = { 0.0f, 0.0f, 0.0f }, hi[3] = { 0.0f, 0.0f, 0.0f };
+    for (size_t k = 0; k < p.Volume->Voxels.size(); ++k)
+    {
+      const auto & x = p.Volume->Voxels[k].Position;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        lo[d] = k == 0 ? x[d] : std::min(lo[d], x[d]);
+        hi[d] = k == 0 ? x[d] : std::max(hi[d], x[d]);
+      }
+    }
+    p.RegionExtentMM = std::max(hi[0] - lo[0], std::max(hi[1] - lo[1], hi[2] - lo[2]));
+  }
   p.WindowMinimumHU = options.WindowMinimumHU;
   p.WindowMaximumHU = options.WindowMaximumHU;
   p.MuWater = options.MuWater;
   p.SignificantVoxelFraction = options.SignificantVoxelFraction;
   p.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return p;
+}
+
+XRayRegistrationOptions
+ResolveXRayStageSchedule(const PreparedXRayCT & prepared, const XRayRegistrationOptions & options)
+{
+  XRayRegistrationOptions o = options;
+  if (o.SmoothingSigmaMM.empty() && o.InitialStep.empty())
+  {
+    if (prepared.RegionExtentMM >= o.WideScheduleExtentMM)
+    {
+      o.SmoothingSigmaMM = { 4.0, 2.0, 0.75 };
+      o.InitialStep = { 8.0, 4.0, 1.0 };
+    }
+    else
+    {
+      o.SmoothingSigmaMM = { 2.0, 0.75 };
+      o.InitialStep = { 4.0, 1.0 };
+    }
+  }
+  if (o.SmoothingSigmaMM.empty() || o.SmoothingSigmaMM.size() != o.InitialStep.size())
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: SmoothingSigmaMM and InitialStep need one entry per stage (got "
+                             << o.SmoothingSigmaMM.size() << " and " << o.InitialStep.size()
+                             << "; leave both empty for the schedule from the region's size)");
+  }
+  return o;
 }
 
 namespace
@@ -398,10 +438,6 @@ CheckRegistrationInputs(const PreparedXRayCT &                                 p
     itkGenericExceptionMacro(<< "RegisterXRay needs one view per X-ray (got " << xrays.size() << " X-rays and "
                              << views.size() << " views)");
   }
-  if (options.SmoothingSigmaMM.empty() || options.SmoothingSigmaMM.size() != options.InitialStep.size())
-  {
-    itkGenericExceptionMacro(<< "RegisterXRay: SmoothingSigmaMM and InitialStep need one entry per stage");
-  }
 }
 
 RigidTransformType::Pointer
@@ -506,11 +542,12 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
              XRayRegistrationMethodEnum                             method,
              XRayOptimizerEnum                                      optimizer,
              const RigidTransformType *                             init,
-             const XRayRegistrationOptions &                        options)
+             const XRayRegistrationOptions &                        requested)
 {
   const auto         t0 = std::chrono::steady_clock::now();
   const std::clock_t c0 = std::clock();
-  CheckRegistrationInputs(prepared, xrays, views, method, options);
+  CheckRegistrationInputs(prepared, xrays, views, method, requested);
+  const XRayRegistrationOptions options = ResolveXRayStageSchedule(prepared, requested);
   if (options.MPI && options.MPI->GetRank() != 0)
   {
     itkGenericExceptionMacro(<< "RegisterXRay runs on MPI rank 0; the other ranks call ServeXRayRegistration");
@@ -525,6 +562,9 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   XRayRegistrationResult result;
   result.NumberOfSignificantVoxels = prepared.Volume->Voxels.size();
   result.PreprocessingSeconds = 0.0;
+  result.StageSmoothingSigmaMM = options.SmoothingSigmaMM;
+  result.StageInitialStep = options.InitialStep;
+  result.RegionExtentMM = prepared.RegionExtentMM;
 
   // Powell evaluates one pose at a time: its metric uses the threads inside
   // each evaluation; the population optimisers spread their members instead.
@@ -581,6 +621,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetInitialStepLength(options.InitialStep[s]);
       opt->SetMinimumStepLength(minStep);
       opt->SetMaximumNumberOfEvaluations(budgetLeft);
+      opt->SetPatternMoves(options.PatternMoves);
       const BestNeighborOptimizerv4 * o = opt;
       auto                            onEvent = [&record, o](const EventObject &) {
         record(o->GetNumberOfEvaluations(), o->GetCurrentMetricValue());
@@ -720,7 +761,8 @@ ServeXRayRegistration(const PreparedXRayCT &                                 pre
       options.NumberOfThreads ? options.NumberOfThreads : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
     auto T = InitialPose(prepared, init);
     local = XRayStageEvaluator::New();
-    local->Metrics = MakeStageMetrics(prepared, xrays, views, method, options, T, 1);
+    local->Metrics =
+      MakeStageMetrics(prepared, xrays, views, method, ResolveXRayStageSchedule(prepared, options), T, 1);
     local->Threads = threads;
   }
   catch (const std::exception & e)
@@ -784,6 +826,9 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
     j["history"].push_back({ h.first, h.second });
   }
   j["history_stage_starts"] = r.HistoryStageStarts;
+  j["stage_smoothing_sigma_mm"] = r.StageSmoothingSigmaMM;
+  j["stage_initial_step"] = r.StageInitialStep;
+  j["region_extent_mm"] = r.RegionExtentMM;
   if (r.Transform)
   {
     const auto p = r.Transform->GetParameters();

@@ -294,6 +294,60 @@ RenderGradientImages(const GradientVolume &      volume,
       boxHi[a] = std::min(r.Upper[a], std::floor(boxHi[a] + 0.5) + 1.5);
     }
   }
+  // Empty-space skipping: per axis, the level-0 cell of each voxel index, its
+  // offset into the cell grid and the voxel's index inside the cell (no
+  // division in the loop). An empty cell's chessboard distance to the nearest
+  // occupied one gives the empty cube around it that the ray leaves in one
+  // step; an occupied cell's samples read its brick (the cell's gradient
+  // voxels grown by one, contiguous), after its mask says the trilinear cell
+  // is not all zero.
+  const bool           bricks = useOctree && oct.HasBricks();
+  const std::uint8_t * distance = useOctree ? oct.GetEmptyDistanceBuffer() : nullptr;
+  const std::int32_t * brickOf = bricks ? oct.GetBrickOfCellBuffer() : nullptr;
+  const long           be = baseBlock + 1; // brick edge
+  const long           bx = 3, by = 3 * be, bz = 3 * be * be;
+  std::vector<long>    cellOf[3], cellOffset[3], localOf[3];
+  if (useOctree)
+  {
+    const auto & cg = oct.GetCellGridSize();
+    const long   stride[3] = { 1, static_cast<long>(cg[0]), static_cast<long>(cg[0] * cg[1]) };
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      cellOf[d].resize(r.N[d]);
+      cellOffset[d].resize(r.N[d]);
+      localOf[d].resize(r.N[d]);
+      for (long v = 0; v < r.N[d]; ++v)
+      {
+        cellOf[d][v] = v / baseBlock;
+        cellOffset[d][v] = cellOf[d][v] * stride[d];
+        localOf[d][v] = v - cellOf[d][v] * baseBlock;
+      }
+    }
+  }
+  const long last[3] = { r.N[0] - 1, r.N[1] - 1, r.N[2] - 1 };
+  const long lastCorner[3] = { r.N[0] - 2, r.N[1] - 2, r.N[2] - 2 };
+  // The trilinear value of the 3 gradient components at corner p (strides
+  // ox, oy, oz in floats), weighted by lam, added to acc.
+  auto trilinear = [](const float * p, long ox, long oy, long oz, const float f[3], float lam, double acc[3]) {
+    const float fx = f[0], fy = f[1], fz = f[2];
+    const float gx = 1.0f - fx, gy = 1.0f - fy, gz = 1.0f - fz;
+    const float w00 = gy * gz, w10 = fy * gz, w01 = gy * fz, w11 = fy * fz;
+    const float w000 = gx * w00, w100 = fx * w00, w010 = gx * w10, w110 = fx * w10, w001 = gx * w01, w101 = fx * w01,
+                w011 = gx * w11, w111 = fx * w11;
+    const float * p100 = p + ox;
+    const float * p010 = p + oy;
+    const float * p110 = p + ox + oy;
+    const float * p001 = p + oz;
+    const float * p101 = p + ox + oz;
+    const float * p011 = p + oy + oz;
+    const float * p111 = p + ox + oy + oz;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      const float val = w000 * p[d] + w100 * p100[d] + w010 * p010[d] + w110 * p110[d] + w001 * p001[d] +
+                        w101 * p101[d] + w011 * p011[d] + w111 * p111[d];
+      acc[d] += static_cast<double>(lam * val);
+    }
+  };
   std::vector<SizeValueType> samples(r.NV, 0);
   ForEachRow(r.NV, workUnits, [&](unsigned j) {
     SizeValueType ns = 0;
@@ -302,66 +356,75 @@ RenderGradientImages(const GradientVolume &      volume,
       double e[3], dl;
       long   k0, k1;
       double acc[3] = { 0.0, 0.0, 0.0 };
-      // The occupied level-0 cell the last sample was in (no query while inside it).
-      long occLo[3] = { -1, -1, -1 };
       if (PixelRayInBox(r, i, j, boxLo, boxHi, e, dl, k0, k1))
       {
         for (long k = k0; k <= k1; ++k)
         {
           const double lam = k * dl;
-          const double c[3] = { r.C0[0] + lam * e[0], r.C0[1] + lam * e[1], r.C0[2] + lam * e[2] };
-          long         i0[3];
-          double       f[3];
-          Floor3(r, c, i0, f);
-          if (useOctree)
+          double       c[3];
+          long         v[3];
+          for (unsigned d = 0; d < 3; ++d)
           {
-            std::array<long, 3> idx{ { std::min<long>(static_cast<long>(std::max(c[0], 0.0)), r.N[0] - 1),
-                                       std::min<long>(static_cast<long>(std::max(c[1], 0.0)), r.N[1] - 1),
-                                       std::min<long>(static_cast<long>(std::max(c[2], 0.0)), r.N[2] - 1) } };
-            const bool          sameCell = idx[0] >= occLo[0] && idx[0] < occLo[0] + baseBlock && idx[1] >= occLo[1] &&
-                                  idx[1] < occLo[1] + baseBlock && idx[2] >= occLo[2] && idx[2] < occLo[2] + baseBlock;
-            std::array<long, 3> lower;
-            const unsigned      cs = sameCell ? 0u : oct.EmptyCellAt(idx, lower);
-            if (!sameCell && cs == 0)
+            // inside the clipped box, so within [0, n - 1] up to rounding
+            c[d] = std::min(std::max(r.C0[d] + lam * e[d], 0.0), r.Upper[d]);
+            v[d] = std::min(static_cast<long>(c[d]), last[d]);
+          }
+          if (distance)
+          {
+            const long     cell = cellOffset[0][v[0]] + cellOffset[1][v[1]] + cellOffset[2][v[2]];
+            const unsigned dist = distance[cell];
+            if (dist > 0)
             {
-              for (unsigned d = 0; d < 3; ++d)
-              {
-                occLo[d] = (idx[d] / baseBlock) * baseBlock;
-              }
-            }
-            if (cs > 0)
-            {
-              // Amanatides-Woo style: leave the empty cube, resume on the lambda grid.
+              // Amanatides-Woo style: leave the empty cube of (2 dist - 1)^3
+              // cells around this one, resume on the lambda grid.
               double texit = 1e300;
               for (unsigned d = 0; d < 3; ++d)
               {
+                const long cd = cellOf[d][v[d]];
                 if (e[d] > 1e-15)
                 {
-                  texit = std::min(texit, (lower[d] + static_cast<double>(cs) - r.C0[d]) / e[d]);
+                  const double upper = static_cast<double>((cd + dist) * baseBlock);
+                  texit = std::min(texit, (upper - r.C0[d]) / e[d]);
                 }
                 else if (e[d] < -1e-15)
                 {
-                  texit = std::min(texit, (lower[d] - 1e-9 - r.C0[d]) / e[d]);
+                  const double lower = static_cast<double>((cd - dist + 1) * baseBlock);
+                  texit = std::min(texit, (lower - 1e-9 - r.C0[d]) / e[d]);
                 }
               }
               const long kn = static_cast<long>(std::ceil(texit / dl));
               k = std::max(k, kn - 1);
               continue;
             }
+            if (bricks)
+            {
+              // The brick of the occupied cell: floor index v (local l), corners
+              // v + {0, 1}^3 inside it (zero beyond the volume), so f = c - v.
+              const std::int32_t b = brickOf[cell];
+              const long         l[3] = { localOf[0][v[0]], localOf[1][v[1]], localOf[2][v[2]] };
+              const long         bit = (l[2] * baseBlock + l[1]) * baseBlock + l[0];
+              if (!((oct.GetBrickMask(b)[bit >> 6] >> (bit & 63)) & 1u))
+              {
+                continue; // the eight corners are zero
+              }
+              ++ns;
+              const float f[3] = { static_cast<float>(c[0] - static_cast<double>(v[0])),
+                                   static_cast<float>(c[1] - static_cast<double>(v[1])),
+                                   static_cast<float>(c[2] - static_cast<double>(v[2])) };
+              trilinear(
+                oct.GetBrick(b) + 3 * ((l[2] * be + l[1]) * be + l[0]), bx, by, bz, f, static_cast<float>(lam), acc);
+              continue;
+            }
           }
           ++ns;
-          const float * p = g + i0[0] * sx + i0[1] * sy + i0[2] * sz;
-          const double  fx = f[0], fy = f[1], fz = f[2];
-          const double  w000 = (1 - fx) * (1 - fy) * (1 - fz), w100 = fx * (1 - fy) * (1 - fz),
-                       w010 = (1 - fx) * fy * (1 - fz), w110 = fx * fy * (1 - fz), w001 = (1 - fx) * (1 - fy) * fz,
-                       w101 = fx * (1 - fy) * fz, w011 = (1 - fx) * fy * fz, w111 = fx * fy * fz;
+          long  i0[3];
+          float f[3];
           for (unsigned d = 0; d < 3; ++d)
           {
-            const double v = w000 * p[d] + w100 * p[sx + d] + w010 * p[sy + d] + w110 * p[sx + sy + d] +
-                             w001 * p[sz + d] + w101 * p[sx + sz + d] + w011 * p[sy + sz + d] +
-                             w111 * p[sx + sy + sz + d];
-            acc[d] += lam * v;
+            i0[d] = std::min(v[d], lastCorner[d]);
+            f[d] = static_cast<float>(c[d] - static_cast<double>(i0[d]));
           }
+          trilinear(g + i0[0] * sx + i0[1] * sy + i0[2] * sz, sx, sy, sz, f, static_cast<float>(lam), acc);
         }
       }
       const size_t o = static_cast<size_t>(j) * r.NU + i;

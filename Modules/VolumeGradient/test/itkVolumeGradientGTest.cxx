@@ -173,6 +173,98 @@ TEST(GradientVolumeFilter, SparseFormsAgreeWithDenseGradient)
   }
   EXPECT_GT(emptyCells, 0u);
   EXPECT_LT(gv->GetVoxelListMemorySize(), gv->DenseGradientMemorySize / 4);
+  // The empty distance of every level-0 cell is the chessboard distance (in
+  // cells) to the nearest occupied one, checked by brute force.
+  const auto & cg = oct.GetCellGridSize();
+  const long   bs = oct.GetBaseBlockSize();
+  unsigned     far = 0;
+  for (long z = 0; z < static_cast<long>(cg[2]); ++z)
+  {
+    for (long y = 0; y < static_cast<long>(cg[1]); ++y)
+    {
+      for (long x = 0; x < static_cast<long>(cg[0]); ++x)
+      {
+        long best = 255;
+        for (long z2 = 0; z2 < static_cast<long>(cg[2]); ++z2)
+        {
+          for (long y2 = 0; y2 < static_cast<long>(cg[1]); ++y2)
+          {
+            for (long x2 = 0; x2 < static_cast<long>(cg[0]); ++x2)
+            {
+              if (oct.IsOccupied({ { x2 * bs, y2 * bs, z2 * bs } }))
+              {
+                best = std::min(best, std::max(std::abs(x - x2), std::max(std::abs(y - y2), std::abs(z - z2))));
+              }
+            }
+          }
+        }
+        ASSERT_EQ(oct.EmptyDistance({ { x, y, z } }), static_cast<unsigned>(best)) << x << " " << y << " " << z;
+        far += best > 1 ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(far, 0u); // some cells are more than one cell from the object
+  // The bricks: every occupied cell's voxels grown by one on the upper side
+  // (zero outside the volume), and the mask bit of a trilinear cell set
+  // exactly where one of its 8 corners is non-zero.
+  ASSERT_TRUE(oct.HasBricks());
+  const long         be = bs + 1;
+  unsigned           set = 0, clear = 0;
+  itk::SizeValueType bricks = 0;
+  for (long cz = 0; cz < static_cast<long>(cg[2]); ++cz)
+  {
+    for (long cy = 0; cy < static_cast<long>(cg[1]); ++cy)
+    {
+      for (long cx = 0; cx < static_cast<long>(cg[0]); ++cx)
+      {
+        const auto b = oct.BrickOfCell(static_cast<itk::SizeValueType>((cz * cg[1] + cy) * cg[0] + cx));
+        ASSERT_EQ(b >= 0, oct.IsOccupied({ { cx * bs, cy * bs, cz * bs } }));
+        if (b < 0)
+        {
+          continue;
+        }
+        ++bricks;
+        const float *         brick = oct.GetBrick(b);
+        const std::uint64_t * mask = oct.GetBrickMask(b);
+        auto                  at = [&](long x, long y, long z) {
+          itk::Index<3> q = { { x, y, z } };
+          return x < 24 && y < 24 && z < 24 ? g->GetPixel(q) : itk::CovariantVector<float, 3>(0.0f);
+        };
+        for (long lz = 0; lz < be; ++lz)
+        {
+          for (long ly = 0; ly < be; ++ly)
+          {
+            for (long lx = 0; lx < be; ++lx)
+            {
+              const auto dense = at(cx * bs + lx, cy * bs + ly, cz * bs + lz);
+              for (unsigned d = 0; d < 3; ++d)
+              {
+                ASSERT_EQ(brick[3 * ((lz * be + ly) * be + lx) + d], dense[d]);
+              }
+              if (lx == bs || ly == bs || lz == bs)
+              {
+                continue;
+              }
+              bool any = false;
+              for (long c = 0; c < 8; ++c)
+              {
+                any =
+                  any ||
+                  at(cx * bs + lx + (c & 1), cy * bs + ly + ((c >> 1) & 1), cz * bs + lz + ((c >> 2) & 1)).GetNorm() >
+                    0;
+              }
+              const long bit = (lz * bs + ly) * bs + lx;
+              ASSERT_EQ(((mask[bit >> 6] >> (bit & 63)) & 1u) != 0, any) << cx << " " << cy << " " << cz;
+              (any ? set : clear) += 1;
+            }
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(bricks, oct.GetNumberOfBricks());
+  EXPECT_GT(set, 0u);
+  EXPECT_GT(clear, 0u);
 }
 
 TEST(GradientVolumeFilter, MaskRestrictsToOneLabel)
@@ -610,6 +702,47 @@ public:
   }
 };
 } // namespace
+
+TEST(BestNeighborOptimizerv4, PatternMovesFollowADiagonalValley)
+{
+  // f = 0.1 (x0 + x1 - 20)^2 + 10 (x0 - x1)^2 + 10 x2^2: a narrow valley
+  // along the diagonal x0 = x1, minimum at (10, 10, 0). Axis moves crawl down
+  // it (a step above 0.4 along one axis climbs the valley's wall); the pattern moves follow it with far fewer evaluations.
+  auto valley = [](const itk::BestNeighborOptimizerv4::PopulationType & pop,
+                   itk::BestNeighborOptimizerv4::ValuesType &           values) {
+    values.resize(pop.size());
+    for (size_t k = 0; k < pop.size(); ++k)
+    {
+      const double u = pop[k][0] + pop[k][1] - 20.0, v = pop[k][0] - pop[k][1];
+      values[k] = 0.1 * u * u + 10.0 * v * v + 10.0 * pop[k][2] * pop[k][2];
+    }
+  };
+  itk::SizeValueType evaluations[2];
+  for (int pattern = 0; pattern < 2; ++pattern)
+  {
+    auto                             m = QuadraticMetric::New();
+    auto                             opt = itk::BestNeighborOptimizerv4::New();
+    itk::OptimizerParameters<double> scales(3);
+    scales.Fill(1.0);
+    opt->SetMetric(m);
+    opt->SetScales(scales);
+    opt->SetBatchEvaluator(valley);
+    opt->SetInitialStepLength(1.0);
+    opt->SetMinimumStepLength(1e-3);
+    opt->SetMaximumNumberOfEvaluations(100000);
+    opt->SetPatternMoves(pattern == 1);
+    EXPECT_EQ(opt->GetPatternMoves(), pattern == 1);
+    opt->StartOptimization();
+    const auto & x = m->GetParameters();
+    EXPECT_NEAR(x[0], 10.0, 0.05) << "pattern " << pattern;
+    EXPECT_NEAR(x[1], 10.0, 0.05) << "pattern " << pattern;
+    EXPECT_NEAR(x[2], 0.0, 1e-3) << "pattern " << pattern;
+    EXPECT_EQ(opt->GetStopCondition(), itk::BestNeighborOptimizerv4::StopConditionEnum::MinimumStepReached);
+    evaluations[pattern] = opt->GetNumberOfEvaluations();
+  }
+  EXPECT_LT(evaluations[1] * 3, evaluations[0])
+    << evaluations[1] << " with pattern moves, " << evaluations[0] << " without";
+}
 
 TEST(BestNeighborOptimizerv4, FindsTheMinimumWithScalesAndStepHalving)
 {

@@ -251,7 +251,7 @@ TEST(RegisterXRay, PreparedCTGivesTheSameResult)
   ASSERT_TRUE(prepared.Volume);
   EXPECT_EQ(prepared.Volume->Voxels.size(), direct.NumberOfSignificantVoxels);
   EXPECT_GT(direct.PreprocessingSeconds, 0.0);
-  CheckHistory(direct, o.SmoothingSigmaMM.size());
+  CheckHistory(direct, ResolveXRayStageSchedule(prepared, o).SmoothingSigmaMM.size());
   for (int k = 0; k < 2; ++k)
   {
     auto r = RegisterXRay(
@@ -268,6 +268,40 @@ TEST(RegisterXRay, PreparedCTGivesTheSameResult)
     RegisterXRay(
       prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VRT, XRayOptimizerEnum::BestNeighbor, C.init, o),
     itk::ExceptionObject);
+}
+
+TEST(RegisterXRay, StageScheduleFromTheRegionSize)
+{
+  // The small test object takes the narrow schedule; a region at least
+  // WideScheduleExtentMM long the wide one; a set schedule is kept.
+  const auto & C = GetCase();
+  const auto   o = FullRangeOptions(1);
+  const auto   prepared = PrepareXRayCT(C.ct, nullptr, 0, o, false);
+  EXPECT_GT(prepared.RegionExtentMM, 30.0);
+  EXPECT_LT(prepared.RegionExtentMM, 72.0); // inside the 60 x 1.2 mm CT
+  const auto narrow = ResolveXRayStageSchedule(prepared, o);
+  EXPECT_EQ(narrow.SmoothingSigmaMM, std::vector<double>({ 2.0, 0.75 }));
+  EXPECT_EQ(narrow.InitialStep, std::vector<double>({ 4.0, 1.0 }));
+  PreparedXRayCT spine = prepared;
+  spine.RegionExtentMM = o.WideScheduleExtentMM;
+  const auto wide = ResolveXRayStageSchedule(spine, o);
+  EXPECT_EQ(wide.SmoothingSigmaMM, std::vector<double>({ 4.0, 2.0, 0.75 }));
+  EXPECT_EQ(wide.InitialStep, std::vector<double>({ 8.0, 4.0, 1.0 }));
+  auto fixed = o;
+  fixed.SmoothingSigmaMM = { 3.0 };
+  fixed.InitialStep = { 2.0 };
+  EXPECT_EQ(ResolveXRayStageSchedule(spine, fixed).SmoothingSigmaMM, std::vector<double>({ 3.0 }));
+  fixed.InitialStep.clear();
+  EXPECT_THROW(ResolveXRayStageSchedule(spine, fixed), itk::ExceptionObject);
+  fixed.InitialStep = { 2.0, 1.0 };
+  EXPECT_THROW(ResolveXRayStageSchedule(spine, fixed), itk::ExceptionObject);
+  // RegisterXRay reports the schedule it used (one history stage per entry).
+  auto few = o;
+  few.MaximumEvaluations = 200;
+  const auto r = RegisterXRay(
+    prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, C.init, few);
+  EXPECT_EQ(r.StageSmoothingSigmaMM, narrow.SmoothingSigmaMM);
+  EXPECT_EQ(r.StageInitialStep, narrow.InitialStep);
 }
 
 TEST(RegisterXRay, CMAESRecoversThePoseTheSameOnAnyNumberOfThreads)
@@ -290,7 +324,7 @@ TEST(RegisterXRay, CMAESRecoversThePoseTheSameOnAnyNumberOfThreads)
     EXPECT_LT(tre, 1.5);
     EXPECT_LT(r.MetricFinal, r.MetricInitial);
     EXPECT_LE(r.Evaluations, o.MaximumEvaluations);
-    CheckHistory(r, o.SmoothingSigmaMM.size());
+    CheckHistory(r, ResolveXRayStageSchedule(prepared, o).SmoothingSigmaMM.size());
     results.push_back(r.Transform->GetParameters());
   }
   for (size_t k = 1; k < results.size(); ++k)
