@@ -9,7 +9,7 @@
 
 #include "SpineRegGroupwiseExport.h"
 #include "itkMatrix.h"
-#include "itkObjectToObjectMetricBase.h"
+#include "itkVertebraBlockMetricBase.h"
 #include "itkVertebraRigidParameterization.h"
 
 #include <string>
@@ -55,13 +55,13 @@ namespace itk
  *
  * \ingroup SpineRegGroupwise
  */
-class SpineRegGroupwise_EXPORT BiomechanicalConstraintTerm : public ObjectToObjectMetricBase
+class SpineRegGroupwise_EXPORT BiomechanicalConstraintTerm : public VertebraBlockMetricBase
 {
 public:
   ITK_DISALLOW_COPY_AND_MOVE(BiomechanicalConstraintTerm);
 
   using Self = BiomechanicalConstraintTerm;
-  using Superclass = ObjectToObjectMetricBase;
+  using Superclass = VertebraBlockMetricBase;
   using Pointer = SmartPointer<Self>;
   using ConstPointer = SmartPointer<const Self>;
 
@@ -82,9 +82,8 @@ public:
     AxialDistance
   };
 
-  /** The blocks whose parameters this term depends on (shared with the similarity). */
-  itkSetObjectMacro(Parameterization, VertebraRigidParameterization);
-  itkGetModifiableObjectMacro(Parameterization, VertebraRigidParameterization);
+  /* The blocks whose parameters this term depends on (shared with the
+   * similarity): SetParameterization() of VertebraBlockMetricBase. */
 
   /** CT-space centroid of each block's vertebra (same order as the blocks).
    * \param centers one point per block */
@@ -149,25 +148,6 @@ public:
   unsigned int
   GetNumberOfPairs() const;
 
-  NumberOfParametersType
-  GetNumberOfParameters() const override;
-  NumberOfParametersType
-  GetNumberOfLocalParameters() const override
-  {
-    return GetNumberOfParameters();
-  }
-  void
-  SetParameters(ParametersType & params) override;
-  const ParametersType &
-  GetParameters() const override;
-  bool
-  HasLocalSupport() const override
-  {
-    return false;
-  }
-  void
-  UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor = 1.0) override;
-
   /** The default intervertebral stiffness (see the class comment), in internal units. */
   static StiffnessMatrixType
   GetDefaultStiffness();
@@ -208,15 +188,14 @@ private:
   const StiffnessMatrixType &
   PairStiffness(unsigned int pair) const;
 
-  VertebraRigidParameterization::Pointer m_Parameterization;
-  std::vector<PointType>                 m_Centers;
-  std::vector<StiffnessMatrixType>       m_Stiffness;
-  RestPoseEnum                           m_RestPose{ RestPoseEnum::CT };
-  double                                 m_NormalisingTranslationMM{ 10.0 };
-  double                                 m_NormalisingRotationDegrees{ 10.0 };
-  bool                                   m_Initialized{ false };
-  std::vector<double>                    m_UMax;
-  StiffnessMatrixType                    m_DefaultStiffness;
+  std::vector<PointType>           m_Centers;
+  std::vector<StiffnessMatrixType> m_Stiffness;
+  RestPoseEnum                     m_RestPose{ RestPoseEnum::CT };
+  double                           m_NormalisingTranslationMM{ 10.0 };
+  double                           m_NormalisingRotationDegrees{ 10.0 };
+  bool                             m_Initialized{ false };
+  std::vector<double>              m_UMax;
+  StiffnessMatrixType              m_DefaultStiffness;
 };
 } // namespace itk
 

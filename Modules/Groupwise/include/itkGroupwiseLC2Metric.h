@@ -9,7 +9,7 @@
 
 #include "SpineRegGroupwiseExport.h"
 #include "itkLC2Moments.h"
-#include "itkObjectToObjectMetricBase.h"
+#include "itkVertebraBlockMetricBase.h"
 #include "itkUltrasoundSimulationKernel.h"
 #include "itkVertebraCompositingFilter.h"
 #include "itkVertebraRigidParameterization.h"
@@ -41,13 +41,13 @@ namespace itk
  *
  * \ingroup SpineRegGroupwise
  */
-class SpineRegGroupwise_EXPORT GroupwiseLC2Metric : public ObjectToObjectMetricBase
+class SpineRegGroupwise_EXPORT GroupwiseLC2Metric : public VertebraBlockMetricBase
 {
 public:
   ITK_DISALLOW_COPY_AND_MOVE(GroupwiseLC2Metric);
 
   using Self = GroupwiseLC2Metric;
-  using Superclass = ObjectToObjectMetricBase;
+  using Superclass = VertebraBlockMetricBase;
   using Pointer = SmartPointer<Self>;
   using ConstPointer = SmartPointer<const Self>;
 
@@ -75,9 +75,8 @@ public:
   /** Optional field-of-view mask on the ultrasound grid. */
   itkSetConstObjectMacro(FixedImageMask, MaskImageType);
   itkGetConstObjectMacro(FixedImageMask, MaskImageType);
-  /** The blocks (world -> CT per vertebra); their parameters are the metric's. */
-  itkSetObjectMacro(Parameterization, VertebraRigidParameterization);
-  itkGetModifiableObjectMacro(Parameterization, VertebraRigidParameterization);
+  /* The blocks (world -> CT per vertebra), whose parameters are the metric's:
+   * SetParameterization() of VertebraBlockMetricBase. */
 
   /** Probe geometry; or the beam direction of a linear probe. */
   void
@@ -160,25 +159,6 @@ public:
   void
   GetValueAndDerivative(MeasureType & value, DerivativeType & derivative) const override;
 
-  NumberOfParametersType
-  GetNumberOfParameters() const override;
-  NumberOfParametersType
-  GetNumberOfLocalParameters() const override
-  {
-    return GetNumberOfParameters();
-  }
-  void
-  SetParameters(ParametersType & params) override;
-  const ParametersType &
-  GetParameters() const override;
-  bool
-  HasLocalSupport() const override
-  {
-    return false;
-  }
-  void
-  UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor = 1.0) override;
-
   /** The fit of the last evaluation. */
   const spinereg::LC2Result &
   GetLastResult() const
@@ -224,7 +204,6 @@ private:
   MovingImageType::ConstPointer              m_MovingImage;
   LabelImageType::ConstPointer               m_LabelImage;
   MaskImageType::ConstPointer                m_FixedImageMask;
-  VertebraRigidParameterization::Pointer     m_Parameterization;
   spinereg::UltrasoundProbeGeometry          m_ProbeGeometry;
   spinereg::UltrasoundSimulationParameters   m_SimulationParameters;
   unsigned int                               m_EvaluationShrinkFactor{ 2 };

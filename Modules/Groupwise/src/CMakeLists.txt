@@ -1,5 +1,6 @@
 set(SpineRegGroupwise_SRCS
   itkVertebraRigidParameterization.cxx
+  itkVertebraBlockMetricBase.cxx
   itkBiomechanicalConstraintTerm.cxx
   itkVertebraCompositingFilter.cxx
   itkGroupwiseLC2Metric.cxx

@@ -612,42 +612,6 @@ BiomechanicalConstraintTerm::GetValueAndDerivative(MeasureType & value, Derivati
   derivative *= -1.0;
 }
 
-BiomechanicalConstraintTerm::NumberOfParametersType
-BiomechanicalConstraintTerm::GetNumberOfParameters() const
-{
-  return m_Parameterization ? m_Parameterization->GetNumberOfParameters() : 0;
-}
-
-void
-BiomechanicalConstraintTerm::SetParameters(ParametersType & params)
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "biomechanical term: no parameterisation");
-  }
-  m_Parameterization->SetParameters(params);
-}
-
-const BiomechanicalConstraintTerm::ParametersType &
-BiomechanicalConstraintTerm::GetParameters() const
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "biomechanical term: no parameterisation");
-  }
-  return m_Parameterization->GetParameters();
-}
-
-void
-BiomechanicalConstraintTerm::UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor)
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "biomechanical term: no parameterisation");
-  }
-  m_Parameterization->UpdateParameters(derivative, factor);
-}
-
 LightObject::Pointer
 BiomechanicalConstraintTerm::InternalClone() const
 {
@@ -668,7 +632,6 @@ void
 BiomechanicalConstraintTerm::PrintSelf(std::ostream & os, Indent indent) const
 {
   Superclass::PrintSelf(os, indent);
-  os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
   os << indent << "NumberOfPairs: " << GetNumberOfPairs() << std::endl;
   os << indent << "RestPose: " << (m_RestPose == RestPoseEnum::CT ? "CT" : "AxialDistance") << std::endl;
   os << indent << "NormalisingTranslationMM: " << m_NormalisingTranslationMM << std::endl;

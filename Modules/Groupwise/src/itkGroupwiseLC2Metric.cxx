@@ -283,42 +283,6 @@ GroupwiseLC2Metric::GetValueAndDerivative(MeasureType & value, DerivativeType & 
   value = GetValue();
 }
 
-GroupwiseLC2Metric::NumberOfParametersType
-GroupwiseLC2Metric::GetNumberOfParameters() const
-{
-  return m_Parameterization ? m_Parameterization->GetNumberOfParameters() : 0;
-}
-
-void
-GroupwiseLC2Metric::SetParameters(ParametersType & params)
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
-  }
-  m_Parameterization->SetParameters(params);
-}
-
-const GroupwiseLC2Metric::ParametersType &
-GroupwiseLC2Metric::GetParameters() const
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
-  }
-  return m_Parameterization->GetParameters();
-}
-
-void
-GroupwiseLC2Metric::UpdateTransformParameters(const DerivativeType & derivative, ParametersValueType factor)
-{
-  if (!m_Parameterization)
-  {
-    itkExceptionMacro(<< "groupwise LC2: no parameterisation");
-  }
-  m_Parameterization->UpdateParameters(derivative, factor);
-}
-
 LightObject::Pointer
 GroupwiseLC2Metric::InternalClone() const
 {
@@ -366,7 +330,6 @@ GroupwiseLC2Metric::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "FixedImage: " << m_FixedImage.GetPointer() << std::endl;
   os << indent << "MovingImage: " << m_MovingImage.GetPointer() << std::endl;
   os << indent << "LabelImage: " << m_LabelImage.GetPointer() << std::endl;
-  os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
   os << indent << "EvaluationShrinkFactor: " << m_EvaluationShrinkFactor << std::endl;
   os << indent << "MinimumOverlapFraction: " << m_MinimumOverlapFraction << std::endl;
   os << indent << "NoOverlapValue: " << m_NoOverlapValue << std::endl;
