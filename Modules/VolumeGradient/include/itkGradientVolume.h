@@ -136,6 +136,20 @@ public:
     return m_BrickFloats ? m_BrickData.size() / m_BrickFloats : 0;
   }
 
+  /** Index box (inclusive) of the non-zero voxels given to Build(); false
+   * (and nothing set) when there is none. */
+  bool
+  GetNonZeroIndexBox(std::array<long, 3> & lower, std::array<long, 3> & upper) const
+  {
+    if (m_NonZeroLower[0] > m_NonZeroUpper[0])
+    {
+      return false;
+    }
+    lower = m_NonZeroLower;
+    upper = m_NonZeroUpper;
+    return true;
+  }
+
   /** True when the level-0 cell containing the voxel is occupied.
    * \param index a voxel index inside the volume. */
   bool
@@ -167,6 +181,8 @@ private:
   };
   std::vector<Level>           m_Levels;
   std::vector<std::uint8_t>    m_Distance;
+  std::array<long, 3>          m_NonZeroLower{ { 0, 0, 0 } };
+  std::array<long, 3>          m_NonZeroUpper{ { -1, -1, -1 } };
   std::vector<std::int32_t>    m_BrickOfCell;
   std::vector<float>           m_BrickData;
   std::vector<std::uint64_t>   m_BrickMasks;

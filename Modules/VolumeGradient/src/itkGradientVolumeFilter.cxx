@@ -51,6 +51,8 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
   Level &             L0 = m_Levels[0];
   const long          bs = baseBlockSize;
   const SizeValueType nx = size[0], ny = size[1], nz = size[2];
+  m_NonZeroLower = { { static_cast<long>(nx), static_cast<long>(ny), static_cast<long>(nz) } };
+  m_NonZeroUpper = { { -1, -1, -1 } };
   for (SizeValueType z = 0; z < nz; ++z)
   {
     for (SizeValueType y = 0; y < ny; ++y)
@@ -66,6 +68,8 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
         long       lo[3], hi[3];
         for (unsigned d = 0; d < 3; ++d)
         {
+          m_NonZeroLower[d] = std::min(m_NonZeroLower[d], v[d]);
+          m_NonZeroUpper[d] = std::max(m_NonZeroUpper[d], v[d]);
           lo[d] = std::max<long>(0, (v[d] - 1) / bs);
           hi[d] = std::min<long>(static_cast<long>(L0.Size[d]) - 1, (v[d] + 1) / bs);
         }
@@ -81,6 +85,10 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
         }
       }
     }
+  }
+  if (m_NonZeroUpper[0] < 0)
+  {
+    m_NonZeroLower = { { 0, 0, 0 } };
   }
   // Bricks of the occupied level-0 cells: their voxels grown by one on the
   // upper side, and the mask of the trilinear cells that can be non-zero.

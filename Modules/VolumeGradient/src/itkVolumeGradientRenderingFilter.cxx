@@ -256,7 +256,19 @@ RenderGradientImages(const GradientVolume &      volume,
   // The gradient image is zero outside the significant voxels: rays are clipped
   // to their index-space bounding box grown by one voxel (a trilinear sample
   // outside it is exactly zero), which leaves the samples on the lambda grid.
-  double boxLo[3], boxHi[3];
+  // The octree holds that box (in voxels) already; else it comes from the
+  // significant-voxel list.
+  double              boxLo[3], boxHi[3];
+  std::array<long, 3> nzLo, nzHi;
+  if (oct.IsBuilt() && oct.GetNonZeroIndexBox(nzLo, nzHi))
+  {
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      boxLo[a] = std::max(0.0, static_cast<double>(nzLo[a]) - 1.5);
+      boxHi[a] = std::min(r.Upper[a], static_cast<double>(nzHi[a]) + 1.5);
+    }
+  }
+  else
   {
     const auto & D = gimg->GetDirection();
     const auto & sp = gimg->GetSpacing();

@@ -263,6 +263,25 @@ TEST(GradientVolumeFilter, SparseFormsAgreeWithDenseGradient)
     }
   }
   EXPECT_EQ(bricks, oct.GetNumberOfBricks());
+  // The non-zero index box is the significant voxels' box.
+  std::array<long, 3> lo{ { 99, 99, 99 } }, hi{ { -1, -1, -1 } }, boxLo, boxHi;
+  for (const auto & v : gv->Voxels)
+  {
+    itk::Point<double, 3> p;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      p[d] = v.Position[d];
+    }
+    const auto vi = g->TransformPhysicalPointToIndex(p);
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      lo[d] = std::min<long>(lo[d], vi[d]);
+      hi[d] = std::max<long>(hi[d], vi[d]);
+    }
+  }
+  ASSERT_TRUE(oct.GetNonZeroIndexBox(boxLo, boxHi));
+  EXPECT_EQ(boxLo, lo);
+  EXPECT_EQ(boxHi, hi);
   EXPECT_GT(set, 0u);
   EXPECT_GT(clear, 0u);
 }
@@ -707,7 +726,8 @@ TEST(BestNeighborOptimizerv4, PatternMovesFollowADiagonalValley)
 {
   // f = 0.1 (x0 + x1 - 20)^2 + 10 (x0 - x1)^2 + 10 x2^2: a narrow valley
   // along the diagonal x0 = x1, minimum at (10, 10, 0). Axis moves crawl down
-  // it (a step above 0.4 along one axis climbs the valley's wall); the pattern moves follow it with far fewer evaluations.
+  // it (a step above 0.4 along one axis climbs the valley's wall); the pattern moves follow it with far fewer
+  // evaluations.
   auto valley = [](const itk::BestNeighborOptimizerv4::PopulationType & pop,
                    itk::BestNeighborOptimizerv4::ValuesType &           values) {
     values.resize(pop.size());
