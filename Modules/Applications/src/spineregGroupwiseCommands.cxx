@@ -164,6 +164,7 @@ RunRegisterUSGroupwise(const Arguments & a)
     r.Converged = result.Converged;
     r.StopReason = result.StopReason;
     r.History = result.History;
+    r.HistoryStageStarts = result.HistoryLevelStarts;
     r.ExtraText["mode"] = "groupwise";
     r.ExtraText["metric"] = "-BCLC2 = -LC2 + sigma E";
     r.Extra["sigma"] = sigma;

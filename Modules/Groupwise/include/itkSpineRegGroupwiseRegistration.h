@@ -147,6 +147,8 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
    * start pose on its own grid), and values are comparable, and
    * non-increasing, within one level only. The last entry is MetricFinal. */
   std::vector<std::pair<SizeValueType, double>> History;
+  /** Index into History of each groupwise level's first entry. */
+  std::vector<size_t> HistoryLevelStarts;
 };
 
 /* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */

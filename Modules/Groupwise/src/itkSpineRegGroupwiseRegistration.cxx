@@ -47,7 +47,7 @@ ShrinkFactorsForSpacing(const std::vector<double> & spacingMM, const UltrasoundI
     {
       itkGenericExceptionMacro(<< "ShrinkFactorsForSpacing: level spacings must be finite and positive; got " << mm);
     }
-    out.push_back(static_cast<unsigned int>(std::max(1.0, std::round(mm / s))));
+    out.push_back(static_cast<unsigned int>(std::clamp(std::round(mm / s), 1.0, 1e6))); // no overflow in the cast
   }
   return out;
 }
@@ -217,6 +217,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     const SizeValueType evaluationsBefore = result.Evaluations;
     const auto          levelStart = param->GetParameters();
     const double        levelStartValue = metric->GetValue();
+    result.HistoryLevelStarts.push_back(result.History.size());
     result.History.emplace_back(evaluationsBefore, levelStartValue);
 
     auto optimizer = CMAEvolutionStrategyOptimizerv4::New();

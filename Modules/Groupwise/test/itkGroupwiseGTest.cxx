@@ -962,6 +962,7 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   }
   EXPECT_EQ(r.History.back().first, r.Evaluations);
   EXPECT_NEAR(r.History.back().second, r.MetricFinal, 1e-9);
+  EXPECT_EQ(r.HistoryLevelStarts, std::vector<size_t>{ 0 });
   // Two levels: one start entry per level, non-increasing within each level.
   o.ShrinkFactors = { 2, 1 };
   o.EvaluationsPerLevel = { 60, 60 };
@@ -981,6 +982,7 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
     }
   }
   EXPECT_GT(levelStart, 1u);
+  EXPECT_EQ(r2.HistoryLevelStarts, (std::vector<size_t>{ 0, levelStart }));
   EXPECT_EQ(r2.History.back().first, r2.Evaluations);
   EXPECT_NEAR(r2.History.back().second, r2.MetricFinal, 1e-9);
   // The same result with one and with three threads (a shorter run).
