@@ -173,7 +173,10 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
     }
     if (values[best] < this->m_CurrentMetricValue)
     {
-      moved.push_back(x);
+      if (m_PatternMoves)
+      {
+        moved.push_back(x); // the positions before the last successful moves (at most two kept)
+      }
       x = neighbours[best];
       this->m_CurrentMetricValue = values[best];
       if (m_PatternMoves && moved.size() >= 2)
@@ -183,7 +186,7 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
         {
           direction[k] -= moved[moved.size() - 2][k];
         }
-        while (m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations)
+        while (!m_Stop && m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations)
         {
           PopulationType one(1, x);
           for (unsigned k = 0; k < n; ++k)
