@@ -172,3 +172,7 @@ endif()
 spinereg_cli_test(EvaluateNegativeRange fail - ${_sr} evaluate xray --data ${_w}/case --range-mm -1)
 spinereg_cli_test(EvaluateGroupwiseNaNRange fail - ${_sr} evaluate groupwise --data ${_w}/case --range-deg nan)
 spinereg_cli_test(EvaluateUSZeroTrials fail - ${_sr} evaluate us --data ${_w}/case --trials 0)
+# On the real case, so that the failure is the option's, not a missing case.
+foreach(_t EvaluateNegativeRange EvaluateGroupwiseNaNRange EvaluateUSZeroTrials)
+  set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
+endforeach()
