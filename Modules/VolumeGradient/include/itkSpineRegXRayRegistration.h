@@ -110,7 +110,10 @@ struct XRayRegistrationOptions
   /** The region size (mm, largest bounding-box edge of the significant
    * voxels) from which the automatic schedule is the wide one (see
    * SmoothingSigmaMM). On the full phantom: the whole lumbar spine (L1-L5)
-   * 176 mm, L3 alone 92 mm. */
+   * 176 mm, L3 alone 92 mm. The box is the raw one, over every significant
+   * voxel: without a label map, stray strong edges (table, skin) far from the
+   * spine enlarge it; with --labels it covers the registered vertebrae only.
+   * To force a schedule, set SmoothingSigmaMM and InitialStep. */
   double WideScheduleExtentMM{ 120.0 };
   /** VGC and NVGC (whose coarse stages splat only the strongest voxels, so a
    * first-stage run is cheap): the first stage (of several) also runs from
