@@ -23,9 +23,10 @@ fi
 echo "test: release tests done after $(( $(date +%s) - start )) s"
 if [ "${SPINEREG_SKIP_SANITIZERS:-0}" != "1" ]; then
   asan="$here/build-asan"
+  mkdir -p "$asan"
   cmake -S "$here" -B "$asan" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DSPINEREG_USE_SANITIZERS=ON \
-    -DSPINEREG_BUILD_EXAMPLES=OFF -DSPINEREG_BUILD_BENCHMARKS=OFF >"$asan.configure.log" 2>&1 || {
-    cat "$asan.configure.log"; exit 1; }
+    -DSPINEREG_BUILD_EXAMPLES=OFF -DSPINEREG_BUILD_BENCHMARKS=OFF >"$asan/configure.log" 2>&1 || {
+    cat "$asan/configure.log"; exit 1; }
   # Every executable that carries "unit" tests: the per-module drivers and
   # stand-alone test programs (the MPI test runs under mpirun).
   drivers=$(cmake --build "$asan" --target help | sed -n 's/^\.\.\. \(SpineReg[A-Za-z]*TestDriver\|itk[A-Za-z]*Test\)$/\1/p')
