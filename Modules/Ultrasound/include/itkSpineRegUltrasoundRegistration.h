@@ -62,8 +62,10 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * the full phantom every failed start (4 of the 30 protocol starts 0-29 with
    * one run) ended in one false optimum (coarse -LC2 -0.216, against
    * -0.386 ... -0.394 for the successes); a second run rescued 3 of them, a
-   * third the last (Testing/Ultrasound/README). */
-  unsigned int FirstLevelRuns{ 3 };
+   * third the last (Testing/Ultrasound/README). With the coupling gel, two
+   * runs: 100/100 starts, 1.12 mm, 2420 evaluations, 5.3 s idle on 2 cores
+   * (three runs: 100/100, 1.11 mm, 3404 evaluations, 6.7 s). */
+  unsigned int FirstLevelRuns{ 2 };
   /** CMA-ES IPOP restarts per level. */
   unsigned int NumberOfRestarts{ 0 };
   /** Stop a level when the search step falls below this (mm; rotations
