@@ -8,8 +8,8 @@
 // recomposed CT at the case's global (rigid) pose and at its true
 // per-vertebra poses, on evaluation grids 1, 2 and 4 times coarser than the
 // ultrasound, the rigid LC2Metric at the global pose (the whole CT, no
-// compositing) for comparison, and the biomechanical energy E of the true poses (diagnosis: where the groupwise similarity's
-// optimum lies on a phantom case). --margin: box margin (default 3 mm);
+// compositing) for comparison, and the biomechanical energy E of the true poses (diagnosis: where the groupwise
+// similarity's optimum lies on a phantom case). --margin: box margin (default 3 mm);
 // --fill: a fixed fill value instead of the automatic one; --smooth: coarse
 // grids sample a CT smoothed by F (s - 1) ultrasound voxels (as the
 // registration's CoarseSmoothingFactor; default 0.5); --background: the soft

@@ -121,8 +121,7 @@ SampleTrilinear(const float * buf,
   if (c0 >= 0.0f && c0 < hi[0] && c1 >= 0.0f && c1 < hi[1] && c2 >= 0.0f && c2 < hi[2])
   {
     inside = true;
-    return InterpolateInCell(
-      buf, st, static_cast<long>(c0), static_cast<long>(c1), static_cast<long>(c2), c0, c1, c2);
+    return InterpolateInCell(buf, st, static_cast<long>(c0), static_cast<long>(c1), static_cast<long>(c2), c0, c1, c2);
   }
   inside = c0 >= -0.5f && c0 < hi[0] + 0.5f && c1 >= -0.5f && c1 < hi[1] + 0.5f && c2 >= -0.5f && c2 < hi[2] + 0.5f;
   c0 = std::min(std::max(c0, 0.0f), hi[0]);
@@ -558,8 +557,7 @@ UltrasoundSimulationKernel::Prepare()
         unsigned char *       in = m_Interior.data() + r;
         for (long i0 = 1; i0 + 1 < n0; ++i0)
         {
-          in[i0] = (m[i0] && m[i0 - 1] && m[i0 + 1] && m[i0 - st[1]] && m[i0 + st[1]] && m[i0 - st[2]] &&
-                    m[i0 + st[2]])
+          in[i0] = (m[i0] && m[i0 - 1] && m[i0 + 1] && m[i0 - st[1]] && m[i0 + st[1]] && m[i0 - st[2]] && m[i0 + st[2]])
                      ? 1
                      : 0;
         }
@@ -799,8 +797,8 @@ UltrasoundSimulationKernel::March(const float *         hu,
   // Float constants of the hot loop.
   const float Gf[9] = { float(G[0]), float(G[1]), float(G[2]), float(G[3]), float(G[4]),
                         float(G[5]), float(G[6]), float(G[7]), float(G[8]) };
-  const bool  diagonalG = Gf[1] == 0.0f && Gf[2] == 0.0f && Gf[3] == 0.0f && Gf[5] == 0.0f && Gf[6] == 0.0f &&
-                         Gf[7] == 0.0f;
+  const bool  diagonalG =
+    Gf[1] == 0.0f && Gf[2] == 0.0f && Gf[3] == 0.0f && Gf[5] == 0.0f && Gf[6] == 0.0f && Gf[7] == 0.0f;
   const float tau2f = static_cast<float>(tau2);
   const float muOff = static_cast<float>(muOffset);
   // Upstream weights of a linear probe (constant lateral offset in the previous slice).
@@ -853,7 +851,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
     const long            lLinA0 = linA0, lLinB0 = linB0;
     const float           lLinWa = linWa, lLinWb = linWb;
     const bool            lDiagonalG = diagonalG;
-    const float           lBeam[3] = { static_cast<float>(beam[0]), static_cast<float>(beam[1]), static_cast<float>(beam[2]) };
+    const float lBeam[3] = { static_cast<float>(beam[0]), static_cast<float>(beam[1]), static_cast<float>(beam[2]) };
     // Bilinear upstream sample at lateral position (a0 + wa, b0 + wb); outside the grid = fresh beam.
     auto upstream = [&](long a0, float wa, long b0, float wb, float & I, float & O) {
       float sI = 0.0f, sO = 0.0f;
@@ -1084,8 +1082,15 @@ UltrasoundSimulationKernel::March(const float *         hu,
 
   // processRow for the run-time sweep axis, probe and outputs.
   const bool anyOutput = reflection || mapped || label;
-  auto       runRow = [&](auto aligned, long ks, bool firstSlice, long jb, const float * Iprev, const float * Oprev,
-                    float * Icur, float * Ocur, LC2Moments & local) {
+  auto       runRow = [&](auto          aligned,
+                    long          ks,
+                    bool          firstSlice,
+                    long          jb,
+                    const float * Iprev,
+                    const float * Oprev,
+                    float *       Icur,
+                    float *       Ocur,
+                    LC2Moments &  local) {
     auto withAxis = [&](auto K) {
       auto withFan = [&](auto F) {
         if (anyOutput)
