@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkSpineRegSurfaceRendering.h"
+#include "itkSpineRegSurfaceMeshVTK.h"
 
 #include <vtkActor.h>
 #include <vtkCamera.h>
@@ -92,32 +93,6 @@ OffScreenRenderingAvailable(std::string * why)
 #endif
 }
 
-namespace
-{
-vtkSmartPointer<vtkPolyData>
-meshToPolyData(const SurfaceMesh & m)
-{
-  vtkNew<vtkPoints> points;
-  points->SetDataTypeToDouble();
-  points->SetNumberOfPoints(static_cast<vtkIdType>(m.Points.size()));
-  for (size_t k = 0; k < m.Points.size(); ++k)
-  {
-    points->SetPoint(static_cast<vtkIdType>(k), m.Points[k][0], m.Points[k][1], m.Points[k][2]);
-  }
-  vtkNew<vtkCellArray> cells;
-  for (const auto & t : m.Triangles)
-  {
-    const vtkIdType ids[3] = { static_cast<vtkIdType>(t[0]),
-                               static_cast<vtkIdType>(t[1]),
-                               static_cast<vtkIdType>(t[2]) };
-    cells->InsertNextCell(3, ids);
-  }
-  auto poly = vtkSmartPointer<vtkPolyData>::New();
-  poly->SetPoints(points);
-  poly->SetPolys(cells);
-  return poly;
-}
-} // namespace
 
 RenderImageType::Pointer
 RenderScene(const std::vector<RenderedSurface> & surfaces,
@@ -148,7 +123,7 @@ RenderScene(const std::vector<RenderedSurface> & surfaces,
       itkGenericExceptionMacro(<< "RenderScene: null or empty surface");
     }
     vtkNew<vtkPolyDataNormals> normals;
-    normals->SetInputData(meshToPolyData(*s.Mesh));
+    normals->SetInputData(SurfaceMeshToPolyData(*s.Mesh));
     normals->SplittingOff();
     vtkNew<vtkPolyDataMapper> mapper;
     mapper->SetInputConnection(normals->GetOutputPort());

@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkSpineRegVertebraSurface.h"
+#include "itkSpineRegSurfaceMeshVTK.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
@@ -62,8 +63,10 @@ orientOutwards(SurfaceMesh & m)
   }
 }
 
+} // namespace
+
 vtkSmartPointer<vtkPolyData>
-toPolyData(const SurfaceMesh & m)
+SurfaceMeshToPolyData(const SurfaceMesh & m)
 {
   vtkNew<vtkPoints> points;
   points->SetDataTypeToDouble();
@@ -85,7 +88,6 @@ toPolyData(const SurfaceMesh & m)
   poly->SetPolys(cells);
   return poly;
 }
-} // namespace
 
 SurfaceMesh
 ExtractLabelSurface(const LabelImageType * labels, int label, const SurfaceExtractionOptions & options)
@@ -299,7 +301,7 @@ WriteSurface(const SurfaceMesh & mesh, const std::string & fileName)
   {
     itkGenericExceptionMacro(<< "cannot write \"" << fileName << "\": surfaces are written as .vtp or .stl");
   }
-  auto              poly = toPolyData(mesh);
+  auto              poly = SurfaceMeshToPolyData(mesh);
   const std::string tmp = TemporarySiblingName(fileName);
   int               ok = 0;
   if (vtp)
