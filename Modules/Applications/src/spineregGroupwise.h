@@ -17,11 +17,20 @@ namespace spinereg
 int
 RunRegisterUSGroupwise(const Arguments & a);
 
-/** `spinereg evaluate groupwise --data DIR`: random global starts on a case
- * with per-vertebra perturbations (or a curvature change); per start, rigid
- * alone and groupwise for sigma = 0, 0.5, 1, 2 from the same rigid result;
- * per-vertebra TRE mean/std, overall, success rate (every vertebra < 3 mm),
- * time. --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
+/** `spinereg evaluate groupwise --data DIR`: random global starts; per start,
+ * rigid alone and groupwise for sigma = 0, 0.5, 1, 2 from the same rigid
+ * result; per-vertebra TRE mean/std, overall, success rate (every vertebra
+ * < 3 mm), time, and E at the true per-vertebra poses under both rest poses.
+ * --protocol case (the default: existing cases and scripts keep their
+ * meaning) registers the case as it is, i.e. a case whose ultrasound shows
+ * per-vertebra perturbations or a curvature change (spinereg_gw_case).
+ * --protocol thesis (Gill 2009 ch. 4) is for a natural case (/work/cases/full):
+ * per start every CT vertebra v is moved by its own uniform
+ * +-perturb-mm / +-perturb-deg transform P_v about its centroid
+ * (PerturbVertebraeOnCTGrid, CT and labels on the CT grid), v's truth becomes
+ * P_v^-1 o truth_v, and the perturbed CT is registered to the case's
+ * ultrasound; its springs' rest pose defaults to axial-distance (--rest-pose).
+ * --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
  * change the rows' settings (defaults: the library's, the levels' shrink
  * factors from the ultrasound's spacing, ShrinkFactorsForSpacing). */
 int

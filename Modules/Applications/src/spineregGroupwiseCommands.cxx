@@ -15,6 +15,7 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkSpineRegVertebraPerturbation.h"
 
 #include <nlohmann/json.hpp>
 
@@ -22,11 +23,14 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <sstream>
 
 namespace spinereg
 {
 using namespace itk::spinereg;
+using itk::BiomechanicalConstraintTerm;
+using itk::VertebraRigidParameterization;
 
 namespace
 {
@@ -105,7 +109,93 @@ joinList(const std::vector<unsigned int> & v)
   return s;
 }
 
+/** --rest-pose: ct (the library's default) or axial-distance (the thesis'). */
+BiomechanicalConstraintTerm::RestPoseEnum
+restPoseFromArguments(const Arguments & a, const std::string & fallback)
+{
+  const std::string r = a.Get("rest-pose", fallback);
+  if (r == "ct")
+  {
+    return BiomechanicalConstraintTerm::RestPoseEnum::CT;
+  }
+  if (r == "axial-distance")
+  {
+    return BiomechanicalConstraintTerm::RestPoseEnum::AxialDistance;
+  }
+  throw UsageError("--rest-pose must be ct or axial-distance, not \"" + r + "\"");
+}
+
+/** E (default stiffness) of per-vertebra poses (world -> CT, by label) with the centroids of `infos`. */
+double
+energyOfPoses(const std::vector<LabelInfo> &                     infos,
+              const std::map<int, RigidTransformType::Pointer> & poses,
+              BiomechanicalConstraintTerm::RestPoseEnum          rest)
+{
+  std::vector<int>                                    ls;
+  std::vector<RigidTransformType::Pointer>            ts;
+  std::vector<BiomechanicalConstraintTerm::PointType> centers;
+  for (const auto & info : infos)
+  {
+    ls.push_back(info.Label);
+    ts.push_back(poses.at(info.Label));
+    centers.push_back(info.Centroid);
+  }
+  auto p = VertebraRigidParameterization::New();
+  p->SetBlocks(ls, ts);
+  auto term = BiomechanicalConstraintTerm::New();
+  term->SetParameterization(p);
+  term->SetCenters(centers);
+  term->SetRestPose(rest);
+  term->Initialize();
+  return term->GetValue();
+}
+
 } // namespace
+
+/** --levels FIRST[-LAST] (vertebra names of the case, e.g. L2-L4): the case keeps only those
+ * vertebrae's labels (the others' voxels become unlabelled tissue, which moves with the soft
+ * tissue); every vertebra when absent. */
+void
+restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
+{
+  if (!a.Has("levels"))
+  {
+    return;
+  }
+  const std::string text = a.Get("levels");
+  const auto        dash = text.find('-');
+  const std::string first = text.substr(0, dash), last = dash == std::string::npos ? first : text.substr(dash + 1);
+  auto              find = [&](const std::string & name) {
+    for (size_t v = 0; v < c.Info.size(); ++v)
+    {
+      if (VertebraName(c.Info[v].Label) == name)
+      {
+        return static_cast<long>(v);
+      }
+    }
+    throw UsageError("--levels: the case has no vertebra \"" + name + "\" (say e.g. L2-L4)");
+  };
+  const long lo = find(first), hi = find(last);
+  if (lo > hi)
+  {
+    throw UsageError("--levels must go from the upper to the lower vertebra (e.g. L2-L4), not \"" + text + "\"");
+  }
+  std::vector<LabelInfo> kept(c.Info.begin() + lo, c.Info.begin() + hi + 1);
+  const int              lowLabel = kept.front().Label, highLabel = kept.back().Label;
+  auto                   labels = LabelImageType::New();
+  labels->CopyInformation(c.Labels);
+  labels->SetRegions(c.Labels->GetLargestPossibleRegion());
+  labels->Allocate();
+  const size_t n = c.Labels->GetLargestPossibleRegion().GetNumberOfPixels();
+  const auto * in = c.Labels->GetBufferPointer();
+  auto *       out = labels->GetBufferPointer();
+  for (size_t v = 0; v < n; ++v)
+  {
+    out[v] = (in[v] >= lowLabel && in[v] <= highLabel) ? in[v] : 0;
+  }
+  c.Labels = labels;
+  c.Info = kept;
+}
 
 int
 RunRegisterUSGroupwise(const Arguments & a)
@@ -191,23 +281,37 @@ RunEvaluateGroupwise(const Arguments & a)
 {
   const std::string dir = a.Get("data");
   const auto [trials, seed, rangeMM, rangeDeg] = ParseEvaluationProtocol(a);
-  const unsigned threads = ParseThreads(a);
-  auto           c = LoadEvaluationCase(dir);
-  auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+  const unsigned    threads = ParseThreads(a);
+  const std::string protocol = a.Get("protocol", "case");
+  if (protocol != "case" && protocol != "thesis")
+  {
+    throw UsageError("--protocol must be case or thesis, not \"" + protocol + "\"");
+  }
+  const bool   thesis = protocol == "thesis";
+  const double perturbMM = a.GetDouble("perturb-mm", 5.0);
+  const double perturbDeg = a.GetDouble("perturb-deg", 5.0);
+  if (!(perturbMM >= 0.0 && perturbMM <= 30.0) || !(perturbDeg >= 0.0 && perturbDeg <= 30.0))
+  {
+    throw UsageError("--perturb-mm and --perturb-deg must be in [0, 30]");
+  }
+  const auto        restPose = restPoseFromArguments(a, thesis ? "axial-distance" : "ct");
+  const std::string restName = restPose == BiomechanicalConstraintTerm::RestPoseEnum::CT ? "ct" : "axial-distance";
+  auto              c = LoadEvaluationCase(dir);
+  restrictCaseToLevels(a, c);
+  auto us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + dir + "/us.nii.gz\"");
   const auto beam = ReadCaseBeamDirection(dir);
-  // The rows' settings (defaults: the library's, the levels from the ultrasound's spacing).
+  // The rows' settings (defaults: the library's, the levels from the ultrasound's spacing;
+  // only what the user passes is range-checked).
   const UltrasoundGroupwiseRegistrationOptions defaults;
   const std::vector<double>                    sigmas = numberList(a, "sigmas", "0,0.5,1,2", 0.0, 1000.0);
-  const std::vector<unsigned int>              rigidShrinks =
-    unsignedList(a, "rigid-shrink", joinList(ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us)), 1, 16);
-  const std::vector<unsigned int> shrinks =
-    unsignedList(a,
-                 "gw-shrink",
-                 joinList(defaults.ShrinkFactors.empty() ? ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)
-                                                         : defaults.ShrinkFactors),
-                 1,
-                 16);
+  const std::vector<unsigned int>              rigidShrinks = a.Has("rigid-shrink")
+                                                                ? unsignedList(a, "rigid-shrink", "", 1, 16)
+                                                                : ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us);
+  const std::vector<unsigned int>              shrinks =
+    a.Has("gw-shrink") ? unsignedList(a, "gw-shrink", "", 1, 16)
+                                    : (defaults.ShrinkFactors.empty() ? ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)
+                                                                      : defaults.ShrinkFactors);
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
   const long patch = a.GetInt("patch", 0);
@@ -250,35 +354,95 @@ RunEvaluateGroupwise(const Arguments & a)
   const auto centreWorld = InvertRigid(c.Truth.Global)->TransformPoint(centreCT);
 
   // The CT through coupling gel once, for the rigid row and every groupwise row
-  // (RegisterUltrasoundGroupwise does the same with its default CouplingGel).
+  // (RegisterUltrasoundGroupwise does the same with its default CouplingGel);
+  // the thesis protocol perturbs the vertebrae of this gel CT.
   const UltrasoundGroupwiseRegistrationOptions gelOptions;
   const auto gelCT = ReplaceOutsideAirWithCouplingGel(c.CT, gelOptions.AirThresholdHU, gelOptions.CouplingGelHU);
 
   const size_t             nv = c.Info.size();
   const size_t             nrows = 1 + sigmas.size();
-  std::vector<std::string> rowNames = { "rigid only" };
+  std::vector<std::string> rowNames = { thesis ? "rigid only (perturbed spine)" : "rigid only" };
   for (double s : sigmas)
   {
     rowNames.push_back("groupwise, sigma = " + FormatNumber(s, 2));
   }
-  // tre[row][trial][vertebra], seconds[row][trial]
+  // tre[row][trial][vertebra], seconds[row][trial], energy[row][trial] (groupwise rows: E at the result)
   std::vector<std::vector<std::vector<double>>> tre(nrows);
   std::vector<std::vector<double>>              seconds(nrows);
+  std::vector<std::vector<double>>              energy(nrows);
+  std::vector<std::vector<double>>              lc2(nrows);
   std::vector<double>                           initialTRE;
-  std::mt19937                                  rng(static_cast<unsigned>(seed));
-  ProgressPrinter::Pointer                      progress = ProgressPrinter::New();
+  // E at the true per-vertebra poses under each rest definition (cases with per-vertebra truth).
+  std::vector<double> truthEnergyCT, truthEnergyAxial;
+  std::mt19937        rng(static_cast<unsigned>(seed));
+  // The thesis' per-vertebra perturbations: their own stream, so the global starts are the case protocol's.
+  std::mt19937                           perturbRng(static_cast<unsigned>(seed) * 2654435761u + 97u);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  ProgressPrinter::Pointer               progress = ProgressPrinter::New();
   progress->SetStage("evaluate groupwise", std::to_string(trials) + " trials x " + std::to_string(nrows) + " methods");
   for (long t = 0; t < trials; ++t)
   {
     auto start = PerturbedStart(c.Truth.Global, centreWorld, rangeMM, rangeDeg, rng);
-    initialTRE.push_back(Mean(VertebraTREs(c, start, {})));
+    // What this trial registers: the case itself, or (thesis) its CT with each vertebra v moved by P_v
+    // (perturbed CT -> CT, about v's centroid): v's truth becomes P_v^-1 o truth, and its TRE corners
+    // P_v^-1 of the natural corners (the same anatomical points in the world).
+    EvaluationCase         perturbed;
+    const EvaluationCase * cur = &c;
+    const CTImageType *    ct = gelCT;
+    if (thesis)
+    {
+      std::vector<int>                         ls;
+      std::vector<RigidTransformType::Pointer> ps;
+      for (const auto & info : c.Info)
+      {
+        const double r = perturbDeg * M_PI / 180.0;
+        const double ax = u(perturbRng) * r, ay = u(perturbRng) * r, az = u(perturbRng) * r;
+        const double tx = u(perturbRng) * perturbMM, ty = u(perturbRng) * perturbMM, tz = u(perturbRng) * perturbMM;
+        ls.push_back(info.Label);
+        ps.push_back(MakeRigidTransform(info.Centroid, ax, ay, az, tx, ty, tz));
+      }
+      auto blocks = VertebraRigidParameterization::New();
+      blocks->SetBlocks(ls, ps);
+      auto spine = PerturbVertebraeOnCTGrid(gelCT, c.Labels, blocks, threads);
+      perturbed.CT = spine.CT;
+      perturbed.Labels = spine.Labels;
+      perturbed.Truth = c.Truth;
+      perturbed.Info = ComputeLabelInfo(perturbed.Labels);
+      if (perturbed.Info.size() != nv)
+      {
+        itkGenericExceptionMacro(<< "--protocol thesis: a perturbed vertebra left the CT grid (trial " << t << ")");
+      }
+      for (size_t v = 0; v < nv; ++v)
+      {
+        const auto * p = blocks->GetTransform(blocks->GetBlockOfLabel(c.Info[v].Label));
+        const auto   it = c.Truth.Vertebrae.find(c.Info[v].Label);
+        const auto * truth = it != c.Truth.Vertebrae.end() ? it->second.GetPointer() : c.Truth.Global.GetPointer();
+        perturbed.Truth.Vertebrae[c.Info[v].Label] = PerturbedVertebraPose(truth, p);
+        auto inverse = InvertRigid(p);
+        perturbed.Info[v].Corners.clear();
+        for (const auto & corner : c.Info[v].Corners)
+        {
+          perturbed.Info[v].Corners.push_back(inverse->TransformPoint(corner));
+        }
+      }
+      cur = &perturbed;
+      ct = perturbed.CT;
+    }
+    if (!cur->Truth.Vertebrae.empty())
+    {
+      truthEnergyCT.push_back(
+        energyOfPoses(cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::CT));
+      truthEnergyAxial.push_back(
+        energyOfPoses(cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::AxialDistance));
+    }
+    initialTRE.push_back(Mean(VertebraTREs(*cur, start, {})));
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
     // Rigid (the shared initialisation of every groupwise row).
     auto o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
     o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
     o.Rigid.ShrinkFactors = rigidShrinks;
-    const auto rigid = RegisterUltrasoundRigid(gelCT, us, beam, c.Labels, start, o.Rigid);
-    tre[0].push_back(VertebraTREs(c, rigid.Transform, {}));
+    const auto rigid = RegisterUltrasoundRigid(ct, us, beam, cur->Labels, start, o.Rigid);
+    tre[0].push_back(VertebraTREs(*cur, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
     for (size_t s = 0; s < sigmas.size(); ++s)
     {
@@ -289,15 +453,18 @@ RunEvaluateGroupwise(const Arguments & a)
       og.EvaluationsPerLevel = budgets;
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
-      const auto          r = RegisterUltrasoundGroupwise(gelCT, us, beam, c.Labels, rigid.Transform, og);
+      og.RestPose = restPose;
+      const auto          r = RegisterUltrasoundGroupwise(ct, us, beam, cur->Labels, rigid.Transform, og);
       std::vector<double> e;
-      for (const auto & info : c.Info)
+      for (const auto & info : cur->Info)
       {
         const int b = r.Vertebrae->GetBlockOfLabel(info.Label);
-        e.push_back(VertebraTREs(c, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
+        e.push_back(VertebraTREs(*cur, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
       }
       tre[1 + s].push_back(e);
       seconds[1 + s].push_back(rigid.Seconds + r.GroupwiseSeconds);
+      energy[1 + s].push_back(r.EnergyFinal);
+      lc2[1 + s].push_back(r.LC2Final);
     }
     progress->Report(double(t + 1) / trials);
   }
@@ -307,12 +474,26 @@ RunEvaluateGroupwise(const Arguments & a)
   nlohmann::json     j;
   md << "# spinereg evaluate groupwise\n\n"
      << "Case `" << dir << "` (" << caseInfo << "); " << trials << " starts, uniform +-" << rangeMM << " mm / +-"
-     << rangeDeg << " deg about the spine's centre, seed " << seed
-     << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
+     << rangeDeg << " deg about the spine's centre, seed " << seed;
+  if (thesis)
+  {
+    md << "; thesis protocol: per start, each CT vertebra moved by its own uniform +-" << perturbMM << " mm / +-"
+       << perturbDeg << " deg about its centroid and the perturbed CT registered to this case's ultrasound";
+  }
+  md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << ", "
-     << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2")) << ".\n\n"
-     << "Initial TRE mean (std): " << FormatNumber(Mean(initialTRE), 2) << " ("
+     << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
+     << ", springs' rest pose " << restName << ", vertebrae " << VertebraName(c.Info.front().Label) << "-"
+     << VertebraName(c.Info.back().Label) << ".\n\n";
+  if (!truthEnergyCT.empty())
+  {
+    md << "E at the true per-vertebra poses, mean (std): rest pose ct " << FormatNumber(Mean(truthEnergyCT), 4) << " ("
+       << FormatNumber(StandardDeviation(truthEnergyCT), 4) << "), axial-distance "
+       << FormatNumber(Mean(truthEnergyAxial), 4) << " (" << FormatNumber(StandardDeviation(truthEnergyAxial), 4)
+       << ").\n\n";
+  }
+  md << "Initial TRE mean (std): " << FormatNumber(Mean(initialTRE), 2) << " ("
      << FormatNumber(StandardDeviation(initialTRE), 2) << ") mm.\n\n| method |";
   for (const auto & info : c.Info)
   {
@@ -335,6 +516,19 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_evaluations"] = budgets;
   j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
+  j["protocol"] = protocol;
+  if (thesis)
+  {
+    j["perturb_mm"] = perturbMM;
+    j["perturb_deg"] = perturbDeg;
+  }
+  j["rest_pose"] = restName;
+  j["levels"] = VertebraName(c.Info.front().Label) + "-" + VertebraName(c.Info.back().Label);
+  if (!truthEnergyCT.empty())
+  {
+    j["truth_energy_ct"] = truthEnergyCT;
+    j["truth_energy_axial_distance"] = truthEnergyAxial;
+  }
   for (size_t row = 0; row < nrows; ++row)
   {
     size_t                           successes = 0;
@@ -377,10 +571,22 @@ RunEvaluateGroupwise(const Arguments & a)
     jr["overall_tre_mean"] = Mean(overall);
     jr["overall_tre_std"] = StandardDeviation(overall);
     jr["seconds_mean"] = Mean(seconds[row]);
+    if (row > 0)
+    {
+      jr["energy_final_mean"] = Mean(energy[row]);
+      jr["trial_energy_final"] = energy[row];
+      jr["trial_lc2_final"] = lc2[row];
+    }
     jr["trial_tre"] = tre[row];
     jr["trial_seconds"] = seconds[row];
     j["rows"].push_back(jr);
   }
+  md << "\nMean E at the groupwise results (rest pose " << restName << "):";
+  for (size_t s = 0; s < sigmas.size(); ++s)
+  {
+    md << (s ? "," : "") << " sigma " << FormatNumber(sigmas[s], 2) << ": " << FormatNumber(Mean(energy[1 + s]), 4);
+  }
+  md << ".\n";
   std::cout << md.str();
   if (a.Has("out"))
   {

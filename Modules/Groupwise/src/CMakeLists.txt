@@ -6,6 +6,7 @@ set(SpineRegGroupwise_SRCS
   itkGroupwiseLC2Metric.cxx
   itkBCLC2Metric.cxx
   itkSpineRegGroupwiseRegistration.cxx
+  itkSpineRegVertebraPerturbation.cxx
   )
 find_package(nlohmann_json 3.2 REQUIRED)
 if(SPINEREG_STANDALONE)

@@ -12,6 +12,7 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkSpineRegVertebraPerturbation.h"
 #include "itkUltrasoundSimulationFilter.h"
 #include "itkVertebraCompositingFilter.h"
 #include "itkVertebraRigidParameterization.h"
@@ -648,6 +649,90 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   f->SetBackgroundTransform(nullptr);
   f->Update();
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
+}
+
+TEST(VertebraPerturbation, MovesEachVertebraAndItsLabelsAndThePoseFollows)
+{
+  auto scene = MakeScene();
+  // P_20: a whole-voxel shift (exact samples); P_21: 6 deg about z and a shift, about its centroid.
+  const auto infos = itk::spinereg::ComputeLabelInfo(scene.Labels);
+  ASSERT_EQ(infos.size(), 2u);
+  auto p = Param::New();
+  p->SetBlocks({ 20, 21 },
+               { itk::spinereg::MakeRigidTransform(infos[0].Centroid, 0, 0, 0, 2.0, -1.0, 3.0),
+                 itk::spinereg::MakeRigidTransform(infos[1].Centroid, 0, 0, 6.0 * kPi / 180.0, -1.0, 2.0, 0.0) });
+  const auto out = itk::spinereg::PerturbVertebraeOnCTGrid(scene.CT, scene.Labels, p, 2);
+  const auto one = itk::spinereg::PerturbVertebraeOnCTGrid(scene.CT, scene.Labels, p, 1);
+  ASSERT_TRUE(out.CT && out.Labels);
+  for (size_t v = 0; v < scene.CT->GetBufferedRegion().GetNumberOfPixels(); ++v)
+  {
+    ASSERT_EQ(out.CT->GetBufferPointer()[v], one.CT->GetBufferPointer()[v]); // any thread count
+    ASSERT_EQ(out.Labels->GetBufferPointer()[v], one.Labels->GetBufferPointer()[v]);
+  }
+  // A vertebra's pose T (world -> CT) becomes P^-1 o T: the perturbed CT at T'(x) shows what the CT shows at T(x).
+  auto       pose = itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0.05, -0.03, 0.1, 4.0, -2.0, 1.0);
+  const auto inverse = itk::spinereg::InvertRigid(pose);
+  size_t     checked[2] = { 0, 0 }, labelled[2] = { 0, 0 };
+  const auto size = scene.CT->GetBufferedRegion().GetSize();
+  for (long k = 1; k + 1 < long(size[2]); ++k)
+    for (long j = 1; j + 1 < long(size[1]); ++j)
+      for (long i = 1; i + 1 < long(size[0]); ++i)
+      {
+        const CTImageType::IndexType idx = { { i, j, k } };
+        const int                    l = scene.Labels->GetPixel(idx);
+        if (l == 0)
+        {
+          continue;
+        }
+        bool interior = true; // two voxels from the vertebra's edge
+        for (int d = 0; d < 3 && interior; ++d)
+          for (int s : { -2, 2 })
+          {
+            auto nb = idx;
+            nb[d] += s;
+            interior =
+              interior && scene.Labels->GetLargestPossibleRegion().IsInside(nb) && scene.Labels->GetPixel(nb) == l;
+          }
+        if (!interior)
+        {
+          continue;
+        }
+        const unsigned b = l == 20 ? 0u : 1u;
+        PointType      ctPoint;
+        scene.CT->TransformIndexToPhysicalPoint(idx, ctPoint);
+        const PointType world = inverse->TransformPoint(ctPoint);
+        const auto      moved = itk::spinereg::PerturbedVertebraPose(pose, p->GetTransform(b));
+        const auto ci = out.CT->TransformPhysicalPointToContinuousIndex<double, double>(moved->TransformPoint(world));
+        const CTImageType::IndexType near = { { std::lround(ci[0]), std::lround(ci[1]), std::lround(ci[2]) } };
+        ASSERT_TRUE(out.Labels->GetLargestPossibleRegion().IsInside(near));
+        labelled[b] += out.Labels->GetPixel(near) == l ? 1 : 0;
+        if (b == 0)
+        {
+          // Whole-voxel shift: P^-1(p) is a voxel centre and the sample is exact.
+          ASSERT_NEAR(ci[0], near[0], 1e-6);
+          ASSERT_NEAR(out.CT->GetPixel(near), scene.CT->GetPixel(idx), 1e-3) << idx;
+        }
+        ++checked[b];
+      }
+  EXPECT_GT(checked[0], 1000u);
+  EXPECT_GT(checked[1], 1000u);
+  EXPECT_EQ(labelled[0], checked[0]);
+  EXPECT_EQ(labelled[1], checked[1]);
+  // Soft tissue stays; the label counts are kept (up to the rotation's nearest-neighbour rounding).
+  EXPECT_NEAR(out.CT->GetPixel({ { 5, 5, 5 } }), 30.0, 1e-6);
+  const auto moved = itk::spinereg::ComputeLabelInfo(out.Labels);
+  ASSERT_EQ(moved.size(), 2u);
+  EXPECT_EQ(moved[0].NumberOfVoxels, infos[0].NumberOfVoxels);
+  EXPECT_NEAR(double(moved[1].NumberOfVoxels) / infos[1].NumberOfVoxels, 1.0, 0.03);
+  // The centroid of vertebra 20 moved by P^-1: -(2, -1, 3) mm.
+  EXPECT_NEAR(moved[0].Centroid[0] - infos[0].Centroid[0], -2.0, 1e-6);
+  EXPECT_NEAR(moved[0].Centroid[1] - infos[0].Centroid[1], 1.0, 1e-6);
+  EXPECT_NEAR(moved[0].Centroid[2] - infos[0].Centroid[2], -3.0, 1e-6);
+  // Bad input.
+  auto missing = Param::New();
+  missing->SetBlocks({ 20, 33 }, { RigidTransformType::New(), RigidTransformType::New() });
+  EXPECT_THROW(itk::spinereg::PerturbVertebraeOnCTGrid(scene.CT, scene.Labels, missing, 1), itk::ExceptionObject);
+  EXPECT_THROW(itk::spinereg::PerturbVertebraeOnCTGrid(scene.CT, nullptr, p, 1), itk::ExceptionObject);
 }
 
 // ---------------------------------------------------------------- metrics
