@@ -207,6 +207,26 @@ public:
   /** Threads; nullptr = the global default multithreader. */
   void
   SetMultiThreader(MultiThreaderBase * threader);
+  /** Whether the AVX2 paths may be used (default true; they are used only on
+   * a CPU that has AVX2, checked at run time). They cover the resampling of
+   * an affine transform and the march of a linear probe whose beam runs along
+   * grid axis 1 or 2, over blocks of 8 voxels whose neighbours all lie in the
+   * mask; everything else takes the scalar code. Both give the same values
+   * bit for bit (same operations in the same order, no fused multiply-add),
+   * so this switch exists for tests and timing comparisons only. */
+  void
+  SetUseSIMD(bool use)
+  {
+    m_UseSIMD = use;
+  }
+  bool
+  GetUseSIMD() const
+  {
+    return m_UseSIMD;
+  }
+  /** Whether this CPU and build have the AVX2 paths. */
+  static bool
+  SIMDAvailable();
 
   /** Validates everything and precomputes the row ranges and mappings; throws. */
   void
@@ -295,6 +315,7 @@ private:
   const std::vector<unsigned char> * m_UserMask{ nullptr };
   MultiThreaderBase::Pointer         m_Threader;
   bool                               m_Prepared{ false };
+  bool                               m_UseSIMD{ true };
 
   // Precomputed.
   SizeValueType              m_NumberOfVoxels{ 0 };

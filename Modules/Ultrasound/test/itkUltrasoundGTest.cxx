@@ -1042,6 +1042,105 @@ TEST(UltrasoundSimulation, RunOnSampledCTEqualsRunThroughTheTransform)
   EXPECT_THROW(kernel.GetRowRange(n, lo, hi), itk::ExceptionObject);
 }
 
+TEST(UltrasoundSimulation, SIMDPathsEqualTheScalarCode)
+{
+  // The AVX2 resampling and march (blocks of 8 interior voxels, masked tails)
+  // must give the scalar code's reflection, mapped CT and labels bit for bit,
+  // and its LC2 moments up to the order of the sums. Beams along grid axes 2
+  // and 1 and oblique ones swept along them (marched in AVX2, the oblique ones
+  // with a bilinear upstream sample), and beams swept along axis 0 (scalar
+  // march); a mask with holes and ragged row ends, and a grid that reaches
+  // past the CT (edge clamping, no overlap).
+  auto scene = MakeSpineScene();
+  auto us = MakeImage<UltrasoundImageType>(61, 53, 47, 1.1, 0.0f);
+  auto t = itk::Euler3DTransform<double>::New();
+  t->SetRotation(0.08, -0.06, 0.12);
+  t->SetTranslation(Vec(4, -3, 2));
+  const auto                 size = us->GetLargestPossibleRegion().GetSize();
+  const size_t               n = size[0] * size[1] * size[2];
+  std::vector<unsigned char> mask(n, 0);
+  std::vector<float>         uval(n);
+  for (size_t k = 0; k < size[2]; ++k)
+  {
+    for (size_t j = 0; j < size[1]; ++j)
+    {
+      for (size_t i = 0; i < size[0]; ++i)
+      {
+        const size_t v = i + size[0] * (j + size[1] * k);
+        // A slanted, ragged field of view with a hole.
+        const double lo = 3.0 + 0.2 * j + 3.0 * std::sin(0.7 * k), hi = 57.0 - 0.1 * k;
+        const bool   hole = std::abs(double(i) - 30.0) < 4.0 && std::abs(double(k) - 20.0) < 5.0;
+        mask[v] = (i >= lo && i <= hi && !hole) ? 1 : 0;
+        uval[v] = static_cast<float>((v * 7919) % 251);
+      }
+    }
+  }
+  const bool simd = itk::spinereg::UltrasoundSimulationKernel::SIMDAvailable();
+  if (!simd)
+  {
+    std::cout << "no AVX2 on this CPU: both runs take the scalar code" << std::endl;
+  }
+  for (const auto & beam :
+       { Vec(0, 0, 1), Vec(0, -1, 0), Vec(0.2, 0.1, 1.0), Vec(-0.04, -1.0, 0.01), Vec(1, 0, 0), Vec(-1, 0.1, 0) })
+  {
+    for (const bool withMask : { true, false })
+    {
+      std::vector<float>         r[2], p[2];
+      std::vector<unsigned char> l[2];
+      itk::spinereg::LC2Moments  m[2];
+      for (int pass = 0; pass < 2; ++pass)
+      {
+        itk::spinereg::UltrasoundSimulationKernel kernel;
+        kernel.SetCT(scene.CT);
+        kernel.SetGridFromImage(us);
+        kernel.SetProbe(itk::spinereg::UltrasoundProbeGeometry::MakeLinear(beam));
+        kernel.SetMask(withMask ? &mask : nullptr);
+        kernel.SetUseSIMD(pass == 1);
+        kernel.Prepare();
+        r[pass].assign(n, -1.0f);
+        p[pass].assign(n, -1.0f);
+        l[pass].assign(n, 255);
+        kernel.Run(t, r[pass].data(), p[pass].data(), l[pass].data(), uval.data(), &m[pass]);
+        // The moments alone (no outputs) take the other instantiation of the march.
+        itk::spinereg::LC2Moments alone;
+        kernel.Run(t, nullptr, nullptr, nullptr, uval.data(), &alone);
+        EXPECT_EQ(alone.N, m[pass].N);
+        EXPECT_NEAR(alone.SUp, m[pass].SUp, 1e-12 * std::abs(m[pass].SUp));
+      }
+      const std::string what = "beam " + std::to_string(beam[0]) + "," + std::to_string(beam[1]) + "," +
+                               std::to_string(beam[2]) + (withMask ? " masked" : "");
+      size_t bone = 0, occluded = 0, normal = 0, outside = 0;
+      for (size_t v = 0; v < n; ++v)
+      {
+        ASSERT_EQ(l[0][v], l[1][v]) << what << " voxel " << v;
+        ASSERT_EQ(r[0][v], r[1][v]) << what << " voxel " << v;
+        ASSERT_EQ(p[0][v], p[1][v]) << what << " voxel " << v;
+        bone += l[0][v] == itk::spinereg::UltrasoundBoneInterface;
+        occluded += l[0][v] == itk::spinereg::UltrasoundOccluded;
+        normal += l[0][v] == itk::spinereg::UltrasoundNormal;
+        outside += l[0][v] == itk::spinereg::UltrasoundOutside;
+      }
+      // Every class occurs (the comparison covers them all).
+      EXPECT_GT(bone, 100u) << what;
+      EXPECT_GT(occluded, 1000u) << what;
+      EXPECT_GT(normal, 1000u) << what;
+      EXPECT_GT(outside, 100u) << what;
+      // Counts are exact; sums agree up to their order.
+      EXPECT_EQ(m[0].N, m[1].N) << what;
+      EXPECT_EQ(m[0].OccN, m[1].OccN) << what;
+      EXPECT_EQ(m[0].BoneN, m[1].BoneN) << what;
+      const double a[] = { m[0].Sp,  m[0].SR,  m[0].Spp,   m[0].SpR,    m[0].SRR,    m[0].SU,     m[0].SUp,
+                           m[0].SUR, m[0].SUU, m[0].OccSU, m[0].OccSUU, m[0].BoneSU, m[0].BoneSUU };
+      const double b[] = { m[1].Sp,  m[1].SR,  m[1].Spp,   m[1].SpR,    m[1].SRR,    m[1].SU,     m[1].SUp,
+                           m[1].SUR, m[1].SUU, m[1].OccSU, m[1].OccSUU, m[1].BoneSU, m[1].BoneSUU };
+      for (int k = 0; k < 13; ++k)
+      {
+        EXPECT_NEAR(a[k], b[k], 1e-11 * std::max(1.0, std::abs(a[k]))) << what << " sum " << k;
+      }
+    }
+  }
+}
+
 TEST(LC2Metric, FittedBoneValueIsExactWhereMaxUIsNot)
 {
   // Bone-interface voxels at 90 while max U is the bright tissue elsewhere: with
