@@ -162,6 +162,9 @@ MakeLC2EvaluationGrid(const UltrasoundImageType *     us,
  * along a grid axis this is exactly the per-line recurrence of the thesis.
  * Each slice is processed in parallel over its rows; every reduction is done
  * in a fixed order, so results do not depend on the number of threads.
+ * On a CPU with AVX2 (checked at run time; see SetUseSIMD) the resampling and
+ * the march of a linear probe swept along grid axis 1 or 2 run 8 voxels of a
+ * row at a time, and the resampling prefetches the CT of the next row.
  *
  * Per voxel, with mu = HU + 1024 and g = grad mu (central differences, HU/mm):
  * r = (d . g) |g| / (2 mu)^2 (clamped at 0: surfaces facing away reflect

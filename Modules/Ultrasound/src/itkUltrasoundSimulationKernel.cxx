@@ -1313,6 +1313,7 @@ UltrasoundSimulationKernel::March(const float *         hu,
   const unsigned char * interior = m_Interior.data();
   const bool            wantMoments = ultrasound && moments;
   const bool            simdMarch = m_UseSIMD && SIMDAvailable();
+  const long            sweepSign = m_SweepSign;
   if (wantMoments)
   {
     std::fill(m_RowMoments.begin(), m_RowMoments.end(), LC2Moments());
@@ -1431,6 +1432,37 @@ UltrasoundSimulationKernel::March(const float *         hu,
       }
     };
     const long spanLo = m_SpanLo[ks + lNk * jb], spanHi = m_SpanHi[ks + lNk * jb];
+    if constexpr (ra == 0)
+    {
+      // The rows one work item marches lie a slice (along the beam) or a row
+      // (oblique: rows of one slice) apart, too far for the hardware
+      // prefetcher: prefetch what the next row reads and this one did not.
+      const long nextK = ks + (aligned ? sweepSign : 0), nextB = jb + (aligned ? 0 : 1);
+      if (nextK >= 0 && nextK < lNk && nextB < lNb)
+      {
+        const long next = aligned ? sweepSign * lSt[rk] : lSt[rb];
+        for (long ja = spanLo; ja < spanHi; ja += 16)
+        {
+          const long v = base + ja + next;
+          __builtin_prefetch(lHu + v + next);
+          if (!aligned)
+          {
+            __builtin_prefetch(lHu + v + lSt[rk]);
+            __builtin_prefetch(lHu + v - lSt[rk]);
+          }
+          if (lWantMoments)
+          {
+            __builtin_prefetch(lUltrasound + v);
+          }
+          if (((ja - spanLo) & 63) == 0)
+          {
+            __builtin_prefetch(lOv + v);
+            __builtin_prefetch(lInterior + v);
+            __builtin_prefetch(lMask + v);
+          }
+        }
+      }
+    }
     outside(0, spanLo);
     outside(spanHi, lNa);
     // One voxel of the row (the scalar code; the AVX2 blocks below do the same).
