@@ -595,6 +595,14 @@ MarchRowAVX2(const MarchRowArgs & a, long ja, long end, LC2MomentLanes & acc, TS
   {
     // The run of interior voxels from ja.
     long run = ja;
+    for (std::uint64_t w; run + 8 <= vecHi; run += 8)
+    {
+      std::memcpy(&w, a.Interior + run, 8);
+      if (w != 0x0101010101010101ULL) // the flags are 0 or 1
+      {
+        break;
+      }
+    }
     while (run < vecHi && a.Interior[run])
     {
       ++run;
