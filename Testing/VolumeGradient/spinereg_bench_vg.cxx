@@ -372,7 +372,8 @@ main(int argc, char * argv[])
       XRayRegistrationOptions po;
       po.NumberOfThreads = threads;
       po.SignificantVoxelFraction = fraction;
-      const auto prepared = PrepareXRayCT(c.ct, c.labels, 0, po, method == XRayRegistrationMethodEnum::VRT);
+      const auto prepared = PrepareXRayCT(
+        c.ct, c.labels, 0, po, method == XRayRegistrationMethodEnum::VRT, method == XRayRegistrationMethodEnum::VGR);
       for (unsigned nViews : { 1u, 2u })
       {
         std::mt19937                           rng(seed * 7919 + nViews);

@@ -27,6 +27,7 @@
 #include "itkSpineRegXRayRegistration.h"
 #include "itkVolumeGradientImageToImageMetric.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -121,7 +122,8 @@ main(int argc, char * argv[])
           drrs.emplace_back(RenderDRR(ct, views.back(), truth, dro).GetPointer());
       }
       o.NumberOfThreads = threads;
-      const auto    prepared = PrepareXRayCT(ct, useLabels ? labels.GetPointer() : nullptr, 0, o, false);
+      const bool    vgr = std::find(methods.begin(), methods.end(), "vgr") != methods.end();
+      const auto    prepared = PrepareXRayCT(ct, useLabels ? labels.GetPointer() : nullptr, 0, o, false, vgr);
       const double  fineSigmaMM = ResolveXRayStageSchedule(prepared, o).SmoothingSigmaMM.back();
       PointListType corners;
       for (const auto & li : ComputeLabelInfo(labels))

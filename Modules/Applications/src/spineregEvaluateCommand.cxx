@@ -332,7 +332,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
   PointListType  xrayTargets; // the registered vertebrae's box corners in the world
   if (mode == "xray")
   {
-    xrayCT = PrepareXRayCT(c.CT, c.Labels, level, xrayOptions, method == XRayRegistrationMethodEnum::VRT);
+    xrayCT = PrepareXRayCT(c.CT,
+                           c.Labels,
+                           level,
+                           xrayOptions,
+                           method == XRayRegistrationMethodEnum::VRT,
+                           method == XRayRegistrationMethodEnum::VGR);
     auto inverse = InvertRigid(reference);
     for (const auto & info : c.Info)
     {

@@ -161,7 +161,12 @@ runRegisterXRay(const Arguments & a)
   }
   options.Seed = static_cast<unsigned>(seed);
   options.MPI = &mpi;
-  const auto prepared = PrepareXRayCT(in.CT, in.Labels, in.Level, options, method == XRayRegistrationMethodEnum::VRT);
+  const auto prepared = PrepareXRayCT(in.CT,
+                                      in.Labels,
+                                      in.Level,
+                                      options,
+                                      method == XRayRegistrationMethodEnum::VRT,
+                                      method == XRayRegistrationMethodEnum::VGR);
   if (!mpi.IsMaster())
   {
     return ServeXRayRegistration(prepared, xrays, views, method, in.Init, options);

@@ -20,80 +20,72 @@
 namespace itk
 {
 /** \class GradientOctree
- * \brief Binary octree (a pyramid of occupancy grids) of the empty blocks of a
- * thresholded gradient volume, for empty-space skipping along rays.
+ * \brief Empty-space structure of a thresholded gradient volume, for skipping
+ * along rays: a grid of occupancy cells, each cell's distance to the nearest
+ * occupied one and, for VGR, the occupied cells' gradient bricks.
  *
- * Level 0 cells are cubes of BaseBlockSize^3 voxels; level l cells are cubes
- * of BaseBlockSize * 2^l voxels. A cell is "occupied" when any non-zero
- * gradient voxel lies within the cell grown by one voxel on every side, so a
- * trilinear sample whose floor index lies in an empty cell is exactly zero.
- * Cells are addressed in the CT's continuous index space.
+ * Cells are cubes of BaseBlockSize^3 voxels (one level: the distance field
+ * below took the place of an octree's upper levels). A cell is
+ * "occupied" when any non-zero gradient voxel lies within the cell grown by
+ * one voxel on every side, so a trilinear sample whose floor index lies in an
+ * empty cell is exactly zero. Cells are addressed in the CT's continuous
+ * index space.
  *
  * \ingroup SpineRegVolumeGradient
  */
 class SpineRegVolumeGradient_EXPORT GradientOctree
 {
 public:
-  /** Builds the pyramid from a per-voxel "non-zero" flag.
+  /** Builds the cells from a per-voxel "non-zero" flag.
    * \param nonZero one byte per voxel (x fastest), non-zero where the gradient is kept.
    * \param size the volume size in voxels.
-   * \param baseBlockSize edge of a level-0 cell in voxels (>= 1).
-   * \param numberOfLevels number of pyramid levels (>= 1).
+   * \param baseBlockSize edge of a cell in voxels (>= 1).
    * \param gradient optional: 3 floats per voxel (x fastest), zero where
    * nonZero is 0; given, the occupied cells' bricks are built (see HasBricks). */
   void
   Build(const std::vector<std::uint8_t> &    nonZero,
         const std::array<SizeValueType, 3> & size,
         unsigned int                         baseBlockSize = 4,
-        unsigned int                         numberOfLevels = 4,
         const float *                        gradient = nullptr);
 
   /** True once Build() ran. */
   bool
   IsBuilt() const
   {
-    return !m_Levels.empty();
+    return !m_Occupied.empty();
   }
 
-  /** Edge length (voxels) of the largest empty cell containing the voxel whose
-   * index is (floor of) the continuous index, with that cell's lower corner in
-   * lower[]; 0 if the level-0 cell there is occupied.
-   * \param index a voxel index inside the volume.
-   * \param lower receives the lower corner (voxel index) of the empty cell. */
-  unsigned int
-  EmptyCellAt(const std::array<long, 3> & index, std::array<long, 3> & lower) const;
-
-  /** Chessboard distance, in level-0 cells, from the level-0 cell at `cell`
-   * (cell coordinates, not voxels) to the nearest occupied level-0 cell: 0 if
+  /** Chessboard distance, in cells, from the cell at `cell`
+   * (cell coordinates, not voxels) to the nearest occupied cell: 0 if
    * that cell is occupied, at most 255 (also when no cell is occupied). Every
-   * level-0 cell whose coordinates differ from `cell` by less than the
+   * cell whose coordinates differ from `cell` by less than the
    * distance along each axis is empty, so a ray in an empty cell can leave the
    * whole cube of (2 distance - 1)^3 cells centred on it in one step. */
   unsigned int
   EmptyDistance(const std::array<long, 3> & cell) const
   {
-    return m_Distance[(cell[2] * m_Levels[0].Size[1] + cell[1]) * m_Levels[0].Size[0] + cell[0]];
+    return m_Distance[(cell[2] * m_CellGridSize[1] + cell[1]) * m_CellGridSize[0] + cell[0]];
   }
-  /** The distances above, one byte per level-0 cell, x fastest, on a grid of
+  /** The distances above, one byte per cell, x fastest, on a grid of
    * GetCellGridSize() cells. */
   const std::uint8_t *
   GetEmptyDistanceBuffer() const
   {
     return m_Distance.data();
   }
-  /** Size of the level-0 cell grid. */
+  /** Size of the cell grid. */
   const std::array<SizeValueType, 3> &
   GetCellGridSize() const
   {
-    return m_Levels[0].Size;
+    return m_CellGridSize;
   }
 
-  /** Bricks: with the gradient given to Build(), every occupied level-0 cell
+  /** Bricks: with the gradient given to Build(), every occupied cell
    * keeps a copy of its gradient voxels grown by one voxel on the upper side
    * ((BaseBlockSize + 1)^3 voxels, 3 floats each, x fastest; zero outside the
    * volume), so that a trilinear sample whose floor index lies in the cell
    * reads one contiguous block instead of the dense volume (VGR's rays stay
-   * in cache). BrickOfCell() is the brick of a level-0 cell (linear cell
+   * in cache). BrickOfCell() is the brick of a cell (linear cell
    * index, x fastest) or -1 for an empty cell; the brick's mask has one bit
    * per voxel v of the cell (local index, x fastest), set when one of the
    * eight voxels v + {0, 1}^3 is non-zero, i.e. when a trilinear sample with
@@ -150,7 +142,7 @@ public:
     return true;
   }
 
-  /** True when the level-0 cell containing the voxel is occupied.
+  /** True when the cell containing the voxel is occupied.
    * \param index a voxel index inside the volume. */
   bool
   IsOccupied(const std::array<long, 3> & index) const;
@@ -160,26 +152,16 @@ public:
   {
     return m_BaseBlockSize;
   }
-  unsigned int
-  GetNumberOfLevels() const
-  {
-    return static_cast<unsigned int>(m_Levels.size());
-  }
-  /** Fraction of level-0 cells that are empty. */
+  /** Fraction of cells that are empty. */
   double
   GetEmptyFraction() const;
-  /** Bytes held by the pyramid. */
+  /** Bytes held (occupancy, distances, bricks). */
   SizeValueType
   GetMemorySize() const;
 
 private:
-  struct Level
-  {
-    std::array<SizeValueType, 3> Size{ { 0, 0, 0 } };
-    unsigned int                 CellSize{ 0 };
-    std::vector<std::uint8_t>    Occupied;
-  };
-  std::vector<Level>           m_Levels;
+  std::array<SizeValueType, 3> m_CellGridSize{ { 0, 0, 0 } };
+  std::vector<std::uint8_t>    m_Occupied;
   std::vector<std::uint8_t>    m_Distance;
   std::array<long, 3>          m_NonZeroLower{ { 0, 0, 0 } };
   std::array<long, 3>          m_NonZeroUpper{ { -1, -1, -1 } };
@@ -204,7 +186,8 @@ struct SignificantVoxel
  * \brief What GradientVolumeFilter produces, bundled for the renderers and
  * the metric: the dense thresholded gradient image (for VGR), the windowed
  * attenuation image (for VRT), the compact significant-voxel list (for VGC)
- * and the empty-block octree (for VGR skipping).
+ * and the empty-block cells (for VGR skipping; their bricks only where VGR
+ * was asked for, GradientVolumeFilter::BuildBricks).
  *
  * All images share the CT's grid (origin, spacing, direction).
  *
@@ -233,7 +216,7 @@ public:
   AttenuationImageType::Pointer AttenuationImage;
   /** Significant voxels in raster order (z slowest). */
   VoxelListType Voxels;
-  /** Empty-block octree of GradientImage. */
+  /** Empty-block cells of GradientImage (with bricks when built for VGR). */
   GradientOctree Octree;
   /** Magnitude threshold used (1/mm^2) and the largest magnitude seen. */
   double Threshold{ 0.0 };

@@ -36,8 +36,9 @@ namespace itk
  *
  * The output image is the dense gradient with non-significant voxels set to
  * zero. GetGradientVolume() returns the bundle with the compact voxel list
- * (memory proportional to the selection), the empty-block octree and (if
- * KeepAttenuationImage) the windowed attenuation image.
+ * (memory proportional to the selection), the empty-block cells (with the
+ * gradient bricks if BuildBricks) and (if KeepAttenuationImage) the windowed
+ * attenuation image.
  *
  * Throws on a null, empty or non-finite CT, a mask that does not match the
  * CT, an empty mask, and a threshold that keeps no voxel.
@@ -103,11 +104,16 @@ public:
   itkSetMacro(KeepAttenuationImage, bool);
   itkGetConstMacro(KeepAttenuationImage, bool);
   itkBooleanMacro(KeepAttenuationImage);
-  /** Edge of the octree's level-0 cells (voxels) and number of levels. */
+  /** Edge of the empty-block cells (voxels). */
   itkSetMacro(OctreeBaseBlockSize, unsigned int);
   itkGetConstMacro(OctreeBaseBlockSize, unsigned int);
-  itkSetMacro(OctreeLevels, unsigned int);
-  itkGetConstMacro(OctreeLevels, unsigned int);
+  /** Also build the occupied cells' gradient bricks (GradientOctree::HasBricks):
+   * VGR's fast path reads them instead of the dense gradient; they take about
+   * twice the occupied cells' share of the dense gradient, which VGC, NVGC and
+   * VRT never read. On by default. */
+  itkSetMacro(BuildBricks, bool);
+  itkGetConstMacro(BuildBricks, bool);
+  itkBooleanMacro(BuildBricks);
 
   /** The bundle (valid after Update()). */
   GradientVolume *
@@ -141,7 +147,7 @@ private:
   bool                        m_KeepAttenuationImage{ true };
   bool                        m_AttenuationRelativeToWindow{ true };
   unsigned int                m_OctreeBaseBlockSize{ 4 };
-  unsigned int                m_OctreeLevels{ 4 };
+  bool                        m_BuildBricks{ true };
   GradientVolume::Pointer     m_GradientVolume;
 };
 

@@ -168,7 +168,8 @@ struct PreparedXRayCT
   GradientVolume::ConstPointer Volume;
   /** The same volume restricted to the strongest voxels
    * (CoarseSignificantVoxelFraction of the eligible ones), for the coarse
-   * stages of VGC and NVGC; shares the dense images and the octree. */
+   * stages of VGC and NVGC; shares the dense images and has no empty-block
+   * cells (splatting reads neither). */
   GradientVolume::ConstPointer CoarseVolume;
   /** Centroid of the registered region (the labelled vertebra, every label,
    * or the CT's centre without labels), in CT space. */
@@ -191,6 +192,9 @@ struct PreparedXRayCT
  * \param level label to register (0 = every non-zero label).
  * \param options the window, mu_water, fraction, mask dilation and threads.
  * \param keepAttenuation also keep the windowed attenuation image (needed by VRT).
+ * \param buildBricks also build the gradient bricks of the occupied empty-block
+ * cells (needed by VGR, GradientVolumeFilter::BuildBricks; the other methods
+ * never read them).
  * Throws an itk::ExceptionObject on bad input (empty CT, NaN, label map on
  * another grid, absent label, a threshold that keeps no voxel). */
 SpineRegVolumeGradient_EXPORT PreparedXRayCT
@@ -198,7 +202,8 @@ PrepareXRayCT(const CTImageType *             ct,
               const LabelImageType *          labels,
               int                             level,
               const XRayRegistrationOptions & options = XRayRegistrationOptions(),
-              bool                            keepAttenuation = true);
+              bool                            keepAttenuation = true,
+              bool                            buildBricks = true);
 
 /** The options with the coarse-to-fine schedule filled in: unchanged where
  * SmoothingSigmaMM and InitialStep are set, else the narrow or the wide
@@ -271,7 +276,7 @@ RegisterXRay(const CTImageType *                                    ct,
 /** The same with a prepared CT: only the optimisation is timed (Seconds,
  * PreprocessingSeconds = 0); the X-ray gradient images are still computed per
  * call (milliseconds).
- * \param prepared from PrepareXRayCT() (with keepAttenuation for VRT).
+ * \param prepared from PrepareXRayCT() (with keepAttenuation for VRT, buildBricks for VGR).
  * \param xrays one image per view. \param views the views.
  * \param method VRT, VGR, VGC or NormalizedVGC. \param optimizer the search.
  * \param init initial world-to-CT pose (null = identity).

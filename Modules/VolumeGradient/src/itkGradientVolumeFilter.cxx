@@ -21,12 +21,11 @@ void
 GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
                       const std::array<SizeValueType, 3> & size,
                       unsigned int                         baseBlockSize,
-                      unsigned int                         numberOfLevels,
                       const float *                        gradient)
 {
-  if (baseBlockSize < 1 || numberOfLevels < 1)
+  if (baseBlockSize < 1)
   {
-    itkGenericExceptionMacro(<< "GradientOctree: base block size and number of levels must be >= 1");
+    itkGenericExceptionMacro(<< "GradientOctree: base block size must be >= 1");
   }
   if (nonZero.size() != size[0] * size[1] * size[2])
   {
@@ -34,21 +33,13 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
   }
   m_VolumeSize = size;
   m_BaseBlockSize = baseBlockSize;
-  m_Levels.clear();
-  m_Levels.resize(numberOfLevels);
-  for (unsigned l = 0; l < numberOfLevels; ++l)
+  for (unsigned d = 0; d < 3; ++d)
   {
-    Level &      L = m_Levels[l];
-    unsigned int cs = baseBlockSize << l;
-    L.CellSize = cs;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      L.Size[d] = (size[d] + cs - 1) / cs;
-    }
-    L.Occupied.assign(L.Size[0] * L.Size[1] * L.Size[2], 0);
+    m_CellGridSize[d] = (size[d] + baseBlockSize - 1) / baseBlockSize;
   }
-  // Level 0: a voxel marks every cell whose one-voxel-grown box contains it.
-  Level &             L0 = m_Levels[0];
+  m_Occupied.assign(m_CellGridSize[0] * m_CellGridSize[1] * m_CellGridSize[2], 0);
+  // A voxel marks every cell whose one-voxel-grown box contains it.
+  const auto &        G = m_CellGridSize;
   const long          bs = baseBlockSize;
   const SizeValueType nx = size[0], ny = size[1], nz = size[2];
   m_NonZeroLower = { { static_cast<long>(nx), static_cast<long>(ny), static_cast<long>(nz) } };
@@ -71,7 +62,7 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
           m_NonZeroLower[d] = std::min(m_NonZeroLower[d], v[d]);
           m_NonZeroUpper[d] = std::max(m_NonZeroUpper[d], v[d]);
           lo[d] = std::max<long>(0, (v[d] - 1) / bs);
-          hi[d] = std::min<long>(static_cast<long>(L0.Size[d]) - 1, (v[d] + 1) / bs);
+          hi[d] = std::min<long>(static_cast<long>(G[d]) - 1, (v[d] + 1) / bs);
         }
         for (long cz = lo[2]; cz <= hi[2]; ++cz)
         {
@@ -79,7 +70,7 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
           {
             for (long cx = lo[0]; cx <= hi[0]; ++cx)
             {
-              L0.Occupied[(cz * L0.Size[1] + cy) * L0.Size[0] + cx] = 1;
+              m_Occupied[(cz * G[1] + cy) * G[0] + cx] = 1;
             }
           }
         }
@@ -90,7 +81,7 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
   {
     m_NonZeroLower = { { 0, 0, 0 } };
   }
-  // Bricks of the occupied level-0 cells: their voxels grown by one on the
+  // Bricks of the occupied cells: their voxels grown by one on the
   // upper side, and the mask of the trilinear cells that can be non-zero.
   m_BrickOfCell.clear();
   m_BrickData.clear();
@@ -102,8 +93,8 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
     const long e = bs + 1; // brick edge in voxels
     m_BrickFloats = static_cast<SizeValueType>(3 * e * e * e);
     m_BrickMaskWords = static_cast<unsigned>((bs * bs * bs + 63) / 64);
-    m_BrickOfCell.assign(L0.Occupied.size(), -1);
-    const SizeValueType occupied = static_cast<SizeValueType>(std::count(L0.Occupied.begin(), L0.Occupied.end(), 1));
+    m_BrickOfCell.assign(m_Occupied.size(), -1);
+    const SizeValueType occupied = static_cast<SizeValueType>(std::count(m_Occupied.begin(), m_Occupied.end(), 1));
     if (occupied > static_cast<SizeValueType>(std::numeric_limits<std::int32_t>::max()))
     {
       itkGenericExceptionMacro(<< "GradientOctree: too many occupied cells for the bricks (" << occupied << ")");
@@ -111,14 +102,14 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
     m_BrickData.assign(occupied * m_BrickFloats, 0.0f);
     m_BrickMasks.assign(occupied * m_BrickMaskWords, 0);
     std::int32_t b = 0;
-    for (SizeValueType cz = 0; cz < L0.Size[2]; ++cz)
+    for (SizeValueType cz = 0; cz < G[2]; ++cz)
     {
-      for (SizeValueType cy = 0; cy < L0.Size[1]; ++cy)
+      for (SizeValueType cy = 0; cy < G[1]; ++cy)
       {
-        for (SizeValueType cx = 0; cx < L0.Size[0]; ++cx)
+        for (SizeValueType cx = 0; cx < G[0]; ++cx)
         {
-          const SizeValueType cell = (cz * L0.Size[1] + cy) * L0.Size[0] + cx;
-          if (!L0.Occupied[cell])
+          const SizeValueType cell = (cz * G[1] + cy) * G[0] + cx;
+          if (!m_Occupied[cell])
           {
             continue;
           }
@@ -167,15 +158,14 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
       }
     }
   }
-  // Chessboard distance to the nearest occupied level-0 cell: the two-pass
+  // Chessboard distance to the nearest occupied cell: the two-pass
   // chamfer transform with unit weights on all 26 neighbours is exact for it.
   {
-    const long cx = static_cast<long>(L0.Size[0]), cy = static_cast<long>(L0.Size[1]),
-               cz = static_cast<long>(L0.Size[2]);
-    m_Distance.assign(L0.Occupied.size(), 255);
-    for (size_t c = 0; c < L0.Occupied.size(); ++c)
+    const long cx = static_cast<long>(G[0]), cy = static_cast<long>(G[1]), cz = static_cast<long>(G[2]);
+    m_Distance.assign(m_Occupied.size(), 255);
+    for (size_t c = 0; c < m_Occupied.size(); ++c)
     {
-      if (L0.Occupied[c])
+      if (m_Occupied[c])
       {
         m_Distance[c] = 0;
       }
@@ -222,73 +212,30 @@ GradientOctree::Build(const std::vector<std::uint8_t> &    nonZero,
     pass(1);
     pass(-1);
   }
-  for (unsigned l = 1; l < numberOfLevels; ++l)
-  {
-    const Level & P = m_Levels[l - 1];
-    Level &       L = m_Levels[l];
-    for (SizeValueType cz = 0; cz < P.Size[2]; ++cz)
-    {
-      for (SizeValueType cy = 0; cy < P.Size[1]; ++cy)
-      {
-        for (SizeValueType cx = 0; cx < P.Size[0]; ++cx)
-        {
-          if (P.Occupied[(cz * P.Size[1] + cy) * P.Size[0] + cx])
-          {
-            L.Occupied[((cz / 2) * L.Size[1] + cy / 2) * L.Size[0] + cx / 2] = 1;
-          }
-        }
-      }
-    }
-  }
 }
 
 bool
 GradientOctree::IsOccupied(const std::array<long, 3> & index) const
 {
-  const Level & L = m_Levels[0];
-  const long    cs = L.CellSize;
-  return L.Occupied[((index[2] / cs) * L.Size[1] + index[1] / cs) * L.Size[0] + index[0] / cs] != 0;
-}
-
-unsigned int
-GradientOctree::EmptyCellAt(const std::array<long, 3> & index, std::array<long, 3> & lower) const
-{
-  for (int l = static_cast<int>(m_Levels.size()) - 1; l >= 0; --l)
-  {
-    const Level & L = m_Levels[l];
-    const long    cs = L.CellSize;
-    const long    c[3] = { index[0] / cs, index[1] / cs, index[2] / cs };
-    if (!L.Occupied[(c[2] * L.Size[1] + c[1]) * L.Size[0] + c[0]])
-    {
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        lower[d] = c[d] * cs;
-      }
-      return static_cast<unsigned int>(cs);
-    }
-  }
-  return 0;
+  const long cs = m_BaseBlockSize;
+  return m_Occupied[((index[2] / cs) * m_CellGridSize[1] + index[1] / cs) * m_CellGridSize[0] + index[0] / cs] != 0;
 }
 
 double
 GradientOctree::GetEmptyFraction() const
 {
-  if (m_Levels.empty())
+  if (m_Occupied.empty())
   {
     return 0.0;
   }
-  const auto & o = m_Levels[0].Occupied;
-  return 1.0 - static_cast<double>(std::count(o.begin(), o.end(), 1)) / static_cast<double>(o.size());
+  return 1.0 - static_cast<double>(std::count(m_Occupied.begin(), m_Occupied.end(), 1)) /
+                 static_cast<double>(m_Occupied.size());
 }
 
 SizeValueType
 GradientOctree::GetMemorySize() const
 {
-  SizeValueType n = 0;
-  for (const auto & L : m_Levels)
-  {
-    n += L.Occupied.size();
-  }
+  SizeValueType n = m_Occupied.size();
   n += m_Distance.size() + m_BrickOfCell.size() * sizeof(std::int32_t) + m_BrickData.size() * sizeof(float) +
        m_BrickMasks.size() * sizeof(std::uint64_t);
   return n;
@@ -595,8 +542,7 @@ GradientVolumeFilter::GenerateData()
   gv->Octree.Build(keep,
                    { { nx, ny, nz } },
                    m_OctreeBaseBlockSize,
-                   m_OctreeLevels,
-                   reinterpret_cast<const float *>(out->GetBufferPointer()));
+                   m_BuildBricks ? reinterpret_cast<const float *>(out->GetBufferPointer()) : nullptr);
   gv->Threshold = threshold;
   gv->MaximumMagnitude = maxMag;
   gv->NumberOfEligibleVoxels = nEligible;
@@ -623,7 +569,7 @@ GradientVolumeFilter::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "KeepAttenuationImage: " << m_KeepAttenuationImage << std::endl;
   os << indent << "AttenuationRelativeToWindow: " << m_AttenuationRelativeToWindow << std::endl;
   os << indent << "OctreeBaseBlockSize: " << m_OctreeBaseBlockSize << std::endl;
-  os << indent << "OctreeLevels: " << m_OctreeLevels << std::endl;
+  os << indent << "BuildBricks: " << m_BuildBricks << std::endl;
 }
 
 } // namespace itk

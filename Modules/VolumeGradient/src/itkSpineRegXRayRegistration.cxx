@@ -170,7 +170,8 @@ PrepareXRayCT(const CTImageType *             ct,
               const LabelImageType *          labels,
               int                             level,
               const XRayRegistrationOptions & options,
-              bool                            keepAttenuation)
+              bool                            keepAttenuation,
+              bool                            buildBricks)
 {
   const auto t0 = std::chrono::steady_clock::now();
   CheckImageIsUsable(ct, "CT");
@@ -190,6 +191,7 @@ PrepareXRayCT(const CTImageType *             ct,
   gvf->SetThresholdMode(GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
   gvf->SetThresholdValue(options.SignificantVoxelFraction);
   gvf->SetKeepAttenuationImage(keepAttenuation);
+  gvf->SetBuildBricks(buildBricks);
   gvf->SetNumberOfWorkUnits(threads);
   if (labels)
   {
@@ -218,7 +220,6 @@ PrepareXRayCT(const CTImageType *             ct,
     auto        coarse = GradientVolume::New();
     coarse->GradientImage = p.Volume->GradientImage;
     coarse->AttenuationImage = p.Volume->AttenuationImage;
-    coarse->Octree = p.Volume->Octree;
     coarse->Threshold = std::sqrt(static_cast<double>(cut));
     coarse->MaximumMagnitude = p.Volume->MaximumMagnitude;
     coarse->NumberOfEligibleVoxels = p.Volume->NumberOfEligibleVoxels;
@@ -433,6 +434,10 @@ CheckRegistrationInputs(const PreparedXRayCT &                                 p
   {
     itkGenericExceptionMacro(<< "RegisterXRay: VRT needs a CT prepared with keepAttenuation = true");
   }
+  if (method == XRayRegistrationMethodEnum::VGR && !prepared.Volume->Octree.HasBricks())
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: VGR needs a CT prepared with buildBricks = true");
+  }
   if (xrays.empty() || xrays.size() != views.size())
   {
     itkGenericExceptionMacro(<< "RegisterXRay needs one view per X-ray (got " << xrays.size() << " X-rays and "
@@ -528,8 +533,9 @@ RegisterXRay(const CTImageType *                                    ct,
     itkGenericExceptionMacro(<< "RegisterXRay needs one view per X-ray (got " << xrays.size() << " X-rays and "
                              << views.size() << " views)");
   }
-  const auto prepared = PrepareXRayCT(ct, labels, level, options, method == XRayRegistrationMethodEnum::VRT);
-  auto       result = RegisterXRay(prepared, xrays, views, method, optimizer, init, options);
+  const auto prepared = PrepareXRayCT(
+    ct, labels, level, options, method == XRayRegistrationMethodEnum::VRT, method == XRayRegistrationMethodEnum::VGR);
+  auto result = RegisterXRay(prepared, xrays, views, method, optimizer, init, options);
   result.PreprocessingSeconds = prepared.Seconds;
   result.Seconds += prepared.Seconds;
   return result;

@@ -28,12 +28,13 @@ using itk::VolumeGradientImageToImageMetric;
 namespace
 {
 GradientVolume::Pointer
-MakeGradientVolume(const CT * ct, GradientVolumeFilter::ThresholdModeEnum mode, double value)
+MakeGradientVolume(const CT * ct, GradientVolumeFilter::ThresholdModeEnum mode, double value, bool bricks = true)
 {
   auto f = GradientVolumeFilter::New();
   f->SetInput(ct);
   f->SetThresholdMode(mode);
   f->SetThresholdValue(value);
+  f->SetBuildBricks(bricks);
   f->Update();
   return f->GetGradientVolume();
 }
@@ -145,17 +146,19 @@ TEST(GradientVolumeFilter, SparseFormsAgreeWithDenseGradient)
     {
       for (idx[0] = 0; idx[0] < 24; ++idx[0])
       {
-        std::array<long, 3> i{ { idx[0], idx[1], idx[2] } }, lower;
-        const unsigned      cs = oct.EmptyCellAt(i, lower);
+        const std::array<long, 3> i{ { idx[0], idx[1], idx[2] } };
+        const bool                occupied = oct.IsOccupied(i);
         if (g->GetPixel(idx).GetNorm() > 0)
         {
-          EXPECT_TRUE(oct.IsOccupied(i));
-          EXPECT_EQ(cs, 0u);
+          EXPECT_TRUE(occupied);
         }
-        if (cs == 0)
+        if (occupied)
         {
           continue;
         }
+        // the voxel's empty cell: its box grown by one voxel is all zero
+        const long                cs = oct.GetBaseBlockSize();
+        const std::array<long, 3> lower{ { i[0] / cs * cs, i[1] / cs * cs, i[2] / cs * cs } };
         ++emptyCells;
         itk::Index<3> q;
         for (q[2] = std::max(0L, lower[2] - 1); q[2] <= std::min(23L, lower[2] + cs); ++q[2])
@@ -406,6 +409,21 @@ TEST(VolumeGradientRendering, OctreeSkippingGivesTheSameImageWithFewerSamples)
   }
   EXPECT_GT(maxAbs, 1e-3);
   EXPECT_LT(skipped * 2, full) << skipped << " samples with the octree, " << full << " without";
+  // Without bricks (BuildBricksOff: what VGC, NVGC and VRT prepare), the
+  // same cells and distances skip the same samples and the dense gradient
+  // gives the same image.
+  auto plain = MakeGradientVolume(ct, GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels, 0.05, false);
+  ASSERT_TRUE(gv->Octree.HasBricks());
+  ASSERT_TRUE(plain->Octree.IsBuilt());
+  ASSERT_FALSE(plain->Octree.HasBricks());
+  EXPECT_LT(plain->Octree.GetMemorySize() * 4, gv->Octree.GetMemorySize());
+  vgr->SetGradientVolume(plain);
+  vgr->Update();
+  EXPECT_GE(vgr->GetNumberOfSamples(), skipped); // it also samples occupied cells' all-zero trilinear cells
+  for (size_t k = 0; k < n; ++k)
+  {
+    EXPECT_NEAR(u0->GetBufferPointer()[k], vgr->GetGradientU()->GetBufferPointer()[k], 1e-6);
+  }
 }
 
 TEST(GradientImageSimilarity, AnalyticValues)

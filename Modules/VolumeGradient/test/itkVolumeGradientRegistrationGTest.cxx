@@ -247,9 +247,17 @@ TEST(RegisterXRay, PreparedCTGivesTheSameResult)
   const auto   o = FullRangeOptions(2);
   auto         direct = RegisterXRay(
     C.ct, nullptr, 0, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, C.init, o);
-  const auto prepared = PrepareXRayCT(C.ct, nullptr, 0, o, false);
+  const auto prepared = PrepareXRayCT(C.ct, nullptr, 0, o, false, false);
   ASSERT_TRUE(prepared.Volume);
   EXPECT_EQ(prepared.Volume->Voxels.size(), direct.NumberOfSignificantVoxels);
+  // Prepared for VGC: the empty-block cells without VGR's bricks; the coarse
+  // stages' subset shares the dense gradient and has no cells of its own.
+  EXPECT_TRUE(prepared.Volume->Octree.IsBuilt());
+  EXPECT_FALSE(prepared.Volume->Octree.HasBricks());
+  ASSERT_TRUE(prepared.CoarseVolume);
+  EXPECT_EQ(prepared.CoarseVolume->GradientImage, prepared.Volume->GradientImage);
+  EXPECT_FALSE(prepared.CoarseVolume->Octree.IsBuilt());
+  EXPECT_LT(prepared.CoarseVolume->Voxels.size(), prepared.Volume->Voxels.size());
   EXPECT_GT(direct.PreprocessingSeconds, 0.0);
   CheckHistory(direct, ResolveXRayStageSchedule(prepared, o).SmoothingSigmaMM.size());
   for (int k = 0; k < 2; ++k)
@@ -263,10 +271,14 @@ TEST(RegisterXRay, PreparedCTGivesTheSameResult)
       EXPECT_EQ(r.Transform->GetParameters()[i], direct.Transform->GetParameters()[i]) << i;
     }
   }
-  // VRT needs the attenuation image, which this preparation did not keep.
+  // VRT needs the attenuation image and VGR the bricks, which this preparation did not build.
   EXPECT_THROW(
     RegisterXRay(
       prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VRT, XRayOptimizerEnum::BestNeighbor, C.init, o),
+    itk::ExceptionObject);
+  EXPECT_THROW(
+    RegisterXRay(
+      prepared, C.xrays, C.views, XRayRegistrationMethodEnum::VGR, XRayOptimizerEnum::BestNeighbor, C.init, o),
     itk::ExceptionObject);
 }
 
