@@ -175,6 +175,9 @@ struct Trial
   double InPlaneTRE{ 0 };
   double Evaluations{ 0 };
   double CPUSeconds{ 0 };
+  // xray, per coarse-to-fine stage: evaluations and processor seconds.
+  std::vector<itk::SizeValueType> StageEvaluations;
+  std::vector<double>             StageCPUSeconds;
   // gaussian: mTRE over the vertebra's voxels (the success criterion), the
   // reconstruction's quality, and the same start registered by VGR (--compare-vgr).
   double VoxelTRE{ 0 };
@@ -404,6 +407,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
       estimate = r.Transform;
       trial.Evaluations = static_cast<double>(r.Evaluations);
       trial.CPUSeconds = r.CPUSeconds;
+      trial.StageEvaluations = r.StageEvaluations;
+      trial.StageCPUSeconds = r.StageCPUSeconds;
       const auto e = ComputeRigidPoseError(estimate, reference, centreWorld);
       trial.TranslationMM = e.TranslationMM;
       trial.RotationDegrees = e.RotationDegrees;
@@ -583,6 +588,25 @@ runEvaluate(const Arguments & a, const std::string & mode)
        << "| mean evaluations | " << FormatNumber(Mean(ev), 0) << " |\n"
        << "| CT preparation (once, not in the times) | " << FormatNumber(xrayCT.Seconds, 2) << " s, "
        << xrayCT.Volume->Voxels.size() << " significant voxels |\n";
+    // Where the time goes: per stage, the mean evaluations and CPU seconds of
+    // a registration and their ratio (the CPU cost of one evaluation).
+    const size_t stages = results.empty() ? 0 : results.front().StageEvaluations.size();
+    for (size_t s = 0; s < stages; ++s)
+    {
+      double evaluations = 0.0, cpuSeconds = 0.0;
+      for (const auto & r : results)
+      {
+        evaluations += s < r.StageEvaluations.size() ? static_cast<double>(r.StageEvaluations[s]) : 0.0;
+        cpuSeconds += s < r.StageCPUSeconds.size() ? r.StageCPUSeconds[s] : 0.0;
+      }
+      evaluations /= static_cast<double>(results.size());
+      cpuSeconds /= static_cast<double>(results.size());
+      md << "| stage " << s + 1 << " of " << stages << ": mean evaluations, CPU | " << FormatNumber(evaluations, 0)
+         << ", " << FormatNumber(cpuSeconds, 3) << " s ("
+         << FormatNumber(evaluations > 0.0 ? 1000.0 * cpuSeconds / evaluations : 0.0, 2) << " ms per evaluation) |\n";
+      j["stage_evaluations_mean"].push_back(evaluations);
+      j["stage_cpu_seconds_mean"].push_back(cpuSeconds);
+    }
     j["views"] = viewNames;
     j["optimizer"] = XRayOptimizerToString(xrayOptimizer);
     j["translation_error_mean"] = Mean(te);

@@ -249,6 +249,13 @@ struct XRayRegistrationResult
   std::vector<double> StageInitialStep;
   /** PreparedXRayCT::RegionExtentMM, from which the schedule was chosen. */
   double RegionExtentMM{ 0.0 };
+  /** Per stage (coarse to fine, every run of a stage together): metric
+   * evaluations, wall-clock seconds and processor seconds (std::clock, all
+   * threads) of its optimiser runs; CPU / evaluations is the cost of one
+   * evaluation of that stage. */
+  std::vector<SizeValueType> StageEvaluations;
+  std::vector<double>        StageSeconds;
+  std::vector<double>        StageCPUSeconds;
 };
 
 /** Rigid 2D/3D registration of a CT (or one labelled vertebra) to one or more

@@ -286,8 +286,12 @@ namespace
 {
 /** Evaluates members of 7 entries (6 pose parameters + the stage index) on
  * the stage's metric, member k on work unit k mod N, each with one internal
- * work unit: the values do not depend on N (nor on the ranks an
- * MPIPopulationEvaluator spreads the members over). */
+ * work unit; a batch smaller than N (a best-neighbour pattern move, one
+ * member) gives each member N / size internal work units instead, so no
+ * thread idles. The metric's values do not depend on its work units (the
+ * renderers' rows are independent, VGC sums fixed chunks in order), so the
+ * values do not depend on N (nor on the ranks an MPIPopulationEvaluator
+ * spreads the members over). */
 class XRayStageEvaluator : public PopulationEvaluator
 {
 public:
@@ -309,7 +313,9 @@ public:
     std::mutex         lock;
     std::exception_ptr error;
     std::string        which;
-    auto               one = [&](SizeValueType k) {
+    const unsigned     inner =
+      population.size() < Threads ? Threads / static_cast<unsigned>(std::max<size_t>(1, population.size())) : 1u;
+    auto one = [&](SizeValueType k) {
       try
       {
         const auto & m = population[k];
@@ -323,7 +329,7 @@ public:
         {
           p[i] = m[i];
         }
-        values[k] = Metrics[stage]->EvaluateAt(p, 1);
+        values[k] = Metrics[stage]->EvaluateAt(p, inner);
       }
       catch (const std::exception & e)
       {
@@ -608,8 +614,14 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   };
   // One optimiser run of stage s from T's parameters; leaves T at its result,
   // adds its evaluations and returns its final value.
+  result.StageEvaluations.assign(stages, 0);
+  result.StageSeconds.assign(stages, 0.0);
+  result.StageCPUSeconds.assign(stages, 0.0);
   auto runStage = [&](unsigned s, XRayOptimizerEnum which) -> double {
-    const auto & metric = metrics[s];
+    const auto          stageWall0 = std::chrono::steady_clock::now();
+    const std::clock_t  stageCPU0 = std::clock();
+    const SizeValueType stageEvaluations0 = evaluations;
+    const auto &        metric = metrics[s];
     metric->ResetNumberOfEvaluations();
     auto selector = XRayStageSelector::New();
     selector->Inner = shared;
@@ -686,6 +698,9 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       evaluations += metric->GetNumberOfEvaluations();
       value = opt->GetCurrentCost();
     }
+    result.StageEvaluations[s] += evaluations - stageEvaluations0;
+    result.StageSeconds[s] += std::chrono::duration<double>(std::chrono::steady_clock::now() - stageWall0).count();
+    result.StageCPUSeconds[s] += static_cast<double>(std::clock() - stageCPU0) / CLOCKS_PER_SEC;
     return value;
   };
   for (unsigned s = 0; s < stages; ++s)
@@ -835,6 +850,9 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
   j["stage_smoothing_sigma_mm"] = r.StageSmoothingSigmaMM;
   j["stage_initial_step"] = r.StageInitialStep;
   j["region_extent_mm"] = r.RegionExtentMM;
+  j["stage_evaluations"] = r.StageEvaluations;
+  j["stage_seconds"] = r.StageSeconds;
+  j["stage_cpu_seconds"] = r.StageCPUSeconds;
   if (r.Transform)
   {
     const auto p = r.Transform->GetParameters();

@@ -13,6 +13,8 @@
 
 #include "gtest/gtest.h"
 
+#include <numeric>
+
 using namespace vgtest;
 using namespace itk::spinereg;
 
@@ -133,6 +135,23 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
   }
   std::cout << what << ": TRE " << initTRE << " -> " << tre << " mm, " << r.Evaluations << " evaluations, " << r.Seconds
             << " s" << std::endl;
+  if (method == XRayRegistrationMethodEnum::VGR && nViews == 1)
+  {
+    // The same on any number of threads: the pattern moves' one-member
+    // batches render on every thread, the neighbour batches one member per thread.
+    for (unsigned threads : { 1u, 3u })
+    {
+      auto ot = o;
+      ot.NumberOfThreads = threads;
+      const auto rt = RegisterXRay(C.ct, nullptr, 0, xr, vw, method, XRayOptimizerEnum::BestNeighbor, C.init, ot);
+      EXPECT_EQ(rt.Evaluations, r.Evaluations) << threads;
+      EXPECT_EQ(rt.StageEvaluations, r.StageEvaluations) << threads;
+      for (unsigned i = 0; i < 6; ++i)
+      {
+        EXPECT_EQ(rt.Transform->GetParameters()[i], r.Transform->GetParameters()[i]) << threads << " threads, " << i;
+      }
+    }
+  }
 }
 } // namespace
 
@@ -222,11 +241,25 @@ CheckHistory(const XRayRegistrationResult & r, size_t stages)
   EXPECT_EQ(stage + 1, stages);
   EXPECT_EQ(r.History.back().first, r.Evaluations);
   EXPECT_DOUBLE_EQ(r.History.back().second, r.MetricFinal);
+  // the per-stage evaluations add up, and every stage took time
+  ASSERT_EQ(r.StageEvaluations.size(), stages);
+  ASSERT_EQ(r.StageSeconds.size(), stages);
+  ASSERT_EQ(r.StageCPUSeconds.size(), stages);
+  EXPECT_EQ(std::accumulate(r.StageEvaluations.begin(), r.StageEvaluations.end(), itk::SizeValueType{ 0 }),
+            r.Evaluations);
+  for (size_t s = 0; s < stages; ++s)
+  {
+    EXPECT_GT(r.StageEvaluations[s], 0u) << s;
+    EXPECT_GT(r.StageSeconds[s], 0.0) << s;
+    EXPECT_GE(r.StageCPUSeconds[s], 0.0) << s;
+  }
   // a stage's optimiser improves on its start
   EXPECT_LT(r.History.back().second, r.History[r.HistoryStageStarts.back()].second + 1e-12);
   const std::string json = XRayRegistrationResultToJSON(r, XRayRegistrationMethodEnum::VGC);
   EXPECT_NE(json.find("\"history\""), std::string::npos);
   EXPECT_NE(json.find("\"history_stage_starts\""), std::string::npos);
+  EXPECT_NE(json.find("\"stage_evaluations\""), std::string::npos);
+  EXPECT_NE(json.find("\"stage_cpu_seconds\""), std::string::npos);
 }
 
 XRayRegistrationOptions
