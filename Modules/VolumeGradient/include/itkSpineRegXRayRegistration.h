@@ -81,7 +81,8 @@ struct XRayRegistrationOptions
   unsigned int MaskDilationRadius{ 2 };
   /** Similarity for VRT, VGR and NVGC. */
   GradientSimilarityEnum Similarity{ GradientSimilarityEnum::GradientCorrelation };
-  /** Ray step (mm) for VRT and VGR; 0 = CT's smallest spacing. */
+  /** Ray step (mm) for VRT and VGR; 0 = CT's smallest spacing (VGR's last
+   * stage: times VGRFineStepFactor). */
   double StepLengthMM{ 0.0 };
   /** VRT and VGR, every stage but the last: the ray step times this (>= 1;
    * the coarse stages compare on a coarser, smoother detector). */
@@ -104,6 +105,19 @@ struct XRayRegistrationOptions
   std::vector<double> SmoothingSigmaMM{};
   double              CoarsePixelMM{ 4.0 };
   double              FinePixelMM{ 2.0 };
+  /** VGR's last stage (its cost is that of the whole registration: on the
+   * full phantom it took 83 % of the CPU time with FinePixelMM, the CT's
+   * spacing as step and MinimumStep): its detector pixel (mm, at most, as
+   * FinePixelMM, which stays that of VRT and NVGC), its ray step
+   * (StepLengthMM, or the CT's smallest spacing, times VGRFineStepFactor, >= 1)
+   * and its final best-neighbour step (as MinimumStep). The cost of a VGR
+   * evaluation follows the number of rays far more than their step (the
+   * empty-space traversal). Measured on the full phantom (0.6 mm detector,
+   * 0.7 mm CT), biplanar VGR, 5 starts at +-10 mm / +-10 degree: see README
+   * Results. */
+  double VGRFinePixelMM{ 2.4 };
+  double VGRFineStepFactor{ 1.5 };
+  double VGRMinimumStep{ 0.2 };
   /** Initial best-neighbour step per stage (1 = 1 mm / 1 degree); empty =
    * from the region's size, as SmoothingSigmaMM. */
   std::vector<double> InitialStep{};

@@ -192,6 +192,12 @@ PrepareXRayCT(const CTImageType *             ct,
   gvf->SetThresholdValue(options.SignificantVoxelFraction);
   gvf->SetKeepAttenuationImage(keepAttenuation);
   gvf->SetBuildBricks(buildBricks);
+  // Empty-block cells of 8^3 voxels (the filter's default is 4^3): on the full
+  // phantom a VGR evaluation costs about 16 % less CPU (fewer, longer
+  // empty-space steps; the same images, the skipping being exact) and the
+  // cells with their bricks take 17.7 MB instead of 18.2 (1956 bricks of 9^3
+  // voxels against 9682 of 5^3; 12^3 cells: 20.4 MB, 3 % faster still).
+  gvf->SetOctreeBaseBlockSize(8);
   gvf->SetNumberOfWorkUnits(threads);
   if (labels)
   {
@@ -497,10 +503,16 @@ MakeStageMetrics(const PreparedXRayCT &                                 prepared
       {
         step *= std::max(1.0, options.CoarseRenderStepFactor);
       }
+      else if (method == XRayRegistrationMethodEnum::VGR && step > 0.0)
+      {
+        step *= std::max(1.0, options.VGRFineStepFactor);
+      }
       metric->SetStepLength(step);
     }
     const bool   rendered = method != XRayRegistrationMethodEnum::VGC;
-    const double targetPixel = s + 1 < options.SmoothingSigmaMM.size() ? options.CoarsePixelMM : options.FinePixelMM;
+    const double targetPixel = s + 1 < options.SmoothingSigmaMM.size()     ? options.CoarsePixelMM
+                               : method == XRayRegistrationMethodEnum::VGR ? options.VGRFinePixelMM
+                                                                           : options.FinePixelMM;
     const double pixel = std::min(views[0].GetSpacing()[0], views[0].GetSpacing()[1]);
     unsigned     shrink = rendered ? std::max(1u, static_cast<unsigned>(std::floor(targetPixel / pixel + 1e-9))) : 1u;
     metric->SetDetectorShrinkFactor(shrink);
@@ -628,7 +640,9 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     selector->Stage = s;
     const SizeValueType budgetLeft =
       options.MaximumEvaluations > evaluations ? options.MaximumEvaluations - evaluations : 0;
-    const double minStep = s + 1 < stages ? 0.5 * options.InitialStep[s + 1] : options.MinimumStep;
+    const double minStep = s + 1 < stages                              ? 0.5 * options.InitialStep[s + 1]
+                           : method == XRayRegistrationMethodEnum::VGR ? options.VGRMinimumStep
+                                                                       : options.MinimumStep;
     double       value = 0.0;
     if (which == XRayOptimizerEnum::BestNeighbor)
     {

@@ -94,6 +94,7 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
   if (method == XRayRegistrationMethodEnum::VGR || method == XRayRegistrationMethodEnum::VRT)
   {
     // ray-cast modes: compare on 32^2 then 64^2 detectors to keep the unit test short
+    // (VGR's last stage too: its VGRFinePixelMM of 2.4 mm gives the same shrink of 2)
     o.CoarsePixelMM = 4.0;
     o.FinePixelMM = 2.0;
     o.MinimumStep = 0.1;
