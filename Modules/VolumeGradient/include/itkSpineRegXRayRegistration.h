@@ -114,7 +114,8 @@ struct XRayRegistrationOptions
    * evaluation follows the number of rays far more than their step (the
    * empty-space traversal). Measured on the full phantom (0.6 mm detector,
    * 0.7 mm CT), biplanar VGR, 5 starts at +-10 mm / +-10 degree: see README
-   * Results. */
+   * Results. One view (no depth) wants the smaller final step: the unit
+   * test's single-view VGR ends 1.09 mm in-plane with 0.2, 0.30 mm with 0.1. */
   double VGRFinePixelMM{ 2.4 };
   double VGRFineStepFactor{ 1.5 };
   double VGRMinimumStep{ 0.2 };

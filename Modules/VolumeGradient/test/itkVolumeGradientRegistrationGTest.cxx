@@ -98,6 +98,7 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
     o.CoarsePixelMM = 4.0;
     o.FinePixelMM = 2.0;
     o.MinimumStep = 0.1;
+    o.VGRMinimumStep = 0.1; // one view: VGR's default 0.2 stops short (in-plane 1.09 mm here)
   }
   const double initTRE = ComputeTargetRegistrationError(C.init, C.truth, C.corners);
   auto         r = RegisterXRay(C.ct, nullptr, 0, xr, vw, method, XRayOptimizerEnum::BestNeighbor, C.init, o);
