@@ -761,6 +761,11 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "every labelled vertebra" },
+    { "write-perturbed",
+      "DIR",
+      "groupwise thesis: also write the first start's perturbed CT (with its coupling gel), labels, truth and the "
+      "ultrasound as a case (for Testing/Groupwise/spinereg_gw_scan)",
+      false },
     { "perturb-mm",
       "X",
       "groupwise thesis: per-vertebra translation bound per component, in [0, 30]",

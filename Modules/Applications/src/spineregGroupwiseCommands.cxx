@@ -195,6 +195,10 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
   }
   c.Labels = labels;
   c.Info = kept;
+  for (auto it = c.Truth.Vertebrae.begin(); it != c.Truth.Vertebrae.end();)
+  {
+    it = (it->first >= lowLabel && it->first <= highLabel) ? std::next(it) : c.Truth.Vertebrae.erase(it);
+  }
 }
 
 int
@@ -427,6 +431,20 @@ RunEvaluateGroupwise(const Arguments & a)
       }
       cur = &perturbed;
       ct = perturbed.CT;
+      if (t == 0 && a.Has("write-perturbed"))
+      {
+        // The first start's perturbed spine as a case (CT with its coupling gel, labels,
+        // per-vertebra truth; the ultrasound files copied) for spinereg_gw_scan.
+        const std::string out = a.Get("write-perturbed");
+        MakeDirectories(out);
+        WriteImageAtomic(perturbed.CT.GetPointer(), out + "/ct.nii.gz");
+        WriteImageAtomic(perturbed.Labels.GetPointer(), out + "/labels.nii.gz");
+        WriteCaseTruth(out + "/truth.json", perturbed.Truth);
+        WriteImageAtomic(us.GetPointer(), out + "/us.nii.gz");
+        std::ifstream in(dir + "/us.json");
+        std::ofstream js(out + "/us.json");
+        js << in.rdbuf();
+      }
     }
     if (!cur->Truth.Vertebrae.empty())
     {

@@ -130,8 +130,9 @@ spinereg_cli_test(EvaluateGroupwiseOneStart ok ${_w}/eval_gw.json ${_sr} evaluat
 spinereg_cli_test(EvaluateGroupwiseBadSigmas fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --sigmas 0,-1)
 # The thesis protocol (the case's CT vertebrae perturbed per start) on two vertebrae, and its options' errors.
-spinereg_cli_test(EvaluateGroupwiseThesisOneStart ok ${_w}/eval_gw_thesis.json ${_sr} evaluate groupwise --data ${_w}/case
-  --protocol thesis --levels L2-L3 --trials 1 --sigmas 1 --gw-evaluations 10 --threads 2 --json ${_w}/eval_gw_thesis.json)
+spinereg_cli_test(EvaluateGroupwiseThesisOneStart ok ${_w}/gw_thesis_case/truth.json ${_sr} evaluate groupwise
+  --data ${_w}/case --protocol thesis --levels L2-L3 --trials 1 --sigmas 1 --gw-evaluations 10 --threads 2
+  --json ${_w}/eval_gw_thesis.json --write-perturbed ${_w}/gw_thesis_case)
 spinereg_cli_test(EvaluateGroupwiseBadProtocol fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --protocol natural)
 spinereg_cli_test(EvaluateGroupwiseBadLevels fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
