@@ -536,31 +536,65 @@ GaussianSmooth2D(float * image, unsigned int nx, unsigned int ny, double sigma)
   {
     v /= s;
   }
-  std::vector<float> tmp(static_cast<size_t>(nx) * ny);
-  for (long j = 0; j < static_cast<long>(ny); ++j)
+  // Same sums as the direct form (taps in the order t = -rad..rad, double
+  // accumulation), so the result is bit-identical; only the edge clamping is
+  // confined to the border pixels and both passes run along rows (vectorised
+  // across pixels).
+  const long          n = static_cast<long>(nx), m = static_cast<long>(ny);
+  std::vector<float>  tmp(static_cast<size_t>(nx) * ny);
+  std::vector<double> acc(nx);
+  for (long j = 0; j < m; ++j)
   {
-    for (long i = 0; i < static_cast<long>(nx); ++i)
-    {
+    const float * row = image + j * n;
+    float *       out = tmp.data() + j * n;
+    auto          clamped = [&](long i) {
       double a = 0.0;
       for (int t = -rad; t <= rad; ++t)
       {
-        const long ii = std::min<long>(std::max<long>(i + t, 0), nx - 1);
-        a += k[t + rad] * image[j * nx + ii];
+        a += k[t + rad] * row[std::min<long>(std::max<long>(i + t, 0), n - 1)];
       }
-      tmp[j * nx + i] = static_cast<float>(a);
+      out[i] = static_cast<float>(a);
+    };
+    const long lo = std::min<long>(rad, n), hi = std::max<long>(lo, n - rad);
+    for (long i = 0; i < lo; ++i)
+    {
+      clamped(i);
+    }
+    std::fill(acc.begin() + lo, acc.begin() + hi, 0.0);
+    for (int t = 0; t <= 2 * rad; ++t)
+    {
+      const double  w = k[t];
+      const float * p = row + t - rad;
+      for (long i = lo; i < hi; ++i)
+      {
+        acc[i] += w * p[i];
+      }
+    }
+    for (long i = lo; i < hi; ++i)
+    {
+      out[i] = static_cast<float>(acc[i]);
+    }
+    for (long i = hi; i < n; ++i)
+    {
+      clamped(i);
     }
   }
-  for (long j = 0; j < static_cast<long>(ny); ++j)
+  for (long j = 0; j < m; ++j)
   {
-    for (long i = 0; i < static_cast<long>(nx); ++i)
+    std::fill(acc.begin(), acc.end(), 0.0);
+    for (int t = -rad; t <= rad; ++t)
     {
-      double a = 0.0;
-      for (int t = -rad; t <= rad; ++t)
+      const double  w = k[t + rad];
+      const float * src = tmp.data() + std::min<long>(std::max<long>(j + t, 0), m - 1) * n;
+      for (long i = 0; i < n; ++i)
       {
-        const long jj = std::min<long>(std::max<long>(j + t, 0), ny - 1);
-        a += k[t + rad] * tmp[jj * nx + i];
+        acc[i] += w * src[i];
       }
-      image[j * nx + i] = static_cast<float>(a);
+    }
+    float * out = image + j * n;
+    for (long i = 0; i < n; ++i)
+    {
+      out[i] = static_cast<float>(acc[i]);
     }
   }
 }

@@ -16,6 +16,8 @@
 
 #include "gtest/gtest.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -424,6 +426,72 @@ TEST(VolumeGradientRendering, OctreeSkippingGivesTheSameImageWithFewerSamples)
   {
     EXPECT_NEAR(u0->GetBufferPointer()[k], vgr->GetGradientU()->GetBufferPointer()[k], 1e-6);
   }
+}
+
+TEST(VolumeGradientRendering, GaussianSmoothMatchesTheDirectSumAtEveryEdge)
+{
+  // The direct form: normalised taps exp(-t^2 / 2 sigma^2), |t| <= ceil(3 sigma),
+  // edges replicated, rows then columns; the fast one must give the same
+  // floats, also on images narrower than the kernel.
+  auto direct = [](std::vector<float> img, long nx, long ny, double sigma) {
+    const int           rad = std::max(1, static_cast<int>(std::ceil(3.0 * sigma)));
+    std::vector<double> k(2 * rad + 1);
+    double              s = 0.0;
+    for (int t = -rad; t <= rad; ++t)
+    {
+      s += (k[t + rad] = std::exp(-0.5 * t * t / (sigma * sigma)));
+    }
+    for (auto & v : k)
+    {
+      v /= s;
+    }
+    auto pass = [&](const std::vector<float> & in, bool alongRows) {
+      std::vector<float> out(in.size());
+      for (long j = 0; j < ny; ++j)
+      {
+        for (long i = 0; i < nx; ++i)
+        {
+          double a = 0.0;
+          for (int t = -rad; t <= rad; ++t)
+          {
+            const long ii = alongRows ? std::min(std::max(i + t, 0L), nx - 1) : i;
+            const long jj = alongRows ? j : std::min(std::max(j + t, 0L), ny - 1);
+            a += k[t + rad] * in[jj * nx + ii];
+          }
+          out[j * nx + i] = static_cast<float>(a);
+        }
+      }
+      return out;
+    };
+    return pass(pass(img, true), false);
+  };
+  unsigned seed = 7;
+  for (const auto & sz : { std::array<long, 2>{ 1, 1 },
+                           std::array<long, 2>{ 3, 2 },
+                           std::array<long, 2>{ 5, 9 },
+                           std::array<long, 2>{ 40, 31 } })
+  {
+    for (double sigma : { 0.4, 1.0, 1.7, 4.0 })
+    {
+      std::vector<float> img(sz[0] * sz[1]);
+      for (auto & v : img)
+      {
+        seed = seed * 1664525u + 1013904223u;
+        v = static_cast<float>(seed >> 8) / 16777216.0f - 0.5f;
+      }
+      img[0] = 5.0f; // a spike in the corner: the replicated edge matters
+      const auto expected = direct(img, sz[0], sz[1], sigma);
+      itk::spinereg::detail::GaussianSmooth2D(img.data(), sz[0], sz[1], sigma);
+      for (size_t q = 0; q < img.size(); ++q)
+      {
+        ASSERT_EQ(img[q], expected[q]) << sz[0] << "x" << sz[1] << " sigma " << sigma << " pixel " << q;
+      }
+    }
+  }
+  // sigma <= 0 leaves the image alone
+  std::vector<float> one = { 1.0f, 2.0f, 3.0f };
+  itk::spinereg::detail::GaussianSmooth2D(one.data(), 3, 1, 0.0);
+  EXPECT_EQ(one[1], 2.0f);
 }
 
 TEST(GradientImageSimilarity, AnalyticValues)
