@@ -319,9 +319,13 @@ public:
     std::mutex         lock;
     std::exception_ptr error;
     std::string        which;
-    const unsigned     inner =
-      population.size() < Threads ? Threads / static_cast<unsigned>(std::max<size_t>(1, population.size())) : 1u;
-    auto one = [&](SizeValueType k) {
+    // A one-member batch (a pattern move) spreads its evaluation over every
+    // thread; a larger batch runs its members in parallel, each on one thread.
+    // Never both: an inner parallel loop started from inside the outer one's
+    // work units waits on the same pool and can deadlock when the batch is
+    // larger than the pool.
+    const unsigned inner = population.size() == 1 ? Threads : 1u;
+    auto           one = [&](SizeValueType k) {
       try
       {
         const auto & m = population[k];
