@@ -214,9 +214,12 @@ public:
    * a CPU that has AVX2, checked at run time). They cover the resampling of
    * an affine transform and the march of a linear probe whose beam runs along
    * grid axis 1 or 2, over blocks of 8 voxels whose neighbours all lie in the
-   * mask; everything else takes the scalar code. Both give the same values
-   * bit for bit (same operations in the same order, no fused multiply-add),
-   * so this switch exists for tests and timing comparisons only. */
+   * mask; everything else takes the scalar code. Both give the same
+   * reflection, mapped CT and labels bit for bit (same operations in the same
+   * order, no fused multiply-add); the LC2 moments are the same sums in
+   * another order (4 double lanes), so they agree to rounding (within 1e-11
+   * in the tests), and on either path they do not depend on the thread count.
+   * This switch exists for tests and timing comparisons. */
   void
   SetUseSIMD(bool use)
   {

@@ -1449,24 +1449,33 @@ UltrasoundSimulationKernel::March(const float *         hu,
       if (nextK >= 0 && nextK < lNk && nextB < lNb)
       {
         const long next = aligned ? sweepSign * lSt[rk] : lSt[rb];
+        // Only addresses inside the grid's buffers (a pointer past them would
+        // be undefined behaviour even though a prefetch never faults).
+        const long nv = static_cast<long>(m_NumberOfVoxels);
+        auto       fetch = [nv](const auto * buffer, long i) {
+          if (i >= 0 && i < nv)
+          {
+            __builtin_prefetch(buffer + i);
+          }
+        };
         for (long ja = spanLo; ja < spanHi; ja += 16)
         {
           const long v = base + ja + next;
-          __builtin_prefetch(lHu + v + next);
+          fetch(lHu, v + next);
           if (!aligned)
           {
-            __builtin_prefetch(lHu + v + lSt[rk]);
-            __builtin_prefetch(lHu + v - lSt[rk]);
+            fetch(lHu, v + lSt[rk]);
+            fetch(lHu, v - lSt[rk]);
           }
           if (lWantMoments)
           {
-            __builtin_prefetch(lUltrasound + v);
+            fetch(lUltrasound, v);
           }
           if (((ja - spanLo) & 63) == 0)
           {
-            __builtin_prefetch(lOv + v);
-            __builtin_prefetch(lInterior + v);
-            __builtin_prefetch(lMask + v);
+            fetch(lOv, v);
+            fetch(lInterior, v);
+            fetch(lMask, v);
           }
         }
       }
