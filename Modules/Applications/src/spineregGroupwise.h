@@ -29,7 +29,10 @@ RunRegisterUSGroupwise(const Arguments & a);
  * +-perturb-mm / +-perturb-deg transform P_v about its centroid
  * (PerturbVertebraeOnCTGrid, CT and labels on the CT grid), v's truth becomes
  * P_v^-1 o truth_v, and the perturbed CT is registered to the case's
- * ultrasound; its springs' rest pose defaults to axial-distance (--rest-pose).
+ * ultrasound; its springs' rest pose defaults to axial-distance (--rest-pose);
+ * --perturb-mm / --perturb-deg bound P_v (5, 5) and --write-perturbed DIR
+ * writes the first start's perturbed spine as a case (both thesis only).
+ * --levels L2-L4 registers only those vertebrae (either protocol).
  * --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
  * change the rows' settings (defaults: the library's, the levels' shrink
  * factors from the ultrasound's spacing, ShrinkFactorsForSpacing). */

@@ -150,8 +150,6 @@ energyOfPoses(const std::vector<LabelInfo> &                     infos,
   return term->GetValue();
 }
 
-} // namespace
-
 /** --levels FIRST[-LAST] (vertebra names of the case, e.g. L2-L4): the case keeps only those
  * vertebrae's labels (the others' voxels become unlabelled tissue, which moves with the soft
  * tissue); every vertebra when absent. */
@@ -200,6 +198,8 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
     it = (it->first >= lowLabel && it->first <= highLabel) ? std::next(it) : c.Truth.Vertebrae.erase(it);
   }
 }
+
+} // namespace
 
 int
 RunRegisterUSGroupwise(const Arguments & a)
@@ -291,7 +291,11 @@ RunEvaluateGroupwise(const Arguments & a)
   {
     throw UsageError("--protocol must be case or thesis, not \"" + protocol + "\"");
   }
-  const bool   thesis = protocol == "thesis";
+  const bool thesis = protocol == "thesis";
+  if (!thesis && (a.Has("write-perturbed") || a.Has("perturb-mm") || a.Has("perturb-deg")))
+  {
+    throw UsageError("--write-perturbed, --perturb-mm and --perturb-deg need --protocol thesis");
+  }
   const double perturbMM = a.GetDouble("perturb-mm", 5.0);
   const double perturbDeg = a.GetDouble("perturb-deg", 5.0);
   if (!(perturbMM >= 0.0 && perturbMM <= 30.0) || !(perturbDeg >= 0.0 && perturbDeg <= 30.0))
@@ -441,9 +445,14 @@ RunEvaluateGroupwise(const Arguments & a)
         WriteImageAtomic(perturbed.Labels.GetPointer(), out + "/labels.nii.gz");
         WriteCaseTruth(out + "/truth.json", perturbed.Truth);
         WriteImageAtomic(us.GetPointer(), out + "/us.nii.gz");
-        std::ifstream in(dir + "/us.json");
-        std::ofstream js(out + "/us.json");
-        js << in.rdbuf();
+        std::ifstream      in(dir + "/us.json");
+        std::ostringstream text;
+        text << in.rdbuf();
+        if (!in || text.str().empty())
+        {
+          throw std::runtime_error("--write-perturbed: cannot read \"" + dir + "/us.json\"");
+        }
+        WriteTextFileAtomic(out + "/us.json", text.str());
       }
     }
     if (!cur->Truth.Vertebrae.empty())

@@ -141,9 +141,13 @@ spinereg_cli_test(EvaluateGroupwiseBadRestPose fail - ${_sr} evaluate groupwise 
   --rest-pose thesis)
 spinereg_cli_test(EvaluateGroupwiseBadPerturbation fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --protocol thesis --perturb-mm 40)
+# Thesis-only options with the default protocol: an error, not silently ignored (no case written).
+spinereg_cli_test(EvaluateGroupwiseThesisOptionWithoutThesis fail ${_w}/gw_wrong_protocol/truth.json ${_sr} evaluate
+  groupwise --data ${_w}/case --trials 1 --write-perturbed ${_w}/gw_wrong_protocol)
 foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma
     EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas EvaluateGroupwiseThesisOneStart EvaluateGroupwiseBadProtocol
-    EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation)
+    EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation
+    EvaluateGroupwiseThesisOptionWithoutThesis)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 
