@@ -107,16 +107,9 @@ PerturbVertebraeOnCTGrid(const CTImageType *             ct,
       lo[d] = std::numeric_limits<long>::max();
       hi[d] = std::numeric_limits<long>::min();
     }
-    for (int c = 0; c < 8; ++c)
+    for (const auto & corner : info->Corners) // the label's box, its outer faces (ComputeLabelInfo)
     {
-      ContinuousIndex<double, 3> ci;
-      for (int d = 0; d < 3; ++d)
-      {
-        ci[d] = ((c >> d) & 1) ? info->UpperIndex[d] + 0.5 : info->LowerIndex[d] - 0.5;
-      }
-      Point<double, 3> q;
-      labels->TransformContinuousIndexToPhysicalPoint(ci, q);
-      const auto oi = labels->TransformPhysicalPointToContinuousIndex<double, double>(inverse->TransformPoint(q));
+      const auto oi = labels->TransformPhysicalPointToContinuousIndex<double, double>(inverse->TransformPoint(corner));
       for (int d = 0; d < 3; ++d)
       {
         lo[d] = std::min(lo[d], static_cast<long>(std::floor(oi[d])) - 1);
