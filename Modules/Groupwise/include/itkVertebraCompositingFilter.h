@@ -35,7 +35,8 @@ namespace itk
  * trilinear (edge-clamped) sample of its sub-volume at T_b(x) (T_b: output
  * world -> CT, p_ct = T_b(p_world)); the output is the maximum of these
  * samples; voxels no box reaches (gaps) get the fill value. The overlap flag
- * of a voxel is 1 if T_b(x) lies inside the CT for at least one block.
+ * of a voxel is 1 if T_b(x) lies inside the CT for at least one block
+ * (without a background; with one, see below).
  *
  * Soft-tissue background (SetBackgroundTransform, off by default): the
  * anatomy around the spine (skin, fat, muscle) does not move with the
@@ -46,6 +47,14 @@ namespace itk
  * voxels are transparent), by the same voxel-wise maximum. Without it the
  * soft tissue in each box moves with its vertebra and, at the true
  * per-vertebra poses, creates interfaces the ultrasound does not have.
+ * With a background, the overlap flag of a voxel is 1 where T_0(x) lies
+ * inside the CT, or where a block's own vertebra wins the maximum (its bone
+ * moved beyond the background's coverage): the voxels with CT data. Voxels
+ * that a moved block maps into the CT but that get only the fill do not
+ * count, so the voxels LC2 is computed over change with the block poses
+ * only where bone moves (where the ultrasound's field of view reaches beyond
+ * the CT, as the phantom's sweep does, counting them made LC2 fall as L2 and
+ * L4 rotated towards their true poses on the curved case).
  *
  * The fill value is a soft-tissue HU: FillValue, or (AutomaticFillValue, the
  * default) the median CT value of the unlabelled voxels of the boxes with HU
@@ -162,7 +171,7 @@ public:
             const RowRangeFunctionType &                    rowRange,
             MultiThreaderBase *                             threader) const;
 
-  /** The overlap flags of the last Update() (1 = covered by the CT). */
+  /** The overlap flags of the last Update() (1 = CT data; see the class description). */
   OverlapImageType::Pointer
   GetOverlapImage() const
   {

@@ -480,6 +480,10 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
             if (Inside(x, y, z, ctHi))
             {
               h[i] = Trilinear(bg->Data.data(), bg->Size, x, y, z);
+              if (ov)
+              {
+                ov[i] = 1;
+              }
             }
           }
         }
@@ -496,7 +500,10 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
           m[d] = M[3 * d];
         }
         long a0, a1;
-        if (ov && LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
+        // Without a background, a voxel overlaps where any block maps it into
+        // the CT; with one, the background's coverage (fixed while the blocks
+        // move) and the voxels where a block's own bone wins (below).
+        if (ov && !bg && LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
         {
           for (long i = a0; i < a1; ++i)
           {
@@ -528,6 +535,10 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
           else if (v > h[i])
           {
             h[i] = v;
+            if (ov && bg)
+            {
+              ov[i] = 1;
+            }
           }
         }
       }

@@ -651,6 +651,61 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
 }
 
+TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBlocksBone)
+{
+  // An output grid reaching 10 mm beyond the CT's last slice (world z 40..69,
+  // the CT ends at 59.5), the background at the identity, vertebra 21 moved
+  // up by 20 mm: T_21(p) = p - (0, 0, 20). Beyond the CT, T_21 maps voxels
+  // back into the CT (world z 60..79 -> CT 40..59) though only z 60..65 get
+  // its bone (CT 40..45); the others are fill, no CT data. They must not
+  // count as overlap, or the number of voxels LC2 is computed over (and
+  // with it LC2) changes with the block poses: on the curved phantom that
+  // scored the rigid pose above the true per-vertebra poses.
+  auto scene = MakeScene();
+  auto p = IdentityBlocks(scene.Labels);
+  auto q = p->GetParameters();
+  q[6 + 5] = -20.0;
+  p->SetParameters(q);
+  auto f = itk::VertebraCompositingFilter::New();
+  f->SetCT(scene.CT);
+  f->SetLabelImage(scene.Labels);
+  f->SetParameterization(p);
+  CTImageType::SizeType    sz = { { 60, 60, 30 } };
+  CTImageType::SpacingType sp;
+  sp.Fill(1.0);
+  CTImageType::DirectionType dir;
+  dir.SetIdentity();
+  f->SetOutputGrid(sz, Pt(0, 0, 40), sp, dir);
+  f->SetAutomaticFillValue(false);
+  f->SetFillValue(-42.0);
+  f->SetBoxMarginMM(2.0);
+  auto identity = RigidTransformType::New();
+  f->SetBackgroundTransform(identity);
+  f->Update();
+  auto ov = [&](long i, long k) { return int(f->GetOverlapImage()->GetPixel({ { i, 30, k } })); };
+  auto hu = [&](long i, long k) { return f->GetOutput()->GetPixel({ { i, 30, k } }); };
+  EXPECT_EQ(ov(30, 10), 1); // world z 50: the background covers it
+  EXPECT_EQ(ov(5, 19), 1);  // z 59: the CT's last slice
+  for (long k = 20; k <= 25; ++k)
+  {
+    // z 60..65: vertebra 21's bone beyond the background's coverage: CT data.
+    EXPECT_EQ(ov(30, k), 1) << k;
+    EXPECT_NEAR(hu(30, k), scene.CT->GetPixel({ { 30, 30, k + 20 } }), 1e-3);
+  }
+  for (long k : { 26L, 27L, 29L })
+  {
+    // z 66, 67: inside 21's box (CT z <= 47) but not its bone; z 69: outside the box, inside the CT.
+    EXPECT_EQ(ov(30, k), 0) << k;
+    EXPECT_NEAR(hu(30, k), -42.0, 1e-6);
+  }
+  EXPECT_EQ(ov(5, 22), 0); // beside the vertebrae's boxes, beyond the CT
+  // Without a background a voxel overlaps where any block maps it into the CT.
+  f->SetBackgroundTransform(nullptr);
+  f->Update();
+  EXPECT_EQ(ov(30, 29), 1);
+  EXPECT_EQ(ov(5, 22), 1);
+}
+
 TEST(VertebraPerturbation, MovesEachVertebraAndItsLabelsAndThePoseFollows)
 {
   auto scene = MakeScene();
