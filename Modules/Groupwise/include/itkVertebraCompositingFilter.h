@@ -42,7 +42,8 @@ namespace itk
  * anatomy around the spine (skin, fat, muscle) does not move with the
  * vertebrae, so with a background transform T_0 (e.g. the rigid
  * registration's pose) every output voxel starts from the CT sampled at
- * T_0(x) with every labelled voxel replaced by the fill value, and each
+ * T_0(x) with every labelled voxel replaced by the soft tissue around the
+ * vertebrae (InpaintBackground, the default) or by the fill value, and each
  * block contributes only its own vertebra's labelled voxels (its other box
  * voxels are transparent), by the same voxel-wise maximum. Without it the
  * soft tissue in each box moves with its vertebra and, at the true
@@ -143,6 +144,18 @@ public:
   {
     return m_BackgroundTransform.GetPointer();
   }
+  /** Background mode: the vertebrae's voxels of the background take the
+   * soft tissue around them (onion-peel inpainting: layer by layer from the
+   * outside in, each voxel the mean of its already known 6-neighbours; true,
+   * the default) instead of the fill value (false). A vertebra moved off its
+   * background place then leaves the tissue around it there, as the soft
+   * tissue that does not move with the vertebrae shows in the ultrasound,
+   * not a fill-valued silhouette of itself: at the curved phantom's true
+   * poses the silhouette of L2 and L4 (fill 37 HU in fat of -100 HU) made
+   * interfaces the ultrasound does not have. Prepare() again after a change. */
+  itkSetMacro(InpaintBackground, bool);
+  itkGetConstMacro(InpaintBackground, bool);
+  itkBooleanMacro(InpaintBackground);
   /** The fill value in use (after Prepare). */
   itkGetConstMacro(EffectiveFillValue, double);
 
@@ -206,6 +219,7 @@ private:
   double                      m_BoxMarginMM{ 3.0 };
   double                      m_FillValue{ 20.0 };
   bool                        m_AutomaticFillValue{ true };
+  bool                        m_InpaintBackground{ true };
   double                      m_EffectiveFillValue{ 20.0 };
 
   VertebraRigidParameterization::Pointer m_Parameterization;

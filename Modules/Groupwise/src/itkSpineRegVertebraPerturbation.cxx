@@ -43,6 +43,9 @@ PerturbVertebraeOnCTGrid(const CTImageType *             ct,
   f->SetParameterization(perturbations);
   f->SetOutputGridFromImage(ct);
   f->SetBackgroundTransform(identity);
+  // The places the vertebrae leave get the fill value, as before the
+  // background inpainting existed (the thesis protocol's perturbed CT).
+  f->SetInpaintBackground(false);
   if (threads > 0)
   {
     f->GetMultiThreader()->SetMaximumNumberOfThreads(threads);

@@ -91,6 +91,75 @@ Inside(double x, double y, double z, const double * hi)
   return x >= -0.5 && x < hi[0] && y >= -0.5 && y < hi[1] && z >= -0.5 && z < hi[2];
 }
 
+/** Onion-peel inpainting: every voxel of `data` (size n, ITK order) whose
+ * label is non-zero takes the mean of its 6-neighbours that are known
+ * (unlabelled, or filled by an earlier layer), layer by layer from the
+ * labelled regions' borders inwards; voxels no layer reaches keep their
+ * value. Each layer reads only earlier layers, so the result does not depend
+ * on the order of the voxels. */
+void
+InpaintLabelledVoxels(std::vector<float> & data, const spinereg::LabelPixelType * lab, const long * n)
+{
+  const size_t               nv = data.size();
+  const long                 st[3] = { 1, n[0], n[0] * n[1] };
+  std::vector<unsigned char> known(nv);
+  std::vector<size_t>        open;
+  for (size_t v = 0; v < nv; ++v)
+  {
+    known[v] = lab[v] == 0;
+    if (!known[v])
+    {
+      open.push_back(v);
+    }
+  }
+  std::vector<std::pair<size_t, float>> layer;
+  std::vector<size_t>                   still;
+  while (!open.empty())
+  {
+    layer.clear();
+    still.clear();
+    for (const size_t v : open)
+    {
+      const long c[3] = { static_cast<long>(v % n[0]),
+                          static_cast<long>((v / n[0]) % n[1]),
+                          static_cast<long>(v / (n[0] * n[1])) };
+      double     sum = 0.0;
+      int        count = 0;
+      for (int d = 0; d < 3; ++d)
+      {
+        if (c[d] > 0 && known[v - st[d]])
+        {
+          sum += data[v - st[d]];
+          ++count;
+        }
+        if (c[d] + 1 < n[d] && known[v + st[d]])
+        {
+          sum += data[v + st[d]];
+          ++count;
+        }
+      }
+      if (count > 0)
+      {
+        layer.emplace_back(v, static_cast<float>(sum / count));
+      }
+      else
+      {
+        still.push_back(v);
+      }
+    }
+    if (layer.empty())
+    {
+      break;
+    }
+    for (const auto & e : layer)
+    {
+      data[e.first] = e.second;
+      known[e.first] = 1;
+    }
+    open.swap(still);
+  }
+}
+
 /** Edge-clamped trilinear sample of a buffer of size n at continuous index (x, y, z). */
 inline float
 Trilinear(const float * buf, const long * n, double x, double y, double z)
@@ -298,6 +367,10 @@ VertebraCompositingFilter::Prepare()
     for (size_t v = 0; v < nv; ++v)
     {
       bg->Data[v] = lab[v] != 0 ? fill : h[v];
+    }
+    if (m_InpaintBackground)
+    {
+      InpaintLabelledVoxels(bg->Data, lab, m_CTSize);
     }
     m_Background = bg;
   }
@@ -618,5 +691,6 @@ VertebraCompositingFilter::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "EffectiveFillValue: " << m_EffectiveFillValue << std::endl;
   os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;
   os << indent << "BackgroundTransform: " << m_BackgroundTransform.GetPointer() << std::endl;
+  os << indent << "InpaintBackground: " << m_InpaintBackground << std::endl;
 }
 } // namespace itk

@@ -151,6 +151,21 @@ IdentityBlocks(const LabelImageType * labels)
   return p;
 }
 
+/** A compositing filter of the scene's blocks on the CT's grid, fill -42 HU, box margins 2 mm. */
+itk::VertebraCompositingFilter::Pointer
+MakeCompositor(const Scene & s, Param * p)
+{
+  auto f = itk::VertebraCompositingFilter::New();
+  f->SetCT(s.CT);
+  f->SetLabelImage(s.Labels);
+  f->SetParameterization(p);
+  f->SetOutputGridFromImage(s.CT);
+  f->SetAutomaticFillValue(false);
+  f->SetFillValue(-42.0);
+  f->SetBoxMarginMM(2.0);
+  return f;
+}
+
 /** Rotation matrix of a rotation vector. */
 itk::Matrix<double, 3, 3>
 ExpSO3(const VectorType & r)
@@ -499,14 +514,7 @@ TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGap
   auto q = p->GetParameters();
   q[6 + 5] = 12.0;
   p->SetParameters(q);
-  auto f = itk::VertebraCompositingFilter::New();
-  f->SetCT(scene.CT);
-  f->SetLabelImage(scene.Labels);
-  f->SetParameterization(p);
-  f->SetOutputGridFromImage(scene.CT);
-  f->SetAutomaticFillValue(false);
-  f->SetFillValue(-42.0);
-  f->SetBoxMarginMM(2.0);
+  auto f = MakeCompositor(scene, p);
   f->Update();
   const CTImageType * out = f->GetOutput();
   auto                at = [&](long i, long j, long k) {
@@ -591,15 +599,9 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   q[6 + 5] = 12.0;
   p->SetParameters(q);
   auto identity = RigidTransformType::New();
-  auto f = itk::VertebraCompositingFilter::New();
-  f->SetCT(scene.CT);
-  f->SetLabelImage(scene.Labels);
-  f->SetParameterization(p);
-  f->SetOutputGridFromImage(scene.CT);
-  f->SetAutomaticFillValue(false);
-  f->SetFillValue(-42.0);
-  f->SetBoxMarginMM(2.0);
+  auto f = MakeCompositor(scene, p);
   f->SetBackgroundTransform(identity);
+  f->SetInpaintBackground(false); // the vertebrae's background voxels get the fill
   f->Update();
   const CTImageType *    out = f->GetOutput();
   const auto             size = scene.CT->GetBufferedRegion().GetSize();
@@ -651,6 +653,45 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
 }
 
+TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueAroundThem)
+{
+  auto scene = MakeScene();
+  // Soft tissue of 10 + i HU (i: the x index), so each layer of the inpainting shows.
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(scene.CT, scene.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    if (scene.Labels->GetPixel(it.GetIndex()) == 0)
+    {
+      it.Set(10.0f + static_cast<float>(it.GetIndex()[0]));
+    }
+  }
+  auto p = IdentityBlocks(scene.Labels);
+  auto q = p->GetParameters();
+  q[6 + 5] = 12.0; // vertebra 21 (CT z 31..45) shown 12 mm lower: its place above world z 33 is vacated
+  p->SetParameters(q);
+  auto identity = RigidTransformType::New();
+  auto f = MakeCompositor(scene, p);
+  f->SetBackgroundTransform(identity);
+  EXPECT_TRUE(f->GetInpaintBackground()); // the default
+  f->Update();
+  auto at = [&](long i, long j, long k) { return f->GetOutput()->GetPixel({ { i, j, k } }); };
+  // Vertebra 21's x faces (i 18 and 42, inside in y and z): the first layer, the one known neighbour.
+  EXPECT_NEAR(at(18, 30, 40), 27.0, 1e-4);
+  EXPECT_NEAR(at(42, 30, 40), 53.0, 1e-4);
+  // An edge voxel of its box: the mean of its three known neighbours (x 17: 27; y 19 and z 46: 28).
+  EXPECT_NEAR(at(18, 20, 45), (27.0 + 28.0 + 28.0) / 3.0, 1e-4);
+  // Inside: between the tissue on either side, rising with x; never the fill.
+  EXPECT_GT(at(30, 30, 40), 27.0);
+  EXPECT_LT(at(30, 30, 40), 53.0);
+  EXPECT_LT(at(24, 30, 40), at(36, 30, 40));
+  // Where vertebra 21's bone lies now (world z 19..33) it still wins the maximum.
+  EXPECT_NEAR(at(30, 30, 25), scene.CT->GetPixel({ { 30, 30, 37 } }), 1e-3);
+  // Without the inpainting the vacated place shows the fill.
+  f->SetInpaintBackground(false);
+  f->Update();
+  EXPECT_NEAR(at(18, 30, 40), -42.0, 1e-6);
+  EXPECT_NEAR(at(30, 30, 40), -42.0, 1e-6);
+}
+
 TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBlocksBone)
 {
   // An output grid reaching 10 mm beyond the CT's last slice (world z 40..69,
@@ -666,19 +707,13 @@ TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBloc
   auto q = p->GetParameters();
   q[6 + 5] = -20.0;
   p->SetParameters(q);
-  auto f = itk::VertebraCompositingFilter::New();
-  f->SetCT(scene.CT);
-  f->SetLabelImage(scene.Labels);
-  f->SetParameterization(p);
+  auto                     f = MakeCompositor(scene, p);
   CTImageType::SizeType    sz = { { 60, 60, 30 } };
   CTImageType::SpacingType sp;
   sp.Fill(1.0);
   CTImageType::DirectionType dir;
   dir.SetIdentity();
   f->SetOutputGrid(sz, Pt(0, 0, 40), sp, dir);
-  f->SetAutomaticFillValue(false);
-  f->SetFillValue(-42.0);
-  f->SetBoxMarginMM(2.0);
   auto identity = RigidTransformType::New();
   f->SetBackgroundTransform(identity);
   f->Update();
