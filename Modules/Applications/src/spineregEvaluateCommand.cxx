@@ -779,7 +779,15 @@ AddEvaluateCommand(CommandList & commands)
       "AP offset, axial offset the centre distance)",
       false,
       false,
-      "thesis: axial-distance; case: ct" },
+      "ct" },
+    { "rest-shape",
+      "S",
+      "groupwise thesis: the spine shape the springs rest in, natural (the CT before the per-vertebra "
+      "perturbation, which the truth has: the thesis applies the perturbation as each vertebra's starting "
+      "transform) or perturbed (the perturbed CT's)",
+      false,
+      false,
+      "natural" },
     { "rigid-shrink",
       "LIST",
       "groupwise: evaluation-grid shrink factor of each rigid level, coarse to fine, each in [1, 16]",

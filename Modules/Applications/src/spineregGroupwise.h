@@ -29,9 +29,14 @@ RunRegisterUSGroupwise(const Arguments & a);
  * +-perturb-mm / +-perturb-deg transform P_v about its centroid
  * (PerturbVertebraeOnCTGrid, CT and labels on the CT grid), v's truth becomes
  * P_v^-1 o truth_v, and the perturbed CT is registered to the case's
- * ultrasound; its springs' rest pose defaults to axial-distance (--rest-pose);
+ * ultrasound. Its springs rest in the natural CT's shape (--rest-shape
+ * natural, the default: the rest-shape map of v is P_v, so the truth has
+ * E = 0 under rest pose ct, as in the thesis, which applies the perturbation
+ * as each vertebra's starting transform and measures the springs from the
+ * CT's own shape) or in the perturbed CT's (--rest-shape perturbed);
  * --perturb-mm / --perturb-deg bound P_v (5, 5) and --write-perturbed DIR
- * writes the first start's perturbed spine as a case (both thesis only).
+ * writes the first start's perturbed spine as a case (all thesis only).
+ * --rest-pose ct (default) or axial-distance, either protocol.
  * --levels L2-L4 registers only those vertebrae (either protocol).
  * --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
  * change the rows' settings (defaults: the library's, the levels' shrink

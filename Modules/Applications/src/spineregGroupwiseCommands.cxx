@@ -125,20 +125,27 @@ restPoseFromArguments(const Arguments & a, const std::string & fallback)
   throw UsageError("--rest-pose must be ct or axial-distance, not \"" + r + "\"");
 }
 
-/** E (default stiffness) of per-vertebra poses (world -> CT, by label) with the centroids of `infos`. */
+/** E (default stiffness) of per-vertebra poses (world -> CT, by label) with the centroids of
+ * `infos`, the springs resting in `restShape`'s shape (by label; empty: the CT's). */
 double
 energyOfPoses(const std::vector<LabelInfo> &                     infos,
               const std::map<int, RigidTransformType::Pointer> & poses,
-              BiomechanicalConstraintTerm::RestPoseEnum          rest)
+              BiomechanicalConstraintTerm::RestPoseEnum          rest,
+              const std::map<int, RigidTransformType::Pointer> & restShape)
 {
   std::vector<int>                                    ls;
   std::vector<RigidTransformType::Pointer>            ts;
   std::vector<BiomechanicalConstraintTerm::PointType> centers;
+  std::vector<RigidTransformType::ConstPointer>       shape;
   for (const auto & info : infos)
   {
     ls.push_back(info.Label);
     ts.push_back(poses.at(info.Label));
     centers.push_back(info.Centroid);
+    if (!restShape.empty())
+    {
+      shape.emplace_back(restShape.at(info.Label).GetPointer());
+    }
   }
   auto p = VertebraRigidParameterization::New();
   p->SetBlocks(ls, ts);
@@ -146,6 +153,7 @@ energyOfPoses(const std::vector<LabelInfo> &                     infos,
   term->SetParameterization(p);
   term->SetCenters(centers);
   term->SetRestPose(rest);
+  term->SetRestShapeTransforms(shape);
   term->Initialize();
   return term->GetValue();
 }
@@ -292,17 +300,25 @@ RunEvaluateGroupwise(const Arguments & a)
     throw UsageError("--protocol must be case or thesis, not \"" + protocol + "\"");
   }
   const bool thesis = protocol == "thesis";
-  if (!thesis && (a.Has("write-perturbed") || a.Has("perturb-mm") || a.Has("perturb-deg")))
+  if (!thesis && (a.Has("write-perturbed") || a.Has("perturb-mm") || a.Has("perturb-deg") || a.Has("rest-shape")))
   {
-    throw UsageError("--write-perturbed, --perturb-mm and --perturb-deg need --protocol thesis");
+    throw UsageError("--write-perturbed, --perturb-mm, --perturb-deg and --rest-shape need --protocol thesis");
   }
+  // Thesis: the springs rest in the CT's shape before (natural) or after (perturbed) the per-vertebra
+  // perturbation.
+  const std::string restShapeName = a.Get("rest-shape", "natural");
+  if (restShapeName != "natural" && restShapeName != "perturbed")
+  {
+    throw UsageError("--rest-shape must be natural or perturbed, not \"" + restShapeName + "\"");
+  }
+  const bool   restNatural = thesis && restShapeName == "natural";
   const double perturbMM = a.GetDouble("perturb-mm", 5.0);
   const double perturbDeg = a.GetDouble("perturb-deg", 5.0);
   if (!(perturbMM >= 0.0 && perturbMM <= 30.0) || !(perturbDeg >= 0.0 && perturbDeg <= 30.0))
   {
     throw UsageError("--perturb-mm and --perturb-deg must be in [0, 30]");
   }
-  const auto        restPose = restPoseFromArguments(a, thesis ? "axial-distance" : "ct");
+  const auto        restPose = restPoseFromArguments(a, "ct");
   const std::string restName = restPose == BiomechanicalConstraintTerm::RestPoseEnum::CT ? "ct" : "axial-distance";
   auto              c = LoadEvaluationCase(dir);
   restrictCaseToLevels(a, c);
@@ -394,9 +410,10 @@ RunEvaluateGroupwise(const Arguments & a)
     // What this trial registers: the case itself, or (thesis) its CT with each vertebra v moved by P_v
     // (perturbed CT -> CT, about v's centroid): v's truth becomes P_v^-1 o truth, and its TRE corners
     // P_v^-1 of the natural corners (the same anatomical points in the world).
-    EvaluationCase         perturbed;
-    const EvaluationCase * cur = &c;
-    const CTImageType *    ct = gelCT;
+    EvaluationCase                             perturbed;
+    const EvaluationCase *                     cur = &c;
+    std::map<int, RigidTransformType::Pointer> restShape; // the springs' resting spine (by label; empty: the CT's)
+    const CTImageType *                        ct = gelCT;
     if (thesis)
     {
       std::vector<int>                         ls;
@@ -426,6 +443,11 @@ RunEvaluateGroupwise(const Arguments & a)
         const auto   it = c.Truth.Vertebrae.find(c.Info[v].Label);
         const auto * truth = it != c.Truth.Vertebrae.end() ? it->second.GetPointer() : c.Truth.Global.GetPointer();
         perturbed.Truth.Vertebrae[c.Info[v].Label] = PerturbedVertebraPose(truth, p);
+        if (restNatural)
+        {
+          // P_v maps the perturbed CT's vertebra back to the natural CT's.
+          restShape[c.Info[v].Label] = ToRigidTransform(p, p->GetCenter());
+        }
         auto inverse = InvertRigid(p);
         perturbed.Info[v].Corners.clear();
         for (const auto & corner : c.Info[v].Corners)
@@ -458,9 +480,9 @@ RunEvaluateGroupwise(const Arguments & a)
     if (!cur->Truth.Vertebrae.empty())
     {
       truthEnergyCT.push_back(
-        energyOfPoses(cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::CT));
-      truthEnergyAxial.push_back(
-        energyOfPoses(cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::AxialDistance));
+        energyOfPoses(cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::CT, restShape));
+      truthEnergyAxial.push_back(energyOfPoses(
+        cur->Info, cur->Truth.Vertebrae, BiomechanicalConstraintTerm::RestPoseEnum::AxialDistance, restShape));
     }
     initialTRE.push_back(Mean(VertebraTREs(*cur, start, {})));
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
@@ -481,6 +503,7 @@ RunEvaluateGroupwise(const Arguments & a)
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
+      og.RestShape = restShape;
       const auto          r = RegisterUltrasoundGroupwise(ct, us, beam, cur->Labels, rigid.Transform, og);
       std::vector<double> e;
       for (const auto & info : cur->Info)
@@ -511,8 +534,9 @@ RunEvaluateGroupwise(const Arguments & a)
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << ", "
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
-     << ", springs' rest pose " << restName << ", vertebrae " << VertebraName(c.Info.front().Label) << "-"
-     << VertebraName(c.Info.back().Label) << ".\n\n";
+     << ", springs' rest pose " << restName
+     << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
+     << ", vertebrae " << VertebraName(c.Info.front().Label) << "-" << VertebraName(c.Info.back().Label) << ".\n\n";
   if (!truthEnergyCT.empty())
   {
     md << "E at the true per-vertebra poses, mean (std): rest pose ct " << FormatNumber(Mean(truthEnergyCT), 4) << " ("
@@ -550,6 +574,10 @@ RunEvaluateGroupwise(const Arguments & a)
     j["perturb_deg"] = perturbDeg;
   }
   j["rest_pose"] = restName;
+  if (thesis)
+  {
+    j["rest_shape"] = restNatural ? "natural" : "perturbed";
+  }
   j["levels"] = VertebraName(c.Info.front().Label) + "-" + VertebraName(c.Info.back().Label);
   if (!truthEnergyCT.empty())
   {

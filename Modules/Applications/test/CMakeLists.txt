@@ -144,10 +144,14 @@ spinereg_cli_test(EvaluateGroupwiseBadPerturbation fail - ${_sr} evaluate groupw
 # Thesis-only options with the default protocol: an error, not silently ignored (no case written).
 spinereg_cli_test(EvaluateGroupwiseThesisOptionWithoutThesis fail ${_w}/gw_wrong_protocol/truth.json ${_sr} evaluate
   groupwise --data ${_w}/case --trials 1 --write-perturbed ${_w}/gw_wrong_protocol)
+spinereg_cli_test(EvaluateGroupwiseRestShapeWithoutThesis fail - ${_sr} evaluate groupwise --data ${_w}/case
+  --trials 1 --rest-shape natural)
+spinereg_cli_test(EvaluateGroupwiseBadRestShape fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --protocol thesis --rest-shape ct)
 foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma
     EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas EvaluateGroupwiseThesisOneStart EvaluateGroupwiseBadProtocol
     EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation
-    EvaluateGroupwiseThesisOptionWithoutThesis)
+    EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 

@@ -34,6 +34,12 @@ namespace itk
  * - RestPoseEnum::AxialDistance (the thesis' variant, Gill 2009 section 3.3):
  *   r = c_j, x_t = Q(c_j) - c_i - (0, 0, +-|c_j - c_i|): no rotation, no
  *   lateral or antero-posterior offset, the axial offset the centre distance.
+ * Rest shape (SetRestShapeTransforms, optional): when the spine rests in a
+ * shape other than the CT's own (the CT's vertebrae were displaced, e.g. the
+ * thesis protocol's per-vertebra perturbation of the CT), block b's CT-space
+ * rigid map S_b (CT point -> point of the resting spine) replaces T_b by
+ * S_b o T_b and c_b by S_b(c_b) everywhere above, so both rest definitions
+ * are taken in the resting shape; without it S_b is the identity.
  * The spring energy is U = 1/2 x^T K x with a 6x6 symmetric positive
  * semi-definite stiffness K per pair, in N/mm (translation rows and columns),
  * N/rad = N (coupling) and N mm/rad (rotation), so U is in N mm. Each U is
@@ -97,6 +103,21 @@ public:
   GetCenters() const
   {
     return m_Centers;
+  }
+  /** The resting spine's shape (see the class comment): one CT-space rigid
+   * map S_b per block (CT point -> resting-spine point), same order as the
+   * blocks; empty (the default) = the CT's own shape. Checked in Initialize.
+   * \param s n transforms, or none */
+  void
+  SetRestShapeTransforms(const std::vector<VertebraRigidParameterization::RigidTransformType::ConstPointer> & s)
+  {
+    m_RestShape = s;
+    this->Modified();
+  }
+  const std::vector<VertebraRigidParameterization::RigidTransformType::ConstPointer> &
+  GetRestShapeTransforms() const
+  {
+    return m_RestShape;
   }
   /** One stiffness per pair of consecutive blocks (internal units N/mm, N,
    * N mm/rad), or empty for GetDefaultStiffness() everywhere; each must be
@@ -187,8 +208,14 @@ private:
   CheckReady() const;
   const StiffnessMatrixType &
   PairStiffness(unsigned int pair) const;
+  /** S_b, or null without a rest shape. */
+  const VertebraRigidParameterization::RigidTransformType *
+  RestShape(unsigned int block) const;
 
-  std::vector<PointType>           m_Centers;
+  std::vector<PointType>                                                       m_Centers;
+  std::vector<VertebraRigidParameterization::RigidTransformType::ConstPointer> m_RestShape;
+  /** S_b(c_b) (= m_Centers without a rest shape), set by Initialize. */
+  std::vector<PointType>           m_RestCenters;
   std::vector<StiffnessMatrixType> m_Stiffness;
   RestPoseEnum                     m_RestPose{ RestPoseEnum::CT };
   double                           m_NormalisingTranslationMM{ 10.0 };

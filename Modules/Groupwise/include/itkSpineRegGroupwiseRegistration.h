@@ -12,6 +12,7 @@
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkVertebraRigidParameterization.h"
 
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -104,6 +105,13 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   std::vector<BiomechanicalConstraintTerm::StiffnessMatrixType> Stiffness;
   /** Rest pose of the springs. */
   BiomechanicalConstraintTerm::RestPoseEnum RestPose{ BiomechanicalConstraintTerm::RestPoseEnum::CT };
+  /** The springs' resting spine when it is not the CT's own shape
+   * (BiomechanicalConstraintTerm::SetRestShapeTransforms): by vertebra label,
+   * the CT-space rigid map (CT point -> resting-spine point) of every
+   * registered vertebra; empty (the default): the CT's shape. E.g. the thesis
+   * protocol, whose CT vertebrae were displaced by P_v (perturbed CT -> CT),
+   * rests at the CT before the displacement: P_v. */
+  std::map<int, RigidTransformType::Pointer> RestShape;
   /** Optional ultrasound field-of-view mask. */
   const UltrasoundMaskImageType * Mask{ nullptr };
   /** Without a Mask: the ultrasound's zero voxels are outside the field of

@@ -104,13 +104,15 @@ EulerZXY(double ax, double ay, double az, Mat3 & r, Mat3 d[3])
 struct BlockPose
 {
   Mat3                                 R;
-  Vec3                                 o; // T(p) = R p + o
+  Vec3                                 o; // S T(p) = R p + o (S: the rest shape's map, or the identity)
   Mat3                                 dR[3];
+  Mat3                                 RS; // S's rotation: d(S T(p)) = RS dT(p)
   const spinereg::RigidTransformType * T;
 };
 
+/** The pose of block transform t, composed with the rest shape's map s (null: the identity). */
 BlockPose
-MakePose(const spinereg::RigidTransformType * t)
+MakePose(const spinereg::RigidTransformType * t, const spinereg::RigidTransformType * s)
 {
   BlockPose b;
   b.T = t;
@@ -131,6 +133,25 @@ MakePose(const spinereg::RigidTransformType * t)
   }
   const auto off = t->GetOffset();
   b.o = Vec3(off[0], off[1], off[2]);
+  b.RS.setIdentity();
+  if (s)
+  {
+    const auto sm = s->GetMatrix();
+    const auto so = s->GetOffset();
+    for (int i = 0; i < 3; ++i)
+    {
+      for (int j = 0; j < 3; ++j)
+      {
+        b.RS(i, j) = sm(i, j);
+      }
+    }
+    b.R = b.RS * b.R;
+    b.o = b.RS * b.o + Vec3(so[0], so[1], so[2]);
+    for (auto & d : b.dR)
+    {
+      d = b.RS * d;
+    }
+  }
   return b;
 }
 
@@ -186,9 +207,9 @@ PairMotion(const BlockPose & bi, const BlockPose & bj, const Vec3 & r, const Vec
         Jj(a, b) = jj(a, b);
       }
     }
-    // Translation rows: dQ/dtheta_i = J_i(q); dQ/dtheta_j = -A J_j(q) (from T_j(q) = r).
-    dxi->topRows<3>() = Ji;
-    dxj->topRows<3>() = -A * Jj;
+    // Translation rows: dQ/dtheta_i = S_i J_i(q); dQ/dtheta_j = -A S_j J_j(q) (from S_j T_j(q) = r).
+    dxi->topRows<3>() = bi.RS * Ji;
+    dxj->topRows<3>() = -A * bj.RS * Jj;
     // Rotation rows: dA A^T = [w]x, d log A = Jl^-1(log A) w.
     const Mat3 jl = InverseLeftJacobian(rv);
     for (int k = 0; k < 3; ++k)
@@ -419,6 +440,12 @@ BiomechanicalConstraintTerm::GetNumberOfPairs() const
                                                                            : 0;
 }
 
+const spinereg::RigidTransformType *
+BiomechanicalConstraintTerm::RestShape(unsigned int block) const
+{
+  return m_RestShape.empty() ? nullptr : m_RestShape[block].GetPointer();
+}
+
 const BiomechanicalConstraintTerm::StiffnessMatrixType &
 BiomechanicalConstraintTerm::PairStiffness(unsigned int pair) const
 {
@@ -447,6 +474,29 @@ BiomechanicalConstraintTerm::Initialize()
         itkExceptionMacro(<< "biomechanical term: a vertebra centre is not finite");
       }
     }
+  }
+  if (!m_RestShape.empty() && m_RestShape.size() != n)
+  {
+    itkExceptionMacro(<< "biomechanical term: " << m_RestShape.size() << " rest-shape transforms for " << n
+                      << " vertebrae");
+  }
+  m_RestCenters = m_Centers;
+  for (size_t b = 0; b < m_RestShape.size(); ++b)
+  {
+    if (!m_RestShape[b])
+    {
+      itkExceptionMacro(<< "biomechanical term: rest-shape transform " << b << " is null");
+    }
+    const auto & m = m_RestShape[b]->GetMatrix();
+    const auto & o = m_RestShape[b]->GetOffset();
+    for (unsigned i = 0; i < 3; ++i)
+    {
+      if (!std::isfinite(o[i]) || !std::isfinite(m(i, 0)) || !std::isfinite(m(i, 1)) || !std::isfinite(m(i, 2)))
+      {
+        itkExceptionMacro(<< "biomechanical term: rest-shape transform " << b << " is not finite");
+      }
+    }
+    m_RestCenters[b] = m_RestShape[b]->TransformPoint(m_Centers[b]);
   }
   if (!m_Stiffness.empty() && m_Stiffness.size() != n - 1)
   {
@@ -520,9 +570,9 @@ BiomechanicalConstraintTerm::ComputeRelativeMotion(unsigned int pair) const
     itkExceptionMacro(<< "biomechanical term: pair " << pair << " out of range");
   }
   Vec3 r, delta;
-  PairGeometry(m_Centers, pair, m_RestPose, r, delta);
-  const auto       bi = MakePose(m_Parameterization->GetTransform(pair));
-  const auto       bj = MakePose(m_Parameterization->GetTransform(pair + 1));
+  PairGeometry(m_RestCenters, pair, m_RestPose, r, delta);
+  const auto       bi = MakePose(m_Parameterization->GetTransform(pair), RestShape(pair));
+  const auto       bj = MakePose(m_Parameterization->GetTransform(pair + 1), RestShape(pair + 1));
   const Vec6       x = PairMotion(bi, bj, r, delta, nullptr, nullptr);
   MotionVectorType out;
   for (int i = 0; i < 6; ++i)
@@ -559,13 +609,13 @@ BiomechanicalConstraintTerm::GetValueAndGradient(MeasureType & value, Derivative
   std::vector<BlockPose> poses;
   for (unsigned b = 0; b < n; ++b)
   {
-    poses.push_back(MakePose(m_Parameterization->GetTransform(b)));
+    poses.push_back(MakePose(m_Parameterization->GetTransform(b), RestShape(b)));
   }
   const double w = 1.0 / (n - 1);
   for (unsigned p = 0; p + 1 < n; ++p)
   {
     Vec3 r, delta;
-    PairGeometry(m_Centers, p, m_RestPose, r, delta);
+    PairGeometry(m_RestCenters, p, m_RestPose, r, delta);
     Mat6         dxi, dxj;
     const Vec6   x = PairMotion(poses[p], poses[p + 1], r, delta, &dxi, &dxj);
     const Mat6   k = ToEigen(PairStiffness(p));
@@ -618,6 +668,8 @@ BiomechanicalConstraintTerm::InternalClone() const
   Pointer c = Self::New();
   c->m_Parameterization = m_Parameterization ? m_Parameterization->DeepCopy() : nullptr;
   c->m_Centers = m_Centers;
+  c->m_RestShape = m_RestShape;
+  c->m_RestCenters = m_RestCenters;
   c->m_Stiffness = m_Stiffness;
   c->m_RestPose = m_RestPose;
   c->m_NormalisingTranslationMM = m_NormalisingTranslationMM;
@@ -637,5 +689,6 @@ BiomechanicalConstraintTerm::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "NormalisingTranslationMM: " << m_NormalisingTranslationMM << std::endl;
   os << indent << "NormalisingRotationDegrees: " << m_NormalisingRotationDegrees << std::endl;
   os << indent << "Stiffness matrices given: " << m_Stiffness.size() << std::endl;
+  os << indent << "RestShape: " << (m_RestShape.empty() ? "the CT's" : "given per block") << std::endl;
 }
 } // namespace itk

@@ -91,6 +91,28 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   {
     itkGenericExceptionMacro(<< "groupwise registration: the label map has no labelled voxel");
   }
+  // The springs' centres and rest shape (checked before any work).
+  std::vector<BiomechanicalConstraintTerm::PointType> centers;
+  std::vector<RigidTransformType::ConstPointer>       restShape;
+  for (const auto & i : infos)
+  {
+    centers.push_back(i.Centroid);
+    if (!options.RestShape.empty())
+    {
+      const auto it = options.RestShape.find(i.Label);
+      if (it == options.RestShape.end() || !it->second)
+      {
+        itkGenericExceptionMacro(<< "groupwise registration: RestShape has no transform for vertebra "
+                                 << VertebraName(i.Label));
+      }
+      restShape.emplace_back(it->second.GetPointer());
+    }
+  }
+  if (restShape.size() != options.RestShape.size() && !options.RestShape.empty())
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: RestShape has " << options.RestShape.size()
+                             << " transforms for " << infos.size() << " vertebrae");
+  }
   const UltrasoundProbeGeometry probe =
     options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
   probe.Validate();
@@ -144,11 +166,6 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   // 2. One block per vertebra, all starting at the rigid pose.
   auto param = VertebraRigidParameterization::New();
   param->InitializeFromPose(infos, rigid);
-  std::vector<BiomechanicalConstraintTerm::PointType> centers;
-  for (const auto & i : infos)
-  {
-    centers.push_back(i.Centroid);
-  }
   const auto                                      tg = std::chrono::steady_clock::now();
   const auto                                      np = param->GetNumberOfParameters();
   const double                                    rr = options.InitialSigmaDegrees * M_PI / 180.0;
@@ -199,6 +216,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     term->SetCenters(centers);
     term->SetStiffnessMatrices(options.Stiffness);
     term->SetRestPose(options.RestPose);
+    term->SetRestShapeTransforms(restShape);
     auto metric = BCLC2Metric::New();
     metric->SetSimilarityMetric(lc2);
     metric->SetConstraintTerm(term);

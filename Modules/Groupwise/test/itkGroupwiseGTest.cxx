@@ -355,6 +355,68 @@ TEST(BiomechanicalConstraintTerm, ThesisRestPoseUsesTheAxialCentreDistance)
   EXPECT_NEAR(MakeTerm(p, centres)->GetValue(), 0.0, 1e-20);
 }
 
+TEST(BiomechanicalConstraintTerm, RestShapeMeasuresTheMotionFromTheRestingSpine)
+{
+  // The CT's vertebrae were displaced: vertebra b of the CT is the resting
+  // spine's vertebra moved by P_b^-1 (P_b: CT point -> resting-spine point).
+  // Blocks P_b^-1 o G (the displaced vertebrae brought to one common pose G)
+  // put the spine in its resting shape: E = 0 with the rest shape, E > 0 without.
+  const std::vector<PointType>                  centres = { Pt(0, 0, 60), Pt(1, 2, 30), Pt(0, 4, 0) };
+  std::vector<RigidTransformType::Pointer>      perturbations;
+  std::vector<RigidTransformType::ConstPointer> shape;
+  for (unsigned b = 0; b < 3; ++b)
+  {
+    perturbations.push_back(
+      itk::spinereg::MakeRigidTransform(centres[b], 0.05 * b - 0.04, 0.03, -0.06 * b, 2.0 - b, 1.5 * b, -3.0));
+    shape.emplace_back(perturbations.back().GetPointer());
+  }
+  auto g = itk::spinereg::MakeRigidTransform(Pt(5, 5, 30), 0.2, -0.1, 0.3, 7, -3, 2);
+  std::vector<RigidTransformType::Pointer> blocks;
+  for (unsigned b = 0; b < 3; ++b)
+  {
+    blocks.push_back(itk::spinereg::ComposeRigid(itk::spinereg::InvertRigid(perturbations[b]), g));
+  }
+  auto p = Param::New();
+  p->SetBlocks({ 20, 21, 22 }, blocks);
+  auto with = Term::New();
+  with->SetParameterization(p);
+  with->SetCenters(centres);
+  with->SetRestShapeTransforms(shape);
+  with->Initialize();
+  EXPECT_NEAR(with->GetValue(), 0.0, 1e-18);
+  EXPECT_GT(MakeTerm(p, centres)->GetValue(), 1e-3);
+
+  // Any blocks T_b: the same E as a term without rest shape whose blocks are
+  // P_b o T_b and centres P_b(c_b), for both rest definitions.
+  std::vector<RigidTransformType::Pointer> moved, composed;
+  std::vector<PointType>                   restCentres;
+  for (unsigned b = 0; b < 3; ++b)
+  {
+    moved.push_back(itk::spinereg::MakeRigidTransform(centres[b], 0.02 * b, -0.05, 0.04, 3.0 * b, -1.0, 2.0));
+    composed.push_back(itk::spinereg::ComposeRigid(perturbations[b], moved.back()));
+    restCentres.push_back(perturbations[b]->TransformPoint(centres[b]));
+  }
+  auto pc = Param::New();
+  pc->SetBlocks({ 20, 21, 22 }, composed);
+  for (auto rest : { Term::RestPoseEnum::CT, Term::RestPoseEnum::AxialDistance })
+  {
+    p->SetBlocks({ 20, 21, 22 }, moved);
+    with->SetRestPose(rest);
+    with->Initialize();
+    const double expected = MakeTerm(pc, restCentres, rest)->GetValue();
+    EXPECT_GT(expected, 1e-3);
+    EXPECT_NEAR(with->GetValue(), expected, 1e-12 * std::max(1.0, expected));
+    // Centres alone (without the rest shape) do not give it.
+    EXPECT_GT(std::abs(MakeTerm(p, centres, rest)->GetValue() - expected), 1e-4);
+  }
+
+  // One transform per block, none null.
+  with->SetRestShapeTransforms({ shape[0], shape[1] });
+  EXPECT_THROW(with->Initialize(), itk::ExceptionObject);
+  with->SetRestShapeTransforms({ shape[0], nullptr, shape[2] });
+  EXPECT_THROW(with->Initialize(), itk::ExceptionObject);
+}
+
 TEST(BiomechanicalConstraintTerm, StiffnessChecksAndUnits)
 {
   // Symmetric PSD (B^T B, rank deficient) accepted; non-PSD and non-symmetric rejected.
@@ -443,14 +505,26 @@ TEST(BiomechanicalConstraintTerm, AnalyticDerivativeMatchesFiniteDifferences)
     }
   }
   const Term::StiffnessMatrixType coupled(b.GetTranspose() * b.GetVnlMatrix());
-  for (auto rest : { Term::RestPoseEnum::CT, Term::RestPoseEnum::AxialDistance })
+  // A rest shape (rotations and shifts per block) for the second pass of each rest pose.
+  std::vector<RigidTransformType::ConstPointer> shape;
+  for (unsigned b = 0; b < centres.size(); ++b)
   {
-    auto p = Param::New();
+    shape.emplace_back(itk::spinereg::MakeRigidTransform(
+      centres[b], 0.1 * u(rng), 0.1 * u(rng), 0.1 * u(rng), 4 * u(rng), 4 * u(rng), 4 * u(rng)));
+  }
+  for (const int pass : { 0, 1, 2, 3 })
+  {
+    const auto rest = pass % 2 ? Term::RestPoseEnum::AxialDistance : Term::RestPoseEnum::CT;
+    auto       p = Param::New();
     p->SetBlocks({ 20, 21, 22, 23 }, ts);
     auto t = Term::New();
     t->SetParameterization(p);
     t->SetCenters(centres);
     t->SetRestPose(rest);
+    if (pass >= 2)
+    {
+      t->SetRestShapeTransforms(shape);
+    }
     t->SetStiffnessMatrices({ Term::GetDefaultStiffness(), coupled, Term::GetDefaultStiffness() });
     t->Initialize();
     Term::MeasureType    e;
@@ -472,7 +546,7 @@ TEST(BiomechanicalConstraintTerm, AnalyticDerivativeMatchesFiniteDifferences)
       const double fm = t->GetValue();
       p->SetParameters(p0);
       const double fd = (fp - fm) / (2.0 * h);
-      EXPECT_NEAR(g[i], fd, 1e-6 * std::max(1.0, std::abs(fd))) << "parameter " << i;
+      EXPECT_NEAR(g[i], fd, 1e-6 * std::max(1.0, std::abs(fd))) << "parameter " << i << ", pass " << pass;
       EXPECT_DOUBLE_EQ(d[i], -g[i]);
     }
   }
@@ -1170,8 +1244,19 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   {
     EXPECT_DOUBLE_EQ(r1.Vertebrae->GetParameters()[i], r3.Vertebrae->GetParameters()[i]);
   }
-  // Bad input: no labels.
+  // Bad input: no labels; a rest shape that misses a vertebra, or names one too many.
   EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), nullptr, nullptr, o),
+               itk::ExceptionObject);
+  auto bad = o;
+  bad.RestShape[infos.front().Label] = RigidTransformType::New();
+  EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, bad),
+               itk::ExceptionObject);
+  for (const auto & info : infos)
+  {
+    bad.RestShape[info.Label] = RigidTransformType::New();
+  }
+  bad.RestShape[infos.back().Label + 1] = RigidTransformType::New();
+  EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, bad),
                itk::ExceptionObject);
 }
 
