@@ -36,11 +36,14 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   std::vector<unsigned int> ShrinkFactors{ 2 };
   /** Evaluation-grid spacing (mm) of the groupwise levels, coarse to fine,
    * used when ShrinkFactors is empty (off by default). On the small phantom
-   * (1.6 mm ultrasound) shrink 2 (3.2 mm) scores the global pose above the
+   * (1.6 mm ultrasound) shrink 2 (3.2 mm) scored the global pose above the
    * true per-vertebra poses (blocks through the gel CT, gw_small_p5 0.2449
    * against 0.2444, gw_small_curved 0.282 against 0.254) and shrink 1 the
    * truth above it (0.130 against 0.118; 0.147 against 0.135;
-   * spinereg_gw_scan --background --gel 0 --smooth 0), but registering at
+   * spinereg_gw_scan --background --gel 0 --smooth 0; since the background's
+   * overlap and inpainting, d5c2a25: gw_small_p5 shrink 2 0.2534 global
+   * against 0.2860 truth, gw_small_curved still 0.2916 against 0.2762;
+   * shrink 1 0.1369 / 0.1574 and 0.1557 / 0.1796), but registering at
    * shrink 1 (a 1.6 mm grid) did not help: gw_small_curved, 4 starts, 1500
    * evaluations, mean TRE sigma = 0 9.45 mm (shrink 2: 8.11), sigma = 1
    * 6.35 mm (7.35), 0/4 successes either way, at about 5 times the
