@@ -166,6 +166,17 @@ MakeCompositor(const Scene & s, Param * p)
   return f;
 }
 
+/** An output grid of 1 mm voxels, identity direction. */
+void
+SetUnitGrid(itk::VertebraCompositingFilter * f, const CTImageType::SizeType & size, const PointType & origin)
+{
+  CTImageType::SpacingType sp;
+  sp.Fill(1.0);
+  CTImageType::DirectionType dir;
+  dir.SetIdentity();
+  f->SetOutputGrid(size, origin, sp, dir);
+}
+
 /** Rotation matrix of a rotation vector. */
 itk::Matrix<double, 3, 3>
 ExpSO3(const VectorType & r)
@@ -642,12 +653,7 @@ TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGap
   g->SetCT(scene.CT);
   g->SetLabelImage(scene.Labels);
   g->SetParameterization(p);
-  CTImageType::SizeType    sz = { { 5, 5, 5 } };
-  CTImageType::SpacingType sp;
-  sp.Fill(1.0);
-  CTImageType::DirectionType dir;
-  dir.SetIdentity();
-  g->SetOutputGrid(sz, Pt(500, 500, 500), sp, dir);
+  SetUnitGrid(g, { { 5, 5, 5 } }, Pt(500, 500, 500));
   g->Update();
   EXPECT_EQ(g->GetOverlapImage()->GetPixel({ { 2, 2, 2 } }), 0);
   EXPECT_NEAR(g->GetOutput()->GetPixel({ { 2, 2, 2 } }), g->GetEffectiveFillValue(), 1e-6);
@@ -781,13 +787,8 @@ TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBloc
   auto q = p->GetParameters();
   q[6 + 5] = -20.0;
   p->SetParameters(q);
-  auto                     f = MakeCompositor(scene, p);
-  CTImageType::SizeType    sz = { { 60, 60, 30 } };
-  CTImageType::SpacingType sp;
-  sp.Fill(1.0);
-  CTImageType::DirectionType dir;
-  dir.SetIdentity();
-  f->SetOutputGrid(sz, Pt(0, 0, 40), sp, dir);
+  auto f = MakeCompositor(scene, p);
+  SetUnitGrid(f, { { 60, 60, 30 } }, Pt(0, 0, 40));
   auto identity = RigidTransformType::New();
   f->SetBackgroundTransform(identity);
   f->Update();
