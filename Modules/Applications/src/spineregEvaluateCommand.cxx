@@ -807,6 +807,13 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "3000" },
+    { "gw-restarts",
+      "N",
+      "groupwise: IPOP restarts of CMA-ES per groupwise level, in [0, 10], within the level's evaluation budget "
+      "(the best pose of all runs wins)",
+      false,
+      false,
+      "0" },
     { "patch",
       "R",
       "groupwise: patch-wise LC2 with (2R+1)^3 patches, R in [0, 20]; 0 = global LC2",

@@ -338,6 +338,11 @@ RunEvaluateGroupwise(const Arguments & a)
                                                                       : defaults.ShrinkFactors);
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
+  const long restarts = a.GetInt("gw-restarts", static_cast<long>(defaults.NumberOfRestarts));
+  if (restarts < 0 || restarts > 10)
+  {
+    throw UsageError("--gw-restarts must be in [0, 10]");
+  }
   const long patch = a.GetInt("patch", 0);
   if (patch < 0 || patch > 20)
   {
@@ -500,6 +505,7 @@ RunEvaluateGroupwise(const Arguments & a)
       og.CouplingGel = false; // gelCT has it
       og.ShrinkFactors = shrinks;
       og.EvaluationsPerLevel = budgets;
+      og.NumberOfRestarts = static_cast<unsigned>(restarts);
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
@@ -532,7 +538,7 @@ RunEvaluateGroupwise(const Arguments & a)
   }
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
-     << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << ", "
+     << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << "), "
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
@@ -565,6 +571,7 @@ RunEvaluateGroupwise(const Arguments & a)
   j["rigid_shrink"] = rigidShrinks;
   j["gw_shrink"] = shrinks;
   j["gw_evaluations"] = budgets;
+  j["gw_restarts"] = restarts;
   j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
   j["protocol"] = protocol;
