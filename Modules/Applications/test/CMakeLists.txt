@@ -148,10 +148,13 @@ spinereg_cli_test(EvaluateGroupwiseRestShapeWithoutThesis fail - ${_sr} evaluate
   --trials 1 --rest-shape natural)
 spinereg_cli_test(EvaluateGroupwiseBadRestShape fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --protocol thesis --rest-shape ct)
+spinereg_cli_test(EvaluateGroupwiseBadRestarts fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --gw-restarts 11)
 foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma
     EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas EvaluateGroupwiseThesisOneStart EvaluateGroupwiseBadProtocol
     EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation
-    EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape)
+    EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape
+    EvaluateGroupwiseBadRestarts)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 
