@@ -109,11 +109,11 @@ joinList(const std::vector<unsigned int> & v)
   return s;
 }
 
-/** --rest-pose: ct (the library's default) or axial-distance (the thesis'). */
+/** --rest-pose: ct (the default, as the library's) or axial-distance (the thesis'). */
 BiomechanicalConstraintTerm::RestPoseEnum
-restPoseFromArguments(const Arguments & a, const std::string & fallback)
+restPoseFromArguments(const Arguments & a)
 {
-  const std::string r = a.Get("rest-pose", fallback);
+  const std::string r = a.Get("rest-pose", "ct");
   if (r == "ct")
   {
     return BiomechanicalConstraintTerm::RestPoseEnum::CT;
@@ -318,7 +318,7 @@ RunEvaluateGroupwise(const Arguments & a)
   {
     throw UsageError("--perturb-mm and --perturb-deg must be in [0, 30]");
   }
-  const auto        restPose = restPoseFromArguments(a, "ct");
+  const auto        restPose = restPoseFromArguments(a);
   const std::string restName = restPose == BiomechanicalConstraintTerm::RestPoseEnum::CT ? "ct" : "axial-distance";
   auto              c = LoadEvaluationCase(dir);
   restrictCaseToLevels(a, c);
