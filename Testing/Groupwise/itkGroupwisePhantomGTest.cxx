@@ -95,6 +95,19 @@ MakePhantomCase(bool full, double perturb)
   return c;
 }
 
+/** A vertebra's CT box corners in the world, through its true pose (world -> CT). */
+itk::spinereg::PointListType
+CornersInWorld(const itk::spinereg::RigidTransformType * truth, const itk::spinereg::PointListType & corners)
+{
+  const auto                   inverse = itk::spinereg::InvertRigid(truth);
+  itk::spinereg::PointListType world;
+  for (const auto & p : corners)
+  {
+    world.push_back(inverse->TransformPoint(p));
+  }
+  return world;
+}
+
 void
 RunPhantomCase(bool assertTRE, bool full = false)
 {
@@ -156,13 +169,8 @@ RunPhantomCase(bool assertTRE, bool full = false)
   double rigidSum = 0, groupSum = 0;
   for (const auto & info : infos)
   {
-    const auto *  t = truth.Vertebrae.at(info.Label).GetPointer();
-    auto          inv = InvertRigid(t);
-    PointListType world;
-    for (const auto & p : info.Corners)
-    {
-      world.push_back(inv->TransformPoint(p));
-    }
+    const auto * t = truth.Vertebrae.at(info.Label).GetPointer();
+    const auto   world = CornersInWorld(t, info.Corners);
     const double rigid = ComputeTargetRegistrationError(truth.Global, t, world);
     const int    b = r.Vertebrae->GetBlockOfLabel(info.Label);
     const double group = ComputeTargetRegistrationError(r.Vertebrae->GetTransform(b), t, world);
@@ -242,13 +250,8 @@ TEST(GroupwisePhantom, RecoversPerturbedCTVertebraeBetterThanRigid)
     // The true pose of the displaced vertebra; its corners in the world as the natural one's.
     const auto * natural =
       pc.Truth.Vertebrae.count(ls[v]) ? pc.Truth.Vertebrae.at(ls[v]).GetPointer() : pc.Truth.Global.GetPointer();
-    const auto    t = PerturbedVertebraPose(natural, ps[v]);
-    auto          inv = InvertRigid(natural);
-    PointListType world;
-    for (const auto & p : infos[v].Corners)
-    {
-      world.push_back(inv->TransformPoint(p));
-    }
+    const auto   t = PerturbedVertebraPose(natural, ps[v]);
+    const auto   world = CornersInWorld(natural, infos[v].Corners);
     const double rigid = ComputeTargetRegistrationError(pc.Truth.Global, t, world);
     const double group =
       ComputeTargetRegistrationError(r.Vertebrae->GetTransform(r.Vertebrae->GetBlockOfLabel(ls[v])), t, world);

@@ -108,7 +108,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       restShape.emplace_back(it->second.GetPointer());
     }
   }
-  if (restShape.size() != options.RestShape.size() && !options.RestShape.empty())
+  if (restShape.size() != options.RestShape.size())
   {
     itkGenericExceptionMacro(<< "groupwise registration: RestShape has " << options.RestShape.size()
                              << " transforms for " << infos.size() << " vertebrae");
