@@ -128,7 +128,10 @@ public:
   itkBooleanMacro(AutomaticFillValue);
   /** Soft-tissue background pose (world -> CT), or null (none, the default);
    * see the class description. Read at every Composite; Prepare() again after
-   * switching it on or off. */
+   * switching it on or off. Prepare() samples the background once on the
+   * output grid (it does not move with the blocks; this halved a groupwise
+   * evaluation's time on the full phantom), and Composite() uses that copy
+   * while the transform maps the grid as it did then, else samples afresh. */
   void
   SetBackgroundTransform(const RigidTransformType * t)
   {
@@ -211,6 +214,24 @@ private:
     long               Size[3]{ 0, 0, 0 };
     std::vector<float> Data;
   };
+  /** The background sampled on the whole output grid at Prepare() (it does
+   * not move while the blocks do): HU (or the fill) and overlap per voxel,
+   * with the grid-to-CT-index map it was sampled through. */
+  struct BackgroundOnGrid
+  {
+    double                     Map[12];
+    std::vector<float>         HU;
+    std::vector<unsigned char> Overlap;
+  };
+
+  /** Output grid index -> CT continuous index of a world -> CT transform:
+   * c = map[0..2] + M (i0, i1, i2), M = map[3..11] row-major. */
+  void
+  GridToCTIndexMap(const RigidTransformType * t, double * map) const;
+  /** The background through `map` on output row (i1, i2), voxels [lo, hi):
+   * HU (the fill where the map leaves the CT) and, if ov is non-null, overlap. */
+  void
+  SampleBackgroundRow(const double * map, long i1, long i2, long lo, long hi, float * h, unsigned char * ov) const;
 
   ImageBase<3>::SizeType      m_OutputSize{ { 0, 0, 0 } };
   ImageBase<3>::PointType     m_OutputOrigin;
@@ -229,7 +250,8 @@ private:
   bool                                          m_Prepared{ false };
   ModifiedTimeType                              m_PreparedTime{ 0 };
   std::shared_ptr<const std::vector<SubVolume>> m_SubVolumes;
-  std::shared_ptr<const SubVolume>              m_Background; // whole CT, labels filled (background mode)
+  std::shared_ptr<const SubVolume>              m_Background;       // whole CT, labels filled (background mode)
+  std::shared_ptr<const BackgroundOnGrid>       m_BackgroundOnGrid; // background mode
   std::vector<int>                              m_BlockToSubVolume;
   double                                        m_CTIndexToPhysical[9];
   double                                        m_CTPhysicalToIndex[9];

@@ -355,6 +355,7 @@ VertebraCompositingFilter::Prepare()
   const float fill = static_cast<float>(m_EffectiveFillValue);
   const bool  background = m_BackgroundTransform.IsNotNull();
   m_Background.reset();
+  m_BackgroundOnGrid.reset();
   if (background)
   {
     auto bg = std::make_shared<SubVolume>();
@@ -373,6 +374,28 @@ VertebraCompositingFilter::Prepare()
       InpaintLabelledVoxels(bg->Data, lab, m_CTSize);
     }
     m_Background = bg;
+    // The background does not move with the blocks: sample it once, here.
+    auto         cache = std::make_shared<BackgroundOnGrid>();
+    const long   g0 = m_OutputSize[0], g1 = m_OutputSize[1], g2 = m_OutputSize[2];
+    const size_t ng = static_cast<size_t>(g0) * g1 * g2;
+    GridToCTIndexMap(m_BackgroundTransform, cache->Map);
+    cache->HU.resize(ng);
+    cache->Overlap.resize(ng);
+    this->GetMultiThreader()->ParallelizeArray(
+      0,
+      static_cast<SizeValueType>(g1 * g2),
+      [&](SizeValueType r) {
+        const size_t row0 = static_cast<size_t>(r) * g0;
+        SampleBackgroundRow(cache->Map,
+                            static_cast<long>(r) % g1,
+                            static_cast<long>(r) / g1,
+                            0,
+                            g0,
+                            cache->HU.data() + row0,
+                            cache->Overlap.data() + row0);
+      },
+      nullptr);
+    m_BackgroundOnGrid = cache;
   }
   for (auto & s : *subs)
   {
@@ -404,6 +427,101 @@ VertebraCompositingFilter::Prepare()
 }
 
 void
+VertebraCompositingFilter::GridToCTIndexMap(const RigidTransformType * t, double * c0) const
+{
+  double A[9], tmp[9];
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      A[3 * i + j] = t->GetMatrix()(i, j);
+    }
+  }
+  const auto off = t->GetOffset();
+  double     v[3];
+  for (int i = 0; i < 3; ++i)
+  {
+    v[i] = off[i] - m_CTOrigin[i];
+    for (int j = 0; j < 3; ++j)
+    {
+      v[i] += A[3 * i + j] * m_OutputOrigin[j];
+    }
+  }
+  double * M = c0 + 3;
+  for (int i = 0; i < 3; ++i)
+  {
+    c0[i] = 0.0;
+    for (int j = 0; j < 3; ++j)
+    {
+      c0[i] += m_CTPhysicalToIndex[3 * i + j] * v[j];
+    }
+  }
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      tmp[3 * i + j] = 0.0;
+      for (int k = 0; k < 3; ++k)
+      {
+        tmp[3 * i + j] += A[3 * i + k] * m_GridIndexToPhysical[3 * k + j];
+      }
+    }
+  }
+  for (int i = 0; i < 3; ++i)
+  {
+    for (int j = 0; j < 3; ++j)
+    {
+      M[3 * i + j] = 0.0;
+      for (int k = 0; k < 3; ++k)
+      {
+        M[3 * i + j] += m_CTPhysicalToIndex[3 * i + k] * tmp[3 * k + j];
+      }
+    }
+  }
+}
+
+void
+VertebraCompositingFilter::SampleBackgroundRow(const double *  map,
+                                               long            i1,
+                                               long            i2,
+                                               long            lo,
+                                               long            hi,
+                                               float *         h,
+                                               unsigned char * ov) const
+{
+  const float fill = static_cast<float>(m_EffectiveFillValue);
+  std::fill(h + lo, h + hi, fill);
+  if (ov)
+  {
+    std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
+  }
+  const double ctHi[3] = { m_CTSize[0] - 0.5, m_CTSize[1] - 0.5, m_CTSize[2] - 0.5 };
+  double       s[3], m[3];
+  for (int d = 0; d < 3; ++d)
+  {
+    s[d] = map[d] + map[3 + 3 * d + 1] * i1 + map[3 + 3 * d + 2] * i2;
+    m[d] = map[3 + 3 * d];
+  }
+  long a0, a1;
+  if (!LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
+  {
+    return;
+  }
+  for (long i = a0; i < a1; ++i)
+  {
+    const double x = s[0] + m[0] * i, y = s[1] + m[1] * i, z = s[2] + m[2] * i;
+    if (Inside(x, y, z, ctHi))
+    {
+      h[i] = Trilinear(m_Background->Data.data(), m_Background->Size, x, y, z);
+      if (ov)
+      {
+        ov[i] = 1;
+      }
+    }
+  }
+}
+
+void
 VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType *> & transforms,
                                      float *                                         hu,
                                      unsigned char *                                 overlap,
@@ -424,59 +542,7 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
   {
     itkExceptionMacro(<< "compositing: no output buffer");
   }
-  const size_t nb = subs.size();
-  // CT continuous index = c0 + M (i0, i1, i2) of the output grid index, c0 = map[0..2], M = map[3..11].
-  auto BlockMap = [this](const RigidTransformType * t, double * c0) {
-    double A[9], tmp[9];
-    for (int i = 0; i < 3; ++i)
-    {
-      for (int j = 0; j < 3; ++j)
-      {
-        A[3 * i + j] = t->GetMatrix()(i, j);
-      }
-    }
-    const auto off = t->GetOffset();
-    double     v[3];
-    for (int i = 0; i < 3; ++i)
-    {
-      v[i] = off[i] - m_CTOrigin[i];
-      for (int j = 0; j < 3; ++j)
-      {
-        v[i] += A[3 * i + j] * m_OutputOrigin[j];
-      }
-    }
-    double * M = c0 + 3;
-    for (int i = 0; i < 3; ++i)
-    {
-      c0[i] = 0.0;
-      for (int j = 0; j < 3; ++j)
-      {
-        c0[i] += m_CTPhysicalToIndex[3 * i + j] * v[j];
-      }
-    }
-    for (int i = 0; i < 3; ++i)
-    {
-      for (int j = 0; j < 3; ++j)
-      {
-        tmp[3 * i + j] = 0.0;
-        for (int k = 0; k < 3; ++k)
-        {
-          tmp[3 * i + j] += A[3 * i + k] * m_GridIndexToPhysical[3 * k + j];
-        }
-      }
-    }
-    for (int i = 0; i < 3; ++i)
-    {
-      for (int j = 0; j < 3; ++j)
-      {
-        M[3 * i + j] = 0.0;
-        for (int k = 0; k < 3; ++k)
-        {
-          M[3 * i + j] += m_CTPhysicalToIndex[3 * i + k] * tmp[3 * k + j];
-        }
-      }
-    }
-  };
+  const size_t        nb = subs.size();
   std::vector<double> maps(12 * nb);
   for (size_t b = 0; b < nb; ++b)
   {
@@ -485,7 +551,7 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
     {
       itkExceptionMacro(<< "compositing: null transform for block " << b);
     }
-    BlockMap(t, maps.data() + 12 * b);
+    GridToCTIndexMap(t, maps.data() + 12 * b);
   }
   const SubVolume * bg = m_Background.get();
   if (m_BackgroundTransform && !bg)
@@ -495,11 +561,15 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
   double bgMap[12];
   if (bg)
   {
-    BlockMap(m_BackgroundTransform, bgMap);
+    GridToCTIndexMap(m_BackgroundTransform, bgMap);
   }
-  const long                 n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
-  const float                fill = static_cast<float>(m_EffectiveFillValue);
-  const double               ctHi[3] = { m_CTSize[0] - 0.5, m_CTSize[1] - 0.5, m_CTSize[2] - 0.5 };
+  // The background as sampled at Prepare(), unless its transform has changed since.
+  const BackgroundOnGrid * bgCache = bg && m_BackgroundOnGrid && std::equal(bgMap, bgMap + 12, m_BackgroundOnGrid->Map)
+                                       ? m_BackgroundOnGrid.get()
+                                       : nullptr;
+  const long               n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
+  const float              fill = static_cast<float>(m_EffectiveFillValue);
+  const double             ctHi[3] = { m_CTSize[0] - 0.5, m_CTSize[1] - 0.5, m_CTSize[2] - 0.5 };
   MultiThreaderBase::Pointer local;
   if (!threader)
   {
@@ -526,39 +596,28 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
       unsigned char *                ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
       thread_local std::vector<char> covered;
       covered.assign(static_cast<size_t>(n0), 0);
-      for (long i = lo; i < hi; ++i)
-      {
-        h[i] = fill;
-      }
-      if (ov)
-      {
-        std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
-      }
-      if (bg)
+      if (bgCache)
       {
         // Every voxel takes part in the maximum, starting from the background (or the fill).
         std::fill(covered.begin() + lo, covered.begin() + hi, static_cast<char>(1));
-        double s[3], m[3];
-        for (int d = 0; d < 3; ++d)
+        const size_t row0 = static_cast<size_t>(r) * n0;
+        std::copy(bgCache->HU.begin() + row0 + lo, bgCache->HU.begin() + row0 + hi, h + lo);
+        if (ov)
         {
-          s[d] = bgMap[d] + bgMap[3 + 3 * d + 1] * i1 + bgMap[3 + 3 * d + 2] * i2;
-          m[d] = bgMap[3 + 3 * d];
+          std::copy(bgCache->Overlap.begin() + row0 + lo, bgCache->Overlap.begin() + row0 + hi, ov + lo);
         }
-        long a0, a1;
-        if (LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
+      }
+      else if (bg)
+      {
+        std::fill(covered.begin() + lo, covered.begin() + hi, static_cast<char>(1));
+        SampleBackgroundRow(bgMap, i1, i2, lo, hi, h, ov);
+      }
+      else
+      {
+        std::fill(h + lo, h + hi, fill);
+        if (ov)
         {
-          for (long i = a0; i < a1; ++i)
-          {
-            const double x = s[0] + m[0] * i, y = s[1] + m[1] * i, z = s[2] + m[2] * i;
-            if (Inside(x, y, z, ctHi))
-            {
-              h[i] = Trilinear(bg->Data.data(), bg->Size, x, y, z);
-              if (ov)
-              {
-                ov[i] = 1;
-              }
-            }
-          }
+          std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
         }
       }
       for (size_t b = 0; b < nb; ++b)

@@ -772,6 +772,52 @@ TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueA
   EXPECT_NEAR(at(30, 30, 40), -42.0, 1e-6);
 }
 
+TEST(VertebraCompositingFilter, TheBackgroundSampledAtPrepareFollowsItsTransformWhenItChanges)
+{
+  // Prepare() samples the background once on the output grid; Composite()
+  // reads that copy while the background transform is unchanged and samples
+  // afresh once the transform has moved (the transform is read at every
+  // Composite), giving what a filter prepared at the new pose gives.
+  auto scene = MakeScene();
+  auto p = IdentityBlocks(scene.Labels);
+  auto q = p->GetParameters();
+  q[6 + 5] = 6.0;
+  p->SetParameters(q);
+  const itk::SizeValueType n = scene.CT->GetBufferedRegion().GetNumberOfPixels();
+  auto                     composite =
+    [&](const itk::VertebraCompositingFilter * f, std::vector<float> & hu, std::vector<unsigned char> & ov) {
+      hu.assign(n, 0.0f);
+      ov.assign(n, 0);
+      std::vector<const RigidTransformType *> t{ p->GetTransform(0), p->GetTransform(1) };
+      f->Composite(t, hu.data(), ov.data(), itk::VertebraCompositingFilter::RowRangeFunctionType(), nullptr);
+    };
+  auto background = RigidTransformType::New();
+  background->SetTranslation(Vec(1.5, 0.0, 3.0));
+  auto f = MakeCompositor(scene, p);
+  f->SetBackgroundTransform(background);
+  f->Prepare();
+  std::vector<float>         before, after, fresh;
+  std::vector<unsigned char> ovBefore, ovAfter, ovFresh;
+  composite(f, before, ovBefore);
+  background->SetTranslation(Vec(-2.0, 0.5, -5.0));
+  composite(f, after, ovAfter);
+  auto moved = RigidTransformType::New();
+  moved->SetTranslation(Vec(-2.0, 0.5, -5.0));
+  auto g = MakeCompositor(scene, p);
+  g->SetBackgroundTransform(moved);
+  g->Prepare();
+  composite(g, fresh, ovFresh);
+  EXPECT_EQ(after, fresh);
+  EXPECT_EQ(ovAfter, ovFresh);
+  EXPECT_NE(before, after);
+  EXPECT_NE(ovBefore, ovAfter); // the background's coverage moved with it
+  // Back at the prepared pose: the prepared copy again, as before.
+  background->SetTranslation(Vec(1.5, 0.0, 3.0));
+  composite(f, after, ovAfter);
+  EXPECT_EQ(after, before);
+  EXPECT_EQ(ovAfter, ovBefore);
+}
+
 TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBlocksBone)
 {
   // An output grid reaching 10 mm beyond the CT's last slice (world z 40..69,
