@@ -814,6 +814,13 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "0" },
+    { "gw-runs",
+      "N",
+      "groupwise: independent CMA-ES runs per groupwise level, in [1, 10], each from the level's start with its own "
+      "seed and the level's whole evaluation budget (the best pose wins)",
+      false,
+      false,
+      "1" },
     { "patch",
       "R",
       "groupwise: patch-wise LC2 with (2R+1)^3 patches, R in [0, 20]; 0 = global LC2",

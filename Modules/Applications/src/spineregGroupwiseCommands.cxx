@@ -343,6 +343,11 @@ RunEvaluateGroupwise(const Arguments & a)
   {
     throw UsageError("--gw-restarts must be in [0, 10]");
   }
+  const long runs = a.GetInt("gw-runs", static_cast<long>(defaults.NumberOfRuns));
+  if (runs < 1 || runs > 10)
+  {
+    throw UsageError("--gw-runs must be in [1, 10]");
+  }
   const long patch = a.GetInt("patch", 0);
   if (patch < 0 || patch > 20)
   {
@@ -400,6 +405,7 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<std::vector<double>>              seconds(nrows);
   std::vector<std::vector<double>>              energy(nrows);
   std::vector<std::vector<double>>              lc2(nrows);
+  std::vector<std::vector<double>>              evaluations(nrows); // groupwise rows: CMA-ES evaluations
   std::vector<double>                           initialTRE;
   // E at the true per-vertebra poses under each rest definition (cases with per-vertebra truth).
   std::vector<double> truthEnergyCT, truthEnergyAxial;
@@ -506,6 +512,7 @@ RunEvaluateGroupwise(const Arguments & a)
       og.ShrinkFactors = shrinks;
       og.EvaluationsPerLevel = budgets;
       og.NumberOfRestarts = static_cast<unsigned>(restarts);
+      og.NumberOfRuns = static_cast<unsigned>(runs);
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
@@ -521,6 +528,7 @@ RunEvaluateGroupwise(const Arguments & a)
       seconds[1 + s].push_back(rigid.Seconds + r.GroupwiseSeconds);
       energy[1 + s].push_back(r.EnergyFinal);
       lc2[1 + s].push_back(r.LC2Final);
+      evaluations[1 + s].push_back(static_cast<double>(r.Evaluations));
     }
     progress->Report(double(t + 1) / trials);
   }
@@ -538,7 +546,8 @@ RunEvaluateGroupwise(const Arguments & a)
   }
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
-     << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << "), "
+     << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << ", runs "
+     << runs << "), "
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
@@ -572,6 +581,7 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_shrink"] = shrinks;
   j["gw_evaluations"] = budgets;
   j["gw_restarts"] = restarts;
+  j["gw_runs"] = runs;
   j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
   j["protocol"] = protocol;
@@ -638,6 +648,7 @@ RunEvaluateGroupwise(const Arguments & a)
       jr["energy_final_mean"] = Mean(energy[row]);
       jr["trial_energy_final"] = energy[row];
       jr["trial_lc2_final"] = lc2[row];
+      jr["trial_evaluations"] = evaluations[row];
     }
     jr["trial_tre"] = tre[row];
     jr["trial_seconds"] = seconds[row];

@@ -150,11 +150,13 @@ spinereg_cli_test(EvaluateGroupwiseBadRestShape fail - ${_sr} evaluate groupwise
   --protocol thesis --rest-shape ct)
 spinereg_cli_test(EvaluateGroupwiseBadRestarts fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --gw-restarts 11)
+spinereg_cli_test(EvaluateGroupwiseBadRuns fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --gw-runs 0)
 foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNegativeSigma RegisterUSRigidWithSigma
     EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas EvaluateGroupwiseThesisOneStart EvaluateGroupwiseBadProtocol
     EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation
     EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape
-    EvaluateGroupwiseBadRestarts)
+    EvaluateGroupwiseBadRestarts EvaluateGroupwiseBadRuns)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 

@@ -71,6 +71,10 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   /** CMA-ES population (0 = 4 + 3 ln(6 n)) and IPOP restarts. */
   unsigned int PopulationSize{ 0 };
   unsigned int NumberOfRestarts{ 0 };
+  /** Independent CMA-ES runs per level (>= 1; 0 counts as 1), each from the
+   * level's start with its own seed and the level's whole evaluation budget;
+   * the level keeps the best. */
+  unsigned int NumberOfRuns{ 1 };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */

@@ -232,70 +232,90 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       param->SetParameters(current);
     }
     // History: the level's start value on its own grid, then one entry per generation.
-    const SizeValueType evaluationsBefore = result.Evaluations;
-    const auto          levelStart = param->GetParameters();
-    const double        levelStartValue = metric->GetValue();
+    const auto   levelStart = param->GetParameters();
+    const double levelStartValue = metric->GetValue();
     result.HistoryLevelStarts.push_back(result.History.size());
-    result.History.emplace_back(evaluationsBefore, levelStartValue);
+    result.History.emplace_back(result.Evaluations, levelStartValue);
 
-    auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
-    optimizer->SetScales(scales);
-    optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
-    optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level));
-    optimizer->SetPopulationSize(options.PopulationSize);
-    optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-    const auto & budget = options.EvaluationsPerLevel;
-    optimizer->SetMaximumNumberOfEvaluations(budget.empty() ? 2000 : budget[std::min(level, budget.size() - 1)]);
-    optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
-    optimizer->SetFunctionTolerance(1e-7);
-    optimizer->SetLowerBounds(lower);
-    optimizer->SetUpperBounds(upper);
-    optimizer->SetMetric(metric);
-    ThreadPoolPopulationEvaluator::Pointer pool;
-    if (threads > 1)
+    // NumberOfRuns independent CMA-ES runs from the level's start (own seeds,
+    // the level's budget each); the best result wins.
+    const auto &   budget = options.EvaluationsPerLevel;
+    const unsigned runs = std::max(1u, options.NumberOfRuns);
+    double         bestValue = levelStartValue;
+    auto           bestPosition = levelStart;
+    for (unsigned run = 0; run < runs; ++run)
     {
-      pool = ThreadPoolPopulationEvaluator::New();
-      pool->SetNumberOfWorkUnits(threads);
-      BCLC2Metric * parent = metric;
-      pool->SetMetricFactory([parent]() {
-        BCLC2Metric::Pointer c = parent->Clone();
-        c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
-        return ObjectToObjectMetricBase::Pointer(c.GetPointer());
-      });
-      optimizer->SetPopulationEvaluator(pool);
+      auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+      optimizer->SetScales(scales);
+      optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
+      optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run);
+      optimizer->SetPopulationSize(options.PopulationSize);
+      optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
+      optimizer->SetMaximumNumberOfEvaluations(budget.empty() ? 2000 : budget[std::min(level, budget.size() - 1)]);
+      optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
+      optimizer->SetFunctionTolerance(1e-7);
+      optimizer->SetLowerBounds(lower);
+      optimizer->SetUpperBounds(upper);
+      param->SetParameters(levelStart);
+      optimizer->SetMetric(metric);
+      ThreadPoolPopulationEvaluator::Pointer pool;
+      if (threads > 1)
+      {
+        pool = ThreadPoolPopulationEvaluator::New();
+        pool->SetNumberOfWorkUnits(threads);
+        BCLC2Metric * parent = metric;
+        pool->SetMetricFactory([parent]() {
+          BCLC2Metric::Pointer c = parent->Clone();
+          c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
+          return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+        });
+        optimizer->SetPopulationEvaluator(pool);
+      }
+      {
+        // History: the best value so far over the level's runs.
+        const CMAEvolutionStrategyOptimizerv4 * opt = optimizer;
+        auto &                                  history = result.History;
+        const SizeValueType                     evaluationsBeforeRun = result.Evaluations;
+        const double                            bestBeforeRun = bestValue;
+        optimizer->AddObserver(IterationEvent(),
+                               [opt, &history, evaluationsBeforeRun, bestBeforeRun](const EventObject &) {
+                                 history.emplace_back(evaluationsBeforeRun + opt->GetNumberOfEvaluations(),
+                                                      std::min(bestBeforeRun, opt->GetBestValue()));
+                               });
+      }
+      optimizer->StartOptimization();
+      const std::string stop = optimizer->GetStopConditionDescription();
+      allConverged = allConverged && stop.find("MaxEvaluations") == std::string::npos &&
+                     stop.find("MaxIterations") == std::string::npos;
+      result.Evaluations += optimizer->GetNumberOfEvaluations();
+      // CMA-ES does not evaluate its mean: a level that finds nothing better
+      // than its start keeps the start.
+      if (optimizer->GetBestValue() < bestValue)
+      {
+        bestValue = optimizer->GetBestValue();
+        bestPosition = optimizer->GetBestPosition();
+      }
+      std::ostringstream os;
+      os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << ")";
+      if (runs > 1)
+      {
+        os << " run " << run;
+      }
+      os << ": " << stop;
+      stops += (stops.empty() ? "" : "; ") + os.str();
+      // The run's end: the best value so far (the last generation may not
+      // have reported the run's final evaluations).
+      if (result.History.back().first != result.Evaluations)
+      {
+        result.History.emplace_back(result.Evaluations, bestValue);
+      }
     }
-    {
-      const CMAEvolutionStrategyOptimizerv4 * opt = optimizer;
-      auto &                                  history = result.History;
-      optimizer->AddObserver(IterationEvent(),
-                             [opt, &history, evaluationsBefore, levelStartValue](const EventObject &) {
-                               history.emplace_back(evaluationsBefore + opt->GetNumberOfEvaluations(),
-                                                    std::min(levelStartValue, opt->GetBestValue()));
-                             });
-    }
-    optimizer->StartOptimization();
-    const std::string stop = optimizer->GetStopConditionDescription();
-    allConverged = allConverged && stop.find("MaxEvaluations") == std::string::npos &&
-                   stop.find("MaxIterations") == std::string::npos;
-    result.Evaluations += optimizer->GetNumberOfEvaluations();
-    // CMA-ES does not evaluate its mean: a level that finds nothing better
-    // than its start keeps the start.
-    const bool improved = optimizer->GetBestValue() < levelStartValue;
-    param->SetParameters(improved ? optimizer->GetBestPosition() : levelStart);
-    std::ostringstream os;
-    os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << "): " << stop;
-    stops += (stops.empty() ? "" : "; ") + os.str();
+    param->SetParameters(bestPosition);
     if (finest)
     {
       result.MetricFinal = metric->GetValue();
       result.LC2Final = metric->GetLastLC2();
       result.EnergyFinal = metric->GetLastEnergy();
-    }
-    // The level's end: its best value (the last generation may not have
-    // reported the run's final evaluations).
-    if (result.History.back().first != result.Evaluations)
-    {
-      result.History.emplace_back(result.Evaluations, std::min(levelStartValue, optimizer->GetBestValue()));
     }
   }
   result.Vertebrae = param;

@@ -1291,6 +1291,32 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   {
     EXPECT_DOUBLE_EQ(r1.Vertebrae->GetParameters()[i], r3.Vertebrae->GetParameters()[i]);
   }
+  // Two runs per level: the first is the one-run registration, the second a
+  // one-run registration with the second run's seed; the level keeps the
+  // better result and counts both runs' evaluations; the history stays
+  // non-increasing across the runs.
+  o.NumberOfRuns = 2;
+  const auto twoRuns = run(2);
+  o.NumberOfRuns = 1;
+  o.Seed += 104729u;
+  const auto second = run(2);
+  o.Seed -= 104729u;
+  ASSERT_NE(r1.MetricFinal, second.MetricFinal);
+  EXPECT_DOUBLE_EQ(twoRuns.MetricFinal, std::min(r1.MetricFinal, second.MetricFinal));
+  const auto & winner = r1.MetricFinal < second.MetricFinal ? r1 : second;
+  for (unsigned i = 0; i < 12; ++i)
+  {
+    EXPECT_DOUBLE_EQ(twoRuns.Vertebrae->GetParameters()[i], winner.Vertebrae->GetParameters()[i]);
+  }
+  EXPECT_EQ(twoRuns.Evaluations, r1.Evaluations + second.Evaluations);
+  for (size_t k = 1; k < twoRuns.History.size(); ++k)
+  {
+    EXPECT_GT(twoRuns.History[k].first, twoRuns.History[k - 1].first) << k;
+    EXPECT_LE(twoRuns.History[k].second, twoRuns.History[k - 1].second) << k;
+  }
+  EXPECT_EQ(twoRuns.History.back().first, twoRuns.Evaluations);
+  EXPECT_NEAR(twoRuns.History.back().second, twoRuns.MetricFinal, 1e-9);
+  EXPECT_NE(twoRuns.StopReason.find("run 1"), std::string::npos) << twoRuns.StopReason;
   // Bad input: no labels; a rest shape that misses a vertebra, or names one too many.
   EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), nullptr, nullptr, o),
                itk::ExceptionObject);
