@@ -213,6 +213,10 @@ private:
     long               Lower[3]{ 0, 0, 0 }; // CT index of the box's first voxel
     long               Size[3]{ 0, 0, 0 };
     std::vector<float> Data;
+    /** Background mode: per interpolation cell (by its lowest corner), 1 if
+     * any corner is the vertebra's; the others are skipped (they sample
+     * transparent voxels only, which lose every maximum). */
+    std::vector<unsigned char> Opaque;
   };
   /** The background sampled on the whole output grid at Prepare() (it does
    * not move while the blocks do): HU (or the fill) and overlap per voxel,

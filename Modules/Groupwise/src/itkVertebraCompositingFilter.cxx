@@ -160,26 +160,58 @@ InpaintLabelledVoxels(std::vector<float> & data, const spinereg::LabelPixelType 
   }
 }
 
-/** Edge-clamped trilinear sample of a buffer of size n at continuous index (x, y, z). */
-inline float
-Trilinear(const float * buf, const long * n, double x, double y, double z)
+/** Edge-clamped trilinear sample of a buffer of size n at continuous index
+ * (x, y, z). With `opaque` (one flag per interpolation cell, indexed as the
+ * buffer by the cell's lowest corner): false, without sampling, where every
+ * corner of the cell is transparent. */
+inline bool
+Trilinear(const float * buf, const unsigned char * opaque, const long * n, double x, double y, double z, float & out)
 {
   x = std::min(std::max(x, 0.0), double(n[0] - 1));
   y = std::min(std::max(y, 0.0), double(n[1] - 1));
   z = std::min(std::max(z, 0.0), double(n[2] - 1));
-  const long    i = std::min(static_cast<long>(x), n[0] - 2);
-  const long    j = std::min(static_cast<long>(y), n[1] - 2);
-  const long    k = std::min(static_cast<long>(z), n[2] - 2);
+  const long   i = std::min(static_cast<long>(x), n[0] - 2);
+  const long   j = std::min(static_cast<long>(y), n[1] - 2);
+  const long   k = std::min(static_cast<long>(z), n[2] - 2);
+  const long   s1 = n[0], s2 = n[0] * n[1];
+  const size_t c = static_cast<size_t>(i + j * s1 + k * s2);
+  if (opaque && !opaque[c])
+  {
+    return false;
+  }
   const double  fx = x - i, fy = y - j, fz = z - k;
-  const long    s1 = n[0], s2 = n[0] * n[1];
-  const float * p = buf + i + j * s1 + k * s2;
+  const float * p = buf + c;
   const double  a00 = p[0] + fx * (p[1] - p[0]);
   const double  a10 = p[s1] + fx * (p[s1 + 1] - p[s1]);
   const double  a01 = p[s2] + fx * (p[s2 + 1] - p[s2]);
   const double  a11 = p[s1 + s2] + fx * (p[s1 + s2 + 1] - p[s1 + s2]);
   const double  b0 = a00 + fy * (a10 - a00);
   const double  b1 = a01 + fy * (a11 - a01);
-  return static_cast<float>(b0 + fz * (b1 - b0));
+  out = static_cast<float>(b0 + fz * (b1 - b0));
+  return true;
+}
+
+/** Per interpolation cell of a sub-volume (size n, indexed by its lowest
+ * corner): 1 if any of its 8 corners is not transparent. */
+std::vector<unsigned char>
+OpaqueCells(const std::vector<float> & data, const long * n)
+{
+  std::vector<unsigned char> cells(data.size(), 0);
+  const long                 s1 = n[0], s2 = n[0] * n[1];
+  for (long k = 0; k + 1 < n[2]; ++k)
+  {
+    for (long j = 0; j + 1 < n[1]; ++j)
+    {
+      for (long i = 0; i + 1 < n[0]; ++i)
+      {
+        const float * p = data.data() + i + j * s1 + k * s2;
+        cells[i + j * s1 + k * s2] = p[0] != kTransparent || p[1] != kTransparent || p[s1] != kTransparent ||
+                                     p[s1 + 1] != kTransparent || p[s2] != kTransparent || p[s2 + 1] != kTransparent ||
+                                     p[s1 + s2] != kTransparent || p[s1 + s2 + 1] != kTransparent;
+      }
+    }
+  }
+  return cells;
 }
 } // namespace
 
@@ -420,6 +452,10 @@ VertebraCompositingFilter::Prepare()
         }
       }
     }
+    if (background)
+    {
+      s.Opaque = OpaqueCells(s.Data, s.Size);
+    }
   }
   m_SubVolumes = subs;
   m_Prepared = true;
@@ -512,7 +548,7 @@ VertebraCompositingFilter::SampleBackgroundRow(const double *  map,
     const double x = s[0] + m[0] * i, y = s[1] + m[1] * i, z = s[2] + m[2] * i;
     if (Inside(x, y, z, ctHi))
     {
-      h[i] = Trilinear(m_Background->Data.data(), m_Background->Size, x, y, z);
+      Trilinear(m_Background->Data.data(), nullptr, m_Background->Size, x, y, z, h[i]);
       if (ov)
       {
         ov[i] = 1;
@@ -591,15 +627,21 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
       {
         return;
       }
-      const long                     i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
-      float *                        h = hu + static_cast<size_t>(r) * n0;
-      unsigned char *                ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
-      thread_local std::vector<char> covered;
-      covered.assign(static_cast<size_t>(n0), 0);
+      const long      i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
+      float *         h = hu + static_cast<size_t>(r) * n0;
+      unsigned char * ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
+      // Without a background, the voxels a block has reached (the first one
+      // sets the value); with one, every voxel takes part in the maximum,
+      // starting from the background (or the fill).
+      char * covered = nullptr;
+      if (!bg)
+      {
+        thread_local std::vector<char> reached;
+        reached.assign(static_cast<size_t>(n0), 0);
+        covered = reached.data();
+      }
       if (bgCache)
       {
-        // Every voxel takes part in the maximum, starting from the background (or the fill).
-        std::fill(covered.begin() + lo, covered.begin() + hi, static_cast<char>(1));
         const size_t row0 = static_cast<size_t>(r) * n0;
         std::copy(bgCache->HU.begin() + row0 + lo, bgCache->HU.begin() + row0 + hi, h + lo);
         if (ov)
@@ -609,7 +651,6 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
       }
       else if (bg)
       {
-        std::fill(covered.begin() + lo, covered.begin() + hi, static_cast<char>(1));
         SampleBackgroundRow(bgMap, i1, i2, lo, hi, h, ov);
       }
       else
@@ -622,10 +663,11 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
       }
       for (size_t b = 0; b < nb; ++b)
       {
-        const double *    c0 = maps.data() + 12 * b;
-        const double *    M = c0 + 3;
-        const SubVolume & sv = subs[b];
-        double            s[3], m[3];
+        const double *        c0 = maps.data() + 12 * b;
+        const double *        M = c0 + 3;
+        const SubVolume &     sv = subs[b];
+        const unsigned char * opaque = sv.Opaque.empty() ? nullptr : sv.Opaque.data();
+        double                s[3], m[3];
         for (int d = 0; d < 3; ++d)
         {
           s[d] = c0[d] + M[3 * d + 1] * i1 + M[3 * d + 2] * i2;
@@ -658,8 +700,12 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
           {
             continue;
           }
-          const float v = Trilinear(sv.Data.data(), sv.Size, x, y, z);
-          if (!covered[i])
+          float v;
+          if (!Trilinear(sv.Data.data(), opaque, sv.Size, x, y, z, v))
+          {
+            continue; // transparent: loses every maximum
+          }
+          if (covered && !covered[i])
           {
             h[i] = v;
             covered[i] = 1;
