@@ -809,8 +809,8 @@ AddEvaluateCommand(CommandList & commands)
       "3000" },
     { "gw-restarts",
       "N",
-      "groupwise: IPOP restarts of CMA-ES per groupwise level, in [0, 10], within the level's evaluation budget "
-      "(the best pose of all runs wins)",
+      "groupwise: IPOP restarts of CMA-ES per run, in [0, 10], within the run's evaluation budget (each from a "
+      "random point of the search range with a doubled population; the best pose wins)",
       false,
       false,
       "0" },
@@ -820,7 +820,7 @@ AddEvaluateCommand(CommandList & commands)
       "seed and the level's whole evaluation budget (the best pose wins)",
       false,
       false,
-      "1" },
+      "2" },
     { "patch",
       "R",
       "groupwise: patch-wise LC2 with (2R+1)^3 patches, R in [0, 20]; 0 = global LC2",

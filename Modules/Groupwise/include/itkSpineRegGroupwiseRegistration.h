@@ -73,8 +73,13 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   unsigned int NumberOfRestarts{ 0 };
   /** Independent CMA-ES runs per level (>= 1; 0 counts as 1), each from the
    * level's start with its own seed and the level's whole evaluation budget;
-   * the level keeps the best. */
-  unsigned int NumberOfRuns{ 1 };
+   * the level keeps the best (lowest -BCLC2). One run stops in a worse
+   * optimum now and then (the whole spine off by 3-5 mm at a lower LC2); the
+   * best of two caught it: thesis protocol, full phantom, sigma 2, 20 starts
+   * (seed 3): 18/20 with one run, 20/20 with two; curved case, sigma 1, 12
+   * starts: 9/12 and 11/12. Two runs of 3000 evaluations fit the 30 s target
+   * for 3 vertebrae on 2 cores. */
+  unsigned int NumberOfRuns{ 2 };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */

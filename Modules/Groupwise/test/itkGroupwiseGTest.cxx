@@ -1232,6 +1232,7 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   o.InitialSigmaDegrees = 0.7;
   o.MinimumOverlapFraction = 0.05;
   o.Seed = 3;
+  o.NumberOfRuns = 1; // two runs per level: below
   auto run = [&](unsigned threads) {
     o.MaximumNumberOfThreads = threads;
     return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
