@@ -243,6 +243,19 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     const unsigned runs = std::max(1u, options.NumberOfRuns);
     double         bestValue = levelStartValue;
     auto           bestPosition = levelStart;
+    // One pool of single-threaded metric clones for the level's runs.
+    ThreadPoolPopulationEvaluator::Pointer pool;
+    if (threads > 1)
+    {
+      pool = ThreadPoolPopulationEvaluator::New();
+      pool->SetNumberOfWorkUnits(threads);
+      BCLC2Metric * parent = metric;
+      pool->SetMetricFactory([parent]() {
+        BCLC2Metric::Pointer c = parent->Clone();
+        c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
+        return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+      });
+    }
     for (unsigned run = 0; run < runs; ++run)
     {
       auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
@@ -258,17 +271,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       optimizer->SetUpperBounds(upper);
       param->SetParameters(levelStart);
       optimizer->SetMetric(metric);
-      ThreadPoolPopulationEvaluator::Pointer pool;
-      if (threads > 1)
+      if (pool)
       {
-        pool = ThreadPoolPopulationEvaluator::New();
-        pool->SetNumberOfWorkUnits(threads);
-        BCLC2Metric * parent = metric;
-        pool->SetMetricFactory([parent]() {
-          BCLC2Metric::Pointer c = parent->Clone();
-          c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
-          return ObjectToObjectMetricBase::Pointer(c.GetPointer());
-        });
         optimizer->SetPopulationEvaluator(pool);
       }
       {
