@@ -151,6 +151,18 @@ IdentityBlocks(const LabelImageType * labels)
   return p;
 }
 
+/** Identity blocks but vertebra 21's (the second block), shifted along the
+ * world z axis: T_21(p) = p + (0, 0, dz). */
+Param::Pointer
+BlocksWithVertebra21Shifted(const LabelImageType * labels, double dz)
+{
+  auto p = IdentityBlocks(labels);
+  auto q = p->GetParameters();
+  q[6 + 5] = dz;
+  p->SetParameters(q);
+  return p;
+}
+
 /** A compositing filter of the scene's blocks on the CT's grid, fill -42 HU, box margins 2 mm. */
 itk::VertebraCompositingFilter::Pointer
 MakeCompositor(const Scene & s, Param * p)
@@ -594,11 +606,8 @@ TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGap
   }
 
   auto scene = MakeScene();
-  auto p = IdentityBlocks(scene.Labels);
   // Vertebra 21 (z 31..45) moved down by 12 mm in the world: T_21(p) = p + (0, 0, 12).
-  auto q = p->GetParameters();
-  q[6 + 5] = 12.0;
-  p->SetParameters(q);
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
   auto f = MakeCompositor(scene, p);
   f->Update();
   const CTImageType * out = f->GetOutput();
@@ -673,11 +682,8 @@ TEST(VertebraCompositingFilter, IdentityReproducesTheCTOverlapTakesTheMaximumGap
 TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVertebra)
 {
   auto scene = MakeScene();
-  auto p = IdentityBlocks(scene.Labels);
   // Vertebra 21 moved down by 12 mm in the world: T_21(p) = p + (0, 0, 12); the background stays (identity).
-  auto q = p->GetParameters();
-  q[6 + 5] = 12.0;
-  p->SetParameters(q);
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
   auto identity = RigidTransformType::New();
   auto f = MakeCompositor(scene, p);
   f->SetBackgroundTransform(identity);
@@ -744,10 +750,8 @@ TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueA
       it.Set(10.0f + static_cast<float>(it.GetIndex()[0]));
     }
   }
-  auto p = IdentityBlocks(scene.Labels);
-  auto q = p->GetParameters();
-  q[6 + 5] = 12.0; // vertebra 21 (CT z 31..45) shown 12 mm lower: its place above world z 33 is vacated
-  p->SetParameters(q);
+  // Vertebra 21 (CT z 31..45) shown 12 mm lower: its place above world z 33 is vacated.
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
   auto identity = RigidTransformType::New();
   auto f = MakeCompositor(scene, p);
   f->SetBackgroundTransform(identity);
@@ -778,11 +782,8 @@ TEST(VertebraCompositingFilter, TheBackgroundSampledAtPrepareFollowsItsTransform
   // reads that copy while the background transform is unchanged and samples
   // afresh once the transform has moved (the transform is read at every
   // Composite), giving what a filter prepared at the new pose gives.
-  auto scene = MakeScene();
-  auto p = IdentityBlocks(scene.Labels);
-  auto q = p->GetParameters();
-  q[6 + 5] = 6.0;
-  p->SetParameters(q);
+  auto                     scene = MakeScene();
+  auto                     p = BlocksWithVertebra21Shifted(scene.Labels, 6.0);
   const itk::SizeValueType n = scene.CT->GetBufferedRegion().GetNumberOfPixels();
   auto                     composite =
     [&](const itk::VertebraCompositingFilter * f, std::vector<float> & hu, std::vector<unsigned char> & ov) {
@@ -829,10 +830,7 @@ TEST(VertebraCompositingFilter, WithABackgroundTheOverlapIsItsCoverageAndTheBloc
   // with it LC2) changes with the block poses: on the curved phantom that
   // scored the rigid pose above the true per-vertebra poses.
   auto scene = MakeScene();
-  auto p = IdentityBlocks(scene.Labels);
-  auto q = p->GetParameters();
-  q[6 + 5] = -20.0;
-  p->SetParameters(q);
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, -20.0);
   auto f = MakeCompositor(scene, p);
   SetUnitGrid(f, { { 60, 60, 30 } }, Pt(0, 0, 40));
   auto identity = RigidTransformType::New();
