@@ -136,16 +136,11 @@ energyOfPoses(const std::vector<LabelInfo> &                     infos,
   std::vector<int>                                    ls;
   std::vector<RigidTransformType::Pointer>            ts;
   std::vector<BiomechanicalConstraintTerm::PointType> centers;
-  std::vector<RigidTransformType::ConstPointer>       shape;
   for (const auto & info : infos)
   {
     ls.push_back(info.Label);
     ts.push_back(poses.at(info.Label));
     centers.push_back(info.Centroid);
-    if (!restShape.empty())
-    {
-      shape.emplace_back(restShape.at(info.Label).GetPointer());
-    }
   }
   auto p = VertebraRigidParameterization::New();
   p->SetBlocks(ls, ts);
@@ -153,7 +148,7 @@ energyOfPoses(const std::vector<LabelInfo> &                     infos,
   term->SetParameterization(p);
   term->SetCenters(centers);
   term->SetRestPose(rest);
-  term->SetRestShapeTransforms(shape);
+  term->SetRestShapeTransforms(RestShapeInBlockOrder(infos, restShape));
   term->Initialize();
   return term->GetValue();
 }

@@ -9,6 +9,7 @@
 
 #include "SpineRegGroupwiseExport.h"
 #include "itkBiomechanicalConstraintTerm.h"
+#include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkVertebraRigidParameterization.h"
 
@@ -181,6 +182,17 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
  * \param us the ultrasound volume (its spacing) */
 SpineRegGroupwise_EXPORT std::vector<unsigned int>
                          ShrinkFactorsForSpacing(const std::vector<double> & spacingMM, const UltrasoundImageType * us);
+
+/** A by-label rest shape (UltrasoundGroupwiseRegistrationOptions::RestShape)
+ * as BiomechanicalConstraintTerm::SetRestShapeTransforms takes it: one
+ * transform per vertebra of `infos`, in their order; empty for an empty map.
+ * Throws an ExceptionObject when a vertebra has no (or a null) transform or
+ * the map names a vertebra that is not in `infos`.
+ * \param infos the vertebrae (ComputeLabelInfo), in block order
+ * \param restShape CT-space map (CT point -> resting-spine point) by label */
+SpineRegGroupwise_EXPORT std::vector<RigidTransformType::ConstPointer>
+                         RestShapeInBlockOrder(const std::vector<LabelInfo> &                     infos,
+                                               const std::map<int, RigidTransformType::Pointer> & restShape);
 
 /** Groupwise ultrasound-to-CT registration with the biomechanical constraint
  * (Gill 2009): a rigid LC2 registration (RegisterUltrasoundRigid) from

@@ -52,6 +52,33 @@ ShrinkFactorsForSpacing(const std::vector<double> & spacingMM, const UltrasoundI
   return out;
 }
 
+std::vector<RigidTransformType::ConstPointer>
+RestShapeInBlockOrder(const std::vector<LabelInfo> &                     infos,
+                      const std::map<int, RigidTransformType::Pointer> & restShape)
+{
+  std::vector<RigidTransformType::ConstPointer> out;
+  if (restShape.empty())
+  {
+    return out;
+  }
+  for (const auto & i : infos)
+  {
+    const auto it = restShape.find(i.Label);
+    if (it == restShape.end() || !it->second)
+    {
+      itkGenericExceptionMacro(<< "groupwise registration: RestShape has no transform for vertebra "
+                               << VertebraName(i.Label));
+    }
+    out.emplace_back(it->second.GetPointer());
+  }
+  if (out.size() != restShape.size())
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: RestShape has " << restShape.size() << " transforms for "
+                             << infos.size() << " vertebrae");
+  }
+  return out;
+}
+
 UltrasoundGroupwiseRegistrationResult
 RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                             const UltrasoundImageType *                    us,
@@ -93,26 +120,11 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   }
   // The springs' centres and rest shape (checked before any work).
   std::vector<BiomechanicalConstraintTerm::PointType> centers;
-  std::vector<RigidTransformType::ConstPointer>       restShape;
   for (const auto & i : infos)
   {
     centers.push_back(i.Centroid);
-    if (!options.RestShape.empty())
-    {
-      const auto it = options.RestShape.find(i.Label);
-      if (it == options.RestShape.end() || !it->second)
-      {
-        itkGenericExceptionMacro(<< "groupwise registration: RestShape has no transform for vertebra "
-                                 << VertebraName(i.Label));
-      }
-      restShape.emplace_back(it->second.GetPointer());
-    }
   }
-  if (restShape.size() != options.RestShape.size())
-  {
-    itkGenericExceptionMacro(<< "groupwise registration: RestShape has " << options.RestShape.size()
-                             << " transforms for " << infos.size() << " vertebrae");
-  }
+  const auto                    restShape = RestShapeInBlockOrder(infos, options.RestShape);
   const UltrasoundProbeGeometry probe =
     options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
   probe.Validate();
