@@ -552,6 +552,23 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       double                             bestValue = levelStartValue;
       SizeValueType                      runEvaluations = 0; // evaluations of the level's earlier runs
       converged = true;
+      // One single-threaded metric clone per thread evaluates the population
+      // members; one pool for the level's runs.
+      const unsigned                         threads = options.MaximumNumberOfThreads > 0
+                                                         ? options.MaximumNumberOfThreads
+                                                         : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
+      ThreadPoolPopulationEvaluator::Pointer pool;
+      if (threads > 1)
+      {
+        pool = ThreadPoolPopulationEvaluator::New();
+        pool->SetNumberOfWorkUnits(threads);
+        LC2Metric * parent = metric;
+        pool->SetMetricFactory([parent]() {
+          LC2Metric::Pointer c = parent->Clone();
+          c->SetMaximumNumberOfThreads(1);
+          return ObjectToObjectMetricBase::Pointer(c.GetPointer());
+        });
+      }
       for (unsigned run = 0; run < runs; ++run)
       {
         transform->SetParameters(levelStartParameters);
@@ -587,21 +604,8 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
         optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
         optimizer->SetFunctionTolerance(1e-6);
         optimizer->SetMetric(metric);
-        const unsigned                         threads = options.MaximumNumberOfThreads > 0
-                                                           ? options.MaximumNumberOfThreads
-                                                           : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
-        ThreadPoolPopulationEvaluator::Pointer pool;
-        if (threads > 1)
+        if (pool)
         {
-          // One single-threaded metric clone per thread evaluates the population members.
-          pool = ThreadPoolPopulationEvaluator::New();
-          pool->SetNumberOfWorkUnits(threads);
-          LC2Metric * parent = metric;
-          pool->SetMetricFactory([parent]() {
-            LC2Metric::Pointer c = parent->Clone();
-            c->SetMaximumNumberOfThreads(1);
-            return ObjectToObjectMetricBase::Pointer(c.GetPointer());
-          });
           optimizer->SetPopulationEvaluator(pool);
         }
         // History: one entry per generation (the optimiser's best value so far).
