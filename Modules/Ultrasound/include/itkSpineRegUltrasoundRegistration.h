@@ -68,6 +68,21 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   unsigned int FirstLevelRuns{ 2 };
   /** CMA-ES IPOP restarts per level. */
   unsigned int NumberOfRestarts{ 0 };
+  /** Wrong-level check (needs labels with at least two vertebrae). Vertebrae
+   * look alike, so a search from a start far along the spine can lock onto
+   * the neighbouring level: thesis protocol (+-10 mm / +-10 deg starts of a
+   * spine whose vertebrae are each moved +-5 mm / +-5 deg), 2 of 100 starts
+   * ended 32-34 mm off. After the last level, the first level runs again
+   * (one run, its own seed) from the result moved by one vertebra along the
+   * spine, up and down (the mean step between consecutive labelled
+   * centroids, in CT space). A candidate that ends on another level (its
+   * pose moves the labelled spine's centre by at least half a step along the
+   * spine) with a lower first-level -LC2 than the registration's own first
+   * level goes through the remaining levels, and replaces the result if its
+   * finest-level -LC2 is lower too. Otherwise the result is the
+   * registration's own, unchanged. Costs two first-level runs (more only
+   * when a candidate wins the first level). */
+  bool CheckNeighbouringLevels{ true };
   /** Stop a level when the search step falls below this (mm; rotations
    * measured as InitialTranslationRadius/InitialRotationRadius mm per rad). */
   double Epsilon{ 0.02 };
@@ -138,14 +153,19 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationResult
   double                      Seconds{ 0.0 };
   bool                        Converged{ false };
   std::string                 StopReason;
+  /** CheckNeighbouringLevels: the level of the result relative to the
+   * registration's own (in vertebrae, + toward higher labels) when a
+   * neighbouring level's candidate was taken; 0 otherwise. */
+  int LevelShift{ 0 };
   /** Convergence: after each optimiser iteration / CMA-ES generation, the number of
    * metric evaluations used so far and the best value so far of the optimised
    * measure (-LC2, lower is better, as the optimiser sees it). Non-increasing
    * within a level. Levels follow each other in order, evaluations cumulative;
    * each level starts with one entry for its start pose (the previous level's
    * result, evaluated once on this level's grid, an evaluation counted in
-   * Evaluations), since -LC2 on different grids is not comparable. The last
-   * entry is MetricFinal. */
+   * Evaluations), since -LC2 on different grids is not comparable. With
+   * CheckNeighbouringLevels, one more entry after the check's evaluations.
+   * The last entry is MetricFinal. */
   std::vector<std::pair<SizeValueType, double>> History;
   /** Index into History of each level's first entry (one per ShrinkFactors entry). */
   std::vector<size_t> HistoryLevelStarts;

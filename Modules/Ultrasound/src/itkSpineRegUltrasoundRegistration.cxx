@@ -364,6 +364,118 @@ ShrinkCTByAveraging(const CTImageType * ct, const std::array<unsigned int, 3> & 
   return out;
 }
 
+namespace
+{
+// The options of levels [first, last) of a registration as a registration of their own, without the
+// wrong-level check and with one first-level run (the search-radius and tolerance schedule kept).
+UltrasoundRigidRegistrationOptions
+levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options, size_t first, size_t last, unsigned int seed)
+{
+  auto part = [first, last](const std::vector<unsigned int> & v) {
+    std::vector<unsigned int> out;
+    for (size_t level = first; level < last && !v.empty(); ++level)
+    {
+      out.push_back(v[std::min(level, v.size() - 1)]);
+    }
+    return out;
+  };
+  UltrasoundRigidRegistrationOptions o = options;
+  o.ShrinkFactors = part(options.ShrinkFactors);
+  o.IterationsPerLevel = part(options.IterationsPerLevel);
+  o.EvaluationsPerLevel = part(options.EvaluationsPerLevel);
+  o.PopulationPerLevel = part(options.PopulationPerLevel);
+  const double radiusFactor = std::pow(options.LevelRadiusFactor, static_cast<double>(first));
+  o.InitialTranslationRadius *= radiusFactor;
+  o.InitialRotationRadius *= radiusFactor;
+  o.Epsilon *= radiusFactor;
+  o.UsePatchLC2 = options.UsePatchLC2 && last == options.ShrinkFactors.size();
+  o.FirstLevelRuns = 1;
+  o.CheckNeighbouringLevels = false;
+  o.Seed = seed;
+  return o;
+}
+
+// RegisterUltrasoundRigid's wrong-level check (CheckNeighbouringLevels): a first-level search from the
+// result moved by one vertebra along the spine, each way; a candidate that beats the registration's own
+// first level there, on another level, is refined through the remaining levels and taken if it also
+// beats the result on the finest level.
+void
+checkNeighbouringLevels(const CTImageType *                        ct,
+                        const UltrasoundImageType *                us,
+                        const Vector<double, 3> &                  beamDirection,
+                        const LabelImageType *                     labels,
+                        const std::vector<LabelInfo> &             infos,
+                        const UltrasoundRigidRegistrationOptions & options,
+                        double                                     firstLevelBest,
+                        UltrasoundRigidRegistrationResult &        result)
+{
+  // One vertebra: the mean step between consecutive labelled centroids (CT space; labels in spine order).
+  const Vector<double, 3> step =
+    (infos.back().Centroid - infos.front().Centroid) / static_cast<double>(infos.size() - 1);
+  const double stepSquared = step.GetSquaredNorm();
+  if (!(stepSquared > 0.0))
+  {
+    return;
+  }
+  // The labelled spine's centre as the result sees it (ultrasound world); a pose's level relative to the
+  // result is how far it moves that point's CT image along the step, in steps.
+  Point<double, 3> spineCentre;
+  spineCentre.Fill(0.0);
+  for (const auto & i : infos)
+  {
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      spineCentre[d] += i.Centroid[d] / static_cast<double>(infos.size());
+    }
+  }
+  const RigidTransformType::ConstPointer original = result.Transform;
+  const auto                             seen = InvertRigid(original)->TransformPoint(spineCentre);
+  auto                                   levelOf = [&](const RigidTransformType * t) {
+    return static_cast<int>(std::lround((t->TransformPoint(seen) - spineCentre) * step / stepSquared));
+  };
+  const size_t       levels = options.ShrinkFactors.size();
+  std::ostringstream report;
+  report << "; level check:";
+  for (const int shift : { -1, 1 })
+  {
+    auto start = RigidTransformType::New();
+    start->SetCenter(original->GetCenter());
+    start->SetParameters(original->GetParameters());
+    start->SetTranslation(original->GetTranslation() + static_cast<double>(shift) * step);
+    const unsigned seed = options.Seed + (shift < 0 ? 15485863u : 32452843u);
+    auto           candidate =
+      RegisterUltrasoundRigid(ct, us, beamDirection, labels, start, levelsAsRegistration(options, 0, 1, seed));
+    result.Evaluations += candidate.Evaluations;
+    int  level = levelOf(candidate.Transform);
+    bool finest = levels == 1; // with a single level the first level is the finest
+    bool taken = false;
+    report << " from " << (shift < 0 ? "" : "+") << shift << " vertebra: level " << level << ", first level "
+           << candidate.MetricFinal;
+    if (!finest && level != 0 && candidate.MetricFinal < firstLevelBest)
+    {
+      candidate = RegisterUltrasoundRigid(
+        ct, us, beamDirection, labels, candidate.Transform, levelsAsRegistration(options, 1, levels, seed + 1u));
+      result.Evaluations += candidate.Evaluations;
+      level = levelOf(candidate.Transform);
+      finest = true;
+      report << ", finest " << candidate.MetricFinal << " (level " << level << ")";
+    }
+    if (finest && level != 0 && candidate.MetricFinal < result.MetricFinal)
+    {
+      taken = true;
+      result.Transform = ToRigidTransform(candidate.Transform, original->GetCenter());
+      result.MetricFinal = candidate.MetricFinal;
+      result.Converged = candidate.Converged;
+      result.LevelShift = level;
+    }
+    report << (taken ? " (taken)" : "") << (shift < 0 ? ";" : "");
+  }
+  // The History's last entry stays MetricFinal (non-increasing: a candidate is taken only if lower).
+  result.History.emplace_back(result.Evaluations, result.MetricFinal);
+  result.StopReason += report.str();
+}
+} // namespace
+
 UltrasoundRigidRegistrationResult
 RegisterUltrasoundRigid(const CTImageType *                        ct,
                         const UltrasoundImageType *                us,
@@ -387,11 +499,11 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
 
   // Rotation centre (ultrasound world): the labelled spine's centroid seen through the initial pose.
   RigidTransformType::InputPointType center;
-  RigidTransformType::Pointer        initInverse;
+  std::vector<LabelInfo>             infos;
   if (labels)
   {
     CheckLabelMapMatches(ct, labels);
-    const auto infos = ComputeLabelInfo(labels);
+    infos = ComputeLabelInfo(labels);
     if (infos.empty())
     {
       itkGenericExceptionMacro(<< "RegisterUltrasoundRigid: the label map has no labelled voxel");
@@ -463,6 +575,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   generator->Initialize(static_cast<int>(options.Seed));
   bool        allConverged = true;
   std::string lastStop;
+  double      firstLevelBest = 0.0; // the first level's best -LC2 (CheckNeighbouringLevels)
   for (size_t level = 0; level < options.ShrinkFactors.size(); ++level)
   {
     const bool finest = level + 1 == options.ShrinkFactors.size();
@@ -676,6 +789,10 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
                                                                               : levelStartParameters);
     }
     allConverged = allConverged && converged;
+    if (level == 0)
+    {
+      firstLevelBest = levelBest;
+    }
     std::ostringstream os;
     os << "level " << level << " (shrink " << options.ShrinkFactors[level] << "): " << stop;
     lastStop += (lastStop.empty() ? "" : "; ") + os.str();
@@ -695,6 +812,10 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   result.Transform = ToRigidTransform(transform, center);
   result.Converged = allConverged;
   result.StopReason = lastStop;
+  if (options.CheckNeighbouringLevels && infos.size() >= 2)
+  {
+    checkNeighbouringLevels(ct, us, beamDirection, labels, infos, options, firstLevelBest, result);
+  }
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;
 }

@@ -880,6 +880,50 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
   // The first level's independent runs: their evaluations all count, the History spans them.
   EXPECT_GT(result.Evaluations, static_cast<itk::SizeValueType>(options.FirstLevelRuns) * 900u);
   ExpectValidHistory(result, options.ShrinkFactors.size());
+  // On the right level the wrong-level check (on by default) keeps the registration's own result, unchanged,
+  // and counts the evaluations of its two first-level searches.
+  EXPECT_EQ(result.LevelShift, 0);
+  EXPECT_NE(result.StopReason.find("level check"), std::string::npos);
+  options.CheckNeighbouringLevels = false;
+  const auto own = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  EXPECT_EQ(own.Transform->GetParameters(), result.Transform->GetParameters());
+  EXPECT_EQ(own.Transform->GetCenter(), result.Transform->GetCenter());
+  EXPECT_EQ(own.MetricFinal, result.MetricFinal);
+  EXPECT_GE(result.Evaluations, own.Evaluations + 2 * 900u);
+}
+
+TEST(UltrasoundRigidRegistration, TheLevelCheckRecoversAStartOneVertebraOff)
+{
+  // The scene's three vertebrae are 30 mm apart along y. A start one vertebra off (plus a few mm / deg)
+  // puts the truth beyond the search range (+-25 mm of the start): the registration alone stays on the
+  // wrong level, the level check finds the right one.
+  auto      scene = MakeSpineScene();
+  PointType c;
+  c[0] = 45;
+  c[1] = 50;
+  c[2] = 35;
+  auto         truth = itk::spinereg::MakeRigidTransform(c, 0.03, -0.02, 0.05, 2.0, -1.0, 1.5);
+  auto         us = MakeUltrasoundLike(scene.CT, truth, 11);
+  const double deg = itk::Math::pi / 180.0;
+  // p_ct = truth(p_us) + 30 mm along y: the ultrasound's vertebra k meets the CT's vertebra k + 1.
+  auto       offLevel = itk::spinereg::MakeRigidTransform(c, 2.0 * deg, -2.0 * deg, 2.0 * deg, 2.0, 30.0 - 2.0, 1.5);
+  auto       init = itk::spinereg::ComposeRigid(offLevel, truth);
+  const auto corners = itk::spinereg::BoxCorners(c - Vec(20, 35, 15), c + Vec(20, 35, 15));
+  itk::spinereg::UltrasoundRigidRegistrationOptions options;
+  options.CheckNeighbouringLevels = false;
+  const auto alone = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  options.CheckNeighbouringLevels = true;
+  const auto checked = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
+  const double treAlone = itk::spinereg::ComputeTargetRegistrationError(alone.Transform, truth, corners);
+  const double treChecked = itk::spinereg::ComputeTargetRegistrationError(checked.Transform, truth, corners);
+  std::cout << "one vertebra off: TRE " << treAlone << " mm alone (" << alone.MetricFinal << "), " << treChecked
+            << " mm with the level check (" << checked.MetricFinal << "), " << checked.StopReason << std::endl;
+  EXPECT_GT(treAlone, 15.0);
+  EXPECT_EQ(alone.LevelShift, 0);
+  EXPECT_LT(treChecked, 3.0);
+  EXPECT_EQ(checked.LevelShift, -1); // toward the lower labels
+  EXPECT_LT(checked.MetricFinal, alone.MetricFinal);
+  ExpectValidHistory(checked, options.ShrinkFactors.size());
 }
 
 TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
@@ -909,6 +953,7 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   options.InitialRotationRadius = 0.03;
   options.PopulationPerLevel = { 0 }; // a local search from close by: the default population
   options.FirstLevelRuns = 1;
+  options.CheckNeighbouringLevels = false; // one search's budget, asserted below
   options.MaximumNumberOfThreads = 2;
   auto         result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
   const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 30, 15), c + Vec(20, 30, 15));
