@@ -175,6 +175,8 @@ struct Trial
   double InPlaneTRE{ 0 };
   double Evaluations{ 0 };
   double CPUSeconds{ 0 };
+  // us: the wrong-level check's level change (UltrasoundRigidRegistrationResult::LevelShift).
+  int LevelShift{ 0 };
   // xray, per coarse-to-fine stage: evaluations and processor seconds.
   std::vector<itk::SizeValueType> StageEvaluations;
   std::vector<double>             StageCPUSeconds;
@@ -423,7 +425,11 @@ runEvaluate(const Arguments & a, const std::string & mode)
       UltrasoundRigidRegistrationOptions o;
       o.MaximumNumberOfThreads = threads;
       o.Seed = static_cast<unsigned>(seed + t + 1);
-      estimate = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o).Transform;
+      o.CheckNeighbouringLevels = !a.Has("no-level-check");
+      const auto r = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o);
+      estimate = r.Transform;
+      trial.Evaluations = static_cast<double>(r.Evaluations);
+      trial.LevelShift = r.LevelShift;
     }
     else
     {
@@ -555,6 +561,21 @@ runEvaluate(const Arguments & a, const std::string & mode)
     j["trial_final_tre"].push_back(Mean(r.TRE));
     j["trial_success"].push_back(r.Success);
     j["trial_seconds"].push_back(r.Seconds);
+  }
+  if (mode == "us")
+  {
+    size_t shifted = 0;
+    for (const auto & r : results)
+    {
+      shifted += r.LevelShift != 0 ? 1 : 0;
+      j["trial_evaluations"].push_back(r.Evaluations);
+      j["trial_level_shift"].push_back(r.LevelShift);
+    }
+    md << "\nWrong-level check: "
+       << (a.Has("no-level-check") ? std::string("off")
+                                   : "another level taken on " + std::to_string(shifted) + " of " +
+                                       std::to_string(results.size()) + " starts")
+       << ".\n";
   }
   if (mode == "xray")
   {
@@ -821,6 +842,11 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "2" },
+    { "no-level-check",
+      "",
+      "us, groupwise: skip the rigid registration's wrong-level check (two more registrations from its result moved "
+      "one vertebra up and down; another level is taken only with a better LC2)",
+      false },
     { "patch",
       "R",
       "groupwise: patch-wise LC2 with (2R+1)^3 patches, R in [0, 20]; 0 = global LC2",

@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -229,7 +230,8 @@ RunRegisterUSGroupwise(const Arguments & a)
   {
     throw UsageError("--seed must be >= 0");
   }
-  auto              o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
+  auto o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
+  o.Rigid.CheckNeighbouringLevels = !a.Has("no-level-check");
   const std::string optimizer = a.Get("optimizer", "one-plus-one");
   if (optimizer == "cmaes")
   {
@@ -343,6 +345,7 @@ RunEvaluateGroupwise(const Arguments & a)
   {
     throw UsageError("--gw-runs must be in [1, 10]");
   }
+  const bool levelCheck = !a.Has("no-level-check");
   const long patch = a.GetInt("patch", 0);
   if (patch < 0 || patch > 20)
   {
@@ -400,8 +403,9 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<std::vector<double>>              seconds(nrows);
   std::vector<std::vector<double>>              energy(nrows);
   std::vector<std::vector<double>>              lc2(nrows);
-  std::vector<std::vector<double>>              evaluations(nrows); // groupwise rows: CMA-ES evaluations
+  std::vector<std::vector<double>>              evaluations(nrows); // metric evaluations (groupwise rows: CMA-ES)
   std::vector<double>                           initialTRE;
+  std::vector<int>                              rigidLevelShift; // the rigid step's wrong-level check, per trial
   // E at the true per-vertebra poses under each rest definition (cases with per-vertebra truth).
   std::vector<double> truthEnergyCT, truthEnergyAxial;
   std::mt19937        rng(static_cast<unsigned>(seed));
@@ -496,9 +500,12 @@ RunEvaluateGroupwise(const Arguments & a)
     auto o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
     o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
     o.Rigid.ShrinkFactors = rigidShrinks;
+    o.Rigid.CheckNeighbouringLevels = levelCheck;
     const auto rigid = RegisterUltrasoundRigid(ct, us, beam, cur->Labels, start, o.Rigid);
     tre[0].push_back(VertebraTREs(*cur, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
+    rigidLevelShift.push_back(rigid.LevelShift);
+    evaluations[0].push_back(static_cast<double>(rigid.Evaluations));
     for (size_t s = 0; s < sigmas.size(); ++s)
     {
       auto og = defaultGroupwiseOptions(threads, trialSeed, sigmas[s]);
@@ -643,8 +650,12 @@ RunEvaluateGroupwise(const Arguments & a)
       jr["energy_final_mean"] = Mean(energy[row]);
       jr["trial_energy_final"] = energy[row];
       jr["trial_lc2_final"] = lc2[row];
-      jr["trial_evaluations"] = evaluations[row];
     }
+    else
+    {
+      jr["trial_level_shift"] = rigidLevelShift;
+    }
+    jr["trial_evaluations"] = evaluations[row];
     jr["trial_tre"] = tre[row];
     jr["trial_seconds"] = seconds[row];
     j["rows"].push_back(jr);
@@ -655,6 +666,13 @@ RunEvaluateGroupwise(const Arguments & a)
     md << (s ? "," : "") << " sigma " << FormatNumber(sigmas[s], 2) << ": " << FormatNumber(Mean(energy[1 + s]), 4);
   }
   md << ".\n";
+  md << "Rigid step's wrong-level check: "
+     << (levelCheck ? "another level taken on " +
+                        std::to_string(std::count_if(
+                          rigidLevelShift.begin(), rigidLevelShift.end(), [](int shift) { return shift != 0; })) +
+                        " of " + std::to_string(trials) + " starts"
+                    : std::string("off"))
+     << ".\n";
   std::cout << md.str();
   if (a.Has("out"))
   {

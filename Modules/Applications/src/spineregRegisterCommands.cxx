@@ -211,6 +211,7 @@ runRegisterUS(const Arguments & a)
   UltrasoundRigidRegistrationOptions options;
   options.MaximumNumberOfThreads = ParseThreads(a);
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
+  options.CheckNeighbouringLevels = !a.Has("no-level-check");
   // CMA-ES by default: 5/6 successes against 3/6 for the (1+1)-ES on the full phantom (see Testing/Ultrasound).
   const std::string optimizer = a.Get("optimizer", "cmaes");
   if (optimizer == "cmaes")
@@ -353,6 +354,11 @@ AddRegisterCommands(CommandList & commands)
       { "mode", "MODE", "rigid or groupwise", true },
       { "sigma", "S", "weight of the biomechanical term (groupwise)", false, false, "1" },
       { "optimizer", "NAME", "rigid: cmaes or one-plus-one", false, false, "cmaes" },
+      { "no-level-check",
+        "",
+        "skip the rigid step's wrong-level check (with --labels: two more registrations from the result moved one "
+        "vertebra up and down; another level is taken only with a better LC2)",
+        false },
       { "init", "T0", "initial ultrasound-to-CT transform", false, false, "identity" },
       { "out", "OUT", "output transform (rigid) or directory (groupwise)", true },
       { "report", "R.json", "write a JSON report", false },

@@ -86,7 +86,7 @@ spinereg_cli_test(RegisterUSBadMode fail ${_w}/bad.tfm ${_sr} register-us --ct $
   --beam-direction 0,1,0 --mode sideways --out ${_w}/bad.tfm)
 spinereg_cli_test(RegisterUSRigidOnePlusOne ok ${_w}/us11.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
   --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,1,0 --mode rigid
-  --optimizer one-plus-one --out ${_w}/us11.tfm)
+  --optimizer one-plus-one --no-level-check --out ${_w}/us11.tfm)
 spinereg_cli_test(RegisterUSBadOptimizer fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
   --us ${_w}/case/us.nii.gz --beam-direction 0,1,0 --mode rigid --optimizer powell --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
