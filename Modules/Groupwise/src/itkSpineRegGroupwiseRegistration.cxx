@@ -253,8 +253,6 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     // the level's budget each); the best result wins.
     const auto &   budget = options.EvaluationsPerLevel;
     const unsigned runs = std::max(1u, options.NumberOfRuns);
-    double         bestValue = levelStartValue;
-    auto           bestPosition = levelStart;
     // One pool of single-threaded metric clones for the level's runs.
     ThreadPoolPopulationEvaluator::Pointer pool;
     if (threads > 1)
@@ -268,9 +266,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
         return ObjectToObjectMetricBase::Pointer(c.GetPointer());
       });
     }
-    for (unsigned run = 0; run < runs; ++run)
-    {
-      auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+    auto configure = [&](CMAEvolutionStrategyOptimizerv4 * optimizer, unsigned run) {
       optimizer->SetScales(scales);
       optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
       optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run);
@@ -281,52 +277,30 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       optimizer->SetFunctionTolerance(1e-7);
       optimizer->SetLowerBounds(lower);
       optimizer->SetUpperBounds(upper);
-      param->SetParameters(levelStart);
-      optimizer->SetMetric(metric);
-      if (pool)
+    };
+    // History: the best value so far over the level's runs, one entry per generation, and each run's end
+    // (the last generation may not have reported the run's final evaluations).
+    const SizeValueType levelStartEvaluations = result.Evaluations;
+    auto                record = [&](SizeValueType evaluations, double best, bool runEnd) {
+      if (!runEnd || result.History.back().first != levelStartEvaluations + evaluations)
       {
-        optimizer->SetPopulationEvaluator(pool);
+        result.History.emplace_back(levelStartEvaluations + evaluations, best);
       }
-      {
-        // History: the best value so far over the level's runs.
-        const CMAEvolutionStrategyOptimizerv4 * opt = optimizer;
-        auto &                                  history = result.History;
-        const SizeValueType                     evaluationsBeforeRun = result.Evaluations;
-        const double                            bestBeforeRun = bestValue;
-        optimizer->AddObserver(IterationEvent(),
-                               [opt, &history, evaluationsBeforeRun, bestBeforeRun](const EventObject &) {
-                                 history.emplace_back(evaluationsBeforeRun + opt->GetNumberOfEvaluations(),
-                                                      std::min(bestBeforeRun, opt->GetBestValue()));
-                               });
-      }
-      optimizer->StartOptimization();
-      const std::string stop = optimizer->GetStopConditionDescription();
-      allConverged = allConverged && stop.find("MaxEvaluations") == std::string::npos &&
-                     stop.find("MaxIterations") == std::string::npos;
-      result.Evaluations += optimizer->GetNumberOfEvaluations();
-      // CMA-ES does not evaluate its mean: a level that finds nothing better
-      // than its start keeps the start.
-      if (optimizer->GetBestValue() < bestValue)
-      {
-        bestValue = optimizer->GetBestValue();
-        bestPosition = optimizer->GetBestPosition();
-      }
+    };
+    const auto searches = RunIndependentCMAES(metric, levelStart, levelStartValue, runs, pool, configure, record);
+    allConverged = allConverged && searches.Converged;
+    result.Evaluations += searches.Evaluations;
+    for (unsigned run = 0; run < runs; ++run)
+    {
       std::ostringstream os;
       os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << ")";
       if (runs > 1)
       {
         os << " run " << run;
       }
-      os << ": " << stop;
+      os << ": " << searches.StopConditions[run];
       stops += (stops.empty() ? "" : "; ") + os.str();
-      // The run's end: the best value so far (the last generation may not
-      // have reported the run's final evaluations).
-      if (result.History.back().first != result.Evaluations)
-      {
-        result.History.emplace_back(result.Evaluations, bestValue);
-      }
     }
-    param->SetParameters(bestPosition);
     if (finest)
     {
       result.MetricFinal = metric->GetValue();

@@ -10,6 +10,10 @@
 #include "itkObjectToObjectOptimizerBase.h"
 #include "itkPopulationEvaluator.h"
 
+#include <functional>
+#include <string>
+#include <vector>
+
 namespace itk
 {
 /** \class CMAEvolutionStrategyOptimizerv4
@@ -194,6 +198,48 @@ private:
   double         m_CurrentGenerationBestValue;
   std::string    m_StopConditionDescription;
 };
+
+namespace spinereg
+{
+/** What RunIndependentCMAES returns. */
+struct CMAESRunsResult
+{
+  /** The best position of all runs; the start when no run found a lower value. */
+  CMAEvolutionStrategyOptimizerv4::ParametersType BestPosition;
+  double                                          BestValue{ 0.0 };
+  /** Metric evaluations of all runs (the start's value is not counted). */
+  SizeValueType Evaluations{ 0 };
+  /** No run stopped on its evaluation or generation budget. */
+  bool Converged{ true };
+  /** Each run's GetStopConditionDescription(). */
+  std::vector<std::string> StopConditions;
+};
+
+/** The best of `runs` independent CMA-ES runs from one start. Before each run
+ * the metric is put at `start` and configure(optimizer, run) sets up a new
+ * optimiser (seed, sigma, scales, bounds, budget, ...); the metric and the
+ * population evaluator (may be null: serial) are then set on it. After every
+ * generation and at the end of every run, progress(evaluations, best, runEnd)
+ * receives the evaluations of all runs so far and the best value so far, the
+ * start's value included. The lowest value wins (the start's when no run beats
+ * it); the metric is left at the winner's position.
+ * \param metric the measure to minimise
+ * \param start the start of every run
+ * \param startValue the metric's value at the start
+ * \param runs the number of runs (0 counts as 1)
+ * \param evaluator evaluates each generation, or null
+ * \param configure sets up run `run`'s optimiser
+ * \param progress may be empty
+ * \ingroup SpineRegOptimizers */
+SpineRegOptimizers_EXPORT CMAESRunsResult
+RunIndependentCMAES(ObjectToObjectMetricBase *                                               metric,
+                    const CMAEvolutionStrategyOptimizerv4::ParametersType &                  start,
+                    double                                                                   startValue,
+                    unsigned int                                                             runs,
+                    PopulationEvaluator *                                                    evaluator,
+                    const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,
+                    const std::function<void(SizeValueType, double, bool)> &                 progress);
+} // namespace spinereg
 } // namespace itk
 
 #endif

@@ -7,6 +7,7 @@
 #include "itkCMAEvolutionStrategyCore.h"
 #include "itkSerialPopulationEvaluator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -231,4 +232,68 @@ CMAEvolutionStrategyOptimizerv4::PrintSelf(std::ostream & os, Indent indent) con
   os << indent << "NumberOfRuns: " << m_NumberOfRuns << std::endl;
   os << indent << "StopCondition: " << m_StopConditionDescription << std::endl;
 }
+
+namespace spinereg
+{
+CMAESRunsResult
+RunIndependentCMAES(ObjectToObjectMetricBase *                                               metric,
+                    const CMAEvolutionStrategyOptimizerv4::ParametersType &                  start,
+                    double                                                                   startValue,
+                    unsigned int                                                             runs,
+                    PopulationEvaluator *                                                    evaluator,
+                    const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,
+                    const std::function<void(SizeValueType, double, bool)> &                 progress)
+{
+  if (!metric)
+  {
+    itkGenericExceptionMacro(<< "RunIndependentCMAES: no metric");
+  }
+  CMAESRunsResult result;
+  result.BestPosition = start;
+  result.BestValue = startValue;
+  for (unsigned run = 0; run < std::max(1u, runs); ++run)
+  {
+    auto position = start;
+    metric->SetParameters(position);
+    auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+    if (configure)
+    {
+      configure(optimizer, run);
+    }
+    optimizer->SetMetric(metric);
+    if (evaluator)
+    {
+      optimizer->SetPopulationEvaluator(evaluator);
+    }
+    const SizeValueType                     before = result.Evaluations;
+    const double                            bestBefore = result.BestValue;
+    const CMAEvolutionStrategyOptimizerv4 * opt = optimizer;
+    if (progress)
+    {
+      optimizer->AddObserver(IterationEvent(), [&progress, opt, before, bestBefore](const EventObject &) {
+        progress(before + opt->GetNumberOfEvaluations(), std::min(bestBefore, opt->GetBestValue()), false);
+      });
+    }
+    optimizer->StartOptimization();
+    const std::string stop = optimizer->GetStopConditionDescription();
+    result.StopConditions.push_back(stop);
+    result.Converged = result.Converged && stop.find("MaxEvaluations") == std::string::npos &&
+                       stop.find("MaxIterations") == std::string::npos;
+    result.Evaluations += optimizer->GetNumberOfEvaluations();
+    // CMA-ES does not evaluate its mean: nothing better than the start keeps the start.
+    if (optimizer->GetBestValue() < result.BestValue)
+    {
+      result.BestValue = optimizer->GetBestValue();
+      result.BestPosition = optimizer->GetBestPosition();
+    }
+    if (progress)
+    {
+      progress(result.Evaluations, result.BestValue, true);
+    }
+  }
+  auto best = result.BestPosition;
+  metric->SetParameters(best);
+  return result;
+}
+} // namespace spinereg
 } // namespace itk

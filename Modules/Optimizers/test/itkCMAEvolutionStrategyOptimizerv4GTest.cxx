@@ -338,3 +338,109 @@ TEST(CMAEvolutionStrategyOptimizerv4, RecoversARigidPoseIdenticallyOnAnyNumberOf
     }
   }
 }
+
+namespace
+{
+/** Rastrigin in 2-D about (1, -2): local minima at every integer offset, the global one 0 there. */
+double
+RastriginCost(const Params & p)
+{
+  double f = 20.0;
+  for (unsigned i = 0; i < 2; ++i)
+  {
+    const double x = p[i] - (i == 0 ? 1.0 : -2.0);
+    f += x * x - 10.0 * std::cos(2.0 * itk::Math::pi * x);
+  }
+  return f;
+}
+
+void
+ConfigureRastriginRun(Optimizer * opt, unsigned run)
+{
+  opt->SetInitialSigma(0.6);
+  opt->SetSeed(11 + 5 * run);
+  opt->SetMaximumNumberOfEvaluations(600);
+  opt->SetFunctionTolerance(1e-9);
+}
+} // namespace
+
+TEST(RunIndependentCMAES, KeepsTheBestOfItsRunsCountsEveryEvaluationAndReportsProgress)
+{
+  Params start(2);
+  start[0] = 4.0;
+  start[1] = 3.0;
+  // Each run alone, as the helper sets it up (start, configure, metric).
+  std::vector<double> single;
+  std::vector<Params> singlePosition;
+  itk::SizeValueType  singleEvaluations = 0;
+  bool                singleConverged = true;
+  for (unsigned run = 0; run < 3; ++run)
+  {
+    auto metric = itk::AnalyticCostMetric::New();
+    metric->SetCost(&RastriginCost, 2);
+    auto p = start;
+    metric->SetParameters(p);
+    auto opt = Optimizer::New();
+    ConfigureRastriginRun(opt, run);
+    opt->SetMetric(metric);
+    opt->StartOptimization();
+    single.push_back(opt->GetBestValue());
+    singlePosition.push_back(opt->GetBestPosition());
+    singleEvaluations += opt->GetNumberOfEvaluations();
+    singleConverged = singleConverged && opt->GetStopConditionDescription().find("MaxEvaluations") == std::string::npos;
+  }
+  ASSERT_FALSE(singleConverged); // one run stops on its budget: Converged must say so
+  // The seeds end in different local minima: the best of three beats at least one run.
+  const auto winner = std::min_element(single.begin(), single.end()) - single.begin();
+  ASSERT_LT(single[winner], *std::max_element(single.begin(), single.end()));
+
+  auto metric = itk::AnalyticCostMetric::New();
+  metric->SetCost(&RastriginCost, 2);
+  std::vector<std::pair<itk::SizeValueType, double>> progress;
+  unsigned                                           runEnds = 0;
+  const auto                                         r = itk::spinereg::RunIndependentCMAES(metric,
+                                                    start,
+                                                    RastriginCost(start),
+                                                    3,
+                                                    nullptr,
+                                                    &ConfigureRastriginRun,
+                                                    [&](itk::SizeValueType e, double best, bool end) {
+                                                      progress.emplace_back(e, best);
+                                                      runEnds += end ? 1 : 0;
+                                                    });
+  EXPECT_EQ(r.BestValue, single[winner]);
+  EXPECT_EQ(r.BestPosition, singlePosition[winner]);
+  EXPECT_EQ(r.Evaluations, singleEvaluations);
+  EXPECT_EQ(metric->GetNumberOfCalls(), singleEvaluations);
+  ASSERT_EQ(r.StopConditions.size(), 3u);
+  EXPECT_EQ(r.Converged, singleConverged);            // false: a run used up its 600 evaluations
+  EXPECT_EQ(metric->GetParameters(), r.BestPosition); // left at the winner
+  // Progress: evaluations cumulative over the runs, the best so far non-increasing from the start's value.
+  EXPECT_EQ(runEnds, 3u);
+  ASSERT_FALSE(progress.empty());
+  EXPECT_LE(progress.front().second, RastriginCost(start));
+  for (size_t k = 1; k < progress.size(); ++k)
+  {
+    EXPECT_GE(progress[k].first, progress[k - 1].first) << k;
+    EXPECT_LE(progress[k].second, progress[k - 1].second) << k;
+  }
+  EXPECT_EQ(progress.back().first, r.Evaluations);
+  EXPECT_EQ(progress.back().second, r.BestValue);
+}
+
+TEST(RunIndependentCMAES, KeepsTheStartWhenNoRunBeatsItAndChecksItsInput)
+{
+  Params start(2);
+  start[0] = 4.0;
+  start[1] = 3.0;
+  auto metric = itk::AnalyticCostMetric::New();
+  metric->SetCost(&RastriginCost, 2);
+  // A start value below anything the function takes (Rastrigin >= 0): the start wins; 0 runs count as 1.
+  const auto r = itk::spinereg::RunIndependentCMAES(metric, start, -1.0, 0, nullptr, &ConfigureRastriginRun, {});
+  EXPECT_EQ(r.BestValue, -1.0);
+  EXPECT_EQ(r.BestPosition, start);
+  EXPECT_EQ(metric->GetParameters(), start);
+  EXPECT_EQ(r.StopConditions.size(), 1u);
+  EXPECT_GT(r.Evaluations, 0u);
+  EXPECT_THROW(itk::spinereg::RunIndependentCMAES(nullptr, start, 0.0, 1, nullptr, {}, {}), itk::ExceptionObject);
+}

@@ -660,11 +660,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     {
       // The first level runs FirstLevelRuns independent searches from the
       // start (different seeds) and keeps the best; later levels one.
-      const unsigned                     runs = level == 0 ? std::max(1u, options.FirstLevelRuns) : 1u;
-      RigidTransformType::ParametersType bestParameters = levelStartParameters;
-      double                             bestValue = levelStartValue;
-      SizeValueType                      runEvaluations = 0; // evaluations of the level's earlier runs
-      converged = true;
+      const unsigned runs = level == 0 ? std::max(1u, options.FirstLevelRuns) : 1u;
       // One single-threaded metric clone per thread evaluates the population
       // members; one pool for the level's runs.
       const unsigned                         threads = options.MaximumNumberOfThreads > 0
@@ -682,10 +678,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
           return ObjectToObjectMetricBase::Pointer(c.GetPointer());
         });
       }
-      for (unsigned run = 0; run < runs; ++run)
-      {
-        transform->SetParameters(levelStartParameters);
-        auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
+      auto configure = [&](CMAEvolutionStrategyOptimizerv4 * optimizer, unsigned run) {
         // Scaled coordinates y = s x: rotations in rad, translations in units of tr/rr mm.
         CMAEvolutionStrategyOptimizerv4::ScalesType scales(6);
         for (unsigned i = 0; i < 3; ++i)
@@ -716,38 +709,24 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
         optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
         optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
         optimizer->SetFunctionTolerance(1e-6);
-        optimizer->SetMetric(metric);
-        if (pool)
+      };
+      // History: one entry per generation (the best value so far), repeated entries dropped.
+      auto record = [&](SizeValueType evaluations, double best, bool) {
+        levelBest = best;
+        if (result.History.back().first != levelStartEvaluations + evaluations || result.History.back().second != best)
         {
-          optimizer->SetPopulationEvaluator(pool);
+          result.History.emplace_back(levelStartEvaluations + evaluations, best);
         }
-        // History: one entry per generation (the optimiser's best value so far).
-        CMAEvolutionStrategyOptimizerv4 * cma = optimizer;
-        auto                              record = [&]() {
-          levelBest = std::min(levelBest, cma->GetBestValue());
-          const SizeValueType evaluations = levelStartEvaluations + runEvaluations + cma->GetNumberOfEvaluations();
-          if (result.History.back().first != evaluations || result.History.back().second != levelBest)
-          {
-            result.History.emplace_back(evaluations, levelBest);
-          }
-        };
-        optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
-        optimizer->StartOptimization();
-        record();
-        const std::string runStop = optimizer->GetStopConditionDescription();
-        stop += (runs > 1 ? (run == 0 ? "run 0: " : "; run " + std::to_string(run) + ": ") : "") + runStop;
-        converged = converged && runStop.find("MaxEvaluations") == std::string::npos &&
-                    runStop.find("MaxIterations") == std::string::npos;
-        result.Evaluations += optimizer->GetNumberOfEvaluations();
-        runEvaluations += optimizer->GetNumberOfEvaluations();
-        // Never leave a level worse than it started (the start pose is an evaluated point too).
-        if (optimizer->GetBestValue() < bestValue)
-        {
-          bestValue = optimizer->GetBestValue();
-          bestParameters = optimizer->GetBestPosition();
-        }
+      };
+      const auto searches =
+        RunIndependentCMAES(metric, levelStartParameters, levelStartValue, runs, pool, configure, record);
+      for (unsigned run = 0; run < runs; ++run)
+      {
+        stop += (runs > 1 ? (run == 0 ? "run 0: " : "; run " + std::to_string(run) + ": ") : "") +
+                searches.StopConditions[run];
       }
-      transform->SetParameters(bestParameters);
+      converged = searches.Converged;
+      result.Evaluations += searches.Evaluations;
     }
     else
     {
