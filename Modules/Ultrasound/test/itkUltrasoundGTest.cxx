@@ -850,16 +850,42 @@ ExpectValidHistory(const itk::spinereg::UltrasoundRigidRegistrationResult & resu
 }
 } // namespace
 
+namespace
+{
+/** The rigid registration tests' case: the spine scene, a true pose (ultrasound world -> CT) about c,
+ * the independent ultrasound model's image at it, and TRE corners about c. */
+struct RigidCase
+{
+  SpineScene                                 Scene;
+  PointType                                  C;
+  itk::spinereg::RigidTransformType::Pointer Truth;
+  UltrasoundImageType::Pointer               US;
+  itk::spinereg::PointListType               Corners;
+};
+
+RigidCase
+MakeRigidCase()
+{
+  RigidCase r;
+  r.Scene = MakeSpineScene();
+  r.C[0] = 45;
+  r.C[1] = 50;
+  r.C[2] = 35;
+  r.Truth = itk::spinereg::MakeRigidTransform(r.C, 0.03, -0.02, 0.05, 2.0, -1.0, 1.5);
+  r.US = MakeUltrasoundLike(r.Scene.CT, r.Truth, 11);
+  r.Corners = itk::spinereg::BoxCorners(r.C - Vec(20, 35, 15), r.C + Vec(20, 35, 15));
+  return r;
+}
+} // namespace
+
 TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
 {
-  auto scene = MakeSpineScene();
-  // Truth: ultrasound world -> CT.
-  PointType c;
-  c[0] = 45;
-  c[1] = 50;
-  c[2] = 35;
-  auto truth = itk::spinereg::MakeRigidTransform(c, 0.03, -0.02, 0.05, 2.0, -1.0, 1.5);
-  auto us = MakeUltrasoundLike(scene.CT, truth, 11);
+  const auto   k = MakeRigidCase();
+  const auto & scene = k.Scene;
+  const auto & c = k.C;
+  const auto & truth = k.Truth;
+  const auto & us = k.US;
+  const auto & corners = k.Corners;
   // Start 10 mm / 10 degrees away (norms).
   const double deg = itk::Math::pi / 180.0;
   auto         offset = itk::spinereg::MakeRigidTransform(c, 6.0 * deg, -5.0 * deg, 6.0 * deg, 6.0, -5.0, 6.0);
@@ -867,7 +893,6 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
   itk::spinereg::UltrasoundRigidRegistrationOptions options;
   auto result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
   ASSERT_TRUE(result.Transform);
-  const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 35, 15), c + Vec(20, 35, 15));
   const double treInit = itk::spinereg::ComputeTargetRegistrationError(init, truth, corners);
   const double tre = itk::spinereg::ComputeTargetRegistrationError(result.Transform, truth, corners);
   std::cout << "initial TRE " << treInit << " mm, final TRE " << tre << " mm, metric " << result.MetricInitial << " -> "
@@ -897,18 +922,15 @@ TEST(UltrasoundRigidRegistration, TheLevelCheckRecoversAStartOneVertebraOff)
   // The scene's three vertebrae are 30 mm apart along y. A start one vertebra off (plus a few mm / deg)
   // puts the truth beyond the search range (+-25 mm of the start): the registration alone stays on the
   // wrong level, the level check finds the right one.
-  auto      scene = MakeSpineScene();
-  PointType c;
-  c[0] = 45;
-  c[1] = 50;
-  c[2] = 35;
-  auto         truth = itk::spinereg::MakeRigidTransform(c, 0.03, -0.02, 0.05, 2.0, -1.0, 1.5);
-  auto         us = MakeUltrasoundLike(scene.CT, truth, 11);
+  const auto   k = MakeRigidCase();
+  const auto & scene = k.Scene;
+  const auto & truth = k.Truth;
+  const auto & us = k.US;
+  const auto & corners = k.Corners;
   const double deg = itk::Math::pi / 180.0;
   // p_ct = truth(p_us) + 30 mm along y: the ultrasound's vertebra k meets the CT's vertebra k + 1.
-  auto       offLevel = itk::spinereg::MakeRigidTransform(c, 2.0 * deg, -2.0 * deg, 2.0 * deg, 2.0, 30.0 - 2.0, 1.5);
-  auto       init = itk::spinereg::ComposeRigid(offLevel, truth);
-  const auto corners = itk::spinereg::BoxCorners(c - Vec(20, 35, 15), c + Vec(20, 35, 15));
+  auto offLevel = itk::spinereg::MakeRigidTransform(k.C, 2.0 * deg, -2.0 * deg, 2.0 * deg, 2.0, 30.0 - 2.0, 1.5);
+  auto init = itk::spinereg::ComposeRigid(offLevel, truth);
   itk::spinereg::UltrasoundRigidRegistrationOptions options;
   options.CheckNeighbouringLevels = false;
   const auto alone = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
