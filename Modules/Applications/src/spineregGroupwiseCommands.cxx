@@ -84,6 +84,23 @@ numberList(const Arguments & a, const std::string & name, const std::string & fa
   return out;
 }
 
+/** A whole number in [lo, hi]; otherwise a usage error "--NAME must be in [lo, hi]" + note. */
+long
+intInRange(const Arguments &   a,
+           const std::string & name,
+           long                fallback,
+           long                lo,
+           long                hi,
+           const std::string & note = "")
+{
+  const long v = a.GetInt(name, fallback);
+  if (v < lo || v > hi)
+  {
+    throw UsageError("--" + name + " must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]" + note);
+  }
+  return v;
+}
+
 std::vector<unsigned int>
 unsignedList(const Arguments & a, const std::string & name, const std::string & fallback, double lo, double hi)
 {
@@ -335,22 +352,10 @@ RunEvaluateGroupwise(const Arguments & a)
                                                                       : defaults.ShrinkFactors);
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
-  const long restarts = a.GetInt("gw-restarts", static_cast<long>(defaults.NumberOfRestarts));
-  if (restarts < 0 || restarts > 10)
-  {
-    throw UsageError("--gw-restarts must be in [0, 10]");
-  }
-  const long runs = a.GetInt("gw-runs", static_cast<long>(defaults.NumberOfRuns));
-  if (runs < 1 || runs > 10)
-  {
-    throw UsageError("--gw-runs must be in [1, 10]");
-  }
-  const bool levelCheck = !a.Has("no-level-check");
-  const long patch = a.GetInt("patch", 0);
-  if (patch < 0 || patch > 20)
-  {
-    throw UsageError("--patch must be in [0, 20] (0: global LC2)");
-  }
+  const long  restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
+  const long  runs = intInRange(a, "gw-runs", static_cast<long>(defaults.NumberOfRuns), 1, 10);
+  const bool  levelCheck = !a.Has("no-level-check");
+  const long  patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
   std::string caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
