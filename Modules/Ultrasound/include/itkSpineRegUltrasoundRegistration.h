@@ -74,8 +74,9 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * spine whose vertebrae are each moved +-5 mm / +-5 deg), 2 of 100 starts
    * ended 32-34 mm off. After the last level, the first level runs again
    * (one run, its own seed) from the result moved by one vertebra along the
-   * spine, up and down (the mean step between consecutive labelled
-   * centroids, in CT space). A candidate that ends on another level (its
+   * spine, up and down (the mean step between the centroids of adjacent
+   * vertebrae, in CT space; label values count vertebrae, VerSe's
+   * convention). A candidate that ends on another level (its
    * pose moves the labelled spine's centre by at least half a step along the
    * spine) with a lower first-level -LC2 than the registration's own first
    * level goes through the remaining levels, and replaces the result if its

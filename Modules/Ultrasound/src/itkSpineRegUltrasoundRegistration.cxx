@@ -409,9 +409,10 @@ checkNeighbouringLevels(const CTImageType *                        ct,
                         double                                     firstLevelBest,
                         UltrasoundRigidRegistrationResult &        result)
 {
-  // One vertebra: the mean step between consecutive labelled centroids (CT space; labels in spine order).
+  // One vertebra: the mean step between the centroids of adjacent vertebrae (CT space; labels count the
+  // vertebrae in spine order, VerSe's convention, so a gap in the labels is a missing vertebra).
   const Vector<double, 3> step =
-    (infos.back().Centroid - infos.front().Centroid) / static_cast<double>(infos.size() - 1);
+    (infos.back().Centroid - infos.front().Centroid) / static_cast<double>(infos.back().Label - infos.front().Label);
   const double stepSquared = step.GetSquaredNorm();
   if (!(stepSquared > 0.0))
   {
