@@ -367,9 +367,14 @@ ShrinkCTByAveraging(const CTImageType * ct, const std::array<unsigned int, 3> & 
 namespace
 {
 // The options of levels [first, last) of a registration as a registration of their own, without the
-// wrong-level check and with one first-level run (the search-radius and tolerance schedule kept).
+// wrong-level check and with one first-level run (the search-radius and tolerance schedule kept), on the
+// registration's field of view (mask, or null).
 UltrasoundRigidRegistrationOptions
-levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options, size_t first, size_t last, unsigned int seed)
+levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options,
+                     const UltrasoundMaskImageType *            mask,
+                     size_t                                     first,
+                     size_t                                     last,
+                     unsigned int                               seed)
 {
   auto part = [first, last](const std::vector<unsigned int> & v) {
     std::vector<unsigned int> out;
@@ -392,6 +397,7 @@ levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options, size_t 
   o.FirstLevelRuns = 1;
   o.CheckNeighbouringLevels = false;
   o.Seed = seed;
+  o.Mask = mask;
   return o;
 }
 
@@ -405,6 +411,8 @@ checkNeighbouringLevels(const CTImageType *                        ct,
                         const Vector<double, 3> &                  beamDirection,
                         const LabelImageType *                     labels,
                         const std::vector<LabelInfo> &             infos,
+                        const Point<double, 3> &                   spineCentre,
+                        const UltrasoundMaskImageType *            mask,
                         const UltrasoundRigidRegistrationOptions & options,
                         double                                     firstLevelBest,
                         UltrasoundRigidRegistrationResult &        result)
@@ -418,17 +426,8 @@ checkNeighbouringLevels(const CTImageType *                        ct,
   {
     return;
   }
-  // The labelled spine's centre as the result sees it (ultrasound world); a pose's level relative to the
-  // result is how far it moves that point's CT image along the step, in steps.
-  Point<double, 3> spineCentre;
-  spineCentre.Fill(0.0);
-  for (const auto & i : infos)
-  {
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      spineCentre[d] += i.Centroid[d] / static_cast<double>(infos.size());
-    }
-  }
+  // The labelled spine's centre (CT) as the result sees it (ultrasound world); a pose's level relative to
+  // the result is how far it moves that point's CT image along the step, in steps.
   const RigidTransformType::ConstPointer original = result.Transform;
   const auto                             seen = InvertRigid(original)->TransformPoint(spineCentre);
   auto                                   levelOf = [&](const RigidTransformType * t) {
@@ -445,7 +444,7 @@ checkNeighbouringLevels(const CTImageType *                        ct,
     start->SetTranslation(original->GetTranslation() + static_cast<double>(shift) * step);
     const unsigned seed = options.Seed + (shift < 0 ? 15485863u : 32452843u);
     auto           candidate =
-      RegisterUltrasoundRigid(ct, us, beamDirection, labels, start, levelsAsRegistration(options, 0, 1, seed));
+      RegisterUltrasoundRigid(ct, us, beamDirection, labels, start, levelsAsRegistration(options, mask, 0, 1, seed));
     result.Evaluations += candidate.Evaluations;
     int  level = levelOf(candidate.Transform);
     bool finest = levels == 1; // with a single level the first level is the finest
@@ -455,7 +454,7 @@ checkNeighbouringLevels(const CTImageType *                        ct,
     if (!finest && level != 0 && candidate.MetricFinal < firstLevelBest)
     {
       candidate = RegisterUltrasoundRigid(
-        ct, us, beamDirection, labels, candidate.Transform, levelsAsRegistration(options, 1, levels, seed + 1u));
+        ct, us, beamDirection, labels, candidate.Transform, levelsAsRegistration(options, mask, 1, levels, seed + 1u));
       result.Evaluations += candidate.Evaluations;
       level = levelOf(candidate.Transform);
       finest = true;
@@ -501,6 +500,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   // Rotation centre (ultrasound world): the labelled spine's centroid seen through the initial pose.
   RigidTransformType::InputPointType center;
   std::vector<LabelInfo>             infos;
+  Point<double, 3>                   spineCentre; // CT (with labels): the voxel-weighted centroid of the spine
   if (labels)
   {
     CheckLabelMapMatches(ct, labels);
@@ -517,12 +517,11 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       acc += i.Centroid.GetVectorFromOrigin() * static_cast<double>(i.NumberOfVoxels);
       w += static_cast<double>(i.NumberOfVoxels);
     }
-    Point<double, 3> c;
     for (unsigned d = 0; d < 3; ++d)
     {
-      c[d] = acc[d] / w;
+      spineCentre[d] = acc[d] / w;
     }
-    center = init ? InvertRigid(init)->TransformPoint(c) : c;
+    center = init ? InvertRigid(init)->TransformPoint(spineCentre) : spineCentre;
   }
   else
   {
@@ -794,7 +793,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   result.StopReason = lastStop;
   if (options.CheckNeighbouringLevels && infos.size() >= 2)
   {
-    checkNeighbouringLevels(ct, us, beamDirection, labels, infos, options, firstLevelBest, result);
+    checkNeighbouringLevels(ct, us, beamDirection, labels, infos, spineCentre, mask, options, firstLevelBest, result);
   }
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;
