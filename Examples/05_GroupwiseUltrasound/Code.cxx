@@ -100,7 +100,7 @@ main(int argc, char * argv[])
     //    small for the example (the evaluation protocol uses the defaults).
     UltrasoundGroupwiseRegistrationOptions options;
     options.Sigma = 1.0;
-    options.EvaluationsPerLevel = { 400 };
+    options.EvaluationsPerLevel = { 400, 150 };
     const auto result = RegisterUltrasoundGroupwise(ct, us, beam, labels, start, options);
     std::cout << std::fixed << std::setprecision(3);
     std::cout << "rigid step: " << result.RigidSeconds << " s; groupwise: " << result.Evaluations << " evaluations in "

@@ -818,16 +818,17 @@ AddEvaluateCommand(CommandList & commands)
     { "sigmas", "LIST", "groupwise: the sigma of each groupwise row, each in [0, 1000]", false, false, "0,0.5,1,2" },
     { "gw-shrink",
       "LIST",
-      "groupwise: evaluation-grid shrink factor of each groupwise level, coarse to fine, each in [1, 16]",
+      "groupwise: evaluation-grid shrink factor of each groupwise level, coarse to fine, each in [1, 16] (the "
+      "second level refines the first's best pose on the ultrasound's grid)",
       false,
       false,
-      "2" },
+      "2,1" },
     { "gw-evaluations",
       "LIST",
-      "groupwise: CMA-ES evaluations per groupwise level (the last repeats), each in [10, 1e7]",
+      "groupwise: CMA-ES evaluations per groupwise level and run (the last repeats), each in [10, 1e7]",
       false,
       false,
-      "3000" },
+      "3000,600" },
     { "gw-restarts",
       "N",
       "groupwise: IPOP restarts of CMA-ES per run, in [0, 10], within the run's evaluation budget (each from a "
@@ -836,15 +837,15 @@ AddEvaluateCommand(CommandList & commands)
       false,
       "0" },
     { "gw-runs",
-      "N",
-      "groupwise: independent CMA-ES runs per groupwise level, in [1, 10], each from the level's start with its own "
-      "seed and the level's whole evaluation budget (the best pose wins)",
+      "LIST",
+      "groupwise: independent CMA-ES runs per groupwise level (the last repeats), each in [1, 10], each run from the "
+      "level's start with its own seed and the level's whole evaluation budget (the best pose wins)",
       false,
       false,
       "2" },
     { "no-level-check",
       "",
-      "us, groupwise: skip the rigid registration's wrong-level check (two more registrations from its result moved "
+      "us, groupwise: skip the rigid registration's wrong-level check (its first level again from its result moved "
       "one vertebra up and down; another level is taken only with a better LC2)",
       false },
     { "patch",

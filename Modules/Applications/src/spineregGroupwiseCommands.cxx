@@ -352,11 +352,11 @@ RunEvaluateGroupwise(const Arguments & a)
                                                                       : defaults.ShrinkFactors);
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
-  const long  restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
-  const long  runs = intInRange(a, "gw-runs", static_cast<long>(defaults.NumberOfRuns), 1, 10);
-  const bool  levelCheck = !a.Has("no-level-check");
-  const long  patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
-  std::string caseInfo;
+  const long restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
+  const std::vector<unsigned int> runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
+  const bool                      levelCheck = !a.Has("no-level-check");
+  const long                      patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
+  std::string                     caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
     nlohmann::json     info;
@@ -519,7 +519,7 @@ RunEvaluateGroupwise(const Arguments & a)
       og.ShrinkFactors = shrinks;
       og.EvaluationsPerLevel = budgets;
       og.NumberOfRestarts = static_cast<unsigned>(restarts);
-      og.NumberOfRuns = static_cast<unsigned>(runs);
+      og.RunsPerLevel = runs;
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
@@ -554,7 +554,7 @@ RunEvaluateGroupwise(const Arguments & a)
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << ", runs "
-     << runs << "), "
+     << joinList(runs) << "), "
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())

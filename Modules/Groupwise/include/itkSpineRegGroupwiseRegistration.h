@@ -33,8 +33,20 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   /** Weight of the biomechanical energy: BCLC2 = LC2 - Sigma E. */
   double Sigma{ 1.0 };
   /** Evaluation-grid shrink factors of the groupwise levels, coarse to fine;
-   * empty: ShrinkFactorsForSpacing(LevelSpacingMM, the ultrasound). */
-  std::vector<unsigned int> ShrinkFactors{ 2 };
+   * empty: ShrinkFactorsForSpacing(LevelSpacingMM, the ultrasound). The
+   * second level refines the first level's best pose on the ultrasound's own
+   * grid: on the full phantom (0.8 mm ultrasound) LC2 at shrink 2 puts an end
+   * vertebra's optimum 1-2 mm / 2 deg off its true pose (1D scans through
+   * the truth of the curved case, spinereg_gw_scan --background --scan), at
+   * shrink 1 within 1 mm. Curved case, sigma 1, the same 40 starts (seed
+   * 301; spinereg evaluate groupwise --gw-shrink, --gw-evaluations,
+   * --gw-runs): {2} 33/40 successes, 1.85 (0.38) mm overall; {2, 1} 40/40,
+   * 1.51 (0.26) mm. The same 600 more evaluations on the shrink 2 grid
+   * ({2, 2}) gave 34/40, 1.81 (0.32) mm: the grid does it, not the budget.
+   * The grid costs about 8 times more per evaluation, which is why the level
+   * is short (EvaluationsPerLevel); median time per registration, rigid
+   * included, 8.05 s with {2}, 17.0 s with {2, 1}. */
+  std::vector<unsigned int> ShrinkFactors{ 2, 1 };
   /** Evaluation-grid spacing (mm) of the groupwise levels, coarse to fine,
    * used when ShrinkFactors is empty (off by default). On the small phantom
    * (1.6 mm ultrasound) shrink 2 (3.2 mm) scored the global pose above the
@@ -61,8 +73,8 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * result, leaves 8.8 / 6.0 / 8.6 mm there); gw_small_curved 35.6 (5.7) mm
    * on 6 starts with {4, 2}, 5.9 (3.0) mm on 4 with {2, 1}. */
   std::vector<double> RigidLevelSpacingMM{ 3.2, 1.6 };
-  /** CMA-ES evaluation budget per level (the last value repeats). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 3000 };
+  /** CMA-ES evaluation budget per level and run (the last value repeats). */
+  std::vector<unsigned int> EvaluationsPerLevel{ 3000, 600 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
   double InitialSigmaMM{ 2.0 };
   double InitialSigmaDegrees{ 2.0 };
@@ -72,15 +84,17 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   /** CMA-ES population (0 = 4 + 3 ln(6 n)) and IPOP restarts. */
   unsigned int PopulationSize{ 0 };
   unsigned int NumberOfRestarts{ 0 };
-  /** Independent CMA-ES runs per level (>= 1; 0 counts as 1), each from the
-   * level's start with its own seed and the level's whole evaluation budget;
-   * the level keeps the best (lowest -BCLC2). One run stops in a worse
-   * optimum now and then (the whole spine off by 3-5 mm at a lower LC2); the
-   * best of two caught it: thesis protocol, full phantom, sigma 2, 20 starts
-   * (seed 3): 18/20 with one run, 20/20 with two; curved case, sigma 1, 12
-   * starts: 9/12 and 11/12. Two runs of 3000 evaluations fit the 30 s target
-   * for 3 vertebrae on 2 cores. */
-  unsigned int NumberOfRuns{ 2 };
+  /** Independent CMA-ES runs per level (the last value repeats; 0 counts as
+   * 1), each from the level's start with its own seed and the level's whole
+   * evaluation budget; the level keeps the best (lowest -BCLC2). One run
+   * stops in a worse optimum now and then (the whole spine off by 3-5 mm at a
+   * lower LC2); the best of two caught it: thesis protocol, full phantom,
+   * sigma 2, 20 starts (seed 3): 18/20 with one run, 20/20 with two; curved
+   * case, sigma 1, 12 starts: 9/12 and 11/12. The refining level (half the
+   * first level's step, from its best pose) keeps two runs as well: curved
+   * case, sigma 1, 40 starts (seed 301), {2, 1} 37/40, 1.61 (0.30) mm, 12.8 s
+   * median per registration; {2} 40/40, 1.51 (0.26) mm, 17.0 s. */
+  std::vector<unsigned int> RunsPerLevel{ 2 };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */

@@ -249,10 +249,12 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     result.HistoryLevelStarts.push_back(result.History.size());
     result.History.emplace_back(result.Evaluations, levelStartValue);
 
-    // NumberOfRuns independent CMA-ES runs from the level's start (own seeds,
+    // RunsPerLevel independent CMA-ES runs from the level's start (own seeds,
     // the level's budget each); the best result wins.
-    const auto &   budget = options.EvaluationsPerLevel;
-    const unsigned runs = std::max(1u, options.NumberOfRuns);
+    const auto perLevel = [level](const std::vector<unsigned int> & list, unsigned int fallback) {
+      return list.empty() ? fallback : list[std::min(level, list.size() - 1)];
+    };
+    const unsigned runs = std::max(1u, perLevel(options.RunsPerLevel, 1u));
     // One pool of single-threaded metric clones for the level's runs.
     ThreadPoolPopulationEvaluator::Pointer pool;
     if (threads > 1)
@@ -272,7 +274,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run);
       optimizer->SetPopulationSize(options.PopulationSize);
       optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-      optimizer->SetMaximumNumberOfEvaluations(budget.empty() ? 2000 : budget[std::min(level, budget.size() - 1)]);
+      optimizer->SetMaximumNumberOfEvaluations(perLevel(options.EvaluationsPerLevel, 2000u));
       optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
       optimizer->SetFunctionTolerance(1e-7);
       optimizer->SetLowerBounds(lower);

@@ -1230,7 +1230,7 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   o.InitialSigmaDegrees = 0.7;
   o.MinimumOverlapFraction = 0.05;
   o.Seed = 3;
-  o.NumberOfRuns = 1; // two runs per level: below
+  o.RunsPerLevel = { 1 }; // two runs per level: below
   auto run = [&](unsigned threads) {
     o.MaximumNumberOfThreads = threads;
     return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
@@ -1258,26 +1258,35 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   EXPECT_EQ(r.History.back().first, r.Evaluations);
   EXPECT_NEAR(r.History.back().second, r.MetricFinal, 1e-9);
   EXPECT_EQ(r.HistoryLevelStarts, std::vector<size_t>{ 0 });
-  // Two levels: one start entry per level, non-increasing within each level.
-  o.ShrinkFactors = { 2, 1 };
-  o.EvaluationsPerLevel = { 60, 60 };
+  // Two levels: one start entry per level, non-increasing within each level
+  // (over the first level's two runs too); two runs on the first level, one
+  // on the second (the last RunsPerLevel value repeats).
+  o.ShrinkFactors = { 2, 1, 1 };
+  o.EvaluationsPerLevel = { 60, 40 };
+  o.RunsPerLevel = { 2, 1 };
   const auto r2 = run(2);
-  size_t     levelStart = 0;
+  o.RunsPerLevel = { 1 };
+  EXPECT_NE(r2.StopReason.find("groupwise level 0 (shrink 2) run 1: "), std::string::npos) << r2.StopReason;
+  EXPECT_NE(r2.StopReason.find("groupwise level 2 (shrink 1): "), std::string::npos) << r2.StopReason;
+  EXPECT_EQ(r2.StopReason.find("level 1 (shrink 1) run"), std::string::npos) << r2.StopReason;
+  EXPECT_EQ(r2.StopReason.find("level 2 (shrink 1) run"), std::string::npos) << r2.StopReason;
+  EXPECT_LE(r2.Evaluations, 2u * 60u + 2u * 40u);
+  std::vector<size_t> levelStarts{ 0 };
   for (size_t k = 1; k < r2.History.size(); ++k)
   {
     EXPECT_GE(r2.History[k].first, r2.History[k - 1].first) << k;
     if (r2.History[k].first == r2.History[k - 1].first)
     {
-      ASSERT_EQ(levelStart, 0u) << "a second level start at " << k;
-      levelStart = k;
+      levelStarts.push_back(k);
     }
     else
     {
       EXPECT_LE(r2.History[k].second, r2.History[k - 1].second) << k;
     }
   }
-  EXPECT_GT(levelStart, 1u);
-  EXPECT_EQ(r2.HistoryLevelStarts, (std::vector<size_t>{ 0, levelStart }));
+  ASSERT_EQ(levelStarts.size(), 3u);
+  EXPECT_GT(levelStarts[1], 1u);
+  EXPECT_EQ(r2.HistoryLevelStarts, levelStarts);
   EXPECT_EQ(r2.History.back().first, r2.Evaluations);
   EXPECT_NEAR(r2.History.back().second, r2.MetricFinal, 1e-9);
   // The same result with one and with three threads (a shorter run).
@@ -1294,9 +1303,9 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   // one-run registration with the second run's seed; the level keeps the
   // better result and counts both runs' evaluations; the history stays
   // non-increasing across the runs.
-  o.NumberOfRuns = 2;
+  o.RunsPerLevel = { 2 };
   const auto twoRuns = run(2);
-  o.NumberOfRuns = 1;
+  o.RunsPerLevel = { 1 };
   o.Seed += 104729u;
   const auto second = run(2);
   o.Seed -= 104729u;
