@@ -7,10 +7,16 @@
 #ifndef spineregGroupwise_h
 #define spineregGroupwise_h
 
+#include "itkSpineRegUltrasoundRegistration.h"
 #include "spineregArguments.h"
 
 namespace spinereg
 {
+/** register-us --optimizer, the rigid step's optimiser in both modes: cmaes
+ * (the default) or one-plus-one; throws UsageError otherwise. */
+itk::spinereg::UltrasoundRigidRegistrationOptions::OptimizerType
+ParseUltrasoundRigidOptimizer(const Arguments & a);
+
 /** `spinereg register-us --mode groupwise [--sigma S]`: rigid LC2
  * initialisation, then per-vertebra BCLC2 registration (CMA-ES); writes
  * OUT/rigid.tfm and OUT/vertebra_<label>.tfm (and --report). */

@@ -222,6 +222,23 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
 
 } // namespace
 
+UltrasoundRigidRegistrationOptions::OptimizerType
+ParseUltrasoundRigidOptimizer(const Arguments & a)
+{
+  // CMA-ES by default: 5/6 successes against 3/6 for the (1+1)-ES on the full phantom (see Testing/Ultrasound).
+  const std::string optimizer = a.Get("optimizer", "cmaes");
+  if (optimizer == "cmaes")
+  {
+    return UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
+  }
+  if (optimizer == "one-plus-one")
+  {
+    return UltrasoundRigidRegistrationOptions::OptimizerType::OnePlusOne;
+  }
+  throw UsageError("--optimizer must be cmaes or one-plus-one for register-us (its rigid step), not \"" + optimizer +
+                   "\"");
+}
+
 int
 RunRegisterUSGroupwise(const Arguments & a)
 {
@@ -249,17 +266,7 @@ RunRegisterUSGroupwise(const Arguments & a)
   }
   auto o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
   o.Rigid.CheckNeighbouringLevels = !a.Has("no-level-check");
-  const std::string optimizer = a.Get("optimizer", "one-plus-one");
-  if (optimizer == "cmaes")
-  {
-    o.Rigid.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
-  }
-  else if (optimizer != "one-plus-one")
-  {
-    throw UsageError("--optimizer (of the rigid initialisation; the groupwise step is CMA-ES) must be one-plus-one or "
-                     "cmaes, not \"" +
-                     optimizer + "\"");
-  }
+  o.Rigid.Optimizer = ParseUltrasoundRigidOptimizer(a);
   const std::string out = a.Get("out");
   if (FileIsReadable(out) && !FileIsReadable(out + "/."))
   {

@@ -212,20 +212,7 @@ runRegisterUS(const Arguments & a)
   options.MaximumNumberOfThreads = ParseThreads(a);
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
   options.CheckNeighbouringLevels = !a.Has("no-level-check");
-  // CMA-ES by default: 5/6 successes against 3/6 for the (1+1)-ES on the full phantom (see Testing/Ultrasound).
-  const std::string optimizer = a.Get("optimizer", "cmaes");
-  if (optimizer == "cmaes")
-  {
-    options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::CMAES;
-  }
-  else if (optimizer == "one-plus-one")
-  {
-    options.Optimizer = UltrasoundRigidRegistrationOptions::OptimizerType::OnePlusOne;
-  }
-  else
-  {
-    throw UsageError("--optimizer must be cmaes or one-plus-one for register-us, not \"" + optimizer + "\"");
-  }
+  options.Optimizer = ParseUltrasoundRigidOptimizer(a);
   const auto result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
   writeResultTransform(result.Transform, a.Get("out"));
   if (a.Has("report"))
@@ -356,7 +343,7 @@ AddRegisterCommands(CommandList & commands)
       { "optimizer", "NAME", "rigid: cmaes or one-plus-one", false, false, "cmaes" },
       { "no-level-check",
         "",
-        "skip the rigid step's wrong-level check (with --labels: two more registrations from the result moved one "
+        "skip the rigid step's wrong-level check (with --labels: its first level again from the result moved one "
         "vertebra up and down; another level is taken only with a better LC2)",
         false },
       { "init", "T0", "initial ultrasound-to-CT transform", false, false, "identity" },
