@@ -11,9 +11,11 @@
 // protocol: natural ultrasound, the CT's vertebrae displaced by 4-5 mm /
 // 4-5 deg, the springs resting in the natural shape, sigma 2) asserts recovery:
 // every vertebra from 6.5-7.0 mm at the true global pose to below 3 mm
-// (1.9 / 1.2 / 1.4 mm), and the TRE sum below 0.6 of the rigid pose's. With
-// the springs resting in the displaced CT's shape instead, it fails (3.1 /
-// 8.9 / 3.9 mm). About 40 s CPU (13 s of it writing the case).
+// (0.90 / 1.24 / 1.22 mm with the refining shrink 1 level of 25e7f31; 1.9 /
+// 1.2 / 1.4 mm with shrink 2 alone), and the TRE sum below 0.6 of the rigid
+// pose's. With the springs resting in the displaced CT's shape instead, it
+// failed (3.1 / 8.9 / 3.9 mm, shrink 2 alone). About 40 s CPU (7-13 s of it
+// writing the case).
 //
 // The others use the case protocol: the ultrasound shows vertebrae with known
 // per-vertebra offsets, the CT is the natural spine and the springs rest in
@@ -30,7 +32,9 @@
 //   shrink 2): rigid-pose TREs 5.3/5.8/5.6 mm -> groupwise 4.0/3.7/2.8 mm
 //   (global LC2: 5.1/4.2/4.0 mm, its LC2 0.365 above the truth's 0.353);
 //   groupwise 177 s for 2088 evaluations at load ~12 on 2 cores, so it is too
-//   slow for the suite as well.
+//   slow for the suite as well. (These numbers predate the coupling gel, the
+//   soft-tissue background and the refining level of the library defaults
+//   these tests use.)
 #include "itkGroupwiseLC2Metric.h"
 #include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegIO.h"
