@@ -1258,9 +1258,10 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   EXPECT_EQ(r.History.back().first, r.Evaluations);
   EXPECT_NEAR(r.History.back().second, r.MetricFinal, 1e-9);
   EXPECT_EQ(r.HistoryLevelStarts, std::vector<size_t>{ 0 });
-  // Two levels: one start entry per level, non-increasing within each level
-  // (over the first level's two runs too); two runs on the first level, one
-  // on the second (the last RunsPerLevel value repeats).
+  // Three levels: one start entry per level, non-increasing within each
+  // level (over the first level's two runs too); two runs on the first level,
+  // one on each of the others (the last RunsPerLevel and EvaluationsPerLevel
+  // values repeat).
   o.ShrinkFactors = { 2, 1, 1 };
   o.EvaluationsPerLevel = { 60, 40 };
   o.RunsPerLevel = { 2, 1 };
