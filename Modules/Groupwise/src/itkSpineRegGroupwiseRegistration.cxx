@@ -253,10 +253,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
 
     // RunsPerLevel independent CMA-ES runs from the level's start (own seeds,
     // the level's budget each); the best result wins.
-    const auto perLevel = [level](const std::vector<unsigned int> & list, unsigned int fallback) {
-      return list.empty() ? fallback : list[std::min(level, list.size() - 1)];
-    };
-    const unsigned runs = std::max(1u, perLevel(options.RunsPerLevel, 1u));
+    const unsigned runs = std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u));
     // One pool of single-threaded metric clones for the level's runs.
     ThreadPoolPopulationEvaluator::Pointer pool;
     if (threads > 1)
@@ -276,7 +273,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run);
       optimizer->SetPopulationSize(options.PopulationSize);
       optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-      optimizer->SetMaximumNumberOfEvaluations(perLevel(options.EvaluationsPerLevel, 2000u));
+      optimizer->SetMaximumNumberOfEvaluations(ValueForLevel(options.EvaluationsPerLevel, level, 2000u));
       optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
       optimizer->SetFunctionTolerance(1e-7);
       optimizer->SetLowerBounds(lower);

@@ -14,12 +14,21 @@
 #include <array>
 #include <string>
 #include <utility>
+#include <algorithm>
 #include <vector>
 
 namespace itk
 {
 namespace spinereg
 {
+/** The value of a per-level setting list (e.g. EvaluationsPerLevel) at
+ * `level`: the last value repeats; `fallback` for an empty list. */
+inline unsigned int
+ValueForLevel(const std::vector<unsigned int> & list, size_t level, unsigned int fallback)
+{
+  return list.empty() ? fallback : list[std::min(level, list.size() - 1)];
+}
+
 /** Settings of RegisterUltrasoundRigid.
  * \ingroup SpineRegUltrasound */
 struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions

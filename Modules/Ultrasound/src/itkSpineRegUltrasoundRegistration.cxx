@@ -380,7 +380,7 @@ levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options,
     std::vector<unsigned int> out;
     for (size_t level = first; level < last && !v.empty(); ++level)
     {
-      out.push_back(v[std::min(level, v.size() - 1)]);
+      out.push_back(ValueForLevel(v, level, 0));
     }
     return out;
   };
@@ -651,11 +651,8 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     const double radiusFactor = std::pow(options.LevelRadiusFactor, static_cast<double>(level));
     const double tr = options.InitialTranslationRadius * radiusFactor;
     const double rr = options.InitialRotationRadius * radiusFactor;
-    auto         pick = [level](const std::vector<unsigned int> & v, unsigned int fallback) {
-      return v.empty() ? fallback : v[std::min(level, v.size() - 1)];
-    };
-    std::string stop;
-    bool        converged = false;
+    std::string  stop;
+    bool         converged = false;
     if (options.Optimizer == UltrasoundRigidRegistrationOptions::OptimizerType::CMAES)
     {
       // The first level runs FirstLevelRuns independent searches from the
@@ -704,9 +701,9 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
           optimizer->SetUpperBounds(upper);
         }
         optimizer->SetSeed(options.Seed + 1000u * static_cast<unsigned>(level) + 7919u * run);
-        optimizer->SetPopulationSize(pick(options.PopulationPerLevel, 0));
+        optimizer->SetPopulationSize(ValueForLevel(options.PopulationPerLevel, level, 0));
         optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-        optimizer->SetMaximumNumberOfEvaluations(pick(options.EvaluationsPerLevel, 400));
+        optimizer->SetMaximumNumberOfEvaluations(ValueForLevel(options.EvaluationsPerLevel, level, 400));
         optimizer->SetParametersTolerance(options.Epsilon * radiusFactor * rr / tr);
         optimizer->SetFunctionTolerance(1e-6);
       };
@@ -742,7 +739,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       }
       optimizer->SetScales(scales);
       optimizer->SetEpsilon(options.Epsilon * radiusFactor);
-      optimizer->SetMaximumIteration(pick(options.IterationsPerLevel, 200));
+      optimizer->SetMaximumIteration(ValueForLevel(options.IterationsPerLevel, level, 200));
       optimizer->SetMetric(metric);
       optimizer->SetCatchGetValueException(false);
       // History: one entry per iteration (the (1+1)-ES parent is its best point so far).
