@@ -843,11 +843,6 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "2" },
-    { "gw-refine-each",
-      "",
-      "groupwise: on levels after the first, run r starts from the previous level's r-th best run result instead of "
-      "every run from its best (UltrasoundGroupwiseRegistrationOptions::RefineEachRun)",
-      false },
     { "no-level-check",
       "",
       "us, groupwise: skip the rigid registration's wrong-level check (its first level again from its result moved "

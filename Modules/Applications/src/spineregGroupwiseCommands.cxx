@@ -362,7 +362,6 @@ RunEvaluateGroupwise(const Arguments & a)
   const long restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
   const std::vector<unsigned int> runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
   const bool                      levelCheck = !a.Has("no-level-check");
-  const bool                      refineEach = a.Has("gw-refine-each");
   const long                      patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
   std::string                     caseInfo;
   {
@@ -528,7 +527,6 @@ RunEvaluateGroupwise(const Arguments & a)
       og.EvaluationsPerLevel = budgets;
       og.NumberOfRestarts = static_cast<unsigned>(restarts);
       og.RunsPerLevel = runs;
-      og.RefineEachRun = refineEach;
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
@@ -563,7 +561,7 @@ RunEvaluateGroupwise(const Arguments & a)
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << ", runs "
-     << joinList(runs) << (refineEach ? ", each refining one of the previous level's results" : "") << "), "
+     << joinList(runs) << "), "
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
@@ -598,7 +596,6 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_evaluations"] = budgets;
   j["gw_restarts"] = restarts;
   j["gw_runs"] = runs;
-  j["gw_refine_each"] = refineEach;
   j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
   j["protocol"] = protocol;

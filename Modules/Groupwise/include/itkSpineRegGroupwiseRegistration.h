@@ -95,19 +95,6 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * case, sigma 1, 40 starts (seed 301), {2, 1} 37/40, 1.61 (0.30) mm, 12.8 s
    * median per registration; {2} 40/40, 1.51 (0.26) mm, 17.0 s. */
   std::vector<unsigned int> RunsPerLevel{ 2 };
-  /** Levels after the first: run r starts from the previous level's r-th
-   * best run result (runs beyond their number from its best), so the finer
-   * grid's measure chooses between the coarse level's candidates; off (the
-   * default): every run starts from the previous level's best. Off by default
-   * until it is measured on every protocol: on the curved case's three
-   * sigma 1 failures of the 100 starts it turned two into successes (seed 1
-   * start 22: 3.18 / 2.72 / 3.89 -> 2.33 / 2.25 / 2.90 mm; start 9: L4 3.24 ->
-   * 2.53 mm) and improved the third (seed 101 start 10: 3.02 / 4.02 / 4.15 ->
-   * 2.87 / 3.70 / 3.65 mm); on 60 of the 100 (seeds 1, 101, 201) 59/60 against
-   * the default's 57/60, but on the other 40 (seed 301) 36/40 against 40/40
-   * (L4 alone at 3.1-4.0 mm: the best candidate loses its second refining
-   * run), so 95/100 against 97/100 at the same cost. */
-  bool RefineEachRun{ false };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */

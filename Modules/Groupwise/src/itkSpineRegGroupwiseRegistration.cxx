@@ -198,8 +198,6 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                                                               : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
   bool           allConverged = true;
   std::string    stops;
-  // RefineEachRun: the previous level's run results, best first.
-  std::vector<std::pair<double, CMAEvolutionStrategyOptimizerv4::ParametersType>> candidates;
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
   {
     const bool finest = level + 1 == shrinkFactors.size();
@@ -288,32 +286,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
         result.History.emplace_back(levelStartEvaluations + evaluations, best);
       }
     };
-    // Every run from the level's start, or (RefineEachRun) run r from the previous level's r-th best result.
-    std::vector<CMAEvolutionStrategyOptimizerv4::ParametersType> starts{ levelStart };
-    std::vector<double>                                          startValues{ levelStartValue };
-    if (options.RefineEachRun && level > 0)
-    {
-      starts.clear();
-      startValues.clear();
-      for (size_t c = 0; c < candidates.size() && c < runs; ++c)
-      {
-        auto p = candidates[c].second;
-        metric->SetParameters(p);
-        starts.push_back(p);
-        startValues.push_back(metric->GetValue());
-      }
-    }
-    const auto searches = RunIndependentCMAES(metric, starts, startValues, runs, pool, configure, record);
-    if (options.RefineEachRun)
-    {
-      candidates.clear();
-      for (unsigned run = 0; run < searches.RunBestValues.size(); ++run)
-      {
-        candidates.emplace_back(searches.RunBestValues[run], searches.RunBestPositions[run]);
-      }
-      std::stable_sort(
-        candidates.begin(), candidates.end(), [](const auto & a, const auto & b) { return a.first < b.first; });
-    }
+    const auto searches = RunIndependentCMAES(metric, levelStart, levelStartValue, runs, pool, configure, record);
     allConverged = allConverged && searches.Converged;
     result.Evaluations += searches.Evaluations;
     for (unsigned run = 0; run < runs; ++run)
@@ -323,10 +296,6 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       if (runs > 1)
       {
         os << " run " << run;
-      }
-      if (starts.size() > 1)
-      {
-        os << " (from the previous level's result " << std::min<size_t>(run, starts.size() - 1) << ")";
       }
       os << ": " << searches.StopConditions[run];
       stops += (stops.empty() ? "" : "; ") + os.str();

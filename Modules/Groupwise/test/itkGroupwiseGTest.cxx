@@ -1272,27 +1272,6 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   EXPECT_EQ(r2.StopReason.find("level 1 (shrink 1) run"), std::string::npos) << r2.StopReason;
   EXPECT_EQ(r2.StopReason.find("level 2 (shrink 1) run"), std::string::npos) << r2.StopReason;
   EXPECT_LE(r2.Evaluations, 2u * 60u + 2u * 40u);
-  // RefineEachRun: on a single level nothing changes; on two, the second
-  // level's run 1 starts from the first level's second-best result.
-  {
-    const auto saved = o;
-    o.ShrinkFactors = { 2 };
-    o.RunsPerLevel = { 2 };
-    const auto plain1 = run(2);
-    o.RefineEachRun = true;
-    const auto each1 = run(2);
-    o.ShrinkFactors = { 2, 1 };
-    const auto each2 = run(2);
-    o = saved;
-    for (unsigned i = 0; i < 12; ++i)
-    {
-      EXPECT_DOUBLE_EQ(each1.Vertebrae->GetParameters()[i], plain1.Vertebrae->GetParameters()[i]);
-    }
-    EXPECT_NE(each2.StopReason.find("groupwise level 1 (shrink 1) run 1 (from the previous level's result 1)"),
-              std::string::npos)
-      << each2.StopReason;
-    EXPECT_LT(each2.MetricFinal, each2.MetricInitial);
-  }
   std::vector<size_t> levelStarts{ 0 };
   for (size_t k = 1; k < r2.History.size(); ++k)
   {

@@ -213,9 +213,6 @@ struct CMAESRunsResult
   bool Converged{ true };
   /** Each run's GetStopConditionDescription(). */
   std::vector<std::string> StopConditions;
-  /** Each run's best position and value (its start's when it found nothing lower). */
-  std::vector<CMAEvolutionStrategyOptimizerv4::ParametersType> RunBestPositions;
-  std::vector<double>                                          RunBestValues;
 };
 
 /** The best of `runs` independent CMA-ES runs from one start. Before each run
@@ -238,19 +235,6 @@ SpineRegOptimizers_EXPORT CMAESRunsResult
 RunIndependentCMAES(ObjectToObjectMetricBase *                                               metric,
                     const CMAEvolutionStrategyOptimizerv4::ParametersType &                  start,
                     double                                                                   startValue,
-                    unsigned int                                                             runs,
-                    PopulationEvaluator *                                                    evaluator,
-                    const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,
-                    const std::function<void(SizeValueType, double, bool)> &                 progress);
-
-/** The same with a start per run: run r starts at starts[min(r, starts.size()
- * - 1)], whose value is startValues[the same index]; the result is never
- * worse than the best start that a run used. Throws for no start or a
- * different number of values. */
-SpineRegOptimizers_EXPORT CMAESRunsResult
-RunIndependentCMAES(ObjectToObjectMetricBase *                                               metric,
-                    const std::vector<CMAEvolutionStrategyOptimizerv4::ParametersType> &     starts,
-                    const std::vector<double> &                                              startValues,
                     unsigned int                                                             runs,
                     PopulationEvaluator *                                                    evaluator,
                     const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,

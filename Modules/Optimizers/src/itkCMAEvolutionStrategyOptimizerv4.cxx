@@ -244,49 +244,16 @@ RunIndependentCMAES(ObjectToObjectMetricBase *                                  
                     const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,
                     const std::function<void(SizeValueType, double, bool)> &                 progress)
 {
-  return RunIndependentCMAES(metric,
-                             std::vector<CMAEvolutionStrategyOptimizerv4::ParametersType>{ start },
-                             std::vector<double>{ startValue },
-                             runs,
-                             evaluator,
-                             configure,
-                             progress);
-}
-
-CMAESRunsResult
-RunIndependentCMAES(ObjectToObjectMetricBase *                                               metric,
-                    const std::vector<CMAEvolutionStrategyOptimizerv4::ParametersType> &     starts,
-                    const std::vector<double> &                                              startValues,
-                    unsigned int                                                             runs,
-                    PopulationEvaluator *                                                    evaluator,
-                    const std::function<void(CMAEvolutionStrategyOptimizerv4 *, unsigned)> & configure,
-                    const std::function<void(SizeValueType, double, bool)> &                 progress)
-{
   if (!metric)
   {
     itkGenericExceptionMacro(<< "RunIndependentCMAES: no metric");
   }
-  if (starts.empty() || startValues.size() != starts.size())
-  {
-    itkGenericExceptionMacro(<< "RunIndependentCMAES: " << starts.size() << " starts and " << startValues.size()
-                             << " start values; one value per start, at least one start");
-  }
-  runs = std::max(1u, runs);
-  const auto      startOf = [&starts](unsigned run) { return std::min<size_t>(run, starts.size() - 1); };
   CMAESRunsResult result;
-  result.BestPosition = starts[0];
-  result.BestValue = startValues[0];
-  for (unsigned run = 1; run < runs && run < starts.size(); ++run)
+  result.BestPosition = start;
+  result.BestValue = startValue;
+  for (unsigned run = 0; run < std::max(1u, runs); ++run)
   {
-    if (startValues[run] < result.BestValue)
-    {
-      result.BestPosition = starts[run];
-      result.BestValue = startValues[run];
-    }
-  }
-  for (unsigned run = 0; run < runs; ++run)
-  {
-    auto position = starts[startOf(run)];
+    auto position = start;
     metric->SetParameters(position);
     auto optimizer = CMAEvolutionStrategyOptimizerv4::New();
     if (configure)
@@ -314,9 +281,6 @@ RunIndependentCMAES(ObjectToObjectMetricBase *                                  
                        stop.find("MaxIterations") == std::string::npos;
     result.Evaluations += optimizer->GetNumberOfEvaluations();
     // CMA-ES does not evaluate its mean: nothing better than the start keeps the start.
-    const bool improved = optimizer->GetBestValue() < startValues[startOf(run)];
-    result.RunBestPositions.push_back(improved ? optimizer->GetBestPosition() : starts[startOf(run)]);
-    result.RunBestValues.push_back(improved ? optimizer->GetBestValue() : startValues[startOf(run)]);
     if (optimizer->GetBestValue() < result.BestValue)
     {
       result.BestValue = optimizer->GetBestValue();

@@ -415,14 +415,6 @@ TEST(RunIndependentCMAES, KeepsTheBestOfItsRunsCountsEveryEvaluationAndReportsPr
   ASSERT_EQ(r.StopConditions.size(), 3u);
   EXPECT_EQ(r.Converged, singleConverged);            // false: a run used up its 600 evaluations
   EXPECT_EQ(metric->GetParameters(), r.BestPosition); // left at the winner
-  // Each run's own best, in run order.
-  ASSERT_EQ(r.RunBestValues.size(), 3u);
-  ASSERT_EQ(r.RunBestPositions.size(), 3u);
-  for (unsigned run = 0; run < 3; ++run)
-  {
-    EXPECT_EQ(r.RunBestValues[run], single[run]) << run;
-    EXPECT_EQ(r.RunBestPositions[run], singlePosition[run]) << run;
-  }
   // Progress: evaluations cumulative over the runs, the best so far non-increasing from the start's value.
   EXPECT_EQ(runEnds, 3u);
   ASSERT_FALSE(progress.empty());
@@ -451,53 +443,4 @@ TEST(RunIndependentCMAES, KeepsTheStartWhenNoRunBeatsItAndChecksItsInput)
   EXPECT_EQ(r.StopConditions.size(), 1u);
   EXPECT_GT(r.Evaluations, 0u);
   EXPECT_THROW(itk::spinereg::RunIndependentCMAES(nullptr, start, 0.0, 1, nullptr, {}, {}), itk::ExceptionObject);
-  // Per-run starts: none, or a value count that differs, is an error.
-  EXPECT_THROW(itk::spinereg::RunIndependentCMAES(metric, std::vector<Params>{}, {}, 1, nullptr, {}, {}),
-               itk::ExceptionObject);
-  EXPECT_THROW(
-    itk::spinereg::RunIndependentCMAES(metric, std::vector<Params>{ start }, { 0.0, 1.0 }, 1, nullptr, {}, {}),
-    itk::ExceptionObject);
-}
-
-TEST(RunIndependentCMAES, RunsFromTheirOwnStartsTheLastStartRepeating)
-{
-  // Three runs, two starts: runs 0 and 1 from their own start, run 2 from the
-  // last; each equals the one-start helper run alone from that start with its
-  // run index (same seed), and the best of them wins.
-  std::vector<Params> starts(2, Params(2));
-  starts[0][0] = 4.0;
-  starts[0][1] = 3.0;
-  starts[1][0] = -3.0;
-  starts[1][1] = 2.5;
-  std::vector<double> values{ RastriginCost(starts[0]), RastriginCost(starts[1]) };
-  auto                metric = itk::AnalyticCostMetric::New();
-  metric->SetCost(&RastriginCost, 2);
-  const auto r = itk::spinereg::RunIndependentCMAES(metric, starts, values, 3, nullptr, &ConfigureRastriginRun, {});
-  ASSERT_EQ(r.RunBestValues.size(), 3u);
-  double best = std::min(values[0], values[1]);
-  for (unsigned run = 0; run < 3; ++run)
-  {
-    const unsigned s = std::min(run, 1u);
-    auto           alone = itk::spinereg::RunIndependentCMAES(
-      metric, starts[s], values[s], 1, nullptr, [run](Optimizer * o, unsigned) { ConfigureRastriginRun(o, run); }, {});
-    EXPECT_EQ(r.RunBestValues[run], alone.BestValue) << run;
-    EXPECT_EQ(r.RunBestPositions[run], alone.BestPosition) << run;
-    EXPECT_LE(r.RunBestValues[run], values[s]) << run;
-    best = std::min(best, alone.BestValue);
-  }
-  EXPECT_EQ(r.BestValue, best);
-  // The runs end in different places: from the second start, run 1 does not
-  // find run 0's position.
-  EXPECT_NE(r.RunBestPositions[0], r.RunBestPositions[1]);
-  // A start no run can beat (a value below the function's minimum) is kept, even when it is not the first.
-  const auto kept =
-    itk::spinereg::RunIndependentCMAES(metric, starts, { values[0], -1.0 }, 2, nullptr, &ConfigureRastriginRun, {});
-  EXPECT_EQ(kept.BestValue, -1.0);
-  EXPECT_EQ(kept.BestPosition, starts[1]);
-  EXPECT_EQ(kept.RunBestValues[1], -1.0);
-  EXPECT_EQ(kept.RunBestPositions[1], starts[1]);
-  // Starts beyond the runs are not used: a better second start does not count for one run.
-  const auto one =
-    itk::spinereg::RunIndependentCMAES(metric, starts, { values[0], -1.0 }, 1, nullptr, &ConfigureRastriginRun, {});
-  EXPECT_GE(one.BestValue, 0.0);
 }
