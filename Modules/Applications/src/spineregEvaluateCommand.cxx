@@ -843,6 +843,11 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "2" },
+    { "no-depth-check",
+      "",
+      "groupwise: skip the depth check before each refining level (the whole spine moved along the beam by +-1 to "
+      "+-4 mm; a move is taken only with a better BCLC2)",
+      false },
     { "no-level-check",
       "",
       "us, groupwise: skip the rigid registration's wrong-level check (its first level again from its result moved "

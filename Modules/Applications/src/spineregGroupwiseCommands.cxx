@@ -267,6 +267,10 @@ RunRegisterUSGroupwise(const Arguments & a)
   auto o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
   o.Rigid.CheckNeighbouringLevels = !a.Has("no-level-check");
   o.Rigid.Optimizer = ParseUltrasoundRigidOptimizer(a);
+  if (a.Has("no-depth-check"))
+  {
+    o.DepthCheckShiftsMM.clear();
+  }
   const std::string out = a.Get("out");
   if (FileIsReadable(out) && !FileIsReadable(out + "/."))
   {
@@ -298,6 +302,7 @@ RunRegisterUSGroupwise(const Arguments & a)
     r.Extra["rigid_seconds"] = result.RigidSeconds;
     r.Extra["groupwise_seconds"] = result.GroupwiseSeconds;
     r.Extra["vertebrae"] = result.Vertebrae->GetNumberOfBlocks();
+    r.Extra["depth_shift_mm"] = result.DepthShiftMM;
     WriteReportJSON(a.Get("report"), r);
   }
   std::ostringstream msg;
@@ -362,6 +367,7 @@ RunEvaluateGroupwise(const Arguments & a)
   const long restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
   const std::vector<unsigned int> runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
   const bool                      levelCheck = !a.Has("no-level-check");
+  const bool                      depthCheck = !a.Has("no-depth-check");
   const long                      patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
   std::string                     caseInfo;
   {
@@ -415,6 +421,7 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<std::vector<double>>              seconds(nrows);
   std::vector<std::vector<double>>              energy(nrows);
   std::vector<std::vector<double>>              lc2(nrows);
+  std::vector<std::vector<double>>              depthShift(nrows);  // the groupwise depth check, per trial (mm)
   std::vector<std::vector<double>>              evaluations(nrows); // metric evaluations (groupwise rows: CMA-ES)
   std::vector<double>                           initialTRE;
   std::vector<int>                              rigidLevelShift; // the rigid step's wrong-level check, per trial
@@ -527,6 +534,10 @@ RunEvaluateGroupwise(const Arguments & a)
       og.EvaluationsPerLevel = budgets;
       og.NumberOfRestarts = static_cast<unsigned>(restarts);
       og.RunsPerLevel = runs;
+      if (!depthCheck)
+      {
+        og.DepthCheckShiftsMM.clear();
+      }
       og.UsePatchLC2 = patch > 0;
       og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
       og.RestPose = restPose;
@@ -542,6 +553,7 @@ RunEvaluateGroupwise(const Arguments & a)
       seconds[1 + s].push_back(rigid.Seconds + r.GroupwiseSeconds);
       energy[1 + s].push_back(r.EnergyFinal);
       lc2[1 + s].push_back(r.LC2Final);
+      depthShift[1 + s].push_back(r.DepthShiftMM);
       evaluations[1 + s].push_back(static_cast<double>(r.Evaluations));
     }
     progress->Report(double(t + 1) / trials);
@@ -596,6 +608,7 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_evaluations"] = budgets;
   j["gw_restarts"] = restarts;
   j["gw_runs"] = runs;
+  j["gw_depth_check"] = depthCheck;
   j["patch_radius"] = patch;
   j["initial_tre_mean"] = Mean(initialTRE);
   j["protocol"] = protocol;
@@ -662,6 +675,7 @@ RunEvaluateGroupwise(const Arguments & a)
       jr["energy_final_mean"] = Mean(energy[row]);
       jr["trial_energy_final"] = energy[row];
       jr["trial_lc2_final"] = lc2[row];
+      jr["trial_depth_shift_mm"] = depthShift[row];
     }
     else
     {
@@ -676,6 +690,22 @@ RunEvaluateGroupwise(const Arguments & a)
   for (size_t s = 0; s < sigmas.size(); ++s)
   {
     md << (s ? "," : "") << " sigma " << FormatNumber(sigmas[s], 2) << ": " << FormatNumber(Mean(energy[1 + s]), 4);
+  }
+  md << ".\n";
+  md << "Groupwise depth check: ";
+  if (depthCheck)
+  {
+    for (size_t s = 0; s < sigmas.size(); ++s)
+    {
+      const auto & d = depthShift[1 + s];
+      md << (s ? ", " : "") << "sigma " << FormatNumber(sigmas[s], 2) << ": the spine moved on "
+         << std::count_if(d.begin(), d.end(), [](double shift) { return shift != 0.0; }) << " of " << trials
+         << " starts";
+    }
+  }
+  else
+  {
+    md << "off";
   }
   md << ".\n";
   md << "Rigid step's wrong-level check: "

@@ -346,6 +346,11 @@ AddRegisterCommands(CommandList & commands)
         "skip the rigid step's wrong-level check (with --labels: its first level again from the result moved one "
         "vertebra up and down; another level is taken only with a better LC2)",
         false },
+      { "no-depth-check",
+        "",
+        "groupwise: skip the depth check before each refining level (the whole spine moved along the beam by +-1 "
+        "to +-4 mm; a move is taken only with a better BCLC2)",
+        false },
       { "init", "T0", "initial ultrasound-to-CT transform", false, false, "identity" },
       { "out", "OUT", "output transform (rigid) or directory (groupwise)", true },
       { "report", "R.json", "write a JSON report", false },

@@ -95,6 +95,19 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * case, sigma 1, 40 starts (seed 301), {2, 1} 37/40, 1.61 (0.30) mm, 12.8 s
    * median per registration; {2} 40/40, 1.51 (0.26) mm, 17.0 s. */
   std::vector<unsigned int> RunsPerLevel{ 2 };
+  /** Depth check before every level after the first: the previous level's
+   * best pose with the whole spine (every block) moved along the beam by +d
+   * and -d, for each d of this list (mm), is evaluated on the new level's
+   * grid; the best of these poses starts the level when it beats the
+   * unmoved pose (UltrasoundGroupwiseRegistrationResult::DepthShiftMM says
+   * which). Empty: off. The check costs two evaluations per value. It
+   * catches a false optimum of the coarse grid with the whole spine about
+   * 3 mm too deep: two of the three failures of the curved case (sigma 1,
+   * 100 starts) without it had every vertebra 2.6-3.3 mm off along the beam
+   * (seed 1 start 22, seed 101 start 10). With it: 99/100 (97/100 without);
+   * the spine moved on 10 of the 100 starts (those two by -2.5 and -2 mm,
+   * the others by -2 to +1 mm), all of them successes. */
+  std::vector<double> DepthCheckShiftsMM{ 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0 };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */
@@ -184,6 +197,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
   std::vector<std::pair<SizeValueType, double>> History;
   /** Index into History of each groupwise level's first entry. */
   std::vector<size_t> HistoryLevelStarts;
+  /** The depth checks' total move of the spine along the beam (mm, positive:
+   * deeper, away from the probe; 0: every check kept the unmoved pose). */
+  double DepthShiftMM{ 0.0 };
 };
 
 /* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */

@@ -110,6 +110,13 @@ public:
    * \param factor the step factor */
   void
   UpdateParameters(const OptimizerParameters<double> & update, double factor = 1.0);
+  /** The parameters that move the whole spine by `displacement` in the fixed
+   * (ultrasound) space, from the current parameters: every block's transform
+   * T_b becomes x -> T_b(x - displacement), its translation less
+   * R_b displacement, its rotation unchanged (the parameters are not set).
+   * \param displacement world-space vector (mm) */
+  ParametersType
+  GetParametersMovedInFixedSpace(const Vector<double, 3> & displacement) const;
 
   /** An independent copy (own transforms). */
   Pointer

@@ -128,6 +128,16 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   const UltrasoundProbeGeometry probe =
     options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
   probe.Validate();
+  // The depth check's direction: the linear probe's beam, the curvilinear probe's central beam.
+  auto beam = probe.Type == UltrasoundProbeGeometry::ProbeType::Linear ? probe.BeamDirection : probe.Axis;
+  beam.Normalize();
+  for (const double d : options.DepthCheckShiftsMM)
+  {
+    if (!(d > 0.0) || !std::isfinite(d))
+    {
+      itkGenericExceptionMacro(<< "groupwise registration: depth-check shifts must be finite and positive; got " << d);
+    }
+  }
 
   UltrasoundMaskImageType::ConstPointer mask = options.Mask;
   if (!mask && options.FieldOfViewFromNonZero)
@@ -243,9 +253,43 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       result.EnergyInitial = metric->GetLastEnergy();
       param->SetParameters(current);
     }
+    auto   levelStart = param->GetParameters();
+    double levelStartValue = metric->GetValue();
+    if (level > 0 && !options.DepthCheckShiftsMM.empty())
+    {
+      // Depth check: the whole spine moved along the beam, from the unmoved pose, on this level's grid.
+      const auto unmoved = levelStart;
+      double     shift = 0.0;
+      for (const double d : options.DepthCheckShiftsMM)
+      {
+        for (const double s : { d, -d })
+        {
+          param->SetParameters(unmoved);
+          auto moved = param->GetParametersMovedInFixedSpace(s * beam);
+          bool inside = true;
+          for (unsigned i = 0; i < np; ++i)
+          {
+            inside = inside && moved[i] >= lower[i] && moved[i] <= upper[i];
+          }
+          if (!inside)
+          {
+            continue;
+          }
+          metric->SetParameters(moved);
+          ++result.Evaluations;
+          const double value = metric->GetValue();
+          if (value < levelStartValue)
+          {
+            levelStart = moved;
+            levelStartValue = value;
+            shift = s;
+          }
+        }
+      }
+      metric->SetParameters(levelStart);
+      result.DepthShiftMM += shift;
+    }
     // History: the level's start value on its own grid, then one entry per generation.
-    const auto   levelStart = param->GetParameters();
-    const double levelStartValue = metric->GetValue();
     result.HistoryLevelStarts.push_back(result.History.size());
     result.History.emplace_back(result.Evaluations, levelStartValue);
 

@@ -152,6 +152,22 @@ VertebraRigidParameterization::SetParameters(const ParametersType & p)
   this->Modified();
 }
 
+VertebraRigidParameterization::ParametersType
+VertebraRigidParameterization::GetParametersMovedInFixedSpace(const Vector<double, 3> & displacement) const
+{
+  ParametersType p = GetParameters();
+  for (unsigned b = 0; b < m_Transforms.size(); ++b)
+  {
+    // T_b(x - d) = R_b (x - d - c) + c + t = T_b(x) - R_b d.
+    const auto moved = m_Transforms[b]->GetMatrix() * displacement;
+    for (unsigned k = 0; k < 3; ++k)
+    {
+      p[BlockSize * b + 3 + k] -= moved[k];
+    }
+  }
+  return p;
+}
+
 void
 VertebraRigidParameterization::UpdateParameters(const OptimizerParameters<double> & update, double factor)
 {

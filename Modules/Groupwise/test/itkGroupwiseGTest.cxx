@@ -277,6 +277,28 @@ TEST(VertebraRigidParameterization, BlocksFollowThePoseAndRoundTripThroughFiles)
   auto nan = p->GetParameters();
   nan[3] = std::nan("");
   EXPECT_THROW(p->SetParameters(nan), itk::ExceptionObject);
+  // The whole spine moved in the fixed space: every block's T_b'(x + d) = T_b(x), rotations unchanged, the
+  // parameters themselves not set.
+  {
+    const auto before = p->DeepCopy();
+    const auto v = VectorType(std::array<double, 3>{ { 0.4, -2.5, 1.25 } }.data());
+    const auto moved = p->GetParametersMovedInFixedSpace(v);
+    EXPECT_EQ(p->GetParameters(), before->GetParameters());
+    auto m = p->DeepCopy();
+    m->SetParameters(moved);
+    for (unsigned b = 0; b < 2; ++b)
+    {
+      for (unsigned i = 0; i < 3; ++i)
+      {
+        EXPECT_EQ(moved[6 * b + i], before->GetParameters()[6 * b + i]);
+      }
+      for (const auto & x : { Pt(0, 0, 0), Pt(10, 50, -20) })
+      {
+        EXPECT_LT((m->GetTransform(b)->TransformPoint(x + v) - before->GetTransform(b)->TransformPoint(x)).GetNorm(),
+                  1e-9);
+      }
+    }
+  }
 
   // Files: DIR/vertebra_<label>.tfm.
   const std::string dir = std::string(::testing::TempDir()) + "/spinereg_gw_tfm_" + std::to_string(::getpid());
@@ -1207,6 +1229,63 @@ TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
   EXPECT_THROW(itk::spinereg::ReplaceOutsideAirWithCouplingGel(ct, std::nan(""), 0.0), itk::ExceptionObject);
 }
 
+TEST(GroupwiseRegistration, DepthCheckMovesTheWholeSpineAlongTheBeam)
+{
+  // The ultrasound simulated from the CT itself (the truth: identity blocks); the start has the whole spine
+  // 2.5 mm too deep along the beam (0, 0, 1): T(x) = x - 2.5 beam. The CMA-ES steps are far too small to move it
+  // by millimetres, so only the depth check before the second level can.
+  auto scene = MakeScene();
+  Smooth(scene.CT);
+  auto                                                  us = MakeUltrasound(scene.CT, 9);
+  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
+  o.RigidInitialization = false;
+  o.SoftTissueBackground = false;
+  o.Sigma = 0.0;
+  o.ShrinkFactors = { 1, 1 };
+  o.EvaluationsPerLevel = { 24 };
+  o.RunsPerLevel = { 1 };
+  o.InitialSigmaMM = 0.001;
+  o.InitialSigmaDegrees = 0.001;
+  o.MinimumOverlapFraction = 0.05;
+  o.MaximumNumberOfThreads = 2;
+  auto                                 init = RigidTransformType::New();
+  RigidTransformType::OutputVectorType t;
+  t[0] = 0.0;
+  t[1] = 0.0;
+  t[2] = -2.5;
+  init->SetTranslation(t);
+  auto run = [&]() {
+    return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, o);
+  };
+  const auto checked = run();
+  const auto before = o.DepthCheckShiftsMM;
+  o.DepthCheckShiftsMM.clear();
+  const auto unchecked = run();
+  EXPECT_DOUBLE_EQ(checked.DepthShiftMM, -2.5);
+  EXPECT_DOUBLE_EQ(unchecked.DepthShiftMM, 0.0);
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    EXPECT_NEAR(checked.Vertebrae->GetTransform(b)->GetTranslation()[2], 0.0, 0.05) << b;
+    EXPECT_NEAR(unchecked.Vertebrae->GetTransform(b)->GetTranslation()[2], -2.5, 0.05) << b;
+  }
+  EXPECT_LT(checked.MetricFinal, unchecked.MetricFinal - 0.05);
+  // The check's evaluations (two per shift) count, before the second level's start entry.
+  ASSERT_EQ(checked.HistoryLevelStarts.size(), 2u);
+  ASSERT_EQ(unchecked.HistoryLevelStarts.size(), 2u);
+  const auto gap = [](const itk::spinereg::UltrasoundGroupwiseRegistrationResult & r) {
+    const size_t k = r.HistoryLevelStarts[1];
+    return r.History[k].first - r.History[k - 1].first;
+  };
+  EXPECT_EQ(gap(checked), 2u * before.size());
+  EXPECT_EQ(gap(unchecked), 0u);
+  // Shifts must be finite and positive.
+  for (const double bad : { 0.0, -1.0, std::nan("") })
+  {
+    o.DepthCheckShiftsMM = { 1.0, bad };
+    EXPECT_THROW(run(), itk::ExceptionObject) << bad;
+  }
+}
+
 TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
 {
   auto scene = MakeScene();
@@ -1230,7 +1309,8 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   o.InitialSigmaDegrees = 0.7;
   o.MinimumOverlapFraction = 0.05;
   o.Seed = 3;
-  o.RunsPerLevel = { 1 }; // two runs per level: below
+  o.RunsPerLevel = { 1 };       // two runs per level: below
+  o.DepthCheckShiftsMM.clear(); // tested below (DepthCheckMovesTheWholeSpineAlongTheBeam)
   auto run = [&](unsigned threads) {
     o.MaximumNumberOfThreads = threads;
     return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
