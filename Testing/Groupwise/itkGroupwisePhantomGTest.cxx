@@ -88,7 +88,7 @@ MakePhantomCase(bool full, double perturb)
   c.CT = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
   c.Labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
   c.US = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-  c.Truth = ReadCaseTruth(dir + "/truth.json");
+  c.Truth = ReadCaseTruthDirectory(dir);
   std::ifstream  in(dir + "/us.json");
   nlohmann::json j;
   in >> j;

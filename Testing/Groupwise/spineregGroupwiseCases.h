@@ -41,7 +41,7 @@ WriteCurvatureChangeCase(const std::string & dir, const itk::spinereg::PhantomCa
 {
   using namespace itk::spinereg;
   WritePhantomCase(dir, o);
-  CaseTruth truth = ReadCaseTruth(dir + "/truth.json");
+  CaseTruth truth = ReadCaseTruthDirectory(dir);
   auto      gen = itk::SpinePhantomGenerator::New();
   gen->SetPreset(o.Preset == "small" ? itk::SpinePhantomGenerator::SizePreset::Small
                                      : itk::SpinePhantomGenerator::SizePreset::Full);

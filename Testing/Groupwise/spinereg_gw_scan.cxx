@@ -112,7 +112,7 @@ main(int argc, char * argv[])
     }
     auto                   labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
     auto                   us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    const auto             truth = ReadCaseTruth(dir + "/truth.json");
+    const auto             truth = ReadCaseTruthDirectory(dir);
     itk::Vector<double, 3> beam;
     std::ifstream          in(dir + "/us.json");
     nlohmann::json         j;

@@ -260,7 +260,7 @@ main(int argc, char * argv[])
     auto           ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
     auto           labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
     auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    auto           truth = ReadCaseTruth(dir + "/truth.json");
+    auto           truth = ReadCaseTruthDirectory(dir);
     nlohmann::json j;
     std::ifstream(dir + "/us.json") >> j;
     itk::Vector<double, 3> beam;

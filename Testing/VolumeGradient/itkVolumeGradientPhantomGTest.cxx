@@ -52,7 +52,7 @@ struct PhantomCase
       xrays.emplace_back(ReadImage<ProjectionImageType>(dir + "/xray_" + n + ".mha", "X-ray").GetPointer());
       views.push_back(itk::XRayViewGeometry::ReadJSON(dir + "/view_" + n + ".json"));
     }
-    truth = ReadCaseTruth(dir + "/truth.json");
+    truth = ReadCaseTruthDirectory(dir);
     std::system(("rm -rf '" + dir + "'").c_str());
   }
 };

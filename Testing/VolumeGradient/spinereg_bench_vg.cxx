@@ -95,7 +95,7 @@ LoadCase(const std::string & dir)
     c.xrays.emplace_back(ReadImage<ProjectionImageType>(dir + "/xray_" + n + ".mha", "X-ray").GetPointer());
     c.views.push_back(itk::XRayViewGeometry::ReadJSON(dir + "/view_" + n + ".json"));
   }
-  c.truth = ReadCaseTruth(dir + "/truth.json");
+  c.truth = ReadCaseTruthDirectory(dir);
   return c;
 }
 

@@ -109,7 +109,7 @@ main(int argc, char * argv[])
     {
       auto ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
       auto labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
-      auto truth = ReadCaseTruth(dir + "/truth.json").Global;
+      auto truth = ReadCaseTruthDirectory(dir).Global;
       std::vector<ProjectionImageType::ConstPointer> xrays, drrs;
       std::vector<itk::XRayViewGeometry>             views;
       DRROptions                                     dro;

@@ -12,6 +12,7 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 namespace itk
 {
@@ -41,6 +42,10 @@ struct CaseTruth
   std::map<int, RigidTransformType::Pointer> Vertebrae;
   /** Free-form JSON object (as text) stored under "info"; "{}" if none. */
   std::string InfoJSON{ "{}" };
+  /** The vertebrae an image of the case covers and that are scored (labels);
+   * empty = every labelled vertebra. ReadCaseTruthDirectory fills it from a
+   * truth.json's "us_levels" when there is one. */
+  std::vector<int> ScoredLabels;
 };
 
 SpineRegCore_EXPORT void
@@ -49,6 +54,15 @@ WriteCaseTruth(const std::string & fileName, const CaseTruth & truth);
 /** Throws an ExceptionObject naming the file and key on any problem. */
 SpineRegCore_EXPORT CaseTruth
 ReadCaseTruth(const std::string & fileName);
+
+/** The truth of a case directory in the contract layout, whoever made it:
+ * DIR/truth.json when it is ours (format spinereg-truth-1, ReadCaseTruth);
+ * otherwise the portable ITK transform files DIR/truth_rigid.tfm (Global)
+ * and DIR/truth_vertebra_<label>.tfm (Vertebrae[label]), with ScoredLabels
+ * from a truth.json's "us_levels" array when present. Throws an
+ * ExceptionObject naming the directory when neither form is there. */
+SpineRegCore_EXPORT CaseTruth
+ReadCaseTruthDirectory(const std::string & directory);
 
 } // namespace spinereg
 } // namespace itk

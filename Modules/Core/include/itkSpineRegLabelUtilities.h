@@ -54,6 +54,22 @@ SpineRegCore_EXPORT std::string
 SpineRegCore_EXPORT int
 VertebraLabelFromName(const std::string & name);
 
+/** Whether a label map numbers lumbar vertebrae 1..5 (L1..L5, superior
+ * first; the convention of lumbar-only data sets and of the independent
+ * development cases) rather than VerSe's: every label present is in [1, 5]. */
+SpineRegCore_EXPORT bool
+IsLumbarOneToFive(const std::vector<LabelInfo> & present);
+
+/** VertebraName for the labels of one map: L1..L5 for a lumbar 1..5 map
+ * (IsLumbarOneToFive), VerSe names otherwise. */
+SpineRegCore_EXPORT std::string
+VertebraName(int label, const std::vector<LabelInfo> & present);
+
+/** VertebraLabelFromName for the labels of one map: "L3" is 3 in a lumbar
+ * 1..5 map, 22 (VerSe) otherwise; -1 for a name that is no vertebra. */
+SpineRegCore_EXPORT int
+VertebraLabelFromName(const std::string & name, const std::vector<LabelInfo> & present);
+
 } // namespace spinereg
 } // namespace itk
 

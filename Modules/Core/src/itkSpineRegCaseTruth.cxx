@@ -7,10 +7,13 @@
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRigidPose.h"
 
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <fstream>
+#include <regex>
 #include <sstream>
 
 namespace itk
@@ -144,6 +147,68 @@ ReadCaseTruth(const std::string & fileName)
     }
   }
   truth.InfoJSON = j.contains("info") ? j.at("info").dump() : "{}";
+  return truth;
+}
+
+CaseTruth
+ReadCaseTruthDirectory(const std::string & directory)
+{
+  namespace fs = std::filesystem;
+  const fs::path dir(directory);
+  const fs::path jsonFile = dir / "truth.json";
+  json           j;
+  bool           haveJSON = false;
+  if (fs::is_regular_file(jsonFile))
+  {
+    std::ifstream in(jsonFile);
+    try
+    {
+      in >> j;
+      haveJSON = j.is_object();
+    }
+    catch (const std::exception & e)
+    {
+      itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\" is not valid JSON: " << e.what());
+    }
+  }
+  if (haveJSON && j.contains("global"))
+  {
+    return ReadCaseTruth(jsonFile.string());
+  }
+  const fs::path rigid = dir / "truth_rigid.tfm";
+  if (!fs::is_regular_file(rigid))
+  {
+    itkGenericExceptionMacro(<< "case directory \"" << directory
+                             << "\" has no truth: neither a spinereg truth.json nor truth_rigid.tfm");
+  }
+  CaseTruth truth;
+  truth.Global = ReadRigidTransform(rigid.string());
+  const std::regex vertebraFile("truth_vertebra_([0-9]+)\\.tfm");
+  for (const auto & entry : fs::directory_iterator(dir))
+  {
+    std::smatch      m;
+    const std::string name = entry.path().filename().string();
+    if (entry.is_regular_file() && std::regex_match(name, m, vertebraFile))
+    {
+      truth.Vertebrae[std::stoi(m[1].str())] = ReadRigidTransform(entry.path().string());
+    }
+  }
+  if (haveJSON && j.contains("us_levels"))
+  {
+    const auto & levels = j.at("us_levels");
+    if (!levels.is_array())
+    {
+      itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\": \"us_levels\" must be an array of labels");
+    }
+    for (const auto & v : levels)
+    {
+      if (!v.is_number_integer())
+      {
+        itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\": \"us_levels\" must be an array of labels");
+      }
+      truth.ScoredLabels.push_back(v.get<int>());
+    }
+  }
   return truth;
 }
 

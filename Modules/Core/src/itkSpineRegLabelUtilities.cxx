@@ -217,5 +217,43 @@ VertebraLabelFromName(const std::string & name)
   }
 }
 
+bool
+IsLumbarOneToFive(const std::vector<LabelInfo> & present)
+{
+  if (present.empty())
+  {
+    return false;
+  }
+  for (const auto & info : present)
+  {
+    if (info.Label < 1 || info.Label > 5)
+    {
+      return false;
+    }
+  }
+  return true;
+}
+
+std::string
+VertebraName(int label, const std::vector<LabelInfo> & present)
+{
+  if (IsLumbarOneToFive(present) && label >= 1 && label <= 5)
+  {
+    return "L" + std::to_string(label);
+  }
+  return VertebraName(label);
+}
+
+int
+VertebraLabelFromName(const std::string & name, const std::vector<LabelInfo> & present)
+{
+  const int verse = VertebraLabelFromName(name);
+  if (IsLumbarOneToFive(present) && verse >= 20 && verse <= 24)
+  {
+    return verse - 19;
+  }
+  return verse;
+}
+
 } // namespace spinereg
 } // namespace itk
