@@ -23,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -40,6 +41,7 @@ main(int argc, char * argv[])
   int         steps = 10;
   double      smoothMM = 0.0;
   bool        fitBone = false;
+  int         patchRadius = 0; // > 0: intensity-gradient patch LC2 with this radius
   for (int i = 1; i < argc; ++i)
   {
     const std::string a = argv[i];
@@ -67,12 +69,14 @@ main(int argc, char * argv[])
       smoothMM = std::stod(next());
     else if (a == "--fit-bone")
       fitBone = true;
+    else if (a == "--patches")
+      patchRadius = std::stoi(next());
     else if (a == "--at")
       at = next();
     else
     {
       std::cerr << "usage: spinereg_us_scan --data DIR [--shrink S] [--no-mask] [--range-mm X] [--range-deg Y] "
-                   "[--steps N] [--smooth SIGMA_MM] [--at T.tfm]"
+                   "[--steps N] [--smooth SIGMA_MM] [--fit-bone] [--patches R] [--at T.tfm]"
                 << std::endl;
       return 2;
     }
@@ -87,7 +91,7 @@ main(int argc, char * argv[])
     auto           ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
     auto           labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
     auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    auto           truth = ReadCaseTruth(dir + "/truth.json");
+    auto           truth = ReadCaseTruthDirectory(dir);
     nlohmann::json j;
     std::ifstream(dir + "/us.json") >> j;
     itk::Vector<double, 3> beam;
@@ -135,6 +139,11 @@ main(int argc, char * argv[])
     metric->SetEvaluationShrinkFactor(shrink);
     metric->SetMinimumOverlapFraction(0.5);
     metric->SetFitBoneInterfaceValue(fitBone);
+    if (patchRadius > 0)
+    {
+      metric->SetUseIntensityGradientPatchLC2(true);
+      metric->SetPatchRadius(static_cast<unsigned>(patchRadius));
+    }
     UltrasoundMaskImageType::Pointer mask;
     if (useMask)
     {
@@ -165,6 +174,17 @@ main(int argc, char * argv[])
       std::cout << "-LC2 at " << at << ": " << metric->GetValue() << " (TRE over all corners "
                 << ComputeTargetRegistrationError(end, truth.Global, corners) << " mm)" << std::endl;
       transform->SetParameters(p0);
+    }
+    {
+      const auto   t0 = std::chrono::steady_clock::now();
+      const int    repeats = 20;
+      for (int r = 0; r < repeats; ++r)
+      {
+        metric->GetValue();
+      }
+      std::cout << "time per evaluation: "
+                << 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats
+                << " ms" << std::endl;
     }
     const char * names[6] = { "rx (deg)", "ry (deg)", "rz (deg)", "tx (mm)", "ty (mm)", "tz (mm)" };
     for (unsigned k = 0; k < 6; ++k)

@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -111,7 +112,7 @@ LoadEvaluationCase(const std::string & dir)
   c.CT = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
   c.Labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "label map");
   CheckLabelMapMatches(c.CT, c.Labels);
-  c.Truth = ReadCaseTruth(dir + "/truth.json");
+  c.Truth = ReadCaseTruthDirectory(dir);
   c.Info = ComputeLabelInfo(c.Labels);
   if (c.Info.empty())
   {
@@ -234,7 +235,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
   }
   if (a.Has("level"))
   {
-    level = VertebraLabelFromName(a.Get("level"));
+    level = VertebraLabelFromName(a.Get("level"), c.Info);
     if (level < 0)
     {
       throw UsageError("--level must be a vertebra name such as L3");
@@ -285,7 +286,9 @@ runEvaluate(const Arguments & a, const std::string & mode)
     us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
     beam = ReadCaseBeamDirection(dir);
     successMM = 3.0;
-    protocol = "rigid ultrasound (LC2), success = every vertebra's TRE < 3 mm";
+    protocol = "rigid ultrasound (LC2), success = every scored vertebra's TRE < 3 mm";
+    // A case that says which vertebrae its ultrasound covers scores those.
+    levels = c.Truth.ScoredLabels;
   }
   else if (mode == "gaussian")
   {
@@ -295,7 +298,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
     levels = { level };
     successMM = 2.0;
-    protocol = "Gaussian reconstruction + 3D/3D, vertebra " + VertebraName(level) +
+    protocol = "Gaussian reconstruction + 3D/3D, vertebra " + VertebraName(level, c.Info) +
                ", success = mTRE over the vertebra's voxels < 2 mm";
   }
   else
@@ -389,6 +392,16 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
   }
 
+  const std::string transformDir = a.Get("write-transforms", "");
+  if (!transformDir.empty())
+  {
+    std::error_code ec;
+    std::filesystem::create_directories(transformDir, ec);
+    if (ec || !std::filesystem::is_directory(transformDir))
+    {
+      throw UsageError("--write-transforms: cannot create the directory \"" + transformDir + "\"");
+    }
+  }
   std::mt19937             rng(static_cast<unsigned>(seed));
   std::vector<Trial>       results;
   ProgressPrinter::Pointer progress = ProgressPrinter::New();
@@ -426,6 +439,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
       o.MaximumNumberOfThreads = threads;
       o.Seed = static_cast<unsigned>(seed + t + 1);
       o.CheckNeighbouringLevels = !a.Has("no-level-check");
+      ParseUltrasoundRigidMeasures(a, o);
       const auto r = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, o);
       estimate = r.Transform;
       trial.Evaluations = static_cast<double>(r.Evaluations);
@@ -457,6 +471,11 @@ runEvaluate(const Arguments & a, const std::string & mode)
       // The route's own time (reconstruction + registration), not the scoring
       // above (voxel TRE, SSIM and PSNR of the reconstruction against the truth).
       trial.Seconds = gaussianSeconds;
+    }
+    if (!transformDir.empty())
+    {
+      WriteTransformAtomic(start, transformDir + "/start_" + std::to_string(t) + ".tfm");
+      WriteTransformAtomic(estimate, transformDir + "/result_" + std::to_string(t) + ".tfm");
     }
     trial.TRE = VertebraTREs(c, estimate, levels);
     trial.Success = true;
@@ -533,10 +552,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
         ok.push_back(r.TRE[k]);
       }
     }
-    md << "| " << VertebraName(shown[k]) << " | " << FormatNumber(Mean(all), 2) << " | "
+    md << "| " << VertebraName(shown[k], c.Info) << " | " << FormatNumber(Mean(all), 2) << " | "
        << FormatNumber(StandardDeviation(all), 2) << " | "
        << (ok.empty() ? std::string("-") : FormatNumber(Mean(ok), 2)) << " |\n";
-    j["vertebrae"][VertebraName(shown[k])] = { { "tre_mean", Mean(all) }, { "tre_std", StandardDeviation(all) } };
+    j["vertebrae"][VertebraName(shown[k], c.Info)] = { { "tre_mean", Mean(all) }, { "tre_std", StandardDeviation(all) } };
   }
   // Capture range: success by initial TRE.
   md << "\n| initial TRE (mm) | trials | success |\n|---|---|---|\n";
@@ -859,6 +878,13 @@ AddEvaluateCommand(CommandList & commands)
       false,
       false,
       "0" },
+    UltrasoundRigidMeasureOptionSpecs()[0],
+    UltrasoundRigidMeasureOptionSpecs()[1],
+    { "write-transforms",
+      "DIR",
+      "xray, us, gaussian: write each trial's start and result as DIR/start_<trial>.tfm and "
+      "DIR/result_<trial>.tfm (world -> CT; trials count from 0), to rerun or inspect one start",
+      false },
     { "out", "TABLE.md", "write the table as Markdown", false },
     { "json", "TABLE.json", "write the results as JSON", false },
   };

@@ -17,6 +17,18 @@ namespace spinereg
 itk::spinereg::UltrasoundRigidRegistrationOptions::OptimizerType
 ParseUltrasoundRigidOptimizer(const Arguments & a);
 
+/** register-us / evaluate us --measure LIST and --patch-mm LIST: the rigid
+ * levels' similarity (simulation, simulation-patches, patches, beam-patches;
+ * UltrasoundRigidRegistrationOptions::MeasureType) and patch half-widths (mm),
+ * the last value repeating; absent options keep the library's defaults.
+ * Throws UsageError naming the option on a bad value. */
+void
+ParseUltrasoundRigidMeasures(const Arguments & a, itk::spinereg::UltrasoundRigidRegistrationOptions & options);
+
+/** The --measure / --patch-mm entries of a command's option table. */
+std::vector<OptionSpec>
+UltrasoundRigidMeasureOptionSpecs();
+
 /** `spinereg register-us --mode groupwise [--sigma S]`: rigid LC2
  * initialisation, then per-vertebra BCLC2 registration (CMA-ES); writes
  * OUT/rigid.tfm and OUT/vertebra_<label>.tfm (and --report). */

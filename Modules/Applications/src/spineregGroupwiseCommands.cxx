@@ -187,7 +187,7 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
   auto              find = [&](const std::string & name) {
     for (size_t v = 0; v < c.Info.size(); ++v)
     {
-      if (VertebraName(c.Info[v].Label) == name)
+      if (VertebraName(c.Info[v].Label, c.Info) == name)
       {
         return static_cast<long>(v);
       }
@@ -221,6 +221,61 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
 }
 
 } // namespace
+
+void
+ParseUltrasoundRigidMeasures(const Arguments & a, UltrasoundRigidRegistrationOptions & options)
+{
+  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+  if (a.Has("measure"))
+  {
+    options.MeasurePerLevel.clear();
+    std::stringstream in(a.Get("measure"));
+    std::string       word;
+    while (std::getline(in, word, ','))
+    {
+      if (word == "simulation")
+        options.MeasurePerLevel.push_back(Measure::Simulation);
+      else if (word == "simulation-patches")
+        options.MeasurePerLevel.push_back(Measure::SimulationPatches);
+      else if (word == "patches")
+        options.MeasurePerLevel.push_back(Measure::IntensityGradientPatches);
+      else if (word == "beam-patches")
+        options.MeasurePerLevel.push_back(Measure::IntensityGradientBeamPatches);
+      else
+        throw UsageError("--measure takes simulation, simulation-patches, patches or beam-patches per level; got \"" +
+                         word + "\"");
+    }
+    if (options.MeasurePerLevel.empty())
+    {
+      throw UsageError("--measure needs at least one measure");
+    }
+  }
+  if (a.Has("patch-mm"))
+  {
+    options.PatchHalfWidthMM = numberList(a, "patch-mm", "", 0.5, 100.0);
+  }
+}
+
+std::vector<OptionSpec>
+UltrasoundRigidMeasureOptionSpecs()
+{
+  return {
+    { "measure",
+      "LIST",
+      "rigid: the similarity of each level, coarse to fine (the last repeats): patches (LC2 of the CT's intensity and "
+      "gradient magnitude, patch by patch), beam-patches (also the gradient along the beam), simulation (Gill 2009: "
+      "global LC2 of the simulated ultrasound) or simulation-patches",
+      false,
+      false,
+      "beam-patches" },
+    { "patch-mm",
+      "LIST",
+      "rigid: patch half-width (mm) of each level (the last repeats), each in [0.5, 100]",
+      false,
+      false,
+      "8,5" },
+  };
+}
 
 UltrasoundRigidRegistrationOptions::OptimizerType
 ParseUltrasoundRigidOptimizer(const Arguments & a)
@@ -577,7 +632,7 @@ RunEvaluateGroupwise(const Arguments & a)
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
-     << ", vertebrae " << VertebraName(c.Info.front().Label) << "-" << VertebraName(c.Info.back().Label) << ".\n\n";
+     << ", vertebrae " << VertebraName(c.Info.front().Label, c.Info) << "-" << VertebraName(c.Info.back().Label, c.Info) << ".\n\n";
   if (!truthEnergyCT.empty())
   {
     md << "E at the true per-vertebra poses, mean (std): rest pose ct " << FormatNumber(Mean(truthEnergyCT), 4) << " ("
@@ -589,7 +644,7 @@ RunEvaluateGroupwise(const Arguments & a)
      << FormatNumber(StandardDeviation(initialTRE), 2) << ") mm.\n\n| method |";
   for (const auto & info : c.Info)
   {
-    md << " " << VertebraName(info.Label) << " TRE mm (std), successful |";
+    md << " " << VertebraName(info.Label, c.Info) << " TRE mm (std), successful |";
   }
   md << " overall TRE mm (std), all | success | time s (std) |\n|---|";
   for (size_t v = 0; v < nv; ++v)
@@ -622,7 +677,7 @@ RunEvaluateGroupwise(const Arguments & a)
   {
     j["rest_shape"] = restNatural ? "natural" : "perturbed";
   }
-  j["levels"] = VertebraName(c.Info.front().Label) + "-" + VertebraName(c.Info.back().Label);
+  j["levels"] = VertebraName(c.Info.front().Label, c.Info) + "-" + VertebraName(c.Info.back().Label, c.Info);
   if (!truthEnergyCT.empty())
   {
     j["truth_energy_ct"] = truthEnergyCT;
@@ -660,7 +715,7 @@ RunEvaluateGroupwise(const Arguments & a)
                ? std::string("-")
                : FormatNumber(Mean(okPer[v]), 2) + " (" + FormatNumber(StandardDeviation(okPer[v]), 2) + ")")
          << " |";
-      jr["vertebrae"][VertebraName(c.Info[v].Label)] = { { "tre_mean_successful", Mean(okPer[v]) },
+      jr["vertebrae"][VertebraName(c.Info[v].Label, c.Info)] = { { "tre_mean_successful", Mean(okPer[v]) },
                                                          { "tre_std_successful", StandardDeviation(okPer[v]) } };
     }
     md << " " << FormatNumber(Mean(overall), 2) << " (" << FormatNumber(StandardDeviation(overall), 2) << ") | "

@@ -81,6 +81,9 @@ readCTInputs(const Arguments & a, bool labelsRequired)
       throw UsageError("--level needs --labels");
     }
     in.Level = parseLevel(a.Get("level"));
+    // A name such as L3 in a map that numbers the lumbar vertebrae 1..5.
+    const int inMap = VertebraLabelFromName(a.Get("level"), ComputeLabelInfo(in.Labels));
+    in.Level = inMap > 0 ? inMap : in.Level;
     GetLabelInfo(in.Labels, in.Level); // throws if the label is absent
   }
   if (a.Has("init"))
@@ -213,6 +216,7 @@ runRegisterUS(const Arguments & a)
   options.Seed = static_cast<unsigned>(a.GetInt("seed", 1));
   options.CheckNeighbouringLevels = !a.Has("no-level-check");
   options.Optimizer = ParseUltrasoundRigidOptimizer(a);
+  ParseUltrasoundRigidMeasures(a, options);
   const auto result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
   writeResultTransform(result.Transform, a.Get("out"));
   if (a.Has("report"))
@@ -357,6 +361,10 @@ AddRegisterCommands(CommandList & commands)
       { "seed", "N", "optimiser seed", false, false, "1" },
       kThreads,
     };
+    for (const auto & o : UltrasoundRigidMeasureOptionSpecs())
+    {
+      c.Options.push_back(o);
+    }
     c.Run = runRegisterUS;
     commands.push_back(c);
   }

@@ -9,6 +9,7 @@
 
 #include "SpineRegUltrasoundExport.h"
 #include "itkObjectToObjectMetricBase.h"
+#include "itkPatchLC2.h"
 #include "itkUltrasoundSimulationKernel.h"
 
 #include <memory>
@@ -142,6 +143,19 @@ public:
   itkSetMacro(UsePatchLC2, bool);
   itkGetConstMacro(UsePatchLC2, bool);
   itkBooleanMacro(UsePatchLC2);
+  /** Patch-wise LC2 of the CT's intensity and gradient (Wein 2008 / 2013,
+   * Fuerst 2014; spinereg::IntensityGradientPatchLC2): no simulation; each
+   * patch fits U as alpha HU + beta |grad HU| (+ delta times the gradient
+   * along the beam, see PatchGradientFeatures) + gamma. Takes precedence over
+   * UsePatchLC2. Uses PatchRadius and PatchStride. */
+  itkSetMacro(UseIntensityGradientPatchLC2, bool);
+  itkGetConstMacro(UseIntensityGradientPatchLC2, bool);
+  itkBooleanMacro(UseIntensityGradientPatchLC2);
+  /** What accompanies HU in the intensity-gradient patches (default
+   * Magnitude; the beam is the linear probe's direction, or the fan's axis). */
+  using GradientFeaturesType = spinereg::IntensityGradientPatchLC2::GradientFeatures;
+  itkSetEnumMacro(PatchGradientFeatures, GradientFeaturesType);
+  itkGetEnumMacro(PatchGradientFeatures, GradientFeaturesType);
   /** Patch half-size r: patches of (2r+1)^3 evaluation voxels (3 -> 7^3). */
   itkSetClampMacro(PatchRadius, unsigned int, 1, 32);
   itkGetConstMacro(PatchRadius, unsigned int);
@@ -158,6 +172,15 @@ public:
   itkSetMacro(FitBoneInterfaceValue, bool);
   itkGetConstMacro(FitBoneInterfaceValue, bool);
   itkBooleanMacro(FitBoneInterfaceValue);
+  /** Score the whole field of view (default): voxels of the field of view
+   * that the CT does not cover at the current pose are explained by one
+   * constant (their mean U) instead of being left out, so that LC2 is always
+   * a fit over the same voxels (LC2Moments::SetFieldOfViewTotals). Off: LC2
+   * over the overlapping voxels only (the earlier behaviour), which rewards
+   * poses that move the hardest part of the field of view off the CT. */
+  itkSetMacro(ScoreWholeFieldOfView, bool);
+  itkGetConstMacro(ScoreWholeFieldOfView, bool);
+  itkBooleanMacro(ScoreWholeFieldOfView);
   /** Value returned for poses without enough overlap (LC2 = -NoOverlapValue). */
   itkSetMacro(NoOverlapValue, MeasureType);
   itkGetConstMacro(NoOverlapValue, MeasureType);
@@ -259,10 +282,13 @@ private:
   SimulationParametersType      m_SimulationParameters;
   unsigned int                  m_EvaluationShrinkFactor{ 1 };
   bool                          m_UsePatchLC2{ false };
+  bool                          m_UseIntensityGradientPatchLC2{ false };
+  GradientFeaturesType          m_PatchGradientFeatures{ GradientFeaturesType::Magnitude };
   unsigned int                  m_PatchRadius{ 3 };
   unsigned int                  m_PatchStride{ 0 };
   double                        m_MinimumOverlapFraction{ 0.05 };
   bool                          m_FitBoneInterfaceValue{ false };
+  bool                          m_ScoreWholeFieldOfView{ true };
   MeasureType                   m_NoOverlapValue{ 1.0 };
   double                        m_FiniteDifferenceStep{ 0.01 };
   std::vector<double>           m_ParameterSteps;
@@ -277,7 +303,12 @@ private:
   std::vector<unsigned char>                   m_EvalMask;
   double                                       m_UMax{ 0.0 };
   double                                       m_UMean{ 0.0 };
+  double                                       m_FieldOfViewN{ 0.0 };
+  double                                       m_FieldOfViewSU{ 0.0 };
+  double                                       m_FieldOfViewSUU{ 0.0 };
   mutable spinereg::UltrasoundSimulationKernel m_Kernel;
+  spinereg::IntensityGradientPatchLC2          m_IntensityGradientPatches;
+  mutable MultiThreaderBase::Pointer           m_PatchThreader;
   mutable std::vector<float>                   m_BufR, m_BufP;
   mutable std::vector<unsigned char>           m_BufLabel;
   mutable std::vector<float>                   m_Channels;

@@ -9,6 +9,8 @@
 
 #include "SpineRegUltrasoundExport.h"
 
+#include <algorithm>
+
 namespace itk
 {
 namespace spinereg
@@ -45,6 +47,11 @@ struct SpineRegUltrasound_EXPORT LC2Moments
   double BoneN{ 0 };
   double BoneSU{ 0 };
   double BoneSUU{ 0 };
+  // Field-of-view voxels that the CT does not cover at this pose (see
+  // SetFieldOfViewTotals): f = their mean U, like the occluded set.
+  double OutsideN{ 0 };
+  double OutsideSU{ 0 };
+  double OutsideSUU{ 0 };
 
   /** Adds one fit voxel. */
   void
@@ -83,6 +90,21 @@ struct SpineRegUltrasound_EXPORT LC2Moments
   GetTotalCount() const
   {
     return N + OccN + BoneN;
+  }
+  /** Scores the whole field of view, not only the voxels the CT covers:
+   * given the count and the sums of U and U^2 over every field-of-view voxel
+   * (fixed for a registration), the voxels not accumulated above become the
+   * Outside set. Without it LC2 would be a fit over a pose-dependent subset,
+   * and a pose that moves the field of view partly off the CT would drop the
+   * voxels it explains worst: on a CT cropped around the spine, rigid LC2
+   * walked from the true pose (98 % of the field of view on the CT) to one
+   * with 77 % on it and a higher LC2. */
+  void
+  SetFieldOfViewTotals(double n, double sumU, double sumUU)
+  {
+    OutsideN = std::max(0.0, n - GetTotalCount());
+    OutsideSU = OutsideN > 0.0 ? sumU - (SU + OccSU + BoneSU) : 0.0;
+    OutsideSUU = OutsideN > 0.0 ? std::max(0.0, sumUU - (SUU + OccSUU + BoneSUU)) : 0.0;
   }
 };
 

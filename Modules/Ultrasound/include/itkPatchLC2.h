@@ -52,6 +52,103 @@ ComputePatchLC2(const float *         u,
                 MultiThreaderBase *   threader,
                 std::vector<float> &  channels);
 
+/** \brief Patch-wise LC2 of the CT's intensity and gradient magnitude (Wein
+ * et al. 2008 and 2013, Fuerst et al. 2014), without an ultrasound simulation.
+ *
+ * In every patch of (2 radius + 1)^3 evaluation voxels, the ultrasound U is
+ * fitted by least squares as alpha HU + beta |grad HU| + gamma over the
+ * patch's field-of-view voxels; the patch's LC2 is the fraction of its
+ * variance of U that the fit explains, and the measure is the mean patch LC2
+ * weighted by each patch's standard deviation of U. The fit is local, so a
+ * gain that varies with depth or across the sweep, angle-dependent bone
+ * echoes and partial shadows cost nothing that a patch's own alpha, beta,
+ * gamma absorb; dark patches (shadows, anechoic tissue) weigh little.
+ *
+ * The patches, their voxels and their weights depend on the ultrasound alone:
+ * patch centres lie on a lattice of `stride` voxels, and a patch takes part
+ * if at least half its window lies in the field of view and its U is not
+ * constant. The set is fixed when Prepare() runs, so every pose is scored on
+ * the same voxels (where the CT does not reach, its edge-clamped values
+ * stand in, which explain nothing). Evaluate() builds the window sums with
+ * separable running sums decimated to the lattice (cost linear in the grid,
+ * independent of the patch size) and reduces in a fixed order: the same
+ * value for any number of threads.
+ * \ingroup SpineRegUltrasound */
+class SpineRegUltrasound_EXPORT IntensityGradientPatchLC2
+{
+public:
+  /** Fixes the grid, the patches and their U statistics.
+   * \param size grid size (x fastest, as ITK buffers)
+   * \param gradientMatrix row-major index-to-physical gradient matrix (M^-T)
+   * \param u the ultrasound on the grid
+   * \param mask 1 = field of view (same size)
+   * \param radius patch half-width in voxels (>= 1)
+   * \param stride lattice spacing in voxels (0 = radius)
+   * Throws an ExceptionObject when no patch qualifies. */
+  void
+  Prepare(const long                         size[3],
+          const double                       gradientMatrix[9],
+          const std::vector<float> &         u,
+          const std::vector<unsigned char> & mask,
+          long                               radius,
+          long                               stride);
+
+  /** The measure for the CT sampled on the grid (HU, valid on the field of
+   * view dilated by one voxel). Not thread-safe (scratch buffers).
+   * \param hu the sampled CT
+   * \param threader splits the running sums over lines */
+  double
+  Evaluate(const float * hu, MultiThreaderBase * threader) const;
+
+  /** Number of patches that take part. */
+  size_t
+  GetNumberOfPatches() const
+  {
+    return m_Patches.size();
+  }
+
+private:
+  struct Patch
+  {
+    size_t Cell; // index into the decimated lattice
+    double N, SU, SUU, Weight;
+  };
+public:
+  /** What accompanies HU in each patch's fit. */
+  enum class GradientFeatures
+  {
+    /** |grad HU| (Wein 2008). */
+    Magnitude,
+    /** max(0, d . grad HU): the gradient along the beam d, only where HU
+     * rises along it (surfaces that face the probe). */
+    Beam,
+    /** Both. */
+    MagnitudeAndBeam
+  };
+  /** The features and the beam direction (physical, unit); before Evaluate(). */
+  void
+  SetGradientFeatures(GradientFeatures features, const double beam[3])
+  {
+    m_Features = features;
+    std::copy(beam, beam + 3, m_Beam);
+  }
+
+private:
+  GradientFeatures            m_Features{ GradientFeatures::Magnitude };
+  double                      m_Beam[3]{ 0, 0, 1 };
+  long                        m_Size[3]{ 0, 0, 0 };
+  long                        m_Lattice[3]{ 0, 0, 0 };
+  long                        m_Radius{ 1 };
+  long                        m_Stride{ 1 };
+  double                      m_Gradient[9]{};
+  std::vector<float>          m_U;
+  std::vector<unsigned char>  m_Mask;
+  std::vector<int>            m_RowLo, m_RowHi; // per x row: the span of its field-of-view voxels
+  std::vector<Patch>          m_Patches;
+  double                      m_WeightSum{ 0.0 };
+  mutable std::vector<double> m_SumX, m_SumY, m_SumZ;
+};
+
 } // namespace spinereg
 } // namespace itk
 

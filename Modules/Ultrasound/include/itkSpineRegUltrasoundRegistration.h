@@ -57,7 +57,7 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   };
   OptimizerType Optimizer{ OptimizerType::CMAES };
   /** Maximum metric evaluations per level (CMA-ES). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 1000, 450 };
+  std::vector<unsigned int> EvaluationsPerLevel{ 1000, 300 };
   /** CMA-ES bounds: the search stays within these of the initial pose (mm, rad). */
   double SearchRangeMM{ 25.0 };
   double SearchRangeRadians{ 0.44 };
@@ -140,9 +140,34 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   /** LC2Metric::FitBoneInterfaceValue: bone-interface voxels take the fitted
    * mean of U over them instead of max U. */
   bool FitBoneInterfaceValue{ true };
-  /** Patch-wise LC2 on the finest level. */
-  bool         UsePatchLC2{ false };
-  unsigned int PatchRadius{ 3 };
+  /** The similarity of each level (the last value repeats). */
+  enum class MeasureType
+  {
+    /** Gill 2009: the global LC2 of the ultrasound simulated from the CT
+     * (reflection, occlusion, mapped CT; one fit over the field of view). */
+    Simulation,
+    /** The simulation's LC2 fitted patch by patch (LC2Metric::UsePatchLC2). */
+    SimulationPatches,
+    /** Wein 2008 / 2013, Fuerst 2014: patch-wise LC2 of the CT's intensity and
+     * gradient magnitude, no simulation (LC2Metric::UseIntensityGradientPatchLC2). */
+    IntensityGradientPatches,
+    /** As IntensityGradientPatches with a third feature, the CT's gradient
+     * along the beam where HU rises along it (the surfaces that face the
+     * probe, where an ultrasound shows bone). */
+    IntensityGradientBeamPatches
+  };
+  /** Default: intensity-gradient patches with the beam feature on every
+   * level, 8 mm half-width on the coarse level (capture), 5 mm on the fine
+   * one (accuracy). Measured on ultrasound made by independent software
+   * (docs/ultrasound.md): the simulation's global LC2 peaks 1.5-2.5 mm too
+   * deep there and, on a synthetic spine, 19 mm away; the patches peak at the
+   * truth; the beam feature removes the magnitude-only patches' preference
+   * for the neighbouring level on SpineReg's own phantom. */
+  std::vector<MeasureType> MeasurePerLevel{ MeasureType::IntensityGradientBeamPatches };
+  /** Patch half-width (mm) per level (the last value repeats); a patch has
+   * (2r+1)^3 evaluation voxels with r = this over the level's grid spacing,
+   * rounded, at least 1. Used by the patch measures. */
+  std::vector<double> PatchHalfWidthMM{ 8.0, 5.0 };
   /** Simulation constants (tau, a, mapped CT). */
   UltrasoundSimulationParameters Simulation;
   /** Threads per evaluation (0 = default). */

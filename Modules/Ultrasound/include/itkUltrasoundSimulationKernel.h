@@ -293,6 +293,42 @@ public:
   {
     return m_NumberOfMaskVoxels;
   }
+  /** Resamples the CT through `transform` onto the grid without the march
+   * (the seam for measures that need the sampled CT alone, such as
+   * IntensityGradientPatchLC2): afterwards GetSampledHU() holds HU on every
+   * voxel of the mask dilated by one voxel (edge-clamped outside the CT) and
+   * GetSampledOverlap() whether the CT covers it. Returns the number of mask
+   * voxels the CT covers. Prepare() first. */
+  SizeValueType
+  SampleCT(const TransformType * transform);
+  const float *
+  GetSampledHU() const
+  {
+    return m_HU.data();
+  }
+  const unsigned char *
+  GetSampledOverlap() const
+  {
+    return m_Overlap.data();
+  }
+  /** The mask combined with the fan (1 = evaluated), NumberOfVoxels values. Valid after Prepare(). */
+  const std::vector<unsigned char> &
+  GetFieldOfViewMask() const
+  {
+    return m_Mask;
+  }
+  /** Row-major 3x3 matrix taking an index-space gradient to a physical one (M^-T). Valid after Prepare(). */
+  const double *
+  GetGradientMatrix() const
+  {
+    return m_GradientMatrix;
+  }
+  /** The count and the sums of U and U^2 over the voxels the mask (and fan)
+   * selects, in a fixed order (for LC2Moments::SetFieldOfViewTotals). Valid
+   * after Prepare().
+   * \param ultrasound U on the grid (NumberOfVoxels values) */
+  void
+  ComputeFieldOfViewTotals(const float * ultrasound, double & n, double & sumU, double & sumUU) const;
   const ImageBase<3>::SizeType &
   GetSize() const
   {

@@ -37,10 +37,13 @@ LC2Metric::CopySettingsTo(Self * o) const
   o->m_SimulationParameters = m_SimulationParameters;
   o->m_EvaluationShrinkFactor = m_EvaluationShrinkFactor;
   o->m_UsePatchLC2 = m_UsePatchLC2;
+  o->m_UseIntensityGradientPatchLC2 = m_UseIntensityGradientPatchLC2;
+  o->m_PatchGradientFeatures = m_PatchGradientFeatures;
   o->m_PatchRadius = m_PatchRadius;
   o->m_PatchStride = m_PatchStride;
   o->m_MinimumOverlapFraction = m_MinimumOverlapFraction;
   o->m_FitBoneInterfaceValue = m_FitBoneInterfaceValue;
+  o->m_ScoreWholeFieldOfView = m_ScoreWholeFieldOfView;
   o->m_NoOverlapValue = m_NoOverlapValue;
   o->m_FiniteDifferenceStep = m_FiniteDifferenceStep;
   o->m_ParameterSteps = m_ParameterSteps;
@@ -62,6 +65,10 @@ LC2Metric::InternalClone() const
     clone->m_EvalMask = m_EvalMask;
     clone->m_UMax = m_UMax;
     clone->m_UMean = m_UMean;
+    clone->m_FieldOfViewN = m_FieldOfViewN;
+    clone->m_FieldOfViewSU = m_FieldOfViewSU;
+    clone->m_FieldOfViewSUU = m_FieldOfViewSUU;
+    clone->m_IntensityGradientPatches = m_IntensityGradientPatches;
     auto & k = clone->m_Kernel;
     k.SetCT(m_MovingImage);
     k.SetGrid(m_EvalSize, m_EvalOrigin, m_EvalSpacing, m_FixedImage->GetDirection());
@@ -105,6 +112,7 @@ LC2Metric::SetMaximumNumberOfThreads(unsigned int n)
   {
     m_MaximumNumberOfThreads = n;
     m_Kernel.SetMultiThreader(MakeThreader(n));
+    m_PatchThreader = MakeThreader(n);
     this->Modified();
   }
 }
@@ -203,6 +211,20 @@ LC2Metric::Initialize()
   }
   m_Kernel.SetMultiThreader(threader);
   m_Kernel.Prepare();
+  m_Kernel.ComputeFieldOfViewTotals(m_EvalU.data(), m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
+  if (m_UseIntensityGradientPatchLC2)
+  {
+    const long n[3] = { static_cast<long>(m_EvalSize[0]),
+                        static_cast<long>(m_EvalSize[1]),
+                        static_cast<long>(m_EvalSize[2]) };
+    m_IntensityGradientPatches.Prepare(
+      n, m_Kernel.GetGradientMatrix(), m_EvalU, m_Kernel.GetFieldOfViewMask(), m_PatchRadius, m_PatchStride);
+    auto d = m_ProbeGeometry.Type == ProbeGeometryType::ProbeType::Linear ? m_ProbeGeometry.BeamDirection
+                                                                           : m_ProbeGeometry.Axis;
+    d.Normalize();
+    const double beam[3] = { d[0], d[1], d[2] };
+    m_IntensityGradientPatches.SetGradientFeatures(m_PatchGradientFeatures, beam);
+  }
   m_Initialized = true;
 
   // The initial pose must overlap.
@@ -259,6 +281,24 @@ LC2Metric::GetValue() const
     itkExceptionMacro(<< "LC2: Initialize() has not been called (or failed)");
   }
   ++m_NumberOfEvaluations;
+  if (m_UseIntensityGradientPatchLC2)
+  {
+    const double covered = static_cast<double>(m_Kernel.SampleCT(m_MovingTransform));
+    m_LastNoOverlap = covered < std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
+    m_LastResult = spinereg::LC2Result();
+    if (m_LastNoOverlap)
+    {
+      return m_NoOverlapValue;
+    }
+    if (!m_PatchThreader)
+    {
+      m_PatchThreader = MakeThreader(m_MaximumNumberOfThreads);
+    }
+    m_LastResult.LC2 = m_IntensityGradientPatches.Evaluate(m_Kernel.GetSampledHU(), m_PatchThreader);
+    m_LastResult.NumberOfVoxels = covered;
+    m_LastResult.Valid = true;
+    return -m_LastResult.LC2;
+  }
   spinereg::LC2Moments mom;
   if (m_UsePatchLC2)
   {
@@ -279,6 +319,10 @@ LC2Metric::GetValue() const
     m_LastNoOverlap = true;
     m_LastResult = spinereg::LC2Result();
     return m_NoOverlapValue;
+  }
+  if (m_ScoreWholeFieldOfView)
+  {
+    mom.SetFieldOfViewTotals(m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
   }
   m_LastResult = spinereg::ComputeLC2FromMoments(mom, BoneValue(mom));
   if (!m_LastResult.Valid)
@@ -394,6 +438,10 @@ LC2Metric::ComputeSimulatedUltrasound() const
   std::vector<unsigned char> L(nv);
   spinereg::LC2Moments       mom;
   m_Kernel.Run(m_MovingTransform, R.data(), P.data(), L.data(), m_EvalU.data(), &mom);
+  if (m_ScoreWholeFieldOfView)
+  {
+    mom.SetFieldOfViewTotals(m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
+  }
   const double bone = BoneValue(mom);
   const auto   res = spinereg::ComputeLC2FromMoments(mom, bone);
   float *      f = img->GetBufferPointer();
@@ -427,6 +475,9 @@ LC2Metric::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "MovingTransform: " << m_MovingTransform.GetPointer() << std::endl;
   os << indent << "EvaluationShrinkFactor: " << m_EvaluationShrinkFactor << std::endl;
   os << indent << "UsePatchLC2: " << m_UsePatchLC2 << std::endl;
+  os << indent << "UseIntensityGradientPatchLC2: " << m_UseIntensityGradientPatchLC2 << std::endl;
+  os << indent << "PatchGradientFeatures: " << static_cast<int>(m_PatchGradientFeatures) << std::endl;
+  os << indent << "ScoreWholeFieldOfView: " << m_ScoreWholeFieldOfView << std::endl;
   os << indent << "PatchRadius: " << m_PatchRadius << std::endl;
   os << indent << "PatchStride: " << m_PatchStride << std::endl;
   os << indent << "MinimumOverlapFraction: " << m_MinimumOverlapFraction << std::endl;

@@ -34,6 +34,9 @@ LC2Moments::operator+=(const LC2Moments & o)
   BoneN += o.BoneN;
   BoneSU += o.BoneSU;
   BoneSUU += o.BoneSUU;
+  OutsideN += o.OutsideN;
+  OutsideSU += o.OutsideSU;
+  OutsideSUU += o.OutsideSUU;
   return *this;
 }
 
@@ -41,14 +44,14 @@ LC2Result
 ComputeLC2FromMoments(const LC2Moments & m, double uMax, double minimumVariance)
 {
   LC2Result    res;
-  const double total = m.GetTotalCount();
+  const double total = m.GetTotalCount() + m.OutsideN;
   res.NumberOfVoxels = total;
-  if (!(total > 0.0))
+  if (!(m.GetTotalCount() > 0.0))
   {
     return res;
   }
-  const double sumU = m.SU + m.OccSU + m.BoneSU;
-  const double sumUU = m.SUU + m.OccSUU + m.BoneSUU;
+  const double sumU = m.SU + m.OccSU + m.BoneSU + m.OutsideSU;
+  const double sumUU = m.SUU + m.OccSUU + m.BoneSUU + m.OutsideSUU;
   const double meanU = sumU / total;
   const double varU = std::max(0.0, sumUU / total - meanU * meanU);
   res.VarianceU = varU;
@@ -114,6 +117,10 @@ ComputeLC2FromMoments(const LC2Moments & m, double uMax, double minimumVariance)
   if (m.BoneN > 0.0)
   {
     sse += std::max(0.0, m.BoneSUU - 2.0 * uMax * m.BoneSU + m.BoneN * uMax * uMax);
+  }
+  if (m.OutsideN > 0.0)
+  {
+    sse += std::max(0.0, m.OutsideSUU - m.OutsideSU * m.OutsideSU / m.OutsideN);
   }
   res.SumSquaredResiduals = sse;
   res.LC2 = 1.0 - sse / (total * varU);

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 namespace itk
 {
@@ -165,6 +166,408 @@ ComputePatchLC2(const float *         u,
     b += swl[z];
   }
   return a > 0.0 ? b / a : 0.0;
+}
+
+namespace
+{
+/** Window sums of C channels decimated to a lattice, one axis at a time:
+ * along `axis`, every line of `in` (C doubles per element, elements laid out
+ * x fastest over `n`) becomes the sums over [t s - r, t s + r] (clipped) for
+ * the L = (n[axis] - 1) / s + 1 lattice positions t. Lines run in parallel;
+ * each output is one thread's fixed-order sum. */
+void
+DecimatedWindowSums(const double *       in,
+                    const long           n[3],
+                    unsigned             axis,
+                    unsigned             channels,
+                    long                 radius,
+                    long                 stride,
+                    std::vector<double> & out,
+                    MultiThreaderBase *  threader)
+{
+  const long len = n[axis];
+  const long L = (len - 1) / stride + 1;
+  long       m[3] = { n[0], n[1], n[2] };
+  m[axis] = L;
+  // Every element is written below: no need to clear the buffer first.
+  out.resize(static_cast<size_t>(m[0]) * m[1] * m[2] * channels);
+  const long     st[3] = { 1, n[0], n[0] * n[1] };
+  const long     so[3] = { 1, m[0], m[0] * m[1] };
+  const unsigned a = axis == 0 ? 1 : 0;
+  const unsigned b = axis == 2 ? 1 : 2;
+  threader->ParallelizeArray(
+    0,
+    static_cast<SizeValueType>(n[a] * n[b]),
+    [&](SizeValueType line) {
+      const long                       ia = static_cast<long>(line) % n[a], ib = static_cast<long>(line) / n[a];
+      const double *                   q = in + (ia * st[a] + ib * st[b]) * channels;
+      double *                         o = out.data() + (ia * so[a] + ib * so[b]) * channels;
+      thread_local std::vector<double> prefix;
+      prefix.resize(static_cast<size_t>(len + 1) * channels);
+      std::fill(prefix.begin(), prefix.begin() + channels, 0.0);
+      for (long i = 0; i < len; ++i)
+      {
+        const double * x = q + i * st[axis] * channels;
+        double *       p0 = prefix.data() + i * channels;
+        for (unsigned c = 0; c < channels; ++c)
+        {
+          p0[channels + c] = p0[c] + x[c];
+        }
+      }
+      for (long t = 0; t < L; ++t)
+      {
+        const long lo = std::max(0L, t * stride - radius), hi = std::min(len, t * stride + radius + 1);
+        double *   y = o + t * so[axis] * channels;
+        for (unsigned c = 0; c < channels; ++c)
+        {
+          y[c] = prefix[hi * channels + c] - prefix[lo * channels + c];
+        }
+      }
+    },
+    nullptr);
+}
+
+/** Window sums (to the lattice) of per-voxel channels that `fill(v, out)` writes for each grid voxel. */
+template <typename Fill>
+void
+LatticeSums(const long           n[3],
+            unsigned             channels,
+            long                 radius,
+            long                 stride,
+            Fill &&              fill,
+            std::vector<double> & voxels,
+            std::vector<double> & x,
+            std::vector<double> & y,
+            std::vector<double> & z,
+            MultiThreaderBase *  threader)
+{
+  const SizeValueType nv = static_cast<SizeValueType>(n[0]) * n[1] * n[2];
+  voxels.resize(nv * channels);
+  threader->ParallelizeArray(
+    0,
+    static_cast<SizeValueType>(n[1] * n[2]),
+    [&](SizeValueType row) {
+      for (long i = 0; i < n[0]; ++i)
+      {
+        const SizeValueType v = static_cast<SizeValueType>(row) * n[0] + i;
+        fill(v, voxels.data() + v * channels);
+      }
+    },
+    nullptr);
+  DecimatedWindowSums(voxels.data(), n, 0, channels, radius, stride, x, threader);
+  const long n1[3] = { (n[0] - 1) / stride + 1, n[1], n[2] };
+  DecimatedWindowSums(x.data(), n1, 1, channels, radius, stride, y, threader);
+  const long n2[3] = { n1[0], (n[1] - 1) / stride + 1, n[2] };
+  DecimatedWindowSums(y.data(), n2, 2, channels, radius, stride, z, threader);
+}
+} // namespace
+
+void
+IntensityGradientPatchLC2::Prepare(const long                         size[3],
+                                   const double                       gradientMatrix[9],
+                                   const std::vector<float> &         u,
+                                   const std::vector<unsigned char> & mask,
+                                   long                               radius,
+                                   long                               stride)
+{
+  const SizeValueType nv = static_cast<SizeValueType>(size[0]) * size[1] * size[2];
+  if (radius < 1 || u.size() != nv || mask.size() != nv || size[0] < 1 || size[1] < 1 || size[2] < 1)
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: inconsistent grid, buffers or patch radius " << radius);
+  }
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    m_Size[d] = size[d];
+  }
+  std::copy(gradientMatrix, gradientMatrix + 9, m_Gradient);
+  m_Radius = radius;
+  m_Stride = stride > 0 ? stride : radius;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    m_Lattice[d] = (m_Size[d] - 1) / m_Stride + 1;
+  }
+  m_U = u;
+  m_Mask = mask;
+  m_RowLo.assign(static_cast<size_t>(m_Size[1]) * m_Size[2], 0);
+  m_RowHi.assign(static_cast<size_t>(m_Size[1]) * m_Size[2], 0);
+  for (size_t row = 0; row < m_RowLo.size(); ++row)
+  {
+    int lo = static_cast<int>(m_Size[0]), hi = 0;
+    for (long i0 = 0; i0 < m_Size[0]; ++i0)
+    {
+      if (m_Mask[row * m_Size[0] + i0])
+      {
+        lo = std::min(lo, static_cast<int>(i0));
+        hi = static_cast<int>(i0) + 1;
+      }
+    }
+    m_RowLo[row] = std::min(lo, hi);
+    m_RowHi[row] = hi;
+  }
+  // The fixed part: per patch the count and the sums of U and U^2 over its field-of-view voxels.
+  auto                threader = MultiThreaderBase::New();
+  std::vector<double> voxels, x, y, z;
+  LatticeSums(
+    m_Size,
+    3,
+    m_Radius,
+    m_Stride,
+    [this](SizeValueType v, double * c) {
+      const double in = m_Mask[v] ? 1.0 : 0.0, uv = in * m_U[v];
+      c[0] = in;
+      c[1] = uv;
+      c[2] = uv * m_U[v];
+    },
+    voxels,
+    x,
+    y,
+    z,
+    threader);
+  m_Patches.clear();
+  m_WeightSum = 0.0;
+  const double window = std::pow(2.0 * m_Radius + 1.0, 3);
+  const size_t cells = static_cast<size_t>(m_Lattice[0]) * m_Lattice[1] * m_Lattice[2];
+  // Var U of the whole field of view: a patch whose variance is a tiny fraction of it is constant.
+  double       n = 0.0, su = 0.0, suu = 0.0;
+  for (SizeValueType v = 0; v < nv; ++v)
+  {
+    if (m_Mask[v])
+    {
+      n += 1.0;
+      su += m_U[v];
+      suu += double(m_U[v]) * m_U[v];
+    }
+  }
+  const double globalVar = n > 0.0 ? std::max(0.0, suu / n - (su / n) * (su / n)) : 0.0;
+  for (size_t cell = 0; cell < cells; ++cell)
+  {
+    const double * c = z.data() + 3 * cell;
+    if (c[0] < 0.5 * window)
+    {
+      continue;
+    }
+    const double var = std::max(0.0, c[2] / c[0] - (c[1] / c[0]) * (c[1] / c[0]));
+    if (!(var > 1e-6 * globalVar) || !(globalVar > 0.0))
+    {
+      continue;
+    }
+    Patch p;
+    p.Cell = cell;
+    p.N = c[0];
+    p.SU = c[1];
+    p.SUU = c[2];
+    p.Weight = std::sqrt(var);
+    m_Patches.push_back(p);
+    m_WeightSum += p.Weight;
+  }
+  if (m_Patches.empty())
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: no patch of " << 2 * m_Radius + 1
+                             << "^3 voxels lies at least half in the field of view with a non-constant ultrasound");
+  }
+}
+
+double
+IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * threader) const
+{
+  if (m_Patches.empty() || !hu)
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: Prepare() first, and a sampled CT");
+  }
+  const long     n0 = m_Size[0], n1 = m_Size[1], n2 = m_Size[2];
+  const long     st[3] = { 1, n0, n0 * n1 };
+  const long     ns[3] = { n0, n1, n2 };
+  const double * G = m_Gradient;
+  // Features per voxel: HU, then |grad HU| and/or the gradient along the beam
+  // (clamped at 0: surfaces facing the probe); channels: their sums, their
+  // products and their products with U, made row by row and summed along x
+  // to the lattice at once (no per-voxel buffer); then the window sums along
+  // y and z.
+  const unsigned K = m_Features == GradientFeatures::MagnitudeAndBeam ? 3u : 2u;
+  const unsigned C = K + K * (K + 1) / 2 + K;
+  const long     L0 = m_Lattice[0];
+  const long     r = m_Radius, s = m_Stride;
+  const double   d0 = m_Beam[0], d1 = m_Beam[1], d2 = m_Beam[2];
+  // Rows without a field-of-view voxel are never written: their sums stay the
+  // zeros of the first allocation (the buffer only changes size with K).
+  if (m_SumX.size() != static_cast<size_t>(L0) * n1 * n2 * C)
+  {
+    m_SumX.assign(static_cast<size_t>(L0) * n1 * n2 * C, 0.0);
+  }
+  // The row pass with the number of features known at compile time (2 or 3).
+  auto rowPass = [&](auto features) {
+    constexpr unsigned K = decltype(features)::value;
+    constexpr unsigned C = K + K * (K + 1) / 2 + K;
+    threader->ParallelizeArray(
+      0,
+      static_cast<SizeValueType>(n1 * n2),
+      [&](SizeValueType row) {
+        const int lo = m_RowLo[row], hi = m_RowHi[row];
+        if (lo >= hi)
+        {
+          return;
+        }
+        const long                       i1 = static_cast<long>(row) % n1, i2 = static_cast<long>(row) / n1;
+        const bool                       interiorRow = i1 > 0 && i1 + 1 < n1 && i2 > 0 && i2 + 1 < n2;
+        const SizeValueType              base = static_cast<SizeValueType>(row) * n0;
+        thread_local std::vector<double> prefix;
+        prefix.resize(static_cast<size_t>(n0 + 1) * C);
+        std::fill(prefix.begin() + static_cast<long>(lo) * C, prefix.begin() + static_cast<long>(lo + 1) * C, 0.0);
+        for (long i0 = lo; i0 < hi; ++i0)
+        {
+          const SizeValueType v = base + i0;
+          double *            p1 = prefix.data() + (i0 + 1) * C;
+          const double *      p0 = p1 - C;
+          if (!m_Mask[v])
+          {
+            for (unsigned c = 0; c < C; ++c)
+            {
+              p1[c] = p0[c];
+            }
+            continue;
+          }
+          // Central differences; one-sided at the grid's faces (the field of view
+          // dilated by one voxel is sampled, so every neighbour inside the grid is valid).
+          double gI[3];
+          if (interiorRow && i0 > 0 && i0 + 1 < n0)
+          {
+            gI[0] = 0.5 * (double(hu[v + 1]) - double(hu[v - 1]));
+            gI[1] = 0.5 * (double(hu[v + st[1]]) - double(hu[v - st[1]]));
+            gI[2] = 0.5 * (double(hu[v + st[2]]) - double(hu[v - st[2]]));
+          }
+          else
+          {
+            const long i[3] = { i0, i1, i2 };
+            for (unsigned d = 0; d < 3; ++d)
+            {
+              const long   dn = i[d] > 0 ? st[d] : 0, up = i[d] + 1 < ns[d] ? st[d] : 0;
+              const double h = (dn && up) ? 0.5 : ((dn || up) ? 1.0 : 0.0);
+              gI[d] = h * (double(hu[v + up]) - double(hu[v - dn]));
+            }
+          }
+          const double gx = G[0] * gI[0] + G[1] * gI[1] + G[2] * gI[2];
+          const double gy = G[3] * gI[0] + G[4] * gI[1] + G[5] * gI[2];
+          const double gz = G[6] * gI[0] + G[7] * gI[1] + G[8] * gI[2];
+          const double magnitude = std::sqrt(gx * gx + gy * gy + gz * gz);
+          const double along = std::max(0.0, d0 * gx + d1 * gy + d2 * gz);
+          double       f[3] = { hu[v], magnitude, along };
+          if (m_Features == GradientFeatures::Beam)
+          {
+            f[1] = along;
+          }
+          const double uv = m_U[v];
+          unsigned     c = 0;
+          for (unsigned k = 0; k < K; ++k, ++c)
+          {
+            p1[c] = p0[c] + f[k];
+          }
+          for (unsigned k = 0; k < K; ++k)
+          {
+            for (unsigned l = k; l < K; ++l, ++c)
+            {
+              p1[c] = p0[c] + f[k] * f[l];
+            }
+          }
+          for (unsigned k = 0; k < K; ++k, ++c)
+          {
+            p1[c] = p0[c] + uv * f[k];
+          }
+        }
+        // Outside [lo, hi) the row holds no field-of-view voxel: clip each window to it.
+        double * out = m_SumX.data() + (static_cast<size_t>(row) * L0) * C;
+        for (long t = 0; t < L0; ++t)
+        {
+          const long a = std::min<long>(std::max<long>(t * s - r, lo), hi);
+          const long b = std::min<long>(std::max<long>(t * s + r + 1, lo), hi);
+          for (unsigned c = 0; c < C; ++c)
+          {
+            out[t * C + c] = a < b ? prefix[b * C + c] - prefix[a * C + c] : 0.0;
+          }
+        }
+      },
+      nullptr);
+  };
+  if (K == 3)
+  {
+    rowPass(std::integral_constant<unsigned, 3>());
+  }
+  else
+  {
+    rowPass(std::integral_constant<unsigned, 2>());
+  }
+  const long nx[3] = { L0, n1, n2 };
+  DecimatedWindowSums(m_SumX.data(), nx, 1, C, r, s, m_SumY, threader);
+  const long ny[3] = { L0, m_Lattice[1], n2 };
+  DecimatedWindowSums(m_SumY.data(), ny, 2, C, r, s, m_SumZ, threader);
+  // Per patch: the centred least-squares fit of U on the features plus a
+  // constant (Jacobi-scaled normal equations, Cholesky; a feature constant
+  // over the patch drops out).
+  double acc = 0.0;
+  for (const auto & p : m_Patches)
+  {
+    const double * sm = m_SumZ.data() + C * p.Cell;
+    const double   N = p.N, mU = p.SU / N;
+    const double   ssU = std::max(0.0, p.SUU - N * mU * mU);
+    if (!(ssU > 0.0))
+    {
+      continue;
+    }
+    double   mean[3], A[3][3], raw[3], bvec[3], scale[3];
+    unsigned c = K;
+    for (unsigned k = 0; k < K; ++k)
+    {
+      mean[k] = sm[k] / N;
+    }
+    for (unsigned k = 0; k < K; ++k)
+    {
+      for (unsigned l = k; l < K; ++l, ++c)
+      {
+        A[k][l] = A[l][k] = sm[c] - N * mean[k] * mean[l];
+        if (l == k)
+        {
+          raw[k] = sm[c];
+        }
+      }
+    }
+    for (unsigned k = 0; k < K; ++k, ++c)
+    {
+      bvec[k] = sm[c] - N * mU * mean[k];
+    }
+    for (unsigned k = 0; k < K; ++k)
+    {
+      // A feature (numerically) constant over the patch explains nothing: it drops out.
+      scale[k] = A[k][k] > 1e-10 * raw[k] && A[k][k] > 0.0 ? 1.0 / std::sqrt(A[k][k]) : 0.0;
+    }
+    // Scaled system S A S y = S b (unit diagonal where a feature varies); a
+    // tiny ridge keeps collinear features solvable.
+    double L[3][3] = {}, y[3] = {};
+    for (unsigned k = 0; k < K; ++k)
+    {
+      for (unsigned l = 0; l <= k; ++l)
+      {
+        double v = scale[k] * A[k][l] * scale[l] + (k == l ? 1e-9 + (scale[k] == 0.0 ? 1.0 : 0.0) : 0.0);
+        for (unsigned m = 0; m < l; ++m)
+        {
+          v -= L[k][m] * L[l][m];
+        }
+        L[k][l] = k == l ? std::sqrt(std::max(v, 1e-12)) : v / L[l][l];
+      }
+    }
+    double explained = 0.0;
+    for (unsigned k = 0; k < K; ++k)
+    {
+      double v = scale[k] * bvec[k];
+      for (unsigned m = 0; m < k; ++m)
+      {
+        v -= L[k][m] * y[m];
+      }
+      y[k] = v / L[k][k];
+      explained += y[k] * y[k]; // b^T A^-1 b = |L^-1 b|^2
+    }
+    const double lc2 = std::min(1.0, std::max(0.0, explained / ssU));
+    acc += p.Weight * lc2;
+  }
+  return acc / m_WeightSum;
 }
 
 } // namespace spinereg

@@ -20,6 +20,7 @@
 #include <chrono>
 #include <cmath>
 #include <sstream>
+#include <type_traits>
 
 namespace itk
 {
@@ -376,11 +377,12 @@ levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options,
                      size_t                                     last,
                      unsigned int                               seed)
 {
-  auto part = [first, last](const std::vector<unsigned int> & v) {
-    std::vector<unsigned int> out;
+  // Levels [first, last) of a per-level list whose last value repeats.
+  auto part = [first, last](const auto & v) {
+    std::decay_t<decltype(v)> out;
     for (size_t level = first; level < last && !v.empty(); ++level)
     {
-      out.push_back(ValueForLevel(v, level, 0));
+      out.push_back(v[std::min(level, v.size() - 1)]);
     }
     return out;
   };
@@ -389,11 +391,12 @@ levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options,
   o.IterationsPerLevel = part(options.IterationsPerLevel);
   o.EvaluationsPerLevel = part(options.EvaluationsPerLevel);
   o.PopulationPerLevel = part(options.PopulationPerLevel);
+  o.PatchHalfWidthMM = part(options.PatchHalfWidthMM);
+  o.MeasurePerLevel = part(options.MeasurePerLevel);
   const double radiusFactor = std::pow(options.LevelRadiusFactor, static_cast<double>(first));
   o.InitialTranslationRadius *= radiusFactor;
   o.InitialRotationRadius *= radiusFactor;
   o.Epsilon *= radiusFactor;
-  o.UsePatchLC2 = options.UsePatchLC2 && last == options.ShrinkFactors.size();
   o.FirstLevelRuns = 1;
   o.CheckNeighbouringLevels = false;
   o.Seed = seed;
@@ -629,8 +632,22 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     {
       metric->SetFixedImageMask(mask);
     }
-    metric->SetUsePatchLC2(finest && options.UsePatchLC2);
-    metric->SetPatchRadius(options.PatchRadius);
+    using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+    const Measure measure = options.MeasurePerLevel.empty()
+                              ? Measure::Simulation
+                              : options.MeasurePerLevel[std::min(level, options.MeasurePerLevel.size() - 1)];
+    const double  halfWidth =
+      options.PatchHalfWidthMM.empty() ? 5.0
+                                       : options.PatchHalfWidthMM[std::min(level, options.PatchHalfWidthMM.size() - 1)];
+    const unsigned patchRadius = std::max(
+      1u, static_cast<unsigned>(std::lround(halfWidth / (options.ShrinkFactors[level] * usSpacing))));
+    metric->SetPatchRadius(patchRadius);
+    metric->SetUsePatchLC2(measure == Measure::SimulationPatches);
+    metric->SetUseIntensityGradientPatchLC2(measure == Measure::IntensityGradientPatches ||
+                                            measure == Measure::IntensityGradientBeamPatches);
+    metric->SetPatchGradientFeatures(measure == Measure::IntensityGradientBeamPatches
+                                       ? IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+                                       : IntensityGradientPatchLC2::GradientFeatures::Magnitude);
     metric->SetMaximumNumberOfThreads(options.MaximumNumberOfThreads);
     metric->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     metric->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);

@@ -1090,6 +1090,55 @@ UltrasoundSimulationKernel::Prepare()
   m_Prepared = true;
 }
 
+SizeValueType
+UltrasoundSimulationKernel::SampleCT(const TransformType * transform)
+{
+  if (!m_Prepared)
+  {
+    Prepare();
+  }
+  if (!transform)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: no transform set");
+  }
+  Resample(transform);
+  // Only the sampled spans of the rows can hold mask voxels.
+  SizeValueType       covered = 0;
+  const SizeValueType rows = static_cast<SizeValueType>(m_Size[1]) * m_Size[2];
+  for (SizeValueType r = 0; r < rows; ++r)
+  {
+    const SizeValueType base = r * m_Size[0];
+    for (long i0 = m_RowLo[r]; i0 < m_RowHi[r]; ++i0)
+    {
+      covered += (m_Mask[base + i0] & m_Overlap[base + i0]) ? 1 : 0;
+    }
+  }
+  return covered;
+}
+
+void
+UltrasoundSimulationKernel::ComputeFieldOfViewTotals(const float * ultrasound,
+                                                     double &      n,
+                                                     double &      sumU,
+                                                     double &      sumUU) const
+{
+  if (!m_Prepared || !ultrasound)
+  {
+    itkGenericExceptionMacro(<< "ultrasound simulation: ComputeFieldOfViewTotals needs Prepare() and the ultrasound");
+  }
+  n = sumU = sumUU = 0.0;
+  for (SizeValueType v = 0; v < m_NumberOfVoxels; ++v)
+  {
+    if (m_Mask[v])
+    {
+      const double u = ultrasound[v];
+      n += 1.0;
+      sumU += u;
+      sumUU += u * u;
+    }
+  }
+}
+
 void
 UltrasoundSimulationKernel::Resample(const TransformType * transform)
 {

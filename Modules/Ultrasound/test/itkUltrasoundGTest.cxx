@@ -6,6 +6,7 @@
  *=========================================================================*/
 #include "itkLC2Metric.h"
 #include "itkLC2Moments.h"
+#include "itkPatchLC2.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkUltrasoundSimulationFilter.h"
@@ -16,6 +17,7 @@
 #include "itkTranslationTransform.h"
 
 #include <gtest/gtest.h>
+#include <Eigen/Dense>
 
 #include <array>
 #include <algorithm>
@@ -977,6 +979,8 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   options.FirstLevelRuns = 1;
   options.CheckNeighbouringLevels = false; // one search's budget, asserted below
   options.MaximumNumberOfThreads = 2;
+  // The ultrasound is the simulation's own image: the simulation's LC2 has its optimum at the truth.
+  options.MeasurePerLevel = { itk::spinereg::UltrasoundRigidRegistrationOptions::MeasureType::Simulation };
   auto         result = itk::spinereg::RegisterUltrasoundRigid(scene.CT, us, Vec(0, 0, 1), scene.Labels, init, options);
   const auto   corners = itk::spinereg::BoxCorners(c - Vec(20, 30, 15), c + Vec(20, 30, 15));
   const double tre = itk::spinereg::ComputeTargetRegistrationError(result.Transform, identity, corners);
@@ -1358,4 +1362,206 @@ TEST(UltrasoundRigidRegistration, ShrinkCTByAveragingKeepsGeometry)
   EXPECT_EQ(copy->GetPixel({ { 5, 6, 3 } }), ct->GetPixel({ { 5, 6, 3 } }));
   EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(ct, { { 0, 1, 1 } }), itk::ExceptionObject);
   EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(nullptr, { { 1, 1, 1 } }), itk::ExceptionObject);
+}
+
+namespace
+{
+/** A reference for IntensityGradientPatchLC2: every lattice patch fitted on
+ * its own by a dense least-squares solve (no running sums), as the class
+ * documents it. */
+double
+BruteForceIntensityGradientPatchLC2(const std::vector<float> &         hu,
+                                    const std::vector<float> &         u,
+                                    const std::vector<unsigned char> & mask,
+                                    const long                         n[3],
+                                    const double                       spacing[3],
+                                    const double                       beam[3],
+                                    bool                               withBeam,
+                                    long                               r,
+                                    long                               s)
+{
+  const long st[3] = { 1, n[0], n[0] * n[1] };
+  auto       features = [&](long v, const long i[3]) {
+    double g[3];
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      const long   dn = i[d] > 0 ? st[d] : 0, up = i[d] + 1 < n[d] ? st[d] : 0;
+      const double h = (dn && up) ? 0.5 : 1.0;
+      g[d] = h * (double(hu[v + up]) - double(hu[v - dn])) / spacing[d];
+    }
+    std::vector<double> f{ hu[v], std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) };
+    if (withBeam)
+    {
+      f.push_back(std::max(0.0, beam[0] * g[0] + beam[1] * g[1] + beam[2] * g[2]));
+    }
+    return f;
+  };
+  double       acc = 0.0, wsum = 0.0;
+  const double window = std::pow(2.0 * r + 1.0, 3);
+  for (long c2 = 0; c2 < n[2]; c2 += s)
+    for (long c1 = 0; c1 < n[1]; c1 += s)
+      for (long c0 = 0; c0 < n[0]; c0 += s)
+      {
+        std::vector<std::vector<double>> rows;
+        std::vector<double>              us;
+        for (long k = std::max(0L, c2 - r); k <= std::min(n[2] - 1, c2 + r); ++k)
+          for (long j = std::max(0L, c1 - r); j <= std::min(n[1] - 1, c1 + r); ++j)
+            for (long i = std::max(0L, c0 - r); i <= std::min(n[0] - 1, c0 + r); ++i)
+            {
+              const long v = i + n[0] * (j + n[1] * k);
+              if (mask[v])
+              {
+                const long idx[3] = { i, j, k };
+                rows.push_back(features(v, idx));
+                us.push_back(u[v]);
+              }
+            }
+        if (rows.size() < 0.5 * window)
+        {
+          continue;
+        }
+        const size_t    m = rows.size(), p = rows[0].size() + 1;
+        Eigen::MatrixXd X(m, p);
+        Eigen::VectorXd y(m);
+        for (size_t a = 0; a < m; ++a)
+        {
+          for (size_t b = 0; b + 1 < p; ++b)
+          {
+            X(a, b) = rows[a][b];
+          }
+          X(a, p - 1) = 1.0;
+          y(a) = us[a];
+        }
+        const double sst = (y.array() - y.mean()).square().sum();
+        if (!(sst > 0.0))
+        {
+          continue;
+        }
+        const Eigen::VectorXd beta = X.completeOrthogonalDecomposition().solve(y);
+        const double          lc2 = 1.0 - (y - X * beta).squaredNorm() / sst;
+        const double          w = std::sqrt(sst / m);
+        acc += w * lc2;
+        wsum += w;
+      }
+  return acc / wsum;
+}
+} // namespace
+
+TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCount)
+{
+  const long          n[3] = { 23, 19, 17 };
+  const double        spacing[3] = { 1.5, 1.0, 2.0 };
+  const double        G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
+  const double        beam[3] = { 0.0, 0.6, 0.8 };
+  const size_t        nv = static_cast<size_t>(n[0] * n[1] * n[2]);
+  std::vector<float>  hu(nv), u(nv);
+  std::vector<unsigned char> mask(nv, 0);
+  std::mt19937        rng(7);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  for (long k = 0; k < n[2]; ++k)
+    for (long j = 0; j < n[1]; ++j)
+      for (long i = 0; i < n[0]; ++i)
+      {
+        const size_t v = static_cast<size_t>(i + n[0] * (j + n[1] * k));
+        // Smooth structure (an oblique "bone" slab) plus noise; U unrelated noise plus a trend.
+        hu[v] = 800.0f * (std::sin(0.3f * i + 0.2f * j) > 0.3f ? 1.0f : 0.0f) + 20.0f * g(rng);
+        u[v] = 50.0f + 2.0f * k + 10.0f * g(rng);
+        // An irregular field of view: a slanted half of the grid.
+        mask[v] = (i + 2 * j + k > 20) ? 1 : 0;
+      }
+  for (const bool withBeam : { false, true })
+  {
+    itk::spinereg::IntensityGradientPatchLC2 lc2;
+    lc2.Prepare(n, G, u, mask, 2, 3);
+    lc2.SetGradientFeatures(withBeam ? itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+                                     : itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude,
+                            beam);
+    ASSERT_GT(lc2.GetNumberOfPatches(), 20u);
+    auto one = itk::MultiThreaderBase::New();
+    one->SetMaximumNumberOfThreads(1);
+    one->SetNumberOfWorkUnits(1);
+    auto four = itk::MultiThreaderBase::New();
+    four->SetMaximumNumberOfThreads(4);
+    four->SetNumberOfWorkUnits(4);
+    const double a = lc2.Evaluate(hu.data(), one);
+    const double b = lc2.Evaluate(hu.data(), four);
+    EXPECT_EQ(a, b) << "the value must not depend on the number of threads";
+    const double ref = BruteForceIntensityGradientPatchLC2(hu, u, mask, n, spacing, beam, withBeam, 2, 3);
+    EXPECT_NEAR(a, ref, 1e-6) << "with the beam feature: " << withBeam;
+    EXPECT_GT(a, 0.0);
+    EXPECT_LT(a, 0.5); // U is mostly noise here
+
+    // U an exact combination of the features (plus a constant): every patch explains all of it.
+    std::vector<float> exact(nv);
+    for (long k = 0; k < n[2]; ++k)
+      for (long j = 0; j < n[1]; ++j)
+        for (long i = 0; i < n[0]; ++i)
+        {
+          const long   v = i + n[0] * (j + n[1] * k);
+          const long   st[3] = { 1, n[0], n[0] * n[1] };
+          const long   idx[3] = { i, j, k };
+          double       gr[3];
+          for (unsigned d = 0; d < 3; ++d)
+          {
+            const long   dn = idx[d] > 0 ? st[d] : 0, up = idx[d] + 1 < n[d] ? st[d] : 0;
+            const double h = (dn && up) ? 0.5 : 1.0;
+            gr[d] = h * (double(hu[v + up]) - double(hu[v - dn])) / spacing[d];
+          }
+          const double mag = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
+          const double along = std::max(0.0, beam[0] * gr[0] + beam[1] * gr[1] + beam[2] * gr[2]);
+          exact[v] = static_cast<float>(0.05 * hu[v] + 0.3 * mag + (withBeam ? 0.7 * along : 0.0) + 12.0);
+        }
+    itk::spinereg::IntensityGradientPatchLC2 fit;
+    fit.Prepare(n, G, exact, mask, 2, 3);
+    fit.SetGradientFeatures(withBeam ? itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+                                     : itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude,
+                            beam);
+    EXPECT_NEAR(fit.Evaluate(hu.data(), four), 1.0, 1e-5);
+  }
+  // Nothing qualifies: a clear error.
+  itk::spinereg::IntensityGradientPatchLC2 none;
+  std::vector<unsigned char>               empty(nv, 0);
+  EXPECT_THROW(none.Prepare(n, G, u, empty, 2, 3), itk::ExceptionObject);
+}
+
+TEST(LC2Moments, FieldOfViewTotalsScoreTheVoxelsTheCTDoesNotCover)
+{
+  // Ten field-of-view voxels: six the CT covers (fit set), four it does not.
+  const double p[6] = { -1400, -1300, -1350, -1200, -1420, -1250 };
+  const double r[6] = { 0.1, 0.5, 0.2, 0.9, 0.0, 0.4 };
+  const double u[10] = { 10, 40, 18, 70, 5, 35, 60, 20, 90, 15 };
+  itk::spinereg::LC2Moments m;
+  for (int v = 0; v < 6; ++v)
+  {
+    m.AddFit(p[v], r[v], u[v]);
+  }
+  const auto covered = itk::spinereg::ComputeLC2FromMoments(m, 0.0);
+  double     n = 0, su = 0, suu = 0;
+  for (double x : u)
+  {
+    n += 1;
+    su += x;
+    suu += x * x;
+  }
+  m.SetFieldOfViewTotals(n, su, suu);
+  EXPECT_DOUBLE_EQ(m.OutsideN, 4.0);
+  const auto all = itk::spinereg::ComputeLC2FromMoments(m, 0.0);
+  // Reference: residuals of the six fitted voxels plus the four outside ones about their own mean,
+  // over the variance of all ten.
+  const double outMean = (60 + 20 + 90 + 15) / 4.0;
+  double       outSS = 0;
+  for (int v = 6; v < 10; ++v)
+  {
+    outSS += (u[v] - outMean) * (u[v] - outMean);
+  }
+  const double mean = su / n, var = suu / n - mean * mean;
+  EXPECT_NEAR(all.NumberOfVoxels, 10.0, 0.0);
+  EXPECT_NEAR(all.LC2, 1.0 - (covered.SumSquaredResiduals + outSS) / (10.0 * var), 1e-9);
+  // Leaving voxels out can only flatter the fit: the whole field of view scores lower here.
+  EXPECT_LT(all.LC2, covered.LC2);
+  // Totals that the accumulated voxels already account for add nothing.
+  itk::spinereg::LC2Moments same = m;
+  same.SetFieldOfViewTotals(6, 10 + 40 + 18 + 70 + 5 + 35, 100 + 1600 + 324 + 4900 + 25 + 1225);
+  EXPECT_DOUBLE_EQ(same.OutsideN, 0.0);
+  EXPECT_NEAR(itk::spinereg::ComputeLC2FromMoments(same, 0.0).LC2, covered.LC2, 1e-12);
 }

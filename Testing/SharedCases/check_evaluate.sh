@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# check_evaluate.sh SPINEREG MODE CASE_DIR WORK TRIALS MIN_SUCCESSES MAX_MEAN_TRE_MM [evaluate options...]
+# Runs `spinereg evaluate MODE --data CASE_DIR --trials TRIALS --seed 1` and
+# fails unless at least MIN_SUCCESSES trials succeed and the successes' mean
+# TRE is at most MAX_MEAN_TRE_MM. Exit 77 (skipped) when the case is absent.
+set -euo pipefail
+spinereg=$1 mode=$2 case=$3 work=$4 trials=$5 minSuccesses=$6 maxTRE=$7
+shift 7
+if [ ! -d "$case" ]; then
+  echo "skipped: no case directory $case (the shared development cases are not beside this checkout)"
+  exit 77
+fi
+mkdir -p "$work"
+"$spinereg" evaluate "$mode" --data "$case" --trials "$trials" --seed 1 --json "$work/result.json" \
+  --out "$work/result.md" "$@"
+cat "$work/result.md"
+python3 - "$work/result.json" "$minSuccesses" "$maxTRE" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+need, bound = int(sys.argv[2]), float(sys.argv[3])
+ok = [t for t, s in zip(r["trial_final_tre"], r["trial_success"]) if s]
+mean = sum(ok) / len(ok) if ok else float("inf")
+print("successes %d/%d (need %d), mean TRE of the successes %.3f mm (bound %.3f)" % (len(ok), r["trials"], need, mean, bound))
+sys.exit(0 if len(ok) >= need and mean <= bound else 1)
+PY
