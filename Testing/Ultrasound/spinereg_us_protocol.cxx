@@ -266,9 +266,19 @@ main(int argc, char * argv[])
     itk::Vector<double, 3> beam;
     for (unsigned k = 0; k < 3; ++k)
       beam[k] = j.at("beam_direction").at(k).get<double>();
-    const auto infos = ComputeLabelInfo(labels);
+    // As `spinereg evaluate us`: the vertebrae the case's ultrasound covers
+    // (its truth's us_levels) when it says so, every labelled one otherwise.
+    auto infos = ComputeLabelInfo(labels);
+    if (!truth.ScoredLabels.empty())
+    {
+      std::vector<LabelInfo> scored;
+      for (const auto & info : infos)
+        if (std::find(truth.ScoredLabels.begin(), truth.ScoredLabels.end(), info.Label) != truth.ScoredLabels.end())
+          scored.push_back(info);
+      infos = scored;
+    }
 
-    // As `spinereg evaluate us`: centre = mean of the vertebra centroids, seen through the truth.
+    // As `spinereg evaluate us`: centre = mean of the scored vertebrae's centroids, seen through the truth.
     itk::Point<double, 3> centreCT;
     centreCT.Fill(0.0);
     for (const auto & info : infos)
@@ -432,7 +442,7 @@ main(int argc, char * argv[])
        << *std::min_element(initialTRE.begin(), initialTRE.end()) << "-"
        << *std::max_element(initialTRE.begin(), initialTRE.end()) << " mm\n\n| method |";
     for (const auto & info : infos)
-      md << " " << VertebraName(info.Label) << " TRE (mm) |";
+      md << " " << VertebraName(info.Label, infos) << " TRE (mm) |";
     md << " mean TRE (mm) | success | median time (s) | evaluations |\n|---|";
     for (size_t k = 0; k < infos.size(); ++k)
       md << "---|";

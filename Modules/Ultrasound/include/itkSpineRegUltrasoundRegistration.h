@@ -93,6 +93,9 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * registration's own, unchanged. Costs two first-level runs (more only
    * when a candidate wins the first level). */
   bool CheckNeighbouringLevels{ true };
+  /** The wrong-level check's first-level search budget per candidate
+   * (metric evaluations; 0 = the first level's EvaluationsPerLevel). */
+  unsigned int NeighbouringLevelEvaluations{ 600 };
   /** Stop a level when the search step falls below this (mm; rotations
    * measured as InitialTranslationRadius/InitialRotationRadius mm per rad). */
   double Epsilon{ 0.02 };

@@ -446,8 +446,12 @@ checkNeighbouringLevels(const CTImageType *                        ct,
     start->SetParameters(original->GetParameters());
     start->SetTranslation(original->GetTranslation() + static_cast<double>(shift) * step);
     const unsigned seed = options.Seed + (shift < 0 ? 15485863u : 32452843u);
-    auto           candidate =
-      RegisterUltrasoundRigid(ct, us, beamDirection, labels, start, levelsAsRegistration(options, mask, 0, 1, seed));
+    auto           checkOptions = levelsAsRegistration(options, mask, 0, 1, seed);
+    if (options.NeighbouringLevelEvaluations > 0)
+    {
+      checkOptions.EvaluationsPerLevel = { options.NeighbouringLevelEvaluations };
+    }
+    auto candidate = RegisterUltrasoundRigid(ct, us, beamDirection, labels, start, checkOptions);
     result.Evaluations += candidate.Evaluations;
     int  level = levelOf(candidate.Transform);
     bool finest = levels == 1; // with a single level the first level is the finest

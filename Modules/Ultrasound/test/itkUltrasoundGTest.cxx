@@ -916,7 +916,7 @@ TEST(UltrasoundRigidRegistration, RecoversThePoseFromTenMillimetresTenDegrees)
   EXPECT_EQ(own.Transform->GetParameters(), result.Transform->GetParameters());
   EXPECT_EQ(own.Transform->GetCenter(), result.Transform->GetCenter());
   EXPECT_EQ(own.MetricFinal, result.MetricFinal);
-  EXPECT_GE(result.Evaluations, own.Evaluations + 2 * 900u);
+  EXPECT_GE(result.Evaluations, own.Evaluations + 2 * (options.NeighbouringLevelEvaluations - 30u));
 }
 
 TEST(UltrasoundRigidRegistration, TheLevelCheckRecoversAStartOneVertebraOff)
