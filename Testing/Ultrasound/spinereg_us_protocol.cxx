@@ -29,6 +29,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <filesystem>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -150,11 +151,13 @@ WriteElastixParameters(const std::string & file)
 int
 main(int argc, char * argv[])
 {
-  std::string dir, work = "/tmp/spinereg_us_protocol", optimizer = "default";
-  long        trials = 10, seed = 1;
-  unsigned    threads = 0;
-  bool        shrinkCT = false, runElastix = false, runLC2 = true, verbose = false, maxBone = false;
-  double      levelFactor = 0.0, smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
+  // elastix's working directory (--work): by default in the system's temporary directory.
+  std::string dir, work = (std::filesystem::temp_directory_path() / "spinereg_us_protocol").string(),
+                   optimizer = "default";
+  long     trials = 10, seed = 1;
+  unsigned threads = 0;
+  bool     shrinkCT = false, runElastix = false, runLC2 = true, verbose = false, maxBone = false;
+  double   levelFactor = 0.0, smoothFactor = -1.0, radiusMM = 0.0, radiusRad = 0.0, boundMM = 0.0, boundRad = 0.0;
   std::vector<long>     only;
   int                   restarts = -1, runs = -1;
   std::vector<unsigned> population;

@@ -176,15 +176,15 @@ main(int argc, char * argv[])
       transform->SetParameters(p0);
     }
     {
-      const auto   t0 = std::chrono::steady_clock::now();
-      const int    repeats = 20;
+      const auto t0 = std::chrono::steady_clock::now();
+      const int  repeats = 20;
       for (int r = 0; r < repeats; ++r)
       {
         metric->GetValue();
       }
       std::cout << "time per evaluation: "
-                << 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats
-                << " ms" << std::endl;
+                << 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats << " ms"
+                << std::endl;
     }
     const char * names[6] = { "rx (deg)", "ry (deg)", "rz (deg)", "tx (mm)", "ty (mm)", "tz (mm)" };
     for (unsigned k = 0; k < 6; ++k)

@@ -555,7 +555,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
     md << "| " << VertebraName(shown[k], c.Info) << " | " << FormatNumber(Mean(all), 2) << " | "
        << FormatNumber(StandardDeviation(all), 2) << " | "
        << (ok.empty() ? std::string("-") : FormatNumber(Mean(ok), 2)) << " |\n";
-    j["vertebrae"][VertebraName(shown[k], c.Info)] = { { "tre_mean", Mean(all) }, { "tre_std", StandardDeviation(all) } };
+    j["vertebrae"][VertebraName(shown[k], c.Info)] = { { "tre_mean", Mean(all) },
+                                                       { "tre_std", StandardDeviation(all) } };
   }
   // Capture range: success by initial TRE.
   md << "\n| initial TRE (mm) | trials | success |\n|---|---|---|\n";

@@ -42,7 +42,7 @@ RunRegisterUSGroupwise(const Arguments & a);
  * --protocol case (the default: existing cases and scripts keep their
  * meaning) registers the case as it is, i.e. a case whose ultrasound shows
  * per-vertebra perturbations or a curvature change (spinereg_gw_case).
- * --protocol thesis (Gill 2009 ch. 4) is for a natural case (/work/cases/full):
+ * --protocol thesis (Gill 2009 ch. 4) is for a natural case (e.g. one written by `spinereg phantom --out full`):
  * per start every CT vertebra v is moved by its own uniform
  * +-perturb-mm / +-perturb-deg transform P_v about its centroid
  * (PerturbVertebraeOnCTGrid, CT and labels on the CT grid), v's truth becomes

@@ -632,7 +632,8 @@ RunEvaluateGroupwise(const Arguments & a)
      << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
      << ", springs' rest pose " << restName
      << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
-     << ", vertebrae " << VertebraName(c.Info.front().Label, c.Info) << "-" << VertebraName(c.Info.back().Label, c.Info) << ".\n\n";
+     << ", vertebrae " << VertebraName(c.Info.front().Label, c.Info) << "-" << VertebraName(c.Info.back().Label, c.Info)
+     << ".\n\n";
   if (!truthEnergyCT.empty())
   {
     md << "E at the true per-vertebra poses, mean (std): rest pose ct " << FormatNumber(Mean(truthEnergyCT), 4) << " ("
@@ -715,8 +716,9 @@ RunEvaluateGroupwise(const Arguments & a)
                ? std::string("-")
                : FormatNumber(Mean(okPer[v]), 2) + " (" + FormatNumber(StandardDeviation(okPer[v]), 2) + ")")
          << " |";
-      jr["vertebrae"][VertebraName(c.Info[v].Label, c.Info)] = { { "tre_mean_successful", Mean(okPer[v]) },
-                                                         { "tre_std_successful", StandardDeviation(okPer[v]) } };
+      jr["vertebrae"][VertebraName(c.Info[v].Label, c.Info)] = {
+        { "tre_mean_successful", Mean(okPer[v]) }, { "tre_std_successful", StandardDeviation(okPer[v]) }
+      };
     }
     md << " " << FormatNumber(Mean(overall), 2) << " (" << FormatNumber(StandardDeviation(overall), 2) << ") | "
        << FormatNumber(100.0 * successes / trials, 1) << " % (" << successes << "/" << trials << ") | "

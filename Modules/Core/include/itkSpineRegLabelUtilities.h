@@ -63,7 +63,7 @@ IsLumbarOneToFive(const std::vector<LabelInfo> & present);
 /** VertebraName for the labels of one map: L1..L5 for a lumbar 1..5 map
  * (IsLumbarOneToFive), VerSe names otherwise. */
 SpineRegCore_EXPORT std::string
-VertebraName(int label, const std::vector<LabelInfo> & present);
+                    VertebraName(int label, const std::vector<LabelInfo> & present);
 
 /** VertebraLabelFromName for the labels of one map: "L3" is 3 in a lumbar
  * 1..5 map, 22 (VerSe) otherwise; -1 for a name that is no vertebra. */

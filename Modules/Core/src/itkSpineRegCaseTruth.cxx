@@ -186,7 +186,7 @@ ReadCaseTruthDirectory(const std::string & directory)
   const std::regex vertebraFile("truth_vertebra_([0-9]+)\\.tfm");
   for (const auto & entry : fs::directory_iterator(dir))
   {
-    std::smatch      m;
+    std::smatch       m;
     const std::string name = entry.path().filename().string();
     if (entry.is_regular_file() && std::regex_match(name, m, vertebraFile))
     {
@@ -198,13 +198,15 @@ ReadCaseTruthDirectory(const std::string & directory)
     const auto & levels = j.at("us_levels");
     if (!levels.is_array())
     {
-      itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\": \"us_levels\" must be an array of labels");
+      itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string()
+                               << "\": \"us_levels\" must be an array of labels");
     }
     for (const auto & v : levels)
     {
       if (!v.is_number_integer())
       {
-        itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\": \"us_levels\" must be an array of labels");
+        itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string()
+                                 << "\": \"us_levels\" must be an array of labels");
       }
       truth.ScoredLabels.push_back(v.get<int>());
     }

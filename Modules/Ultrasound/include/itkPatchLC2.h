@@ -113,6 +113,7 @@ private:
     size_t Cell; // index into the decimated lattice
     double N, SU, SUU, Weight;
   };
+
 public:
   /** What accompanies HU in each patch's fit. */
   enum class GradientFeatures

@@ -176,14 +176,14 @@ namespace
  * the L = (n[axis] - 1) / s + 1 lattice positions t. Lines run in parallel;
  * each output is one thread's fixed-order sum. */
 void
-DecimatedWindowSums(const double *       in,
-                    const long           n[3],
-                    unsigned             axis,
-                    unsigned             channels,
-                    long                 radius,
-                    long                 stride,
+DecimatedWindowSums(const double *        in,
+                    const long            n[3],
+                    unsigned              axis,
+                    unsigned              channels,
+                    long                  radius,
+                    long                  stride,
                     std::vector<double> & out,
-                    MultiThreaderBase *  threader)
+                    MultiThreaderBase *   threader)
 {
   const long len = n[axis];
   const long L = (len - 1) / stride + 1;
@@ -230,16 +230,16 @@ DecimatedWindowSums(const double *       in,
 /** Window sums (to the lattice) of per-voxel channels that `fill(v, out)` writes for each grid voxel. */
 template <typename Fill>
 void
-LatticeSums(const long           n[3],
-            unsigned             channels,
-            long                 radius,
-            long                 stride,
-            Fill &&              fill,
+LatticeSums(const long            n[3],
+            unsigned              channels,
+            long                  radius,
+            long                  stride,
+            Fill &&               fill,
             std::vector<double> & voxels,
             std::vector<double> & x,
             std::vector<double> & y,
             std::vector<double> & z,
-            MultiThreaderBase *  threader)
+            MultiThreaderBase *   threader)
 {
   const SizeValueType nv = static_cast<SizeValueType>(n[0]) * n[1] * n[2];
   voxels.resize(nv * channels);
@@ -328,7 +328,7 @@ IntensityGradientPatchLC2::Prepare(const long                         size[3],
   const double window = std::pow(2.0 * m_Radius + 1.0, 3);
   const size_t cells = static_cast<size_t>(m_Lattice[0]) * m_Lattice[1] * m_Lattice[2];
   // Var U of the whole field of view: a patch whose variance is a tiny fraction of it is constant.
-  double       n = 0.0, su = 0.0, suu = 0.0;
+  double n = 0.0, su = 0.0, suu = 0.0;
   for (SizeValueType v = 0; v < nv; ++v)
   {
     if (m_Mask[v])

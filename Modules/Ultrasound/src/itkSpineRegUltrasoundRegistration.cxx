@@ -637,14 +637,14 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       metric->SetFixedImageMask(mask);
     }
     using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
-    const Measure measure = options.MeasurePerLevel.empty()
-                              ? Measure::Simulation
-                              : options.MeasurePerLevel[std::min(level, options.MeasurePerLevel.size() - 1)];
-    const double  halfWidth =
-      options.PatchHalfWidthMM.empty() ? 5.0
-                                       : options.PatchHalfWidthMM[std::min(level, options.PatchHalfWidthMM.size() - 1)];
-    const unsigned patchRadius = std::max(
-      1u, static_cast<unsigned>(std::lround(halfWidth / (options.ShrinkFactors[level] * usSpacing))));
+    const Measure  measure = options.MeasurePerLevel.empty()
+                               ? Measure::Simulation
+                               : options.MeasurePerLevel[std::min(level, options.MeasurePerLevel.size() - 1)];
+    const double   halfWidth = options.PatchHalfWidthMM.empty()
+                                 ? 5.0
+                                 : options.PatchHalfWidthMM[std::min(level, options.PatchHalfWidthMM.size() - 1)];
+    const unsigned patchRadius =
+      std::max(1u, static_cast<unsigned>(std::lround(halfWidth / (options.ShrinkFactors[level] * usSpacing))));
     metric->SetPatchRadius(patchRadius);
     metric->SetUsePatchLC2(measure == Measure::SimulationPatches);
     metric->SetUseIntensityGradientPatchLC2(measure == Measure::IntensityGradientPatches ||

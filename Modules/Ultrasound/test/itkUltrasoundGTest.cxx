@@ -1449,14 +1449,14 @@ BruteForceIntensityGradientPatchLC2(const std::vector<float> &         hu,
 
 TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCount)
 {
-  const long          n[3] = { 23, 19, 17 };
-  const double        spacing[3] = { 1.5, 1.0, 2.0 };
-  const double        G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
-  const double        beam[3] = { 0.0, 0.6, 0.8 };
-  const size_t        nv = static_cast<size_t>(n[0] * n[1] * n[2]);
-  std::vector<float>  hu(nv), u(nv);
-  std::vector<unsigned char> mask(nv, 0);
-  std::mt19937        rng(7);
+  const long                      n[3] = { 23, 19, 17 };
+  const double                    spacing[3] = { 1.5, 1.0, 2.0 };
+  const double                    G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
+  const double                    beam[3] = { 0.0, 0.6, 0.8 };
+  const size_t                    nv = static_cast<size_t>(n[0] * n[1] * n[2]);
+  std::vector<float>              hu(nv), u(nv);
+  std::vector<unsigned char>      mask(nv, 0);
+  std::mt19937                    rng(7);
   std::normal_distribution<float> g(0.0f, 1.0f);
   for (long k = 0; k < n[2]; ++k)
     for (long j = 0; j < n[1]; ++j)
@@ -1497,10 +1497,10 @@ TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCo
       for (long j = 0; j < n[1]; ++j)
         for (long i = 0; i < n[0]; ++i)
         {
-          const long   v = i + n[0] * (j + n[1] * k);
-          const long   st[3] = { 1, n[0], n[0] * n[1] };
-          const long   idx[3] = { i, j, k };
-          double       gr[3];
+          const long v = i + n[0] * (j + n[1] * k);
+          const long st[3] = { 1, n[0], n[0] * n[1] };
+          const long idx[3] = { i, j, k };
+          double     gr[3];
           for (unsigned d = 0; d < 3; ++d)
           {
             const long   dn = idx[d] > 0 ? st[d] : 0, up = idx[d] + 1 < n[d] ? st[d] : 0;
@@ -1527,9 +1527,9 @@ TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCo
 TEST(LC2Moments, FieldOfViewTotalsScoreTheVoxelsTheCTDoesNotCover)
 {
   // Ten field-of-view voxels: six the CT covers (fit set), four it does not.
-  const double p[6] = { -1400, -1300, -1350, -1200, -1420, -1250 };
-  const double r[6] = { 0.1, 0.5, 0.2, 0.9, 0.0, 0.4 };
-  const double u[10] = { 10, 40, 18, 70, 5, 35, 60, 20, 90, 15 };
+  const double              p[6] = { -1400, -1300, -1350, -1200, -1420, -1250 };
+  const double              r[6] = { 0.1, 0.5, 0.2, 0.9, 0.0, 0.4 };
+  const double              u[10] = { 10, 40, 18, 70, 5, 35, 60, 20, 90, 15 };
   itk::spinereg::LC2Moments m;
   for (int v = 0; v < 6; ++v)
   {
