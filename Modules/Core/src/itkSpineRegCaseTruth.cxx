@@ -106,8 +106,10 @@ WriteCaseTruth(const std::string & fileName, const CaseTruth & truth)
   WriteTextFileAtomic(fileName, j.dump(2) + "\n");
 }
 
-CaseTruth
-ReadCaseTruth(const std::string & fileName)
+namespace
+{
+json
+readTruthJSON(const std::string & fileName)
 {
   std::ifstream in(fileName);
   if (!in)
@@ -123,6 +125,13 @@ ReadCaseTruth(const std::string & fileName)
   {
     itkGenericExceptionMacro(<< "truth file \"" << fileName << "\" is not valid JSON: " << e.what());
   }
+  return j;
+}
+
+/** A truth.json of ours (with "global"), already parsed. */
+CaseTruth
+truthFromJSON(const json & j, const std::string & fileName)
+{
   if (!j.is_object() || !j.contains("global"))
   {
     itkGenericExceptionMacro(<< "truth file \"" << fileName << "\" has no \"global\" transform");
@@ -149,6 +158,13 @@ ReadCaseTruth(const std::string & fileName)
   truth.InfoJSON = j.contains("info") ? j.at("info").dump() : "{}";
   return truth;
 }
+} // namespace
+
+CaseTruth
+ReadCaseTruth(const std::string & fileName)
+{
+  return truthFromJSON(readTruthJSON(fileName), fileName);
+}
 
 CaseTruth
 ReadCaseTruthDirectory(const std::string & directory)
@@ -156,24 +172,11 @@ ReadCaseTruthDirectory(const std::string & directory)
   namespace fs = std::filesystem;
   const fs::path dir(directory);
   const fs::path jsonFile = dir / "truth.json";
-  json           j;
-  bool           haveJSON = false;
-  if (fs::is_regular_file(jsonFile))
-  {
-    std::ifstream in(jsonFile);
-    try
-    {
-      in >> j;
-      haveJSON = j.is_object();
-    }
-    catch (const std::exception & e)
-    {
-      itkGenericExceptionMacro(<< "truth file \"" << jsonFile.string() << "\" is not valid JSON: " << e.what());
-    }
-  }
+  const json     j = fs::is_regular_file(jsonFile) ? readTruthJSON(jsonFile.string()) : json();
+  const bool     haveJSON = j.is_object();
   if (haveJSON && j.contains("global"))
   {
-    return ReadCaseTruth(jsonFile.string());
+    return truthFromJSON(j, jsonFile.string());
   }
   const fs::path rigid = dir / "truth_rigid.tfm";
   if (!fs::is_regular_file(rigid))

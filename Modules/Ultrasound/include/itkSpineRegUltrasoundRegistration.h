@@ -21,12 +21,14 @@ namespace itk
 {
 namespace spinereg
 {
-/** The value of a per-level setting list (e.g. EvaluationsPerLevel) at
- * `level`: the last value repeats; `fallback` for an empty list. */
-inline unsigned int
-ValueForLevel(const std::vector<unsigned int> & list, size_t level, unsigned int fallback)
+/** The value of a per-level setting list (e.g. EvaluationsPerLevel,
+ * MeasurePerLevel) at `level`: the last value repeats; `fallback` for an
+ * empty list. */
+template <typename T, typename TFallback>
+T
+ValueForLevel(const std::vector<T> & list, size_t level, TFallback fallback)
 {
-  return list.empty() ? fallback : list[std::min(level, list.size() - 1)];
+  return list.empty() ? static_cast<T>(fallback) : list[std::min(level, list.size() - 1)];
 }
 
 /** Settings of RegisterUltrasoundRigid.

@@ -382,7 +382,7 @@ levelsAsRegistration(const UltrasoundRigidRegistrationOptions & options,
     std::decay_t<decltype(v)> out;
     for (size_t level = first; level < last && !v.empty(); ++level)
     {
-      out.push_back(v[std::min(level, v.size() - 1)]);
+      out.push_back(ValueForLevel(v, level, v.front()));
     }
     return out;
   };
@@ -637,12 +637,8 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       metric->SetFixedImageMask(mask);
     }
     using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
-    const Measure  measure = options.MeasurePerLevel.empty()
-                               ? Measure::Simulation
-                               : options.MeasurePerLevel[std::min(level, options.MeasurePerLevel.size() - 1)];
-    const double   halfWidth = options.PatchHalfWidthMM.empty()
-                                 ? 5.0
-                                 : options.PatchHalfWidthMM[std::min(level, options.PatchHalfWidthMM.size() - 1)];
+    const Measure  measure = ValueForLevel(options.MeasurePerLevel, level, Measure::Simulation);
+    const double   halfWidth = ValueForLevel(options.PatchHalfWidthMM, level, 5.0);
     const unsigned patchRadius =
       std::max(1u, static_cast<unsigned>(std::lround(halfWidth / (options.ShrinkFactors[level] * usSpacing))));
     metric->SetPatchRadius(patchRadius);
