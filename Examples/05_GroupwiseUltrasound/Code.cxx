@@ -9,8 +9,9 @@
 // Between the preoperative CT and surgery the patient lies differently, and
 // the spine bends: each vertebra moves a little on its own. Groupwise
 // registration (Gill 2009) gives every vertebra its own rigid transform
-// (6 parameters each), composes the transformed vertebrae into one volume,
-// simulates ultrasound from it and scores it with LC2. Free vertebrae could
+// (6 parameters each), composes the transformed vertebrae (with the tissue
+// attached to them) into one volume and scores it against the ultrasound
+// with patch-wise LC2 of its intensity and gradients. Free vertebrae could
 // drift into nonsense; a biomechanical model keeps them plausible: springs
 // between neighbours (a 6x6 stiffness per joint) whose energy E is
 // subtracted, weighted by sigma: BCLC2 = LC2 - sigma E. CMA-ES searches the
@@ -40,17 +41,17 @@ main(int argc, char * argv[])
   const std::string outDir = argc > 2 ? argv[2] : "groupwise";
   try
   {
-    // 1. The data: a small phantom whose vertebrae were each moved by up to
-    //    3 mm / 3 degrees after the CT (PerturbMM, PerturbDegrees): the truth
-    //    holds one pose per vertebra. Three levels keep the example quick.
+    // 1. The data: a small phantom whose spine bent by 15 degrees about its
+    //    joints between the CT and the ultrasound (CurveChangeDegrees, as
+    //    `spinereg phantom --curve-change 15`): the truth holds one pose per
+    //    vertebra. Three levels keep the example quick.
     if (!FileIsReadable(caseDir + "/us.nii.gz"))
     {
       PhantomCaseOptions phantom;
       phantom.Preset = "small";
       phantom.Seed = 5;
       phantom.Levels = "L2-L4";
-      phantom.PerturbMM = 3.0;
-      phantom.PerturbDegrees = 3.0;
+      phantom.CurveChangeDegrees = 15.0;
       WritePhantomCase(caseDir, phantom);
       WriteUltrasoundCase(caseDir, phantom);
     }
@@ -96,10 +97,10 @@ main(int argc, char * argv[])
       ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, 2 * deg, -2 * deg, 1 * deg, 3.0, -2.0, 2.0));
 
     // 3. Register: the rigid LC2 step, then CMA-ES over the 3 x 6 block
-    //    parameters on BCLC2 with sigma = 1 (the thesis' best), a budget kept
-    //    small for the example (the evaluation protocol uses the defaults).
+    //    parameters, first on LC2 alone, then on BCLC2 with the default sigma,
+    //    a budget kept small for the example (the evaluation protocol uses
+    //    the defaults).
     UltrasoundGroupwiseRegistrationOptions options;
-    options.Sigma = 1.0;
     options.EvaluationsPerLevel = { 400, 150 };
     const auto result = RegisterUltrasoundGroupwise(ct, us, beam, labels, start, options);
     std::cout << std::fixed << std::setprecision(3);

@@ -1,11 +1,10 @@
 # Groupwise (per-vertebra) ultrasound registration on the phantom: the
-# integration test and spinereg_gw_case, which writes the evaluation cases
-# (per-vertebra perturbations, curvature change between CT and ultrasound).
+# integration test, and spinereg_gw_scan (1D scans of the groupwise measure
+# through a case's truth). The evaluation cases (per-vertebra perturbations,
+# curvature change between CT and ultrasound) come from `spinereg phantom`.
 if(NOT TARGET SpineRegGroupwise OR NOT TARGET SpineRegPhantom)
   return()
 endif()
-add_executable(spinereg_gw_case spinereg_gw_case.cxx)
-target_link_libraries(spinereg_gw_case PRIVATE SpineRegGroupwise SpineRegPhantom nlohmann_json::nlohmann_json)
 if(BUILD_TESTING)
   add_executable(SpineRegGroupwiseIntegrationGTest itkGroupwisePhantomGTest.cxx)
   target_link_libraries(SpineRegGroupwiseIntegrationGTest PRIVATE

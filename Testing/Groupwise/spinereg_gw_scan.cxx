@@ -21,7 +21,10 @@
 // --scan: at shrink 2 (--scan-shrink S), 1D scans through the truth of every block parameter and
 // of the background pose; --patch R: patch-wise groupwise LC2 with radius R;
 // --gel HU: CT voxels below -500 HU set to HU (as the registration's coupling
-// gel; this tool replaces all air, the registration only the outside air).
+// gel; this tool replaces all air, the registration only the outside air);
+// --ig-patch-mm MM: the registration's default measure instead, intensity-gradient
+// beam patches of half-width MM (GroupwiseLC2Metric::UseIntensityGradientPatchLC2),
+// with the outside air as coupling gel. Only the case's us_levels are blocks.
 #include "itkBiomechanicalConstraintTerm.h"
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
@@ -30,9 +33,12 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkSpineRegUltrasoundRegistration.h"
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <iostream>
 
@@ -50,15 +56,23 @@ main(int argc, char * argv[])
   try
   {
     const std::string dir = argv[1];
-    double            margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30, scanShrink = 2, patch = 0;
-    bool              fixedFill = false, background = false, paramScan = false, line = false;
-    std::string       resultDir;
+    double margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30, scanShrink = 2, patch = 0, igPatchMM = 0,
+           regionMM = 5, shellMM = 0;
+    bool        fixedFill = false, background = false, tissueMoves = false, paramScan = false, line = false;
+    std::string resultDir;
     for (int i = 2; i < argc; ++i)
     {
       const std::string k = argv[i];
       if (k == "--background")
       {
         background = true;
+        continue;
+      }
+      if (k == "--tissue-moves")
+      {
+        // With --result: no soft-tissue background (each box's soft tissue moves with its vertebra).
+        tissueMoves = true;
+        background = false;
         continue;
       }
       if (k == "--scan")
@@ -78,7 +92,7 @@ main(int argc, char * argv[])
       if (k == "--result")
       {
         resultDir = argv[++i];
-        background = true;
+        background = background || !tissueMoves;
         continue;
       }
       const double v = std::stod(argv[++i]);
@@ -97,6 +111,12 @@ main(int argc, char * argv[])
         scanShrink = v;
       else if (k == "--patch")
         patch = v;
+      else if (k == "--ig-patch-mm")
+        igPatchMM = v;
+      else if (k == "--region-mm")
+        regionMM = v;
+      else if (k == "--shell")
+        shellMM = v;
       else
         throw std::runtime_error("unknown option " + k);
     }
@@ -110,9 +130,27 @@ main(int argc, char * argv[])
         h = h < -500.0f ? static_cast<float>(gel) : h;
       }
     }
-    auto                   labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
-    auto                   us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    const auto             truth = ReadCaseTruthDirectory(dir);
+    if (igPatchMM > 0)
+    {
+      ct = ReplaceOutsideAirWithCouplingGel(ct, -500.0, 0.0);
+    }
+    auto labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
+    auto us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+    auto truth = ReadCaseTruthDirectory(dir);
+    if (!truth.ScoredLabels.empty())
+    {
+      // Only the vertebrae the ultrasound covers are blocks (as spinereg evaluate groupwise).
+      const auto [lo, hi] = std::minmax_element(truth.ScoredLabels.begin(), truth.ScoredLabels.end());
+      for (size_t v = 0; v < labels->GetBufferedRegion().GetNumberOfPixels(); ++v)
+      {
+        auto & l = labels->GetBufferPointer()[v];
+        l = (l >= *lo && l <= *hi) ? l : 0;
+      }
+      for (auto it = truth.Vertebrae.begin(); it != truth.Vertebrae.end();)
+      {
+        it = (it->first >= *lo && it->first <= *hi) ? std::next(it) : truth.Vertebrae.erase(it);
+      }
+    }
     itk::Vector<double, 3> beam;
     std::ifstream          in(dir + "/us.json");
     nlohmann::json         j;
@@ -132,6 +170,10 @@ main(int argc, char * argv[])
     const auto infos = ComputeLabelInfo(labels);
     for (unsigned shrink : { 1u, 2u, 4u })
     {
+      if (paramScan && shrink != static_cast<unsigned>(scanShrink) && shrink != 1u)
+      {
+        continue;
+      }
       CTImageType::ConstPointer levelCT = ct;
       const double              sigma = smoothFactor * (shrink - 1.0) * us->GetSpacing()[0];
       if (sigma > 0.0)
@@ -180,6 +222,13 @@ main(int argc, char * argv[])
       {
         m->SetUsePatchLC2(true);
         m->SetPatchRadius(static_cast<unsigned>(patch));
+      }
+      if (igPatchMM > 0)
+      {
+        m->SetUseIntensityGradientPatchLC2(true);
+        m->SetPatchRegionMarginMM(regionMM);
+        m->SetTissueShellMM(shellMM);
+        m->SetPatchRadius(std::max(1u, static_cast<unsigned>(std::lround(igPatchMM / (shrink * us->GetSpacing()[0])))));
       }
       m->SetParameterization(p);
       m->SetBeamDirection(beam);

@@ -2,7 +2,10 @@
 # check_evaluate.sh SPINEREG MODE CASE_DIR WORK TRIALS MIN_SUCCESSES MAX_MEAN_TRE_MM [evaluate options...]
 # Runs `spinereg evaluate MODE --data CASE_DIR --trials TRIALS --seed 1` and
 # fails unless at least MIN_SUCCESSES trials succeed and the successes' mean
-# TRE is at most MAX_MEAN_TRE_MM. Exit 77 (skipped) when the case is absent.
+# TRE is at most MAX_MEAN_TRE_MM (groupwise: the last row, the last --sigmas
+# value; a trial succeeds when every scored vertebra is under 3 mm, and it
+# must not do worse than the rigid row). Exit 77 (skipped) when the case is
+# absent.
 set -euo pipefail
 spinereg=$1 mode=$2 case=$3 work=$4 trials=$5 minSuccesses=$6 maxTRE=$7
 shift 7
@@ -18,7 +21,16 @@ python3 - "$work/result.json" "$minSuccesses" "$maxTRE" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 need, bound = int(sys.argv[2]), float(sys.argv[3])
-ok = [t for t, s in zip(r["trial_final_tre"], r["trial_success"]) if s]
+if "rows" in r:  # groupwise: per trial, one TRE per vertebra
+    def successes(row):
+        return [sum(e) / len(e) for e in row["trial_tre"] if max(e) < 3.0]
+    rigid, ok = successes(r["rows"][0]), successes(r["rows"][-1])
+    print("rigid row: %d/%d successes" % (len(rigid), r["trials"]))
+    if len(ok) < len(rigid):
+        print("the groupwise row succeeds less often than the rigid row")
+        sys.exit(1)
+else:
+    ok = [t for t, s in zip(r["trial_final_tre"], r["trial_success"]) if s]
 mean = sum(ok) / len(ok) if ok else float("inf")
 print("successes %d/%d (need %d), mean TRE of the successes %.3f mm (bound %.3f)" % (len(ok), r["trials"], need, mean, bound))
 sys.exit(0 if len(ok) >= need and mean <= bound else 1)

@@ -7,6 +7,7 @@
 #ifndef spineregGroupwise_h
 #define spineregGroupwise_h
 
+#include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "spineregArguments.h"
 
@@ -25,9 +26,16 @@ ParseUltrasoundRigidOptimizer(const Arguments & a);
 void
 ParseUltrasoundRigidMeasures(const Arguments & a, itk::spinereg::UltrasoundRigidRegistrationOptions & options);
 
-/** The --measure / --patch-mm entries of a command's option table. */
+/** register-us --mode groupwise / evaluate groupwise: the rigid step's
+ * --measure / --patch-mm (ParseUltrasoundRigidMeasures) and the groupwise
+ * levels' --gw-measure LIST / --gw-patch-mm LIST. */
+void
+ParseUltrasoundGroupwiseMeasures(const Arguments & a, itk::spinereg::UltrasoundGroupwiseRegistrationOptions & options);
+
+/** The --measure / --patch-mm entries of a command's option table (and,
+ * with `groupwise`, --gw-measure / --gw-patch-mm). */
 std::vector<OptionSpec>
-UltrasoundRigidMeasureOptionSpecs();
+UltrasoundRigidMeasureOptionSpecs(bool groupwise = false);
 
 /** `spinereg register-us --mode groupwise [--sigma S]`: rigid LC2
  * initialisation, then per-vertebra BCLC2 registration (CMA-ES); writes
@@ -41,22 +49,25 @@ RunRegisterUSGroupwise(const Arguments & a);
  * < 3 mm), time, and E at the true per-vertebra poses under both rest poses.
  * --protocol case (the default: existing cases and scripts keep their
  * meaning) registers the case as it is, i.e. a case whose ultrasound shows
- * per-vertebra perturbations or a curvature change (spinereg_gw_case).
+ * per-vertebra perturbations or a curvature change (spinereg phantom
+ * --perturb-mm, --perturb-deg, --curve-change; the shared cases).
  * --protocol thesis (Gill 2009 ch. 4) is for a natural case (e.g. one written by `spinereg phantom --out full`):
  * per start every CT vertebra v is moved by its own uniform
  * +-perturb-mm / +-perturb-deg transform P_v about its centroid
  * (PerturbVertebraeOnCTGrid, CT and labels on the CT grid), v's truth becomes
  * P_v^-1 o truth_v, and the perturbed CT is registered to the case's
- * ultrasound. Its springs rest in the natural CT's shape (--rest-shape
- * natural, the default: the rest-shape map of v is P_v, so the truth has
- * E = 0 under rest pose ct, as in the thesis, which applies the perturbation
- * as each vertebra's starting transform and measures the springs from the
- * CT's own shape) or in the perturbed CT's (--rest-shape perturbed);
- * --perturb-mm / --perturb-deg bound P_v (5, 5) and --write-perturbed DIR
- * writes the first start's perturbed spine as a case (all thesis only).
+ * ultrasound. Its springs rest in the registered (perturbed) CT's shape
+ * (--rest-shape ct, the default: what a user has); --rest-shape oracle rests
+ * them in the CT before the perturbation (the rest-shape map of v is P_v, so
+ * the truth has E = 0: it knows the answer, for comparison only, and the
+ * table says so); --perturb-mm / --perturb-deg bound P_v (5, 5) and
+ * --write-perturbed DIR writes the first start's perturbed spine as a case
+ * (all thesis only).
  * --rest-pose ct (default) or axial-distance, either protocol.
- * --levels L2-L4 registers only those vertebrae (either protocol).
- * --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations and --patch
+ * --levels L2-L4 registers only those vertebrae (either protocol; default:
+ * the case's us_levels, the vertebrae its ultrasound covers).
+ * --sigmas, --rigid-shrink, --gw-shrink, --gw-evaluations, --measure,
+ * --patch-mm, --gw-measure and --gw-patch-mm
  * change the rows' settings (defaults: the library's, the levels' shrink
  * factors from the ultrasound's spacing, ShrinkFactorsForSpacing). */
 int

@@ -14,6 +14,7 @@
 #include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegPhantomCase.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegVertebraPerturbation.h"
 
@@ -127,6 +128,17 @@ joinList(const std::vector<unsigned int> & v)
   return s;
 }
 
+std::string
+joinList(const std::vector<double> & v)
+{
+  std::string s;
+  for (auto x : v)
+  {
+    s += (s.empty() ? "" : ",") + FormatNumber(x, 3);
+  }
+  return s;
+}
+
 /** --rest-pose: ct (the default, as the library's) or axial-distance (the thesis'). */
 BiomechanicalConstraintTerm::RestPoseEnum
 restPoseFromArguments(const Arguments & a)
@@ -171,33 +183,58 @@ energyOfPoses(const std::vector<LabelInfo> &                     infos,
   return term->GetValue();
 }
 
-/** --levels FIRST[-LAST] (vertebra names of the case, e.g. L2-L4): the case keeps only those
+/** --levels FIRST[-LAST] (vertebra names of the case, e.g. L2-L4), or without it the range of
+ * the case's us_levels (the vertebrae its ultrasound covers): the case keeps only those
  * vertebrae's labels (the others' voxels become unlabelled tissue, which moves with the soft
- * tissue); every vertebra when absent. */
+ * tissue); every vertebra when neither is given. */
 void
 restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
 {
-  if (!a.Has("levels"))
+  long lo = 0, hi = static_cast<long>(c.Info.size()) - 1;
+  if (a.Has("levels"))
   {
-    return;
+    const std::string text = a.Get("levels");
+    const auto        dash = text.find('-');
+    const std::string first = text.substr(0, dash), last = dash == std::string::npos ? first : text.substr(dash + 1);
+    auto              find = [&](const std::string & name) {
+      for (size_t v = 0; v < c.Info.size(); ++v)
+      {
+        if (VertebraName(c.Info[v].Label, c.Info) == name)
+        {
+          return static_cast<long>(v);
+        }
+      }
+      throw UsageError("--levels: the case has no vertebra \"" + name + "\" (say e.g. L2-L4)");
+    };
+    lo = find(first);
+    hi = find(last);
+    if (lo > hi)
+    {
+      throw UsageError("--levels must go from the upper to the lower vertebra (e.g. L2-L4), not \"" + text + "\"");
+    }
   }
-  const std::string text = a.Get("levels");
-  const auto        dash = text.find('-');
-  const std::string first = text.substr(0, dash), last = dash == std::string::npos ? first : text.substr(dash + 1);
-  auto              find = [&](const std::string & name) {
+  else if (!c.Truth.ScoredLabels.empty())
+  {
+    // The vertebrae the case's ultrasound covers (its us_levels): the others are unobservable.
+    const auto [mn, mx] = std::minmax_element(c.Truth.ScoredLabels.begin(), c.Truth.ScoredLabels.end());
+    lo = static_cast<long>(c.Info.size());
+    hi = -1;
     for (size_t v = 0; v < c.Info.size(); ++v)
     {
-      if (VertebraName(c.Info[v].Label, c.Info) == name)
+      if (c.Info[v].Label >= *mn && c.Info[v].Label <= *mx)
       {
-        return static_cast<long>(v);
+        lo = std::min(lo, static_cast<long>(v));
+        hi = std::max(hi, static_cast<long>(v));
       }
     }
-    throw UsageError("--levels: the case has no vertebra \"" + name + "\" (say e.g. L2-L4)");
-  };
-  const long lo = find(first), hi = find(last);
-  if (lo > hi)
+    if (lo > hi)
+    {
+      throw std::runtime_error("the case's us_levels name no labelled vertebra");
+    }
+  }
+  else
   {
-    throw UsageError("--levels must go from the upper to the lower vertebra (e.g. L2-L4), not \"" + text + "\"");
+    return;
   }
   std::vector<LabelInfo> kept(c.Info.begin() + lo, c.Info.begin() + hi + 1);
   const int              lowLabel = kept.front().Label, highLabel = kept.back().Label;
@@ -222,33 +259,65 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
 
 } // namespace
 
+namespace
+{
+/** --NAME LIST of measure words (simulation, simulation-patches, patches, beam-patches), at least one. */
+std::vector<UltrasoundRigidRegistrationOptions::MeasureType>
+measureList(const Arguments & a, const std::string & name)
+{
+  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+  std::vector<Measure> out;
+  std::stringstream    in(a.Get(name));
+  std::string          word;
+  while (std::getline(in, word, ','))
+  {
+    if (word == "simulation")
+      out.push_back(Measure::Simulation);
+    else if (word == "simulation-patches")
+      out.push_back(Measure::SimulationPatches);
+    else if (word == "patches")
+      out.push_back(Measure::IntensityGradientPatches);
+    else if (word == "beam-patches")
+      out.push_back(Measure::IntensityGradientBeamPatches);
+    else
+      throw UsageError(
+        "--" + name + " takes simulation, simulation-patches, patches or beam-patches per level; got \"" + word + "\"");
+  }
+  if (out.empty())
+  {
+    throw UsageError("--" + name + " needs at least one measure");
+  }
+  return out;
+}
+
+/** The CLI word of a measure, comma-joined for a list. */
+std::string
+measureWords(const std::vector<UltrasoundRigidRegistrationOptions::MeasureType> & measures)
+{
+  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+  std::string out;
+  for (const auto m : measures)
+  {
+    out += out.empty() ? "" : ",";
+    out += m == Measure::Simulation                 ? "simulation"
+           : m == Measure::SimulationPatches        ? "simulation-patches"
+           : m == Measure::IntensityGradientPatches ? "patches"
+                                                    : "beam-patches";
+  }
+  return out;
+}
+
+const char * const kMeasureWords =
+  "patches (LC2 of the CT's intensity and gradient magnitude, patch by patch), beam-patches (also the gradient "
+  "along the beam), simulation (Gill 2009: global LC2 of the simulated ultrasound) or simulation-patches";
+} // namespace
+
 void
 ParseUltrasoundRigidMeasures(const Arguments & a, UltrasoundRigidRegistrationOptions & options)
 {
-  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
   if (a.Has("measure"))
   {
-    options.MeasurePerLevel.clear();
-    std::stringstream in(a.Get("measure"));
-    std::string       word;
-    while (std::getline(in, word, ','))
-    {
-      if (word == "simulation")
-        options.MeasurePerLevel.push_back(Measure::Simulation);
-      else if (word == "simulation-patches")
-        options.MeasurePerLevel.push_back(Measure::SimulationPatches);
-      else if (word == "patches")
-        options.MeasurePerLevel.push_back(Measure::IntensityGradientPatches);
-      else if (word == "beam-patches")
-        options.MeasurePerLevel.push_back(Measure::IntensityGradientBeamPatches);
-      else
-        throw UsageError("--measure takes simulation, simulation-patches, patches or beam-patches per level; got \"" +
-                         word + "\"");
-    }
-    if (options.MeasurePerLevel.empty())
-    {
-      throw UsageError("--measure needs at least one measure");
-    }
+    options.MeasurePerLevel = measureList(a, "measure");
   }
   if (a.Has("patch-mm"))
   {
@@ -256,15 +325,53 @@ ParseUltrasoundRigidMeasures(const Arguments & a, UltrasoundRigidRegistrationOpt
   }
 }
 
-std::vector<OptionSpec>
-UltrasoundRigidMeasureOptionSpecs()
+void
+ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistrationOptions & options)
 {
-  return {
+  ParseUltrasoundRigidMeasures(a, options.Rigid);
+  if (a.Has("soft-tissue"))
+  {
+    const std::string t = a.Get("soft-tissue");
+    if (t != "moves" && t != "fixed" && t != "shell")
+    {
+      throw UsageError("--soft-tissue must be shell, fixed or moves, not \"" + t + "\"");
+    }
+    options.SoftTissueBackground = t != "moves";
+    options.TissueShellMM = t == "shell" ? options.TissueShellMM : 0.0;
+  }
+  if (a.Has("gw-sigma-scale"))
+  {
+    options.SigmaScalePerLevel = numberList(a, "gw-sigma-scale", "", 0.0, 100.0);
+  }
+  if (a.Has("tissue-shell-mm"))
+  {
+    if (a.Get("soft-tissue", "shell") != "shell")
+    {
+      throw UsageError("--tissue-shell-mm goes with --soft-tissue shell");
+    }
+    options.TissueShellMM = a.GetDouble("tissue-shell-mm", options.TissueShellMM);
+    if (!(options.TissueShellMM >= 0.0 && options.TissueShellMM <= 20.0))
+    {
+      throw UsageError("--tissue-shell-mm must be in [0, 20]");
+    }
+  }
+  if (a.Has("gw-measure"))
+  {
+    options.MeasurePerLevel = measureList(a, "gw-measure");
+  }
+  if (a.Has("gw-patch-mm"))
+  {
+    options.PatchHalfWidthMM = numberList(a, "gw-patch-mm", "", 0.5, 100.0);
+  }
+}
+
+std::vector<OptionSpec>
+UltrasoundRigidMeasureOptionSpecs(bool groupwise)
+{
+  std::vector<OptionSpec> specs = {
     { "measure",
       "LIST",
-      "rigid: the similarity of each level, coarse to fine (the last repeats): patches (LC2 of the CT's intensity and "
-      "gradient magnitude, patch by patch), beam-patches (also the gradient along the beam), simulation (Gill 2009: "
-      "global LC2 of the simulated ultrasound) or simulation-patches",
+      std::string("rigid: the similarity of each level, coarse to fine (the last repeats): ") + kMeasureWords,
       false,
       false,
       "beam-patches" },
@@ -275,6 +382,45 @@ UltrasoundRigidMeasureOptionSpecs()
       false,
       "8,5" },
   };
+  if (groupwise)
+  {
+    specs.push_back({ "gw-measure",
+                      "LIST",
+                      std::string("groupwise: the similarity of each groupwise level on the composed CT (the last "
+                                  "repeats): ") +
+                        kMeasureWords,
+                      false,
+                      false,
+                      "beam-patches" });
+    specs.push_back({ "soft-tissue",
+                      "M",
+                      "groupwise: what moves with each vertebra: its bone and the tissue within --tissue-shell-mm of "
+                      "it (shell; the rest stays at the rigid pose), its bone only (fixed) or its whole box (moves)",
+                      false,
+                      false,
+                      "shell" });
+    specs.push_back({ "gw-sigma-scale",
+                      "LIST",
+                      "groupwise: the factor of sigma on each groupwise level (the last repeats), each in [0, 100]: by "
+                      "default LC2 alone captures, then the springs refine",
+                      false,
+                      false,
+                      "0,1" });
+    specs.push_back({ "tissue-shell-mm",
+                      "MM",
+                      "groupwise: with --soft-tissue shell, the tissue (mm) about each vertebra that moves with it, "
+                      "in [0, 20]",
+                      false,
+                      false,
+                      "3" });
+    specs.push_back({ "gw-patch-mm",
+                      "LIST",
+                      "groupwise: patch half-width (mm) of each groupwise level (the last repeats), each in [0.5, 100]",
+                      false,
+                      false,
+                      "5" });
+  }
+  return specs;
 }
 
 UltrasoundRigidRegistrationOptions::OptimizerType
@@ -322,6 +468,7 @@ RunRegisterUSGroupwise(const Arguments & a)
   auto o = defaultGroupwiseOptions(ParseThreads(a), static_cast<unsigned>(seed), sigma);
   o.Rigid.CheckNeighbouringLevels = !a.Has("no-level-check");
   o.Rigid.Optimizer = ParseUltrasoundRigidOptimizer(a);
+  ParseUltrasoundGroupwiseMeasures(a, o);
   if (a.Has("no-depth-check"))
   {
     o.DepthCheckShiftsMM.clear();
@@ -381,20 +528,29 @@ RunEvaluateGroupwise(const Arguments & a)
     throw UsageError("--protocol must be case or thesis, not \"" + protocol + "\"");
   }
   const bool thesis = protocol == "thesis";
-  if (!thesis && (a.Has("write-perturbed") || a.Has("perturb-mm") || a.Has("perturb-deg") || a.Has("rest-shape")))
+  if (!thesis && (a.Has("write-perturbed") || a.Has("perturb-mm") || a.Has("perturb-deg") || a.Has("rest-shape") ||
+                  a.Has("curve-change") || a.Has("curve-jitter")))
   {
-    throw UsageError("--write-perturbed, --perturb-mm, --perturb-deg and --rest-shape need --protocol thesis");
+    throw UsageError("--write-perturbed, --perturb-mm, --perturb-deg, --curve-change, --curve-jitter and --rest-shape "
+                     "need --protocol thesis");
   }
-  // Thesis: the springs rest in the CT's shape before (natural) or after (perturbed) the per-vertebra
-  // perturbation.
-  const std::string restShapeName = a.Get("rest-shape", "natural");
-  if (restShapeName != "natural" && restShapeName != "perturbed")
+  // Thesis: the springs rest in the shape of the CT that is registered (ct, the perturbed CT's: what a user
+  // has) or, for comparison only, in the shape before the perturbation (oracle: the answer).
+  const std::string restShapeName = a.Get("rest-shape", "ct");
+  if (restShapeName != "ct" && restShapeName != "oracle")
   {
-    throw UsageError("--rest-shape must be natural or perturbed, not \"" + restShapeName + "\"");
+    throw UsageError("--rest-shape must be ct or oracle, not \"" + restShapeName + "\"");
   }
-  const bool   restNatural = thesis && restShapeName == "natural";
-  const double perturbMM = a.GetDouble("perturb-mm", 5.0);
-  const double perturbDeg = a.GetDouble("perturb-deg", 5.0);
+  const bool   restOracle = thesis && restShapeName == "oracle";
+  const double curveChange = a.GetDouble("curve-change", 0.0);
+  const double curveJitter = a.GetDouble("curve-jitter", 2.0);
+  if (!(curveChange >= 0.0 && curveChange <= 60.0) || !(curveJitter >= 0.0 && curveJitter <= 10.0))
+  {
+    throw UsageError("--curve-change must be in [0, 60] and --curve-jitter in [0, 10] degrees");
+  }
+  // With a curvature change the vertebrae do not also jump, unless asked.
+  const double perturbMM = a.GetDouble("perturb-mm", curveChange > 0.0 ? 0.0 : 5.0);
+  const double perturbDeg = a.GetDouble("perturb-deg", curveChange > 0.0 ? 0.0 : 5.0);
   if (!(perturbMM >= 0.0 && perturbMM <= 30.0) || !(perturbDeg >= 0.0 && perturbDeg <= 30.0))
   {
     throw UsageError("--perturb-mm and --perturb-deg must be in [0, 30]");
@@ -409,22 +565,24 @@ RunEvaluateGroupwise(const Arguments & a)
   // The rows' settings (defaults: the library's, the levels from the ultrasound's spacing;
   // only what the user passes is range-checked).
   const UltrasoundGroupwiseRegistrationOptions defaults;
-  const std::vector<double>                    sigmas = numberList(a, "sigmas", "0,0.5,1,2", 0.0, 1000.0);
-  const std::vector<unsigned int>              rigidShrinks = a.Has("rigid-shrink")
-                                                                ? unsignedList(a, "rigid-shrink", "", 1, 16)
-                                                                : ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us);
-  const std::vector<unsigned int>              shrinks =
-    a.Has("gw-shrink") ? unsignedList(a, "gw-shrink", "", 1, 16)
-                                    : (defaults.ShrinkFactors.empty() ? ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)
-                                                                      : defaults.ShrinkFactors);
+  const std::vector<double>                    sigmas = numberList(a, "sigmas", "0,1,4", 0.0, 1000.0);
+  const std::vector<unsigned int> rigidShrinks = a.Has("rigid-shrink") ? unsignedList(a, "rigid-shrink", "", 1, 16)
+                                                 : defaults.RigidLevelSpacingMM.empty()
+                                                   ? defaults.Rigid.ShrinkFactors
+                                                   : ShrinkFactorsForSpacing(defaults.RigidLevelSpacingMM, us);
+  const std::vector<unsigned int> shrinks = a.Has("gw-shrink") ? unsignedList(a, "gw-shrink", "", 1, 16)
+                                            : defaults.ShrinkFactors.empty()
+                                              ? ShrinkFactorsForSpacing(defaults.LevelSpacingMM, us)
+                                              : defaults.ShrinkFactors;
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
   const long restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
-  const std::vector<unsigned int> runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
-  const bool                      levelCheck = !a.Has("no-level-check");
-  const bool                      depthCheck = !a.Has("no-depth-check");
-  const long                      patch = intInRange(a, "patch", 0, 0, 20, " (0: global LC2)");
-  std::string                     caseInfo;
+  const std::vector<unsigned int>        runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
+  const bool                             levelCheck = !a.Has("no-level-check");
+  const bool                             depthCheck = !a.Has("no-depth-check");
+  UltrasoundGroupwiseRegistrationOptions gwMeasures; // the measures of the rows, for the report
+  ParseUltrasoundGroupwiseMeasures(a, gwMeasures);
+  std::string caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
     nlohmann::json     info;
@@ -432,11 +590,24 @@ RunEvaluateGroupwise(const Arguments & a)
     {
       is >> info;
       std::ostringstream os;
-      os << "perturbation +-" << info.value("perturb_mm", 0.0) << " mm / +-" << info.value("perturb_deg", 0.0)
-         << " deg per vertebra, lordosis " << info.value("curvature_deg", 0.0) << " deg";
+      // Only what the case says about itself (a case of another simulator may say nothing).
+      if (info.contains("perturb_mm"))
+      {
+        os << "perturbation +-" << info.value("perturb_mm", 0.0) << " mm / +-" << info.value("perturb_deg", 0.0)
+           << " deg per vertebra";
+      }
+      if (info.contains("curvature_deg"))
+      {
+        os << (os.tellp() > 0 ? ", " : "") << "lordosis " << info.value("curvature_deg", 0.0) << " deg";
+      }
       if (info.contains("curvature_change_deg"))
       {
-        os << ", curvature change " << info["curvature_change_deg"].get<double>() << " deg per level";
+        os << (os.tellp() > 0 ? ", " : "") << "curvature change " << info["curvature_change_deg"].get<double>()
+           << " deg";
+      }
+      if (os.tellp() == 0)
+      {
+        os << "no description in its truth";
       }
       caseInfo = os.str();
     }
@@ -477,6 +648,7 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<std::vector<double>>              energy(nrows);
   std::vector<std::vector<double>>              lc2(nrows);
   std::vector<std::vector<double>>              depthShift(nrows);  // the groupwise depth check, per trial (mm)
+  std::vector<std::vector<std::vector<int>>>    keptAtRigid(nrows); // labels the groupwise rows kept at the rigid pose
   std::vector<std::vector<double>>              evaluations(nrows); // metric evaluations (groupwise rows: CMA-ES)
   std::vector<double>                           initialTRE;
   std::vector<int>                              rigidLevelShift; // the rigid step's wrong-level check, per trial
@@ -502,13 +674,28 @@ RunEvaluateGroupwise(const Arguments & a)
     {
       std::vector<int>                         ls;
       std::vector<RigidTransformType::Pointer> ps;
-      for (const auto & info : c.Info)
+      // The curvature change (rotations about the joints, either sense), then each vertebra's own jump.
+      std::vector<RigidTransformType::Pointer> bend;
+      if (curveChange > 0.0)
       {
+        std::vector<RigidTransformType::InputPointType> centres;
+        for (const auto & info : c.Info)
+        {
+          centres.push_back(info.Centroid);
+        }
+        const double sense = u(perturbRng) < 0.0 ? -1.0 : 1.0;
+        bend = MakeCurvatureChange(centres, sense * curveChange, curveJitter, perturbRng);
+      }
+      for (size_t v = 0; v < nv; ++v)
+      {
+        const auto & info = c.Info[v];
         const double r = perturbDeg * M_PI / 180.0;
         const double ax = u(perturbRng) * r, ay = u(perturbRng) * r, az = u(perturbRng) * r;
         const double tx = u(perturbRng) * perturbMM, ty = u(perturbRng) * perturbMM, tz = u(perturbRng) * perturbMM;
         ls.push_back(info.Label);
-        ps.push_back(MakeRigidTransform(info.Centroid, ax, ay, az, tx, ty, tz));
+        auto p = MakeRigidTransform(info.Centroid, ax, ay, az, tx, ty, tz);
+        // P_v (perturbed CT -> CT): the vertebra was bent by m_v, so m_v^-1 first.
+        ps.push_back(bend.empty() ? p : ComposeRigid(p, InvertRigid(bend[v])));
       }
       auto blocks = VertebraRigidParameterization::New();
       blocks->SetBlocks(ls, ps);
@@ -527,7 +714,7 @@ RunEvaluateGroupwise(const Arguments & a)
         const auto   it = c.Truth.Vertebrae.find(c.Info[v].Label);
         const auto * truth = it != c.Truth.Vertebrae.end() ? it->second.GetPointer() : c.Truth.Global.GetPointer();
         perturbed.Truth.Vertebrae[c.Info[v].Label] = PerturbedVertebraPose(truth, p);
-        if (restNatural)
+        if (restOracle)
         {
           // P_v maps the perturbed CT's vertebra back to the natural CT's.
           restShape[c.Info[v].Label] = ToRigidTransform(p, p->GetCenter());
@@ -575,6 +762,7 @@ RunEvaluateGroupwise(const Arguments & a)
     o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
     o.Rigid.ShrinkFactors = rigidShrinks;
     o.Rigid.CheckNeighbouringLevels = levelCheck;
+    ParseUltrasoundRigidMeasures(a, o.Rigid);
     const auto rigid = RegisterUltrasoundRigid(ct, us, beam, cur->Labels, start, o.Rigid);
     tre[0].push_back(VertebraTREs(*cur, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
@@ -593,8 +781,7 @@ RunEvaluateGroupwise(const Arguments & a)
       {
         og.DepthCheckShiftsMM.clear();
       }
-      og.UsePatchLC2 = patch > 0;
-      og.PatchRadius = patch > 0 ? static_cast<unsigned>(patch) : og.PatchRadius;
+      ParseUltrasoundGroupwiseMeasures(a, og);
       og.RestPose = restPose;
       og.RestShape = restShape;
       const auto          r = RegisterUltrasoundGroupwise(ct, us, beam, cur->Labels, rigid.Transform, og);
@@ -609,6 +796,7 @@ RunEvaluateGroupwise(const Arguments & a)
       energy[1 + s].push_back(r.EnergyFinal);
       lc2[1 + s].push_back(r.LC2Final);
       depthShift[1 + s].push_back(r.DepthShiftMM);
+      keptAtRigid[1 + s].push_back(r.VertebraeKeptAtRigid);
       evaluations[1 + s].push_back(static_cast<double>(r.Evaluations));
     }
     progress->Report(double(t + 1) / trials);
@@ -622,16 +810,35 @@ RunEvaluateGroupwise(const Arguments & a)
      << rangeDeg << " deg about the spine's centre, seed " << seed;
   if (thesis)
   {
-    md << "; thesis protocol: per start, each CT vertebra moved by its own uniform +-" << perturbMM << " mm / +-"
-       << perturbDeg << " deg about its centroid and the perturbed CT registered to this case's ultrasound";
+    md << "; thesis protocol: per start, ";
+    if (curveChange > 0.0)
+    {
+      md << "the CT's curvature changed by " << curveChange
+         << " deg of flexion or extension about the joints (+-25 % per joint; bending and twist +-" << curveJitter
+         << " deg per joint)" << (perturbMM > 0.0 || perturbDeg > 0.0 ? ", then " : "");
+    }
+    if (perturbMM > 0.0 || perturbDeg > 0.0)
+    {
+      md << "each CT vertebra moved by its own uniform +-" << perturbMM << " mm / +-" << perturbDeg
+         << " deg about its centroid";
+    }
+    md << ", and the perturbed CT registered to this case's ultrasound";
   }
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << ", runs "
      << joinList(runs) << "), "
-     << (patch > 0 ? "patch-wise LC2 (radius " + std::to_string(patch) + ")" : std::string("global LC2"))
+     << "measure " << measureWords(gwMeasures.MeasurePerLevel) << " (patch half-width "
+     << joinList(gwMeasures.PatchHalfWidthMM) << " mm), rigid measure "
+     << measureWords(gwMeasures.Rigid.MeasurePerLevel) << " (" << joinList(gwMeasures.Rigid.PatchHalfWidthMM)
+     << " mm), soft tissue "
+     << (!gwMeasures.SoftTissueBackground
+           ? std::string("moving with each vertebra's box")
+           : "fixed at the rigid pose but within " + FormatNumber(gwMeasures.TissueShellMM, 2) + " mm of each vertebra")
      << ", springs' rest pose " << restName
-     << (thesis ? std::string(" in the ") + (restNatural ? "natural" : "perturbed") + " CT's shape" : std::string())
+     << (thesis ? std::string(restOracle ? " in the ORACLE shape (the CT before the perturbation: the answer)"
+                                         : " in the registered (perturbed) CT's shape")
+                : std::string())
      << ", vertebrae " << VertebraName(c.Info.front().Label, c.Info) << "-" << VertebraName(c.Info.back().Label, c.Info)
      << ".\n\n";
   if (!truthEnergyCT.empty())
@@ -665,18 +872,25 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_restarts"] = restarts;
   j["gw_runs"] = runs;
   j["gw_depth_check"] = depthCheck;
-  j["patch_radius"] = patch;
+  j["gw_measure"] = measureWords(gwMeasures.MeasurePerLevel);
+  j["soft_tissue"] = !gwMeasures.SoftTissueBackground ? "moves" : gwMeasures.TissueShellMM > 0.0 ? "shell" : "fixed";
+  j["tissue_shell_mm"] = gwMeasures.SoftTissueBackground ? gwMeasures.TissueShellMM : 0.0;
+  j["gw_patch_mm"] = gwMeasures.PatchHalfWidthMM;
+  j["rigid_measure"] = measureWords(gwMeasures.Rigid.MeasurePerLevel);
+  j["rigid_patch_mm"] = gwMeasures.Rigid.PatchHalfWidthMM;
   j["initial_tre_mean"] = Mean(initialTRE);
   j["protocol"] = protocol;
   if (thesis)
   {
     j["perturb_mm"] = perturbMM;
     j["perturb_deg"] = perturbDeg;
+    j["curve_change_deg"] = curveChange;
+    j["curve_jitter_deg"] = curveJitter;
   }
   j["rest_pose"] = restName;
   if (thesis)
   {
-    j["rest_shape"] = restNatural ? "natural" : "perturbed";
+    j["rest_shape"] = restOracle ? "oracle" : "ct";
   }
   j["levels"] = VertebraName(c.Info.front().Label, c.Info) + "-" + VertebraName(c.Info.back().Label, c.Info);
   if (!truthEnergyCT.empty())
@@ -733,6 +947,7 @@ RunEvaluateGroupwise(const Arguments & a)
       jr["trial_energy_final"] = energy[row];
       jr["trial_lc2_final"] = lc2[row];
       jr["trial_depth_shift_mm"] = depthShift[row];
+      jr["trial_kept_at_rigid"] = keptAtRigid[row];
     }
     else
     {

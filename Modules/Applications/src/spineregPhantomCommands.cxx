@@ -11,6 +11,7 @@
 #include "itkUltrasoundAcquisitionSimulator.h"
 
 #include <chrono>
+#include <cmath>
 
 namespace spinereg
 {
@@ -35,6 +36,20 @@ PhantomOptionsFromArguments(const Arguments & a)
   if (o.PerturbMM < 0.0 || o.PerturbDegrees < 0.0)
   {
     throw UsageError("--perturb-mm and --perturb-deg must be >= 0");
+  }
+  o.CurveChangeDegrees = a.GetDouble("curve-change", 0.0);
+  o.CurveChangeJitterDegrees = a.GetDouble("curve-jitter", o.CurveChangeJitterDegrees);
+  if (!(std::abs(o.CurveChangeDegrees) <= 60.0))
+  {
+    throw UsageError("--curve-change must be in [-60, 60] degrees");
+  }
+  if (!(o.CurveChangeJitterDegrees >= 0.0 && o.CurveChangeJitterDegrees <= 10.0))
+  {
+    throw UsageError("--curve-jitter must be in [0, 10] degrees");
+  }
+  if (a.Has("curve-jitter") && !a.Has("curve-change"))
+  {
+    throw UsageError("--curve-jitter needs --curve-change");
   }
   o.GlobalMM = a.GetDouble("global-mm", o.GlobalMM);
   o.GlobalDegrees = a.GetDouble("global-deg", o.GlobalDegrees);
@@ -67,6 +82,20 @@ PhantomOptionSpecs()
     { "curvature", "DEG", "total lordosis spread over the levels", false, false, "20" },
     { "perturb-mm", "X", "per-vertebra perturbation, uniform +-X mm per axis", false, false, "0" },
     { "perturb-deg", "Y", "per-vertebra perturbation, uniform +-Y degrees per angle", false, false, "0" },
+    { "curve-change",
+      "DEG",
+      "curvature change between the CT and the ultrasound/X-ray anatomy (supine CT, prone operation): the vertebrae "
+      "rotate about their joints (midpoints of neighbouring vertebral centres), the middle one fixed, DEG of "
+      "flexion-extension in all (positive: more lordosis), shared by the joints with +-25 % jitter",
+      false,
+      false,
+      "0" },
+    { "curve-jitter",
+      "DEG",
+      "with --curve-change: lateral bending and axial twist per joint, uniform +-DEG",
+      false,
+      false,
+      "2" },
     { "global-mm", "X", "global pose offset bound (mm)", false, false, "3" },
     { "global-deg", "Y", "global pose offset bound (degrees)", false, false, "3" },
     { "size", "PRESET", "full (0.7x0.7x1 mm CT) or small (2 mm, fast)", false, false, "full" },

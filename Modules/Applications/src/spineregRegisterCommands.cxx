@@ -361,7 +361,7 @@ AddRegisterCommands(CommandList & commands)
       { "seed", "N", "optimiser seed", false, false, "1" },
       kThreads,
     };
-    for (const auto & o : UltrasoundRigidMeasureOptionSpecs())
+    for (const auto & o : UltrasoundRigidMeasureOptionSpecs(true))
     {
       c.Options.push_back(o);
     }

@@ -29,6 +29,8 @@ set_tests_properties(SpineRegApplications.CLI.PhantomSmall PROPERTIES FIXTURES_S
 spinereg_cli_test(PhantomBadLevels fail ${_w}/bad_case/truth.json ${_sr} phantom --out ${_w}/bad_case --size small --levels L7-L9)
 spinereg_cli_test(PhantomHalfPerturb fail ${_w}/bad_case/truth.json ${_sr} phantom --out ${_w}/bad_case --size small --perturb-mm 2)
 spinereg_cli_test(PhantomBadSeed fail ${_w}/bad_case/truth.json ${_sr} phantom --out ${_w}/bad_case --seed -4)
+spinereg_cli_test(PhantomBadCurveChange fail ${_w}/bad_case/truth.json ${_sr} phantom --out ${_w}/bad_case --size small --curve-change 80)
+spinereg_cli_test(PhantomCurveJitterAlone fail ${_w}/bad_case/truth.json ${_sr} phantom --out ${_w}/bad_case --size small --curve-jitter 2)
 
 foreach(_m siddon trilinear)
   spinereg_cli_test(DRR_${_m} ok ${_w}/drr_${_m}.mha ${_sr} drr --ct ${_w}/case/ct.nii.gz --view ${_w}/case/view_ap.json
@@ -145,9 +147,23 @@ spinereg_cli_test(EvaluateGroupwiseBadPerturbation fail - ${_sr} evaluate groupw
 spinereg_cli_test(EvaluateGroupwiseThesisOptionWithoutThesis fail ${_w}/gw_wrong_protocol/truth.json ${_sr} evaluate
   groupwise --data ${_w}/case --trials 1 --write-perturbed ${_w}/gw_wrong_protocol)
 spinereg_cli_test(EvaluateGroupwiseRestShapeWithoutThesis fail - ${_sr} evaluate groupwise --data ${_w}/case
-  --trials 1 --rest-shape natural)
+  --trials 1 --rest-shape oracle)
 spinereg_cli_test(EvaluateGroupwiseBadRestShape fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
-  --protocol thesis --rest-shape ct)
+  --protocol thesis --rest-shape natural)
+# The curvature-change protocol (the CT bent about the joints per start) on two vertebrae, and its errors.
+spinereg_cli_test(EvaluateGroupwiseCurveChangeOneStart ok ${_w}/eval_gw_curve.json ${_sr} evaluate groupwise
+  --data ${_w}/case --protocol thesis --curve-change 15 --levels L2-L3 --trials 1 --sigmas 1 --gw-evaluations 10
+  --threads 2 --json ${_w}/eval_gw_curve.json)
+spinereg_cli_test(EvaluateGroupwiseCurveChangeWithoutThesis fail - ${_sr} evaluate groupwise --data ${_w}/case
+  --trials 1 --curve-change 15)
+spinereg_cli_test(EvaluateGroupwiseBadCurveChange fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --protocol thesis --curve-change 90)
+spinereg_cli_test(EvaluateGroupwiseBadSoftTissue fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --soft-tissue rigid)
+spinereg_cli_test(EvaluateGroupwiseShellWithFixedTissue fail - ${_sr} evaluate groupwise --data ${_w}/case
+  --trials 1 --soft-tissue fixed --tissue-shell-mm 2)
+spinereg_cli_test(EvaluateGroupwiseBadMeasure fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --gw-measure gradients)
 spinereg_cli_test(EvaluateGroupwiseBadRestarts fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --gw-restarts 11)
 spinereg_cli_test(EvaluateGroupwiseBadRuns fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
@@ -156,7 +172,9 @@ foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNe
     EvaluateGroupwiseOneStart EvaluateGroupwiseBadSigmas EvaluateGroupwiseThesisOneStart EvaluateGroupwiseBadProtocol
     EvaluateGroupwiseBadLevels EvaluateGroupwiseBadRestPose EvaluateGroupwiseBadPerturbation
     EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape
-    EvaluateGroupwiseBadRestarts EvaluateGroupwiseBadRuns)
+    EvaluateGroupwiseBadRestarts EvaluateGroupwiseBadRuns EvaluateGroupwiseCurveChangeOneStart
+    EvaluateGroupwiseCurveChangeWithoutThesis EvaluateGroupwiseBadCurveChange EvaluateGroupwiseBadSoftTissue
+    EvaluateGroupwiseShellWithFixedTissue EvaluateGroupwiseBadMeasure)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 
@@ -202,3 +220,9 @@ spinereg_cli_test(EvaluateUSZeroTrials fail - ${_sr} evaluate us --data ${_w}/ca
 foreach(_t EvaluateNegativeRange EvaluateGroupwiseNaNRange EvaluateUSZeroTrials)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
+
+# docs/cli.md carries the --help texts: it must match the binary (Utilities/cli-doc.sh regenerates it).
+add_test(NAME SpineReg.Docs.CLIReferenceIsCurrent
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/../../../Utilities/cli-doc.sh $<TARGET_FILE:spinereg>
+          ${CMAKE_CURRENT_SOURCE_DIR}/../../../docs/cli.md --check)
+set_tests_properties(SpineReg.Docs.CLIReferenceIsCurrent PROPERTIES LABELS "cli;docs")

@@ -43,8 +43,15 @@ namespace itk
  * The spring energy is U = 1/2 x^T K x with a 6x6 symmetric positive
  * semi-definite stiffness K per pair, in N/mm (translation rows and columns),
  * N/rad = N (coupling) and N mm/rad (rotation), so U is in N mm. Each U is
- * normalised by U_max, the energy of x_max = (10 mm on each axis, 10 deg about
+ * normalised by U_max, the energy of x_max = (40 mm on each axis, 40 deg about
  * each axis), and E = (1 / (n - 1)) sum U / U_max; E = 0 for a single vertebra.
+ * x_max only sets the scale of E against LC2 (sigma = 1 weighs E = 1 as much
+ * as the whole LC2 range): with 40 mm / 40 deg, sigma = 1 lets the
+ * ultrasound move a vertebra 5 mm / 5 deg from its CT neighbours where the
+ * ultrasound clearly shows it (the independent dev_groupwise case; with 10 /
+ * 10 the springs held the middle vertebra at its CT pose) while still
+ * keeping a vertebra that the ultrasound shows poorly with its neighbours
+ * (docs/groupwise.md).
  *
  * Default K (GetDefaultStiffness): diagonal, of the order of the lumbar
  * motion-segment stiffnesses reported by Gardner-Morse and Stokes, "Structural
@@ -137,7 +144,7 @@ public:
   /** Rest pose definition (default CT). */
   itkSetEnumMacro(RestPose, RestPoseEnum);
   itkGetEnumMacro(RestPose, RestPoseEnum);
-  /** The normalising displacement: mm on each axis and degrees about each axis (10, 10). */
+  /** The normalising displacement: mm on each axis and degrees about each axis (40, 40). */
   itkSetMacro(NormalisingTranslationMM, double);
   itkGetConstMacro(NormalisingTranslationMM, double);
   itkSetMacro(NormalisingRotationDegrees, double);
@@ -218,8 +225,8 @@ private:
   std::vector<PointType>           m_RestCenters;
   std::vector<StiffnessMatrixType> m_Stiffness;
   RestPoseEnum                     m_RestPose{ RestPoseEnum::CT };
-  double                           m_NormalisingTranslationMM{ 10.0 };
-  double                           m_NormalisingRotationDegrees{ 10.0 };
+  double                           m_NormalisingTranslationMM{ 40.0 };
+  double                           m_NormalisingRotationDegrees{ 40.0 };
   bool                             m_Initialized{ false };
   std::vector<double>              m_UMax;
   StiffnessMatrixType              m_DefaultStiffness;

@@ -9,6 +9,7 @@
 
 #include "SpineRegGroupwiseExport.h"
 #include "itkLC2Moments.h"
+#include "itkPatchLC2.h"
 #include "itkVertebraBlockMetricBase.h"
 #include "itkUltrasoundSimulationKernel.h"
 #include "itkVertebraCompositingFilter.h"
@@ -117,6 +118,33 @@ public:
   itkSetMacro(UsePatchLC2, bool);
   itkGetConstMacro(UsePatchLC2, bool);
   itkBooleanMacro(UsePatchLC2);
+  /** Intensity-gradient patch LC2 (IntensityGradientPatchLC2; Wein 2008 and
+   * 2013, Fuerst 2014) of the composed CT instead of the simulation: in each
+   * (2 PatchRadius + 1)^3 patch of evaluation voxels U is fitted on HU and
+   * the PatchGradientFeatures, and the patches, fixed by the ultrasound
+   * alone, are averaged weighted by their std of U. Off by default; the
+   * groupwise registration turns it on (its MeasurePerLevel). */
+  itkSetMacro(UseIntensityGradientPatchLC2, bool);
+  itkGetConstMacro(UseIntensityGradientPatchLC2, bool);
+  itkBooleanMacro(UseIntensityGradientPatchLC2);
+  /** The gradient features of the intensity-gradient patches (default MagnitudeAndBeam). */
+  itkSetEnumMacro(PatchGradientFeatures, spinereg::IntensityGradientPatchLC2::GradientFeatures);
+  itkGetEnumMacro(PatchGradientFeatures, spinereg::IntensityGradientPatchLC2::GradientFeatures);
+  /** Intensity-gradient patches: only the patches centred within this
+   * margin (mm) of a moving vertebra's label bounding box, at the blocks'
+   * poses when Initialize() runs, take part; the rest of the field of view
+   * shows soft tissue that does not move with the blocks and would only
+   * dilute the measure (and its balance with the springs). <= 0: every
+   * patch. Default 5 mm. */
+  itkSetMacro(PatchRegionMarginMM, double);
+  itkGetConstMacro(PatchRegionMarginMM, double);
+  /** Simulation measures: score the whole field of view (LC2Moments::
+   * SetFieldOfViewTotals; the voxels the composed CT does not cover are
+   * explained by their mean U), so that every pose is scored on the same
+   * voxels (default on, as LC2Metric). */
+  itkSetMacro(ScoreWholeFieldOfView, bool);
+  itkGetConstMacro(ScoreWholeFieldOfView, bool);
+  itkBooleanMacro(ScoreWholeFieldOfView);
   /** Patch half-size r in evaluation voxels (default 3: 7^3 patches). */
   itkSetClampMacro(PatchRadius, unsigned int, 1, 32);
   itkGetConstMacro(PatchRadius, unsigned int);
@@ -140,6 +168,10 @@ public:
   }
   itkSetMacro(AutomaticFillValue, bool);
   itkGetConstMacro(AutomaticFillValue, bool);
+  /** With a background transform: the tissue shell (mm) each block carries
+   * (VertebraCompositingFilter::SetTissueShellMM). Set before Initialize(). */
+  itkSetMacro(TissueShellMM, double);
+  itkGetConstMacro(TissueShellMM, double);
   /** Finite-difference step of the derivative (parameter units). */
   itkSetMacro(FiniteDifferenceStep, double);
   itkGetConstMacro(FiniteDifferenceStep, double);
@@ -196,24 +228,37 @@ protected:
 private:
   void
   PrepareKernel();
+  /** The evaluation voxels within PatchRegionMarginMM of a block's vertebra box at the current poses. */
+  std::vector<unsigned char>
+  VertebraNeighbourhood() const;
+  /** Field-of-view voxels the last composite covers (its overlap flags). */
+  SizeValueType
+  CountCoveredFieldOfViewVoxels() const;
   /** Patch-weighted LC2 from the last simulation's buffers. \param bone the bone-interface value */
   double
   PatchLC2(double bone) const;
 
-  FixedImageType::ConstPointer               m_FixedImage;
-  MovingImageType::ConstPointer              m_MovingImage;
-  LabelImageType::ConstPointer               m_LabelImage;
-  MaskImageType::ConstPointer                m_FixedImageMask;
-  spinereg::UltrasoundProbeGeometry          m_ProbeGeometry;
-  spinereg::UltrasoundSimulationParameters   m_SimulationParameters;
-  unsigned int                               m_EvaluationShrinkFactor{ 2 };
-  double                                     m_MinimumOverlapFraction{ 0.5 };
-  MeasureType                                m_NoOverlapValue{ 1.0 };
-  bool                                       m_FitBoneInterfaceValue{ true };
-  bool                                       m_UsePatchLC2{ false };
+  FixedImageType::ConstPointer                          m_FixedImage;
+  MovingImageType::ConstPointer                         m_MovingImage;
+  LabelImageType::ConstPointer                          m_LabelImage;
+  MaskImageType::ConstPointer                           m_FixedImageMask;
+  spinereg::UltrasoundProbeGeometry                     m_ProbeGeometry;
+  spinereg::UltrasoundSimulationParameters              m_SimulationParameters;
+  unsigned int                                          m_EvaluationShrinkFactor{ 2 };
+  double                                                m_MinimumOverlapFraction{ 0.5 };
+  MeasureType                                           m_NoOverlapValue{ 1.0 };
+  bool                                                  m_FitBoneInterfaceValue{ true };
+  bool                                                  m_UsePatchLC2{ false };
+  bool                                                  m_UseIntensityGradientPatchLC2{ false };
+  spinereg::IntensityGradientPatchLC2::GradientFeatures m_PatchGradientFeatures{
+    spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+  };
+  bool                                       m_ScoreWholeFieldOfView{ true };
+  double                                     m_PatchRegionMarginMM{ 5.0 };
   unsigned int                               m_PatchRadius{ 3 };
   unsigned int                               m_PatchStride{ 0 };
   double                                     m_BoxMarginMM{ 3.0 };
+  double                                     m_TissueShellMM{ 0.0 };
   double                                     m_FillValue{ 20.0 };
   bool                                       m_AutomaticFillValue{ true };
   spinereg::RigidTransformType::ConstPointer m_BackgroundTransform;
@@ -228,6 +273,8 @@ private:
   std::vector<unsigned char>                   m_EvalMask;
   double                                       m_UMax{ 0.0 };
   double                                       m_UMean{ 0.0 };
+  double                                       m_FieldOfViewN{ 0.0 }, m_FieldOfViewSU{ 0.0 }, m_FieldOfViewSUU{ 0.0 };
+  spinereg::IntensityGradientPatchLC2          m_IntensityGradientPatches;
   VertebraCompositingFilter::Pointer           m_Compositor;
   MultiThreaderBase::Pointer                   m_Threader;
   mutable spinereg::UltrasoundSimulationKernel m_Kernel;

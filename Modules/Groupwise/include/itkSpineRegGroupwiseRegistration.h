@@ -32,49 +32,33 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   bool RigidInitialization{ true };
   /** Weight of the biomechanical energy: BCLC2 = LC2 - Sigma E. */
   double Sigma{ 1.0 };
+  /** Per groupwise level, the factor of Sigma (the last value repeats): by
+   * default the first level searches on LC2 alone (capture: each vertebra
+   * finds its own optimum, wherever the springs would hold it back) and the
+   * second refines from there with the springs (consistency: a vertebra the
+   * ultrasound shows poorly follows its neighbours). */
+  std::vector<double> SigmaScalePerLevel{ 0.0, 1.0 };
   /** Evaluation-grid shrink factors of the groupwise levels, coarse to fine;
-   * empty: ShrinkFactorsForSpacing(LevelSpacingMM, the ultrasound). The
-   * second level refines the first level's best pose on the ultrasound's own
-   * grid: on the full phantom (0.8 mm ultrasound) LC2 at shrink 2 puts an end
-   * vertebra's optimum 1-2 mm / 2 deg off its true pose (1D scans through
-   * the truth of the curved case, spinereg_gw_scan --background --scan), at
-   * shrink 1 within 1 mm. Curved case, sigma 1, the same 40 starts (seed
-   * 301; spinereg evaluate groupwise --gw-shrink, --gw-evaluations,
-   * --gw-runs): {2} 33/40 successes, 1.85 (0.38) mm overall; {2, 1} 40/40,
-   * 1.51 (0.26) mm. The same 600 more evaluations on the shrink 2 grid
-   * ({2, 2}) gave 34/40, 1.81 (0.32) mm: the grid does it, not the budget.
-   * The grid costs about 8 times more per evaluation, which is why the level
-   * is short (EvaluationsPerLevel); median time per registration, rigid
-   * included, 8.05 s with {2}, 17.0 s with {2, 1}. */
-  std::vector<unsigned int> ShrinkFactors{ 2, 1 };
+   * empty (the default): ShrinkFactorsForSpacing(LevelSpacingMM, the
+   * ultrasound). */
+  std::vector<unsigned int> ShrinkFactors;
   /** Evaluation-grid spacing (mm) of the groupwise levels, coarse to fine,
-   * used when ShrinkFactors is empty (off by default). On the small phantom
-   * (1.6 mm ultrasound) shrink 2 (3.2 mm) scored the global pose above the
-   * true per-vertebra poses (blocks through the gel CT, gw_small_p5 0.2449
-   * against 0.2444, gw_small_curved 0.282 against 0.254) and shrink 1 the
-   * truth above it (0.130 against 0.118; 0.147 against 0.135;
-   * spinereg_gw_scan --background --gel 0 --smooth 0; since the background's
-   * overlap and inpainting, d5c2a25: gw_small_p5 shrink 2 0.2534 global
-   * against 0.2860 truth, gw_small_curved still 0.2916 against 0.2762;
-   * shrink 1 0.1369 / 0.1574 and 0.1557 / 0.1796), but registering at
-   * shrink 1 (a 1.6 mm grid) did not help: gw_small_curved, 4 starts, 1500
-   * evaluations, mean TRE sigma = 0 9.45 mm (shrink 2: 8.11), sigma = 1
-   * 6.35 mm (7.35), 0/4 successes either way, at about 5 times the
-   * groupwise time. */
-  std::vector<double> LevelSpacingMM;
+   * used when ShrinkFactors is empty. One level on a grid of about 1.2 mm
+   * (0.6 mm ultrasound: shrink 2; 0.8 mm: shrink 2; 1.6 mm: shrink 1): the
+   * blocks start at the rigid result, a few millimetres from their poses, so
+   * no coarser level is needed for capture, and the ultrasound's own grid
+   * costs about 7 times more per evaluation for no measured gain in
+   * success (docs/ultrasound.md). */
+  std::vector<double> LevelSpacingMM{ 1.2, 1.2 };
   /** Evaluation-grid spacing (mm) of the rigid step's levels, coarse to
-   * fine: when non-empty (clear it to use Rigid.ShrinkFactors as given),
-   * Rigid.ShrinkFactors becomes ShrinkFactorsForSpacing(this, the
-   * ultrasound). RegisterUltrasoundRigid's {4, 2} were chosen on the full
-   * phantom (0.8 mm ultrasound: 3.2 and 1.6 mm grids, unchanged here); on the
-   * small phantom (1.6 mm) they made a 6.4 mm first grid with a false optimum:
-   * 6 protocol starts of gw_small_p5 ended at 31.9 (0.4) mm mean TRE with
-   * {4, 2}, at 8.0 (0.4) mm with {2, 1} (the global pose, a perfect rigid
-   * result, leaves 8.8 / 6.0 / 8.6 mm there); gw_small_curved 35.6 (5.7) mm
-   * on 6 starts with {4, 2}, 5.9 (3.0) mm on 4 with {2, 1}. */
-  std::vector<double> RigidLevelSpacingMM{ 3.2, 1.6 };
-  /** CMA-ES evaluation budget per level and run (the last value repeats). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 3000, 600 };
+   * fine: when non-empty, Rigid.ShrinkFactors becomes
+   * ShrinkFactorsForSpacing(this, the ultrasound); empty (the default): the
+   * rigid step's own ShrinkFactors, as RegisterUltrasoundRigid. */
+  std::vector<double> RigidLevelSpacingMM;
+  /** CMA-ES evaluation budget per level and run (the last value repeats). On
+   * the shared cases CMA-ES stops on its tolerances before 1500 evaluations
+   * with three vertebrae (18 parameters); 3000 and 6000 gave the same poses. */
+  std::vector<unsigned int> EvaluationsPerLevel{ 1500, 600 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
   double InitialSigmaMM{ 2.0 };
   double InitialSigmaDegrees{ 2.0 };
@@ -86,28 +70,24 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   unsigned int NumberOfRestarts{ 0 };
   /** Independent CMA-ES runs per level (the last value repeats; 0 counts as
    * 1), each from the level's start with its own seed and the level's whole
-   * evaluation budget; the level keeps the best (lowest -BCLC2). One run
-   * stops in a worse optimum now and then (the whole spine off by 3-5 mm at a
-   * lower LC2); the best of two caught it: thesis protocol, full phantom,
-   * sigma 2, 20 starts (seed 3): 18/20 with one run, 20/20 with two; curved
-   * case, sigma 1, 12 starts: 9/12 and 11/12. The refining level (half the
-   * first level's step, from its best pose) keeps two runs as well: curved
-   * case, sigma 1, 40 starts (seed 301), {2, 1} 37/40, 1.61 (0.30) mm, 12.8 s
-   * median per registration; {2} 40/40, 1.51 (0.26) mm, 17.0 s. */
-  std::vector<unsigned int> RunsPerLevel{ 2 };
+   * evaluation budget; the level keeps the best (lowest -BCLC2). */
+  std::vector<unsigned int> RunsPerLevel{ 1 };
   /** Depth check before every level after the first: the previous level's
    * best pose with the whole spine (every block) moved along the beam by +d
    * and -d, for each d of this list (mm), is evaluated on the new level's
    * grid; the best of these poses starts the level when it beats the
    * unmoved pose (UltrasoundGroupwiseRegistrationResult::DepthShiftMM says
-   * which). Empty: off. The check costs two evaluations per value. It
-   * catches a false optimum of the coarse grid with the whole spine about
-   * 3 mm too deep: two of the three failures of the curved case (sigma 1,
-   * 100 starts) without it had every vertebra 2.6-3.3 mm off along the beam
-   * (seed 1 start 22, seed 101 start 10). With it: 99/100 (97/100 without);
-   * the spine moved on 10 of the 100 starts (those two by -2.5 and -2 mm,
-   * the others by -2 to +1 mm), all of them successes. */
+   * which). Empty: off. Two evaluations per value; it catches a coarse
+   * level's false optimum with the whole spine too deep (the simulation
+   * measure on SpineReg's phantom). */
   std::vector<double> DepthCheckShiftsMM{ 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0 };
+  /** Never worse than the rigid start where the ultrasound does not say so:
+   * after the last level, each vertebra in turn goes back to the rigid pose
+   * (the others where they are) and stays there when that scores at least
+   * as well (-BCLC2 not higher: only its own patches and springs change).
+   * Returned in UltrasoundGroupwiseRegistrationResult::VertebraeKeptAtRigid;
+   * its evaluations count in Evaluations and end History. */
+  bool KeepUnsupportedVertebraeAtRigid{ true };
   /** Stop when the CMA-ES step falls below this (mm-equivalent). */
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */
@@ -116,16 +96,35 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   unsigned int MaximumNumberOfThreads{ 0 };
   /** Poses overlapping fewer than this fraction of the field of view are rejected. */
   double MinimumOverlapFraction{ 0.5 };
-  /** Patch-wise LC2 (GroupwiseLC2Metric::UsePatchLC2) with (2r+1)^3 patches of evaluation voxels. */
-  bool         UsePatchLC2{ false };
-  unsigned int PatchRadius{ 3 };
+  /** The similarity of each groupwise level (the last value repeats), as
+   * the rigid step's (UltrasoundRigidRegistrationOptions::MeasureType) on the
+   * composed CT: by default the intensity-gradient patches with the beam
+   * feature (GroupwiseLC2Metric::UseIntensityGradientPatchLC2), which peak at
+   * the truth on ultrasound made by independent software where the
+   * simulation's LC2 does not (docs/ultrasound.md). */
+  std::vector<UltrasoundRigidRegistrationOptions::MeasureType> MeasurePerLevel{
+    UltrasoundRigidRegistrationOptions::MeasureType::IntensityGradientBeamPatches
+  };
+  /** Patch half-width (mm) of each groupwise level (the last value repeats):
+   * r = this over the level's grid spacing, rounded, at least 1. */
+  std::vector<double> PatchHalfWidthMM{ 5.0 };
   /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
   bool FitBoneInterfaceValue{ true };
-  /** Compositing: the soft tissue stays at the rigid pose (the CT with its
-   * vertebrae filled, sampled at the rigid result) and each block carries only
-   * its own vertebra (VertebraCompositingFilter::SetBackgroundTransform).
-   * Without it, each box's soft tissue moves with its vertebra. */
-  bool SoftTissueBackground{ true };
+  /** Compositing: true (default): the soft tissue stays at the rigid pose
+   * (the CT with its vertebrae filled, sampled at the rigid result) and each
+   * block carries its own vertebra and the tissue within TissueShellMM of it
+   * (VertebraCompositingFilter::SetBackgroundTransform, SetTissueShellMM);
+   * false: each box's soft tissue (the vertebra's box, BoxMarginMM around
+   * its label) moves with its vertebra. Measured with the line scans of
+   * Testing/Groupwise/spinereg_gw_scan --line (LC2 from the global pose to
+   * the true per-vertebra poses, intensity-gradient patches): on the
+   * independent curved case a bone-only block (shell 0) peaks half-way, the
+   * whole box at the truth; where the vertebrae moved inside still tissue
+   * (dev_groupwise) the whole box has a false optimum at the global pose for
+   * one vertebra; a 2-4 mm shell peaks at or near the truth on both, with
+   * the largest gain from the global pose to the truth on both. */
+  bool   SoftTissueBackground{ true };
+  double TissueShellMM{ 3.0 };
   /** Coupling gel: the air around the body (CT voxels below AirThresholdHU
    * connected to the CT's border) becomes CouplingGelHU before both steps
    * (ReplaceOutsideAirWithCouplingGel). The probe couples through gel, so an
@@ -200,6 +199,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
   /** The depth checks' total move of the spine along the beam (mm, positive:
    * deeper, away from the probe; 0: every check kept the unmoved pose). */
   double DepthShiftMM{ 0.0 };
+  /** The labels of the vertebrae that KeepUnsupportedVertebraeAtRigid put
+   * back at the rigid pose (their groupwise pose scored no better). */
+  std::vector<int> VertebraeKeptAtRigid;
 };
 
 /* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */

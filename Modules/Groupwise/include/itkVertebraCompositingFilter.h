@@ -156,6 +156,12 @@ public:
    * not a fill-valued silhouette of itself: at the curved phantom's true
    * poses the silhouette of L2 and L4 (fill 37 HU in fat of -100 HU) made
    * interfaces the ultrasound does not have. Prepare() again after a change. */
+  /** With a background: each block also carries the unlabelled voxels within
+   * this distance (mm) of its own vertebra (the ligaments and muscle
+   * attached to the bone, which move with it), not only its labelled voxels
+   * (0, the default). */
+  itkSetMacro(TissueShellMM, double);
+  itkGetConstMacro(TissueShellMM, double);
   itkSetMacro(InpaintBackground, bool);
   itkGetConstMacro(InpaintBackground, bool);
   itkBooleanMacro(InpaintBackground);
@@ -245,6 +251,7 @@ private:
   double                      m_FillValue{ 20.0 };
   bool                        m_AutomaticFillValue{ true };
   bool                        m_InpaintBackground{ true };
+  double                      m_TissueShellMM{ 0.0 };
   double                      m_EffectiveFillValue{ 20.0 };
 
   VertebraRigidParameterization::Pointer m_Parameterization;

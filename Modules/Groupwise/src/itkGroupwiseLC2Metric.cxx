@@ -121,8 +121,29 @@ GroupwiseLC2Metric::Initialize()
   m_Compositor->SetFillValue(m_FillValue);
   m_Compositor->SetAutomaticFillValue(m_AutomaticFillValue);
   m_Compositor->SetBackgroundTransform(m_BackgroundTransform);
+  m_Compositor->SetTissueShellMM(m_TissueShellMM);
   m_Compositor->Prepare();
   PrepareKernel();
+  m_Kernel.ComputeFieldOfViewTotals(m_EvalU.data(), m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
+  if (m_UseIntensityGradientPatchLC2)
+  {
+    const long n[3] = { static_cast<long>(m_EvalSize[0]),
+                        static_cast<long>(m_EvalSize[1]),
+                        static_cast<long>(m_EvalSize[2]) };
+    m_IntensityGradientPatches = spinereg::IntensityGradientPatchLC2();
+    m_IntensityGradientPatches.Prepare(
+      n, m_Kernel.GetGradientMatrix(), m_EvalU, m_Kernel.GetFieldOfViewMask(), m_PatchRadius, m_PatchStride);
+    auto d = m_ProbeGeometry.Type == spinereg::UltrasoundProbeGeometry::ProbeType::Linear
+               ? m_ProbeGeometry.BeamDirection
+               : m_ProbeGeometry.Axis;
+    d.Normalize();
+    const double beam[3] = { d[0], d[1], d[2] };
+    m_IntensityGradientPatches.SetGradientFeatures(m_PatchGradientFeatures, beam);
+    if (m_PatchRegionMarginMM > 0.0)
+    {
+      m_IntensityGradientPatches.RestrictPatches(VertebraNeighbourhood());
+    }
+  }
   m_Initialized = true;
 
   const double v = GetValue();
@@ -143,7 +164,7 @@ GroupwiseLC2Metric::Initialize()
       [this](SizeValueType row, int & lo, int & hi) { m_Kernel.GetRowRange(row, lo, hi); },
       m_Threader);
     m_Kernel.RunOnSampledCT(m_HU.data(), m_Overlap.data(), nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
-    if (mom.GetTotalCount() == 0.0)
+    if (mom.GetTotalCount() == 0.0 && CountCoveredFieldOfViewVoxels() == 0)
     {
       m_Initialized = false;
       itkExceptionMacro(
@@ -172,6 +193,22 @@ GroupwiseLC2Metric::GetValue() const
     m_Overlap.data(),
     [this](SizeValueType row, int & lo, int & hi) { m_Kernel.GetRowRange(row, lo, hi); },
     m_Threader);
+  const double needed = std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
+  if (m_UseIntensityGradientPatchLC2)
+  {
+    // The patches of the composed CT (no simulation); the overlap as for the simulation.
+    const double covered = static_cast<double>(CountCoveredFieldOfViewVoxels());
+    m_LastResult = spinereg::LC2Result();
+    m_LastNoOverlap = covered < needed;
+    if (m_LastNoOverlap)
+    {
+      return m_NoOverlapValue;
+    }
+    m_LastResult.LC2 = m_IntensityGradientPatches.Evaluate(m_HU.data(), m_Threader);
+    m_LastResult.NumberOfVoxels = covered;
+    m_LastResult.Valid = true;
+    return -m_LastResult.LC2;
+  }
   spinereg::LC2Moments mom;
   if (m_UsePatchLC2)
   {
@@ -187,12 +224,15 @@ GroupwiseLC2Metric::GetValue() const
     m_Kernel.RunOnSampledCT(m_HU.data(), m_Overlap.data(), nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
   }
   m_LastNoOverlap = false;
-  const double needed = std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
   if (mom.GetTotalCount() < needed)
   {
     m_LastNoOverlap = true;
     m_LastResult = spinereg::LC2Result();
     return m_NoOverlapValue;
+  }
+  if (m_ScoreWholeFieldOfView)
+  {
+    mom.SetFieldOfViewTotals(m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
   }
   const double bone = (m_FitBoneInterfaceValue && mom.BoneN > 0.0) ? mom.BoneSU / mom.BoneN : m_UMax;
   m_LastResult = spinereg::ComputeLC2FromMoments(mom, bone);
@@ -226,6 +266,80 @@ GroupwiseLC2Metric::PatchLC2(double bone) const
                                    bone - m_UMean,
                                    m_Threader,
                                    m_Channels);
+}
+
+std::vector<unsigned char>
+GroupwiseLC2Metric::VertebraNeighbourhood() const
+{
+  const auto &               fov = m_Kernel.GetFieldOfViewMask();
+  std::vector<unsigned char> region(fov.size(), 0);
+  const auto                 infos = spinereg::ComputeLabelInfo(m_LabelImage);
+  const auto                 ctSpacing = m_MovingImage->GetSpacing();
+  const auto &               dir = m_FixedImage->GetDirection();
+  const long                 n0 = static_cast<long>(m_EvalSize[0]), n1 = static_cast<long>(m_EvalSize[1]),
+             n2 = static_cast<long>(m_EvalSize[2]);
+  for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
+  {
+    const int  label = m_Parameterization->GetLabel(b);
+    const auto it =
+      std::find_if(infos.begin(), infos.end(), [label](const spinereg::LabelInfo & i) { return i.Label == label; });
+    if (it == infos.end())
+    {
+      continue;
+    }
+    double lo[3], hi[3];
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      const double m = m_PatchRegionMarginMM / ctSpacing[d];
+      lo[d] = it->LowerIndex[d] - m;
+      hi[d] = it->UpperIndex[d] + m;
+    }
+    const auto * t = m_Parameterization->GetTransform(b);
+    for (long i2 = 0; i2 < n2; ++i2)
+    {
+      for (long i1 = 0; i1 < n1; ++i1)
+      {
+        for (long i0 = 0; i0 < n0; ++i0)
+        {
+          const size_t v = static_cast<size_t>(i0 + n0 * (i1 + n1 * i2));
+          if (!fov[v] || region[v])
+          {
+            continue;
+          }
+          Point<double, 3> p;
+          const double     ix[3] = { double(i0), double(i1), double(i2) };
+          for (unsigned r = 0; r < 3; ++r)
+          {
+            p[r] = m_EvalOrigin[r];
+            for (unsigned c = 0; c < 3; ++c)
+            {
+              p[r] += dir[r][c] * m_EvalSpacing[c] * ix[c];
+            }
+          }
+          const auto q = m_MovingImage->TransformPhysicalPointToContinuousIndex<double>(t->TransformPoint(p));
+          bool       inside = true;
+          for (unsigned d = 0; d < 3; ++d)
+          {
+            inside = inside && q[d] >= lo[d] && q[d] <= hi[d];
+          }
+          region[v] = inside ? 1 : 0;
+        }
+      }
+    }
+  }
+  return region;
+}
+
+SizeValueType
+GroupwiseLC2Metric::CountCoveredFieldOfViewVoxels() const
+{
+  const auto &  fov = m_Kernel.GetFieldOfViewMask();
+  SizeValueType n = 0;
+  for (size_t i = 0; i < fov.size(); ++i)
+  {
+    n += (fov[i] && m_Overlap[i]) ? 1 : 0;
+  }
+  return n;
 }
 
 spinereg::CTImageType::Pointer
@@ -299,9 +413,14 @@ GroupwiseLC2Metric::InternalClone() const
   c->m_NoOverlapValue = m_NoOverlapValue;
   c->m_FitBoneInterfaceValue = m_FitBoneInterfaceValue;
   c->m_UsePatchLC2 = m_UsePatchLC2;
+  c->m_UseIntensityGradientPatchLC2 = m_UseIntensityGradientPatchLC2;
+  c->m_PatchGradientFeatures = m_PatchGradientFeatures;
+  c->m_ScoreWholeFieldOfView = m_ScoreWholeFieldOfView;
+  c->m_PatchRegionMarginMM = m_PatchRegionMarginMM;
   c->m_PatchRadius = m_PatchRadius;
   c->m_PatchStride = m_PatchStride;
   c->m_BoxMarginMM = m_BoxMarginMM;
+  c->m_TissueShellMM = m_TissueShellMM;
   c->m_FillValue = m_FillValue;
   c->m_AutomaticFillValue = m_AutomaticFillValue;
   c->m_BackgroundTransform = m_BackgroundTransform;
@@ -316,6 +435,10 @@ GroupwiseLC2Metric::InternalClone() const
     c->m_EvalMask = m_EvalMask;
     c->m_UMax = m_UMax;
     c->m_UMean = m_UMean;
+    c->m_FieldOfViewN = m_FieldOfViewN;
+    c->m_FieldOfViewSU = m_FieldOfViewSU;
+    c->m_FieldOfViewSUU = m_FieldOfViewSUU;
+    c->m_IntensityGradientPatches = m_IntensityGradientPatches;
     c->m_Compositor = m_Compositor; // prepared and read-only: shared
     c->PrepareKernel();
     c->m_Initialized = true;
@@ -335,6 +458,10 @@ GroupwiseLC2Metric::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "NoOverlapValue: " << m_NoOverlapValue << std::endl;
   os << indent << "BoxMarginMM: " << m_BoxMarginMM << std::endl;
   os << indent << "UsePatchLC2: " << m_UsePatchLC2 << std::endl;
+  os << indent << "UseIntensityGradientPatchLC2: " << m_UseIntensityGradientPatchLC2 << std::endl;
+  os << indent << "PatchGradientFeatures: " << static_cast<int>(m_PatchGradientFeatures) << std::endl;
+  os << indent << "ScoreWholeFieldOfView: " << m_ScoreWholeFieldOfView << std::endl;
+  os << indent << "PatchRegionMarginMM: " << m_PatchRegionMarginMM << std::endl;
   os << indent << "PatchRadius: " << m_PatchRadius << std::endl;
   os << indent << "PatchStride: " << m_PatchStride << std::endl;
   os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;

@@ -107,6 +107,25 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   {
     itkGenericExceptionMacro(<< "groupwise registration: sigma must be finite and >= 0; got " << options.Sigma);
   }
+  if (!(options.TissueShellMM >= 0.0) || !std::isfinite(options.TissueShellMM))
+  {
+    itkGenericExceptionMacro(<< "groupwise registration: the tissue shell must be finite and >= 0; got "
+                             << options.TissueShellMM);
+  }
+  for (const double f : options.SigmaScalePerLevel)
+  {
+    if (!(f >= 0.0) || !std::isfinite(f))
+    {
+      itkGenericExceptionMacro(<< "groupwise registration: sigma scales must be finite and >= 0; got " << f);
+    }
+  }
+  for (const double w : options.PatchHalfWidthMM)
+  {
+    if (!(w > 0.0) || !std::isfinite(w))
+    {
+      itkGenericExceptionMacro(<< "groupwise registration: patch half-widths must be finite and positive; got " << w);
+    }
+  }
   if (!(options.InitialSigmaMM > 0.0) || !(options.InitialSigmaDegrees > 0.0) || !(options.SearchRangeMM > 0.0) ||
       !(options.SearchRangeDegrees > 0.0))
   {
@@ -208,6 +227,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
                                                               : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
   bool           allConverged = true;
   std::string    stops;
+  const double   usSpacing = std::min({ us->GetSpacing()[0], us->GetSpacing()[1], us->GetSpacing()[2] });
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
   {
     const bool finest = level + 1 == shrinkFactors.size();
@@ -228,10 +248,14 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     if (options.SoftTissueBackground)
     {
       lc2->SetBackgroundTransform(rigid);
+      lc2->SetTissueShellMM(options.TissueShellMM);
     }
     lc2->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
-    lc2->SetUsePatchLC2(options.UsePatchLC2);
-    lc2->SetPatchRadius(options.PatchRadius);
+    using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+    SetUltrasoundMeasure(lc2.GetPointer(),
+                         ValueForLevel(options.MeasurePerLevel, level, Measure::IntensityGradientBeamPatches),
+                         ValueForLevel(options.PatchHalfWidthMM, level, 5.0),
+                         shrinkFactors[level] * usSpacing);
     lc2->SetMaximumNumberOfThreads(threads);
     auto term = BiomechanicalConstraintTerm::New();
     term->SetParameterization(param);
@@ -242,7 +266,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     auto metric = BCLC2Metric::New();
     metric->SetSimilarityMetric(lc2);
     metric->SetConstraintTerm(term);
-    metric->SetSigma(options.Sigma);
+    metric->SetSigma(options.Sigma * ValueForLevel(options.SigmaScalePerLevel, level, 1.0));
     metric->Initialize();
     if (finest)
     {
@@ -343,6 +367,46 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       }
       os << ": " << searches.StopConditions[run];
       stops += (stops.empty() ? "" : "; ") + os.str();
+    }
+    if (finest && options.KeepUnsupportedVertebraeAtRigid)
+    {
+      // Each vertebra keeps its groupwise pose only where that scores better
+      // than the rigid pose: with the others left where they are, block b
+      // back at the rigid pose changes only the patches about b (and b's
+      // springs), so the comparison is local to b.
+      auto current = param->GetParameters();
+      metric->SetParameters(current);
+      double valueNow = metric->GetValue();
+      ++result.Evaluations;
+      for (unsigned b = 0; b < param->GetNumberOfBlocks(); ++b)
+      {
+        auto moved = param->GetParameters();
+        auto reset = moved;
+        bool differs = false;
+        for (unsigned k = 0; k < VertebraRigidParameterization::BlockSize; ++k)
+        {
+          const unsigned i = b * VertebraRigidParameterization::BlockSize + k;
+          differs = differs || reset[i] != start[i];
+          reset[i] = start[i];
+        }
+        if (!differs)
+        {
+          continue;
+        }
+        metric->SetParameters(reset);
+        const double value = metric->GetValue();
+        ++result.Evaluations;
+        if (value <= valueNow)
+        {
+          valueNow = value;
+          result.VertebraeKeptAtRigid.push_back(param->GetLabel(b));
+        }
+        else
+        {
+          metric->SetParameters(moved);
+        }
+      }
+      result.History.emplace_back(result.Evaluations, valueNow);
     }
     if (finest)
     {

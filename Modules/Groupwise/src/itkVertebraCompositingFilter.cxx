@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace itk
 {
@@ -429,8 +430,69 @@ VertebraCompositingFilter::Prepare()
       nullptr);
     m_BackgroundOnGrid = cache;
   }
+  const auto   ctSpacing = ct->GetSpacing();
+  const double minSpacing = std::min({ ctSpacing[0], ctSpacing[1], ctSpacing[2] });
+  const long   shellSteps =
+    background && m_TissueShellMM > 0.0 ? static_cast<long>(std::ceil(m_TissueShellMM / minSpacing - 1e-9)) : 0;
   for (auto & s : *subs)
   {
+    // With a background and a tissue shell: the box voxels the block carries (its label, then
+    // unlabelled voxels grown from it by 6-neighbour steps of at most TissueShellMM).
+    std::vector<unsigned char> carried;
+    if (shellSteps > 0)
+    {
+      const long   b0 = s.Size[0], b1 = s.Size[1], b2 = s.Size[2];
+      const size_t nb = static_cast<size_t>(b0) * b1 * b2;
+      carried.assign(nb, 0);
+      std::vector<float> dist(nb, std::numeric_limits<float>::infinity());
+      std::vector<long>  front, next;
+      auto               ctIndex = [&](long i, long j, long k) {
+        return static_cast<size_t>(s.Lower[0] + i) + n0 * (s.Lower[1] + j + n1 * (s.Lower[2] + k));
+      };
+      for (long k = 0; k < b2; ++k)
+        for (long j = 0; j < b1; ++j)
+          for (long i = 0; i < b0; ++i)
+            if (static_cast<int>(lab[ctIndex(i, j, k)]) == s.Label)
+            {
+              const long v = i + b0 * (j + b1 * k);
+              carried[v] = 1;
+              dist[v] = 0.0f;
+              front.push_back(v);
+            }
+      for (long step = 0; step < shellSteps && !front.empty(); ++step)
+      {
+        next.clear();
+        for (const long v : front)
+        {
+          const long   i = v % b0, j = (v / b0) % b1, k = v / (b0 * b1);
+          const long   nbr[6][3] = { { i - 1, j, k }, { i + 1, j, k }, { i, j - 1, k },
+                                     { i, j + 1, k }, { i, j, k - 1 }, { i, j, k + 1 } };
+          const double steps[6] = {
+            ctSpacing[0], ctSpacing[0], ctSpacing[1], ctSpacing[1], ctSpacing[2], ctSpacing[2]
+          };
+          for (int q = 0; q < 6; ++q)
+          {
+            const long a = nbr[q][0], b = nbr[q][1], c = nbr[q][2];
+            if (a < 0 || b < 0 || c < 0 || a >= b0 || b >= b1 || c >= b2)
+            {
+              continue;
+            }
+            const long   w = a + b0 * (b + b1 * c);
+            const double d = dist[v] + steps[q];
+            if (d <= m_TissueShellMM + 1e-9 && d < dist[w] && lab[ctIndex(a, b, c)] == 0)
+            {
+              if (!carried[w])
+              {
+                next.push_back(w);
+              }
+              carried[w] = 1;
+              dist[w] = static_cast<float>(d);
+            }
+          }
+        }
+        front.swap(next);
+      }
+    }
     for (long k = 0; k < s.Size[2]; ++k)
     {
       for (long j = 0; j < s.Size[1]; ++j)
@@ -442,8 +504,10 @@ VertebraCompositingFilter::Prepare()
           const auto l = lab[base + i];
           if (background)
           {
-            // Only the vertebra's own voxels; the rest shows the background.
-            out[i] = static_cast<int>(l) == s.Label ? h[base + i] : kTransparent;
+            // Only the vertebra's own voxels (and its tissue shell); the rest shows the background.
+            const bool own = carried.empty() ? static_cast<int>(l) == s.Label
+                                             : carried[static_cast<size_t>(i + s.Size[0] * (j + s.Size[1] * k))] != 0;
+            out[i] = own ? h[base + i] : kTransparent;
           }
           else
           {
@@ -792,6 +856,7 @@ VertebraCompositingFilter::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "OutputSpacing: " << m_OutputSpacing << std::endl;
   os << indent << "BoxMarginMM: " << m_BoxMarginMM << std::endl;
   os << indent << "FillValue: " << m_FillValue << std::endl;
+  os << indent << "TissueShellMM: " << m_TissueShellMM << std::endl;
   os << indent << "AutomaticFillValue: " << m_AutomaticFillValue << std::endl;
   os << indent << "EffectiveFillValue: " << m_EffectiveFillValue << std::endl;
   os << indent << "Parameterization: " << m_Parameterization.GetPointer() << std::endl;

@@ -8,6 +8,7 @@
 #include "itkBiomechanicalConstraintTerm.h"
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
+#include "itkPatchLC2.h"
 #include "itkSpineRegGroupwiseRegistration.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
@@ -22,6 +23,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -343,18 +345,21 @@ TEST(BiomechanicalConstraintTerm, ZeroAtRestOneAtTheNormalisingDisplacementAvera
   EXPECT_EQ(term->GetNumberOfPairs(), 2u);
   EXPECT_NEAR(term->GetValue(), 0.0, 1e-20);
 
-  // Block 1 moved relative to block 0 by x_max exactly (10 mm, 10 deg on every
-  // axis), block 2 moving with block 1: pair 0 has E = 1, pair 1 has E = 0.
-  const double    a = 10.0 * kPi / 180.0;
+  // Block 1 moved relative to block 0 by x_max exactly (40 mm, 40 deg on every
+  // axis by default), block 2 moving with block 1: pair 0 has E = 1, pair 1 has E = 0.
+  const double xt = term->GetNormalisingTranslationMM();
+  EXPECT_DOUBLE_EQ(xt, 40.0);
+  EXPECT_DOUBLE_EQ(term->GetNormalisingRotationDegrees(), 40.0);
+  const double    a = term->GetNormalisingRotationDegrees() * kPi / 180.0;
   const PointType mid = Pt(0.5, 1.0, 45.0);
   auto            id = RigidTransformType::New();
-  auto            t1 = BlockFromRelativeMotion(mid, Vec(10, 10, 10), Vec(a, a, a), Pt(1, 2, 30));
+  auto            t1 = BlockFromRelativeMotion(mid, Vec(xt, xt, xt), Vec(a, a, a), Pt(1, 2, 30));
   p->SetBlocks({ 20, 21, 22 }, { id, t1, t1 });
   term = MakeTerm(p, centres);
   const auto x = term->ComputeRelativeMotion(0);
   for (int i = 0; i < 3; ++i)
   {
-    EXPECT_NEAR(x[i], 10.0, 1e-9);
+    EXPECT_NEAR(x[i], xt, 1e-9);
     EXPECT_NEAR(x[i + 3], a, 1e-9);
   }
   EXPECT_NEAR(term->ComputeNormalizedPairEnergy(0), 1.0, 1e-9);
@@ -367,7 +372,7 @@ TEST(BiomechanicalConstraintTerm, ZeroAtRestOneAtTheNormalisingDisplacementAvera
   term = MakeTerm(p, { centres[0], centres[1] });
   const auto   k = Term::GetDefaultStiffness();
   double       umax = 0.0;
-  const double xm[6] = { 10, 10, 10, a, a, a };
+  const double xm[6] = { xt, xt, xt, a, a, a };
   for (int i = 0; i < 6; ++i)
   {
     umax += 0.5 * k(i, i) * xm[i] * xm[i];
@@ -429,7 +434,7 @@ TEST(BiomechanicalConstraintTerm, RestShapeMeasuresTheMotionFromTheRestingSpine)
   with->SetRestShapeTransforms(shape);
   with->Initialize();
   EXPECT_NEAR(with->GetValue(), 0.0, 1e-18);
-  EXPECT_GT(MakeTerm(p, centres)->GetValue(), 1e-3);
+  EXPECT_GT(MakeTerm(p, centres)->GetValue(), 6e-5);
 
   // Any blocks T_b: the same E as a term without rest shape whose blocks are
   // P_b o T_b and centres P_b(c_b), for both rest definitions.
@@ -449,10 +454,10 @@ TEST(BiomechanicalConstraintTerm, RestShapeMeasuresTheMotionFromTheRestingSpine)
     with->SetRestPose(rest);
     with->Initialize();
     const double expected = MakeTerm(pc, restCentres, rest)->GetValue();
-    EXPECT_GT(expected, 1e-3);
+    EXPECT_GT(expected, 6e-5);
     EXPECT_NEAR(with->GetValue(), expected, 1e-12 * std::max(1.0, expected));
     // Centres alone (without the rest shape) do not give it.
-    EXPECT_GT(std::abs(MakeTerm(p, centres, rest)->GetValue() - expected), 1e-4);
+    EXPECT_GT(std::abs(MakeTerm(p, centres, rest)->GetValue() - expected), 6e-6);
   }
 
   // One transform per block, none null.
@@ -759,6 +764,67 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   f->SetBackgroundTransform(nullptr);
   f->Update();
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
+}
+
+TEST(VertebraCompositingFilter, ATissueShellMovesWithItsVertebra)
+{
+  auto scene = MakeScene();
+  // Soft tissue of 30 + k HU (k: the z index): tissue moved from 12 voxels higher is brighter.
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(scene.CT, scene.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    if (scene.Labels->GetPixel(it.GetIndex()) == 0)
+    {
+      it.Set(30.0f + static_cast<float>(it.GetIndex()[2]));
+    }
+  }
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
+  auto identity = RigidTransformType::New();
+  auto f = MakeCompositor(scene, p);
+  f->SetBackgroundTransform(identity);
+  f->SetInpaintBackground(false);
+  f->SetTissueShellMM(1.0); // one voxel
+  f->Update();
+  const CTImageType * out = f->GetOutput();
+  const long          n = 60;
+  auto                label = [&](long i, long j, long k) {
+    return (i < 0 || j < 0 || k < 0 || i >= n || j >= n || k >= n) ? 0 : scene.Labels->GetPixel({ { i, j, k } });
+  };
+  size_t carried = 0, notCarried = 0;
+  for (long k = 0; k + 12 < n; ++k)
+    for (long j = 0; j < n; ++j)
+      for (long i = 0; i < n; ++i)
+      {
+        if (label(i, j, k) != 0 || label(i, j, k + 12) != 0)
+        {
+          continue;
+        }
+        // The source voxel 12 higher: next to vertebra 21 (one 6-neighbour step), or at least 3 steps away.
+        const long u = k + 12;
+        const bool next = label(i - 1, j, u) == 21 || label(i + 1, j, u) == 21 || label(i, j - 1, u) == 21 ||
+                          label(i, j + 1, u) == 21 || label(i, j, u - 1) == 21 || label(i, j, u + 1) == 21;
+        bool far = true;
+        for (long dk = -2; dk <= 2 && far; ++dk)
+          for (long dj = -2; dj <= 2 && far; ++dj)
+            for (long di = -2; di <= 2 && far; ++di)
+              far = label(i + di, j + dj, u + dk) != 21;
+        const float v = out->GetPixel({ { i, j, k } });
+        if (next)
+        {
+          ASSERT_NEAR(v, 30.0f + static_cast<float>(u), 1e-3) << i << " " << j << " " << k;
+          ++carried;
+        }
+        else if (far)
+        {
+          ASSERT_NEAR(v, 30.0f + static_cast<float>(k), 1e-3) << i << " " << j << " " << k;
+          ++notCarried;
+        }
+      }
+  EXPECT_GT(carried, 500u);
+  EXPECT_GT(notCarried, 10000u);
+  // Without the shell the same voxels show the background.
+  f->SetTissueShellMM(0.0);
+  f->Update();
+  EXPECT_NEAR(f->GetOutput()->GetPixel({ { 17, 30, 21 } }), 30.0 + 21.0, 1e-3);
 }
 
 TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueAroundThem)
@@ -1169,6 +1235,109 @@ TEST(GroupwiseLC2Metric, PatchWiseLC2MatchesTheRigidPatchLC2AndTheTrueBlocksWin)
   EXPECT_LT(gw2->GetValue(), rigidValue - 0.02);
 }
 
+TEST(GroupwiseLC2Metric, IntensityGradientPatchesMatchTheRigidMeasureAndTheTrueBlocksWin)
+{
+  auto scene = MakeScene();
+  auto us = MakeUltrasound(scene.CT, 5);
+  // Equal blocks at a pose, every patch: the rigid LC2Metric's intensity-gradient patch value.
+  const auto pose = itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0.03, -0.02, 0.05, 1.5, -1.0, 2.0);
+  auto       p = Param::New();
+  p->InitializeFromPose(itk::spinereg::ComputeLabelInfo(scene.Labels), pose);
+  auto gw = MakeGroupwiseMetric(scene, us, p);
+  gw->SetUseIntensityGradientPatchLC2(true);
+  gw->SetPatchRadius(2);
+  gw->SetPatchRegionMarginMM(0.0);
+  gw->Initialize();
+  const double patchValue = gw->GetValue();
+  auto         rigid = itk::LC2Metric::New();
+  rigid->SetFixedImage(us);
+  rigid->SetMovingImage(scene.CT);
+  auto t = RigidTransformType::New();
+  t->SetFixedParameters(pose->GetFixedParameters());
+  t->SetParameters(pose->GetParameters());
+  rigid->SetMovingTransform(t);
+  rigid->SetBeamDirection(Vec(0, 0, 1));
+  rigid->SetMinimumOverlapFraction(0.05);
+  rigid->SetUseIntensityGradientPatchLC2(true);
+  rigid->SetPatchGradientFeatures(itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam);
+  rigid->SetPatchRadius(2);
+  rigid->Initialize();
+  // The composite differs from a plain resampling only where no box reaches (fill value, no gradient).
+  EXPECT_NEAR(patchValue, rigid->GetValue(), 0.02);
+  EXPECT_LT(patchValue, -0.05);
+  // One thread (a clone) gives the same value.
+  itk::GroupwiseLC2Metric::Pointer c = gw->Clone();
+  c->SetMaximumNumberOfThreads(1);
+  EXPECT_DOUBLE_EQ(c->GetValue(), patchValue);
+  // Restricted to the vertebrae's neighbourhood: fewer patches, another value.
+  gw->SetPatchRegionMarginMM(2.0);
+  gw->Initialize();
+  const auto region = gw->GetValue();
+  EXPECT_GT(std::abs(region - patchValue), 1e-4);
+
+  // Vertebra 21 moved in the ultrasound: the true blocks win, with and without the restriction.
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 2.0;
+  q[6 + 5] = -1.5;
+  q[6 + 1] = 0.04;
+  truth->SetParameters(q);
+  auto   moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
+  auto   us2 = MakeUltrasound(moved, 4);
+  double gain[2] = { 0.0, 0.0 };
+  for (int restricted = 0; restricted < 2; ++restricted)
+  {
+    auto p2 = IdentityBlocks(scene.Labels);
+    auto gw2 = MakeGroupwiseMetric(scene, us2, p2);
+    gw2->SetUseIntensityGradientPatchLC2(true);
+    gw2->SetPatchRegionMarginMM(restricted ? 2.0 : 0.0);
+    gw2->Initialize();
+    const double rigidValue = gw2->GetValue();
+    gw2->SetParameters(q);
+    gain[restricted] = rigidValue - gw2->GetValue();
+    EXPECT_GT(gain[restricted], 0.01) << (restricted ? "restricted" : "every patch");
+  }
+}
+
+TEST(IntensityGradientPatchLC2, RestrictPatchesKeepsThoseCentredInTheRegion)
+{
+  const long                 n[3] = { 12, 10, 8 };
+  const size_t               nv = 12 * 10 * 8;
+  std::vector<float>         u(nv);
+  std::vector<unsigned char> mask(nv, 1);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    u[v] = static_cast<float>((v * 2654435761u) % 97);
+  }
+  const double                             g[9] = { 1, 0, 0, 0, 1, 0, 0, 0, 1 };
+  itk::spinereg::IntensityGradientPatchLC2 m;
+  m.Prepare(n, g, u, mask, 2, 2);
+  const size_t               all = m.GetNumberOfPatches();
+  std::vector<unsigned char> region(nv, 0);
+  for (long i2 = 0; i2 < n[2]; ++i2)
+    for (long i1 = 0; i1 < n[1]; ++i1)
+      for (long i0 = 0; i0 < 6; ++i0) // the lower half along x: centres 0, 2, 4 of 0..10
+        region[static_cast<size_t>(i0 + n[0] * (i1 + n[1] * i2))] = 1;
+  auto         kept = m;
+  const size_t half = kept.RestrictPatches(region);
+  EXPECT_EQ(half, kept.GetNumberOfPatches());
+  EXPECT_GT(half, 0u);
+  EXPECT_LT(half, all);
+  auto every = m;
+  EXPECT_EQ(every.RestrictPatches(std::vector<unsigned char>(nv, 1)), all);
+  // The complement keeps the others.
+  std::vector<unsigned char> upper(nv);
+  for (size_t v = 0; v < nv; ++v)
+  {
+    upper[v] = region[v] ? 0 : 1;
+  }
+  auto rest = m;
+  EXPECT_EQ(rest.RestrictPatches(upper) + half, all);
+  std::vector<unsigned char> none(nv, 0);
+  EXPECT_THROW(kept.RestrictPatches(none), itk::ExceptionObject);
+  EXPECT_THROW(kept.RestrictPatches(std::vector<unsigned char>(3, 1)), itk::ExceptionObject);
+}
+
 TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
 {
   // A body (40 HU) with an enclosed air pocket, air around it, on a rotated anisotropic grid.
@@ -1286,6 +1455,64 @@ TEST(GroupwiseRegistration, DepthCheckMovesTheWholeSpineAlongTheBeam)
   }
 }
 
+TEST(GroupwiseRegistration, KeepsAtTheRigidPoseWhatScoresNoBetter)
+{
+  // Only vertebra 21 moved in the ultrasound; a short search from the rigid
+  // (identity) pose moves both blocks. The check puts a block back exactly at
+  // its start when that scores at least as well, never raises -BCLC2, and
+  // costs one evaluation plus one per moved block.
+  auto scene = MakeScene();
+  Smooth(scene.CT);
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 1.5;
+  q[6 + 5] = -2.0;
+  truth->SetParameters(q);
+  auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
+  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
+  o.RigidInitialization = false;
+  o.SoftTissueBackground = false;
+  o.Sigma = 0.5;
+  o.SigmaScalePerLevel = { 1.0 };
+  o.ShrinkFactors = { 1 };
+  o.EvaluationsPerLevel = { 120 };
+  o.InitialSigmaMM = 1.5;
+  o.InitialSigmaDegrees = 1.5;
+  o.MinimumOverlapFraction = 0.05;
+  o.DepthCheckShiftsMM.clear();
+  o.Seed = 5;
+  o.MaximumNumberOfThreads = 2;
+  o.KeepUnsupportedVertebraeAtRigid = false;
+  const auto off = itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
+  o.KeepUnsupportedVertebraeAtRigid = true;
+  const auto on = itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
+  EXPECT_TRUE(off.VertebraeKeptAtRigid.empty());
+  EXPECT_LE(on.MetricFinal, off.MetricFinal + 1e-12);
+  unsigned moved = 0;
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    bool differs = false;
+    for (unsigned k = 0; k < 6; ++k)
+    {
+      differs = differs || off.Vertebrae->GetParameters()[6 * b + k] != 0.0;
+    }
+    moved += differs ? 1 : 0;
+    const int  label = on.Vertebrae->GetLabel(b);
+    const bool kept =
+      std::find(on.VertebraeKeptAtRigid.begin(), on.VertebraeKeptAtRigid.end(), label) != on.VertebraeKeptAtRigid.end();
+    for (unsigned k = 0; k < 6; ++k)
+    {
+      EXPECT_DOUBLE_EQ(on.Vertebrae->GetParameters()[6 * b + k],
+                       kept ? 0.0 : off.Vertebrae->GetParameters()[6 * b + k]);
+    }
+  }
+  EXPECT_EQ(on.Evaluations, off.Evaluations + 1 + moved);
+  EXPECT_EQ(on.History.back().first, on.Evaluations);
+  EXPECT_NEAR(on.History.back().second, on.MetricFinal, 1e-12);
+  // Vertebra 21 (moved in the ultrasound) keeps its groupwise pose.
+  EXPECT_EQ(std::count(on.VertebraeKeptAtRigid.begin(), on.VertebraeKeptAtRigid.end(), 21), 0);
+}
+
 TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
 {
   auto scene = MakeScene();
@@ -1311,6 +1538,8 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   o.Seed = 3;
   o.RunsPerLevel = { 1 };       // two runs per level: below
   o.DepthCheckShiftsMM.clear(); // tested below (DepthCheckMovesTheWholeSpineAlongTheBeam)
+  o.SigmaScalePerLevel = { 1.0 };
+  o.KeepUnsupportedVertebraeAtRigid = false; // tested below (KeepsAtTheRigidPoseWhatScoresNoBetter)
   auto run = [&](unsigned threads) {
     o.MaximumNumberOfThreads = threads;
     return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);

@@ -8,10 +8,13 @@
 #define itkSpineRegPhantomCase_h
 
 #include "SpineRegPhantomExport.h"
+#include "itkSpineRegTypes.h"
 
 #include <array>
 #include <functional>
+#include <random>
 #include <string>
+#include <vector>
 
 namespace itk
 {
@@ -34,6 +37,16 @@ struct PhantomCaseOptions
    * +-PerturbDegrees per angle, about each vertebra's centre (0: none). */
   double PerturbMM{ 0.0 };
   double PerturbDegrees{ 0.0 };
+  /** Change of curvature between the CT and the intraoperative anatomy
+   * (the supine CT, the prone operation): the vertebrae rotate about their
+   * intervertebral joints (the midpoint of two neighbouring vertebral
+   * centres), the middle vertebra fixed. CurveChangeDegrees of
+   * flexion-extension in all (about the left-right axis; positive: the
+   * lordosis grows), shared by the joints with +-25 % jitter, plus lateral
+   * bending and axial twist uniform in +-CurveChangeJitterDegrees at each
+   * joint; on top of the per-vertebra perturbation. 0: none. */
+  double CurveChangeDegrees{ 0.0 };
+  double CurveChangeJitterDegrees{ 2.0 };
   /** Global pose (world -> CT), uniform in +-GlobalMM / +-GlobalDegrees per
    * component about the spine's centre. */
   double GlobalMM{ 3.0 };
@@ -62,6 +75,25 @@ struct PhantomCaseOptions
   /** Progress: stage name and overall fraction in [0, 1]. */
   std::function<void(const std::string & stage, double fraction)> Progress;
 };
+
+/** A change of curvature as rigid motions of the vertebrae about their
+ * joints (PhantomCaseOptions::CurveChangeDegrees): for vertebral centres
+ * given superior first, joint k (between centres k - 1 and k) turns about
+ * the midpoint of the two centres by flexion-extension totalDegrees / (n -
+ * 1) x (1 + 0.25 u) about the CT's x axis (left-right), lateral bending
+ * jitterDegrees u about y and axial twist jitterDegrees u about z (u uniform
+ * in [-1, 1] from `rng`, three draws per joint in that order); each vertebra
+ * moves with the joints above it, and the whole is re-centred so that the
+ * middle vertebra (index n / 2) stays. Returns one CT-space motion per
+ * vertebra (CT point -> moved point); jointAngles, if given, receives each
+ * joint's (flexion, bending, twist) in radians. Throws for non-finite angles
+ * or a negative jitter. */
+SpineRegPhantom_EXPORT std::vector<RigidTransformType::Pointer>
+                       MakeCurvatureChange(const std::vector<RigidTransformType::InputPointType> & centres,
+                                           double                                                  totalDegrees,
+                                           double                                                  jitterDegrees,
+                                           std::mt19937 &                                          rng,
+                                           std::vector<std::array<double, 3>> *                    jointAngles = nullptr);
 
 /** Writes the synthetic case directory of cli-contract.md into `dir`
  * (created if needed): ct.nii.gz (HU), labels.nii.gz, xray_ap.mha,

@@ -17,6 +17,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <array>
 #include <random>
 #include <vector>
 
@@ -47,6 +48,55 @@ Report(const PhantomCaseOptions & o, const std::string & stage, double f)
 }
 } // namespace
 
+std::vector<RigidTransformType::Pointer>
+MakeCurvatureChange(const std::vector<RigidTransformType::InputPointType> & centres,
+                    double                                                  totalDegrees,
+                    double                                                  jitterDegrees,
+                    std::mt19937 &                                          rng,
+                    std::vector<std::array<double, 3>> *                    jointAngles)
+{
+  if (!std::isfinite(totalDegrees) || !std::isfinite(jitterDegrees) || jitterDegrees < 0.0)
+  {
+    itkGenericExceptionMacro(<< "curvature change: the angles must be finite (and the jitter >= 0)");
+  }
+  std::vector<RigidTransformType::Pointer> motion;
+  if (jointAngles)
+  {
+    jointAngles->clear();
+  }
+  if (centres.empty())
+  {
+    return motion;
+  }
+  std::uniform_real_distribution<double> uni(-1.0, 1.0);
+  const double perJoint = centres.size() > 1 ? totalDegrees * kDeg / (centres.size() - 1) : 0.0;
+  motion.push_back(RigidTransformType::New());
+  for (size_t k = 1; k < centres.size(); ++k)
+  {
+    RigidTransformType::InputPointType pivot;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      pivot[d] = 0.5 * (centres[k - 1][d] + centres[k][d]);
+    }
+    const double flex = perJoint * (1.0 + 0.25 * uni(rng));
+    const double bend = jitterDegrees * kDeg * uni(rng);
+    const double twist = jitterDegrees * kDeg * uni(rng);
+    // The joint turns, then the vertebra moves with the one above it.
+    motion.push_back(ComposeRigid(motion[k - 1], MakeRigidTransform(pivot, flex, bend, twist, 0, 0, 0)));
+    if (jointAngles)
+    {
+      jointAngles->push_back({ flex, bend, twist });
+    }
+  }
+  // The middle vertebra stays.
+  const auto middle = InvertRigid(motion[centres.size() / 2]);
+  for (auto & m : motion)
+  {
+    m = ComposeRigid(middle, m);
+  }
+  return motion;
+}
+
 void
 WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
 {
@@ -57,6 +107,11 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
   const bool small = o.Preset == "small";
   CheckOption(std::isfinite(o.PerturbMM) && o.PerturbMM >= 0.0 && o.PerturbMM <= 50.0,
               "--perturb-mm must be within 0..50");
+  CheckOption(std::isfinite(o.CurveChangeDegrees) && std::abs(o.CurveChangeDegrees) <= 60.0,
+              "the curvature change must be in [-60, 60] degrees");
+  CheckOption(std::isfinite(o.CurveChangeJitterDegrees) && o.CurveChangeJitterDegrees >= 0.0 &&
+                o.CurveChangeJitterDegrees <= 10.0,
+              "the curvature change's bending and twist bound must be in [0, 10] degrees");
   CheckOption(std::isfinite(o.PerturbDegrees) && o.PerturbDegrees >= 0.0 && o.PerturbDegrees <= 45.0,
               "--perturb-deg must be within 0..45");
   CheckOption(std::isfinite(o.GlobalMM) && o.GlobalMM >= 0.0 && o.GlobalMM <= 50.0,
@@ -127,6 +182,34 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
     else
     {
       truth.Vertebrae[kv.first] = ComposeRigid(MakeRigidTransform(kv.second, 0, 0, 0, 0, 0, 0), truth.Global);
+    }
+  }
+
+  // ---- Curvature change: rotations about the joints, the middle vertebra fixed
+  // (its own random stream, so cases without it keep their poses).
+  nlohmann::json curve = nlohmann::json::array();
+  if (o.CurveChangeDegrees != 0.0 && centers.size() > 1)
+  {
+    std::seed_seq                                   curveSeq{ o.Seed, 0xC0BEu };
+    std::mt19937                                    curveRng(curveSeq);
+    std::vector<int>                                labels;
+    std::vector<RigidTransformType::InputPointType> c;
+    for (const auto & kv : centers)
+    {
+      labels.push_back(kv.first);
+      c.push_back(kv.second);
+    }
+    std::vector<std::array<double, 3>> angles;
+    const auto motion = MakeCurvatureChange(c, o.CurveChangeDegrees, o.CurveChangeJitterDegrees, curveRng, &angles);
+    for (size_t k = 0; k < labels.size(); ++k)
+    {
+      // The bone at world p is the CT's at truth(p): the bend undone.
+      truth.Vertebrae[labels[k]] = ComposeRigid(InvertRigid(motion[k]), truth.Vertebrae.at(labels[k]));
+      if (k > 0)
+      {
+        curve.push_back({ { "joint", std::to_string(labels[k - 1]) + "-" + std::to_string(labels[k]) },
+                          { "angles_rad", { angles[k - 1][0], angles[k - 1][1], angles[k - 1][2] } } });
+      }
     }
   }
 
@@ -211,6 +294,12 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
   info["preset"] = o.Preset;
   info["ct_noise_sigma_hu"] = o.NoiseSigmaHU;
   info["perturbations"] = perturbations;
+  if (!curve.empty())
+  {
+    info["curvature_change_deg"] = o.CurveChangeDegrees;
+    info["curvature_change_jitter_deg"] = o.CurveChangeJitterDegrees;
+    info["curvature_change_joints"] = curve;
+  }
   info["xray"] = { { "kvp", o.TubeVoltageKVp },
                    { "photons_per_pixel", o.PhotonsPerPixel },
                    { "scatter_to_primary", o.ScatterToPrimaryRatio },

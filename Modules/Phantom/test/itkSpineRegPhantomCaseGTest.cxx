@@ -14,7 +14,10 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <filesystem>
+#include <random>
 #include <fstream>
 #include <set>
 
@@ -139,4 +142,83 @@ TEST(PhantomCase, RejectsBadOptionsAndLeavesNoPartialFiles)
   EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
   EXPECT_TRUE(std::filesystem::is_regular_file(dir));
   std::filesystem::remove(dir);
+}
+
+TEST(PhantomCase, CurvatureChangeTurnsAboutTheJointsAndKeepsTheMiddle)
+{
+  using namespace itk::spinereg;
+  // Five centres along z (superior first), not on one line.
+  std::vector<RigidTransformType::InputPointType> c(5);
+  for (unsigned k = 0; k < 5; ++k)
+  {
+    c[k][0] = 0.3 * k;
+    c[k][1] = -2.0 + 1.5 * std::sin(0.7 * k);
+    c[k][2] = 120.0 - 30.0 * k;
+  }
+  std::mt19937                       rng(7);
+  std::vector<std::array<double, 3>> angles;
+  const auto                         m = MakeCurvatureChange(c, 20.0, 2.0, rng, &angles);
+  ASSERT_EQ(m.size(), 5u);
+  ASSERT_EQ(angles.size(), 4u);
+  // The middle vertebra stays.
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    EXPECT_NEAR(m[2]->TransformPoint(c[2])[d], c[2][d], 1e-9);
+    EXPECT_NEAR(m[2]->TransformPoint(c[0])[d], c[0][d], 1e-9);
+  }
+  double flexion = 0.0;
+  for (unsigned k = 1; k < 5; ++k)
+  {
+    // Neighbours stay joined at their joint: both map the joint to the same point.
+    RigidTransformType::InputPointType joint;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      joint[d] = 0.5 * (c[k - 1][d] + c[k][d]);
+    }
+    const auto a = m[k - 1]->TransformPoint(joint), b = m[k]->TransformPoint(joint);
+    EXPECT_LT(a.EuclideanDistanceTo(b), 1e-9) << "joint " << k;
+    // Each joint's flexion within +-25 % of its share, bending and twist within the jitter.
+    const double share = 20.0 / 4 * M_PI / 180.0;
+    EXPECT_GE(angles[k - 1][0], 0.75 * share - 1e-12);
+    EXPECT_LE(angles[k - 1][0], 1.25 * share + 1e-12);
+    EXPECT_LE(std::abs(angles[k - 1][1]), 2.0 * M_PI / 180.0 + 1e-12);
+    EXPECT_LE(std::abs(angles[k - 1][2]), 2.0 * M_PI / 180.0 + 1e-12);
+    flexion += angles[k - 1][0];
+  }
+  EXPECT_NEAR(flexion, 20.0 * M_PI / 180.0, 0.25 * 20.0 * M_PI / 180.0);
+  // The same seed gives the same motions; the ends really move.
+  std::mt19937 again(7);
+  const auto   m2 = MakeCurvatureChange(c, 20.0, 2.0, again);
+  EXPECT_EQ(m2[4]->GetParameters(), m[4]->GetParameters());
+  EXPECT_GT(m[0]->TransformPoint(c[0]).EuclideanDistanceTo(c[0]), 3.0);
+  EXPECT_THROW(MakeCurvatureChange(c, std::nan(""), 2.0, rng), itk::ExceptionObject);
+  EXPECT_THROW(MakeCurvatureChange(c, 20.0, -1.0, rng), itk::ExceptionObject);
+}
+
+TEST(PhantomCase, CurveChangeBendsTheTruthAndRecordsIt)
+{
+  using namespace itk::spinereg;
+  const std::string  dir = ::testing::TempDir() + "/spinereg_curve_case";
+  PhantomCaseOptions o;
+  o.Preset = "small";
+  o.Levels = "L2-L4";
+  o.CurveChangeDegrees = 15.0;
+  WritePhantomCase(dir, o);
+  const auto truth = ReadCaseTruthDirectory(dir);
+  ASSERT_EQ(truth.Vertebrae.size(), 3u);
+  // The middle vertebra keeps the global pose; the others turn by several degrees relative to it.
+  const auto                         mid = truth.Vertebrae.at(22), top = truth.Vertebrae.at(21);
+  RigidTransformType::InputPointType p;
+  for (const double x : { -30.0, 0.0, 40.0 })
+  {
+    p[0] = x;
+    p[1] = 0.5 * x;
+    p[2] = 10.0 - x;
+    EXPECT_LT(mid->TransformPoint(p).EuclideanDistanceTo(truth.Global->TransformPoint(p)), 1e-6);
+  }
+  const auto relative = ComposeRigid(top, InvertRigid(mid));
+  EXPECT_GT(std::abs(relative->GetAngleX()), 4.0 * M_PI / 180.0);
+  EXPECT_NE(truth.InfoJSON.find("curvature_change_joints"), std::string::npos);
+  o.CurveChangeDegrees = 90.0;
+  EXPECT_THROW(WritePhantomCase(dir + "_bad", o), itk::ExceptionObject);
 }

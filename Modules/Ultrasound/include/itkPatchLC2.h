@@ -93,6 +93,14 @@ public:
           long                               radius,
           long                               stride);
 
+  /** Keeps only the patches whose centre voxel is flagged (e.g. the
+   * neighbourhood of the bone that a groupwise registration moves, where the
+   * rest of the field of view only dilutes the measure); after Prepare().
+   * Returns the number of patches left; throws when none is.
+   * \param centres one flag per grid voxel */
+  size_t
+  RestrictPatches(const std::vector<unsigned char> & centres);
+
   /** The measure for the CT sampled on the grid (HU, valid on the field of
    * view dilated by one voxel). Not thread-safe (scratch buffers).
    * \param hu the sampled CT

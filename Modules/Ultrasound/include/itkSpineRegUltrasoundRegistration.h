@@ -9,9 +9,12 @@
 
 #include "SpineRegUltrasoundExport.h"
 #include "itkSpineRegTypes.h"
+#include "itkPatchLC2.h"
 #include "itkUltrasoundSimulationKernel.h"
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <string>
 #include <utility>
 #include <algorithm>
@@ -225,6 +228,28 @@ SpineRegUltrasound_EXPORT CTImageType::Pointer
                                                            double              airThresholdHU = -500.0,
                                                            double              gelHU = 0.0,
                                                            SizeValueType *     replaced = nullptr);
+
+/** Sets a level's similarity on an LC2 metric (LC2Metric, GroupwiseLC2Metric:
+ * any class with their patch setters): the measure, its gradient features and
+ * the patch radius r = halfWidthMM / gridSpacingMM, rounded, at least 1.
+ * \param metric the metric \param measure the level's measure
+ * \param halfWidthMM patch half-width \param gridSpacingMM the level's evaluation-grid spacing */
+template <typename TMetric>
+void
+SetUltrasoundMeasure(TMetric *                                       metric,
+                     UltrasoundRigidRegistrationOptions::MeasureType measure,
+                     double                                          halfWidthMM,
+                     double                                          gridSpacingMM)
+{
+  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
+  metric->SetPatchRadius(std::max(1u, static_cast<unsigned>(std::lround(halfWidthMM / gridSpacingMM))));
+  metric->SetUsePatchLC2(measure == Measure::SimulationPatches);
+  metric->SetUseIntensityGradientPatchLC2(measure == Measure::IntensityGradientPatches ||
+                                          measure == Measure::IntensityGradientBeamPatches);
+  metric->SetPatchGradientFeatures(measure == Measure::IntensityGradientBeamPatches
+                                     ? IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+                                     : IntensityGradientPatchLC2::GradientFeatures::Magnitude);
+}
 
 /** The field of view of an ultrasound volume: 1 where the intensity is
  * non-zero (and finite), 0 elsewhere; same grid. Throws if no voxel is non-zero.

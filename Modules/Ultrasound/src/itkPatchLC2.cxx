@@ -367,6 +367,39 @@ IntensityGradientPatchLC2::Prepare(const long                         size[3],
   }
 }
 
+size_t
+IntensityGradientPatchLC2::RestrictPatches(const std::vector<unsigned char> & centres)
+{
+  const SizeValueType nv = static_cast<SizeValueType>(m_Size[0]) * m_Size[1] * m_Size[2];
+  if (m_Patches.empty() || centres.size() != nv)
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: RestrictPatches needs Prepare() and one flag per voxel");
+  }
+  std::vector<Patch> kept;
+  double             weights = 0.0;
+  for (const auto & p : m_Patches)
+  {
+    // The patch's centre voxel: its lattice cell times the stride.
+    const long l0 = static_cast<long>(p.Cell % m_Lattice[0]);
+    const long l1 = static_cast<long>((p.Cell / m_Lattice[0]) % m_Lattice[1]);
+    const long l2 = static_cast<long>(p.Cell / (static_cast<size_t>(m_Lattice[0]) * m_Lattice[1]));
+    const long i0 = std::min(l0 * m_Stride, m_Size[0] - 1), i1 = std::min(l1 * m_Stride, m_Size[1] - 1),
+               i2 = std::min(l2 * m_Stride, m_Size[2] - 1);
+    if (centres[static_cast<size_t>(i0 + m_Size[0] * (i1 + m_Size[1] * i2))])
+    {
+      kept.push_back(p);
+      weights += p.Weight;
+    }
+  }
+  if (kept.empty())
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: no patch is centred in the region it is restricted to");
+  }
+  m_Patches = std::move(kept);
+  m_WeightSum = weights;
+  return m_Patches.size();
+}
+
 double
 IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * threader) const
 {

@@ -637,17 +637,10 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
       metric->SetFixedImageMask(mask);
     }
     using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
-    const Measure  measure = ValueForLevel(options.MeasurePerLevel, level, Measure::Simulation);
-    const double   halfWidth = ValueForLevel(options.PatchHalfWidthMM, level, 5.0);
-    const unsigned patchRadius =
-      std::max(1u, static_cast<unsigned>(std::lround(halfWidth / (options.ShrinkFactors[level] * usSpacing))));
-    metric->SetPatchRadius(patchRadius);
-    metric->SetUsePatchLC2(measure == Measure::SimulationPatches);
-    metric->SetUseIntensityGradientPatchLC2(measure == Measure::IntensityGradientPatches ||
-                                            measure == Measure::IntensityGradientBeamPatches);
-    metric->SetPatchGradientFeatures(measure == Measure::IntensityGradientBeamPatches
-                                       ? IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
-                                       : IntensityGradientPatchLC2::GradientFeatures::Magnitude);
+    SetUltrasoundMeasure(metric.GetPointer(),
+                         ValueForLevel(options.MeasurePerLevel, level, Measure::Simulation),
+                         ValueForLevel(options.PatchHalfWidthMM, level, 5.0),
+                         options.ShrinkFactors[level] * usSpacing);
     metric->SetMaximumNumberOfThreads(options.MaximumNumberOfThreads);
     metric->SetMinimumOverlapFraction(options.MinimumOverlapFraction);
     metric->SetFitBoneInterfaceValue(options.FitBoneInterfaceValue);
