@@ -898,6 +898,7 @@ AddEvaluateCommand(CommandList & commands)
     UltrasoundRigidMeasureOptionSpecs(true)[4],
     UltrasoundRigidMeasureOptionSpecs(true)[5],
     UltrasoundRigidMeasureOptionSpecs(true)[6],
+    UltrasoundRigidMeasureOptionSpecs(true)[7],
     { "write-transforms",
       "DIR",
       "xray, us, gaussian: write each trial's start and result as DIR/start_<trial>.tfm and "

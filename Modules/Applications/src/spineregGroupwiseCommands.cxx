@@ -339,6 +339,16 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistr
     options.SoftTissueBackground = t != "moves";
     options.TissueShellMM = t == "shell" ? options.TissueShellMM : 0.0;
   }
+  if (a.Has("gw-step"))
+  {
+    const double step = a.GetDouble("gw-step", options.InitialSigmaMM);
+    if (!(step >= 0.1 && step <= 10.0))
+    {
+      throw UsageError("--gw-step must be in [0.1, 10]");
+    }
+    options.InitialSigmaMM = step;
+    options.InitialSigmaDegrees = step;
+  }
   if (a.Has("gw-sigma-scale"))
   {
     options.SigmaScalePerLevel = numberList(a, "gw-sigma-scale", "", 0.0, 100.0);
@@ -399,6 +409,13 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       false,
                       false,
                       "shell" });
+    specs.push_back({ "gw-step",
+                      "X",
+                      "groupwise: CMA-ES initial step of every block, X mm and X degrees (halved on each further "
+                      "level), in [0.1, 10]",
+                      false,
+                      false,
+                      "2" });
     specs.push_back({ "gw-sigma-scale",
                       "LIST",
                       "groupwise: the factor of sigma on each groupwise level (the last repeats), each in [0, 100]: by "

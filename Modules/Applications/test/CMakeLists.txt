@@ -164,6 +164,8 @@ spinereg_cli_test(EvaluateGroupwiseShellWithFixedTissue fail - ${_sr} evaluate g
   --trials 1 --soft-tissue fixed --tissue-shell-mm 2)
 spinereg_cli_test(EvaluateGroupwiseBadMeasure fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --gw-measure gradients)
+spinereg_cli_test(EvaluateGroupwiseBadStep fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
+  --gw-step 0)
 spinereg_cli_test(EvaluateGroupwiseBadRestarts fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
   --gw-restarts 11)
 spinereg_cli_test(EvaluateGroupwiseBadRuns fail - ${_sr} evaluate groupwise --data ${_w}/case --trials 1
@@ -174,7 +176,7 @@ foreach(_t RegisterUSGroupwise RegisterUSGroupwiseNoLabels RegisterUSGroupwiseNe
     EvaluateGroupwiseThesisOptionWithoutThesis EvaluateGroupwiseRestShapeWithoutThesis EvaluateGroupwiseBadRestShape
     EvaluateGroupwiseBadRestarts EvaluateGroupwiseBadRuns EvaluateGroupwiseCurveChangeOneStart
     EvaluateGroupwiseCurveChangeWithoutThesis EvaluateGroupwiseBadCurveChange EvaluateGroupwiseBadSoftTissue
-    EvaluateGroupwiseShellWithFixedTissue EvaluateGroupwiseBadMeasure)
+    EvaluateGroupwiseShellWithFixedTissue EvaluateGroupwiseBadMeasure EvaluateGroupwiseBadStep)
   set_tests_properties(SpineRegApplications.CLI.${_t} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 
