@@ -17,6 +17,8 @@
 #include "itkSpineRegXRayRegistration.h"
 #include "itkVolumeGradientRenderingFilter.h"
 
+#include <filesystem>
+
 #include "gtest/gtest.h"
 
 #include <cstdlib>
@@ -37,8 +39,9 @@ struct PhantomCase
 
   PhantomCase()
   {
-    char               tmpl[] = "/tmp/spinereg_vg_phantomXXXXXX";
-    const std::string  dir = mkdtemp(tmpl);
+    // A fresh directory in the system's temporary directory.
+    std::string        tmpl = (std::filesystem::temp_directory_path() / "spinereg_vg_phantomXXXXXX").string();
+    const std::string  dir = mkdtemp(tmpl.data());
     PhantomCaseOptions o;
     o.Preset = "small";
     o.Seed = 7;

@@ -33,6 +33,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <ctime>
 #include <fstream>
 #include <iomanip>
@@ -209,10 +210,11 @@ RunPlastimatch(const Case & c, const std::string & work, unsigned threads)
 int
 main(int argc, char * argv[])
 {
-  std::string data, out = "/tmp/spinereg_bench_vg", preset = "full", methodsArg = "vgc,nvgc,vgr,vrt";
-  unsigned    trials = 20, threads = 2, seed = 1;
-  double      range = 10.0, fraction = XRayRegistrationOptions().SignificantVoxelFraction;
-  bool        plastimatch = false, protocol = true;
+  std::string data, out = (std::filesystem::temp_directory_path() / "spinereg_bench_vg").string(), preset = "full",
+                    methodsArg = "vgc,nvgc,vgr,vrt";
+  unsigned trials = 20, threads = 2, seed = 1;
+  double   range = 10.0, fraction = XRayRegistrationOptions().SignificantVoxelFraction;
+  bool     plastimatch = false, protocol = true;
   for (int i = 1; i < argc; ++i)
   {
     const std::string a = argv[i];
