@@ -594,12 +594,28 @@ RunEvaluateGroupwise(const Arguments & a)
   const std::vector<unsigned int> budgets =
     unsignedList(a, "gw-evaluations", joinList(defaults.EvaluationsPerLevel), 10, 1e7);
   const long restarts = intInRange(a, "gw-restarts", static_cast<long>(defaults.NumberOfRestarts), 0, 10);
-  const std::vector<unsigned int>        runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
-  const bool                             levelCheck = !a.Has("no-level-check");
-  const bool                             depthCheck = !a.Has("no-depth-check");
-  UltrasoundGroupwiseRegistrationOptions gwMeasures; // the measures of the rows, for the report
-  ParseUltrasoundGroupwiseMeasures(a, gwMeasures);
-  std::string caseInfo;
+  const std::vector<unsigned int> runs = unsignedList(a, "gw-runs", joinList(defaults.RunsPerLevel), 1, 10);
+  const bool                      levelCheck = !a.Has("no-level-check");
+  const bool                      depthCheck = !a.Has("no-depth-check");
+  // Every row's settings, parsed once; each trial and row sets its seed and sigma.
+  auto rows = defaultGroupwiseOptions(threads, 0, 0.0);
+  ParseUltrasoundGroupwiseMeasures(a, rows);
+  rows.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
+  rows.Rigid.ShrinkFactors = rigidShrinks;
+  rows.Rigid.CheckNeighbouringLevels = levelCheck;
+  rows.RigidInitialization = false; // the groupwise rows start from the rigid row's result
+  rows.CouplingGel = false;         // gelCT has it
+  rows.ShrinkFactors = shrinks;
+  rows.EvaluationsPerLevel = budgets;
+  rows.NumberOfRestarts = static_cast<unsigned>(restarts);
+  rows.RunsPerLevel = runs;
+  if (!depthCheck)
+  {
+    rows.DepthCheckShiftsMM.clear();
+  }
+  rows.RestPose = restPose;
+  const auto & gwMeasures = rows; // the measures of the rows, for the report
+  std::string  caseInfo;
   {
     std::istringstream is(c.Truth.InfoJSON);
     nlohmann::json     info;
@@ -775,32 +791,18 @@ RunEvaluateGroupwise(const Arguments & a)
     initialTRE.push_back(Mean(VertebraTREs(*cur, start, {})));
     const unsigned trialSeed = static_cast<unsigned>(seed + t + 1);
     // Rigid (the shared initialisation of every groupwise row).
-    auto o = defaultGroupwiseOptions(threads, trialSeed, 0.0);
-    o.Rigid.CouplingGel = false; // gelCT has it, as in RegisterUltrasoundGroupwise
-    o.Rigid.ShrinkFactors = rigidShrinks;
-    o.Rigid.CheckNeighbouringLevels = levelCheck;
-    ParseUltrasoundRigidMeasures(a, o.Rigid);
-    const auto rigid = RegisterUltrasoundRigid(ct, us, beam, cur->Labels, start, o.Rigid);
+    auto og = rows;
+    og.Seed = trialSeed;
+    og.Rigid.Seed = trialSeed;
+    og.RestShape = restShape;
+    const auto rigid = RegisterUltrasoundRigid(ct, us, beam, cur->Labels, start, og.Rigid);
     tre[0].push_back(VertebraTREs(*cur, rigid.Transform, {}));
     seconds[0].push_back(rigid.Seconds);
     rigidLevelShift.push_back(rigid.LevelShift);
     evaluations[0].push_back(static_cast<double>(rigid.Evaluations));
     for (size_t s = 0; s < sigmas.size(); ++s)
     {
-      auto og = defaultGroupwiseOptions(threads, trialSeed, sigmas[s]);
-      og.RigidInitialization = false;
-      og.CouplingGel = false; // gelCT has it
-      og.ShrinkFactors = shrinks;
-      og.EvaluationsPerLevel = budgets;
-      og.NumberOfRestarts = static_cast<unsigned>(restarts);
-      og.RunsPerLevel = runs;
-      if (!depthCheck)
-      {
-        og.DepthCheckShiftsMM.clear();
-      }
-      ParseUltrasoundGroupwiseMeasures(a, og);
-      og.RestPose = restPose;
-      og.RestShape = restShape;
+      og.Sigma = sigmas[s];
       const auto          r = RegisterUltrasoundGroupwise(ct, us, beam, cur->Labels, rigid.Transform, og);
       std::vector<double> e;
       for (const auto & info : cur->Info)
