@@ -25,8 +25,10 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <map>
 #include <sstream>
+#include <utility>
 
 namespace spinereg
 {
@@ -261,27 +263,31 @@ restrictCaseToLevels(const Arguments & a, EvaluationCase & c)
 
 namespace
 {
-/** --NAME LIST of measure words (simulation, simulation-patches, patches, beam-patches), at least one. */
+/** The CLI word of each measure: the one table both directions read. */
+const std::pair<const char *, UltrasoundRigidRegistrationOptions::MeasureType> kMeasureNames[] = {
+  { "simulation", UltrasoundRigidRegistrationOptions::MeasureType::Simulation },
+  { "simulation-patches", UltrasoundRigidRegistrationOptions::MeasureType::SimulationPatches },
+  { "patches", UltrasoundRigidRegistrationOptions::MeasureType::IntensityGradientPatches },
+  { "beam-patches", UltrasoundRigidRegistrationOptions::MeasureType::IntensityGradientBeamPatches },
+};
+
+/** --NAME LIST of measure words (kMeasureNames), at least one. */
 std::vector<UltrasoundRigidRegistrationOptions::MeasureType>
 measureList(const Arguments & a, const std::string & name)
 {
-  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
-  std::vector<Measure> out;
-  std::stringstream    in(a.Get(name));
-  std::string          word;
+  std::vector<UltrasoundRigidRegistrationOptions::MeasureType> out;
+  std::stringstream                                            in(a.Get(name));
+  std::string                                                  word;
   while (std::getline(in, word, ','))
   {
-    if (word == "simulation")
-      out.push_back(Measure::Simulation);
-    else if (word == "simulation-patches")
-      out.push_back(Measure::SimulationPatches);
-    else if (word == "patches")
-      out.push_back(Measure::IntensityGradientPatches);
-    else if (word == "beam-patches")
-      out.push_back(Measure::IntensityGradientBeamPatches);
-    else
+    const auto it =
+      std::find_if(std::begin(kMeasureNames), std::end(kMeasureNames), [&](const auto & m) { return word == m.first; });
+    if (it == std::end(kMeasureNames))
+    {
       throw UsageError(
         "--" + name + " takes simulation, simulation-patches, patches or beam-patches per level; got \"" + word + "\"");
+    }
+    out.push_back(it->second);
   }
   if (out.empty())
   {
@@ -294,15 +300,12 @@ measureList(const Arguments & a, const std::string & name)
 std::string
 measureWords(const std::vector<UltrasoundRigidRegistrationOptions::MeasureType> & measures)
 {
-  using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
   std::string out;
   for (const auto m : measures)
   {
-    out += out.empty() ? "" : ",";
-    out += m == Measure::Simulation                 ? "simulation"
-           : m == Measure::SimulationPatches        ? "simulation-patches"
-           : m == Measure::IntensityGradientPatches ? "patches"
-                                                    : "beam-patches";
+    const auto it =
+      std::find_if(std::begin(kMeasureNames), std::end(kMeasureNames), [m](const auto & n) { return n.second == m; });
+    out += (out.empty() ? "" : ",") + std::string(it->first);
   }
   return out;
 }
