@@ -42,3 +42,17 @@ spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 1 2
 spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 2.5 --sigmas 1 --range-mm 0 --range-deg 0)
 spinereg_shared_case_test(Groupwise.MovedVertebraeFromTruth groupwise dev_groupwise 1 1 2.0 --sigmas 1 --range-mm 0
   --range-deg 0)
+
+# The Gaussian route (RadGS-Reg: prior refinement against the biplanar X-rays,
+# then 3D/3D), three random starts per vertebra (seed 1), every one must
+# succeed (mTRE over the vertebra's voxels under 2 mm) with a mean bbox-TRE of
+# the successes under 1.5 mm; from the true pose under 1 mm. The X-rays show
+# the whole body (neighbours, bowel gas, anatomy outside the CT).
+foreach(level L1 L3 L5)
+  spinereg_shared_case_test(Gaussian.RealCT${level} gaussian dev_xray 3 3 1.5 --level ${level} --threads 2)
+endforeach()
+spinereg_shared_case_test(Gaussian.SyntheticSpineL3 gaussian dev_phantom_xray 3 3 1.5 --level L3 --threads 2)
+spinereg_shared_case_test(Gaussian.RealCTFromTruth gaussian dev_xray 1 1 1.0 --level L3 --threads 2 --range-mm 0
+  --range-deg 0)
+spinereg_shared_case_test(Gaussian.SyntheticSpineFromTruth gaussian dev_phantom_xray 1 1 1.0 --level L3 --threads 2
+  --range-mm 0 --range-deg 0)

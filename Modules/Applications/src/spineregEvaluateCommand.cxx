@@ -184,6 +184,8 @@ struct Trial
   // gaussian: mTRE over the vertebra's voxels (the success criterion), the
   // reconstruction's quality, and the same start registered by VGR (--compare-vgr).
   double VoxelTRE{ 0 };
+  // The same for the reconstruction's rigid stage (the 3D/3D registration's start).
+  double ReconstructionVoxelTRE{ 0 };
   double ReconSSIM{ 0 };
   double ReconPSNR{ 0 };
   double VgrVoxelTRE{ 0 };
@@ -377,6 +379,13 @@ runEvaluate(const Arguments & a, const std::string & mode)
       // The route's projectors, voxelizers and v4 metric take ITK's default thread count.
       itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
     }
+    gaussianOptions.Reconstruction.PoseMeasure = a.Get("pose-measure", gaussianOptions.Reconstruction.PoseMeasure);
+    if (gaussianOptions.Reconstruction.PoseMeasure != "gradient" &&
+        gaussianOptions.Reconstruction.PoseMeasure != "intensity")
+    {
+      throw UsageError("--pose-measure must be gradient or intensity, not \"" +
+                       gaussianOptions.Reconstruction.PoseMeasure + "\"");
+    }
     gaussianCT = PrepareGaussianVertebra(c.CT, c.Labels, level, gaussianOptions, a.Get("prior", ""));
     gaussianOptions.Prior = gaussianCT.Prior;
     gaussianOptions.Target = gaussianCT.Target.GetPointer();
@@ -453,6 +462,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
       trial.CPUSeconds = r.ReconstructionCPUSeconds + r.RegistrationCPUSeconds;
       trial.Evaluations = r.Evaluations;
       trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, vertebraVoxels);
+      trial.ReconstructionVoxelTRE = MeanTargetRegistrationError(r.ReconstructionTransform, reference, vertebraVoxels);
       const auto q = ComputeReconstructionQuality(r.Reconstruction, reference, truthVertebra);
       trial.ReconSSIM = q.SSIM;
       trial.ReconPSNR = q.PSNR;
@@ -669,12 +679,13 @@ runEvaluate(const Arguments & a, const std::string & mode)
   if (mode == "gaussian")
   {
     // The RadGS-Reg table, and on the same starts the biplanar VGR registration of the vertebra.
-    std::vector<double> vt, ss, ps, cpu, ev, vvt, vsec, vcpu;
+    std::vector<double> vt, rt, ss, ps, cpu, ev, vvt, vsec, vcpu;
     size_t              vgrOK = 0;
     double              capture = 0, vgrCapture = 0;
     for (const auto & r : results)
     {
       vt.push_back(r.VoxelTRE);
+      rt.push_back(r.ReconstructionVoxelTRE);
       ss.push_back(r.ReconSSIM);
       ps.push_back(r.ReconPSNR);
       cpu.push_back(r.CPUSeconds);
@@ -705,6 +716,8 @@ runEvaluate(const Arguments & a, const std::string & mode)
        << cell(FormatNumber(Mean(vvt), 2) + " (" + FormatNumber(StandardDeviation(vvt), 2) + ") mm") << "\n"
        << "| median mTRE | " << FormatNumber(median(vt), 2) << " mm |" << cell(FormatNumber(median(vvt), 2) + " mm")
        << "\n"
+       << "| mTRE of the reconstruction's rigid stage (the 3D/3D start) mean (median) | " << FormatNumber(Mean(rt), 2)
+       << " (" << FormatNumber(median(rt), 2) << ") mm |" << cell("-") << "\n"
        << "| capture range (largest initial TRE of a success) | " << FormatNumber(capture, 2) << " mm |"
        << cell(FormatNumber(vgrCapture, 2) + " mm") << "\n"
        << "| reconstruction SSIM mean (std) | " << FormatNumber(Mean(ss), 3) << " ("
@@ -740,6 +753,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     for (const auto & r : results)
     {
       j["trial_voxel_tre"].push_back(r.VoxelTRE);
+      j["trial_reconstruction_voxel_tre"].push_back(r.ReconstructionVoxelTRE);
       j["trial_reconstruction_ssim"].push_back(r.ReconSSIM);
       j["trial_cpu_seconds"].push_back(r.CPUSeconds);
     }
@@ -789,6 +803,13 @@ AddEvaluateCommand(CommandList & commands)
     { "threads", "N", "threads per registration", false, false, "0 = all cores" },
     { "compare-vgr", "", "gaussian: also register every start by biplanar VGR (same vertebra)", false },
     { "prior", "P.radgs", "gaussian: prior cache, read when it exists, else fitted and written", false },
+    { "pose-measure",
+      "M",
+      "gaussian: the reconstruction's rigid-stage similarity, gradient (gradient correlation) or intensity (NCC "
+      "after removing a quadratic background)",
+      false,
+      false,
+      "gradient" },
     { "protocol",
       "P",
       "groupwise: case (register the case as it is: its ultrasound shows perturbed vertebrae) or thesis (per start, "

@@ -256,6 +256,12 @@ runRegisterGaussian(const Arguments & a)
     throw UsageError("register-gaussian needs exactly two views (AP and lateral)");
   }
   GaussianRegistrationOptions options;
+  options.Reconstruction.PoseMeasure = a.Get("pose-measure", options.Reconstruction.PoseMeasure);
+  if (options.Reconstruction.PoseMeasure != "gradient" && options.Reconstruction.PoseMeasure != "intensity")
+  {
+    throw UsageError("--pose-measure must be gradient or intensity, not \"" + options.Reconstruction.PoseMeasure +
+                     "\"");
+  }
   // The preoperative part (prior fit, 3D/3D target) once per CT vertebra: --prior caches the fit.
   const auto prep = PrepareGaussianVertebra(in.CT, in.Labels, in.Level, options, a.Get("prior", ""));
   options.Prior = prep.Prior;
@@ -388,6 +394,13 @@ AddRegisterCommands(CommandList & commands)
         false,
         false,
         "fitted, not kept" },
+      { "pose-measure",
+        "M",
+        "the reconstruction's rigid-stage similarity: gradient (gradient correlation, blind to a smooth background and "
+        "to gain) or intensity (NCC after removing a quadratic background)",
+        false,
+        false,
+        "gradient" },
     };
     c.Run = runRegisterGaussian;
     commands.push_back(c);

@@ -58,8 +58,14 @@ struct PriorRefinementOptions
   double TargetPixelMM{ 2.4 };
   /** The region of interest: the prior's 3-sigma box grown by this (mm), projected. */
   double RoiMarginMM{ 15.0 };
-  /** Stage 1, rigid: Adam iterations on the set's pose (1 - NCC per view, analytic pose gradient). */
+  /** Stage 1, rigid: Adam iterations on the set's pose (analytic pose gradient). */
   unsigned int PoseIterations{ 50 };
+  /** Stage 1 similarity per view, inside the region of interest:
+   * "gradient" (gradient correlation: the mean of the NCCs of the horizontal
+   * and of the vertical pixel differences of render and X-ray; blind to any
+   * smooth background and to gain) or "intensity" (NCC after projecting out
+   * the quadratic polynomials of the pixel coordinates). */
+  std::string PoseMeasure{ "gradient" };
   /** Its step sizes: rotation (rad) and translation (mm). */
   double PoseRateRotation{ 0.02 };
   double PoseRateTranslation{ 1.0 };
@@ -73,15 +79,27 @@ struct PriorRefinementOptions
    * first two views' central rays; a vertebra's axial rotation in AP + lateral
    * views). 0 = the initial pose only. */
   double PoseStartRotationDegrees{ 10.0 };
+  /** Further extra starts of stage 1: the initial pose moved by +-this (mm)
+   * along each world axis (6 starts; 0 = none). */
+  double PoseStartTranslationMM{ 8.0 };
   /** Each start runs this many stage-1 iterations; the one with the lowest
    * loss then goes on (its iterations count in PoseIterations). */
   unsigned int PoseStartIterations{ 20 };
+  /** Rounds of stage 1: the first from the initial pose with every start;
+   * round r (r >= 2) from the best pose so far with only the starts rotated
+   * by +-r PoseStartRotationDegrees, kept only when its final loss is lower
+   * (1 = one round). */
+  unsigned int PoseRounds{ 2 };
   /** Stage 2: iterations refining every Gaussian parameter (0 skips it). */
   unsigned int RefineIterations{ 10 };
-  /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized density, prior pull. */
+  /** Stage 2 loss weights: (1 - w) L1 + w D-SSIM per view, TV on the voxelized
+   * density, prior pull. On X-rays that show more than the vertebra (a real
+   * patient's, independent simulator) a pull of 0.05 let the image terms
+   * distort the reconstruction (SSIM to the true vertebra 0.87, 3D/3D 0.6 mm
+   * from a 0.17 mm rigid stage); 0.5 kept it (0.93, 0.19 mm). */
   double SSIMWeight{ 0.2 };
   double TVWeight{ 0.01 };
-  double PriorWeight{ 0.05 };
+  double PriorWeight{ 0.5 };
   /** Voxel size of the TV grid (mm). */
   double TVGridSpacing{ 2.0 };
   /** Stage 2 Adam step sizes (density, centre mm, quaternion, log-scale). */
@@ -98,18 +116,24 @@ struct PriorRefinementOptions
  * The prior (a Gaussian set in CT coordinates, FitRadiativeGaussianPrior) is
  * placed at the initial pose (the inverse of the initial world-to-CT transform).
  * Stage 1 moves it rigidly: Adam on the 6 pose parameters, loss = mean over
- * views of 1 - NCC(P render, P X-ray) inside the region of interest, where P
- * projects out the quadratic polynomials of the pixel coordinates over the
- * ROI (the smooth background of soft tissue and scatter; NCC also ignores the
- * detector's gain), with the projector's analytic pose gradient; the first 40%
- * of the iterations use Gaussians blurred by PoseBlurMM on a coarser detector.
- * With two views it starts from three poses (the initial one and +-
- * PoseStartRotationDegrees about the axis normal to both views' rays), runs
- * PoseStartIterations iterations from each and goes on from the best.
+ * views of 1 - the similarity of render and X-ray inside the region of
+ * interest, with the projector's analytic pose gradient. The similarity
+ * (PoseMeasure) is by default the gradient correlation: the X-rays show far
+ * more than the vertebra (its neighbours, bowel gas, anatomy outside the CT)
+ * and only the vertebra's edges are common to both; the alternative is the NCC
+ * after projecting out the quadratic polynomials of the pixel coordinates
+ * (enough for a smooth background only). The first 40% of the iterations use
+ * Gaussians blurred by PoseBlurMM on a coarser detector. It starts from the
+ * initial pose, from it rotated by +-PoseStartRotationDegrees about the axis
+ * normal to both views' rays (two or more views) and moved by
+ * +-PoseStartTranslationMM along each axis, runs PoseStartIterations
+ * iterations from each and goes on from the best; further rounds
+ * (PoseRounds) retry wider rotations from the result.
  * Stage 2 refines every parameter of every Gaussian against each X-ray mapped
  * into the render's units by a least-squares gain and quadratic background: (1 - w) L1 + w (1 -
  * SSIM) per view, + TV of the voxelized density, + a quadratic pull towards
- * the posed prior. Deterministic.
+ * the posed prior (PriorWeight; the X-ray's other anatomy enters the image
+ * terms, so the pull must dominate). Deterministic.
  * \ingroup SpineRegRadiativeGaussians
  */
 class SpineRegRadiativeGaussians_EXPORT PriorRefinementGaussianPredictor : public RadiativeGaussianPredictor

@@ -151,11 +151,12 @@ struct GaussianRegistrationResult
   std::vector<size_t>                           HistoryLevelStarts;
   /** Convergence of the reconstruction (PriorRefinementGaussianPredictor):
    * after each iteration, the projector renders so far and the best value so
-   * far of its loss. Three levels, each with its own measure (and restarting
-   * best value): stage 1 on the blurred set and coarse detector (1 - NCC),
-   * stage 1 on the prior at the fine detector (1 - NCC), stage 2 (L1 + D-SSIM
-   * + TV + prior pull); ReconstructionHistoryLevelStarts holds the index of each
-   * level's first entry. Non-increasing within a level. */
+   * far of its loss. Levels, each with its own measure (and restarting best
+   * value): per round of stage 1 (PoseRounds) the blurred set on the coarse
+   * detector, then the prior on the fine detector (1 - the pose similarity),
+   * and last stage 2 (L1 + D-SSIM + TV + prior pull);
+   * ReconstructionHistoryLevelStarts holds the index of each level's first
+   * entry. Non-increasing within a level. */
   std::vector<std::pair<SizeValueType, double>> ReconstructionHistory;
   std::vector<size_t>                           ReconstructionHistoryLevelStarts;
 };

@@ -280,6 +280,71 @@ ProjectOut(const std::vector<std::vector<double>> & Q, std::vector<T> & v)
   }
 }
 
+// Forward pixel differences of an image inside a rectangle: dx(i, j) =
+// x(i + 1, j) - x(i, j) where both lie in it (masks mx, my), 0 elsewhere.
+template <typename T>
+void
+PixelDifferences(const T *                    x,
+                 int                          nu,
+                 const Rect &                 r,
+                 std::vector<float> &         dx,
+                 std::vector<float> &         dy,
+                 std::vector<unsigned char> * mx = nullptr,
+                 std::vector<unsigned char> * my = nullptr)
+{
+  for (int j = r.J0; j <= r.J1; ++j)
+  {
+    for (int i = r.I0; i <= r.I1; ++i)
+    {
+      const size_t k = static_cast<size_t>(j) * nu + i;
+      if (i < r.I1)
+      {
+        dx[k] = static_cast<float>(x[k + 1] - x[k]);
+        if (mx)
+        {
+          (*mx)[k] = 1;
+        }
+      }
+      if (j < r.J1)
+      {
+        dy[k] = static_cast<float>(x[k + nu] - x[k]);
+        if (my)
+        {
+          (*my)[k] = 1;
+        }
+      }
+    }
+  }
+}
+
+// The adjoint of PixelDifferences: adds D^T (gx, gy) times `scale` to u.
+void
+AddPixelDifferencesAdjoint(const std::vector<double> & gx,
+                           const std::vector<double> & gy,
+                           int                         nu,
+                           const Rect &                r,
+                           double                      scale,
+                           float *                     u)
+{
+  for (int j = r.J0; j <= r.J1; ++j)
+  {
+    for (int i = r.I0; i <= r.I1; ++i)
+    {
+      const size_t k = static_cast<size_t>(j) * nu + i;
+      if (i < r.I1)
+      {
+        u[k + 1] += static_cast<float>(scale * gx[k]);
+        u[k] -= static_cast<float>(scale * gx[k]);
+      }
+      if (j < r.J1)
+      {
+        u[k + nu] += static_cast<float>(scale * gy[k]);
+        u[k] -= static_cast<float>(scale * gy[k]);
+      }
+    }
+  }
+}
+
 // One detector resolution: per view the coarsened view and line-integral
 // image, the region of interest (rectangle and mask), the background basis,
 // the X-ray with its background projected out, a projector and an upstream image.
@@ -291,6 +356,9 @@ struct DetectorLevel
   std::vector<std::vector<unsigned char>>             Masks;
   std::vector<std::vector<std::vector<double>>>       Basis;
   std::vector<std::vector<float>>                     Flat;
+  // The X-ray's pixel differences and where they are defined (gradient measure).
+  std::vector<std::vector<float>>                     DiffX, DiffY;
+  std::vector<std::vector<unsigned char>>             MaskX, MaskY;
   std::vector<RadiativeGaussianProjector::Pointer>    Projectors;
   std::vector<spinereg::ProjectionImageType::Pointer> Upstream;
 };
@@ -367,6 +435,10 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     L.Masks.resize(nv);
     L.Basis.resize(nv);
     L.Flat.resize(nv);
+    L.DiffX.resize(nv);
+    L.DiffY.resize(nv);
+    L.MaskX.resize(nv);
+    L.MaskY.resize(nv);
     L.Projectors.resize(nv);
     L.Upstream.resize(nv);
     for (size_t v = 0; v < nv; ++v)
@@ -398,6 +470,12 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
       const float * x = L.Images[v]->GetBufferPointer();
       L.Flat[v].assign(x, x + L.Masks[v].size());
       ProjectOut(L.Basis[v], L.Flat[v]);
+      const size_t npix = L.Masks[v].size();
+      L.DiffX[v].assign(npix, 0.0f);
+      L.DiffY[v].assign(npix, 0.0f);
+      L.MaskX[v].assign(npix, 0);
+      L.MaskY[v].assign(npix, 0);
+      PixelDifferences(x, nu, r, L.DiffX[v], L.DiffY[v], &L.MaskX[v], &L.MaskY[v]);
       L.Projectors[v] = RadiativeGaussianProjector::New();
       L.Projectors[v]->SetView(L.Views[v]);
       L.Projectors[v]->SetCutoffSigma(o.CutoffSigma);
@@ -440,7 +518,13 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
 
   // ---- Stage 1: rigid pose of the whole set against the X-rays.
   const RadiativeGaussianSet blurred = o.PoseBlurMM > 0 ? Blurred(m_Prior, o.PoseBlurMM) : m_Prior;
-  std::vector<double>        setGrad, g;
+  std::vector<double>        setGrad, g, gy;
+  if (o.PoseMeasure != "gradient" && o.PoseMeasure != "intensity")
+  {
+    itkExceptionMacro(<< "PoseMeasure must be gradient or intensity, not '" << o.PoseMeasure << "'");
+  }
+  const bool gradientMeasure = o.PoseMeasure == "gradient";
+  auto       nu = [](const DetectorLevel & L, size_t v) { return static_cast<int>(L.Views[v].GetSize()[0]); };
   // The loss (mean 1 - NCC over the views) at the current m_Pose, and its pose gradient when asked.
   auto poseLoss = [&](unsigned it, double * grad, bool recorded = true) {
     const bool                   coarse = 5 * it < 2 * o.PoseIterations;
@@ -455,22 +539,41 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     {
       L.Projectors[v]->SetGaussians(set);
       L.Projectors[v]->SetPose(m_Pose);
-      auto               r = L.Projectors[v]->Render();
-      const size_t       n = L.Masks[v].size();
-      std::vector<float> rf(r->GetBufferPointer(), r->GetBufferPointer() + n);
-      ProjectOut(L.Basis[v], rf);
-      const double ncc = radgs::NormalizedCrossCorrelation(rf.data(), L.Flat[v].data(), L.Masks[v].data(), n, &g);
-      ProjectOut(L.Basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
-      loss += (1.0 - ncc) / nv;
+      auto         r = L.Projectors[v]->Render();
+      const size_t n = L.Masks[v].size();
+      double       similarity = 0.0;
+      if (gradientMeasure)
+      {
+        std::vector<float> dx(n, 0.0f), dy(n, 0.0f);
+        PixelDifferences(r->GetBufferPointer(), nu(L, v), L.Rects[v], dx, dy);
+        similarity = 0.5 * (radgs::NormalizedCrossCorrelation(dx.data(), L.DiffX[v].data(), L.MaskX[v].data(), n, &g) +
+                            radgs::NormalizedCrossCorrelation(dy.data(), L.DiffY[v].data(), L.MaskY[v].data(), n, &gy));
+      }
+      else
+      {
+        std::vector<float> rf(r->GetBufferPointer(), r->GetBufferPointer() + n);
+        ProjectOut(L.Basis[v], rf);
+        similarity = radgs::NormalizedCrossCorrelation(rf.data(), L.Flat[v].data(), L.Masks[v].data(), n, &g);
+        ProjectOut(L.Basis[v], g); // the projection is symmetric: d/dr = P d/d(Pr)
+      }
+      loss += (1.0 - similarity) / nv;
       ++m_NumberOfEvaluations;
       if (!grad)
       {
         continue;
       }
       float * u = L.Upstream[v]->GetBufferPointer();
-      for (size_t k = 0; k < n; ++k)
+      if (gradientMeasure)
       {
-        u[k] = static_cast<float>(-g[k] / nv);
+        std::fill(u, u + n, 0.0f);
+        AddPixelDifferencesAdjoint(g, gy, nu(L, v), L.Rects[v], -0.5 / nv, u);
+      }
+      else
+      {
+        for (size_t k = 0; k < n; ++k)
+        {
+          u[k] = static_cast<float>(-g[k] / nv);
+        }
       }
       RadiativeGaussianProjector::PoseGradientType pg;
       L.Projectors[v]->ComputeGradient(L.Upstream[v], setGrad, &pg);
@@ -503,99 +606,135 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     setPose(x);
   };
 
-  // The starts: the initial pose, and with two or more views, the pose
-  // rotated by +-PoseStartRotationDegrees about the axis seen worst (normal to
-  // the first two views' central rays, through the posed prior's centroid: the
-  // axial rotation of a vertebra in AP + lateral views), where a start 10 deg
-  // off fell into a local minimum of the NCC about 11 deg away. Each runs the
-  // first PoseStartIterations iterations; the one with the lowest loss on the
-  // final measure (the prior on the fine detector) goes on.
-  std::vector<std::array<double, 6>> starts(1);
-  for (int k = 0; k < 6; ++k)
-  {
-    starts[0][k] = m_Pose->GetParameters()[k];
-  }
+  // A round of stage 1 from `from` (pose parameters): the starts are `from`
+  // and, with two or more views, `from` rotated by +-rotationDegrees about the axis seen worst (normal to the first two
+  // views' central rays, through the posed prior's centroid: the axial rotation of a vertebra in AP + lateral views),
+  // and (withTranslations) moved by
+  // +-PoseStartTranslationMM along each world axis. Each runs the first
+  // PoseStartIterations iterations; the one with the lowest loss on the final
+  // measure (the prior on the fine detector) goes on to PoseIterations.
   const unsigned selectIterations = std::min(o.PoseStartIterations, o.PoseIterations);
-  if (nv >= 2 && o.PoseStartRotationDegrees > 0 && selectIterations > 0)
-  {
-    const auto                  w = m_Pose->TransformPoint(centre);
-    XRayViewGeometry::PointType cw;
-    for (int d = 0; d < 3; ++d)
+  using PoseVector = std::array<double, 6>;
+  auto parametersOf = [](const TransformType * T) {
+    PoseVector x;
+    for (int k = 0; k < 6; ++k)
     {
-      cw[d] = w[d];
+      x[k] = T->GetParameters()[k];
     }
-    const auto   a = views[0].GetSource() - cw, b = views[1].GetSource() - cw;
-    auto         axis = CrossProduct(a, b);
-    const double norm = axis.GetNorm();
-    if (norm > 0.5 * a.GetNorm() * b.GetNorm()) // the views are at least 30 deg apart
+    return x;
+  };
+  bool initialLossSet = false;
+  auto runRound = [&](const PoseVector & from, double rotationDegrees, bool withTranslations, double & finalLoss) {
+    std::vector<PoseVector> starts(1, from);
+    setPose(from.data());
+    if (nv >= 2 && rotationDegrees > 0 && selectIterations > 0)
     {
-      axis /= norm;
-      for (double sign : { 1.0, -1.0 })
+      const auto                  w = m_Pose->TransformPoint(centre);
+      XRayViewGeometry::PointType cw;
+      for (int d = 0; d < 3; ++d)
       {
-        const double   angle = sign * o.PoseStartRotationDegrees * M_PI / 180.0;
-        Versor<double> versor;
-        versor.Set(axis, angle);
-        auto candidate = TransformType::New();
-        candidate->SetFixedParameters(m_Pose->GetFixedParameters());
-        // Rotating about the posed centroid: the rotation matrix is composed,
-        // the translation (the centroid's image) kept.
-        candidate->SetMatrix(versor.GetMatrix() * m_Pose->GetMatrix(), 1e-6);
-        candidate->SetTranslation(m_Pose->GetTranslation());
-        std::array<double, 6> x;
-        for (int k = 0; k < 6; ++k)
+        cw[d] = w[d];
+      }
+      const auto   a = views[0].GetSource() - cw, b = views[1].GetSource() - cw;
+      auto         axis = CrossProduct(a, b);
+      const double norm = axis.GetNorm();
+      if (norm > 0.5 * a.GetNorm() * b.GetNorm()) // the views are at least 30 deg apart
+      {
+        axis /= norm;
+        for (double sign : { 1.0, -1.0 })
         {
-          x[k] = candidate->GetParameters()[k];
+          Versor<double> versor;
+          versor.Set(axis, sign * rotationDegrees * M_PI / 180.0);
+          auto candidate = TransformType::New();
+          candidate->SetFixedParameters(m_Pose->GetFixedParameters());
+          // Rotating about the posed centroid: the rotation matrix is composed,
+          // the translation (the centroid's image) kept.
+          candidate->SetMatrix(versor.GetMatrix() * m_Pose->GetMatrix(), 1e-6);
+          candidate->SetTranslation(m_Pose->GetTranslation());
+          starts.push_back(parametersOf(candidate));
         }
-        starts.push_back(x);
       }
     }
-  }
-  double   params[6];
-  PoseAdam adam;
-  double   bestStartLoss = std::numeric_limits<double>::infinity();
-  for (size_t s = 0; s < starts.size(); ++s)
-  {
-    double   x[6], grad[6], loss = 0.0;
-    PoseAdam candidateAdam;
-    std::copy(starts[s].begin(), starts[s].end(), x);
-    setPose(x);
-    for (unsigned it = 0; it < selectIterations; ++it)
+    if (withTranslations && o.PoseStartTranslationMM > 0 && selectIterations > 0)
     {
-      loss = poseLoss(it, grad);
-      if (s == 0 && it == 0)
+      for (int d = 0; d < 3; ++d)
+      {
+        for (double sign : { 1.0, -1.0 })
+        {
+          PoseVector x = from;
+          x[3 + d] += sign * o.PoseStartTranslationMM;
+          starts.push_back(x);
+        }
+      }
+    }
+    PoseVector params = from;
+    PoseAdam   adam;
+    double     bestStartLoss = std::numeric_limits<double>::infinity();
+    for (size_t s = 0; s < starts.size(); ++s)
+    {
+      PoseVector x = starts[s];
+      double     grad[6], loss = 0.0;
+      PoseAdam   candidateAdam;
+      setPose(x.data());
+      for (unsigned it = 0; it < selectIterations; ++it)
+      {
+        loss = poseLoss(it, grad);
+        if (!initialLossSet)
+        {
+          m_InitialLoss = loss;
+          initialLossSet = true;
+        }
+        poseStep(it, candidateAdam, x.data(), grad);
+      }
+      if (starts.size() > 1)
+      {
+        // Judged by the final measure (the prior, unblurred, on the fine detector) at the candidate's pose.
+        loss = poseLoss(o.PoseIterations, nullptr, false);
+      }
+      if (s == 0 || loss < bestStartLoss)
+      {
+        bestStartLoss = loss;
+        params = x;
+        adam = candidateAdam;
+      }
+    }
+    setPose(params.data());
+    for (unsigned it = selectIterations; it <= o.PoseIterations; ++it)
+    {
+      double       grad[6];
+      const double loss = poseLoss(it, it == o.PoseIterations ? nullptr : grad);
+      if (!initialLossSet)
       {
         m_InitialLoss = loss;
+        initialLossSet = true;
       }
-      poseStep(it, candidateAdam, x, grad);
+      finalLoss = loss;
+      if (it == o.PoseIterations)
+      {
+        break;
+      }
+      poseStep(it, adam, params.data(), grad);
     }
-    if (starts.size() > 1)
-    {
-      // Judged by the final measure (the prior, unblurred, on the fine detector) at the candidate's pose.
-      loss = poseLoss(o.PoseIterations, nullptr, false);
-    }
-    if (s == 0 || loss < bestStartLoss)
-    {
-      bestStartLoss = loss;
-      std::copy(x, x + 6, params);
-      adam = candidateAdam;
-    }
-  }
-  setPose(params);
-  for (unsigned it = selectIterations; it <= o.PoseIterations; ++it)
+    return params;
+  };
+  // Round 1 from the initial pose with every start; round r (r = 2, 3, ...)
+  // from the best pose so far with the starts rotated by +-r
+  // PoseStartRotationDegrees only (a rotation local optimum 15-25 deg from the
+  // truth, which one round's +-10 deg starts missed on a synthetic spine),
+  // taken only with a lower final loss.
+  PoseVector best = runRound(parametersOf(m_Pose), o.PoseStartRotationDegrees, true, m_FinalPoseLoss);
+  const bool rotatedStarts = nv >= 2 && o.PoseStartRotationDegrees > 0 && selectIterations > 0;
+  for (unsigned round = 1; rotatedStarts && round < o.PoseRounds; ++round)
   {
-    double       grad[6];
-    const double loss = poseLoss(it, it == o.PoseIterations ? nullptr : grad);
-    if (it == 0)
+    double           loss = 0.0;
+    const PoseVector x = runRound(best, (round + 1) * o.PoseStartRotationDegrees, false, loss);
+    if (loss < m_FinalPoseLoss)
     {
-      m_InitialLoss = loss;
+      m_FinalPoseLoss = loss;
+      best = x;
     }
-    m_FinalPoseLoss = loss;
-    if (it == o.PoseIterations)
-    {
-      break;
-    }
-    poseStep(it, adam, params, grad);
   }
+  setPose(best.data());
 
   // ---- Stage 2: every Gaussian parameter, in world coordinates.
   RadiativeGaussianSet            world = m_Prior.Transformed(m_Pose);
@@ -783,8 +922,11 @@ PriorRefinementGaussianPredictor::PrintSelf(std::ostream & os, Indent indent) co
   Superclass::PrintSelf(os, indent);
   os << indent << "Prior: " << m_Prior.GetNumberOfGaussians() << " Gaussians" << std::endl;
   os << indent << "PoseIterations: " << m_Options.PoseIterations << std::endl;
+  os << indent << "PoseMeasure: " << m_Options.PoseMeasure << std::endl;
   os << indent << "PoseCoarseFactor: " << m_Options.PoseCoarseFactor << std::endl;
   os << indent << "PoseStartRotationDegrees: " << m_Options.PoseStartRotationDegrees << std::endl;
+  os << indent << "PoseStartTranslationMM: " << m_Options.PoseStartTranslationMM << std::endl;
+  os << indent << "PoseRounds: " << m_Options.PoseRounds << std::endl;
   os << indent << "PoseStartIterations: " << m_Options.PoseStartIterations << std::endl;
   os << indent << "RefineIterations: " << m_Options.RefineIterations << std::endl;
   os << indent << "InitialLoss: " << m_InitialLoss << std::endl;

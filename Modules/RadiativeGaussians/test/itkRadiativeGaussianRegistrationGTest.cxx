@@ -17,6 +17,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -248,9 +250,18 @@ TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSe
     predictor->SetInitialTransform(motion);
     itk::PriorRefinementOptions o;
     o.RefineIterations = 0; // stage 1 only
+    // The intensity NCC: on this smooth vertebra (few edges) the gradient
+    // correlation's basin is narrower than 43 deg even from the best start.
+    o.PoseMeasure = "intensity";
     if (!multi)
     {
       o.PoseStartRotationDegrees = 0.0;
+      o.PoseStartTranslationMM = 0.0;
+      o.PoseRounds = 1;
+    }
+    else
+    {
+      o.PoseRounds = 1; // one round of the rotated starts
     }
     predictor->SetOptions(o);
     predictor->Predict(s.XRays, s.Views);
@@ -262,6 +273,72 @@ TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSe
   EXPECT_GT(treStart, 20.0);
   EXPECT_GT(tre[0], 3.0);
   EXPECT_LT(tre[1], 1.0);
+}
+
+TEST(RadiativeGaussianPredictor, GradientMeasureIgnoresAnatomyThatIsNotTheVertebra)
+{
+  // The X-rays plus what a patient's show besides the vertebra: dark blobs
+  // (bowel gas) and a steep ramp (soft tissue, the body's
+  // edge) over the region of interest. Stage 1 from a start 4 deg / 4 mm off:
+  // the gradient correlation lands on the vertebra; the intensity NCC, which
+  // removes a quadratic background only, is pulled off (by the blobs' edges
+  // and the ramp's curvature).
+  const auto & s = GetScene();
+  const auto   fit = FitRadiativeGaussianPrior(s.Case.CT, s.Case.Labels, 22, FastPrior());
+  std::vector<ProjectionImageType::ConstPointer> cluttered;
+  for (const auto & x : s.XRays)
+  {
+    auto       y = ProjectionImageType::New();
+    const auto size = x->GetBufferedRegion().GetSize();
+    y->SetRegions(size);
+    y->CopyInformation(x);
+    y->Allocate();
+    const float * p = x->GetBufferPointer();
+    float *       q = y->GetBufferPointer();
+    const double  peak = *std::max_element(p, p + x->GetBufferedRegion().GetNumberOfPixels());
+    for (unsigned j = 0; j < size[1]; ++j)
+    {
+      for (unsigned i = 0; i < size[0]; ++i)
+      {
+        const double u = double(i) / size[0], v = double(j) / size[1];
+        double       clutter = 0.6 * peak * std::pow(u, 3.0); // steep, not quadratic
+        for (const auto & blob : { std::array<double, 3>{ 0.35, 0.4, 0.08 },
+                                   std::array<double, 3>{ 0.6, 0.55, 0.06 },
+                                   std::array<double, 3>{ 0.45, 0.7, 0.1 } })
+        {
+          const double r = std::hypot(u - blob[0], v - blob[1]) / blob[2];
+          clutter -= 0.3 * peak * std::exp(-0.5 * r * r);
+        }
+        q[j * size[0] + i] = static_cast<float>(p[j * size[0] + i] + clutter);
+      }
+    }
+    cluttered.push_back(y.GetPointer());
+  }
+  const auto init = Perturbed(s.Truth, 4.0, 4.0);
+  double     tre[2];
+  for (int m = 0; m < 2; ++m)
+  {
+    auto predictor = itk::PriorRefinementGaussianPredictor::New();
+    predictor->SetPrior(fit.Gaussians);
+    predictor->SetInitialTransform(init);
+    itk::PriorRefinementOptions o;
+    o.RefineIterations = 0; // stage 1 only
+    o.PoseMeasure = m == 0 ? "gradient" : "intensity";
+    predictor->SetOptions(o);
+    predictor->Predict(cluttered, s.Views);
+    tre[m] = VertebraTRE(predictor->GetEstimatedTransform(), s.Truth, s.Case.Labels);
+    std::cout << o.PoseMeasure << ": stage-1 TRE " << VertebraTRE(init, s.Truth, s.Case.Labels) << " -> " << tre[m]
+              << " mm" << std::endl;
+  }
+  EXPECT_LT(tre[0], 1.5);
+  EXPECT_GT(tre[1], 3.0);
+  // An unknown measure is an error.
+  auto predictor = itk::PriorRefinementGaussianPredictor::New();
+  predictor->SetPrior(fit.Gaussians);
+  itk::PriorRefinementOptions o;
+  o.PoseMeasure = "mutual-information";
+  predictor->SetOptions(o);
+  EXPECT_THROW(predictor->Predict(cluttered, s.Views), itk::ExceptionObject);
 }
 
 TEST(RadiativeGaussianRegistration, RecoversAKnownPose)
@@ -283,16 +360,16 @@ TEST(RadiativeGaussianRegistration, RecoversAKnownPose)
   EXPECT_LE(r.MetricFinal, r.MetricInitial);
   // Convergence histories: the 3D/3D one continues the reconstruction's
   // evaluation count and ends at the final metric; the reconstruction's has
-  // its three levels (stage 1 blurred, stage 1 fine, stage 2).
+  // its levels (per round of stage 1 blurred and fine, then stage 2).
   CheckHistory(r.History, r.HistoryLevelStarts, "3D/3D history");
   CheckHistory(r.ReconstructionHistory, r.ReconstructionHistoryLevelStarts, "reconstruction history");
   EXPECT_EQ(r.History.back().second, r.MetricFinal);
   EXPECT_LE(r.History.back().second, r.History.front().second);
   EXPECT_EQ(r.HistoryLevelStarts.size(), 1u);
-  EXPECT_EQ(r.ReconstructionHistoryLevelStarts.size(), 3u);
+  EXPECT_EQ(r.ReconstructionHistoryLevelStarts.size(), 2 * options.Reconstruction.PoseRounds + 1);
   EXPECT_GT(r.History.front().first, r.ReconstructionHistory.back().first);
   EXPECT_EQ(r.History.back().first, r.Evaluations); // the route's count includes the final 3D/3D evaluations
-  EXPECT_LE(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossFinal);
+  EXPECT_LT(r.PoseLossFinal, r.PoseLossInitial);
   EXPECT_LT(r.ReconstructionHistory[r.ReconstructionHistoryLevelStarts[2] - 1].second, r.PoseLossInitial);
   ASSERT_TRUE(r.Reconstruction);
   EXPECT_GT(r.Reconstruction->GetBufferedRegion().GetNumberOfPixels(), 1000u);
