@@ -56,3 +56,16 @@ spinereg_shared_case_test(Gaussian.RealCTFromTruth gaussian dev_xray 1 1 1.0 --l
   --range-deg 0)
 spinereg_shared_case_test(Gaussian.SyntheticSpineFromTruth gaussian dev_phantom_xray 1 1 1.0 --level L3 --threads 2
   --range-mm 0 --range-deg 0)
+
+# Biplanar 2D/3D registration of one vertebra (the library's defaults, three
+# random starts each, seed 1): VGC and VGR must succeed on every start (mean
+# bbox-TRE under 2 mm) with the successes' mean under 1.5 mm; from the true
+# pose under 1.5 mm. On these X-rays the optimum of either measure lies
+# 0.2-1.6 mm from the truth depending on the vertebra (docs/xray.md).
+foreach(method vgc vgr)
+  spinereg_shared_case_test(XRay.RealCT.${method} xray dev_xray 3 3 1.5 --method ${method} --level L3 --threads 2)
+  spinereg_shared_case_test(XRay.SyntheticSpine.${method} xray dev_phantom_xray 3 3 1.5 --method ${method} --level L3
+    --threads 2)
+  spinereg_shared_case_test(XRay.RealCTFromTruth.${method} xray dev_xray 1 1 1.5 --method ${method} --level L4
+    --threads 2 --range-mm 0 --range-deg 0)
+endforeach()

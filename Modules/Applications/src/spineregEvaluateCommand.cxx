@@ -622,8 +622,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
       cpu.push_back(r.CPUSeconds);
       inPlaneOK += r.InPlaneTRE < successMM ? 1 : 0;
     }
+    j["in_plane_success_rate"] = static_cast<double>(inPlaneOK) / trials;
+    const bool oneView = views.size() == 1;
     md << "\n| X-ray measure | value |\n|---|---|\n"
-       << "| views | " << viewNames << " |\n"
+       << "| views | " << viewNames
+       << (oneView ? " (one view: the depth along its rays is weakly determined; judge by the in-plane error)" : "")
+       << " |\n"
        << "| translation error mean (std) | " << FormatNumber(Mean(te), 2) << " ("
        << FormatNumber(StandardDeviation(te), 2) << ") mm |\n"
        << "| rotation error mean (std) | " << FormatNumber(Mean(re), 2) << " ("

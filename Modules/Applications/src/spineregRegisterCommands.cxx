@@ -19,6 +19,8 @@
 #include "itkSpineRegXRayRegistration.h"
 
 #include <cmath>
+#include <iomanip>
+#include <sstream>
 
 namespace spinereg
 {
@@ -188,6 +190,16 @@ runRegisterXRay(const Arguments & a)
                 std::to_string(result.MetricFinal) + ", " + std::to_string(result.Evaluations) + " evaluations, " +
                 std::to_string(result.Seconds).substr(0, 5) + " s" +
                 (mpi.GetSize() > 1 ? ", " + std::to_string(mpi.GetSize()) + " MPI ranks" : std::string()) + ")");
+  if (result.DepthWeaklyDetermined)
+  {
+    std::ostringstream d;
+    d << std::fixed << std::setprecision(2) << "(" << result.DepthDirection[0] << ", " << result.DepthDirection[1]
+      << ", " << result.DepthDirection[2] << ")";
+    PrintStatus("register-xray",
+                "note: the depth (the translation along the view's rays, world direction " + d.str() +
+                  ") is weakly determined by " + (views.size() == 1 ? "one view" : "views less than 30 deg apart") +
+                  "; trust the in-plane pose, add a second view for 3D");
+  }
   return 0;
 }
 

@@ -90,7 +90,8 @@ public:
    * the step), and while that improves keep going along it with the length
    * doubled; one extra evaluation per attempt. A best-neighbour search that
    * moves one parameter at a time crawls along a valley diagonal to the
-   * parameter axes; these moves follow the valley. The path stays the same
+   * parameter axes; these moves follow the valley. The doubling stops at a
+   * move of 64 InitialStepLength (scaled units). The path stays the same
    * for any number of threads. */
   itkSetMacro(PatternMoves, bool);
   itkGetConstMacro(PatternMoves, bool);

@@ -130,20 +130,17 @@ struct XRayRegistrationOptions
    * spine enlarge it; with --labels it covers the registered vertebrae only.
    * To force a schedule, set SmoothingSigmaMM and InitialStep. */
   double WideScheduleExtentMM{ 120.0 };
-  /** VGC and NVGC (whose coarse stages splat only the strongest voxels, so a
-   * first-stage run is cheap): the first stage (of several) also runs from
-   * the start moved by +-FirstStageStartOffset (1 = 1 mm / 1 degree) along
-   * each translation, then each rotation parameter (up to 12 extra starts, in
-   * that order), and the start with the best first-stage value goes on to
-   * the next stages. The rendered modes (VRT, VGR) and single-view
-   * registrations ignore it (one view does not observe depth: starts that
-   * differ along its rays end at nearly the same value, and the single-view
-   * time stays that of one start). On the full
-   * phantom, biplanar VGC from 100 starts at +-10 mm / +-10 degree, 6 extra
-   * starts at 8 mm recovered the 7 starts (15-20 mm initial mTRE) that the
-   * single start lost; a CMA-ES first stage (CMAESFirstStage) instead kept
-   * 93 of 100 (it lost others). */
+  /** Every mode but VRT (whose full DRR per evaluation makes extra first
+   * stages dear): the first stage (of several) also runs from the start
+   * moved by +-FirstStageStartOffset (1 = 1 mm / 1 degree) along each
+   * translation, then each rotation parameter (up to 12 extra starts, in that
+   * order), and the start with the best first-stage value goes on to the next
+   * stages: FirstStageExtraStarts with two or more views,
+   * SingleViewFirstStageExtraStarts with one. The failures they remove are
+   * first-stage optima (biplanar VGR and AP-only VGC on independent X-rays:
+   * docs/xray.md). */
   unsigned int FirstStageExtraStarts{ 6 };
+  unsigned int SingleViewFirstStageExtraStarts{ 12 };
   double       FirstStageStartOffset{ 8.0 };
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
@@ -271,6 +268,15 @@ struct XRayRegistrationResult
   std::vector<SizeValueType> StageEvaluations;
   std::vector<double>        StageSeconds;
   std::vector<double>        StageCPUSeconds;
+  /** True when the views leave the translation along the rays poorly
+   * determined: one view, or central rays (source to the registered region's
+   * centroid) less than 30 degrees apart. The registration then measures the
+   * in-plane pose (ComputeInPlaneTargetRegistrationError); a shift along
+   * DepthDirection (unit, world; the first view's ray) changes the images
+   * little: on an independent case, one AP view left 3D errors of 3-10 mm
+   * where the in-plane error was under 3 mm. */
+  bool                   DepthWeaklyDetermined{ false };
+  itk::Vector<double, 3> DepthDirection{ 0.0 };
 };
 
 /** Rigid 2D/3D registration of a CT (or one labelled vertebra) to one or more

@@ -186,7 +186,19 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
         {
           direction[k] -= moved[moved.size() - 2][k];
         }
-        while (!m_Stop && m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations)
+        // The doubling stops at 64 initial steps (scaled): where the measure
+        // keeps improving along a direction it barely sees (one view's depth)
+        // it would otherwise run off to an infinite pose.
+        auto scaledLength = [&](const ParametersType & d) {
+          double sum = 0.0;
+          for (unsigned k = 0; k < n; ++k)
+          {
+            sum += d[k] * scales[k] * d[k] * scales[k];
+          }
+          return std::sqrt(sum);
+        };
+        while (!m_Stop && m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations &&
+               scaledLength(direction) <= 64.0 * m_InitialStepLength)
         {
           PopulationType one(1, x);
           for (unsigned k = 0; k < n; ++k)

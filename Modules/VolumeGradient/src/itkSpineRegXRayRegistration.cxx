@@ -726,8 +726,11 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     stageStarted = false;
     const bool first = s == 0 && stages > 1;
     const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
-    const bool splat = method == XRayRegistrationMethodEnum::VGC || method == XRayRegistrationMethodEnum::NormalizedVGC;
-    if (!first || !splat || views.size() < 2 || options.FirstStageExtraStarts == 0)
+    // Every mode but VRT (whose full DRR per evaluation makes 13 first stages dear).
+    const bool     multiStart = method != XRayRegistrationMethodEnum::VRT;
+    const unsigned extraStarts =
+      views.size() < 2 ? options.SingleViewFirstStageExtraStarts : options.FirstStageExtraStarts;
+    if (!first || !multiStart || extraStarts == 0)
     {
       runStage(s, which);
       continue;
@@ -738,7 +741,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     const RigidTransformType::ParametersType from = T->GetParameters();
     RigidTransformType::ParametersType       best = from;
     double                                   bestValue = std::numeric_limits<double>::infinity();
-    const unsigned                           extra = std::min(12u, options.FirstStageExtraStarts);
+    const unsigned                           extra = std::min(12u, extraStarts);
     for (unsigned k = 0; k <= extra; ++k)
     {
       RigidTransformType::ParametersType p = from;
@@ -773,6 +776,28 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   else
   {
     result.History.back().second = result.MetricFinal;
+  }
+  // Depth: along the first view's ray through the region's centroid (world).
+  {
+    const auto                  centroid = T->GetCenter();
+    XRayViewGeometry::PointType c;
+    for (int d = 0; d < 3; ++d)
+    {
+      c[d] = centroid[d];
+    }
+    auto ray = c - views[0].GetSource();
+    ray.Normalize();
+    result.DepthDirection = ray;
+    result.DepthWeaklyDetermined = true;
+    for (size_t v = 1; v < views.size(); ++v)
+    {
+      auto other = c - views[v].GetSource();
+      other.Normalize();
+      if (CrossProduct(ray, other).GetNorm() >= 0.5) // sin 30 deg
+      {
+        result.DepthWeaklyDetermined = false;
+      }
+    }
   }
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   result.CPUSeconds = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
@@ -871,6 +896,8 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
   j["stage_evaluations"] = r.StageEvaluations;
   j["stage_seconds"] = r.StageSeconds;
   j["stage_cpu_seconds"] = r.StageCPUSeconds;
+  j["depth_weakly_determined"] = r.DepthWeaklyDetermined;
+  j["depth_direction"] = { r.DepthDirection[0], r.DepthDirection[1], r.DepthDirection[2] };
   if (r.Transform)
   {
     const auto p = r.Transform->GetParameters();

@@ -850,6 +850,39 @@ TEST(BestNeighborOptimizerv4, PatternMovesFollowADiagonalValley)
     << evaluations[1] << " with pattern moves, " << evaluations[0] << " without";
 }
 
+TEST(BestNeighborOptimizerv4, PatternMovesStayFiniteAlongAnEndlessSlope)
+{
+  // f = -x0 - x1 + 10 x2^2 decreases without end along the diagonal (as a
+  // single view's measure can along its rays): the pattern moves must not
+  // double their way to an infinite position. Each is at most 64 initial
+  // steps, so 2000 evaluations move the search a bounded, finite distance.
+  auto slope = [](const itk::BestNeighborOptimizerv4::PopulationType & pop,
+                  itk::BestNeighborOptimizerv4::ValuesType &           values) {
+    values.resize(pop.size());
+    for (size_t k = 0; k < pop.size(); ++k)
+    {
+      values[k] = -pop[k][0] - pop[k][1] + 10.0 * pop[k][2] * pop[k][2];
+    }
+  };
+  auto                             m = QuadraticMetric::New();
+  auto                             opt = itk::BestNeighborOptimizerv4::New();
+  itk::OptimizerParameters<double> scales(3);
+  scales.Fill(1.0);
+  opt->SetMetric(m);
+  opt->SetScales(scales);
+  opt->SetBatchEvaluator(slope);
+  opt->SetInitialStepLength(1.0);
+  opt->SetMinimumStepLength(1e-3);
+  opt->SetMaximumNumberOfEvaluations(2000);
+  opt->SetPatternMoves(true);
+  opt->StartOptimization();
+  const auto & x = m->GetParameters();
+  EXPECT_TRUE(std::isfinite(x[0]) && std::isfinite(x[1]) && std::isfinite(x[2]));
+  EXPECT_GT(x[0] + x[1], 100.0); // it does follow the slope
+  EXPECT_LT(x[0] + x[1], 2000.0 * 64.0 * 2.0);
+  EXPECT_EQ(opt->GetStopCondition(), itk::BestNeighborOptimizerv4::StopConditionEnum::MaximumEvaluationsReached);
+}
+
 TEST(BestNeighborOptimizerv4, FindsTheMinimumWithScalesAndStepHalving)
 {
   auto m = QuadraticMetric::New();

@@ -115,6 +115,9 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
   {
     EXPECT_LT(ProjectionDistance(vw[v], r.Transform, C.truth, C.corners), 1.0) << what << " view " << v;
   }
+  // The depth flag: set for one view (its direction the view's ray), clear for AP + lateral.
+  EXPECT_EQ(r.DepthWeaklyDetermined, nViews == 1) << what;
+  EXPECT_NEAR(r.DepthDirection.GetNorm(), 1.0, 1e-9) << what;
   if (nViews == 2)
   {
     EXPECT_LT(tre, 1.5) << what << ", initial TRE " << initTRE;
