@@ -59,6 +59,7 @@ PhantomOptionsFromArguments(const Arguments & a)
     throw UsageError("--size must be full or small");
   }
   o.NoiseSigmaHU = a.GetDouble("noise-hu", o.NoiseSigmaHU);
+  o.CTCropMarginMM = a.GetDouble("ct-crop-mm", o.CTCropMarginMM);
   const long det = a.GetInt("detector-size", 0);
   if (det < 0 || det > 4096)
   {
@@ -100,6 +101,13 @@ PhantomOptionSpecs()
     { "global-deg", "Y", "global pose offset bound (degrees)", false, false, "3" },
     { "size", "PRESET", "full (0.7x0.7x1 mm CT) or small (2 mm, fast)", false, false, "full" },
     { "noise-hu", "SIGMA", "CT noise standard deviation (HU)", false, false, "15" },
+    { "ct-crop-mm",
+      "MM",
+      "write the CT and labels cropped to the vertebrae's box grown by MM across the spine (its length kept) while the "
+      "X-rays image the whole body, as a clinical CT lacks what the X-rays see, in [0, 500]",
+      false,
+      false,
+      "0: the whole CT" },
     { "detector-size", "N", "detector pixels per axis", false, false, "preset: 512 full, 96 small" },
     { "detector-spacing", "MM", "detector pixel spacing", false, false, "preset: 0.6 full, 3.2 small" },
     { "photons", "N0", "incident photons per detector pixel", false, false, "1e5" },

@@ -70,6 +70,12 @@ struct PhantomCaseOptions
   /** Spacing (mm) of the material grid the X-rays are simulated on; 0 =
    * preset (full: 1.2 mm; small: 2.5 mm). */
   double MaterialSpacingMM{ 0.0 };
+  /** The CT and label map written are cropped to the vertebrae's bounding box
+   * grown by this margin (mm) across the spine (left-right and
+   * anterior-posterior; the whole length is kept), while the X-rays image the
+   * whole phantom body: as in a clinic, the projections then hold anatomy the
+   * CT handed to the registration lacks. 0: the whole CT. */
+  double CTCropMarginMM{ 0.0 };
   /** Work units for every threaded step (0: ITK's default). */
   unsigned int NumberOfWorkUnits{ 0 };
   /** Progress: stage name and overall fraction in [0, 1]. */

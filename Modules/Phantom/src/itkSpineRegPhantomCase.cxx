@@ -15,6 +15,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <array>
@@ -36,6 +37,79 @@ CheckOption(bool ok, const std::string & what)
   {
     itkGenericExceptionMacro(<< "phantom: " << what);
   }
+}
+
+// Crops the CT and labels (same grid) to the labelled voxels' index box grown
+// by marginMM on the two axes of smallest extent (across the spine); the
+// spine's axis (the largest extent) is kept whole. Physical coordinates are
+// unchanged (the origin moves with the region), so the truth stays valid.
+template <typename TImage>
+typename TImage::Pointer
+ExtractRegion(const TImage * image, const typename TImage::RegionType & region)
+{
+  auto out = TImage::New();
+  out->SetRegions(region.GetSize());
+  typename TImage::PointType origin;
+  image->TransformIndexToPhysicalPoint(region.GetIndex(), origin);
+  out->SetOrigin(origin);
+  out->SetSpacing(image->GetSpacing());
+  out->SetDirection(image->GetDirection());
+  out->Allocate();
+  const auto   full = image->GetBufferedRegion().GetSize();
+  const auto * in = image->GetBufferPointer();
+  auto *       q = out->GetBufferPointer();
+  const auto & lo = region.GetIndex();
+  const auto & sz = region.GetSize();
+  for (SizeValueType z = 0; z < sz[2]; ++z)
+  {
+    for (SizeValueType y = 0; y < sz[1]; ++y)
+    {
+      const auto * row = in + ((lo[2] + z) * full[1] + (lo[1] + y)) * full[0] + lo[0];
+      std::copy(row, row + sz[0], q + (z * sz[1] + y) * sz[0]);
+    }
+  }
+  return out;
+}
+
+void
+CropToSpine(CTImageType::Pointer & ct, LabelImageType::Pointer & labels, double marginMM)
+{
+  const auto info = ComputeLabelInfo(labels);
+  if (info.empty())
+  {
+    itkGenericExceptionMacro(<< "phantom: no labelled vertebra to crop the CT to");
+  }
+  Index<3> lo = info.front().LowerIndex, hi = info.front().UpperIndex;
+  for (const auto & l : info)
+  {
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      lo[d] = std::min(lo[d], l.LowerIndex[d]);
+      hi[d] = std::max(hi[d], l.UpperIndex[d]);
+    }
+  }
+  const auto   size = ct->GetBufferedRegion().GetSize();
+  const auto & spacing = ct->GetSpacing();
+  unsigned     longest = 0;
+  for (unsigned d = 1; d < 3; ++d)
+  {
+    if ((hi[d] - lo[d]) * spacing[d] > (hi[longest] - lo[longest]) * spacing[longest])
+    {
+      longest = d;
+    }
+  }
+  ImageRegion<3> region;
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    const auto grow = d == longest ? 0 : static_cast<IndexValueType>(std::ceil(marginMM / spacing[d]));
+    const auto a = d == longest ? IndexValueType{ 0 } : std::max<IndexValueType>(0, lo[d] - grow);
+    const auto b = d == longest ? static_cast<IndexValueType>(size[d]) - 1
+                                : std::min<IndexValueType>(static_cast<IndexValueType>(size[d]) - 1, hi[d] + grow);
+    region.SetIndex(d, a);
+    region.SetSize(d, static_cast<SizeValueType>(b - a + 1));
+  }
+  ct = ExtractRegion<CTImageType>(ct, region);
+  labels = ExtractRegion<LabelImageType>(labels, region);
 }
 
 void
@@ -120,6 +194,8 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
               "global pose range must be within 0..45 degrees");
   CheckOption(std::isfinite(o.DetectorSpacingMM) && o.DetectorSpacingMM >= 0.0, "detector spacing must be >= 0");
   CheckOption(o.DetectorSize <= 4096, "detector size must be <= 4096");
+  CheckOption(std::isfinite(o.CTCropMarginMM) && o.CTCropMarginMM >= 0.0 && o.CTCropMarginMM <= 500.0,
+              "the CT crop margin must be in [0, 500] mm");
   CheckOption(std::isfinite(o.MaterialSpacingMM) && o.MaterialSpacingMM >= 0.0 && o.MaterialSpacingMM <= 10.0,
               "material grid spacing must be within 0..10 mm");
   const unsigned detSize = o.DetectorSize > 0 ? o.DetectorSize : (small ? 96u : 512u);
@@ -293,6 +369,7 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
   info["global_range_deg"] = o.GlobalDegrees;
   info["preset"] = o.Preset;
   info["ct_noise_sigma_hu"] = o.NoiseSigmaHU;
+  info["ct_crop_margin_mm"] = o.CTCropMarginMM;
   info["perturbations"] = perturbations;
   if (!curve.empty())
   {
@@ -325,8 +402,14 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
       written.push_back((d / name).string());
       return written.back();
     };
-    WriteImageAtomic(gen->GetCT(), add("ct.nii.gz"));
-    WriteImageAtomic(gen->GetLabels(), add("labels.nii.gz"));
+    CTImageType::Pointer    ct = gen->GetCT();
+    LabelImageType::Pointer labels = gen->GetLabels();
+    if (o.CTCropMarginMM > 0.0)
+    {
+      CropToSpine(ct, labels, o.CTCropMarginMM);
+    }
+    WriteImageAtomic(ct.GetPointer(), add("ct.nii.gz"));
+    WriteImageAtomic(labels.GetPointer(), add("labels.nii.gz"));
     WriteImageAtomic(images[0].GetPointer(), add("xray_ap.mha"));
     WriteImageAtomic(images[1].GetPointer(), add("xray_lat.mha"));
     views[0].WriteJSON(add("view_ap.json"));

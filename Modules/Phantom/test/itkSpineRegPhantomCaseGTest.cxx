@@ -118,6 +118,46 @@ TEST(PhantomCase, WritesACompleteReadableCase)
   }
 }
 
+TEST(PhantomCase, CroppedCTKeepsThePhysicalFrameAndTheXRaysSeeMore)
+{
+  // The same case with the CT cropped to the spine (+-15 mm across it): the
+  // X-rays are the same images (they see the whole body), the CT is smaller,
+  // and every labelled voxel keeps its physical position, so the truth holds.
+  const std::string  full = TempDir("uncropped"), cropped = TempDir("cropped");
+  PhantomCaseOptions o = SmallOptions();
+  WritePhantomCase(full, o);
+  o.CTCropMarginMM = 15.0;
+  WritePhantomCase(cropped, o);
+  auto ctFull = ReadImage<CTImageType>(full + "/ct.nii.gz", "CT");
+  auto ctCrop = ReadImage<CTImageType>(cropped + "/ct.nii.gz", "CT");
+  auto labFull = ReadImage<LabelImageType>(full + "/labels.nii.gz", "labels");
+  auto labCrop = ReadImage<LabelImageType>(cropped + "/labels.nii.gz", "labels");
+  CheckLabelMapMatches(ctCrop, labCrop);
+  EXPECT_LT(ctCrop->GetBufferedRegion().GetNumberOfPixels(), 0.8 * ctFull->GetBufferedRegion().GetNumberOfPixels());
+  const auto a = ComputeLabelInfo(labFull), b = ComputeLabelInfo(labCrop);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t k = 0; k < a.size(); ++k)
+  {
+    EXPECT_EQ(a[k].NumberOfVoxels, b[k].NumberOfVoxels);
+    EXPECT_LT(a[k].Centroid.EuclideanDistanceTo(b[k].Centroid), 1e-6);
+  }
+  // A voxel keeps its HU at its physical point.
+  const auto             c = b[2].Centroid;
+  CTImageType::IndexType i, j;
+  ASSERT_TRUE(ctFull->TransformPhysicalPointToIndex(c, i));
+  ASSERT_TRUE(ctCrop->TransformPhysicalPointToIndex(c, j));
+  EXPECT_EQ(ctFull->GetPixel(i), ctCrop->GetPixel(j));
+  for (const std::string v : { "ap", "lat" })
+  {
+    auto       x0 = ReadImage<ProjectionImageType>(full + "/xray_" + v + ".mha", "X-ray");
+    auto       x1 = ReadImage<ProjectionImageType>(cropped + "/xray_" + v + ".mha", "X-ray");
+    const auto n = x0->GetBufferedRegion().GetNumberOfPixels();
+    EXPECT_TRUE(std::equal(x0->GetBufferPointer(), x0->GetBufferPointer() + n, x1->GetBufferPointer())) << v;
+  }
+  o.CTCropMarginMM = -1.0;
+  EXPECT_THROW(WritePhantomCase(cropped + "_bad", o), itk::ExceptionObject);
+}
+
 TEST(PhantomCase, RejectsBadOptionsAndLeavesNoPartialFiles)
 {
   const std::string dir = TempDir("bad");
