@@ -69,3 +69,8 @@ foreach(method vgc vgr)
   spinereg_shared_case_test(XRay.RealCTFromTruth.${method} xray dev_xray 1 1 1.5 --method ${method} --level L4
     --threads 2 --range-mm 0 --range-deg 0)
 endforeach()
+# The wrong-level check (off by default, --level-check) on the 20 starts of
+# the synthetic spine's L3, where one VGC start without it ends on L2 (32 mm):
+# all 20 must succeed.
+spinereg_shared_case_test(XRay.SyntheticSpine.vgc.LevelCheck xray dev_phantom_xray 20 20 1.5 --method vgc --level L3
+  --threads 2 --level-check)

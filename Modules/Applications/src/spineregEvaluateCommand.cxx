@@ -176,7 +176,7 @@ struct Trial
   double InPlaneTRE{ 0 };
   double Evaluations{ 0 };
   double CPUSeconds{ 0 };
-  // us: the wrong-level check's level change (UltrasoundRigidRegistrationResult::LevelShift).
+  // us, xray: the wrong-level check's level change (the results' LevelShift).
   int LevelShift{ 0 };
   // xray, per coarse-to-fine stage: evaluations and processor seconds.
   std::vector<itk::SizeValueType> StageEvaluations;
@@ -427,8 +427,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
     {
       XRayRegistrationOptions o = xrayOptions;
       o.Seed = static_cast<unsigned>(seed + t + 1);
+      o.CheckNeighbouringLevels = a.Has("level-check");
       const auto r = RegisterXRay(xrayCT, xrays, views, method, xrayOptimizer, start, o);
       estimate = r.Transform;
+      trial.LevelShift = r.LevelShift;
       trial.Evaluations = static_cast<double>(r.Evaluations);
       trial.CPUSeconds = r.CPUSeconds;
       trial.StageEvaluations = r.StageEvaluations;
@@ -592,7 +594,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     j["trial_success"].push_back(r.Success);
     j["trial_seconds"].push_back(r.Seconds);
   }
-  if (mode == "us")
+  if (mode == "us" || mode == "xray")
   {
     size_t shifted = 0;
     for (const auto & r : results)
@@ -602,9 +604,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
       j["trial_level_shift"].push_back(r.LevelShift);
     }
     md << "\nWrong-level check: "
-       << (a.Has("no-level-check") ? std::string("off")
-                                   : "another level taken on " + std::to_string(shifted) + " of " +
-                                       std::to_string(results.size()) + " starts")
+       << ((mode == "us" ? a.Has("no-level-check") : !a.Has("level-check"))
+             ? std::string("off")
+             : "another level taken on " + std::to_string(shifted) + " of " + std::to_string(results.size()) +
+                 " starts")
        << ".\n";
   }
   if (mode == "xray")
@@ -911,6 +914,7 @@ AddEvaluateCommand(CommandList & commands)
       "groupwise: skip the depth check before each refining level (the whole spine moved along the beam by +-1 to "
       "+-4 mm; a move is taken only with a better BCLC2)",
       false },
+    { "level-check", "", "xray: the wrong-level check (register-xray --level-check; off by default)", false },
     { "no-level-check",
       "",
       "us, groupwise: skip the rigid registration's wrong-level check (its first level again from its result moved "

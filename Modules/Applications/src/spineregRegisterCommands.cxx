@@ -165,6 +165,7 @@ runRegisterXRay(const Arguments & a)
     throw UsageError("--seed must be in [0, 2147483647]");
   }
   options.Seed = static_cast<unsigned>(seed);
+  options.CheckNeighbouringLevels = a.Has("level-check");
   options.MPI = &mpi;
   const auto prepared = PrepareXRayCT(in.CT,
                                       in.Labels,
@@ -190,6 +191,12 @@ runRegisterXRay(const Arguments & a)
                 std::to_string(result.MetricFinal) + ", " + std::to_string(result.Evaluations) + " evaluations, " +
                 std::to_string(result.Seconds).substr(0, 5) + " s" +
                 (mpi.GetSize() > 1 ? ", " + std::to_string(mpi.GetSize()) + " MPI ranks" : std::string()) + ")");
+  if (result.LevelShift != 0)
+  {
+    PrintStatus("register-xray",
+                std::string("the wrong-level check moved the result to the ") +
+                  (result.LevelShift > 0 ? "next" : "previous") + " label's position (a better value there)");
+  }
   if (result.DepthWeaklyDetermined)
   {
     std::ostringstream d;
@@ -343,6 +350,11 @@ AddRegisterCommands(CommandList & commands)
       { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
       { "out", "T", "output transform (.tfm, .h5)", true },
       { "report", "R.json", "write a JSON report", false },
+      { "level-check",
+        "",
+        "with --labels, --level and two views: the wrong-level check (every stage again from the result moved to each "
+        "neighbouring vertebra; a move is taken only with a better value; look-alike vertebrae can fool it)",
+        false },
       { "max-evaluations", "N", "metric evaluation budget", false, false, "8000" },
       { "seed", "N", "seed of the cmaes sampling", false, false, "1" },
       kThreads,

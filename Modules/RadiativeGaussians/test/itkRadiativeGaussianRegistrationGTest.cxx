@@ -210,6 +210,26 @@ TEST(RadiativeGaussianPredictor, ReconstructionFromOwnProjectionsImprovesSSIM)
   EXPECT_GT(predictor->GetFinalProjectionSSIM(), 0.8);
 }
 
+namespace
+{
+// Stage 1 alone (no refinement) of the prior from `init` with options `o`.
+itk::PriorRefinementGaussianPredictor::Pointer
+RunStageOne(const itk::RadiativeGaussianSet &                      prior,
+            const RigidTransformType *                             init,
+            itk::PriorRefinementOptions                            o,
+            const std::vector<ProjectionImageType::ConstPointer> & xrays,
+            const std::vector<itk::XRayViewGeometry> &             views)
+{
+  auto predictor = itk::PriorRefinementGaussianPredictor::New();
+  predictor->SetPrior(prior);
+  predictor->SetInitialTransform(init);
+  o.RefineIterations = 0;
+  predictor->SetOptions(o);
+  predictor->Predict(xrays, views);
+  return predictor;
+}
+} // namespace
+
 TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSeenAxis)
 {
   // The start: the truth rotated by 43 deg about the axis normal to both
@@ -245,11 +265,7 @@ TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSe
   double       tre[2];
   for (int multi = 0; multi < 2; ++multi)
   {
-    auto predictor = itk::PriorRefinementGaussianPredictor::New();
-    predictor->SetPrior(fit.Gaussians);
-    predictor->SetInitialTransform(motion);
     itk::PriorRefinementOptions o;
-    o.RefineIterations = 0; // stage 1 only
     // The intensity NCC: on this smooth vertebra (few edges) the gradient
     // correlation's basin is narrower than 43 deg even from the best start.
     o.PoseMeasure = "intensity";
@@ -263,8 +279,7 @@ TEST(RadiativeGaussianPredictor, ExtraStartsCaptureALargeRotationAboutTheWorstSe
     {
       o.PoseRounds = 1; // one round of the rotated starts
     }
-    predictor->SetOptions(o);
-    predictor->Predict(s.XRays, s.Views);
+    const auto predictor = RunStageOne(fit.Gaussians, motion, o, s.XRays, s.Views);
     tre[multi] = VertebraTRE(predictor->GetEstimatedTransform(), s.Truth, s.Case.Labels);
     std::cout << (multi ? "three starts" : "one start") << ": stage-1 TRE " << treStart << " -> " << tre[multi]
               << " mm, loss " << predictor->GetInitialLoss() << " -> " << predictor->GetFinalPoseLoss() << ", "
@@ -318,14 +333,9 @@ TEST(RadiativeGaussianPredictor, GradientMeasureIgnoresAnatomyThatIsNotTheVerteb
   double     tre[2];
   for (int m = 0; m < 2; ++m)
   {
-    auto predictor = itk::PriorRefinementGaussianPredictor::New();
-    predictor->SetPrior(fit.Gaussians);
-    predictor->SetInitialTransform(init);
     itk::PriorRefinementOptions o;
-    o.RefineIterations = 0; // stage 1 only
     o.PoseMeasure = m == 0 ? "gradient" : "intensity";
-    predictor->SetOptions(o);
-    predictor->Predict(cluttered, s.Views);
+    const auto predictor = RunStageOne(fit.Gaussians, init, o, cluttered, s.Views);
     tre[m] = VertebraTRE(predictor->GetEstimatedTransform(), s.Truth, s.Case.Labels);
     std::cout << o.PoseMeasure << ": stage-1 TRE " << VertebraTRE(init, s.Truth, s.Case.Labels) << " -> " << tre[m]
               << " mm" << std::endl;

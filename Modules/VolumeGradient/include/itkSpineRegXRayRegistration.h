@@ -141,6 +141,21 @@ struct XRayRegistrationOptions
    * docs/xray.md). */
   unsigned int FirstStageExtraStarts{ 6 };
   unsigned int SingleViewFirstStageExtraStarts{ 12 };
+  /** With one labelled vertebra (PreparedXRayCT::NeighbourOffsetsCT): after
+   * the rounds, every stage again (without extra starts) from the result
+   * moved in CT space by the offset to each labelled neighbour (an end
+   * vertebra: also the opposite way); a move is taken only with a lower
+   * final value (XRayRegistrationResult::LevelShift); only with views that
+   * fix the depth. Off by default: it repaired the starts that ended on the
+   * next vertebra of an independent synthetic spine, but on our phantom the
+   * neighbour's position scored better than the true one from every start
+   * (docs/xray.md): the value alone does not tell look-alike vertebrae apart. */
+  bool CheckNeighbouringLevels{ false };
+  /** Rounds of the whole coarse-to-fine schedule: each after the first runs
+   * every stage again from the result so far (the first stage with its extra
+   * starts about it) and is kept only with a lower final value; only with
+   * views that fix the depth. 1 = one. */
+  unsigned int Rounds{ 2 };
   double       FirstStageStartOffset{ 8.0 };
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
@@ -186,6 +201,11 @@ struct PreparedXRayCT
   /** Centroid of the registered region (the labelled vertebra, every label,
    * or the CT's centre without labels), in CT space. */
   Point<double, 3> CentroidCT;
+  /** With one labelled vertebra registered: the CT-space offsets from its
+   * centroid to those of its labelled neighbours (label - 1, label + 1, where
+   * present) and the label step of each (-1, +1), for the wrong-level check. */
+  std::vector<Vector<double, 3>> NeighbourOffsetsCT;
+  std::vector<int>               NeighbourLevelSteps;
   /** Largest edge (mm, CT space) of the significant voxels' bounding box:
    * the size of the registered region that picks the automatic stage schedule. */
   double RegionExtentMM{ 0.0 };
@@ -253,7 +273,9 @@ struct XRayRegistrationResult
    * value; CMA-ES: its first generation's best), and HistoryStageStarts holds
    * the index of that entry. The last entry is (Evaluations, MetricFinal). */
   std::vector<std::pair<SizeValueType, double>> History;
-  /** Index into History of the first entry of each stage. */
+  /** Index into History of the first entry of each stage run, in order: the
+   * stages of the first round, then those of each further round (Rounds) and
+   * of each wrong-level candidate (CheckNeighbouringLevels). */
   std::vector<SizeValueType> HistoryStageStarts;
   /** The stage schedule used (ResolveXRayStageSchedule): X-ray smoothing
    * sigma (mm) and initial step of each stage. */
@@ -275,7 +297,10 @@ struct XRayRegistrationResult
    * DepthDirection (unit, world; the first view's ray) changes the images
    * little: on an independent case, one AP view left 3D errors of 3-10 mm
    * where the in-plane error was under 3 mm. */
-  bool                   DepthWeaklyDetermined{ false };
+  bool DepthWeaklyDetermined{ false };
+  /** The wrong-level check's move taken: 0 none, +1 / -1 the result moved
+   * by the offset to the next / previous label. */
+  int                    LevelShift{ 0 };
   itk::Vector<double, 3> DepthDirection{ 0.0 };
 };
 

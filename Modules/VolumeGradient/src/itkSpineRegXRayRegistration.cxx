@@ -183,6 +183,17 @@ PrepareXRayCT(const CTImageType *             ct,
     options.NumberOfThreads ? options.NumberOfThreads : MultiThreaderBase::GetGlobalDefaultNumberOfThreads();
   PreparedXRayCT p;
   p.CentroidCT = RegionCentroid(ct, labels, labels ? level : 0);
+  if (labels && level != 0)
+  {
+    for (const auto & info : ComputeLabelInfo(labels))
+    {
+      if (info.Label == level - 1 || info.Label == level + 1)
+      {
+        p.NeighbourOffsetsCT.push_back(info.Centroid - p.CentroidCT);
+        p.NeighbourLevelSteps.push_back(info.Label - level);
+      }
+    }
+  }
   auto gvf = GradientVolumeFilter::New();
   gvf->SetInput(ct);
   gvf->SetWindowMinimum(options.WindowMinimumHU);
@@ -721,63 +732,61 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     result.StageCPUSeconds[s] += static_cast<double>(std::clock() - stageCPU0) / CLOCKS_PER_SEC;
     return value;
   };
-  for (unsigned s = 0; s < stages; ++s)
-  {
-    stageStarted = false;
-    const bool first = s == 0 && stages > 1;
-    const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
-    // Every mode but VRT (whose full DRR per evaluation makes 13 first stages dear).
-    const bool     multiStart = method != XRayRegistrationMethodEnum::VRT;
-    const unsigned extraStarts =
-      views.size() < 2 ? options.SingleViewFirstStageExtraStarts : options.FirstStageExtraStarts;
-    if (!first || !multiStart || extraStarts == 0)
+  // Every stage, coarse to fine, from T; returns the last stage's final value.
+  auto runAllStages = [&](bool withExtraStarts) {
+    double lastValue = std::numeric_limits<double>::infinity();
+    for (unsigned s = 0; s < stages; ++s)
     {
-      runStage(s, which);
-      continue;
-    }
-    // The first stage from the start and from the start moved by
-    // +-FirstStageStartOffset along each translation, then each rotation
-    // parameter: the best first-stage result goes on to the next stages.
-    const RigidTransformType::ParametersType from = T->GetParameters();
-    RigidTransformType::ParametersType       best = from;
-    double                                   bestValue = std::numeric_limits<double>::infinity();
-    const unsigned                           extra = std::min(12u, extraStarts);
-    for (unsigned k = 0; k <= extra; ++k)
-    {
-      RigidTransformType::ParametersType p = from;
-      if (k > 0)
+      stageStarted = false;
+      const bool first = s == 0 && stages > 1;
+      const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
+      // Every mode but VRT (whose full DRR per evaluation makes 13 first stages dear).
+      const bool     multiStart = method != XRayRegistrationMethodEnum::VRT;
+      const unsigned extraStarts =
+        views.size() < 2 ? options.SingleViewFirstStageExtraStarts : options.FirstStageExtraStarts;
+      if (!first || !multiStart || extraStarts == 0 || !withExtraStarts)
       {
-        const unsigned j = (k - 1) / 2;                   // 0..5: tx, ty, tz, rx, ry, rz
-        const unsigned parameter = j < 3 ? j + 3 : j - 3; // Euler3D: angles 0..2, translation 3..5
-        const double   sign = (k - 1) % 2 == 0 ? 1.0 : -1.0;
-        p[parameter] += sign * options.FirstStageStartOffset / scales[parameter];
+        const double v = runStage(s, which);
+        if (s + 1 == stages)
+        {
+          lastValue = v;
+        }
+        continue;
       }
-      T->SetParameters(p);
-      const double v = runStage(s, which);
-      if (v < bestValue)
+      // The first stage from the start and from the start moved by
+      // +-FirstStageStartOffset along each translation, then each rotation
+      // parameter: the best first-stage result goes on to the next stages.
+      const RigidTransformType::ParametersType from = T->GetParameters();
+      RigidTransformType::ParametersType       best = from;
+      double                                   bestValue = std::numeric_limits<double>::infinity();
+      const unsigned                           extra = std::min(12u, extraStarts);
+      for (unsigned k = 0; k <= extra; ++k)
       {
-        bestValue = v;
-        best = T->GetParameters();
+        RigidTransformType::ParametersType p = from;
+        if (k > 0)
+        {
+          const unsigned j = (k - 1) / 2;                   // 0..5: tx, ty, tz, rx, ry, rz
+          const unsigned parameter = j < 3 ? j + 3 : j - 3; // Euler3D: angles 0..2, translation 3..5
+          const double   sign = (k - 1) % 2 == 0 ? 1.0 : -1.0;
+          p[parameter] += sign * options.FirstStageStartOffset / scales[parameter];
+        }
+        T->SetParameters(p);
+        const double v = runStage(s, which);
+        if (v < bestValue)
+        {
+          bestValue = v;
+          best = T->GetParameters();
+        }
       }
+      T->SetParameters(best);
     }
-    T->SetParameters(best);
-  }
-  // Report both values with the finest stage's metric.
-  const auto & last = metrics.back();
-  result.MetricFinal = last->EvaluateAt(T->GetParameters(), 1);
-  result.MetricInitial = last->EvaluateAt(initialParameters, 1);
-  result.Evaluations = evaluations;
-  result.Transform = T;
-  // The last entry: the final pose's value (the best of the last stage).
-  if (result.History.empty() || result.History.back().first != evaluations)
-  {
-    result.History.emplace_back(evaluations, result.MetricFinal);
-  }
-  else
-  {
-    result.History.back().second = result.MetricFinal;
-  }
-  // Depth: along the first view's ray through the region's centroid (world).
+    return lastValue;
+  };
+  // Round 1 from the start; each further round (Rounds) runs every stage again
+  // from the result, its first stage with its extra starts about it, and is
+  // kept only with a lower final value (the same finest-stage measure).
+  // Depth: along the first view's ray through the region's centroid (world;
+  // the pose's centre, fixed during the search).
   {
     const auto                  centroid = T->GetCenter();
     XRayViewGeometry::PointType c;
@@ -798,6 +807,98 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
         result.DepthWeaklyDetermined = false;
       }
     }
+  }
+  // The further rounds and the wrong-level check need views that fix the
+  // depth: with one view they took another level's look-alike more often
+  // than they repaired a start (NVGC AP only, synthetic spine: in-plane
+  // success 18 -> 6 of 20).
+  const bool checks = !result.DepthWeaklyDetermined;
+  double     finalValue = runAllStages(true);
+  // A further run starts only with the evaluations of a whole first round
+  // left (a run cut short by the budget would compare a coarse stage's value);
+  // a rejected run leaves the kept run's stop reason.
+  const SizeValueType firstRound = evaluations;
+  auto                budgetAllows = [&]() { return evaluations + firstRound <= options.MaximumEvaluations; };
+  std::string         keptStopReason = result.StopReason;
+  bool                keptConverged = result.Converged;
+  auto                keep = [&](bool accepted) {
+    if (accepted)
+    {
+      keptStopReason = result.StopReason;
+      keptConverged = result.Converged;
+    }
+    result.StopReason = keptStopReason;
+    result.Converged = keptConverged;
+  };
+  for (unsigned round = 1; checks && round < options.Rounds && budgetAllows(); ++round)
+  {
+    const RigidTransformType::ParametersType kept = T->GetParameters();
+    const double                             v = runAllStages(true);
+    keep(v < finalValue);
+    if (v < finalValue)
+    {
+      finalValue = v;
+    }
+    else
+    {
+      T->SetParameters(kept);
+    }
+  }
+  // The wrong-level check: a vertebra's measure can settle on a neighbouring
+  // vertebra, which looks alike. From the result moved in CT space by the
+  // offset to each labelled neighbour (and, for an end vertebra, the opposite
+  // one too), every stage again; a move is taken only with a lower value.
+  if (checks && options.CheckNeighbouringLevels && !prepared.NeighbourOffsetsCT.empty())
+  {
+    // (CT-space move, level step): +1 towards the next label, -1 the previous.
+    std::vector<std::pair<Vector<double, 3>, int>> moves;
+    for (size_t k = 0; k < prepared.NeighbourOffsetsCT.size(); ++k)
+    {
+      moves.emplace_back(prepared.NeighbourOffsetsCT[k], prepared.NeighbourLevelSteps[k]);
+    }
+    if (moves.size() == 1)
+    {
+      moves.emplace_back(-moves.front().first, -moves.front().second);
+    }
+    const RigidTransformType::ParametersType kept = T->GetParameters();
+    RigidTransformType::ParametersType       best = kept;
+    for (const auto & move : moves)
+    {
+      if (!budgetAllows())
+      {
+        break;
+      }
+      RigidTransformType::ParametersType p = kept;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        p[3 + d] += move.first[d];
+      }
+      T->SetParameters(p);
+      const double v = runAllStages(false);
+      keep(v < finalValue);
+      if (v < finalValue)
+      {
+        finalValue = v;
+        best = T->GetParameters();
+        result.LevelShift = move.second;
+      }
+    }
+    T->SetParameters(best);
+  }
+  // Report both values with the finest stage's metric.
+  const auto & last = metrics.back();
+  result.MetricFinal = last->EvaluateAt(T->GetParameters(), 1);
+  result.MetricInitial = last->EvaluateAt(initialParameters, 1);
+  result.Evaluations = evaluations;
+  result.Transform = T;
+  // The last entry: the final pose's value (the best of the last stage).
+  if (result.History.empty() || result.History.back().first != evaluations)
+  {
+    result.History.emplace_back(evaluations, result.MetricFinal);
+  }
+  else
+  {
+    result.History.back().second = result.MetricFinal;
   }
   result.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   result.CPUSeconds = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
@@ -896,6 +997,7 @@ XRayRegistrationResultToJSON(const XRayRegistrationResult & r, XRayRegistrationM
   j["stage_evaluations"] = r.StageEvaluations;
   j["stage_seconds"] = r.StageSeconds;
   j["stage_cpu_seconds"] = r.StageCPUSeconds;
+  j["level_shift"] = r.LevelShift;
   j["depth_weakly_determined"] = r.DepthWeaklyDetermined;
   j["depth_direction"] = { r.DepthDirection[0], r.DepthDirection[1], r.DepthDirection[2] };
   if (r.Transform)

@@ -808,6 +808,25 @@ public:
 };
 } // namespace
 
+namespace
+{
+// A best-neighbour optimiser on a QuadraticMetric's parameters with unit
+// scales, an initial step of 1 and a final step of 1e-3, evaluating batches by f.
+itk::BestNeighborOptimizerv4::Pointer
+UnitStepOptimizer(QuadraticMetric * m, const itk::BestNeighborOptimizerv4::BatchEvaluatorType & f)
+{
+  auto                             opt = itk::BestNeighborOptimizerv4::New();
+  itk::OptimizerParameters<double> scales(3);
+  scales.Fill(1.0);
+  opt->SetMetric(m);
+  opt->SetScales(scales);
+  opt->SetBatchEvaluator(f);
+  opt->SetInitialStepLength(1.0);
+  opt->SetMinimumStepLength(1e-3);
+  return opt;
+}
+} // namespace
+
 TEST(BestNeighborOptimizerv4, PatternMovesFollowADiagonalValley)
 {
   // f = 0.1 (x0 + x1 - 20)^2 + 10 (x0 - x1)^2 + 10 x2^2: a narrow valley
@@ -826,15 +845,8 @@ TEST(BestNeighborOptimizerv4, PatternMovesFollowADiagonalValley)
   itk::SizeValueType evaluations[2];
   for (int pattern = 0; pattern < 2; ++pattern)
   {
-    auto                             m = QuadraticMetric::New();
-    auto                             opt = itk::BestNeighborOptimizerv4::New();
-    itk::OptimizerParameters<double> scales(3);
-    scales.Fill(1.0);
-    opt->SetMetric(m);
-    opt->SetScales(scales);
-    opt->SetBatchEvaluator(valley);
-    opt->SetInitialStepLength(1.0);
-    opt->SetMinimumStepLength(1e-3);
+    auto m = QuadraticMetric::New();
+    auto opt = UnitStepOptimizer(m, valley);
     opt->SetMaximumNumberOfEvaluations(100000);
     opt->SetPatternMoves(pattern == 1);
     EXPECT_EQ(opt->GetPatternMoves(), pattern == 1);
@@ -864,15 +876,8 @@ TEST(BestNeighborOptimizerv4, PatternMovesStayFiniteAlongAnEndlessSlope)
       values[k] = -pop[k][0] - pop[k][1] + 10.0 * pop[k][2] * pop[k][2];
     }
   };
-  auto                             m = QuadraticMetric::New();
-  auto                             opt = itk::BestNeighborOptimizerv4::New();
-  itk::OptimizerParameters<double> scales(3);
-  scales.Fill(1.0);
-  opt->SetMetric(m);
-  opt->SetScales(scales);
-  opt->SetBatchEvaluator(slope);
-  opt->SetInitialStepLength(1.0);
-  opt->SetMinimumStepLength(1e-3);
+  auto m = QuadraticMetric::New();
+  auto opt = UnitStepOptimizer(m, slope);
   opt->SetMaximumNumberOfEvaluations(2000);
   opt->SetPatternMoves(true);
   opt->StartOptimization();

@@ -229,21 +229,23 @@ void
 CheckHistory(const XRayRegistrationResult & r, size_t stages)
 {
   ASSERT_FALSE(r.History.empty());
-  ASSERT_EQ(r.HistoryStageStarts.size(), stages);
+  // A run of every stage per round and per wrong-level candidate (runs that
+  // found the evaluation budget spent record nothing).
+  ASSERT_GE(r.HistoryStageStarts.size(), stages);
   EXPECT_EQ(r.HistoryStageStarts[0], 0u);
   EXPECT_GT(r.History.size(), 2 * stages); // iterations are recorded, not only the stage ends
-  size_t stage = 0;
+  size_t run = 0;
   for (size_t k = 1; k < r.History.size(); ++k)
   {
     EXPECT_GT(r.History[k].first, r.History[k - 1].first) << k;
-    if (stage + 1 < stages && k == r.HistoryStageStarts[stage + 1])
+    if (run + 1 < r.HistoryStageStarts.size() && k == r.HistoryStageStarts[run + 1])
     {
-      ++stage;
+      ++run;
       continue;
     }
     EXPECT_LE(r.History[k].second, r.History[k - 1].second) << k;
   }
-  EXPECT_EQ(stage + 1, stages);
+  EXPECT_EQ(run + 1, r.HistoryStageStarts.size());
   EXPECT_EQ(r.History.back().first, r.Evaluations);
   EXPECT_DOUBLE_EQ(r.History.back().second, r.MetricFinal);
   // the per-stage evaluations add up, and every stage took time
