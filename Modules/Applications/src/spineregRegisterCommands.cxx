@@ -17,6 +17,7 @@
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkSpineRegXRayRegistration.h"
+#include "itkMultiThreaderBase.h"
 
 #include <cmath>
 #include <iomanip>
@@ -274,6 +275,12 @@ runRegisterGaussian(const Arguments & a)
   {
     throw UsageError("register-gaussian needs exactly two views (AP and lateral)");
   }
+  const unsigned threads = ParseThreads(a);
+  if (threads > 0)
+  {
+    // The route's projectors, voxelizers and v4 metric take ITK's default thread count.
+    itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
+  }
   GaussianRegistrationOptions options;
   options.Reconstruction.PoseMeasure = a.Get("pose-measure", options.Reconstruction.PoseMeasure);
   if (options.Reconstruction.PoseMeasure != "gradient" && options.Reconstruction.PoseMeasure != "intensity")
@@ -425,6 +432,7 @@ AddRegisterCommands(CommandList & commands)
         false,
         false,
         "gradient" },
+      kThreads,
     };
     c.Run = runRegisterGaussian;
     commands.push_back(c);

@@ -189,7 +189,12 @@ spinereg_cli_test(RegisterGaussianFitsPrior ok ${_w}/gs_prior.radgs ${_sr} regis
 spinereg_cli_test(RegisterGaussianReadsPrior ok ${_w}/gs2.tfm ${_sr} register-gaussian --ct ${_w}/case/ct.nii.gz
   --labels ${_w}/case/labels.nii.gz --level L3 --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json
   --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json --prior ${_w}/gs_prior.radgs --out ${_w}/gs2.tfm
-  --reconstruction ${_w}/gs2_recon.nii.gz)
+  --reconstruction ${_w}/gs2_recon.nii.gz --threads 1)
+# ... and one thread gives the very transform that all cores gave.
+add_test(NAME SpineRegApplications.CLI.RegisterGaussianSameOnAnyThreads
+  COMMAND ${CMAKE_COMMAND} -E compare_files ${_w}/gs.tfm ${_w}/gs2.tfm)
+set_tests_properties(SpineRegApplications.CLI.RegisterGaussianSameOnAnyThreads PROPERTIES LABELS "cli"
+  DEPENDS "SpineRegApplications.CLI.RegisterGaussianFitsPrior;SpineRegApplications.CLI.RegisterGaussianReadsPrior")
 spinereg_cli_test(RegisterGaussianBadPrior fail ${_w}/gs_bad.tfm ${_sr} register-gaussian --ct ${_w}/case/ct.nii.gz
   --labels ${_w}/case/labels.nii.gz --level L3 --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json
   --xray ${_w}/case/xray_lat.mha --view ${_w}/case/view_lat.json --prior ${_w}/not_an_image.nii.gz --out ${_w}/gs_bad.tfm)
