@@ -194,6 +194,17 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
               "global pose range must be within 0..45 degrees");
   CheckOption(std::isfinite(o.DetectorSpacingMM) && o.DetectorSpacingMM >= 0.0, "detector spacing must be >= 0");
   CheckOption(o.DetectorSize <= 4096, "detector size must be <= 4096");
+  // The acquisition settings the simulators would refuse only after the CT is
+  // built: checked here, before anything is written.
+  CheckOption(std::isfinite(o.TubeVoltageKVp) && o.TubeVoltageKVp >= 40.0 && o.TubeVoltageKVp <= 150.0,
+              "the tube voltage must be in [40, 150] kVp");
+  CheckOption(std::isfinite(o.PhotonsPerPixel) && o.PhotonsPerPixel >= 0.0,
+              "the photons per pixel must be finite and >= 0 (0: noiseless)");
+  CheckOption(std::isfinite(o.ScatterToPrimaryRatio) && o.ScatterToPrimaryRatio >= 0.0,
+              "the scatter-to-primary ratio must be finite and >= 0");
+  CheckOption(std::isfinite(o.DetectorBlurSigmaMM) && o.DetectorBlurSigmaMM >= 0.0,
+              "the detector blur must be finite and >= 0 mm");
+  CheckOption(std::isfinite(o.NoiseSigmaHU) && o.NoiseSigmaHU >= 0.0, "the CT noise must be finite and >= 0 HU");
   CheckOption(std::isfinite(o.CTCropMarginMM) && o.CTCropMarginMM >= 0.0 && o.CTCropMarginMM <= 500.0,
               "the CT crop margin must be in [0, 500] mm");
   CheckOption(std::isfinite(o.MaterialSpacingMM) && o.MaterialSpacingMM >= 0.0 && o.MaterialSpacingMM <= 10.0,

@@ -170,6 +170,17 @@ TEST(PhantomCase, RejectsBadOptionsAndLeavesNoPartialFiles)
   o = SmallOptions();
   o.PerturbMM = -1.0;
   EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  // Acquisition settings are refused before anything is made (no empty folder).
+  for (double PhantomCaseOptions::*field : { &PhantomCaseOptions::PhotonsPerPixel,
+                                             &PhantomCaseOptions::ScatterToPrimaryRatio,
+                                             &PhantomCaseOptions::NoiseSigmaHU,
+                                             &PhantomCaseOptions::DetectorBlurSigmaMM,
+                                             &PhantomCaseOptions::TubeVoltageKVp })
+  {
+    o = SmallOptions();
+    o.*field = field == &PhantomCaseOptions::TubeVoltageKVp ? 0.0 : -1.0;
+    EXPECT_THROW(WritePhantomCase(dir, o), itk::ExceptionObject);
+  }
   EXPECT_FALSE(std::filesystem::exists(dir));
   // The output "directory" is a regular file: nothing can be written.
   std::filesystem::create_directories(std::filesystem::path(dir).parent_path());
