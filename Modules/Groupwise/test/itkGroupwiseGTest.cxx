@@ -165,6 +165,20 @@ BlocksWithVertebra21Shifted(const LabelImageType * labels, double dz)
   return p;
 }
 
+/** Gives the scene's soft tissue (unlabelled voxels) base + index[axis] HU, so
+ * that where a voxel's value came from shows in the composed CT. */
+void
+SetSoftTissueRamp(const Scene & s, float base, unsigned axis)
+{
+  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(s.CT, s.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
+  {
+    if (s.Labels->GetPixel(it.GetIndex()) == 0)
+    {
+      it.Set(base + static_cast<float>(it.GetIndex()[axis]));
+    }
+  }
+}
+
 /** A compositing filter of the scene's blocks on the CT's grid, fill -42 HU, box margins 2 mm. */
 itk::VertebraCompositingFilter::Pointer
 MakeCompositor(const Scene & s, Param * p)
@@ -770,13 +784,7 @@ TEST(VertebraCompositingFilter, ATissueShellMovesWithItsVertebra)
 {
   auto scene = MakeScene();
   // Soft tissue of 30 + k HU (k: the z index): tissue moved from 12 voxels higher is brighter.
-  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(scene.CT, scene.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
-  {
-    if (scene.Labels->GetPixel(it.GetIndex()) == 0)
-    {
-      it.Set(30.0f + static_cast<float>(it.GetIndex()[2]));
-    }
-  }
+  SetSoftTissueRamp(scene, 30.0f, 2);
   auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
   auto identity = RigidTransformType::New();
   auto f = MakeCompositor(scene, p);
@@ -831,13 +839,7 @@ TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueA
 {
   auto scene = MakeScene();
   // Soft tissue of 10 + i HU (i: the x index), so each layer of the inpainting shows.
-  for (itk::ImageRegionIteratorWithIndex<CTImageType> it(scene.CT, scene.CT->GetBufferedRegion()); !it.IsAtEnd(); ++it)
-  {
-    if (scene.Labels->GetPixel(it.GetIndex()) == 0)
-    {
-      it.Set(10.0f + static_cast<float>(it.GetIndex()[0]));
-    }
-  }
+  SetSoftTissueRamp(scene, 10.0f, 0);
   // Vertebra 21 (CT z 31..45) shown 12 mm lower: its place above world z 33 is vacated.
   auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
   auto identity = RigidTransformType::New();
