@@ -148,8 +148,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     options.UseProbeGeometry ? options.Probe : UltrasoundProbeGeometry::MakeLinear(beamDirection);
   probe.Validate();
   // The depth check's direction: the linear probe's beam, the curvilinear probe's central beam.
-  auto beam = probe.Type == UltrasoundProbeGeometry::ProbeType::Linear ? probe.BeamDirection : probe.Axis;
-  beam.Normalize();
+  const auto beam = probe.GetCentralBeamDirection();
   for (const double d : options.DepthCheckShiftsMM)
   {
     if (!(d > 0.0) || !std::isfinite(d))

@@ -81,6 +81,11 @@ struct SpineRegUltrasound_EXPORT UltrasoundProbeGeometry
   void
   Validate() const;
 
+  /** The unit direction of the central beam: the linear probe's beam, the
+   * curvilinear probe's fan axis. */
+  Vector<double, 3>
+  GetCentralBeamDirection() const;
+
   /** True for a linear probe; for a curvilinear one, whether x lies in the fan. */
   bool
   IsInsideFieldOfView(const Point<double, 3> & x) const;

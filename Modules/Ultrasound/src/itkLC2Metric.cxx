@@ -219,9 +219,7 @@ LC2Metric::Initialize()
                         static_cast<long>(m_EvalSize[2]) };
     m_IntensityGradientPatches.Prepare(
       n, m_Kernel.GetGradientMatrix(), m_EvalU, m_Kernel.GetFieldOfViewMask(), m_PatchRadius, m_PatchStride);
-    auto d = m_ProbeGeometry.Type == ProbeGeometryType::ProbeType::Linear ? m_ProbeGeometry.BeamDirection
-                                                                          : m_ProbeGeometry.Axis;
-    d.Normalize();
+    const auto   d = m_ProbeGeometry.GetCentralBeamDirection();
     const double beam[3] = { d[0], d[1], d[2] };
     m_IntensityGradientPatches.SetGradientFeatures(m_PatchGradientFeatures, beam);
   }

@@ -676,6 +676,14 @@ UltrasoundProbeGeometry::Validate() const
   }
 }
 
+Vector<double, 3>
+UltrasoundProbeGeometry::GetCentralBeamDirection() const
+{
+  Vector<double, 3> d = Type == ProbeType::Linear ? BeamDirection : Axis;
+  d.Normalize();
+  return d;
+}
+
 bool
 UltrasoundProbeGeometry::IsInsideFieldOfView(const Point<double, 3> & x) const
 {
