@@ -210,6 +210,17 @@ Arguments::GetNumbers(const std::string & name, size_t n, const std::vector<doub
   return this->Has(name) ? this->GetNumbers(name, n) : fallback;
 }
 
+std::string
+ParsePoseMeasure(const Arguments & a)
+{
+  const std::string m = a.Get("pose-measure", "gradient");
+  if (m != "gradient" && m != "intensity")
+  {
+    throw UsageError("--pose-measure must be gradient or intensity, not \"" + m + "\"");
+  }
+  return m;
+}
+
 unsigned
 ParseThreads(const Arguments & a)
 {

@@ -105,6 +105,11 @@ private:
   std::map<std::string, OptionSpec>               m_Specs;
 };
 
+/** --pose-measure M (the Gaussian route's rigid stage): "gradient" (the
+ * default) or "intensity"; throws UsageError otherwise. */
+std::string
+ParsePoseMeasure(const Arguments & a);
+
 /** --threads N: 0 (all cores) to 1024; throws UsageError otherwise. */
 unsigned
 ParseThreads(const Arguments & a);

@@ -379,13 +379,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
       // The route's projectors, voxelizers and v4 metric take ITK's default thread count.
       itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
     }
-    gaussianOptions.Reconstruction.PoseMeasure = a.Get("pose-measure", gaussianOptions.Reconstruction.PoseMeasure);
-    if (gaussianOptions.Reconstruction.PoseMeasure != "gradient" &&
-        gaussianOptions.Reconstruction.PoseMeasure != "intensity")
-    {
-      throw UsageError("--pose-measure must be gradient or intensity, not \"" +
-                       gaussianOptions.Reconstruction.PoseMeasure + "\"");
-    }
+    gaussianOptions.Reconstruction.PoseMeasure = ParsePoseMeasure(a);
     gaussianCT = PrepareGaussianVertebra(c.CT, c.Labels, level, gaussianOptions, a.Get("prior", ""));
     gaussianOptions.Prior = gaussianCT.Prior;
     gaussianOptions.Target = gaussianCT.Target.GetPointer();

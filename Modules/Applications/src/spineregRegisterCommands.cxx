@@ -282,12 +282,7 @@ runRegisterGaussian(const Arguments & a)
     itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(threads);
   }
   GaussianRegistrationOptions options;
-  options.Reconstruction.PoseMeasure = a.Get("pose-measure", options.Reconstruction.PoseMeasure);
-  if (options.Reconstruction.PoseMeasure != "gradient" && options.Reconstruction.PoseMeasure != "intensity")
-  {
-    throw UsageError("--pose-measure must be gradient or intensity, not \"" + options.Reconstruction.PoseMeasure +
-                     "\"");
-  }
+  options.Reconstruction.PoseMeasure = ParsePoseMeasure(a);
   // The preoperative part (prior fit, 3D/3D target) once per CT vertebra: --prior caches the fit.
   const auto prep = PrepareGaussianVertebra(in.CT, in.Labels, in.Level, options, a.Get("prior", ""));
   options.Prior = prep.Prior;
