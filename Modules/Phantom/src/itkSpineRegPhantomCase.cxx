@@ -11,6 +11,7 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkRegionOfInterestImageFilter.h"
 #include "itkXRayAcquisitionSimulator.h"
 
 #include <nlohmann/json.hpp>
@@ -47,27 +48,12 @@ template <typename TImage>
 typename TImage::Pointer
 ExtractRegion(const TImage * image, const typename TImage::RegionType & region)
 {
-  auto out = TImage::New();
-  out->SetRegions(region.GetSize());
-  typename TImage::PointType origin;
-  image->TransformIndexToPhysicalPoint(region.GetIndex(), origin);
-  out->SetOrigin(origin);
-  out->SetSpacing(image->GetSpacing());
-  out->SetDirection(image->GetDirection());
-  out->Allocate();
-  const auto   full = image->GetBufferedRegion().GetSize();
-  const auto * in = image->GetBufferPointer();
-  auto *       q = out->GetBufferPointer();
-  const auto & lo = region.GetIndex();
-  const auto & sz = region.GetSize();
-  for (SizeValueType z = 0; z < sz[2]; ++z)
-  {
-    for (SizeValueType y = 0; y < sz[1]; ++y)
-    {
-      const auto * row = in + ((lo[2] + z) * full[1] + (lo[1] + y)) * full[0] + lo[0];
-      std::copy(row, row + sz[0], q + (z * sz[1] + y) * sz[0]);
-    }
-  }
+  auto roi = RegionOfInterestImageFilter<TImage, TImage>::New();
+  roi->SetInput(image);
+  roi->SetRegionOfInterest(region);
+  roi->Update();
+  typename TImage::Pointer out = roi->GetOutput();
+  out->DisconnectPipeline();
   return out;
 }
 
