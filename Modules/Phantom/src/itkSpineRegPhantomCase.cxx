@@ -40,10 +40,7 @@ CheckOption(bool ok, const std::string & what)
   }
 }
 
-// Crops the CT and labels (same grid) to the labelled voxels' index box grown
-// by marginMM on the two axes of smallest extent (across the spine); the
-// spine's axis (the largest extent) is kept whole. Physical coordinates are
-// unchanged (the origin moves with the region), so the truth stays valid.
+// A sub-region as an image of its own, in the same physical frame.
 template <typename TImage>
 typename TImage::Pointer
 ExtractRegion(const TImage * image, const typename TImage::RegionType & region)
@@ -57,6 +54,10 @@ ExtractRegion(const TImage * image, const typename TImage::RegionType & region)
   return out;
 }
 
+// Crops the CT and labels (same grid) to the labelled voxels' index box grown
+// by marginMM on the two axes of smallest extent (across the spine); the
+// spine's axis (the largest extent) is kept whole. Physical coordinates are
+// unchanged (the origin moves with the region), so the truth stays valid.
 void
 CropToSpine(CTImageType::Pointer & ct, LabelImageType::Pointer & labels, double marginMM)
 {
