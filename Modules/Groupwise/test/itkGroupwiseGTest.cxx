@@ -1076,6 +1076,23 @@ MakeUltrasound(const CTImageType * ct, unsigned seed = 3)
   return grid;
 }
 
+/** The rigid LC2 metric of the whole scene CT at `pose` (beam +z, 5 % overlap),
+ * to compare the groupwise metric with. */
+itk::LC2Metric::Pointer
+MakeRigidLC2AtPose(const Scene & scene, const itk::spinereg::UltrasoundImageType * us, const RigidTransformType * pose)
+{
+  auto rigid = itk::LC2Metric::New();
+  rigid->SetFixedImage(us);
+  rigid->SetMovingImage(scene.CT);
+  auto t = RigidTransformType::New();
+  t->SetFixedParameters(pose->GetFixedParameters());
+  t->SetParameters(pose->GetParameters());
+  rigid->SetMovingTransform(t);
+  rigid->SetBeamDirection(Vec(0, 0, 1));
+  rigid->SetMinimumOverlapFraction(0.05);
+  return rigid;
+}
+
 itk::GroupwiseLC2Metric::Pointer
 MakeGroupwiseMetric(const Scene &                             s,
                     const UltrasoundImageType *               us,
@@ -1200,15 +1217,7 @@ TEST(GroupwiseLC2Metric, PatchWiseLC2MatchesTheRigidPatchLC2AndTheTrueBlocksWin)
   gw->SetPatchRadius(2);
   gw->Initialize();
   const double patchValue = gw->GetValue();
-  auto         rigid = itk::LC2Metric::New();
-  rigid->SetFixedImage(us);
-  rigid->SetMovingImage(scene.CT);
-  auto t = RigidTransformType::New();
-  t->SetFixedParameters(pose->GetFixedParameters());
-  t->SetParameters(pose->GetParameters());
-  rigid->SetMovingTransform(t);
-  rigid->SetBeamDirection(Vec(0, 0, 1));
-  rigid->SetMinimumOverlapFraction(0.05);
+  auto         rigid = MakeRigidLC2AtPose(scene, us, pose);
   rigid->SetUsePatchLC2(true);
   rigid->SetPatchRadius(2);
   rigid->Initialize();
@@ -1251,15 +1260,7 @@ TEST(GroupwiseLC2Metric, IntensityGradientPatchesMatchTheRigidMeasureAndTheTrueB
   gw->SetPatchRegionMarginMM(0.0);
   gw->Initialize();
   const double patchValue = gw->GetValue();
-  auto         rigid = itk::LC2Metric::New();
-  rigid->SetFixedImage(us);
-  rigid->SetMovingImage(scene.CT);
-  auto t = RigidTransformType::New();
-  t->SetFixedParameters(pose->GetFixedParameters());
-  t->SetParameters(pose->GetParameters());
-  rigid->SetMovingTransform(t);
-  rigid->SetBeamDirection(Vec(0, 0, 1));
-  rigid->SetMinimumOverlapFraction(0.05);
+  auto         rigid = MakeRigidLC2AtPose(scene, us, pose);
   rigid->SetUseIntensityGradientPatchLC2(true);
   rigid->SetPatchGradientFeatures(itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam);
   rigid->SetPatchRadius(2);
