@@ -6,6 +6,8 @@ itk_module(SpineRegCore
     ITKCommon
     ITKTransform
     ITKIOImageBase
+    ITKIOGDCM
+    ITKZLIB
     ITKIOTransformBase
   TEST_DEPENDS
     ITKTestKernel
