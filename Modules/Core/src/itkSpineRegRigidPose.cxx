@@ -5,6 +5,11 @@
  *
  *=========================================================================*/
 #include "itkSpineRegRigidPose.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include "itkSpineRegIO.h"
 
 #include "itkTransformFactoryBase.h"
@@ -149,6 +154,53 @@ ReadRigidTransform(const std::string & fileName)
   if (!list || list->empty())
   {
     itkGenericExceptionMacro(<< "transform file \"" << fileName << "\" holds no transform");
+  }
+  // ITK's text reader takes a short or non-finite parameter list as it comes:
+  // count and check the numbers of every "Parameters:" line against the transform read.
+  {
+    std::ifstream       in(fileName);
+    std::string         line;
+    std::vector<size_t> counts;
+    while (std::getline(in, line))
+    {
+      const bool fixed = line.rfind("FixedParameters:", 0) == 0;
+      if (!fixed && line.rfind("Parameters:", 0) != 0)
+      {
+        continue;
+      }
+      std::istringstream values(line.substr(line.find(':') + 1));
+      std::string        token;
+      size_t             n = 0;
+      while (values >> token)
+      {
+        char *       end = nullptr;
+        const double v = std::strtod(token.c_str(), &end);
+        if (end == token.c_str() || *end != '\0' || !std::isfinite(v))
+        {
+          itkGenericExceptionMacro(<< "transform file \"" << fileName << "\": \"" << token
+                                   << "\" is not a finite number (" << (fixed ? "FixedParameters" : "Parameters")
+                                   << ")");
+        }
+        ++n;
+      }
+      if (!fixed)
+      {
+        counts.push_back(n);
+      }
+    }
+    size_t k = 0;
+    for (const auto & t : *list)
+    {
+      // A fresh instance: the one read has as many parameters as the file gave.
+      const LightObject::Pointer another = t->CreateAnother();
+      const auto *               fresh = dynamic_cast<const TransformBaseTemplate<double> *>(another.GetPointer());
+      if (fresh && k < counts.size() && counts[k] != fresh->GetNumberOfParameters())
+      {
+        itkGenericExceptionMacro(<< "transform file \"" << fileName << "\": a " << t->GetNameOfClass() << " has "
+                                 << fresh->GetNumberOfParameters() << " parameters, the file gives " << counts[k]);
+      }
+      ++k;
+    }
   }
   // A file with several transforms is read as ITK does for a composite: the
   // first listed is applied last.
