@@ -10,6 +10,7 @@
 #include "SpineRegGroupwiseExport.h"
 #include "itkBiomechanicalConstraintTerm.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegProgress.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkVertebraRigidParameterization.h"
 
@@ -92,6 +93,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   double Epsilon{ 0.02 };
   /** Seed of CMA-ES (the rigid step uses Rigid.Seed). */
   unsigned int Seed{ 1 };
+  /** As Rigid.Progress, for the groupwise levels (the rigid step reports
+   * through Rigid.Progress; set both for the whole run). */
+  RegistrationProgressCallback Progress;
   /** Threads (0 = default): one single-threaded metric clone per thread evaluates the population. */
   unsigned int MaximumNumberOfThreads{ 0 };
   /** Poses overlapping fewer than this fraction of the field of view are rejected. */

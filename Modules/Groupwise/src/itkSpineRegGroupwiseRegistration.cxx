@@ -227,6 +227,14 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   bool           allConverged = true;
   std::string    stops;
   const double   usSpacing = std::min({ us->GetSpacing()[0], us->GetSpacing()[1], us->GetSpacing()[2] });
+  // Progress: the fraction of the groupwise levels' budgets (every level's runs), after the rigid step's.
+  double budget = 0.0;
+  for (size_t level = 0; level < shrinkFactors.size(); ++level)
+  {
+    budget += static_cast<double>(ValueForLevel(options.EvaluationsPerLevel, level, 2000u)) *
+              std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u));
+  }
+  const SizeValueType groupwiseStartEvaluations = result.Evaluations;
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
   {
     const bool finest = level + 1 == shrinkFactors.size();
@@ -352,6 +360,13 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       {
         result.History.emplace_back(levelStartEvaluations + evaluations, best);
       }
+      ReportProgress(options.Progress,
+                     t0,
+                     "groupwise level " + std::to_string(level + 1) + "/" + std::to_string(shrinkFactors.size()),
+                     levelStartEvaluations + evaluations,
+                     best,
+                     static_cast<double>(levelStartEvaluations + evaluations - groupwiseStartEvaluations) /
+                       std::max(1.0, budget));
     };
     const auto searches = RunIndependentCMAES(metric, levelStart, levelStartValue, runs, pool, configure, record);
     allConverged = allConverged && searches.Converged;

@@ -11,6 +11,7 @@
 #include "itkObject.h"
 #include "itkObjectFactory.h"
 #include "itkRadiativeGaussianSet.h"
+#include "itkSpineRegProgress.h"
 #include "itkSpineRegTypes.h"
 #include "itkXRayViewGeometry.h"
 
@@ -108,6 +109,9 @@ struct PriorRefinementOptions
   double RefineRateQuaternion{ 0.01 };
   double RefineRateLogScale{ 0.02 };
   double CutoffSigma{ 3.0 };
+  /** Called after each iteration (stage, renders or evaluations, best loss,
+   * time); empty for none. RegisterGaussian() sets it from its own Progress. */
+  spinereg::RegistrationProgressCallback Progress;
 };
 
 /** \class PriorRefinementGaussianPredictor

@@ -38,6 +38,9 @@ struct Rigid3DRegistrationOptions
   std::vector<double>       SmoothingSigmasMM{ 0.0 };
   /** Fraction of the fixed voxels sampled by the metric (regular grid, fixed seed); 1 = all. */
   double SamplingPercentage{ 0.2 };
+  /** Called after each iteration (stage, renders or evaluations, best loss,
+   * time); empty for none. RegisterGaussian() sets it from its own Progress. */
+  spinereg::RegistrationProgressCallback Progress;
 };
 
 /** What RegisterVolumes3D() returns. */
@@ -106,6 +109,9 @@ struct GaussianRegistrationOptions
   /** Start the 3D/3D registration from the reconstruction's rigid estimate
    * (true) or from the user's initial transform (false). */
   bool InitializeFromReconstruction{ true };
+  /** Called after each iteration of the reconstruction and of the 3D/3D
+   * registration (stage "reconstruction ..." / "3D/3D"); empty for none. */
+  spinereg::RegistrationProgressCallback Progress;
 };
 
 /** What RegisterGaussian() returns (the fields of the CLI's --report). */

@@ -13,6 +13,7 @@
 #include "itkSpineRegRigidPose.h"
 #include "itkVersor.h"
 
+#include <chrono>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -402,6 +403,7 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
   }
   const PriorRefinementOptions & o = m_Options;
   const size_t                   nv = views.size();
+  const auto                     predictStart = std::chrono::steady_clock::now();
 
   // Initial pose: set (CT) -> world = inverse of the initial world -> CT, about the prior's centroid.
   const auto                    c = m_Prior.ComputeCentroid();
@@ -514,6 +516,12 @@ PriorRefinementGaussianPredictor::Predict(const ImageListType & xrays, const Vie
     }
     historyBest = std::min(historyBest, loss);
     m_History.emplace_back(m_NumberOfEvaluations, historyBest);
+    spinereg::ReportProgress(o.Progress,
+                             predictStart,
+                             level < 2 ? "reconstruction: pose" : "reconstruction: Gaussians",
+                             m_NumberOfEvaluations,
+                             historyBest,
+                             0.0);
   };
 
   // ---- Stage 1: rigid pose of the whole set against the X-rays.

@@ -191,6 +191,7 @@ RegisterVolumes3D(const DensityImageType *           fixed,
   double                             bestValue = std::numeric_limits<double>::infinity();
   SizeValueType                      evaluations = historyEvaluationOffset;
   bool                               levelStart = true;
+  const auto                         registrationStart = std::chrono::steady_clock::now();
   registration->AddObserver(MultiResolutionIterationEvent(), [&](const EventObject &) { levelStart = true; });
   optimizer->AddObserver(IterationEvent(), [&](const EventObject &) {
     ++iterations;
@@ -216,6 +217,7 @@ RegisterVolumes3D(const DensityImageType *           fixed,
     }
     result.History.emplace_back(evaluations, bestValue);
     evaluated = tx->GetParameters();
+    spinereg::ReportProgress(options.Progress, registrationStart, "3D/3D", evaluations, bestValue, 0.0);
   });
   registration->SetFixedImage(fixed);
   registration->SetMovingImage(moving);
@@ -462,7 +464,12 @@ RegisterGaussian(const CTImageType *                                    ct,
   auto               predictor = PriorRefinementGaussianPredictor::New();
   predictor->SetPrior(prior);
   predictor->SetInitialTransform(init);
-  predictor->SetOptions(options.Reconstruction);
+  PriorRefinementOptions reconstruction = options.Reconstruction;
+  if (!reconstruction.Progress)
+  {
+    reconstruction.Progress = options.Progress;
+  }
+  predictor->SetOptions(reconstruction);
   result.Gaussians = predictor->Predict(xrays, views);
   result.Reconstruction = VoxelizeOnBoundingGrid(result.Gaussians, options.ReconstructionSpacing, 2.5);
   result.PoseLossInitial = predictor->GetInitialLoss();
@@ -488,8 +495,12 @@ RegisterGaussian(const CTImageType *                                    ct,
       start->SetParameters(init->GetParameters());
     }
   }
-  auto reg =
-    RegisterVolumes3D(result.Reconstruction, target, start, options.Registration, predictor->GetNumberOfEvaluations());
+  Rigid3DRegistrationOptions registration = options.Registration;
+  if (!registration.Progress)
+  {
+    registration.Progress = options.Progress;
+  }
+  auto reg = RegisterVolumes3D(result.Reconstruction, target, start, registration, predictor->GetNumberOfEvaluations());
   result.RegistrationSeconds = std::chrono::duration<double>(Clock::now() - t2).count();
   result.RegistrationCPUSeconds = static_cast<double>(std::clock() - c2) / CLOCKS_PER_SEC;
   result.Seconds = result.ReconstructionSeconds + result.RegistrationSeconds;

@@ -8,6 +8,7 @@
 #define itkSpineRegUltrasoundRegistration_h
 
 #include "SpineRegUltrasoundExport.h"
+#include "itkSpineRegProgress.h"
 #include "itkSpineRegTypes.h"
 #include "itkPatchLC2.h"
 #include "itkUltrasoundSimulationKernel.h"
@@ -105,6 +106,10 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   double Epsilon{ 0.02 };
   /** Seed of the optimiser's random generator (results are reproducible). */
   unsigned int Seed{ 1 };
+  /** Called after each optimiser iteration with the stage, the evaluations,
+   * the best value and the time so far (RegistrationProgressReporter turns it
+   * into ITK ProgressEvents); empty for none. */
+  RegistrationProgressCallback Progress;
   /** Probe: a curvilinear fan if set; otherwise the linear beam direction argument is used. */
   bool                    UseProbeGeometry{ false };
   UltrasoundProbeGeometry Probe;

@@ -583,6 +583,22 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
   bool        allConverged = true;
   std::string lastStop;
   double      firstLevelBest = 0.0; // the first level's best -LC2 (CheckNeighbouringLevels)
+  // Progress: the fraction of the levels' evaluation budgets (the first level's runs included).
+  const size_t levels = options.ShrinkFactors.size();
+  double       budget = 0.0;
+  for (size_t level = 0; level < levels; ++level)
+  {
+    budget +=
+      ValueForLevel(options.EvaluationsPerLevel, level, 400) * (level == 0 ? std::max(1u, options.FirstLevelRuns) : 1u);
+  }
+  auto report = [&](size_t level, SizeValueType evaluations, double best) {
+    ReportProgress(options.Progress,
+                   t0,
+                   "level " + std::to_string(level + 1) + "/" + std::to_string(levels),
+                   evaluations,
+                   best,
+                   static_cast<double>(evaluations) / std::max(1.0, budget));
+  };
   for (size_t level = 0; level < options.ShrinkFactors.size(); ++level)
   {
     const bool finest = level + 1 == options.ShrinkFactors.size();
@@ -724,6 +740,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
         {
           result.History.emplace_back(levelStartEvaluations + evaluations, best);
         }
+        report(level, levelStartEvaluations + evaluations, best);
       };
       const auto searches =
         RunIndependentCMAES(metric, levelStartParameters, levelStartValue, runs, pool, configure, record);
@@ -764,6 +781,7 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
         {
           result.History.emplace_back(evaluations, levelBest);
         }
+        report(level, evaluations, levelBest);
       };
       optimizer->AddObserver(IterationEvent(), [&record](const EventObject &) { record(); });
       optimizer->StartOptimization();

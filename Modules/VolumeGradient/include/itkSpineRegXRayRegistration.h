@@ -10,6 +10,7 @@
 #include "SpineRegVolumeGradientExport.h"
 #include "itkGradientImageSimilarity.h"
 #include "itkGradientVolume.h"
+#include "itkSpineRegProgress.h"
 #include "itkSpineRegTypes.h"
 #include "itkXRayViewGeometry.h"
 
@@ -184,6 +185,10 @@ struct XRayRegistrationOptions
    * shared out over the ranks (each evaluates members k mod size == rank on
    * NumberOfThreads threads); the result equals the one-process result. */
   MPIContext * MPI{ nullptr };
+  /** Called after each optimiser iteration with the stage, the evaluations,
+   * the best value and the time so far (RegistrationProgressReporter turns it
+   * into ITK ProgressEvents); empty for none. */
+  RegistrationProgressCallback Progress;
 };
 
 /** The CT side of an X-ray registration, prepared once and reused for any

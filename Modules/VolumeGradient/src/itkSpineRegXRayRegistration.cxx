@@ -627,17 +627,26 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   const unsigned stages = static_cast<unsigned>(options.SmoothingSigmaMM.size());
   SizeValueType  evaluations = 0;
   // History: one entry per iteration / generation, the first of each stage marked.
-  bool stageStarted = false;
-  auto record = [&](SizeValueType runEvaluations, double value) {
+  bool     stageStarted = false;
+  unsigned currentStage = 0;
+  auto     record = [&](SizeValueType runEvaluations, double value) {
     const SizeValueType n = evaluations + runEvaluations;
     if (!stageStarted)
     {
       result.HistoryStageStarts.push_back(result.History.size());
       result.History.emplace_back(n, value);
       stageStarted = true;
-      return;
     }
-    result.History.emplace_back(n, std::min(value, result.History.back().second));
+    else
+    {
+      result.History.emplace_back(n, std::min(value, result.History.back().second));
+    }
+    ReportProgress(options.Progress,
+                   t0,
+                   "stage " + std::to_string(currentStage + 1) + "/" + std::to_string(stages),
+                   n,
+                   result.History.back().second,
+                   static_cast<double>(n) / std::max(1u, options.MaximumEvaluations));
   };
   // One optimiser run of stage s from T's parameters; leaves T at its result,
   // adds its evaluations and returns its final value.
@@ -648,7 +657,8 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     const auto          stageWall0 = std::chrono::steady_clock::now();
     const std::clock_t  stageCPU0 = std::clock();
     const SizeValueType stageEvaluations0 = evaluations;
-    const auto &        metric = metrics[s];
+    currentStage = s;
+    const auto & metric = metrics[s];
     metric->ResetNumberOfEvaluations();
     auto selector = XRayStageSelector::New();
     selector->Inner = shared;

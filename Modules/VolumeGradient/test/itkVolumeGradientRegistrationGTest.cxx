@@ -7,6 +7,7 @@
 // Pose recovery from a known offset with RegisterXRay(), every method, one
 // and two views. The X-rays come from vgtest::SimulateXRay (polychromatic,
 // blurred, noisy, finely sampled), not from the registration model.
+#include "itkCommand.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegXRayRegistration.h"
 #include "itkVolumeGradientTestHelpers.h"
@@ -191,6 +192,43 @@ TEST(RegisterXRay, VRTOneView)
 TEST(RegisterXRay, VRTTwoViews)
 {
   Recover(XRayRegistrationMethodEnum::VRT, 2);
+}
+
+TEST(RegisterXRay, ReportsProgressThroughITKEvents)
+{
+  // An ITK observer on a RegistrationProgressReporter sees one ProgressEvent
+  // per iteration: evaluations, fraction and time never decrease, each names
+  // its stage, and no report is better than the result.
+  const auto &            C = GetCase();
+  XRayRegistrationOptions o;
+  o.NumberOfThreads = 2;
+  o.WindowMinimumHU = -1000.0;
+  o.WindowMaximumHU = 3000.0;
+  auto reporter = RegistrationProgressReporter::New();
+  o.Progress = reporter->GetCallback();
+  std::vector<RegistrationProgress> reports;
+  auto                              observer = itk::CStyleCommand::New();
+  observer->SetCallback([](itk::Object * caller, const itk::EventObject &, void * data) {
+    static_cast<std::vector<RegistrationProgress> *>(data)->push_back(
+      static_cast<RegistrationProgressReporter *>(caller)->GetLastReport());
+  });
+  observer->SetClientData(&reports);
+  reporter->AddObserver(itk::ProgressEvent(), observer);
+  const auto r = RegisterXRay(
+    C.ct, nullptr, 0, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, C.init, o);
+  ASSERT_GT(reports.size(), 3u);
+  for (size_t k = 1; k < reports.size(); ++k)
+  {
+    EXPECT_GE(reports[k].Evaluations, reports[k - 1].Evaluations) << k;
+    EXPECT_GE(reports[k].Fraction, reports[k - 1].Fraction) << k;
+    EXPECT_EQ(reports[k].Stage.rfind("stage ", 0), 0u) << reports[k].Stage; // "stage s/n" (rounds repeat them)
+    EXPECT_GE(reports[k].Seconds, reports[k - 1].Seconds) << k;
+  }
+  EXPECT_EQ(reports.front().Stage.rfind("stage 1/", 0), 0u) << reports.front().Stage;
+  EXPECT_LE(reports.back().Fraction, 1.0);
+  EXPECT_LE(reports.back().Evaluations, r.Evaluations);
+  EXPECT_LE(reports.size(), r.History.size()); // one report per history entry the optimisers record
+  EXPECT_GE(reports.back().BestValue, r.MetricFinal - 1e-12);
 }
 
 TEST(RegisterXRay, BadInputThrows)
