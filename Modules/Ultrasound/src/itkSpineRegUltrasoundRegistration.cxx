@@ -481,6 +481,50 @@ checkNeighbouringLevels(const CTImageType *                        ct,
   result.History.emplace_back(result.Evaluations, result.MetricFinal);
   result.StopReason += report.str();
 }
+/** The fraction of the ultrasound's field of view (the mask, else every
+ * voxel; every 3rd voxel along each axis) that `transform` maps into the CT's
+ * grid. */
+double
+fieldOfViewFractionInCT(const CTImageType *             ct,
+                        const UltrasoundImageType *     us,
+                        const UltrasoundMaskImageType * mask,
+                        const Transform<double, 3, 3> * transform)
+{
+  const auto            region = us->GetLargestPossibleRegion();
+  const auto            size = region.GetSize();
+  const auto            ctRegion = ct->GetLargestPossibleRegion();
+  const unsigned char * m = mask ? mask->GetBufferPointer() : nullptr;
+  size_t                seen = 0, inside = 0;
+  for (SizeValueType k = 0; k < size[2]; k += 3)
+  {
+    for (SizeValueType j = 0; j < size[1]; j += 3)
+    {
+      for (SizeValueType i = 0; i < size[0]; i += 3)
+      {
+        if (m && !m[(k * size[1] + j) * size[0] + i])
+        {
+          continue;
+        }
+        ++seen;
+        Index<3> ui;
+        ui[0] = region.GetIndex()[0] + static_cast<IndexValueType>(i);
+        ui[1] = region.GetIndex()[1] + static_cast<IndexValueType>(j);
+        ui[2] = region.GetIndex()[2] + static_cast<IndexValueType>(k);
+        Point<double, 3> p;
+        us->TransformIndexToPhysicalPoint(ui, p);
+        const auto ci = ct->TransformPhysicalPointToContinuousIndex<double, double>(transform->TransformPoint(p));
+        bool       in = true;
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          in = in && ci[d] >= ctRegion.GetIndex()[d] - 0.5 &&
+               ci[d] <= ctRegion.GetIndex()[d] + static_cast<double>(ctRegion.GetSize()[d]) - 0.5;
+        }
+        inside += in;
+      }
+    }
+  }
+  return seen ? static_cast<double>(inside) / static_cast<double>(seen) : 0.0;
+}
 } // namespace
 
 UltrasoundRigidRegistrationResult
@@ -565,6 +609,17 @@ RegisterUltrasoundRigid(const CTImageType *                        ct,
     transform->SetCenter(optimizationCenter);
   }
   const RigidTransformType::ParametersType initialParameters = transform->GetParameters();
+  // A start that puts the ultrasound beside the CT has nothing to register
+  // (typically an identity start where the world and CT frames differ).
+  const double overlap = fieldOfViewFractionInCT(ct, us, mask, transform);
+  if (overlap < 0.2)
+  {
+    itkGenericExceptionMacro(<< "the ultrasound and the CT barely overlap at the start pose: "
+                             << static_cast<int>(std::round(100.0 * overlap))
+                             << " % of the ultrasound's field of view maps into the CT (at least 20 % is needed); "
+                                "give an initial world-to-CT transform (register-us --init) that puts the ultrasound "
+                                "over the CT");
+  }
   // Only the part of the CT the search can reach is sampled: a crop keeps the
   // resampling's memory traffic small (a full-size CT is 150 MB).
   CTImageType::ConstPointer movingCT = ct;
