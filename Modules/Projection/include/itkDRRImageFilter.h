@@ -156,6 +156,8 @@ protected:
   void
   VerifyPreconditions() ITKv5_CONST override;
   void
+  VerifyInputInformation() ITKv5_CONST override;
+  void
   GenerateOutputInformation() override;
   void
   GenerateInputRequestedRegion() override;

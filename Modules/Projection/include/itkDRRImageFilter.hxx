@@ -434,6 +434,15 @@ DRRImageFilter<TInputImage, TOutputImage>::VerifyPreconditions() ITKv5_CONST
   {
     itkExceptionMacro(<< "the transform (" << m_Transform->GetNameOfClass() << ") is not linear");
   }
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::VerifyInputInformation() ITKv5_CONST
+{
+  // Here, not in VerifyPreconditions: ITK runs this after the input's
+  // UpdateOutputInformation, so a reader upstream has read its header.
+  Superclass::VerifyInputInformation();
   const InputImageType * input = this->GetInput();
   const auto             size = input->GetLargestPossibleRegion().GetSize();
   if (size[0] == 0 || size[1] == 0 || size[2] == 0)

@@ -12,12 +12,17 @@
 #include "itkBSplineTransform.h"
 #include "itkCommand.h"
 #include "itkEuler3DTransform.h"
+#include "itkImageFileReader.h"
+#include "itkImageFileWriter.h"
 #include "itkImageRegionIteratorWithIndex.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <limits>
+#include <unistd.h>
 
 namespace
 {
@@ -305,6 +310,39 @@ TEST(DRRImageFilter, OutputGeometryIsTheView)
   EXPECT_DOUBLE_EQ(drr->GetOrigin()[0], 0.0);
   EXPECT_DOUBLE_EQ(drr->GetDirection()(0, 1), 0.0);
   EXPECT_DOUBLE_EQ(maxAbs(drr), 0.0) << "an all-air CT gives a zero DRR";
+}
+
+TEST(DRRImageFilter, RendersFromALazyReaderInAPipeline)
+{
+  // reader -> DRRImageFilter -> Update(), the reader not updated first: the
+  // input checks must wait for the reader's header (VerifyInputInformation).
+  const double sp[3] = { 1, 1, 1 };
+  auto         ct = makeCT(8, 8, 8, sp, pt(0, 0, 0));
+  ct->FillBuffer(1000.0f);
+  const std::string file = (std::filesystem::temp_directory_path() /
+                            ("spinereg_drr_lazy_" + std::to_string(::getpid()) + ".mha"))
+                             .string();
+  auto writer = itk::ImageFileWriter<CTImageType>::New();
+  writer->SetInput(ct);
+  writer->SetFileName(file);
+  writer->Update();
+  auto reader = itk::ImageFileReader<CTImageType>::New();
+  reader->SetFileName(file);
+  auto filter = FilterType::New();
+  filter->SetInput(reader->GetOutput());
+  filter->SetView(makeView(pt(3.5, 3.5, 3.5), 0, 0, 16, 0.7));
+  filter->SetMethod(MethodEnum::Siddon);
+  EXPECT_NO_THROW(filter->Update());
+  std::remove(file.c_str());
+  auto direct = render(ct, makeView(pt(3.5, 3.5, 3.5), 0, 0, 16, 0.7), MethodEnum::Siddon);
+  EXPECT_GT(maxAbs(filter->GetOutput()), 0.0);
+  EXPECT_DOUBLE_EQ(maxAbs(filter->GetOutput()), maxAbs(direct));
+  // An empty image still fails, with the filter's message.
+  auto empty = CTImageType::New();
+  auto f2 = FilterType::New();
+  f2->SetInput(empty);
+  f2->SetView(makeView(pt(3.5, 3.5, 3.5), 0, 0, 16, 0.7));
+  EXPECT_THROW(f2->Update(), itk::ExceptionObject);
 }
 
 TEST(DRRImageFilter, HomogeneousSphereChordLengths)
