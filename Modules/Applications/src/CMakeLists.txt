@@ -13,7 +13,8 @@ set(_spinereg_cli_srcs
   )
 add_executable(spinereg ${_spinereg_cli_srcs})
 target_include_directories(spinereg PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(spinereg PRIVATE ${SpineRegApplications_SPINEREG_DEPENDS} ${ITK_LIBRARIES} nlohmann_json::nlohmann_json)
+target_link_libraries(spinereg PRIVATE ${SpineRegApplications_SPINEREG_DEPENDS} ${ITK_LIBRARIES} nlohmann_json::nlohmann_json
+  ITKniftiio) # nifti_set_debug_level: libnifti prints its own errors otherwise
 install(TARGETS spinereg RUNTIME DESTINATION bin)
 # The demo adds 3D renderings and world-space surfaces when the optional
 # Visualization module (VTK 9) is configured; generator expressions, because

@@ -10,6 +10,8 @@
 #include "spineregArguments.h"
 
 #include "itkMacro.h"
+#include "itkSpineRegIO.h"
+#include "nifti1_io.h"
 #include "itkObject.h"
 
 #include <algorithm>
@@ -77,6 +79,8 @@ printHelp(const spinereg::Command & c)
     }
     std::cout << "\n";
   }
+  std::cout << "  --quiet" << std::string(21, ' ')
+            << "no progress lines (they appear on stderr only when it is a terminal)\n";
 }
 } // namespace
 
@@ -86,6 +90,8 @@ main(int argc, char * argv[])
   // Problems are reported as one-line errors; ITK's multi-line warnings are
   // not the command line's voice.
   itk::Object::GlobalWarningDisplayOff();
+  nifti_set_debug_level(0); // libnifti's own stderr lines: its failures reach the user as our one line
+
   spinereg::CommandList commands;
   spinereg::AddPhantomCommands(commands);
   spinereg::AddProjectionCommands(commands);
@@ -113,6 +119,10 @@ main(int argc, char * argv[])
     return 2;
   }
   std::vector<std::string> args(argv + 2, argv + argc);
+  // --quiet, which every command takes: no progress lines.
+  const auto quiet = std::remove(args.begin(), args.end(), std::string("--quiet"));
+  spinereg::SetQuiet(quiet != args.end());
+  args.erase(quiet, args.end());
   if (name == "evaluate" && !args.empty() && args[0].rfind("--", 0) != 0)
   {
     // "spinereg evaluate xray --data DIR": the mode word becomes an option.
@@ -136,7 +146,7 @@ main(int argc, char * argv[])
   }
   catch (const itk::ExceptionObject & e)
   {
-    std::cerr << "spinereg " << name << ": error: " << oneLine(e.GetDescription()) << std::endl;
+    std::cerr << "spinereg " << name << ": error: " << itk::spinereg::OneLineMessage(e.GetDescription()) << std::endl;
     return 1;
   }
   catch (const std::exception & e)

@@ -11,7 +11,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cmath>
+#include <memory>
+#include <filesystem>
+#include <fstream>
 #include <cstdio>
 #include <iomanip>
 #include <iostream>
@@ -161,6 +165,19 @@ ParseNumbers(const std::string & text, size_t n, const std::string & what)
   return out;
 }
 
+void
+Arguments::RejectOptionsFor(const std::string & helpPrefix, const std::string & where) const
+{
+  for (const auto & given : m_Values)
+  {
+    const auto spec = m_Specs.find(given.first);
+    if (spec != m_Specs.end() && spec->second.Help.rfind(helpPrefix, 0) == 0)
+    {
+      throw UsageError("--" + given.first + " applies to " + where + " only");
+    }
+  }
+}
+
 double
 Arguments::GetDouble(const std::string & name, double fallback) const
 {
@@ -251,8 +268,66 @@ ParseBeamDirection(const Arguments & a)
 
 // ------------------------------------------------------------ progress
 
+namespace
+{
+bool g_Quiet = false;
+bool g_LineOpen = false; // a progress line without its newline is on stderr
+
+void
+endProgressLine()
+{
+  if (g_LineOpen)
+  {
+    std::fprintf(stderr, "\r\033[K");
+    std::fflush(stderr);
+    g_LineOpen = false;
+  }
+}
+} // namespace
+
+void
+SetQuiet(bool quiet)
+{
+  g_Quiet = quiet;
+}
+
+bool
+ProgressLinesWanted()
+{
+  return !g_Quiet && ::isatty(2) != 0;
+}
+
+itk::spinereg::RegistrationProgressCallback
+TerminalProgress(const std::string & command, const std::string & prefix)
+{
+  if (!ProgressLinesWanted())
+  {
+    return {};
+  }
+  auto last = std::make_shared<std::chrono::steady_clock::time_point>();
+  return [command, prefix, last](const itk::spinereg::RegistrationProgress & p) {
+    const auto now = std::chrono::steady_clock::now();
+    if (now - *last < std::chrono::milliseconds(200))
+    {
+      return;
+    }
+    *last = now;
+    std::ostringstream line;
+    line << "spinereg " << command << ": " << prefix << p.Stage << "  " << p.Evaluations << " evaluations  best "
+         << std::setprecision(5) << p.BestValue;
+    if (p.Fraction > 0.0)
+    {
+      line << "  " << static_cast<int>(100.0 * p.Fraction) << " %";
+    }
+    line << "  " << std::fixed << std::setprecision(1) << p.Seconds << " s";
+    std::fprintf(stderr, "\r\033[K%s", line.str().c_str());
+    std::fflush(stderr);
+    g_LineOpen = true;
+  };
+}
+
 ProgressPrinter::ProgressPrinter()
-  : m_Terminal(::isatty(2) != 0)
+  : m_Terminal(ProgressLinesWanted())
 {}
 
 void
@@ -264,7 +339,7 @@ ProgressPrinter::SetStage(const std::string & command, const std::string & stage
   }
   m_Command = command;
   m_Stage = stage;
-  m_LastDecile = -1;
+  m_Start = std::chrono::steady_clock::now();
 }
 
 void
@@ -294,17 +369,14 @@ ProgressPrinter::Report(double fraction)
   const int percent = static_cast<int>(std::floor(fraction * 100.0 + 1e-9));
   if (m_Terminal)
   {
-    std::fprintf(stderr, "\rspinereg %s: %s %3d%%", m_Command.c_str(), m_Stage.c_str(), percent);
+    std::fprintf(stderr,
+                 "\rspinereg %s: %s %3d%%  %.1f s",
+                 m_Command.c_str(),
+                 m_Stage.c_str(),
+                 percent,
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - m_Start).count());
     std::fflush(stderr);
     m_Open = true;
-    return;
-  }
-  const int decile = percent / 10;
-  if (decile != m_LastDecile)
-  {
-    m_LastDecile = decile;
-    std::fprintf(stderr, "spinereg %s: %s %3d%%\n", m_Command.c_str(), m_Stage.c_str(), decile * 10);
-    std::fflush(stderr);
   }
 }
 
@@ -320,10 +392,6 @@ ProgressPrinter::Done(const std::string & detail)
                  detail.empty() ? "" : ": ",
                  detail.c_str());
   }
-  else if (!detail.empty())
-  {
-    std::fprintf(stderr, "spinereg %s: %s done: %s\n", m_Command.c_str(), m_Stage.c_str(), detail.c_str());
-  }
   std::fflush(stderr);
   m_Open = false;
 }
@@ -331,7 +399,107 @@ ProgressPrinter::Done(const std::string & detail)
 void
 PrintStatus(const std::string & command, const std::string & message)
 {
+  endProgressLine();
   std::cout << "spinereg " << command << ": " << message << std::endl;
+}
+
+OptionSpec
+SeriesOptionSpec()
+{
+  return {
+    "series",
+    "UID",
+    "with a DICOM folder as the CT: the series to read (its SeriesInstanceUID or a unique prefix of the identifier "
+    "printed)",
+    false,
+    false,
+    "the series with the most slices"
+  };
+}
+
+itk::Image<float, 3>::Pointer
+ReadCTArgument(const Arguments & a, const std::string & option)
+{
+  itk::spinereg::DICOMSeriesInfo info;
+  const std::string              file = a.Get(option);
+  auto ct = itk::spinereg::ReadImage<itk::Image<float, 3>>(file, "CT", a.Get("series", ""), &info);
+  itk::spinereg::CheckImageIsUsable(ct.GetPointer(), "CT \"" + file + "\"");
+  if (info.NumberOfSlices > 0)
+  {
+    std::ostringstream m;
+    m << "CT: DICOM series " << info.SeriesIdentifier;
+    if (!info.Description.empty())
+    {
+      m << " \"" << info.Description << "\"";
+    }
+    m << ", " << info.NumberOfSlices << " slices " << info.SliceSpacing << " mm apart";
+    if (info.NumberOfSeries > 1)
+    {
+      m << " (the " << (a.Has("series") ? "one --series names" : "largest") << " of " << info.NumberOfSeries
+        << " series in the folder" << (a.Has("series") ? "" : "; --series picks another") << ")";
+    }
+    PrintStatus(a.Command(), m.str());
+  }
+  else if (a.Has("series"))
+  {
+    throw UsageError("--series needs a DICOM folder as --" + option);
+  }
+  return ct;
+}
+
+void
+CheckOutputLocations(const Arguments & a, const std::vector<std::string> & options)
+{
+  for (const auto & option : options)
+  {
+    if (!a.Has(option))
+    {
+      continue;
+    }
+    const std::string     file = a.Get(option);
+    std::filesystem::path folder = std::filesystem::path(file).parent_path();
+    if (folder.empty())
+    {
+      folder = ".";
+    }
+    std::error_code ec;
+    if (!std::filesystem::is_directory(folder, ec))
+    {
+      throw UsageError("--" + option + " " + file + ": the folder \"" + folder.string() + "\" does not exist");
+    }
+    if (std::filesystem::is_directory(file, ec))
+    {
+      throw UsageError("--" + option + " " + file + ": is a folder, a file name is needed");
+    }
+    const std::string probe = itk::spinereg::TemporarySiblingName(file);
+    std::ofstream     out(probe);
+    if (!out)
+    {
+      throw UsageError("--" + option + " " + file + ": cannot create a file in \"" + folder.string() + "\"");
+    }
+    out.close();
+    std::remove(probe.c_str());
+  }
+}
+
+void
+WriteOutputsOrNone(const std::vector<OutputWriter> & outputs)
+{
+  for (size_t k = 0; k < outputs.size(); ++k)
+  {
+    try
+    {
+      outputs[k].second(outputs[k].first);
+    }
+    catch (...)
+    {
+      for (size_t j = 0; j < k; ++j)
+      {
+        std::remove(outputs[j].first.c_str());
+      }
+      throw;
+    }
+  }
 }
 
 itk::XRayViewGeometry

@@ -8,9 +8,12 @@
 #define spineregArguments_h
 
 #include "itkCommand.h"
+#include "itkImage.h"
+#include "itkSpineRegProgress.h"
 #include "itkXRayViewGeometry.h"
 
 #include <array>
+#include <chrono>
 #include <functional>
 #include <map>
 #include <stdexcept>
@@ -99,6 +102,12 @@ public:
     return m_Command;
   }
 
+  /** Throws UsageError for the first given option whose help text starts
+   * with `helpPrefix` (e.g. "groupwise"): "--X applies to WHERE only". The
+   * options of one mode are not silently ignored by another. */
+  void
+  RejectOptionsFor(const std::string & helpPrefix, const std::string & where) const;
+
 private:
   std::string                                     m_Command;
   std::map<std::string, std::vector<std::string>> m_Values;
@@ -162,16 +171,53 @@ protected:
   ProgressPrinter();
 
 private:
-  std::string m_Command;
-  std::string m_Stage;
-  int         m_LastDecile{ -1 };
-  bool        m_Terminal{ false };
-  bool        m_Open{ false };
+  std::string                           m_Command;
+  std::string                           m_Stage;
+  std::chrono::steady_clock::time_point m_Start;
+  bool                                  m_Terminal{ false };
+  bool                                  m_Open{ false };
 };
+
+/** --quiet (every command takes it): no progress lines. Progress lines
+ * appear only when stderr is a terminal. */
+void
+SetQuiet(bool quiet);
+bool
+ProgressLinesWanted();
+
+/** A registration's progress callback for `command`: one line on stderr,
+ * rewritten at most 5 times a second, "spinereg CMD: [PREFIX]STAGE  N
+ * evaluations  best V  [P %]  T s"; an empty callback when no progress lines
+ * are wanted. PrintStatus ends the line. */
+itk::spinereg::RegistrationProgressCallback
+TerminalProgress(const std::string & command, const std::string & prefix = "");
 
 /** Prints one summary line per stage on stdout. */
 void
 PrintStatus(const std::string & command, const std::string & message);
+
+/** `--series UID` of the commands that read a CT: a DICOM folder may hold several series. */
+OptionSpec
+SeriesOptionSpec();
+
+/** Reads --ct (or --OPTION: an ITK-readable file or a folder of DICOM slices, --series
+ * picking the series), checks that it is usable, and says on stdout which
+ * DICOM series it read. */
+itk::Image<float, 3>::Pointer
+ReadCTArgument(const Arguments & a, const std::string & option = "ct");
+
+/** Throws UsageError, naming the option, unless the folder of each given
+ * output option's file (where present) exists and takes a new file: checked
+ * before the work starts, so that a long run does not end in "cannot write". */
+void
+CheckOutputLocations(const Arguments & a, const std::vector<std::string> & options);
+
+/** The outputs of one command as a whole: each writer writes its file
+ * (atomically); when one fails, those already written are removed again, so
+ * that a failed --report leaves no transform behind. */
+using OutputWriter = std::pair<std::string, std::function<void(const std::string & fileName)>>;
+void
+WriteOutputsOrNone(const std::vector<OutputWriter> & outputs);
 
 /** Reads the view JSON or throws with the file name. */
 itk::XRayViewGeometry

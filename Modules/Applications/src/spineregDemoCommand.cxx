@@ -210,11 +210,11 @@ struct SummaryRow
   std::string Stage, Result, Time;
 };
 
-int
-runDemo(const Arguments & a)
+/** The demo, its files written into `out`; messages name `shown` (the
+ * folder the files will be in). Returns the names of the stages that failed. */
+std::vector<std::string>
+runDemoIn(const Arguments & a, const std::string & out, const std::string & shown)
 {
-  const std::string out = a.Get("out", "demo-output");
-  MakeDirectories(out);
   const std::string        caseDir = out + "/case";
   std::vector<SummaryRow>  summary;
   HtmlReport               report("SpineReg demo on the built-in lumbar-spine phantom");
@@ -243,9 +243,9 @@ runDemo(const Arguments & a)
   progress->Report(1.0);
   progress->Done();
   summary.push_back({ "phantom (" + options.Preset + ", " + options.Levels + ")",
-                      "case written to " + caseDir,
+                      "case written to " + shown + "/case",
                       FormatNumber(seconds(t0), 1) + " s" });
-  PrintStatus("demo", "phantom written to " + caseDir);
+  PrintStatus("demo", "phantom written to " + shown + "/case");
 
   auto       ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
   const auto truth = ReadCaseTruth(caseDir + "/truth.json");
@@ -374,7 +374,8 @@ runDemo(const Arguments & a)
     }
     convergence.push_back(c);
   };
-  auto runStage = [&](const std::string & name, const std::function<std::string()> & body) {
+  std::vector<std::string> failed;
+  auto                     runStage = [&](const std::string & name, const std::function<std::string()> & body) {
     progress->SetStage("demo", name);
     const auto t = std::chrono::steady_clock::now();
     try
@@ -387,6 +388,7 @@ runDemo(const Arguments & a)
     catch (const std::exception & e)
     {
       progress->Done("failed");
+      failed.push_back(name);
       std::string why = e.what();
       if (const auto * ie = dynamic_cast<const itk::ExceptionObject *>(&e))
       {
@@ -906,7 +908,29 @@ runDemo(const Arguments & a)
     std::cout << "  " << std::left << std::setw(static_cast<int>(stageWidth + 2)) << r.Stage
               << std::setw(static_cast<int>(resultWidth + 2)) << r.Result << r.Time << "\n";
   }
+  return failed;
+}
+
+int
+runDemo(const Arguments & a)
+{
+  const std::string        out = a.Get("out", "demo-output");
+  std::vector<std::string> failed;
+  // Everything goes to a temporary folder renamed at the end: a demo that
+  // stops half-way leaves no half-written folder.
+  WriteDirectoryAtomic(out, [&](const std::string & folder) { failed = runDemoIn(a, folder, out); });
   std::cout << "\nspinereg demo: report written to " << out << "/report.html" << std::endl;
+  if (!failed.empty())
+  {
+    std::string names;
+    for (const auto & f : failed)
+    {
+      names += (names.empty() ? "" : ", ") + f;
+    }
+    std::cerr << "spinereg demo: error: " << failed.size() << " stage" << (failed.size() > 1 ? "s" : "")
+              << " failed: " << names << " (see " << out << "/report.html)" << std::endl;
+    return 1;
+  }
   return 0;
 }
 } // namespace

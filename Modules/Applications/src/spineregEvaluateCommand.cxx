@@ -203,9 +203,15 @@ median(std::vector<double> v)
 int
 runEvaluate(const Arguments & a, const std::string & mode)
 {
+  CheckOutputLocations(a, { "out", "json" });
   if (mode == "groupwise")
   {
     return RunEvaluateGroupwise(a);
+  }
+  a.RejectOptionsFor("groupwise", "evaluate groupwise");
+  if (mode != "us")
+  {
+    a.RejectOptionsFor("rigid:", "evaluate us and evaluate groupwise");
   }
   const std::string dir = a.Get("data");
   const auto [trials, seed, rangeMM, rangeDeg] = ParseEvaluationProtocol(a);

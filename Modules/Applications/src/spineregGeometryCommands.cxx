@@ -4,8 +4,10 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg geometry: build a view.json from C-arm parameters or a 3x4 matrix.
+// spinereg geometry: build a view.json from C-arm parameters or a 3x4 matrix;
+// spinereg convert: a CT (a file or a DICOM series) to another image file.
 #include "spineregArguments.h"
+#include "itkSpineRegIO.h"
 
 #include <fstream>
 #include <sstream>
@@ -105,11 +107,38 @@ runGeometry(const Arguments & a)
   PrintStatus("geometry", "wrote " + a.Get("out"));
   return 0;
 }
+int
+runConvert(const Arguments & a)
+{
+  CheckOutputLocations(a, { "out" });
+  auto image = ReadCTArgument(a, "in");
+  itk::spinereg::WriteImageAtomic(image.GetPointer(), a.Get("out"));
+  const auto size = image->GetLargestPossibleRegion().GetSize();
+  PrintStatus("convert",
+              "wrote " + a.Get("out") + " (" + std::to_string(size[0]) + "x" + std::to_string(size[1]) + "x" +
+                std::to_string(size[2]) + ")");
+  return 0;
+}
 } // namespace
 
 void
 AddGeometryCommands(CommandList & commands)
 {
+  {
+    Command c;
+    c.Name = "convert";
+    c.Synopsis = "Convert a CT (an image file or a folder of DICOM slices) to another format (e.g. .nii.gz).";
+    c.Description = "Reads the CT as every command does (a DICOM series with its rescale to HU and the checks on\n"
+                    "its slice grid; a file checked to be complete) and writes it as 3D float, compressed where the\n"
+                    "format allows, the output's format from its extension.";
+    c.Options = {
+      { "in", "CT", "CT: any ITK-readable file, or a folder of DICOM slices", true },
+      SeriesOptionSpec(),
+      { "out", "OUT", "output image (.nii.gz, .mha, .nrrd, ...)", true },
+    };
+    c.Run = runConvert;
+    commands.push_back(c);
+  }
   Command c;
   c.Name = "geometry";
   c.Synopsis = "Write a view.json from C-arm parameters or a 3x4 projection matrix.";

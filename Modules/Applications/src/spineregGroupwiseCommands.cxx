@@ -464,8 +464,8 @@ int
 RunRegisterUSGroupwise(const Arguments & a)
 {
   const double sigma = sigmaFromArguments(a);
-  auto         ct = ReadImage<CTImageType>(a.Get("ct"), "CT");
-  CheckImageIsUsable(ct.GetPointer(), "CT \"" + a.Get("ct") + "\"");
+  CheckOutputLocations(a, { "report" });
+  auto ct = ReadCTArgument(a);
   if (!a.Has("labels"))
   {
     throw UsageError("--mode groupwise needs --labels (one rigid block per labelled vertebra)");
@@ -493,16 +493,19 @@ RunRegisterUSGroupwise(const Arguments & a)
   {
     o.DepthCheckShiftsMM.clear();
   }
+  o.Rigid.Progress = TerminalProgress("register-us", "rigid ");
+  o.Progress = TerminalProgress("register-us");
   const std::string out = a.Get("out");
   if (FileIsReadable(out) && !FileIsReadable(out + "/."))
   {
     throw UsageError("--out must be a directory for --mode groupwise; \"" + out + "\" is a file");
   }
   const auto result = RegisterUltrasoundGroupwise(ct, us, beam, labels, init, o);
-  // Everything is computed: now the files, each written atomically.
-  MakeDirectories(out);
-  WriteTransformAtomic(result.Rigid, out + "/rigid.tfm");
-  result.Vertebrae->WriteTransforms(out);
+  // Everything is computed: now the files, the folder as a whole, then the report.
+  WriteDirectoryAtomic(out, [&](const std::string & folder) {
+    WriteTransformAtomic(result.Rigid, folder + "/rigid.tfm");
+    result.Vertebrae->WriteTransforms(folder);
+  });
   if (a.Has("report"))
   {
     RegistrationReport r;

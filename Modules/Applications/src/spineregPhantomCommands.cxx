@@ -6,12 +6,14 @@
  *=========================================================================*/
 // spinereg phantom: the synthetic lumbar-spine case of cli-contract.md.
 #include "spineregArguments.h"
+#include "itkSpineRegIO.h"
 
 #include "itkSpineRegPhantomCase.h"
 #include "itkUltrasoundAcquisitionSimulator.h"
 
 #include <chrono>
 #include <cmath>
+#include <sstream>
 
 namespace spinereg
 {
@@ -19,7 +21,18 @@ itk::spinereg::PhantomCaseOptions
 PhantomOptionsFromArguments(const Arguments & a)
 {
   itk::spinereg::PhantomCaseOptions o;
-  const long                        seed = a.GetInt("seed", 1);
+  // Each number checked here, by its option's name (the library checks the same ranges in its own words).
+  auto inRange = [&](const std::string & name, double fallback, double lo, double hi) {
+    const double v = a.GetDouble(name, fallback);
+    if (!(v >= lo && v <= hi))
+    {
+      std::ostringstream m;
+      m << "--" << name << " must be in [" << lo << ", " << hi << "], not " << v;
+      throw UsageError(m.str());
+    }
+    return v;
+  };
+  const long seed = a.GetInt("seed", 1);
   if (seed < 0 || seed > 0xffffffffL)
   {
     throw UsageError("--seed must be an integer in [0, 2^32)");
@@ -51,25 +64,25 @@ PhantomOptionsFromArguments(const Arguments & a)
   {
     throw UsageError("--curve-jitter needs --curve-change");
   }
-  o.GlobalMM = a.GetDouble("global-mm", o.GlobalMM);
-  o.GlobalDegrees = a.GetDouble("global-deg", o.GlobalDegrees);
+  o.GlobalMM = inRange("global-mm", o.GlobalMM, 0.0, 50.0);
+  o.GlobalDegrees = inRange("global-deg", o.GlobalDegrees, 0.0, 45.0);
   o.Preset = a.Get("size", o.Preset);
   if (o.Preset != "full" && o.Preset != "small")
   {
     throw UsageError("--size must be full or small");
   }
-  o.NoiseSigmaHU = a.GetDouble("noise-hu", o.NoiseSigmaHU);
-  o.CTCropMarginMM = a.GetDouble("ct-crop-mm", o.CTCropMarginMM);
+  o.NoiseSigmaHU = inRange("noise-hu", o.NoiseSigmaHU, 0.0, 1000.0);
+  o.CTCropMarginMM = inRange("ct-crop-mm", o.CTCropMarginMM, 0.0, 500.0);
   const long det = a.GetInt("detector-size", 0);
   if (det < 0 || det > 4096)
   {
     throw UsageError("--detector-size must be in [1, 4096]");
   }
   o.DetectorSize = static_cast<unsigned>(det);
-  o.DetectorSpacingMM = a.GetDouble("detector-spacing", 0.0);
-  o.PhotonsPerPixel = a.GetDouble("photons", o.PhotonsPerPixel);
-  o.ScatterToPrimaryRatio = a.GetDouble("scatter", o.ScatterToPrimaryRatio);
-  o.TubeVoltageKVp = a.GetDouble("kvp", o.TubeVoltageKVp);
+  o.DetectorSpacingMM = inRange("detector-spacing", 0.0, 0.0, 100.0);
+  o.PhotonsPerPixel = inRange("photons", o.PhotonsPerPixel, 0.0, 1e12);
+  o.ScatterToPrimaryRatio = inRange("scatter", o.ScatterToPrimaryRatio, 0.0, 10.0);
+  o.TubeVoltageKVp = inRange("kvp", o.TubeVoltageKVp, 40.0, 150.0);
   o.NumberOfWorkUnits = ParseThreads(a);
   return o;
 }
@@ -134,17 +147,20 @@ runPhantom(const Arguments & a)
     progress->Report(f);
   };
   const auto t0 = std::chrono::steady_clock::now();
-  itk::spinereg::WritePhantomCase(a.Get("out"), o);
-  progress->Done();
-  if (!a.Has("no-ultrasound"))
-  {
-    progress->SetStage("phantom", "ultrasound");
-    itk::spinereg::UltrasoundCaseOptions us;
-    us.NumberOfWorkUnits = o.NumberOfWorkUnits;
-    itk::spinereg::WriteUltrasoundCase(a.Get("out"), o, us);
-    progress->Report(1.0);
+  // The case appears as a whole: written into a temporary folder, then renamed.
+  itk::spinereg::WriteDirectoryAtomic(a.Get("out"), [&](const std::string & folder) {
+    itk::spinereg::WritePhantomCase(folder, o);
     progress->Done();
-  }
+    if (!a.Has("no-ultrasound"))
+    {
+      progress->SetStage("phantom", "ultrasound");
+      itk::spinereg::UltrasoundCaseOptions us;
+      us.NumberOfWorkUnits = o.NumberOfWorkUnits;
+      itk::spinereg::WriteUltrasoundCase(folder, o, us);
+      progress->Report(1.0);
+      progress->Done();
+    }
+  });
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   PrintStatus("phantom",
               "wrote case " + a.Get("out") + " (" + o.Levels + ", " + o.Preset + ", " +

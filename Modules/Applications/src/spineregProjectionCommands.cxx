@@ -23,9 +23,9 @@ int
 runDRR(const Arguments & a)
 {
   using namespace itk::spinereg;
-  const auto view = ReadView(a.Get("view"));
-  auto       ct = ReadImage<CTImageType>(a.Get("ct"), "CT");
-  CheckImageIsUsable(ct.GetPointer(), "CT \"" + a.Get("ct") + "\"");
+  CheckOutputLocations(a, { "out" });
+  const auto                  view = ReadView(a.Get("view"));
+  auto                        ct = ReadCTArgument(a);
   RigidTransformType::Pointer transform;
   if (a.Has("transform"))
   {
@@ -84,7 +84,8 @@ AddProjectionCommands(CommandList & commands)
   c.Description = "Pixel values are line integrals of mu = mu_water (1 + HU/1000), clamped at 0, from the source to\n"
                   "each detector pixel centre (unitless). --transform maps world (X-ray) points to CT points.";
   c.Options = {
-    { "ct", "CT", "CT volume in HU (any ITK-readable format)", true },
+    { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
+    SeriesOptionSpec(),
     { "view", "VIEW.json", "view geometry (cli-contract.md)", true },
     { "out", "DRR.mha", "output DRR (2D float image)", true },
     { "method", "NAME", "siddon (exact path) or trilinear (fixed step)", false, false, "siddon" },

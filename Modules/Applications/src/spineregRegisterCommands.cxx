@@ -66,8 +66,7 @@ CTInputs
 readCTInputs(const Arguments & a, bool labelsRequired)
 {
   CTInputs in;
-  in.CT = ReadImage<CTImageType>(a.Get("ct"), "CT");
-  CheckImageIsUsable(in.CT.GetPointer(), "CT \"" + a.Get("ct") + "\"");
+  in.CT = ReadCTArgument(a);
   if (a.Has("labels"))
   {
     in.Labels = ReadImage<LabelImageType>(a.Get("labels"), "label map");
@@ -119,12 +118,6 @@ readViews(const Arguments &                                a,
   }
 }
 
-void
-writeResultTransform(const RigidTransformType * t, const std::string & out)
-{
-  WriteTransformAtomic(t, out);
-}
-
 int
 runRegisterXRay(const Arguments & a)
 {
@@ -132,7 +125,8 @@ runRegisterXRay(const Arguments & a)
   // inputs and builds the same metrics; rank 0 optimises and writes the
   // outputs, the others evaluate their share of each population (best-neighbor
   // and cmaes). Launched without mpirun this is a one-process context.
-  MPIContext                                     mpi(nullptr, nullptr);
+  MPIContext mpi(nullptr, nullptr);
+  CheckOutputLocations(a, { "out", "report" });
   const auto                                     in = readCTInputs(a, false);
   std::vector<ProjectionImageType::ConstPointer> xrays;
   std::vector<itk::XRayViewGeometry>             views;
@@ -168,6 +162,7 @@ runRegisterXRay(const Arguments & a)
   options.Seed = static_cast<unsigned>(seed);
   options.CheckNeighbouringLevels = a.Has("level-check");
   options.MPI = &mpi;
+  options.Progress = TerminalProgress("register-xray");
   const auto prepared = PrepareXRayCT(in.CT,
                                       in.Labels,
                                       in.Level,
@@ -181,11 +176,15 @@ runRegisterXRay(const Arguments & a)
   auto result = RegisterXRay(prepared, xrays, views, method, optimizer, in.Init, options);
   result.PreprocessingSeconds = prepared.Seconds;
   result.Seconds += prepared.Seconds;
-  writeResultTransform(result.Transform, a.Get("out"));
+  std::vector<OutputWriter> outputs;
   if (a.Has("report"))
   {
-    WriteTextFileAtomic(a.Get("report"), XRayRegistrationResultToJSON(result, method));
+    outputs.emplace_back(a.Get("report"), [&](const std::string & f) {
+      WriteTextFileAtomic(f, XRayRegistrationResultToJSON(result, method));
+    });
   }
+  outputs.emplace_back(a.Get("out"), [&](const std::string & f) { WriteTransformAtomic(result.Transform, f); });
+  WriteOutputsOrNone(outputs);
   PrintStatus("register-xray",
               "wrote " + a.Get("out") + " (" + XRayRegistrationMethodToString(method) + ", " +
                 XRayOptimizerToString(optimizer) + ", metric " + std::to_string(result.MetricInitial) + " -> " +
@@ -227,6 +226,8 @@ runRegisterUS(const Arguments & a)
   {
     throw UsageError("--sigma applies to --mode groupwise only");
   }
+  a.RejectOptionsFor("groupwise", "--mode groupwise");
+  CheckOutputLocations(a, { "out", "report" });
   const auto in = readCTInputs(a, false);
   auto       us = ReadImage<UltrasoundImageType>(a.Get("us"), "ultrasound");
   CheckImageIsUsable(us.GetPointer(), "ultrasound \"" + a.Get("us") + "\"");
@@ -237,11 +238,12 @@ runRegisterUS(const Arguments & a)
   options.CheckNeighbouringLevels = !a.Has("no-level-check");
   options.Optimizer = ParseUltrasoundRigidOptimizer(a);
   ParseUltrasoundRigidMeasures(a, options);
-  const auto result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
-  writeResultTransform(result.Transform, a.Get("out"));
+  options.Progress = TerminalProgress("register-us");
+  const auto                result = RegisterUltrasoundRigid(in.CT, us, beam, in.Labels, in.Init, options);
+  RegistrationReport        r;
+  std::vector<OutputWriter> outputs;
   if (a.Has("report"))
   {
-    RegistrationReport r;
     r.MetricInitial = result.MetricInitial;
     r.MetricFinal = result.MetricFinal;
     r.Evaluations = static_cast<long>(result.Evaluations);
@@ -252,8 +254,10 @@ runRegisterUS(const Arguments & a)
     r.HistoryStageStarts = result.HistoryLevelStarts;
     r.ExtraText["mode"] = mode;
     r.ExtraText["metric"] = "-LC2";
-    WriteReportJSON(a.Get("report"), r);
+    outputs.emplace_back(a.Get("report"), [&](const std::string & f) { WriteReportJSON(f, r); });
   }
+  outputs.emplace_back(a.Get("out"), [&](const std::string & f) { WriteTransformAtomic(result.Transform, f); });
+  WriteOutputsOrNone(outputs);
   PrintStatus("register-us",
               "wrote " + a.Get("out") + " (-LC2 " + std::to_string(result.MetricInitial) + " -> " +
                 std::to_string(result.MetricFinal) + ", " + std::to_string(result.Evaluations) + " evaluations)");
@@ -263,6 +267,7 @@ runRegisterUS(const Arguments & a)
 int
 runRegisterGaussian(const Arguments & a)
 {
+  CheckOutputLocations(a, { "out", "report", "reconstruction" });
   const auto in = readCTInputs(a, true);
   if (!a.Has("level"))
   {
@@ -283,6 +288,7 @@ runRegisterGaussian(const Arguments & a)
   }
   GaussianRegistrationOptions options;
   options.Reconstruction.PoseMeasure = ParsePoseMeasure(a);
+  options.Progress = TerminalProgress("register-gaussian");
   // The preoperative part (prior fit, 3D/3D target) once per CT vertebra: --prior caches the fit.
   const auto prep = PrepareGaussianVertebra(in.CT, in.Labels, in.Level, options, a.Get("prior", ""));
   options.Prior = prep.Prior;
@@ -291,14 +297,15 @@ runRegisterGaussian(const Arguments & a)
   result.PriorSeconds = prep.Seconds;
   result.PriorPSNR = prep.PriorPSNR;
   result.PriorSSIM = prep.PriorSSIM;
+  std::vector<OutputWriter> outputs;
   if (a.Has("reconstruction"))
   {
-    WriteImageAtomic(result.Reconstruction.GetPointer(), a.Get("reconstruction"));
+    outputs.emplace_back(a.Get("reconstruction"),
+                         [&](const std::string & f) { WriteImageAtomic(result.Reconstruction.GetPointer(), f); });
   }
-  writeResultTransform(result.Transform, a.Get("out"));
+  RegistrationReport r;
   if (a.Has("report"))
   {
-    RegistrationReport r;
     r.MetricInitial = result.MetricInitial;
     r.MetricFinal = result.MetricFinal;
     r.Evaluations = result.Evaluations;
@@ -317,8 +324,10 @@ runRegisterGaussian(const Arguments & a)
     r.Extra["registration_cpu_seconds"] = result.RegistrationCPUSeconds;
     r.Extra["number_of_gaussians"] = result.NumberOfGaussians;
     r.Extra["projection_ssim"] = result.ProjectionSSIM;
-    WriteReportJSON(a.Get("report"), r);
+    outputs.emplace_back(a.Get("report"), [&](const std::string & f) { WriteReportJSON(f, r); });
   }
+  outputs.emplace_back(a.Get("out"), [&](const std::string & f) { WriteTransformAtomic(result.Transform, f); });
+  WriteOutputsOrNone(outputs);
   PrintStatus("register-gaussian",
               "wrote " + a.Get("out") + " (" + std::to_string(result.NumberOfGaussians) + " Gaussians, " +
                 std::to_string(result.Seconds).substr(0, 5) + " s)");
@@ -342,7 +351,8 @@ AddRegisterCommands(CommandList & commands)
       "Under mpirun -np K the populations of best-neighbor and cmaes are evaluated on all K ranks\n"
       "(same result as one process).";
     c.Options = {
-      { "ct", "CT", "CT in HU", true },
+      { "ct", "CT", "CT in HU (a file, or a folder of DICOM slices)", true },
+      SeriesOptionSpec(),
       { "xray", "A.mha", "X-ray image (give one --view per --xray)", true, true },
       { "view", "A.json", "view geometry of the X-ray before it", true, true },
       { "labels", "L", "label map on the CT grid", false },
@@ -370,7 +380,8 @@ AddRegisterCommands(CommandList & commands)
     c.Synopsis = "Ultrasound-to-CT registration with LC2 (Gill 2009).";
     c.Description = "rigid: OUT is one transform file mapping ultrasound world points to CT points.";
     c.Options = {
-      { "ct", "CT", "CT in HU", true },
+      { "ct", "CT", "CT in HU (a file, or a folder of DICOM slices)", true },
+      SeriesOptionSpec(),
       { "us", "US", "ultrasound volume", true },
       { "beam-direction", "X,Y,Z", "beam direction of the linear probe (world)", true },
       { "labels", "L", "label map on the CT grid (rotation centre)", false },
@@ -405,7 +416,8 @@ AddRegisterCommands(CommandList & commands)
     c.Name = "register-gaussian";
     c.Synopsis = "Radiative-Gaussian reconstruction of a vertebra from biplanar X-rays, then 3D/3D registration.";
     c.Options = {
-      { "ct", "CT", "CT in HU", true },
+      { "ct", "CT", "CT in HU (a file, or a folder of DICOM slices)", true },
+      SeriesOptionSpec(),
       { "labels", "L", "label map on the CT grid", true },
       { "level", "N", "the vertebra: label value or name (L3)", true },
       { "xray", "A.mha", "X-ray image (exactly two, each followed by its --view)", true, true },
