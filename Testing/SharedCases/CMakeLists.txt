@@ -12,6 +12,15 @@ endif()
 set(SPINEREG_SHARED_CASES "${PROJECT_SOURCE_DIR}/../shared/cases" CACHE PATH
   "Directory of the independent development cases (dev_us, dev_phantom_us, ...)")
 
+# DICOM input: the real CT slices of ../shared/data render the DRR that the
+# same CT converted to NIfTI renders.
+set(SPINEREG_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+  "Directory of the real data (totalseg-dicom-ct, ...)")
+add_test(NAME SpineReg.SharedData.DICOMSeriesDRR
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_dicom_drr.sh $<TARGET_FILE:spinereg>
+          ${SPINEREG_SHARED_DATA}/totalseg-dicom-ct/dicom ${CMAKE_CURRENT_BINARY_DIR}/DICOMSeriesDRR)
+set_tests_properties(SpineReg.SharedData.DICOMSeriesDRR PROPERTIES LABELS "shared-data" SKIP_RETURN_CODE 77)
+
 # spinereg_shared_case_test(NAME MODE CASE TRIALS MIN_SUCCESSES MAX_MEAN_TRE_MM [extra evaluate options...])
 function(spinereg_shared_case_test name mode case trials minSuccesses maxTRE)
   add_test(NAME SpineReg.SharedData.${name}

@@ -219,6 +219,17 @@ if(EXISTS /usr/bin/python3)
   endforeach()
 endif()
 
+# The bad-input suite: malformed views, transforms, label maps, images,
+# truncated files and unusable folders, each one error line naming the problem,
+# a non-zero exit and no output (it prints how many cases it ran).
+if(EXISTS /usr/bin/python3)
+  add_test(NAME SpineRegApplications.CLI.BadInputSuite
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/spinereg_bad_input_suite.py ${_sr} ${_w}/case ${_w}/bad_inputs)
+  set_tests_properties(SpineRegApplications.CLI.BadInputSuite PROPERTIES LABELS "cli" FIXTURES_REQUIRED cli_case)
+endif()
+spinereg_cli_test(ConvertCT ok ${_w}/ct_converted.mha ${_sr} convert --in ${_w}/case/ct.nii.gz --out ${_w}/ct_converted.mha)
+set_tests_properties(SpineRegApplications.CLI.ConvertCT PROPERTIES FIXTURES_REQUIRED cli_case)
+
 # The protocol options every evaluate mode shares (parsed before the case is read).
 spinereg_cli_test(EvaluateNegativeRange fail - ${_sr} evaluate xray --data ${_w}/case --range-mm -1)
 spinereg_cli_test(EvaluateGroupwiseNaNRange fail - ${_sr} evaluate groupwise --data ${_w}/case --range-deg nan)
