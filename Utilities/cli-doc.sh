@@ -16,7 +16,7 @@ trap 'rm -f "$generated" "$generated.new"' EXIT
   echo '```text'
   "$spinereg" --help
   echo '```'
-  for c in phantom drr geometry register-xray register-us register-gaussian evaluate demo; do
+  for c in phantom drr convert geometry register-xray register-us register-gaussian evaluate demo; do
     echo
     echo "<details><summary><code>spinereg $c --help</code></summary>"
     echo
