@@ -3,6 +3,8 @@
 # Runs as root (CI, containers) or through sudo. Idempotent.
 # libvtk9-dev is optional for the build (Modules/Visualization is skipped
 # without it); xvfb gives its off-screen renderings an X display in CI.
+# python3-dev, pybind11-dev, python3-pybind11, python3-pytest: the `spinereg`
+# Python module (Wrapping/Python) and its pytest tests.
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config git
@@ -11,6 +13,7 @@ packages=(
   libopenmpi-dev openmpi-bin
   plastimatch
   python3 python3-numpy python3-cmaes
+  python3-dev pybind11-dev python3-pybind11 python3-pytest
   libvtk9-dev xvfb xauth
 )
 missing=()
