@@ -75,7 +75,34 @@ if(SPINEREG_BUILD_EXAMPLES AND EXISTS ${PROJECT_SOURCE_DIR}/Examples/CMakeLists.
   add_subdirectory(Examples)
 endif()
 if(ITK_WRAP_PYTHON)
+  # Wrapping/*.wrap: WrapITK wrappers, only for builds inside an ITK source
+  # tree with ITK_WRAP_PYTHON (Wrapping/README.md).
   add_subdirectory(Wrapping)
+endif()
+
+# The `spinereg` Python module (pybind11, Wrapping/Python; docs/python.md):
+# on by default when Python 3 (interpreter and development files) and
+# pybind11 are found. Debian's interpreter is preferred when it is there.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python 3 interpreter of the spinereg module")
+endif()
+find_package(Python3 COMPONENTS Interpreter Development QUIET)
+if(Python3_FOUND)
+  find_package(pybind11 2.6 CONFIG QUIET)
+endif()
+if(Python3_FOUND AND pybind11_FOUND)
+  set(_spinereg_python_default ON)
+else()
+  set(_spinereg_python_default OFF)
+  message(STATUS "SpineReg: Python module off (needs Python 3 with its development files and pybind11: "
+    "apt-get install pybind11-dev python3-pybind11 python3-dev)")
+endif()
+option(SPINEREG_BUILD_PYTHON "Build the spinereg Python module (pybind11)" ${_spinereg_python_default})
+if(SPINEREG_BUILD_PYTHON)
+  if(NOT (Python3_FOUND AND pybind11_FOUND))
+    message(FATAL_ERROR "SPINEREG_BUILD_PYTHON is ON but Python 3 (Interpreter, Development) or pybind11 was not found")
+  endif()
+  add_subdirectory(Wrapping/Python)
 endif()
 if(EXISTS ${PROJECT_SOURCE_DIR}/Testing/CMakeLists.txt)
   add_subdirectory(Testing)
