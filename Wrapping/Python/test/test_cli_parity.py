@@ -1,0 +1,88 @@
+"""Python registrations give the `spinereg` CLI's results on the same inputs
+(the same library calls with the same defaults), and the results' objects
+(per-vertebra poses, transform files) hold what the library returned."""
+import os
+import random
+import subprocess
+
+import numpy as np
+import pytest
+
+import spinereg
+
+
+@pytest.fixture(scope="module")
+def start(case, work):
+    """A seeded start 5 mm / 5 degrees off the truth, as a transform file for the CLI."""
+    truth = case.truth["global"]
+    centre = truth.inverse().transform_point(truth.center)
+    t = spinereg.perturbed_start(truth, centre, 5.0, 5.0, random.Random(2))
+    path = os.path.join(work, "parity_start.tfm")
+    t.write(path)
+    return spinereg.RigidTransform.read(path), path  # what the CLI reads back, and its file
+
+
+def run_cli(cli, *args):
+    subprocess.run([cli, *args], check=True, capture_output=True)
+
+
+def views_args(case):
+    return ["--xray", case.path("xray_ap.mha"), "--view", case.path("view_ap.json"),
+            "--xray", case.path("xray_lat.mha"), "--view", case.path("view_lat.json")]
+
+
+def test_register_xray_equals_cli(cli, work, case, start):
+    start, start_file = start
+    out = os.path.join(work, "parity_xray.tfm")
+    run_cli(cli, "register-xray", "--ct", case.path("ct.nii.gz"), *views_args(case), "--method", "nvgc",
+            "--labels", case.path("labels.nii.gz"), "--level", "L3", "--init", start_file,
+            "--out", out)
+    r = spinereg.register_xray(case.ct, case.xrays, case.views, method="nvgc", labels=case.labels, level="L3",
+                               init=start)
+    np.testing.assert_allclose(r.matrix, spinereg.RigidTransform.read(out).matrix, atol=1e-9)
+    assert spinereg.vertebra_tres(case, r.transform, [22])[22] < spinereg.vertebra_tres(case, start, [22])[22] / 3
+
+
+def test_register_us_rigid_equals_cli(cli, work, case, start):
+    start, start_file = start
+    out = os.path.join(work, "parity_us.tfm")
+    beam = ",".join(repr(x) for x in case.beam_direction)
+    run_cli(cli, "register-us", "--ct", case.path("ct.nii.gz"), "--us", case.path("us.nii.gz"),
+            "--labels", case.path("labels.nii.gz"), "--beam-direction=" + beam, "--mode", "rigid",
+            "--init", start_file, "--out", out)
+    r = spinereg.register_us(case.ct, case.us, case.beam_direction, labels=case.labels, init=start)
+    np.testing.assert_allclose(r.matrix, spinereg.RigidTransform.read(out).matrix, atol=1e-9)
+    assert r.evaluations > 100 and r.history[-1][1] == pytest.approx(r.metric_final)
+    assert r.metric_final < r.metric_initial
+
+
+def test_register_gaussian_equals_cli(cli, work, case, start):
+    start, start_file = start
+    out = os.path.join(work, "parity_gs.tfm")
+    run_cli(cli, "register-gaussian", "--ct", case.path("ct.nii.gz"), "--labels", case.path("labels.nii.gz"),
+            "--level", "L3", *views_args(case), "--init", start_file, "--out", out)
+    r = spinereg.register_gaussian(case.ct, case.labels, "L3", case.xrays, case.views, init=start)
+    np.testing.assert_allclose(r.matrix, spinereg.RigidTransform.read(out).matrix, atol=1e-9)
+    assert r.number_of_gaussians > 0 and r.reconstruction.dimension == 3
+    assert spinereg.vertebra_tres(case, r.transform, [22])[22] < spinereg.vertebra_tres(case, start, [22])[22] / 2
+
+
+def test_register_us_groupwise_results(work, case, start):
+    start = start[0]
+    # A short budget (the full one takes seconds per vertebra): one pose per
+    # vertebra, written as the CLI writes them.
+    stages = []
+    r = spinereg.register_us(case.ct, case.us, case.beam_direction, labels=case.labels, mode="groupwise",
+                             init=start, sigma=1.0, evaluations_per_level=[150, 60], rigid={"first_level_runs": 1},
+                             progress=lambda p: stages.append(p["stage"]))
+    assert stages == ["register", "done"]
+    assert sorted(r.vertebrae) == [20, 21, 22, 23, 24]
+    d = os.path.join(work, "parity_gw")
+    r.write_transforms(d)
+    np.testing.assert_allclose(spinereg.RigidTransform.read(os.path.join(d, "rigid.tfm")).matrix, r.rigid.matrix,
+                               atol=1e-9)
+    for label, t in r.vertebrae.items():
+        np.testing.assert_allclose(r.matrices[label], t.matrix)
+        back = spinereg.RigidTransform.read(os.path.join(d, "vertebra_%d.tfm" % label))
+        np.testing.assert_allclose(back.matrix, t.matrix, atol=1e-9)
+    assert r.evaluations > 0 and len(r.history) > 2

@@ -1,0 +1,37 @@
+"""Registrations on the small phantom recover the true pose from a perturbed start."""
+import os
+import random
+
+import numpy as np
+import pytest
+
+import spinereg
+
+
+def mean_tre(case, transform):
+    return float(np.mean(list(spinereg.vertebra_tres(case, transform).values())))
+
+
+def test_register_xray_recovers_the_pose(case, work):
+    truth = case.truth["global"]
+    centre = truth.inverse().transform_point(truth.center)
+    start = spinereg.perturbed_start(truth, centre, 8.0, 8.0, random.Random(5))
+    assert mean_tre(case, start) > 4.0
+    stages = []
+    r = spinereg.register_xray(case.ct, case.xrays, case.views, method="vgc", init=start,
+                               progress=lambda p: stages.append((p["stage"], p["fraction"])))
+    assert mean_tre(case, r.transform) < 1.5, r.transform
+    assert stages[0] == ("prepare", 0.0) and stages[-1] == ("done", 1.0)
+    assert r.evaluations > 10 and len(r.history) > 2 and r.history[-1][1] == pytest.approx(r.metric_final)
+    assert r.metric_final < r.metric_initial and r.seconds > 0
+    np.testing.assert_allclose(r.matrix, r.transform.matrix)
+    tfm = os.path.join(work, "xray.tfm")
+    r.write_tfm(tfm)
+    np.testing.assert_allclose(spinereg.RigidTransform.read(tfm).matrix, r.matrix, atol=1e-9)
+    assert '"metric_final"' in r.to_json()
+
+
+def test_register_xray_options_are_applied(case):
+    # A budget of 20 evaluations stops the search early: the option reaches the library.
+    r = spinereg.register_xray(case.ct, case.xrays, case.views, method="vgc", max_evaluations=20)
+    assert r.evaluations <= 20 + 13  # the budget, plus at most one population of the best-neighbour search
