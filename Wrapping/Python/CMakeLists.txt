@@ -46,4 +46,12 @@ if(BUILD_TESTING)
       SPINEREG_CLI=$<TARGET_FILE:spinereg> SPINEREG_TEST_WORK=${CMAKE_CURRENT_BINARY_DIR}/pytest-work
       ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test)
   set_tests_properties(SpineReg.Python.pytest PROPERTIES LABELS "python" TIMEOUT 600)
+  # The tutorial on a small case (its plot only where matplotlib is installed).
+  set(_ex ${CMAKE_CURRENT_BINARY_DIR}/example)
+  add_test(NAME SpineReg.Python.Example
+    COMMAND bash -c "set -e; \"$1\" phantom --out \"$2/case\" --size small --no-ultrasound >/dev/null; \
+      PYTHONPATH=\"$3\" \"$4\" \"$5\" \"$2/case\" --out \"$2/overlay.png\" --tfm \"$2/T.tfm\"; test -s \"$2/T.tfm\""
+      bash $<TARGET_FILE:spinereg> ${_ex} ${PROJECT_BINARY_DIR}/python ${Python3_EXECUTABLE}
+      ${PROJECT_SOURCE_DIR}/Examples/Python/register_case.py)
+  set_tests_properties(SpineReg.Python.Example PROPERTIES LABELS "python" TIMEOUT 300)
 endif()
