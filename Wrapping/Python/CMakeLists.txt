@@ -16,9 +16,7 @@ target_link_libraries(_spinereg PRIVATE
   SpineRegUltrasound SpineRegGroupwise SpineRegRadiativeGaussians ${ITK_LIBRARIES})
 set_target_properties(_spinereg PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY ${_py_out}
-  CXX_VISIBILITY_PRESET hidden
-  # Installed next to the package: find the SpineReg libraries in <prefix>/lib.
-  INSTALL_RPATH "${CMAKE_INSTALL_PREFIX}/lib")
+  CXX_VISIBILITY_PRESET hidden)
 # Warnings of pybind11's own headers are not ours.
 target_compile_options(_spinereg PRIVATE -Wno-missing-field-initializers)
 
@@ -36,6 +34,13 @@ if(NOT DEFINED SPINEREG_PYTHON_INSTALL_DIR)
   set(SPINEREG_PYTHON_INSTALL_DIR ${_py_site} CACHE STRING
     "Where `cmake --install` puts the spinereg package, relative to CMAKE_INSTALL_PREFIX")
 endif()
+# Installed, the module finds the SpineReg libraries in <prefix>/lib relative
+# to itself, whatever prefix `cmake --install --prefix` is given.
+file(RELATIVE_PATH _py_to_lib /p/${SPINEREG_PYTHON_INSTALL_DIR}/spinereg /p/lib)
+# DT_RPATH (not RUNPATH), which the loader also applies to the libraries'
+# own dependencies (SpineRegGroupwise -> SpineRegOptimizers).
+set_target_properties(_spinereg PROPERTIES INSTALL_RPATH "\$ORIGIN/${_py_to_lib}")
+target_link_options(_spinereg PRIVATE "LINKER:--disable-new-dtags")
 install(TARGETS _spinereg LIBRARY DESTINATION ${SPINEREG_PYTHON_INSTALL_DIR}/spinereg)
 install(FILES spinereg/__init__.py DESTINATION ${SPINEREG_PYTHON_INSTALL_DIR}/spinereg)
 
