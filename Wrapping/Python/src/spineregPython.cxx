@@ -637,6 +637,92 @@ BeamDirection(const std::array<double, 3> & b)
   return v / n;
 }
 
+/** The settings the rigid and the groupwise ultrasound options share (same
+ * names and meaning in both structs). */
+template <typename TOptions>
+void
+BindUltrasoundOptionFields(py::class_<TOptions> & c)
+{
+  c.def(py::init<>())
+    .def_readwrite("shrink_factors", &TOptions::ShrinkFactors)
+    .def_readwrite("evaluations_per_level", &TOptions::EvaluationsPerLevel)
+    .def_readwrite("search_range_mm", &TOptions::SearchRangeMM)
+    .def_readwrite("number_of_restarts", &TOptions::NumberOfRestarts)
+    .def_readwrite("minimum_overlap_fraction", &TOptions::MinimumOverlapFraction)
+    .def_readwrite("epsilon", &TOptions::Epsilon)
+    .def_readwrite("seed", &TOptions::Seed)
+    .def_readwrite("maximum_number_of_threads", &TOptions::MaximumNumberOfThreads)
+    .def_readwrite("coupling_gel", &TOptions::CouplingGel)
+    .def_readwrite("air_threshold_hu", &TOptions::AirThresholdHU)
+    .def_readwrite("coupling_gel_hu", &TOptions::CouplingGelHU)
+    .def_readwrite("fit_bone_interface_value", &TOptions::FitBoneInterfaceValue)
+    .def_readwrite("measure_per_level", &TOptions::MeasurePerLevel)
+    .def_readwrite("patch_half_width_mm", &TOptions::PatchHalfWidthMM)
+    .def_readwrite("field_of_view_from_non_zero", &TOptions::FieldOfViewFromNonZero);
+}
+
+/** The fields every (non-X-ray) registration result has. */
+template <typename TResult>
+void
+BindResultFields(py::class_<TResult> & c)
+{
+  c.def_readonly("metric_initial", &TResult::MetricInitial)
+    .def_readonly("metric_final", &TResult::MetricFinal)
+    .def_readonly("evaluations", &TResult::Evaluations)
+    .def_readonly("seconds", &TResult::Seconds)
+    .def_readonly("converged", &TResult::Converged)
+    .def_readonly("stop_reason", &TResult::StopReason)
+    .def_readonly("history", &TResult::History)
+    .def_readonly("history_level_starts", &TResult::HistoryLevelStarts);
+}
+
+/** A result with one world-to-CT Transform: as RigidTransform, 4x4 and .tfm. */
+template <typename TResult>
+void
+BindRigidResultFields(py::class_<TResult> & c)
+{
+  c.def_property_readonly("transform", [](const TResult & r) { return NewRigid(r.Transform); })
+    .def_property_readonly("matrix", [](const TResult & r) { return RigidMatrix(NewRigid(r.Transform)); })
+    .def(
+      "write_tfm",
+      [](const TResult & r, const std::string & path) { WriteTransformAtomic(r.Transform, path); },
+      "path"_a,
+      "Writes the transform as an ITK transform file (.tfm, .h5, .mat) atomically.");
+}
+
+/** register_us, both modes, as `spinereg register-us`: the inputs checked as
+ * the command checks them, then the library's registration (rigid or
+ * groupwise, which take the same arguments) with the GIL released. */
+template <typename TOptions,
+          typename TResult,
+          TResult (*Register)(const CTImageType *,
+                              const UltrasoundImageType *,
+                              const itk::Vector<double, 3> &,
+                              const LabelImageType *,
+                              const RigidTransformType *,
+                              const TOptions &)>
+TResult
+RegisterUltrasoundWith(const PyImage &                ct,
+                       const PyImage &                us,
+                       const std::array<double, 3> &  beam,
+                       const std::optional<PyImage> & labels,
+                       const std::optional<PyRigid> & init,
+                       const TOptions &               options,
+                       py::object                     progress)
+{
+  auto * c = CheckedCT(ct);
+  auto * l = CheckedLabels(labels, c);
+  auto * u = As<UltrasoundImageType>(us, "us");
+  CheckInput([&] { CheckImageIsUsable(u, "ultrasound"); });
+  const auto             b = BeamDirection(beam);
+  const Progress         report(progress);
+  py::gil_scoped_release nogil;
+  report("register", 0.0);
+  auto r = Register(c, u, b, l, OptionalRigid(init), options);
+  report("done", 1.0);
+  return r;
+}
+
 } // namespace
 
 PYBIND11_MODULE(_spinereg, m)
@@ -1238,122 +1324,67 @@ PYBIND11_MODULE(_spinereg, m)
     .value("SIMULATION_PATCHES", UO::MeasureType::SimulationPatches)
     .value("PATCHES", UO::MeasureType::IntensityGradientPatches)
     .value("BEAM_PATCHES", UO::MeasureType::IntensityGradientBeamPatches);
-  py::class_<UO>(m, "UltrasoundRigidRegistrationOptions", "RegisterUltrasoundRigid's settings.")
-    .def(py::init<>())
-    .def_readwrite("shrink_factors", &UO::ShrinkFactors)
-    .def_readwrite("iterations_per_level", &UO::IterationsPerLevel)
+  py::class_<UO> rigidOptions(m, "UltrasoundRigidRegistrationOptions", "RegisterUltrasoundRigid's settings.");
+  BindUltrasoundOptionFields(rigidOptions);
+  rigidOptions.def_readwrite("iterations_per_level", &UO::IterationsPerLevel)
     .def_readwrite("initial_translation_radius", &UO::InitialTranslationRadius)
     .def_readwrite("initial_rotation_radius", &UO::InitialRotationRadius)
     .def_readwrite("level_radius_factor", &UO::LevelRadiusFactor)
     .def_readwrite("optimizer", &UO::Optimizer)
-    .def_readwrite("evaluations_per_level", &UO::EvaluationsPerLevel)
-    .def_readwrite("search_range_mm", &UO::SearchRangeMM)
     .def_readwrite("search_range_radians", &UO::SearchRangeRadians)
-    .def_readwrite("minimum_overlap_fraction", &UO::MinimumOverlapFraction)
     .def_readwrite("population_per_level", &UO::PopulationPerLevel)
     .def_readwrite("first_level_runs", &UO::FirstLevelRuns)
-    .def_readwrite("number_of_restarts", &UO::NumberOfRestarts)
     .def_readwrite("check_neighbouring_levels", &UO::CheckNeighbouringLevels)
     .def_readwrite("neighbouring_level_evaluations", &UO::NeighbouringLevelEvaluations)
-    .def_readwrite("epsilon", &UO::Epsilon)
-    .def_readwrite("seed", &UO::Seed)
-    .def_readwrite("field_of_view_from_non_zero", &UO::FieldOfViewFromNonZero)
     .def_readwrite("rotate_about_field_of_view", &UO::RotateAboutFieldOfView)
     .def_readwrite("crop_margin_mm", &UO::CropMarginMM)
-    .def_readwrite("coupling_gel", &UO::CouplingGel)
-    .def_readwrite("air_threshold_hu", &UO::AirThresholdHU)
-    .def_readwrite("coupling_gel_hu", &UO::CouplingGelHU)
     .def_readwrite("coarse_smoothing_factor", &UO::CoarseSmoothingFactor)
-    .def_readwrite("shrink_ct_for_coarse_levels", &UO::ShrinkCTForCoarseLevels)
-    .def_readwrite("fit_bone_interface_value", &UO::FitBoneInterfaceValue)
-    .def_readwrite("measure_per_level", &UO::MeasurePerLevel)
-    .def_readwrite("patch_half_width_mm", &UO::PatchHalfWidthMM)
-    .def_readwrite("maximum_number_of_threads", &UO::MaximumNumberOfThreads);
+    .def_readwrite("shrink_ct_for_coarse_levels", &UO::ShrinkCTForCoarseLevels);
 
   using UR = UltrasoundRigidRegistrationResult;
-  py::class_<UR>(m, "UltrasoundRigidRegistrationResult", "What register_us(mode=\"rigid\") returns (-LC2 values).")
-    .def_property_readonly("transform", [](const UR & r) { return NewRigid(r.Transform); })
-    .def_property_readonly("matrix", [](const UR & r) { return RigidMatrix(NewRigid(r.Transform)); })
-    .def_readonly("metric_initial", &UR::MetricInitial)
-    .def_readonly("metric_final", &UR::MetricFinal)
-    .def_readonly("evaluations", &UR::Evaluations)
-    .def_readonly("seconds", &UR::Seconds)
-    .def_readonly("converged", &UR::Converged)
-    .def_readonly("stop_reason", &UR::StopReason)
-    .def_readonly("level_shift", &UR::LevelShift)
-    .def_readonly("history", &UR::History)
-    .def_readonly("history_level_starts", &UR::HistoryLevelStarts)
-    .def(
-      "write_tfm", [](const UR & r, const std::string & path) { WriteTransformAtomic(r.Transform, path); }, "path"_a);
+  py::class_<UR> rigidResult(
+    m, "UltrasoundRigidRegistrationResult", "What register_us(mode=\"rigid\") returns (-LC2 values).");
+  BindResultFields(rigidResult);
+  BindRigidResultFields(rigidResult);
+  rigidResult.def_readonly("level_shift", &UR::LevelShift);
 
-  m.def(
-    "_register_us_rigid",
-    [](const PyImage &                ct,
-       const PyImage &                us,
-       const std::array<double, 3> &  beam,
-       const std::optional<PyImage> & labels,
-       const std::optional<PyRigid> & init,
-       const UO &                     options,
-       py::object                     progress) {
-      auto * c = CheckedCT(ct);
-      auto * l = CheckedLabels(labels, c);
-      auto * u = As<UltrasoundImageType>(us, "us");
-      CheckInput([&] { CheckImageIsUsable(u, "ultrasound"); });
-      const auto             b = BeamDirection(beam);
-      const Progress         report(progress);
-      py::gil_scoped_release nogil;
-      report("register", 0.0);
-      auto r = RegisterUltrasoundRigid(c, u, b, l, OptionalRigid(init), options);
-      report("done", 1.0);
-      return r;
-    },
-    "ct"_a,
-    "us"_a,
-    "beam_direction"_a,
-    "labels"_a,
-    "init"_a,
-    "options"_a,
-    "progress"_a);
+  m.def("_register_us_rigid",
+        &RegisterUltrasoundWith<UO, UR, &RegisterUltrasoundRigid>,
+        "ct"_a,
+        "us"_a,
+        "beam_direction"_a,
+        "labels"_a,
+        "init"_a,
+        "options"_a,
+        "progress"_a);
 
   // ---------------------------------------------------------------- ultrasound, groupwise
   using GO = UltrasoundGroupwiseRegistrationOptions;
-  py::class_<GO>(m, "UltrasoundGroupwiseRegistrationOptions", "RegisterUltrasoundGroupwise's settings.")
-    .def(py::init<>())
-    .def_readwrite("rigid", &GO::Rigid)
+  py::class_<GO> groupwiseOptions(
+    m, "UltrasoundGroupwiseRegistrationOptions", "RegisterUltrasoundGroupwise's settings.");
+  BindUltrasoundOptionFields(groupwiseOptions);
+  groupwiseOptions.def_readwrite("rigid", &GO::Rigid)
     .def_readwrite("rigid_initialization", &GO::RigidInitialization)
     .def_readwrite("sigma", &GO::Sigma)
     .def_readwrite("sigma_scale_per_level", &GO::SigmaScalePerLevel)
-    .def_readwrite("shrink_factors", &GO::ShrinkFactors)
     .def_readwrite("level_spacing_mm", &GO::LevelSpacingMM)
     .def_readwrite("rigid_level_spacing_mm", &GO::RigidLevelSpacingMM)
-    .def_readwrite("evaluations_per_level", &GO::EvaluationsPerLevel)
     .def_readwrite("initial_sigma_mm", &GO::InitialSigmaMM)
     .def_readwrite("initial_sigma_degrees", &GO::InitialSigmaDegrees)
-    .def_readwrite("search_range_mm", &GO::SearchRangeMM)
     .def_readwrite("search_range_degrees", &GO::SearchRangeDegrees)
     .def_readwrite("population_size", &GO::PopulationSize)
-    .def_readwrite("number_of_restarts", &GO::NumberOfRestarts)
     .def_readwrite("runs_per_level", &GO::RunsPerLevel)
     .def_readwrite("depth_check_shifts_mm", &GO::DepthCheckShiftsMM)
     .def_readwrite("keep_unsupported_vertebrae_at_rigid", &GO::KeepUnsupportedVertebraeAtRigid)
-    .def_readwrite("epsilon", &GO::Epsilon)
-    .def_readwrite("seed", &GO::Seed)
-    .def_readwrite("maximum_number_of_threads", &GO::MaximumNumberOfThreads)
-    .def_readwrite("minimum_overlap_fraction", &GO::MinimumOverlapFraction)
-    .def_readwrite("measure_per_level", &GO::MeasurePerLevel)
-    .def_readwrite("patch_half_width_mm", &GO::PatchHalfWidthMM)
-    .def_readwrite("fit_bone_interface_value", &GO::FitBoneInterfaceValue)
     .def_readwrite("soft_tissue_background", &GO::SoftTissueBackground)
     .def_readwrite("tissue_shell_mm", &GO::TissueShellMM)
-    .def_readwrite("coupling_gel", &GO::CouplingGel)
-    .def_readwrite("air_threshold_hu", &GO::AirThresholdHU)
-    .def_readwrite("coupling_gel_hu", &GO::CouplingGelHU)
-    .def_readwrite("box_margin_mm", &GO::BoxMarginMM)
-    .def_readwrite("field_of_view_from_non_zero", &GO::FieldOfViewFromNonZero);
+    .def_readwrite("box_margin_mm", &GO::BoxMarginMM);
 
   using GR = UltrasoundGroupwiseRegistrationResult;
-  py::class_<GR>(m, "UltrasoundGroupwiseRegistrationResult", "What register_us(mode=\"groupwise\") returns (-BCLC2).")
-    .def_property_readonly("rigid", [](const GR & r) { return NewRigid(r.Rigid); })
+  py::class_<GR> groupwiseResult(
+    m, "UltrasoundGroupwiseRegistrationResult", "What register_us(mode=\"groupwise\") returns (-BCLC2).");
+  BindResultFields(groupwiseResult);
+  groupwiseResult.def_property_readonly("rigid", [](const GR & r) { return NewRigid(r.Rigid); })
     .def_property_readonly(
       "vertebrae",
       [](const GR & r) { return VertebraTransforms(r.Vertebrae); },
@@ -1366,19 +1397,11 @@ PYBIND11_MODULE(_spinereg, m)
                              return out;
                            })
     .def_readonly("rigid_seconds", &GR::RigidSeconds)
-    .def_readonly("metric_initial", &GR::MetricInitial)
-    .def_readonly("metric_final", &GR::MetricFinal)
     .def_readonly("lc2_initial", &GR::LC2Initial)
     .def_readonly("lc2_final", &GR::LC2Final)
     .def_readonly("energy_initial", &GR::EnergyInitial)
     .def_readonly("energy_final", &GR::EnergyFinal)
-    .def_readonly("evaluations", &GR::Evaluations)
-    .def_readonly("seconds", &GR::Seconds)
     .def_readonly("groupwise_seconds", &GR::GroupwiseSeconds)
-    .def_readonly("converged", &GR::Converged)
-    .def_readonly("stop_reason", &GR::StopReason)
-    .def_readonly("history", &GR::History)
-    .def_readonly("history_level_starts", &GR::HistoryLevelStarts)
     .def_readonly("depth_shift_mm", &GR::DepthShiftMM)
     .def_readonly("vertebrae_kept_at_rigid", &GR::VertebraeKeptAtRigid)
     .def(
@@ -1392,34 +1415,15 @@ PYBIND11_MODULE(_spinereg, m)
       "directory"_a,
       "Writes DIR/rigid.tfm and DIR/vertebra_<label>.tfm.");
 
-  m.def(
-    "_register_us_groupwise",
-    [](const PyImage &                ct,
-       const PyImage &                us,
-       const std::array<double, 3> &  beam,
-       const PyImage &                labels,
-       const std::optional<PyRigid> & init,
-       const GO &                     options,
-       py::object                     progress) {
-      auto * c = CheckedCT(ct);
-      auto * l = CheckedLabels(labels, c);
-      auto * u = As<UltrasoundImageType>(us, "us");
-      CheckInput([&] { CheckImageIsUsable(u, "ultrasound"); });
-      const auto             b = BeamDirection(beam);
-      const Progress         report(progress);
-      py::gil_scoped_release nogil;
-      report("register", 0.0);
-      auto r = RegisterUltrasoundGroupwise(c, u, b, l, OptionalRigid(init), options);
-      report("done", 1.0);
-      return r;
-    },
-    "ct"_a,
-    "us"_a,
-    "beam_direction"_a,
-    "labels"_a,
-    "init"_a,
-    "options"_a,
-    "progress"_a);
+  m.def("_register_us_groupwise",
+        &RegisterUltrasoundWith<GO, GR, &RegisterUltrasoundGroupwise>,
+        "ct"_a,
+        "us"_a,
+        "beam_direction"_a,
+        "labels"_a,
+        "init"_a,
+        "options"_a,
+        "progress"_a);
 
   // ---------------------------------------------------------------- Gaussian route
   py::class_<itk::PriorRefinementOptions>(m, "PriorRefinementOptions", "The reconstruction's settings.")
@@ -1449,18 +1453,13 @@ PYBIND11_MODULE(_spinereg, m)
     .def_readwrite("initialize_from_reconstruction", &GSO::InitializeFromReconstruction);
 
   using GSR = GaussianRegistrationResult;
-  py::class_<GSR>(m, "GaussianRegistrationResult", "What register_gaussian returns.")
-    .def_property_readonly("transform", [](const GSR & r) { return NewRigid(r.Transform); })
-    .def_property_readonly("matrix", [](const GSR & r) { return RigidMatrix(NewRigid(r.Transform)); })
+  py::class_<GSR> gaussianResult(m, "GaussianRegistrationResult", "What register_gaussian returns.");
+  BindResultFields(gaussianResult);
+  BindRigidResultFields(gaussianResult);
+  gaussianResult
     .def_property_readonly("reconstruction_transform",
                            [](const GSR & r) { return NewRigid(r.ReconstructionTransform); })
     .def_property_readonly("reconstruction", [](const GSR & r) { return PyImage::Wrap(r.Reconstruction.GetPointer()); })
-    .def_readonly("metric_initial", &GSR::MetricInitial)
-    .def_readonly("metric_final", &GSR::MetricFinal)
-    .def_readonly("evaluations", &GSR::Evaluations)
-    .def_readonly("seconds", &GSR::Seconds)
-    .def_readonly("converged", &GSR::Converged)
-    .def_readonly("stop_reason", &GSR::StopReason)
     .def_readonly("prior_seconds", &GSR::PriorSeconds)
     .def_readonly("reconstruction_seconds", &GSR::ReconstructionSeconds)
     .def_readonly("registration_seconds", &GSR::RegistrationSeconds)
@@ -1468,12 +1467,8 @@ PYBIND11_MODULE(_spinereg, m)
     .def_readonly("prior_ssim", &GSR::PriorSSIM)
     .def_readonly("number_of_gaussians", &GSR::NumberOfGaussians)
     .def_readonly("projection_ssim", &GSR::ProjectionSSIM)
-    .def_readonly("history", &GSR::History)
-    .def_readonly("history_level_starts", &GSR::HistoryLevelStarts)
     .def_readonly("reconstruction_history", &GSR::ReconstructionHistory)
-    .def_readonly("reconstruction_history_level_starts", &GSR::ReconstructionHistoryLevelStarts)
-    .def(
-      "write_tfm", [](const GSR & r, const std::string & path) { WriteTransformAtomic(r.Transform, path); }, "path"_a);
+    .def_readonly("reconstruction_history_level_starts", &GSR::ReconstructionHistoryLevelStarts);
 
   m.def(
     "_register_gaussian",
