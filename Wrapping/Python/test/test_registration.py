@@ -1,6 +1,8 @@
 """Registrations on the small phantom recover the true pose from a perturbed start."""
 import os
 import random
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -35,3 +37,24 @@ def test_register_xray_options_are_applied(case):
     # A budget of 20 evaluations stops the search early: the option reaches the library.
     r = spinereg.register_xray(case.ct, case.xrays, case.views, method="vgc", max_evaluations=20)
     assert r.evaluations <= 20 + 13  # the budget, plus at most one population of the best-neighbour search
+
+
+def test_registration_releases_the_gil(case):
+    # While a registration runs in another thread, this thread keeps running
+    # Python: the call released the GIL (held, it would block this loop).
+    done = threading.Event()
+    result = {}
+
+    def work():
+        result["r"] = spinereg.register_xray(case.ct, case.xrays, case.views, method="vgc")
+        done.set()
+
+    t = threading.Thread(target=work)
+    t.start()
+    ticks = 0
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    t.join()
+    assert result["r"].evaluations > 100
+    assert ticks >= 50, ticks
