@@ -523,9 +523,52 @@ public:
     py::gil_scoped_acquire gil;
     m_Callback(py::dict("stage"_a = stage, "fraction"_a = fraction));
   }
+  /** The library's Progress callback: each iteration's report as
+   * {"stage", "fraction", "evaluations", "best", "seconds"}. A Python error
+   * in the callable is kept (never thrown through the library's loops) and
+   * raised by Rethrow() once the call has returned; later reports are skipped. */
+  itk::spinereg::RegistrationProgressCallback
+  Library(const std::string & prefix = "") const
+  {
+    if (m_Callback.is_none())
+    {
+      return {};
+    }
+    auto callback = m_Callback;
+    auto error = m_Error;
+    return [callback, error, prefix](const itk::spinereg::RegistrationProgress & p) {
+      py::gil_scoped_acquire gil;
+      if (*error)
+      {
+        return;
+      }
+      try
+      {
+        callback(py::dict("stage"_a = prefix + p.Stage,
+                          "fraction"_a = p.Fraction,
+                          "evaluations"_a = p.Evaluations,
+                          "best"_a = p.BestValue,
+                          "seconds"_a = p.Seconds));
+      }
+      catch (...)
+      {
+        *error = std::current_exception();
+      }
+    };
+  }
+  /** Raises the error a progress callable raised during the call, if any. */
+  void
+  Rethrow() const
+  {
+    if (*m_Error)
+    {
+      std::rethrow_exception(*m_Error);
+    }
+  }
 
 private:
-  py::object m_Callback;
+  py::object                          m_Callback;
+  std::shared_ptr<std::exception_ptr> m_Error = std::make_shared<std::exception_ptr>();
 };
 
 // ---------------------------------------------------------------- results
@@ -714,11 +757,21 @@ RegisterUltrasoundWith(const PyImage &                ct,
   auto * l = CheckedLabels(labels, c);
   auto * u = As<UltrasoundImageType>(us, "us");
   CheckInput([&] { CheckImageIsUsable(u, "ultrasound"); });
-  const auto             b = BeamDirection(beam);
-  const Progress         report(progress);
-  py::gil_scoped_release nogil;
-  report("register", 0.0);
-  auto r = Register(c, u, b, l, OptionalRigid(init), options);
+  const auto     b = BeamDirection(beam);
+  const Progress report(progress);
+  TOptions       o = options;
+  if constexpr (std::is_same_v<TOptions, UltrasoundGroupwiseRegistrationOptions>)
+  {
+    o.Rigid.Progress = report.Library("rigid ");
+  }
+  o.Progress = report.Library();
+  TResult r;
+  {
+    py::gil_scoped_release nogil;
+    report("register", 0.0);
+    r = Register(c, u, b, l, OptionalRigid(init), o);
+  }
+  report.Rethrow();
   report("done", 1.0);
   return r;
 }
@@ -1296,11 +1349,14 @@ PYBIND11_MODULE(_spinereg, m)
         const auto prepared =
           PrepareXRayCT(c, l, lv, options, m == XRayRegistrationMethodEnum::VRT, m == XRayRegistrationMethodEnum::VGR);
         report("register", 0.0);
-        out.Result = RegisterXRay(prepared, x, views, m, o, OptionalRigid(init), options);
+        auto withProgress = options;
+        withProgress.Progress = report.Library();
+        out.Result = RegisterXRay(prepared, x, views, m, o, OptionalRigid(init), withProgress);
         out.Result.PreprocessingSeconds = prepared.Seconds;
         out.Result.Seconds += prepared.Seconds;
         report("done", 1.0);
       }
+      report.Rethrow();
       return out;
     },
     "ct"_a,
@@ -1502,7 +1558,9 @@ PYBIND11_MODULE(_spinereg, m)
       options.Prior = prep.Prior;
       options.Target = prep.Target.GetPointer();
       report("register", 0.0);
+      options.Progress = report.Library();
       auto result = RegisterGaussian(c, l, lv, x, views, OptionalRigid(init), options);
+      report.Rethrow();
       result.PriorSeconds = prep.Seconds;
       result.PriorPSNR = prep.PriorPSNR;
       result.PriorSSIM = prep.PriorSSIM;

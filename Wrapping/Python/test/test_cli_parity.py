@@ -75,7 +75,12 @@ def test_register_us_groupwise_results(work, case, start):
     r = spinereg.register_us(case.ct, case.us, case.beam_direction, labels=case.labels, mode="groupwise",
                              init=start, sigma=1.0, evaluations_per_level=[150, 60], rigid={"first_level_runs": 1},
                              progress=lambda p: stages.append(p["stage"]))
-    assert stages == ["register", "done"]
+    # The boundaries, and in between the rigid step's then the groupwise levels' iterations, in that order.
+    assert stages[0] == "register" and stages[-1] == "done"
+    inner = stages[1:-1]
+    first_groupwise = next(i for i, s in enumerate(inner) if s.startswith("groupwise level"))
+    assert first_groupwise > 0 and all(s.startswith("rigid level") for s in inner[:first_groupwise])
+    assert all(s.startswith("groupwise level") for s in inner[first_groupwise:])
     assert sorted(r.vertebrae) == [20, 21, 22, 23, 24]
     d = os.path.join(work, "parity_gw")
     r.write_transforms(d)

@@ -24,6 +24,9 @@ def test_register_xray_recovers_the_pose(case, work):
                                progress=lambda p: stages.append((p["stage"], p["fraction"])))
     assert mean_tre(case, r.transform) < 1.5, r.transform
     assert stages[0] == ("prepare", 0.0) and stages[-1] == ("done", 1.0)
+    # In between, one report per iteration from the library, its fraction of the budget non-decreasing.
+    iterations = [f for s, f in stages if s.startswith("stage ")]
+    assert len(iterations) > 3 and iterations == sorted(iterations) and 0.0 < iterations[-1] <= 1.0
     assert r.evaluations > 10 and len(r.history) > 2 and r.history[-1][1] == pytest.approx(r.metric_final)
     assert r.metric_final < r.metric_initial and r.seconds > 0
     np.testing.assert_allclose(r.matrix, r.transform.matrix)
@@ -31,6 +34,20 @@ def test_register_xray_recovers_the_pose(case, work):
     r.write_tfm(tfm)
     np.testing.assert_allclose(spinereg.RigidTransform.read(tfm).matrix, r.matrix, atol=1e-9)
     assert '"metric_final"' in r.to_json()
+
+
+def test_an_error_in_a_registration_progress_callback_is_raised(case):
+    # Raised inside the library's iterations, kept, and raised once the call returns.
+    calls = []
+
+    def fail(p):
+        calls.append(p)
+        if "evaluations" in p:
+            raise KeyError("stop here")
+
+    with pytest.raises(KeyError, match="stop here"):
+        spinereg.register_xray(case.ct, case.xrays, case.views, method="vgc", progress=fail)
+    assert any("evaluations" in p and "best" in p and "seconds" in p for p in calls)
 
 
 def test_register_xray_options_are_applied(case):
