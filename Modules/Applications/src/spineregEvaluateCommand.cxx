@@ -401,19 +401,12 @@ runEvaluate(const Arguments & a, const std::string & mode)
     }
   }
 
+  // --write-transforms DIR: every start and result, written as one folder once all trials ran.
   const std::string transformDir = a.Get("write-transforms", "");
-  if (!transformDir.empty())
-  {
-    std::error_code ec;
-    std::filesystem::create_directories(transformDir, ec);
-    if (ec || !std::filesystem::is_directory(transformDir))
-    {
-      throw UsageError("--write-transforms: cannot create the directory \"" + transformDir + "\"");
-    }
-  }
-  std::mt19937             rng(static_cast<unsigned>(seed));
-  std::vector<Trial>       results;
-  ProgressPrinter::Pointer progress = ProgressPrinter::New();
+  std::vector<std::pair<RigidTransformType::Pointer, RigidTransformType::Pointer>> trialTransforms;
+  std::mt19937                                                                     rng(static_cast<unsigned>(seed));
+  std::vector<Trial>                                                               results;
+  ProgressPrinter::Pointer                                                         progress = ProgressPrinter::New();
   progress->SetStage("evaluate " + mode, std::to_string(trials) + " trials");
   for (long t = 0; t < trials; ++t)
   {
@@ -484,11 +477,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
       // above (voxel TRE, SSIM and PSNR of the reconstruction against the truth).
       trial.Seconds = gaussianSeconds;
     }
-    if (!transformDir.empty())
-    {
-      WriteTransformAtomic(start, transformDir + "/start_" + std::to_string(t) + ".tfm");
-      WriteTransformAtomic(estimate, transformDir + "/result_" + std::to_string(t) + ".tfm");
-    }
+    trialTransforms.emplace_back(start, estimate);
     trial.TRE = VertebraTREs(c, estimate, levels);
     trial.Success = true;
     for (double e : trial.TRE)
@@ -507,6 +496,16 @@ runEvaluate(const Arguments & a, const std::string & mode)
     progress->Report(double(t + 1) / trials);
   }
   progress->Done();
+  if (!transformDir.empty())
+  {
+    WriteDirectoryAtomic(transformDir, [&](const std::string & folder) {
+      for (size_t t = 0; t < trialTransforms.size(); ++t)
+      {
+        WriteTransformAtomic(trialTransforms[t].first, folder + "/start_" + std::to_string(t) + ".tfm");
+        WriteTransformAtomic(trialTransforms[t].second, folder + "/result_" + std::to_string(t) + ".tfm");
+      }
+    });
+  }
 
   // The table.
   std::vector<int> shown;

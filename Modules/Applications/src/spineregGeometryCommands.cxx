@@ -9,6 +9,7 @@
 #include "spineregArguments.h"
 #include "itkSpineRegIO.h"
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -76,8 +77,20 @@ runGeometry(const Arguments & a)
     View::CArmParameters p;
     p.SourceToIsocenterDistance = a.GetDouble("sad", p.SourceToIsocenterDistance);
     p.SourceToDetectorDistance = a.GetDouble("sid", p.SourceToDetectorDistance);
+    if (!(p.SourceToIsocenterDistance > 0.0))
+    {
+      throw UsageError("--sad must be > 0 mm");
+    }
+    if (!(p.SourceToDetectorDistance > p.SourceToIsocenterDistance))
+    {
+      throw UsageError("--sid must be larger than --sad (the detector lies beyond the isocentre)");
+    }
     p.GantryAngleDegrees = a.GetDouble("angle", 0.0);
     p.CranioCaudalAngleDegrees = a.GetDouble("cranio-caudal", 0.0);
+    if (!(std::abs(p.GantryAngleDegrees) <= 360.0) || !(std::abs(p.CranioCaudalAngleDegrees) <= 90.0))
+    {
+      throw UsageError("--angle must be in [-360, 360] and --cranio-caudal in [-90, 90] degrees");
+    }
     if (a.Has("isocenter"))
     {
       const auto c = a.GetNumbers("isocenter", 3);

@@ -771,12 +771,6 @@ RunEvaluateGroupwise(const Arguments & a)
       {
         // The first start's perturbed spine as a case (CT with its coupling gel, labels,
         // per-vertebra truth; the ultrasound files copied) for spinereg_gw_scan.
-        const std::string out = a.Get("write-perturbed");
-        MakeDirectories(out);
-        WriteImageAtomic(perturbed.CT.GetPointer(), out + "/ct.nii.gz");
-        WriteImageAtomic(perturbed.Labels.GetPointer(), out + "/labels.nii.gz");
-        WriteCaseTruth(out + "/truth.json", perturbed.Truth);
-        WriteImageAtomic(us.GetPointer(), out + "/us.nii.gz");
         std::ifstream      in(dir + "/us.json");
         std::ostringstream text;
         text << in.rdbuf();
@@ -784,7 +778,13 @@ RunEvaluateGroupwise(const Arguments & a)
         {
           throw std::runtime_error("--write-perturbed: cannot read \"" + dir + "/us.json\"");
         }
-        WriteTextFileAtomic(out + "/us.json", text.str());
+        WriteDirectoryAtomic(a.Get("write-perturbed"), [&](const std::string & out) {
+          WriteImageAtomic(perturbed.CT.GetPointer(), out + "/ct.nii.gz");
+          WriteImageAtomic(perturbed.Labels.GetPointer(), out + "/labels.nii.gz");
+          WriteCaseTruth(out + "/truth.json", perturbed.Truth);
+          WriteImageAtomic(us.GetPointer(), out + "/us.nii.gz");
+          WriteTextFileAtomic(out + "/us.json", text.str());
+        });
       }
     }
     if (!cur->Truth.Vertebrae.empty())

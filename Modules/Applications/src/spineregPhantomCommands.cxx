@@ -39,7 +39,7 @@ PhantomOptionsFromArguments(const Arguments & a)
   }
   o.Seed = static_cast<unsigned>(seed);
   o.Levels = a.Get("levels", o.Levels);
-  o.CurvatureDegrees = a.GetDouble("curvature", o.CurvatureDegrees);
+  o.CurvatureDegrees = inRange("curvature", o.CurvatureDegrees, -90.0, 90.0);
   if (a.Has("perturb-mm") != a.Has("perturb-deg"))
   {
     throw UsageError("--perturb-mm and --perturb-deg go together");
