@@ -4,6 +4,7 @@ set(SpineRegCore_SRCS
   itkSpineRegLabelUtilities.cxx
   itkSpineRegIO.cxx
   itkSpineRegCaseTruth.cxx
+  itkSpineRegThreading.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegCore ${SpineRegCore_SRCS})

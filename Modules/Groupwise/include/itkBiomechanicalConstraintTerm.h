@@ -78,7 +78,7 @@ public:
   using ConstPointer = SmartPointer<const Self>;
 
   itkNewMacro(Self);
-  itkTypeMacro(BiomechanicalConstraintTerm, ObjectToObjectMetricBase);
+  itkTypeMacro(BiomechanicalConstraintTerm, VertebraBlockMetricBase);
 
   using MeasureType = Superclass::MeasureType;
   using DerivativeType = Superclass::DerivativeType;

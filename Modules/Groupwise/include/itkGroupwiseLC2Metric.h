@@ -53,7 +53,7 @@ public:
   using ConstPointer = SmartPointer<const Self>;
 
   itkNewMacro(Self);
-  itkTypeMacro(GroupwiseLC2Metric, ObjectToObjectMetricBase);
+  itkTypeMacro(GroupwiseLC2Metric, VertebraBlockMetricBase);
 
   using FixedImageType = spinereg::UltrasoundImageType;
   using MovingImageType = spinereg::CTImageType;

@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkGroupwiseLC2Metric.h"
+#include "itkSpineRegThreading.h"
 
 #include "itkPatchLC2.h"
 
@@ -17,26 +18,11 @@
 
 namespace itk
 {
-namespace
-{
-MultiThreaderBase::Pointer
-MakeThreader(unsigned int n)
-{
-  auto threader = MultiThreaderBase::New();
-  if (n > 0)
-  {
-    threader->SetMaximumNumberOfThreads(n);
-    threader->SetNumberOfWorkUnits(n);
-  }
-  return threader;
-}
-} // namespace
-
 GroupwiseLC2Metric::GroupwiseLC2Metric()
 {
   m_EvalOrigin.Fill(0.0);
   m_EvalSpacing.Fill(1.0);
-  m_Threader = MakeThreader(0);
+  m_Threader = spinereg::MakeThreader(0);
 }
 
 void
@@ -45,7 +31,7 @@ GroupwiseLC2Metric::SetMaximumNumberOfThreads(unsigned int n)
   if (n != m_MaximumNumberOfThreads)
   {
     m_MaximumNumberOfThreads = n;
-    m_Threader = MakeThreader(n);
+    m_Threader = spinereg::MakeThreader(n);
     m_Kernel.SetMultiThreader(m_Threader);
     this->Modified();
   }

@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkSpinePhantomGenerator.h"
+#include "itkSpineRegThreading.h"
 #include "itkSpinePhantomModel.h"
 
 #include "itkMultiThreaderBase.h"
@@ -708,19 +709,6 @@ const double kSoftDensity[SpinePhantomGenerator::NumberOfTissues] = { 0.0,  1.09
 const double kBoneDensity[SpinePhantomGenerator::NumberOfTissues] = {
   0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.22, 1.85
 };
-
-MultiThreaderBase::Pointer
-MakeThreader(unsigned int workUnits)
-{
-  auto mt = MultiThreaderBase::New();
-  if (workUnits > 0)
-  {
-    mt->SetMaximumNumberOfThreads(workUnits);
-    mt->SetNumberOfWorkUnits(workUnits);
-  }
-  return mt;
-}
-
 void
 CheckGrid(const ImageBase<3> * grid)
 {
@@ -964,7 +952,7 @@ SpinePhantomGenerator::Update()
   const unsigned      seed = m_Seed;
   const SizeValueType nx = size[0], ny = size[1];
 
-  auto mt = MakeThreader(m_NumberOfWorkUnits);
+  auto mt = spinereg::MakeThreader(m_NumberOfWorkUnits);
   mt->ParallelizeArray(
     0,
     size[2],
@@ -1178,7 +1166,7 @@ SpinePhantomGenerator::GenerateMaterialVolumes(const ImageBase<3> *        world
   const unsigned      ss = supersampling;
   const double        inv = 1.0 / (ss * ss * ss);
 
-  auto mt = MakeThreader(m_NumberOfWorkUnits);
+  auto mt = spinereg::MakeThreader(m_NumberOfWorkUnits);
   mt->ParallelizeArray(
     0,
     size[2],
@@ -1241,7 +1229,7 @@ SpinePhantomGenerator::GenerateTissueMap(const ImageBase<3> *        worldGrid,
   const auto          size = worldGrid->GetLargestPossibleRegion().GetSize();
   const auto          start = worldGrid->GetLargestPossibleRegion().GetIndex();
   const SizeValueType nx = size[0], ny = size[1];
-  auto                mt = MakeThreader(m_NumberOfWorkUnits);
+  auto                mt = spinereg::MakeThreader(m_NumberOfWorkUnits);
   mt->ParallelizeArray(
     0,
     size[2],

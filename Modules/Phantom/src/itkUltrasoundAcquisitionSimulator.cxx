@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkUltrasoundAcquisitionSimulator.h"
+#include "itkSpineRegThreading.h"
 
 #include "itkMultiThreaderBase.h"
 #include "itkSpineRegIO.h"
@@ -39,19 +40,6 @@ IsBone(unsigned char t)
   return t == static_cast<unsigned char>(Tissue::CancellousBone) ||
          t == static_cast<unsigned char>(Tissue::CorticalBone);
 }
-
-MultiThreaderBase::Pointer
-MakeThreader(unsigned workUnits)
-{
-  auto mt = MultiThreaderBase::New();
-  if (workUnits > 0)
-  {
-    mt->SetMaximumNumberOfThreads(workUnits);
-    mt->SetNumberOfWorkUnits(workUnits);
-  }
-  return mt;
-}
-
 /** Separable convolution of the complex field along one grid axis with a (complex) kernel. */
 void
 ConvolveAxis(std::vector<Complex> &       field,
@@ -253,7 +241,7 @@ UltrasoundAcquisitionSimulator::Update()
   const long            n[3] = { nLat, nSweep, nDepth };
   const long            st[3] = { 1, nLat, nLat * nSweep };
   const SizeValueType   nv = static_cast<SizeValueType>(nLat) * nSweep * nDepth;
-  auto                  mt = MakeThreader(m_NumberOfWorkUnits);
+  auto                  mt = spinereg::MakeThreader(m_NumberOfWorkUnits);
 
   // First bone voxel of every scan line and how squarely the surface faces the beam.
   std::vector<long> hit(static_cast<size_t>(nLat * nSweep), -1);

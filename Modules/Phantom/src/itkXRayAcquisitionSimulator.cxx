@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkXRayAcquisitionSimulator.h"
+#include "itkSpineRegThreading.h"
 
 #include "itkMultiThreaderBase.h"
 #include "itkSpineRegIO.h"
@@ -48,19 +49,6 @@ Interpolate(const double * table, double e)
     (std::log(e) - std::log(kTableEnergy[i])) / (std::log(kTableEnergy[i + 1]) - std::log(kTableEnergy[i]));
   return std::exp((1.0 - t) * std::log(table[i]) + t * std::log(table[i + 1]));
 }
-
-MultiThreaderBase::Pointer
-MakeThreader(unsigned int workUnits)
-{
-  auto mt = MultiThreaderBase::New();
-  if (workUnits > 0)
-  {
-    mt->SetMaximumNumberOfThreads(workUnits);
-    mt->SetNumberOfWorkUnits(workUnits);
-  }
-  return mt;
-}
-
 // Separable Gaussian blur, edges replicated. sigma in pixels per axis.
 void
 GaussianBlur2D(std::vector<double> & img,
@@ -441,7 +429,7 @@ XRayAcquisitionSimulator::Update()
   std::vector<float>         trans(static_cast<size_t>(nb) * np); // mean transmission per bin, pixel-major
   std::vector<double>        primary(np);
   std::atomic<SizeValueType> hits{ 0 };
-  auto                       mt = MakeThreader(m_NumberOfWorkUnits);
+  auto                       mt = spinereg::MakeThreader(m_NumberOfWorkUnits);
 
   // ---- Primary: march every sub-ray.
   mt->ParallelizeArray(

@@ -5,6 +5,7 @@
  *
  *=========================================================================*/
 #include "itkLC2Metric.h"
+#include "itkSpineRegThreading.h"
 
 #include "itkPatchLC2.h"
 
@@ -90,29 +91,14 @@ LC2Metric::InternalClone() const
   return clone.GetPointer();
 }
 
-namespace
-{
-MultiThreaderBase::Pointer
-MakeThreader(unsigned int n)
-{
-  auto threader = MultiThreaderBase::New();
-  if (n > 0)
-  {
-    threader->SetMaximumNumberOfThreads(n);
-    threader->SetNumberOfWorkUnits(n);
-  }
-  return threader;
-}
-} // namespace
-
 void
 LC2Metric::SetMaximumNumberOfThreads(unsigned int n)
 {
   if (n != m_MaximumNumberOfThreads)
   {
     m_MaximumNumberOfThreads = n;
-    m_Kernel.SetMultiThreader(MakeThreader(n));
-    m_PatchThreader = MakeThreader(n);
+    m_Kernel.SetMultiThreader(spinereg::MakeThreader(n));
+    m_PatchThreader = spinereg::MakeThreader(n);
     this->Modified();
   }
 }
@@ -290,7 +276,7 @@ LC2Metric::GetValue() const
     }
     if (!m_PatchThreader)
     {
-      m_PatchThreader = MakeThreader(m_MaximumNumberOfThreads);
+      m_PatchThreader = spinereg::MakeThreader(m_MaximumNumberOfThreads);
     }
     m_LastResult.LC2 = m_IntensityGradientPatches.Evaluate(m_Kernel.GetSampledHU(), m_PatchThreader);
     m_LastResult.NumberOfVoxels = covered;
