@@ -19,6 +19,11 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib)
+# Installed, the programs and libraries find SpineReg's libraries beside them
+# (<prefix>/lib) whatever the prefix.
+if(NOT DEFINED CMAKE_INSTALL_RPATH)
+  set(CMAKE_INSTALL_RPATH "$ORIGIN/../lib")
+endif()
 
 option(BUILD_TESTING "Build the unit and integration tests" ON)
 option(SPINEREG_USE_SANITIZERS "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
@@ -37,12 +42,13 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 endif()
 
-find_package(ITK 5.2 REQUIRED COMPONENTS
+set(SPINEREG_ITK_COMPONENTS
   ITKCommon ITKIOImageBase ITKIONIFTI ITKIOMeta ITKIONRRD ITKIOPNG ITKIOGDCM
   ITKIOTransformBase ITKIOTransformInsightLegacy ITKIOTransformHDF5 ITKIOTransformMatlab
   ITKTransform ITKImageGrid ITKImageFunction ITKImageIntensity ITKImageFilterBase
   ITKSmoothing ITKImageGradient ITKImageStatistics ITKImageSources ITKThresholding
   ITKRegistrationMethodsv4 ITKMetricsv4 ITKOptimizersv4 ITKOptimizers ITKTestKernel ITKGoogleTest)
+find_package(ITK 5.2 REQUIRED COMPONENTS ${SPINEREG_ITK_COMPONENTS})
 include(${ITK_USE_FILE})
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.2 REQUIRED)
@@ -61,6 +67,10 @@ spinereg_add_all_modules(${PROJECT_SOURCE_DIR}/Modules)
 # SpineRegConfig.cmake for find_package(SpineReg), in the build tree and on install.
 export(EXPORT SpineRegTargets FILE ${PROJECT_BINARY_DIR}/SpineRegTargets.cmake)
 set(_spinereg_config "include(CMakeFindDependencyMacro)
+# ITK's targets carry no include directories: its use file sets them (and
+# registers the IO factories of these components, the ones SpineReg links).
+find_dependency(ITK 5.2 COMPONENTS ${SPINEREG_ITK_COMPONENTS})
+include(\${ITK_USE_FILE})
 find_dependency(Eigen3 3.3 NO_MODULE)
 find_dependency(nlohmann_json 3.2)
 find_dependency(Threads)

@@ -97,12 +97,15 @@ function(spinereg_module_add_library mod)
   target_include_directories(${mod} PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}>)
   install(TARGETS ${mod} EXPORT SpineRegTargets LIBRARY DESTINATION lib ARCHIVE DESTINATION lib RUNTIME DESTINATION bin)
   install(DIRECTORY ${${mod}_SOURCE_DIR}/include/ DESTINATION include/SpineReg)
+  # The generated export header: every public header of the module includes it.
+  install(FILES ${PROJECT_BINARY_DIR}/${mod}Export.h DESTINATION include/SpineReg)
 endfunction()
 
 # Header-only module (no src/): an INTERFACE target carrying the include dir.
 function(spinereg_module_add_interface mod)
   add_library(${mod} INTERFACE)
-  target_include_directories(${mod} INTERFACE $<BUILD_INTERFACE:${${mod}_SOURCE_DIR}/include>)
+  target_include_directories(${mod} INTERFACE $<BUILD_INTERFACE:${${mod}_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:include/SpineReg>)
   target_link_libraries(${mod} INTERFACE ${${mod}_SPINEREG_DEPENDS} ${ITK_LIBRARIES} Eigen3::Eigen)
 endfunction()
 
