@@ -91,3 +91,19 @@ def test_register_us_groupwise_results(work, case, start):
         back = spinereg.RigidTransform.read(os.path.join(d, "vertebra_%d.tfm" % label))
         np.testing.assert_allclose(back.matrix, t.matrix, atol=1e-9)
     assert r.evaluations > 0 and len(r.history) > 2
+
+
+def test_read_image_of_a_dicom_folder_equals_the_cli_conversion(work, cli):
+    # The shared real DICOM CT (20 slices beside the checkout, when present): read_image of the folder
+    # gives the voxels and geometry that `spinereg convert` writes.
+    folder = os.path.join(os.path.dirname(__file__), "..", "..", "..", "..", "shared", "data", "totalseg-dicom-ct",
+                          "dicom")
+    if not os.path.isdir(folder):
+        pytest.skip("no shared DICOM folder beside the checkout")
+    converted = os.path.join(work, "dicom_ct.nii.gz")
+    subprocess.run([cli, "convert", "--in", folder, "--out", converted], check=True, stdout=subprocess.DEVNULL)
+    a, b = spinereg.read_image(folder), spinereg.read_image(converted)
+    np.testing.assert_array_equal(a.to_numpy(), b.to_numpy())
+    np.testing.assert_allclose(a.origin, b.origin, atol=1e-4)
+    np.testing.assert_allclose(a.spacing, b.spacing, atol=1e-6)
+    assert a.to_numpy().min() <= -1000  # HU: the rescale was applied (air)
