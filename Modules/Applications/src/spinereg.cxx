@@ -141,16 +141,19 @@ main(int argc, char * argv[])
   }
   catch (const spinereg::UsageError & e)
   {
+    spinereg::EndProgressLine();
     std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
     return 2;
   }
   catch (const itk::ExceptionObject & e)
   {
+    spinereg::EndProgressLine();
     std::cerr << "spinereg " << name << ": error: " << itk::spinereg::OneLineMessage(e.GetDescription()) << std::endl;
     return 1;
   }
   catch (const std::exception & e)
   {
+    spinereg::EndProgressLine();
     std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
     return 1;
   }

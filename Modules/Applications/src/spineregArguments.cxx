@@ -272,9 +272,10 @@ namespace
 {
 bool g_Quiet = false;
 bool g_LineOpen = false; // a progress line without its newline is on stderr
+} // namespace
 
 void
-endProgressLine()
+EndProgressLine()
 {
   if (g_LineOpen)
   {
@@ -283,7 +284,6 @@ endProgressLine()
     g_LineOpen = false;
   }
 }
-} // namespace
 
 void
 SetQuiet(bool quiet)
@@ -377,6 +377,7 @@ ProgressPrinter::Report(double fraction)
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - m_Start).count());
     std::fflush(stderr);
     m_Open = true;
+    g_LineOpen = true;
   }
 }
 
@@ -394,12 +395,13 @@ ProgressPrinter::Done(const std::string & detail)
   }
   std::fflush(stderr);
   m_Open = false;
+  g_LineOpen = false;
 }
 
 void
 PrintStatus(const std::string & command, const std::string & message)
 {
-  endProgressLine();
+  EndProgressLine();
   std::cout << "spinereg " << command << ": " << message << std::endl;
 }
 

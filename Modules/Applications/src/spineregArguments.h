@@ -185,6 +185,10 @@ SetQuiet(bool quiet);
 bool
 ProgressLinesWanted();
 
+/** Clears an open progress line (before a result or an error line). */
+void
+EndProgressLine();
+
 /** A registration's progress callback for `command`: one line on stderr,
  * rewritten at most 5 times a second, "spinereg CMD: [PREFIX]STAGE  N
  * evaluations  best V  [P %]  T s"; an empty callback when no progress lines
