@@ -8,7 +8,11 @@ set -u
 mode=$1; out=$2; shift 2; [ "$1" = "--" ] && shift
 err=$(mktemp)
 [ "$out" != "-" ] && rm -rf "$out"
-"$@" >/dev/null 2>"$err"
+# In the background to know its process id: temporary names carry it
+# (".name.tmp<pid>_<n>"), and other tests write their own beside ours.
+"$@" >/dev/null 2>"$err" &
+pid=$!
+wait $pid
 rc=$?
 lines=$(grep -v '^spinereg [a-z-]*: .* [0-9]*%$' "$err" | grep -c .)
 if [ "$mode" = ok ]; then
@@ -21,6 +25,6 @@ if [ $rc -ge 128 ]; then echo "FAIL: crashed (exit $rc): $(cat "$err")"; exit 1;
 if [ "$lines" -ne 1 ]; then echo "FAIL: expected one error line, got $lines:"; cat "$err"; exit 1; fi
 if ! grep -q '^spinereg.*error: ' "$err"; then echo "FAIL: error line malformed: $(cat "$err")"; exit 1; fi
 if [ "$out" != "-" ] && [ -e "$out" ]; then echo "FAIL: $out was written despite the error"; exit 1; fi
-leftover=$(find "$(dirname "${out/#-/.}")" -maxdepth 1 -name '.*.tmp*' 2>/dev/null | head -1)
+leftover=$(find "$(dirname "${out/#-/.}")" -maxdepth 1 -name ".*.tmp${pid}_*" 2>/dev/null | head -1)
 if [ -n "$leftover" ]; then echo "FAIL: temporary file left behind: $leftover"; exit 1; fi
 echo "ok (exit $rc): $(cat "$err")"
