@@ -5,7 +5,7 @@
  *
  *=========================================================================*/
 // Benchmarks and the random-start protocol of the volume-gradient methods on
-// a phantom case (Wein et al. 2005, design.md 1.1 and 3):
+// a phantom case (Wein et al. 2005):
 //
 //   spinereg_bench_vg [--data DIR | --preset full|small --out DIR] [--trials N]
 //                     [--range MM_AND_DEG] [--threads T] [--methods vgc,nvgc,vgr,vrt]

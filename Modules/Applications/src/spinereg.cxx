@@ -4,7 +4,7 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// The `spinereg` command line (see cli-contract.md). Every command prints a
+// The `spinereg` command line (see docs/cli.md). Every command prints a
 // one-line error and exits non-zero on bad input: status 2 for a usage
 // mistake, 1 for anything that went wrong while running.
 #include "spineregArguments.h"

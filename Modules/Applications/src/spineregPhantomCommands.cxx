@@ -4,7 +4,7 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg phantom: the synthetic lumbar-spine case of cli-contract.md.
+// spinereg phantom: the synthetic lumbar-spine case of docs/cli.md.
 #include "spineregArguments.h"
 #include "itkSpineRegIO.h"
 

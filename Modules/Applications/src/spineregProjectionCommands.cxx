@@ -86,7 +86,7 @@ AddProjectionCommands(CommandList & commands)
   c.Options = {
     { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
     SeriesOptionSpec(),
-    { "view", "VIEW.json", "view geometry (cli-contract.md)", true },
+    { "view", "VIEW.json", "view geometry (docs/cli.md)", true },
     { "out", "DRR.mha", "output DRR (2D float image)", true },
     { "method", "NAME", "siddon (exact path) or trilinear (fixed step)", false, false, "siddon" },
     { "step", "MM", "sampling step for trilinear", false, false, "half the smallest CT spacing" },

@@ -6,7 +6,7 @@
  *=========================================================================*/
 // spinereg register-xray, register-us, register-gaussian: thin layers over the
 // library's registration functions (VolumeGradient, Ultrasound,
-// RadiativeGaussians), with the argument checks and outputs of cli-contract.md.
+// RadiativeGaussians), with the argument checks and outputs of docs/cli.md.
 #include "spineregArguments.h"
 #include "spineregGroupwise.h"
 

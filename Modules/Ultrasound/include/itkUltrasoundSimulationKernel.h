@@ -111,7 +111,7 @@ private:
   }
 };
 
-/** Constants of the simulation (design.md 1.2). */
+/** Constants of the simulation (Gill 2009; docs/ultrasound.md). */
 struct SpineRegUltrasound_EXPORT UltrasoundSimulationParameters
 {
   /** tau: |grad mu| at or above which a voxel fully reflects (HU per mm). */

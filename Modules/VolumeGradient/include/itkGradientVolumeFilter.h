@@ -17,7 +17,7 @@ namespace itk
 /** \class GradientVolumeFilter
  * \brief Gradient volume of a CT for volume-gradient 2D/3D registration.
  *
- * Steps (Wein et al. 2005, design.md 1.1):
+ * Steps (Wein et al. 2005):
  *  1. window crop of the HU values to [WindowMinimum, WindowMaximum];
  *  2. attenuation `mu = MuWater * (1 + HU / 1000)`, clamped at 0, of the
  *     cropped HU; with AttenuationRelativeToWindow (the default) the value at

@@ -15,6 +15,8 @@ import json
 import math
 import os
 import random
+import subprocess
+import tempfile
 
 import numpy as _np
 
@@ -346,3 +348,45 @@ def perturbed_start(truth, world_center, range_mm=10.0, range_deg=10.0, rng=None
     t = [rng.uniform(-1.0, 1.0) * range_mm for _ in range(3)]
     offset = RigidTransform.from_parameters(tuple(world_center), a, t)
     return _as_transform(truth, "truth").compose(offset)
+
+
+def _cli():
+    """The `spinereg` program beside this package: SPINEREG_CLI, else the build
+    tree's bin/ (build/python/spinereg -> build/bin) or the install's
+    (<prefix>/lib/pythonX.Y/*-packages/spinereg -> <prefix>/bin)."""
+    env = os.environ.get("SPINEREG_CLI")
+    here = os.path.dirname(os.path.abspath(__file__))
+    for path in [env] if env else [os.path.join(here, "..", "..", "bin", "spinereg"),
+                                   os.path.join(here, "..", "..", "..", "..", "bin", "spinereg")]:
+        if path and os.access(path, os.X_OK):
+            return os.path.abspath(path)
+    raise FileNotFoundError("the spinereg program was not found beside the module; set SPINEREG_CLI")
+
+
+def evaluate(mode, data, trials=20, seed=1, range_mm=10.0, range_deg=10.0, threads=0, **options):
+    """The evaluation protocol of `spinereg evaluate MODE --data DATA`, run by
+    that program (the same random starts, registrations and scores): returns
+    its --json results as a dict (success_rate, trial_final_tre, ...). mode:
+    "xray", "us", "groupwise" or "gaussian"; further options as keywords,
+    named as the command's options with "_" for "-" (level="L3",
+    views="ap", sigmas="0,1", compare_vgr=True for a flag). Errors raise
+    RuntimeError with the program's one-line message."""
+    if mode not in ("xray", "us", "groupwise", "gaussian"):
+        raise ValueError('mode must be "xray", "us", "groupwise" or "gaussian", not %r' % (mode,))
+    args = [_cli(), "evaluate", mode, "--data", os.fspath(data), "--trials", str(int(trials)), "--seed",
+            str(int(seed)), "--range-mm", repr(float(range_mm)), "--range-deg", repr(float(range_deg)),
+            "--threads", str(_check_threads(threads)), "--quiet"]
+    for name, value in options.items():
+        flag = "--" + name.replace("_", "-")
+        if value is True:
+            args.append(flag)
+        elif value is not False and value is not None:
+            args += [flag, ",".join(str(v) for v in value) if isinstance(value, (list, tuple)) else str(value)]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "evaluate.json")
+        r = subprocess.run(args + ["--json", out], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(r.stderr.strip().splitlines()[-1] if r.stderr.strip() else
+                               "spinereg evaluate failed (exit %d)" % r.returncode)
+        with open(out) as f:
+            return json.load(f)

@@ -1,6 +1,7 @@
 """Python registrations give the `spinereg` CLI's results on the same inputs
 (the same library calls with the same defaults), and the results' objects
 (per-vertebra poses, transform files) hold what the library returned."""
+import json
 import os
 import random
 import subprocess
@@ -107,3 +108,20 @@ def test_read_image_of_a_dicom_folder_equals_the_cli_conversion(work, cli):
     np.testing.assert_allclose(a.origin, b.origin, atol=1e-4)
     np.testing.assert_allclose(a.spacing, b.spacing, atol=1e-6)
     assert a.to_numpy().min() <= -1000  # HU: the rescale was applied (air)
+
+
+def test_evaluate_is_the_cli_protocol(case, cli, work):
+    # spinereg.evaluate runs `spinereg evaluate`: the same numbers as the program's own --json.
+    r = spinereg.evaluate("xray", case.directory, trials=2, seed=4, views="ap")
+    out = os.path.join(work, "evaluate_cli.json")
+    subprocess.run([cli, "evaluate", "xray", "--data", case.directory, "--trials", "2", "--seed", "4", "--views", "ap",
+                    "--json", out], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    with open(out) as f:
+        expected = json.load(f)
+    assert r["trials"] == 2 and len(r["trial_final_tre"]) == 2
+    assert r["trial_initial_tre"] == expected["trial_initial_tre"]
+    assert r["success_rate"] == expected["success_rate"]
+    with pytest.raises(RuntimeError, match="--views"):
+        spinereg.evaluate("xray", case.directory, trials=1, views="oblique")
+    with pytest.raises(ValueError):
+        spinereg.evaluate("ct", case.directory)
