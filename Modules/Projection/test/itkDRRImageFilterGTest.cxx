@@ -319,9 +319,8 @@ TEST(DRRImageFilter, RendersFromALazyReaderInAPipeline)
   const double sp[3] = { 1, 1, 1 };
   auto         ct = makeCT(8, 8, 8, sp, pt(0, 0, 0));
   ct->FillBuffer(1000.0f);
-  const std::string file = (std::filesystem::temp_directory_path() /
-                            ("spinereg_drr_lazy_" + std::to_string(::getpid()) + ".mha"))
-                             .string();
+  const std::string file =
+    (std::filesystem::temp_directory_path() / ("spinereg_drr_lazy_" + std::to_string(::getpid()) + ".mha")).string();
   auto writer = itk::ImageFileWriter<CTImageType>::New();
   writer->SetInput(ct);
   writer->SetFileName(file);
