@@ -1128,15 +1128,7 @@ TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
     auto p = Param::New();
     p->InitializeFromPose(itk::spinereg::ComputeLabelInfo(scene.Labels), pose);
     auto gw = MakeGroupwiseMetric(scene, us, p);
-    auto rigid = itk::LC2Metric::New();
-    rigid->SetFixedImage(us);
-    rigid->SetMovingImage(scene.CT);
-    auto t = RigidTransformType::New();
-    t->SetFixedParameters(pose->GetFixedParameters());
-    t->SetParameters(pose->GetParameters());
-    rigid->SetMovingTransform(t);
-    rigid->SetBeamDirection(Vec(0, 0, 1));
-    rigid->SetMinimumOverlapFraction(0.05);
+    auto rigid = MakeRigidLC2AtPose(scene, us, pose);
     rigid->Initialize();
     EXPECT_NEAR(gw->GetValue(), rigid->GetValue(), 2e-4);
     if (pose->GetParameters()[3] == 0.0)
