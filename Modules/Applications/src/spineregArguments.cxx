@@ -190,6 +190,19 @@ Arguments::GetDouble(const std::string & name) const
   return ParseDouble(this->Get(name), "--" + name);
 }
 
+double
+Arguments::GetDoubleInRange(const std::string & name, double fallback, double lo, double hi) const
+{
+  const double v = this->GetDouble(name, fallback);
+  if (!(v >= lo && v <= hi))
+  {
+    std::ostringstream m;
+    m << "--" << name << " must be in [" << lo << ", " << hi << "], not " << v;
+    throw UsageError(m.str());
+  }
+  return v;
+}
+
 long
 Arguments::GetInt(const std::string & name, long fallback) const
 {

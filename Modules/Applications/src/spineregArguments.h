@@ -88,6 +88,9 @@ public:
   GetDouble(const std::string & name, double fallback) const;
   double
   GetDouble(const std::string & name) const;
+  /** GetDouble, then a usage error "--NAME must be in [lo, hi], not V" outside [lo, hi]. */
+  double
+  GetDoubleInRange(const std::string & name, double fallback, double lo, double hi) const;
   long
   GetInt(const std::string & name, long fallback) const;
   /** "x,y,z" (commas or spaces) with exactly n finite numbers. */

@@ -13,7 +13,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <sstream>
 
 namespace spinereg
 {
@@ -22,16 +21,6 @@ PhantomOptionsFromArguments(const Arguments & a)
 {
   itk::spinereg::PhantomCaseOptions o;
   // Each number checked here, by its option's name (the library checks the same ranges in its own words).
-  auto inRange = [&](const std::string & name, double fallback, double lo, double hi) {
-    const double v = a.GetDouble(name, fallback);
-    if (!(v >= lo && v <= hi))
-    {
-      std::ostringstream m;
-      m << "--" << name << " must be in [" << lo << ", " << hi << "], not " << v;
-      throw UsageError(m.str());
-    }
-    return v;
-  };
   const long seed = a.GetInt("seed", 1);
   if (seed < 0 || seed > 0xffffffffL)
   {
@@ -39,7 +28,7 @@ PhantomOptionsFromArguments(const Arguments & a)
   }
   o.Seed = static_cast<unsigned>(seed);
   o.Levels = a.Get("levels", o.Levels);
-  o.CurvatureDegrees = inRange("curvature", o.CurvatureDegrees, -90.0, 90.0);
+  o.CurvatureDegrees = a.GetDoubleInRange("curvature", o.CurvatureDegrees, -90.0, 90.0);
   if (a.Has("perturb-mm") != a.Has("perturb-deg"))
   {
     throw UsageError("--perturb-mm and --perturb-deg go together");
@@ -64,25 +53,25 @@ PhantomOptionsFromArguments(const Arguments & a)
   {
     throw UsageError("--curve-jitter needs --curve-change");
   }
-  o.GlobalMM = inRange("global-mm", o.GlobalMM, 0.0, 50.0);
-  o.GlobalDegrees = inRange("global-deg", o.GlobalDegrees, 0.0, 45.0);
+  o.GlobalMM = a.GetDoubleInRange("global-mm", o.GlobalMM, 0.0, 50.0);
+  o.GlobalDegrees = a.GetDoubleInRange("global-deg", o.GlobalDegrees, 0.0, 45.0);
   o.Preset = a.Get("size", o.Preset);
   if (o.Preset != "full" && o.Preset != "small")
   {
     throw UsageError("--size must be full or small");
   }
-  o.NoiseSigmaHU = inRange("noise-hu", o.NoiseSigmaHU, 0.0, 1000.0);
-  o.CTCropMarginMM = inRange("ct-crop-mm", o.CTCropMarginMM, 0.0, 500.0);
+  o.NoiseSigmaHU = a.GetDoubleInRange("noise-hu", o.NoiseSigmaHU, 0.0, 1000.0);
+  o.CTCropMarginMM = a.GetDoubleInRange("ct-crop-mm", o.CTCropMarginMM, 0.0, 500.0);
   const long det = a.GetInt("detector-size", 0);
   if (det < 0 || det > 4096)
   {
     throw UsageError("--detector-size must be in [1, 4096]");
   }
   o.DetectorSize = static_cast<unsigned>(det);
-  o.DetectorSpacingMM = inRange("detector-spacing", 0.0, 0.0, 100.0);
-  o.PhotonsPerPixel = inRange("photons", o.PhotonsPerPixel, 0.0, 1e12);
-  o.ScatterToPrimaryRatio = inRange("scatter", o.ScatterToPrimaryRatio, 0.0, 10.0);
-  o.TubeVoltageKVp = inRange("kvp", o.TubeVoltageKVp, 40.0, 150.0);
+  o.DetectorSpacingMM = a.GetDoubleInRange("detector-spacing", 0.0, 0.0, 100.0);
+  o.PhotonsPerPixel = a.GetDoubleInRange("photons", o.PhotonsPerPixel, 0.0, 1e12);
+  o.ScatterToPrimaryRatio = a.GetDoubleInRange("scatter", o.ScatterToPrimaryRatio, 0.0, 10.0);
+  o.TubeVoltageKVp = a.GetDoubleInRange("kvp", o.TubeVoltageKVp, 40.0, 150.0);
   o.NumberOfWorkUnits = ParseThreads(a);
   return o;
 }
