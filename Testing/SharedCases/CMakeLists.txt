@@ -68,15 +68,20 @@ spinereg_shared_case_test(Gaussian.SyntheticSpineFromTruth gaussian dev_phantom_
 
 # Biplanar 2D/3D registration of one vertebra (the library's defaults, three
 # random starts each, seed 1): VGC and VGR must succeed on every start (mean
-# bbox-TRE under 2 mm) with the successes' mean under 1.5 mm; from the true
-# pose under 1.5 mm. On these X-rays the optimum of either measure lies
-# 0.2-1.6 mm from the truth depending on the vertebra (docs/xray.md).
+# bbox-TRE under 2 mm) with the successes' mean under 1.5 mm. From the true
+# pose, on every vertebra of both cases: success, and the mTRE over the
+# vertebra's voxels under 1 mm (the bbox-TRE, over the box's far corners, is
+# up to 1.7 mm there: a rotation error of about 1 deg).
 foreach(method vgc vgr)
   spinereg_shared_case_test(XRay.RealCT.${method} xray dev_xray 3 3 1.5 --method ${method} --level L3 --threads 2)
   spinereg_shared_case_test(XRay.SyntheticSpine.${method} xray dev_phantom_xray 3 3 1.5 --method ${method} --level L3
     --threads 2)
-  spinereg_shared_case_test(XRay.RealCTFromTruth.${method} xray dev_xray 1 1 1.5 --method ${method} --level L4
-    --threads 2 --range-mm 0 --range-deg 0)
+  foreach(level L1 L2 L3 L4 L5)
+    spinereg_shared_case_test(XRay.RealCTFromTruth.${method}.${level} xray dev_xray 1 1 2.0 --max-voxel-tre 1.0
+      --method ${method} --level ${level} --threads 2 --range-mm 0 --range-deg 0)
+  endforeach()
+  spinereg_shared_case_test(XRay.SyntheticSpineFromTruth.${method} xray dev_phantom_xray 1 1 2.0 --max-voxel-tre 1.0
+    --method ${method} --level L3 --threads 2 --range-mm 0 --range-deg 0)
 endforeach()
 # The wrong-level check (off by default, --level-check) on the 20 starts of
 # the synthetic spine's L3, where one VGC start without it ends on L2 (32 mm):

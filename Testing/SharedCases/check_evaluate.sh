@@ -1,14 +1,21 @@
 #!/usr/bin/env bash
-# check_evaluate.sh SPINEREG MODE CASE_DIR WORK TRIALS MIN_SUCCESSES MAX_MEAN_TRE_MM [evaluate options...]
+# check_evaluate.sh SPINEREG MODE CASE_DIR WORK TRIALS MIN_SUCCESSES MAX_MEAN_TRE_MM
+#                   [--max-voxel-tre MM] [evaluate options...]
 # Runs `spinereg evaluate MODE --data CASE_DIR --trials TRIALS --seed 1` and
 # fails unless at least MIN_SUCCESSES trials succeed and the successes' mean
 # TRE is at most MAX_MEAN_TRE_MM (groupwise: the last row, the last --sigmas
 # value; a trial succeeds when every scored vertebra is under 3 mm, and it
-# must not do worse than the rigid row). Exit 77 (skipped) when the case is
-# absent.
+# must not do worse than the rigid row). --max-voxel-tre (xray and gaussian
+# with --level): also every trial's mTRE over the vertebra's voxels must be
+# at most MM. Exit 77 (skipped) when the case is absent.
 set -euo pipefail
 spinereg=$1 mode=$2 case=$3 work=$4 trials=$5 minSuccesses=$6 maxTRE=$7
 shift 7
+maxVoxelTRE=""
+if [ "${1:-}" = "--max-voxel-tre" ]; then
+  maxVoxelTRE=$2
+  shift 2
+fi
 if [ ! -d "$case" ]; then
   echo "skipped: no case directory $case (the shared development cases are not beside this checkout)"
   exit 77
@@ -17,10 +24,15 @@ mkdir -p "$work"
 "$spinereg" evaluate "$mode" --data "$case" --trials "$trials" --seed 1 --json "$work/result.json" \
   --out "$work/result.md" "$@"
 cat "$work/result.md"
-python3 - "$work/result.json" "$minSuccesses" "$maxTRE" <<'PY'
+python3 - "$work/result.json" "$minSuccesses" "$maxTRE" "$maxVoxelTRE" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 need, bound = int(sys.argv[2]), float(sys.argv[3])
+if sys.argv[4]:
+    worst = max(r["trial_voxel_tre"])
+    print("largest mTRE over the vertebra's voxels %.3f mm (bound %s)" % (worst, sys.argv[4]))
+    if not worst <= float(sys.argv[4]):
+        sys.exit(1)
 if "rows" in r:  # groupwise: per trial, one TRE per vertebra
     def successes(row):
         return [sum(e) / len(e) for e in row["trial_tre"] if max(e) < 3.0]

@@ -283,7 +283,7 @@ runEvaluate(const Arguments & a, const std::string & mode)
     successMM = 2.0;
     protocol = (views.size() == 1 ? "single-view (" + viewNames + ")" : std::string("biplanar")) + " X-ray, " +
                XRayRegistrationMethodToString(method) + " with " + XRayOptimizerToString(xrayOptimizer) +
-               ", success = mTRE < 2 mm";
+               ", success = bbox-TRE (RMS over the box corners) < 2 mm";
     if (level > 0)
     {
       levels = { level };
@@ -378,6 +378,15 @@ runEvaluate(const Arguments & a, const std::string & mode)
   PreparedXRayCT                     vgrCT;
   XRayRegistrationOptions            vgrOptions;
   vgrOptions.NumberOfThreads = threads;
+  if ((mode == "xray" && level > 0) || mode == "gaussian")
+  {
+    // mTRE: the mean error over the registered vertebra's voxels (at most about 20000 of them).
+    vertebraVoxels = LabelVoxelPoints(c.Labels, level, 1);
+    if (vertebraVoxels.size() > 20000)
+    {
+      vertebraVoxels = LabelVoxelPoints(c.Labels, level, static_cast<unsigned>(vertebraVoxels.size() / 20000 + 1));
+    }
+  }
   if (mode == "gaussian")
   {
     if (threads > 0)
@@ -390,11 +399,6 @@ runEvaluate(const Arguments & a, const std::string & mode)
     gaussianOptions.Prior = gaussianCT.Prior;
     gaussianOptions.Target = gaussianCT.Target.GetPointer();
     truthVertebra = gaussianCT.Target;
-    vertebraVoxels = LabelVoxelPoints(c.Labels, level, 1);
-    if (vertebraVoxels.size() > 20000)
-    {
-      vertebraVoxels = LabelVoxelPoints(c.Labels, level, static_cast<unsigned>(vertebraVoxels.size() / 20000 + 1));
-    }
     if (compareVGR)
     {
       vgrCT = PrepareXRayCT(c.CT, c.Labels, level, vgrOptions, false);
@@ -431,6 +435,10 @@ runEvaluate(const Arguments & a, const std::string & mode)
       const auto e = ComputeRigidPoseError(estimate, reference, centreWorld);
       trial.TranslationMM = e.TranslationMM;
       trial.RotationDegrees = e.RotationDegrees;
+      if (!vertebraVoxels.empty())
+      {
+        trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, vertebraVoxels);
+      }
       for (const auto & view : views)
       {
         trial.InPlaneTRE +=
@@ -613,10 +621,15 @@ runEvaluate(const Arguments & a, const std::string & mode)
   {
     // The paper's table (Wein et al. 2005): pose errors, mTRE, success, time,
     // evaluations; plus the error one view can observe (perpendicular to its rays).
-    std::vector<double> te, re, ip, ev, cpu;
+    std::vector<double> te, re, ip, ev, cpu, vt, vtOK;
     size_t              inPlaneOK = 0;
     for (const auto & r : results)
     {
+      vt.push_back(r.VoxelTRE);
+      if (r.Success)
+      {
+        vtOK.push_back(r.VoxelTRE);
+      }
       te.push_back(r.TranslationMM);
       re.push_back(r.RotationDegrees);
       ip.push_back(r.InPlaneTRE);
@@ -634,9 +647,23 @@ runEvaluate(const Arguments & a, const std::string & mode)
        << FormatNumber(StandardDeviation(te), 2) << ") mm |\n"
        << "| rotation error mean (std) | " << FormatNumber(Mean(re), 2) << " ("
        << FormatNumber(StandardDeviation(re), 2) << ") deg |\n"
-       << "| mTRE mean (std) | " << FormatNumber(Mean(final), 2) << " (" << FormatNumber(StandardDeviation(final), 2)
-       << ") mm |\n"
-       << "| in-plane TRE mean (std) | " << FormatNumber(Mean(ip), 2) << " (" << FormatNumber(StandardDeviation(ip), 2)
+       << "| bbox-TRE mean (std) | " << FormatNumber(Mean(final), 2) << " ("
+       << FormatNumber(StandardDeviation(final), 2) << ") mm |\n";
+    if (!vertebraVoxels.empty())
+    {
+      md << "| mTRE over the vertebra's voxels mean (std), all trials | " << FormatNumber(Mean(vt), 2) << " ("
+         << FormatNumber(StandardDeviation(vt), 2) << ") mm |\n"
+         << "| mTRE over the vertebra's voxels mean (max), successful trials | "
+         << (vtOK.empty() ? std::string("-")
+                          : FormatNumber(Mean(vtOK), 2) + " (" +
+                              FormatNumber(*std::max_element(vtOK.begin(), vtOK.end()), 2) + ") mm")
+         << " |\n";
+      j["voxel_tre_mean"] = Mean(vt);
+      j["voxel_tre_std"] = StandardDeviation(vt);
+      j["voxel_tre_successes_mean"] = vtOK.empty() ? 0.0 : Mean(vtOK);
+      j["trial_voxel_tre"] = vt;
+    }
+    md << "| in-plane TRE mean (std) | " << FormatNumber(Mean(ip), 2) << " (" << FormatNumber(StandardDeviation(ip), 2)
        << ") mm |\n"
        << "| in-plane success (in-plane TRE < " << FormatNumber(successMM, 0) << " mm) | "
        << FormatNumber(100.0 * inPlaneOK / trials, 1) << " % |\n"
