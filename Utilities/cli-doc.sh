@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
 # cli-doc.sh SPINEREG CLI.md [--check]
 # Regenerates the --help part of docs/cli.md (everything before "## File
-# formats") from the binary's own help texts; with --check, writes nothing and
+# formats", which points to docs/formats.md) from the binary's own help texts; with --check, writes nothing and
 # fails when the file is stale (the CTest test SpineReg.Docs.CLIReferenceIsCurrent).
 set -euo pipefail
 spinereg=$1 doc=$2 mode=${3:-}
 generated=$(mktemp)
 trap 'rm -f "$generated" "$generated.new"' EXIT
 {
-  echo "# CLI reference and file formats"
+  echo "# CLI reference"
   echo
   echo "The program's own \`--help\` text (regenerate with"
-  echo "\`Utilities/cli-doc.sh build/bin/spinereg docs/cli.md\`; a CTest test fails when it is stale):"
+  echo "\`Utilities/cli-doc.sh build/bin/spinereg docs/cli.md\`; a CTest test fails when it is stale)."
+  echo "The files the commands read and write: [formats.md](formats.md)."
   echo
   echo '```text'
   "$spinereg" --help
