@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Checks a --report JSON of a register command against docs/cli.md.
+"""Checks a --report JSON of a register command against docs/formats.md.
 
     spinereg_report_check.py REPORT.json [REPORT.json ...]
 

@@ -38,7 +38,7 @@ namespace itk
  * `B = [spacing[0] u | spacing[1] v | origin - source]`, which maps homogeneous
  * world points to homogeneous pixel coordinates (i, j, 1) with a positive last
  * coordinate for points in front of the source; and the JSON file of the
- * `spinereg` command line (docs/cli.md), see ReadJSON() and WriteJSON().
+ * `spinereg` command line (docs/formats.md), see ReadJSON() and WriteJSON().
  *
  * This is a value class (copyable, cheap). Every constructor and builder
  * validates the geometry and throws an itk::ExceptionObject that says what is
@@ -120,7 +120,7 @@ public:
                  const SpacingType &       spacing,
                  const SizeType &          size);
 
-  /** Reads the view.json format of docs/cli.md; throws with the file name
+  /** Reads the view.json format of docs/formats.md; throws with the file name
    * and the problem on a missing file, bad JSON, a missing key or a bad geometry. */
   static XRayViewGeometry
   ReadJSON(const std::string & fileName);

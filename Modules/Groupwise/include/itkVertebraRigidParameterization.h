@@ -25,7 +25,7 @@ namespace itk
  *
  * Block b is the transform of vertebra GetLabel(b): it maps an intraoperative
  * (ultrasound) world point to CT physical space, p_ct = T_b(p_world), the
- * convention of every SpineReg result (docs/cli.md). Each block rotates
+ * convention of every SpineReg result (docs/formats.md). Each block rotates
  * about its own vertebra's centroid seen in the world (the centroid of its
  * label in the CT, mapped by the inverse of the initial pose), so that the six
  * parameters of a block (ax, ay, az in rad, ITK's ZXY Euler order; tx, ty, tz

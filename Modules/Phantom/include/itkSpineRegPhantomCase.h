@@ -101,7 +101,7 @@ SpineRegPhantom_EXPORT std::vector<RigidTransformType::Pointer>
                                            std::mt19937 &                                          rng,
                                            std::vector<std::array<double, 3>> *                    jointAngles = nullptr);
 
-/** Writes the synthetic case directory of docs/cli.md into `dir`
+/** Writes the synthetic case directory of docs/formats.md into `dir`
  * (created if needed): ct.nii.gz (HU), labels.nii.gz, xray_ap.mha,
  * xray_lat.mha, view_ap.json, view_lat.json and truth.json. Everything is
  * computed in memory first; each file is written atomically, and if one write

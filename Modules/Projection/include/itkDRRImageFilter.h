@@ -32,7 +32,7 @@ namespace itk
  * Geometry: the view (XRayViewGeometry) lives in world space (the X-ray or
  * intraoperative frame). The transform maps world points to CT physical
  * points, `p_ct = T(p_world)`, the convention of a registration result
- * (docs/cli.md). It must be linear (rigid or affine), so that a ray maps
+ * (docs/formats.md). It must be linear (rigid or affine), so that a ray maps
  * to a ray; the default is the identity. The CT's origin, spacing and
  * direction are all honoured. The output image has the view's size and
  * spacing, origin 0 and identity direction (XRayViewGeometry::AllocateImage()).

@@ -373,7 +373,7 @@ ComputeInPlaneTargetRegistrationError(const RigidTransformType *            esti
                                       const std::vector<Point<double, 3>> & worldPoints,
                                       const XRayViewGeometry &              view);
 
-/** The report as JSON text (the fields of docs/cli.md, "File formats", plus extras). */
+/** The report as JSON text (the fields of docs/formats.md, "Registration reports"). */
 SpineRegVolumeGradient_EXPORT std::string
 XRayRegistrationResultToJSON(const XRayRegistrationResult & result, XRayRegistrationMethodEnum method);
 

@@ -181,7 +181,7 @@ def phantom(directory, size="full", ultrasound=True, progress=None, threads=0, *
 
 
 class Case:
-    """A case directory (docs/cli.md): its files read on first use."""
+    """A case directory (docs/formats.md): its files read on first use."""
 
     def __init__(self, directory):
         self.directory = os.fspath(directory)
