@@ -181,7 +181,7 @@ TEST(GroupwisePhantom, OptimisesBCLC2OnThePhantom)
 // vertebra end under 5 mm. The 3 mm is not reached here: L2 10.7 ->
 // 3.8 mm, L3 0 -> 3.6 mm, L4 8.2 -> 3.6 mm (SpineReg's own ultrasound moves
 // bone in still tissue, and the whole spine ends about 3.5 mm off; the
-// 10-start table in docs/groupwise.md has 0/10 successes on this phantom).
+// 10-start table in docs/results/groupwise.md has 0/10 successes on this phantom).
 TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
 {
   using namespace itk::spinereg;

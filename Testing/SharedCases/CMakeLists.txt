@@ -2,7 +2,7 @@
 # (../shared/cases beside the checkout: a real patient CT and a synthetic
 # spine, imaged by a simulator that shares no code with SpineReg). A few fixed
 # starts per case through `spinereg evaluate`, the same protocol as the
-# 20-start tables (docs/ultrasound.md); each test fails when the success rate
+# 20-start tables (docs/results/ultrasound.md); each test fails when the success rate
 # or the accuracy of the successes drops below its bound. CTest label
 # shared-data. Without the cases (a checkout on its own) the tests report
 # themselves skipped.
@@ -70,7 +70,7 @@ spinereg_shared_case_test(Gaussian.SyntheticSpineFromTruth gaussian dev_phantom_
 # random starts each, seed 1): VGC and VGR must succeed on every start (mean
 # bbox-TRE under 2 mm) with the successes' mean under 1.5 mm; from the true
 # pose under 1.5 mm. On these X-rays the optimum of either measure lies
-# 0.2-1.6 mm from the truth depending on the vertebra (docs/xray.md).
+# 0.2-1.6 mm from the truth depending on the vertebra (docs/results/xray.md).
 foreach(method vgc vgr)
   spinereg_shared_case_test(XRay.RealCT.${method} xray dev_xray 3 3 1.5 --method ${method} --level L3 --threads 2)
   spinereg_shared_case_test(XRay.SyntheticSpine.${method} xray dev_phantom_xray 3 3 1.5 --method ${method} --level L3

@@ -49,7 +49,7 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * blocks start at the rigid result, a few millimetres from their poses, so
    * no coarser level is needed for capture, and the ultrasound's own grid
    * costs about 7 times more per evaluation for no measured gain in
-   * success (docs/ultrasound.md). */
+   * success (docs/groupwise.md). */
   std::vector<double> LevelSpacingMM{ 1.2, 1.2 };
   /** Evaluation-grid spacing (mm) of the rigid step's levels, coarse to
    * fine: when non-empty, Rigid.ShrinkFactors becomes
