@@ -46,11 +46,9 @@ namespace itk
  * normalised by U_max, the energy of x_max = (40 mm on each axis, 40 deg about
  * each axis), and E = (1 / (n - 1)) sum U / U_max; E = 0 for a single vertebra.
  * x_max only sets the scale of E against LC2 (sigma = 1 weighs E = 1 as much
- * as the whole LC2 range). 40 mm / 40 deg was chosen on the independent
- * shared cases: with 10 / 10 the springs held a vertebra that really moved
- * (5 mm / 5 deg from its CT neighbours) at its CT pose; with 40 / 40 they
- * cost little there and still pull a vertebra that the ultrasound shows
- * poorly towards its neighbours (docs/groupwise.md).
+ * as the whole LC2 range). 40 mm / 40 deg: weak enough not to hold a
+ * vertebra that really moved at its CT pose, strong enough to pull one the
+ * ultrasound shows poorly towards its neighbours (docs/groupwise.md).
  *
  * Default K (GetDefaultStiffness): diagonal, of the order of the lumbar
  * motion-segment stiffnesses reported by Gardner-Morse and Stokes, "Structural

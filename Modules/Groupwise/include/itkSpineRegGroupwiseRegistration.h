@@ -56,9 +56,10 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * ShrinkFactorsForSpacing(this, the ultrasound); empty (the default): the
    * rigid step's own ShrinkFactors, as RegisterUltrasoundRigid. */
   std::vector<double> RigidLevelSpacingMM;
-  /** CMA-ES evaluation budget per level and run (the last value repeats). On
-   * the shared cases CMA-ES stops on its tolerances before 1500 evaluations
-   * with three vertebrae (18 parameters); 3000 and 6000 gave the same poses. */
+  /** CMA-ES evaluation budget per level and run (the last value repeats).
+   * With three vertebrae (18 parameters) CMA-ES stops on its tolerances
+   * before 1500 evaluations; larger budgets gave the same poses
+   * (docs/groupwise.md). */
   std::vector<unsigned int> EvaluationsPerLevel{ 1500, 600 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
   double InitialSigmaMM{ 2.0 };
@@ -119,14 +120,10 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * block carries its own vertebra and the tissue within TissueShellMM of it
    * (VertebraCompositingFilter::SetBackgroundTransform, SetTissueShellMM);
    * false: each box's soft tissue (the vertebra's box, BoxMarginMM around
-   * its label) moves with its vertebra. Measured with the line scans of
-   * Testing/Groupwise/spinereg_gw_scan --line (LC2 from the global pose to
-   * the true per-vertebra poses, intensity-gradient patches): on the
-   * independent curved case a bone-only block (shell 0) peaks half-way, the
-   * whole box at the truth; where the vertebrae moved inside still tissue
-   * (dev_groupwise) the whole box has a false optimum at the global pose for
-   * one vertebra; a 2-4 mm shell peaks at or near the truth on both, with
-   * the largest gain from the global pose to the truth on both. */
+   * its label) moves with its vertebra. A shell of attached tissue is right
+   * both where the spine bends (the tissue bends with it) and where vertebrae
+   * move inside still tissue (line scans of Testing/Groupwise/spinereg_gw_scan
+   * --line: docs/groupwise.md, docs/results/groupwise.md). */
   bool   SoftTissueBackground{ true };
   double TissueShellMM{ 3.0 };
   /** Coupling gel: the air around the body (CT voxels below AirThresholdHU
@@ -136,9 +133,7 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * starts at the skin); left as air, the skin-air step (|grad mu| far above
    * tau) is a total reflector wherever it falls inside the dilated field of
    * view and occludes whole scan lines, which makes LC2 jump with sub-voxel
-   * shifts of the soft tissue along the beam (full perturbed phantom, shrink
-   * 2, blocks at the truth: background ty -2/0/+2 mm gave LC2 0.250/0.166/0.110
-   * as air, 0.250/0.325/0.302 with gel). */
+   * shifts of the soft tissue along the beam (docs/results/phantom.md). */
   bool   CouplingGel{ true };
   double AirThresholdHU{ -500.0 };
   double CouplingGelHU{ 0.0 };

@@ -45,16 +45,13 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   /** Initial search radii of the first level (mm, rad); later levels start at
    * LevelRadiusFactor times these. CMA-ES: sigma of the first level. A wide
    * first level (8 mm / 8 deg with a population of 24) is what captures
-   * +-10 mm / +-10 deg starts: with 4 mm / 4 deg and the default population
-   * (9), 3 of the first 10 protocol starts of the full phantom ended in the
-   * same false optimum (coarse -LC2 -0.216 against -0.39 near the truth),
-   * with 8 mm / 8 deg and 24 none (Testing/Ultrasound/README). */
+   * +-10 mm / +-10 deg starts; a narrower one ends in a false optimum from
+   * some of them (docs/results/phantom.md). */
   double InitialTranslationRadius{ 8.0 };
   double InitialRotationRadius{ 0.14 };
   double LevelRadiusFactor{ 0.2 };
-  /** Optimiser: CMA-ES (SpineRegOptimizers; default: on the full phantom it
-   * recovered 5 of 6 random +-10 mm / +-10 deg starts, the (1+1)-ES 3 of 6,
-   * see Testing/Ultrasound/README) or ITK's (1+1)-ES (a local search). */
+  /** Optimiser: CMA-ES (SpineRegOptimizers; the default, a global search
+   * that captures more starts) or ITK's (1+1)-ES (a local search). */
   enum class OptimizerType
   {
     CMAES,
@@ -72,21 +69,17 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   /** CMA-ES population size per level (0 = 4 + 3 ln 6 = 9; last value repeats). */
   std::vector<unsigned int> PopulationPerLevel{ 24, 0 };
   /** CMA-ES: independent runs of the first level from the start pose (seeds
-   * differ; run 0 is the single run of FirstLevelRuns = 1), the best kept. On
-   * the full phantom every failed start (4 of the 30 protocol starts 0-29 with
-   * one run) ended in one false optimum (coarse -LC2 -0.216, against
-   * -0.386 ... -0.394 for the successes); a second run rescued 3 of them, a
-   * third the last (Testing/Ultrasound/README). With the coupling gel, two
-   * runs: 100/100 starts, 1.12 mm, 2420 evaluations, 5.3 s idle on 2 cores
-   * (three runs: 100/100, 1.11 mm, 3404 evaluations, 6.7 s). */
+   * differ; run 0 is the single run of FirstLevelRuns = 1), the best kept:
+   * the failures of one run end in a false optimum that another run from the
+   * same start usually escapes; two runs were as good as three for less time
+   * (docs/results/phantom.md). */
   unsigned int FirstLevelRuns{ 2 };
   /** CMA-ES IPOP restarts per level. */
   unsigned int NumberOfRestarts{ 0 };
   /** Wrong-level check (needs labels with at least two vertebrae). Vertebrae
    * look alike, so a search from a start far along the spine can lock onto
-   * the neighbouring level: thesis protocol (+-10 mm / +-10 deg starts of a
-   * spine whose vertebrae are each moved +-5 mm / +-5 deg), 2 of 100 starts
-   * ended 32-34 mm off. After the last level, the first level runs again
+   * the neighbouring level (a few starts in a hundred, one vertebra off).
+   * After the last level, the first level runs again
    * (one run, its own seed) from the result moved by one vertebra along the
    * spine, up and down (the mean step between the centroids of adjacent
    * vertebrae, in CT space; label values count vertebrae, VerSe's
@@ -132,8 +125,7 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * with AirThresholdHU). The probe couples through gel, so an ultrasound shows
    * no air above the skin; left as air, the skin-air step is a total reflector
    * wherever it falls inside the dilated field of view and occludes whole scan
-   * lines (full phantom at the true pose: LC2 0.133 as air, 0.268 with gel;
-   * -2/0/+2 mm along y: 0.181/0.133/0.114 as air, 0.181/0.268/0.238 with gel). */
+   * lines, and LC2 peaks off the truth (docs/results/phantom.md). */
   bool   CouplingGel{ true };
   double AirThresholdHU{ -500.0 };
   double CouplingGelHU{ 0.0 };
@@ -142,12 +134,9 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
    * 0 = no smoothing. */
   double CoarseSmoothingFactor{ 0.5 };
   /** Coarse levels sample the smoothed (cropped) CT averaged over blocks
-   * (ShrinkCTByAveraging) of about half their grid spacing (2 x 2 x 2 on the
-   * full phantom at shrink 4): 8 times fewer voxels to sample, the shrink-4
-   * level 2.3 times faster, but on the full phantom's first 10 protocol starts
-   * (shrink 4 alone) it captured 7 of 10 (the same 3 starts failed whether the
-   * blocks were averaged before or after the Gaussian) against 10 of 10 for
-   * the full-resolution crop: off by default. */
+   * (ShrinkCTByAveraging) of about half their grid spacing: 8 times fewer
+   * voxels to sample and a faster coarse level, but a narrower capture than
+   * the full-resolution crop (docs/results/phantom.md): off by default. */
   bool ShrinkCTForCoarseLevels{ false };
   /** LC2Metric::FitBoneInterfaceValue: bone-interface voxels take the fitted
    * mean of U over them instead of max U. */
@@ -170,11 +159,10 @@ struct SpineRegUltrasound_EXPORT UltrasoundRigidRegistrationOptions
   };
   /** Default: intensity-gradient patches with the beam feature on every
    * level, 8 mm half-width on the coarse level (capture), 5 mm on the fine
-   * one (accuracy). Measured on ultrasound made by independent software
-   * (docs/ultrasound.md): the simulation's global LC2 peaks 1.5-2.5 mm too
-   * deep there and, on a synthetic spine, 19 mm away; the patches peak at the
-   * truth; the beam feature removes the magnitude-only patches' preference
-   * for the neighbouring level on SpineReg's own phantom. */
+   * one (accuracy). On ultrasound made by independent software the patches
+   * peak at the truth where the simulation's global LC2 does not, and the
+   * beam feature tells the surface facing the probe from the one behind the
+   * bone (docs/ultrasound.md). */
   std::vector<MeasureType> MeasurePerLevel{ MeasureType::IntensityGradientBeamPatches };
   /** Patch half-width (mm) per level (the last value repeats); a patch has
    * (2r+1)^3 evaluation voxels with r = this over the level's grid spacing,

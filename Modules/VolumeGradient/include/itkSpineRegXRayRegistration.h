@@ -63,14 +63,10 @@ struct XRayRegistrationOptions
   /** mu_water (1/mm). */
   double MuWater{ 0.02 };
   /** Fraction of the eligible voxels (inside the dilated label mask, or the
-   * whole CT) kept as significant, the largest gradients first. With a label
-   * mask the eligible region is little more than the bone, and 0.05 of it kept
-   * only the strongest (outer cortical) edges: the X-ray still holds the
-   * weaker, opposite-signed inner edges next to them, which moved the VGC /
-   * NVGC optimum by 0.8 / 1.3 mm (along z, the spine's axis, on the full
-   * phantom, even on noise-free X-rays and on our own DRR). 0.15 keeps the
-   * edge pairs and puts the optimum within 0.05 mm of the truth
-   * (Testing/VolumeGradient/spinereg_vg_bias). */
+   * whole CT) kept as significant, the largest gradients first. Large enough
+   * to keep the weaker inner cortical edges beside the outer ones, which the
+   * X-ray also shows; too few voxels bias the optimum (docs/xray.md,
+   * Testing/VolumeGradient/spinereg_vg_bias). */
   double SignificantVoxelFraction{ 0.15 };
   /** VGC and NVGC, every stage but the last (the coarse ones): only the
    * strongest voxels, this fraction of the eligible ones (at most
@@ -98,25 +94,19 @@ struct XRayRegistrationOptions
    * (one vertebra, a small object) gives SmoothingSigmaMM {2, 0.75} with
    * InitialStep {4, 1}; at or above it (the whole lumbar spine, about 180 mm
    * long) the wider first stage SmoothingSigmaMM {4, 2, 0.75} with
-   * InitialStep {8, 4, 1}. The wide schedule captured 18 of 20 whole-spine
-   * starts at +-10 mm / +-10 degree where the narrow one captured 15; as the
-   * schedule of a small object (the unit tests' 54 mm one) it diverged to
-   * 14-18 mm.
+   * InitialStep {8, 4, 1}: a large object needs the wider capture, a small
+   * one diverges with it (docs/results/phantom.md).
    * Set both vectors (one entry per stage) to fix the schedule. */
   std::vector<double> SmoothingSigmaMM{};
   double              CoarsePixelMM{ 4.0 };
   double              FinePixelMM{ 2.0 };
-  /** VGR's last stage (its cost is that of the whole registration: on the
-   * full phantom it took 83 % of the CPU time with FinePixelMM, the CT's
-   * spacing as step and MinimumStep): its detector pixel (mm, at most, as
-   * FinePixelMM, which stays that of VRT and NVGC), its ray step
+  /** VGR's last stage, which dominates VGR's cost: its detector pixel (mm,
+   * at most, as FinePixelMM, which stays that of VRT and NVGC), its ray step
    * (StepLengthMM, or the CT's smallest spacing, times VGRFineStepFactor, >= 1)
-   * and its final best-neighbour step (as MinimumStep). The cost of a VGR
-   * evaluation follows the number of rays far more than their step (the
-   * empty-space traversal). Measured on the full phantom (0.6 mm detector,
-   * 0.7 mm CT), biplanar VGR, 5 starts at +-10 mm / +-10 degree: see README
-   * Results. One view (no depth) wants the smaller final step: the unit
-   * test's single-view VGR ends 1.09 mm in-plane with 0.2, 0.30 mm with 0.1. */
+   * and its final best-neighbour step (as MinimumStep). A VGR evaluation's
+   * cost follows the number of rays far more than their step, hence the
+   * coarser pixels (docs/results/phantom.md, the settings tried). With one
+   * view (no depth) a smaller final step is more accurate. */
   double VGRFinePixelMM{ 2.4 };
   double VGRFineStepFactor{ 1.5 };
   double VGRMinimumStep{ 0.2 };
@@ -161,11 +151,9 @@ struct XRayRegistrationOptions
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
   /** Best-neighbour search: pattern moves along the direction of the last
-   * two moves (BestNeighborOptimizerv4::PatternMoves). Measured on the full
-   * phantom: biplanar VGR from one start 2139 -> 668 evaluations (the fine
-   * stage had crawled along a valley diagonal to the parameter axes for 1861
-   * evaluations; 380 with the moves), same final value; single-view AP VGC,
-   * 10 starts, 1382 -> 766 mean evaluations, the same in-plane success. */
+   * two moves (BestNeighborOptimizerv4::PatternMoves), so that a valley
+   * diagonal to the parameter axes costs a few moves, not a crawl; the same
+   * optimum in about half the evaluations (docs/results/phantom.md). */
   bool PatternMoves{ true };
   /** Final step (1 = 1 mm / 1 degree). */
   double MinimumStep{ 0.05 };
@@ -300,8 +288,7 @@ struct XRayRegistrationResult
    * centroid) less than 30 degrees apart. The registration then measures the
    * in-plane pose (ComputeInPlaneTargetRegistrationError); a shift along
    * DepthDirection (unit, world; the first view's ray) changes the images
-   * little: on an independent case, one AP view left 3D errors of 3-10 mm
-   * where the in-plane error was under 3 mm. */
+   * little (docs/xray.md). */
   bool DepthWeaklyDetermined{ false };
   /** The wrong-level check's move taken: 0 none, +1 / -1 the result moved
    * by the offset to the next / previous label. */
