@@ -8,6 +8,7 @@ Keeps the documentation honest; fails (exit 1, one line per problem) when
   - one of those pages, or a source or header under Modules/, Wrapping/,
     Examples/ or Testing/, names a specification that is not in the
     repository (cli-contract.md, or a design.md other than docs/design.md);
+  - a source or header names a docs/....md page that does not exist;
   - one of those pages names a path of the development machine (/work/...,
     /tmp/...);
   - one of those pages cites a commit hash (7 to 40 hex digits with letters
@@ -143,8 +144,14 @@ def check_page(root, label, text, problems):
             problems.append(f"{label}:{n}: cites a machine load (\"{m.group(0).strip()}\"); state the machine once, not its load")
 
 
-def check_source(label, text, problems):
+DOC_PATH = re.compile(r"(?<![\w/.-])(docs/[\w/.-]*\.md)")
+
+
+def check_source(root, label, text, problems):
     for n, line in enumerate(text.splitlines(), 1):
+        for m in DOC_PATH.finditer(line):
+            if not os.path.isfile(os.path.join(root, m.group(1))):
+                problems.append(f"{label}:{n}: names {m.group(1)}, which does not exist")
         if SPEC_CONTRACT.search(line):
             problems.append(f"{label}:{n}: names cli-contract.md, a specification that is not in the repository")
         for m in SPEC_DESIGN.finditer(line):
@@ -200,11 +207,11 @@ def main(argv):
         pages += 1
     sources = 0
     for label in source_files(root):
-        if label == os.path.relpath(os.path.abspath(__file__), root):
-            continue
+        if os.path.dirname(label) == os.path.relpath(os.path.dirname(os.path.abspath(__file__)), root):
+            continue  # the checker and its test data
         try:
             with open(os.path.join(root, label), encoding="utf-8") as f:
-                check_source(label, f.read(), problems)
+                check_source(root, label, f.read(), problems)
         except UnicodeDecodeError:
             continue
         sources += 1
