@@ -81,16 +81,16 @@ spinereg_cli_test(RegisterXRayMissingLevel fail ${_w}/bad.tfm ${_sr} register-xr
   --labels ${_w}/case/labels.nii.gz --level T4
   --xray ${_w}/case/xray_ap.mha --view ${_w}/case/view_ap.json --method vgc --out ${_w}/bad.tfm)
 spinereg_cli_test(RegisterUSRigid ok ${_w}/us.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
-  --labels ${_w}/case/labels.nii.gz --beam-direction 0,1,0 --mode rigid --out ${_w}/us.tfm --report ${_w}/us_report.json)
+  --labels ${_w}/case/labels.nii.gz --beam-direction 0,-1,0 --mode rigid --out ${_w}/us.tfm --report ${_w}/us_report.json)
 spinereg_cli_test(RegisterUSZeroBeam fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
   --beam-direction 0,0,0 --mode rigid --out ${_w}/bad.tfm)
 spinereg_cli_test(RegisterUSBadMode fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz --us ${_w}/case/us.nii.gz
-  --beam-direction 0,1,0 --mode sideways --out ${_w}/bad.tfm)
+  --beam-direction 0,-1,0 --mode sideways --out ${_w}/bad.tfm)
 spinereg_cli_test(RegisterUSRigidOnePlusOne ok ${_w}/us11.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
-  --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,1,0 --mode rigid
+  --us ${_w}/case/us.nii.gz --labels ${_w}/case/labels.nii.gz --beam-direction 0,-1,0 --mode rigid
   --optimizer one-plus-one --no-level-check --out ${_w}/us11.tfm)
 spinereg_cli_test(RegisterUSBadOptimizer fail ${_w}/bad.tfm ${_sr} register-us --ct ${_w}/case/ct.nii.gz
-  --us ${_w}/case/us.nii.gz --beam-direction 0,1,0 --mode rigid --optimizer powell --out ${_w}/bad.tfm)
+  --us ${_w}/case/us.nii.gz --beam-direction 0,-1,0 --mode rigid --optimizer powell --out ${_w}/bad.tfm)
 spinereg_cli_test(EvaluateXRay ok ${_w}/eval.md ${_sr} evaluate xray --data ${_w}/case --trials 2 --out ${_w}/eval.md)
 spinereg_cli_test(EvaluateNoMode fail - ${_sr} evaluate --data ${_w}/case)
 spinereg_cli_test(EvaluateUnknownMode fail - ${_sr} evaluate frob --data ${_w}/case)
