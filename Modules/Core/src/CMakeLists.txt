@@ -5,6 +5,7 @@ set(SpineRegCore_SRCS
   itkSpineRegIO.cxx
   itkSpineRegCaseTruth.cxx
   itkSpineRegThreading.cxx
+  itkSpineRegistrationMethodBase.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegCore ${SpineRegCore_SRCS})

@@ -7,6 +7,7 @@ set(SpineRegGroupwise_SRCS
   itkBCLC2Metric.cxx
   itkSpineRegGroupwiseRegistration.cxx
   itkSpineRegVertebraPerturbation.cxx
+  itkGroupwiseUltrasoundRegistrationMethod.cxx
   )
 find_package(nlohmann_json 3.2 REQUIRED)
 if(SPINEREG_STANDALONE)

@@ -6,6 +6,7 @@ set(SpineRegRadiativeGaussians_SRCS
   itkRadiativeGaussianPriorFit.cxx
   itkRadiativeGaussianPredictor.cxx
   itkRadiativeGaussianRegistration.cxx
+  itkGaussianRegistrationMethod.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegRadiativeGaussians ${SpineRegRadiativeGaussians_SRCS})

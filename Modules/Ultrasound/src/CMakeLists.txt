@@ -5,6 +5,7 @@ set(SpineRegUltrasound_SRCS
   itkUltrasoundSimulationFilter.cxx
   itkLC2Metric.cxx
   itkSpineRegUltrasoundRegistration.cxx
+  itkUltrasoundRigidRegistrationMethod.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegUltrasound ${SpineRegUltrasound_SRCS})

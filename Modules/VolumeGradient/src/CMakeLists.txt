@@ -5,6 +5,7 @@ set(SpineRegVolumeGradient_SRCS
   itkVolumeGradientImageToImageMetric.cxx
   itkBestNeighborOptimizerv4.cxx
   itkSpineRegXRayRegistration.cxx
+  itkXRayRegistrationMethod.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_module_add_library(SpineRegVolumeGradient ${SpineRegVolumeGradient_SRCS})

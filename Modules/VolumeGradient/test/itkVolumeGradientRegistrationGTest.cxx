@@ -8,8 +8,13 @@
 // and two views. The X-rays come from vgtest::SimulateXRay (polychromatic,
 // blurred, noisy, finely sampled), not from the registration model.
 #include "itkCommand.h"
+#include "itkImageFileReader.h"
+#include "itkImageFileWriter.h"
+#include "itkLinearInterpolateImageFunction.h"
+#include "itkResampleImageFilter.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegXRayRegistration.h"
+#include "itkXRayRegistrationMethod.h"
 #include "itkVolumeGradientTestHelpers.h"
 
 #include "gtest/gtest.h"
@@ -472,4 +477,141 @@ TEST(RegisterXRay, InPlaneErrorIgnoresDepthOnly)
                                 -(2.0 * across[2] + 5.0 * ray[2]));
   EXPECT_NEAR(ComputeInPlaneTargetRegistrationError(mix, truth, one, view), 2.0, 1e-9);
   EXPECT_THROW(ComputeInPlaneTargetRegistrationError(mix, truth, {}, view), itk::ExceptionObject);
+}
+
+namespace
+{
+XRayRegistrationOptions
+MethodTestOptions()
+{
+  XRayRegistrationOptions o;
+  o.NumberOfThreads = 2;
+  o.WindowMinimumHU = -1000.0; // the whole small test object (see Recover)
+  o.WindowMaximumHU = 3000.0;
+  return o;
+}
+
+itk::XRayRegistrationMethod::Pointer
+MakeMethod(const CT * ct)
+{
+  const auto & C = GetCase();
+  auto         method = itk::XRayRegistrationMethod::New();
+  method->SetCT(ct);
+  for (unsigned v = 0; v < 2; ++v)
+  {
+    method->SetXRay(v, C.xrays[v], C.views[v]);
+  }
+  method->SetInitialTransform(C.init);
+  method->SetMethod(XRayRegistrationMethodEnum::VGC);
+  method->SetOptions(MethodTestOptions());
+  return method;
+}
+} // namespace
+
+TEST(XRayRegistrationMethod, GivesRegisterXRaysResultWithEventsInAPipeline)
+{
+  // A lazy reader feeds the method, whose transform output drives a
+  // ResampleImageFilter: one Update() at the end runs the reader, the
+  // registration (the free function's result, bit for bit) and the resampling.
+  const auto &      C = GetCase();
+  const std::string file = testing::TempDir() + "spinereg_xray_method_ct.mha";
+  itk::WriteImage(C.ct, file);
+  auto reader = itk::ImageFileReader<CT>::New();
+  reader->SetFileName(file);
+  auto method = MakeMethod(reader->GetOutput());
+  EXPECT_EQ(method->GetTransform(), nullptr);
+  std::vector<double> progress;
+  size_t              iterations = 0;
+  auto                onProgress = itk::CStyleCommand::New();
+  onProgress->SetCallback([](itk::Object * caller, const itk::EventObject &, void * data) {
+    static_cast<std::vector<double> *>(data)->push_back(static_cast<itk::ProcessObject *>(caller)->GetProgress());
+  });
+  onProgress->SetClientData(&progress);
+  method->AddObserver(itk::ProgressEvent(), onProgress);
+  auto onIteration = itk::CStyleCommand::New();
+  onIteration->SetCallback(
+    [](itk::Object *, const itk::EventObject &, void * data) { ++*static_cast<size_t *>(data); });
+  onIteration->SetClientData(&iterations);
+  method->AddObserver(itk::IterationEvent(), onIteration);
+
+  auto resample = itk::ResampleImageFilter<CT, CT>::New();
+  resample->SetInput(reader->GetOutput());
+  resample->SetTransformInput(method->GetTransformOutput());
+  resample->UseReferenceImageOn();
+  resample->SetReferenceImage(reader->GetOutput());
+  resample->Update();
+
+  // (the CT as read: MetaImage keeps the pixels exactly, the origin to its printed digits)
+  const auto reference = RegisterXRay(reader->GetOutput(),
+                                      nullptr,
+                                      0,
+                                      C.xrays,
+                                      C.views,
+                                      XRayRegistrationMethodEnum::VGC,
+                                      XRayOptimizerEnum::BestNeighbor,
+                                      C.init,
+                                      MethodTestOptions());
+  ASSERT_NE(method->GetTransform(), nullptr);
+  EXPECT_EQ(method->GetTransform()->GetParameters(), reference.Transform->GetParameters());
+  EXPECT_EQ(method->GetTransform()->GetFixedParameters(), reference.Transform->GetFixedParameters());
+  EXPECT_EQ(method->GetResult().Evaluations, reference.Evaluations);
+  EXPECT_LT(ComputeTargetRegistrationError(method->GetTransform(), C.truth, C.corners), 1.5);
+  // One IterationEvent per progress report, the progress non-decreasing, 1 at the end.
+  EXPECT_GT(iterations, 3u);
+  ASSERT_GE(progress.size(), iterations);
+  for (size_t k = 1; k < progress.size(); ++k)
+  {
+    EXPECT_GE(progress[k], progress[k - 1]) << k;
+  }
+  EXPECT_EQ(progress.back(), 1.0);
+  EXPECT_EQ(method->GetLastProgressReport().Evaluations > 0, true);
+  // The resampled CT at a world point is the CT at the result's image of it.
+  auto interpolator = itk::LinearInterpolateImageFunction<CT, double>::New();
+  interpolator->SetInputImage(C.ct);
+  CT::IndexType index;
+  index.Fill(30);
+  itk::Point<double, 3> p;
+  resample->GetOutput()->TransformIndexToPhysicalPoint(index, p);
+  EXPECT_NEAR(
+    resample->GetOutput()->GetPixel(index), interpolator->Evaluate(method->GetTransform()->TransformPoint(p)), 1e-3);
+  // Nothing changed: a second Update() does not register again.
+  const size_t before = iterations;
+  resample->Update();
+  EXPECT_EQ(iterations, before);
+}
+
+TEST(XRayRegistrationMethod, AbortFromAnObserverStopsTheRegistration)
+{
+  auto   method = MakeMethod(GetCase().ct);
+  size_t iterations = 0;
+  bool   aborted = false;
+  auto   onIteration = itk::CStyleCommand::New();
+  onIteration->SetCallback([](itk::Object * caller, const itk::EventObject &, void * data) {
+    if (++*static_cast<size_t *>(data) == 3)
+    {
+      static_cast<itk::ProcessObject *>(caller)->AbortGenerateDataOn();
+    }
+  });
+  onIteration->SetClientData(&iterations);
+  method->AddObserver(itk::IterationEvent(), onIteration);
+  auto onAbort = itk::CStyleCommand::New();
+  onAbort->SetCallback([](itk::Object *, const itk::EventObject &, void * data) { *static_cast<bool *>(data) = true; });
+  onAbort->SetClientData(&aborted);
+  method->AddObserver(itk::AbortEvent(), onAbort);
+  EXPECT_THROW(method->Update(), itk::ProcessAborted);
+  EXPECT_EQ(iterations, 3u);
+  EXPECT_TRUE(aborted);
+  EXPECT_EQ(method->GetTransform(), nullptr);
+}
+
+TEST(XRayRegistrationMethod, MissingInputsThrow)
+{
+  const auto & C = GetCase();
+  auto         noViews = itk::XRayRegistrationMethod::New();
+  noViews->SetCT(C.ct);
+  EXPECT_THROW(noViews->Update(), itk::ExceptionObject);
+  auto noCT = itk::XRayRegistrationMethod::New();
+  noCT->SetXRay(0, C.xrays[0], C.views[0]);
+  EXPECT_THROW(noCT->Update(), itk::ExceptionObject);
+  EXPECT_THROW(noCT->SetXRay(2, C.xrays[1], C.views[1]), itk::ExceptionObject); // views in order
 }

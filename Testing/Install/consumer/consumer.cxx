@@ -4,9 +4,10 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// What a user's own program does with the installed SpineReg: a phantom case,
-// lazy pipelines (reader -> filter -> writer, nothing updated before the last
-// stage) and a registration observed through ITK's ProgressEvent.
+// What a user's own program does with the installed SpineReg: a phantom case
+// and lazy pipelines (reader -> filter -> writer, nothing updated before the
+// last stage), one of them a registration method observed through ITK's
+// ProgressEvent whose transform output drives a ResampleImageFilter.
 //   consumer WORK_DIR
 #include "itkCommand.h"
 #include "itkDRRImageFilter.h"
@@ -16,7 +17,8 @@
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegXRayRegistration.h"
+#include "itkResampleImageFilter.h"
+#include "itkXRayRegistrationMethod.h"
 
 #include <iostream>
 
@@ -56,7 +58,10 @@ main(int argc, char * argv[])
     gradient->Update();
     const auto voxels = gradient->GetGradientVolume()->Voxels.size(); // the significant gradient voxels
 
-    // A registration from the true pose moved by 4 mm, watched by an ITK observer.
+    // reader -> XRayRegistrationMethod (watched by an ITK observer) ->
+    // ResampleImageFilter -> writer: the writer's Update() reads the CT and
+    // the X-rays, registers from the true pose moved by 4 mm and resamples
+    // the CT into the X-rays' world.
     const auto truth = ReadCaseTruth(dir + "/truth.json");
     auto       start = RigidTransformType::New();
     start->SetFixedParameters(truth.Global->GetFixedParameters());
@@ -64,30 +69,42 @@ main(int argc, char * argv[])
     p[3] += 4.0;
     p[5] -= 3.0;
     start->SetParameters(p);
-    std::vector<ProjectionImageType::ConstPointer> xrays;
-    std::vector<itk::XRayViewGeometry>             views;
+    auto ctReader = itk::ImageFileReader<CTImageType>::New();
+    ctReader->SetFileName(dir + "/ct.nii.gz");
+    auto method = itk::XRayRegistrationMethod::New();
+    method->SetCT(ctReader->GetOutput());
+    std::vector<itk::ImageFileReader<ProjectionImageType>::Pointer> xrayReaders;
     for (const std::string v : { "ap", "lat" })
     {
-      xrays.emplace_back(ReadImage<ProjectionImageType>(dir + "/xray_" + v + ".mha", "X-ray").GetPointer());
-      views.push_back(itk::XRayViewGeometry::ReadJSON(dir + "/view_" + v + ".json"));
+      xrayReaders.push_back(itk::ImageFileReader<ProjectionImageType>::New());
+      xrayReaders.back()->SetFileName(dir + "/xray_" + v + ".mha");
+      method->SetXRay(static_cast<unsigned>(xrayReaders.size() - 1),
+                      xrayReaders.back()->GetOutput(),
+                      itk::XRayViewGeometry::ReadJSON(dir + "/view_" + v + ".json"));
     }
-    auto   reporter = RegistrationProgressReporter::New();
+    method->SetInitialTransform(start);
     size_t events = 0;
     auto   observer = itk::CStyleCommand::New();
     observer->SetClientData(&events);
     observer->SetCallback([](itk::Object *, const itk::EventObject &, void * data) { ++*static_cast<size_t *>(data); });
-    reporter->AddObserver(itk::ProgressEvent(), observer);
-    XRayRegistrationOptions options;
-    options.Progress = reporter->GetCallback();
-    const auto ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
-    const auto result = RegisterXRay(
-      ct, nullptr, 0, xrays, views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, start, options);
+    method->AddObserver(itk::ProgressEvent(), observer);
+    auto resample = itk::ResampleImageFilter<CTImageType, CTImageType>::New();
+    resample->SetInput(ctReader->GetOutput());
+    resample->SetTransformInput(method->GetTransformOutput());
+    resample->UseReferenceImageOn();
+    resample->SetReferenceImage(ctReader->GetOutput());
+    resample->SetDefaultPixelValue(-1000.0f);
+    auto ctWriter = itk::ImageFileWriter<CTImageType>::New();
+    ctWriter->SetInput(resample->GetOutput());
+    ctWriter->SetFileName(std::string(argv[1]) + "/ct_in_world.nii.gz");
+    ctWriter->Update();
+    const auto * result = method->GetTransform();
     const auto   centre = truth.Global->GetCenter();
     const double before = (start->TransformPoint(centre) - truth.Global->TransformPoint(centre)).GetNorm();
-    const double after = (result.Transform->TransformPoint(centre) - truth.Global->TransformPoint(centre)).GetNorm();
+    const double after = (result->TransformPoint(centre) - truth.Global->TransformPoint(centre)).GetNorm();
     std::cout << "consumer: DRR written, " << voxels << " gradient voxels, registration " << before << " -> " << after
-              << " mm at the centre, " << events << " progress events, " << result.Evaluations << " evaluations"
-              << std::endl;
+              << " mm at the centre, " << events << " progress events, " << method->GetResult().Evaluations
+              << " evaluations, the CT resampled into the world" << std::endl;
     if (voxels == 0 || events == 0 || !(after < 1.0))
     {
       std::cerr << "consumer: FAILED" << std::endl;
