@@ -8,6 +8,7 @@
 
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegNumerics.h"
 
 #include <algorithm>
 #include <cmath>
@@ -19,18 +20,10 @@ namespace
 {
 /** Sub-volume value outside a vertebra in background mode: loses every maximum. */
 constexpr float kTransparent = -4000.0f;
-void
-IndexToPhysical(const ImageBase<3>::DirectionType & d, const ImageBase<3>::SpacingType & s, double * m)
-{
-  for (int i = 0; i < 3; ++i)
-  {
-    for (int j = 0; j < 3; ++j)
-    {
-      m[3 * i + j] = d(i, j) * s[j];
-    }
-  }
-}
-
+/** The inverse of a 3x3 matrix, singular only where the determinant is 0 or
+ * not finite. Not spinereg::Mat3Inverse: that one has a relative singularity
+ * test and divides by the determinant, which would change these results in
+ * the last bit. */
 bool
 Inverse3(const double * a, double * inv)
 {
@@ -294,13 +287,13 @@ VertebraCompositingFilter::Prepare()
       itkExceptionMacro(<< "compositing: the output grid spacing must be positive");
     }
   }
-  IndexToPhysical(ct->GetDirection(), ct->GetSpacing(), m_CTIndexToPhysical);
+  spinereg::IndexToPhysicalMatrix(ct->GetDirection(), ct->GetSpacing(), m_CTIndexToPhysical);
   if (!Inverse3(m_CTIndexToPhysical, m_CTPhysicalToIndex))
   {
     itkExceptionMacro(<< "compositing: the CT direction is singular");
   }
   double gridInv[9];
-  IndexToPhysical(m_OutputDirection, m_OutputSpacing, m_GridIndexToPhysical);
+  spinereg::IndexToPhysicalMatrix(m_OutputDirection, m_OutputSpacing, m_GridIndexToPhysical);
   if (!Inverse3(m_GridIndexToPhysical, gridInv))
   {
     itkExceptionMacro(<< "compositing: the output grid direction is singular");

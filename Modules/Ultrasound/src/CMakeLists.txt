@@ -1,7 +1,12 @@
 set(SpineRegUltrasound_SRCS
   itkLC2Moments.cxx
   itkPatchLC2.cxx
+  itkUltrasoundProbeGeometry.cxx
+  itkLC2EvaluationGrid.cxx
   itkUltrasoundSimulationKernel.cxx
+  itkUltrasoundSimulationKernelResample.cxx
+  itkUltrasoundSimulationKernelMarch.cxx
+  itkUltrasoundSimulationKernelAVX2.cxx
   itkUltrasoundSimulationFilter.cxx
   itkLC2Metric.cxx
   itkSpineRegUltrasoundRegistration.cxx
