@@ -1,4 +1,5 @@
 set(SpineRegPhantom_SRCS
+  itkSpinePhantomModel.cxx
   itkSpinePhantomGenerator.cxx
   itkXRayAcquisitionSimulator.cxx
   itkSpineRegPhantomCase.cxx

@@ -27,6 +27,27 @@ using Vec3 = std::array<double, 3>;
 /** y = M x + o: M row-major in [0..8], o in [9..11]. */
 using Affine = std::array<double, 12>;
 
+// Body outline: an elliptic cylinder around the spine (semi-axes, centre y).
+constexpr double kOutlineA = 165.0;
+constexpr double kOutlineB = 115.0;
+constexpr double kOutlineY = -20.0;
+
+// Affine helpers: 12 numbers, y = M x + o (M row-major in [0..8], o in [9..11]).
+inline void
+ApplyAffine(const Affine & t, const double x[3], double y[3])
+{
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    y[r] = t[3 * r] * x[0] + t[3 * r + 1] * x[1] + t[3 * r + 2] * x[2] + t[9 + r];
+  }
+}
+
+inline Affine
+IdentityAffine()
+{
+  return Affine{ 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0 };
+}
+
 /** A signed-distance primitive in a vertebra's frame. */
 struct Primitive
 {
