@@ -1,5 +1,8 @@
 set(SpineRegGroupwiseGTests
-  itkGroupwiseGTest.cxx
+  itkVertebraBlocksGTest.cxx
+  itkVertebraCompositingGTest.cxx
+  itkGroupwiseLC2MetricGTest.cxx
+  itkGroupwiseRegistrationGTest.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_add_gtest_driver(SpineRegGroupwise SOURCES ${SpineRegGroupwiseGTests})
