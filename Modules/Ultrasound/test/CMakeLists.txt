@@ -1,5 +1,7 @@
 set(SpineRegUltrasoundGTests
-  itkUltrasoundGTest.cxx
+  itkUltrasoundSimulationGTest.cxx
+  itkLC2GTest.cxx
+  itkUltrasoundRigidRegistrationGTest.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_add_gtest_driver(SpineRegUltrasound SOURCES ${SpineRegUltrasoundGTests})
