@@ -1,5 +1,8 @@
 set(SpineRegVolumeGradientGTests
-  itkVolumeGradientGTest.cxx
+  itkGradientVolumeFilterGTest.cxx
+  itkVolumeGradientRenderingGTest.cxx
+  itkVolumeGradientMetricGTest.cxx
+  itkBestNeighborOptimizerv4GTest.cxx
   itkVolumeGradientRegistrationGTest.cxx
   )
 if(SPINEREG_STANDALONE)
