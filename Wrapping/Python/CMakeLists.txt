@@ -1,6 +1,6 @@
 # The `spinereg` Python package: a pure-Python layer (spinereg/__init__.py:
 # keyword options, case reading, evaluation helpers) over one pybind11
-# extension, spinereg._spinereg (src/spineregPython.cxx, one translation unit).
+# extension, spinereg._spinereg (src/spineregPython*.cxx, split by library part).
 #
 # Build tree: ${PROJECT_BINARY_DIR}/python/spinereg, so that
 #   PYTHONPATH=build/python /usr/bin/python3 -c "import spinereg"
@@ -8,9 +8,17 @@
 # site-packages (Debian: dist-packages) under CMAKE_INSTALL_PREFIX.
 set(_py_out ${PROJECT_BINARY_DIR}/python/spinereg)
 
-# NO_EXTRAS: no link-time optimisation (it doubled the link time of this one
-# translation unit for nothing measurable: the work is in the libraries).
-pybind11_add_module(_spinereg MODULE NO_EXTRAS src/spineregPython.cxx)
+# NO_EXTRAS: no link-time optimisation (it doubled the link time for nothing
+# measurable: the work is in the libraries).
+pybind11_add_module(_spinereg MODULE NO_EXTRAS
+  src/spineregPython.cxx
+  src/spineregPythonCommon.cxx
+  src/spineregPythonImages.cxx
+  src/spineregPythonGeometry.cxx
+  src/spineregPythonSimulation.cxx
+  src/spineregPythonXRay.cxx
+  src/spineregPythonUltrasound.cxx
+  src/spineregPythonGaussian.cxx)
 target_link_libraries(_spinereg PRIVATE
   SpineRegCore SpineRegProjection SpineRegPhantom SpineRegVolumeGradient
   SpineRegUltrasound SpineRegGroupwise SpineRegRadiativeGaussians ${ITK_LIBRARIES})
