@@ -4,6 +4,7 @@ set(SpineRegVolumeGradient_SRCS
   itkGradientImageSimilarity.cxx
   itkVolumeGradientImageToImageMetric.cxx
   itkBestNeighborOptimizerv4.cxx
+  itkSpineRegXRayPreparation.cxx
   itkSpineRegXRayRegistration.cxx
   )
 if(SPINEREG_STANDALONE)
