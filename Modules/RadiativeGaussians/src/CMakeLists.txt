@@ -4,6 +4,7 @@ set(SpineRegRadiativeGaussians_SRCS
   itkRadiativeGaussianProjector.cxx
   itkRadiativeGaussianImageLosses.cxx
   itkRadiativeGaussianPriorFit.cxx
+  itkRadiativeGaussianDetectorImages.cxx
   itkRadiativeGaussianPredictor.cxx
   itkRadiativeGaussianRegistration.cxx
   )
