@@ -9,6 +9,7 @@ set(_spinereg_cli_srcs
   spineregRegisterCommands.cxx
   spineregEvaluateCommand.cxx
   spineregGroupwiseCommands.cxx
+  spineregEvaluateGroupwise.cxx
   spineregReport.cxx
   )
 add_executable(spinereg ${_spinereg_cli_srcs})

@@ -37,6 +37,19 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, itk::spinereg::UltrasoundG
 std::vector<OptionSpec>
 UltrasoundRigidMeasureOptionSpecs(bool groupwise = false);
 
+/** The groupwise settings shared by register-us and evaluate groupwise. */
+itk::spinereg::UltrasoundGroupwiseRegistrationOptions
+DefaultGroupwiseOptions(unsigned threads, unsigned seed, double sigma);
+
+/** --NAME: a comma-separated list of numbers (at least one, `fallback` when
+ * absent), each in [lo, hi]; otherwise a usage error. */
+std::vector<double>
+NumberList(const Arguments & a, const std::string & name, const std::string & fallback, double lo, double hi);
+
+/** The CLI words of ultrasound measures, comma-joined. */
+std::string
+MeasureWords(const std::vector<itk::spinereg::UltrasoundRigidRegistrationOptions::MeasureType> & measures);
+
 /** `spinereg register-us --mode groupwise [--sigma S]`: rigid LC2
  * initialisation, then per-vertebra BCLC2 registration (CMA-ES); writes
  * OUT/rigid.tfm and OUT/vertebra_<label>.tfm (and --report). */
