@@ -6,6 +6,7 @@ set(_spinereg_cli_srcs
   spineregPhantomCommands.cxx
   spineregProjectionCommands.cxx
   spineregDemoCommand.cxx
+  spineregDemoFigures.cxx
   spineregRegisterCommands.cxx
   spineregEvaluateCommand.cxx
   spineregGroupwiseCommands.cxx
