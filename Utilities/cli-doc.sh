@@ -17,12 +17,15 @@ trap 'rm -f "$generated" "$generated.new"' EXIT
   echo '```text'
   "$spinereg" --help
   echo '```'
-  for c in phantom drr convert geometry register-xray register-us register-gaussian evaluate demo; do
+  # evaluate's modes are subcommands, each with a help of its own.
+  for c in phantom drr convert geometry register-xray register-us register-gaussian evaluate \
+    "evaluate xray" "evaluate us" "evaluate groupwise" "evaluate gaussian" demo; do
     echo
     echo "<details><summary><code>spinereg $c --help</code></summary>"
     echo
     echo '```text'
-    "$spinereg" "$c" --help
+    # shellcheck disable=SC2086 # "evaluate xray" is two words
+    "$spinereg" $c --help
     echo '```'
     echo
     echo "</details>"

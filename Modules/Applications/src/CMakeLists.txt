@@ -1,4 +1,4 @@
-# The spinereg executable: one translation unit per command group.
+# The spinereg executable: its commands, split by command and concern.
 set(_spinereg_cli_srcs
   spinereg.cxx
   spineregArguments.cxx
@@ -9,6 +9,8 @@ set(_spinereg_cli_srcs
   spineregDemoFigures.cxx
   spineregRegisterCommands.cxx
   spineregEvaluateCommand.cxx
+  spineregEvaluateProtocol.cxx
+  spineregEvaluateRigid.cxx
   spineregGroupwiseCommands.cxx
   spineregEvaluateGroupwise.cxx
   spineregReport.cxx

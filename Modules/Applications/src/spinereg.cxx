@@ -42,10 +42,29 @@ printOverview(const spinereg::CommandList & commands)
   }
 }
 
+/** The help of a command with modes: the modes, each with its synopsis. */
 void
-printHelp(const spinereg::Command & c)
+printModes(const spinereg::Command & c)
 {
-  std::cout << "usage: spinereg " << c.Name;
+  std::cout << "usage: spinereg " << c.Name << " MODE [options]   (spinereg " << c.Name
+            << " MODE --help for its options)\n\n"
+            << c.Synopsis << "\n";
+  if (!c.Description.empty())
+  {
+    std::cout << "\n" << c.Description << "\n";
+  }
+  std::cout << "\nmodes:\n";
+  for (const auto & m : c.Modes)
+  {
+    std::cout << "  " << m.Name << std::string(m.Name.size() < 18 ? 18 - m.Name.size() : 1, ' ') << m.Synopsis << "\n";
+  }
+}
+
+/** `name` is the command's full name ("evaluate xray" for a mode). */
+void
+printHelp(const spinereg::Command & c, const std::string & name)
+{
+  std::cout << "usage: spinereg " << name;
   for (const auto & o : c.Options)
   {
     if (o.Hidden)
@@ -81,6 +100,43 @@ printHelp(const spinereg::Command & c)
   }
   std::cout << "  --quiet" << std::string(21, ' ')
             << "no progress lines (they appear on stderr only when it is a terminal)\n";
+}
+/** Throws a UsageError for an option of another mode of `parent` than
+ * `mode`: "--X applies to evaluate groupwise only". */
+void
+rejectOtherModesOptions(const spinereg::Command &        parent,
+                        const spinereg::Command &        mode,
+                        const std::string &              fullName,
+                        const std::vector<std::string> & args)
+{
+  for (const auto & a : args)
+  {
+    if (a.rfind("--", 0) != 0)
+    {
+      continue;
+    }
+    const std::string option = a.substr(2, a.find('=') == std::string::npos ? std::string::npos : a.find('=') - 2);
+    auto              named = [&](const spinereg::Command & c) {
+      return std::any_of(
+        c.Options.begin(), c.Options.end(), [&](const spinereg::OptionSpec & o) { return o.Name == option; });
+    };
+    if (named(mode))
+    {
+      continue;
+    }
+    std::string where;
+    for (const auto & other : parent.Modes)
+    {
+      if (named(other))
+      {
+        where += (where.empty() ? "" : " and ") + parent.Name + " " + other.Name;
+      }
+    }
+    if (!where.empty())
+    {
+      throw spinereg::UsageError("--" + option + " applies to " + where + " only, not to " + fullName);
+    }
+  }
 }
 } // namespace
 
@@ -123,38 +179,72 @@ main(int argc, char * argv[])
   const auto quiet = std::remove(args.begin(), args.end(), std::string("--quiet"));
   spinereg::SetQuiet(quiet != args.end());
   args.erase(quiet, args.end());
-  if (name == "evaluate" && !args.empty() && args[0].rfind("--", 0) != 0)
+  const bool helpAsked = std::find(args.begin(), args.end(), "--help") != args.end() ||
+                         std::find(args.begin(), args.end(), "-h") != args.end();
+  // A command with modes: the first word picks the mode, which runs as a command of its own.
+  const spinereg::Command * command = &*it;
+  std::string               fullName = name;
+  if (!it->Modes.empty())
   {
-    // "spinereg evaluate xray --data DIR": the mode word becomes an option.
-    args[0] = "--mode-word=" + args[0];
+    std::string modeWords;
+    for (const auto & m : it->Modes)
+    {
+      modeWords += (modeWords.empty() ? "" : "|") + m.Name;
+    }
+    if (args.empty() || args[0].rfind("-", 0) == 0)
+    {
+      if (helpAsked)
+      {
+        printModes(*it);
+        return 0;
+      }
+      std::cerr << "spinereg " << name << ": error: say what to " << name << ": spinereg " << name << " " << modeWords
+                << " (spinereg " << name << " --help lists the modes)" << std::endl;
+      return 2;
+    }
+    const auto mode =
+      std::find_if(it->Modes.begin(), it->Modes.end(), [&](const spinereg::Command & m) { return m.Name == args[0]; });
+    if (mode == it->Modes.end())
+    {
+      std::cerr << "spinereg " << name << ": error: " << args[0] << " is not a mode of " << name << " (" << modeWords
+                << ")" << std::endl;
+      return 2;
+    }
+    command = &*mode;
+    fullName = name + " " + mode->Name;
+    args.erase(args.begin());
   }
-  if (std::find(args.begin(), args.end(), "--help") != args.end() ||
-      std::find(args.begin(), args.end(), "-h") != args.end())
+  if (helpAsked)
   {
-    printHelp(*it);
+    printHelp(*command, fullName);
     return 0;
   }
   try
   {
-    spinereg::Arguments parsed(name, it->Options, args);
-    return it->Run(parsed);
+    if (command != &*it)
+    {
+      rejectOtherModesOptions(*it, *command, fullName, args);
+    }
+    spinereg::Arguments parsed(fullName, command->Options, args);
+    return command->Run(parsed);
   }
   catch (const spinereg::UsageError & e)
   {
     spinereg::EndProgressLine();
-    std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
+    std::cerr << "spinereg " << fullName << ": error: " << oneLine(e.what()) << std::endl;
     return 2;
   }
   catch (const itk::ExceptionObject & e)
   {
     spinereg::EndProgressLine();
-    std::cerr << "spinereg " << name << ": error: " << itk::spinereg::OneLineMessage(e.GetDescription()) << std::endl;
+    std::cerr << "spinereg " << fullName << ": error: " << itk::spinereg::OneLineMessage(e.GetDescription())
+              << std::endl;
     return 1;
   }
   catch (const std::exception & e)
   {
     spinereg::EndProgressLine();
-    std::cerr << "spinereg " << name << ": error: " << oneLine(e.what()) << std::endl;
+    std::cerr << "spinereg " << fullName << ": error: " << oneLine(e.what()) << std::endl;
     return 1;
   }
 }

@@ -144,6 +144,9 @@ struct Command
   std::string                                Description;
   std::vector<OptionSpec>                    Options;
   std::function<int(const Arguments & args)> Run;
+  /** A command with modes (`spinereg evaluate xray ...`): the word after the
+   * command picks one, a Command of its own (name, synopsis, options, Run). */
+  std::vector<Command> Modes;
 };
 
 using CommandList = std::vector<Command>;

@@ -71,6 +71,16 @@ StandardDeviation(const std::vector<double> & v);
  * missing or malformed. */
 itk::Vector<double, 3>
 ReadCaseBeamDirection(const std::string & dir);
+
+/** An evaluation's results: the Markdown table on stdout and in --out,
+ * the JSON text in --json (when given). */
+void
+WriteEvaluationResults(const Arguments & a, const std::string & markdown, const std::string & json);
+
+/** `spinereg evaluate xray|us|gaussian --data DIR`: the random-start
+ * protocol of `mode` (its table on stdout, --out, --json). */
+int
+RunEvaluateRigid(const Arguments & a, const std::string & mode);
 } // namespace spinereg
 
 #endif

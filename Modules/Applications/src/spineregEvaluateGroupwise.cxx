@@ -686,15 +686,7 @@ RunEvaluateGroupwise(const Arguments & a)
                         " of " + std::to_string(trials) + " starts"
                     : std::string("off"))
      << ".\n";
-  std::cout << md.str();
-  if (a.Has("out"))
-  {
-    WriteTextFileAtomic(a.Get("out"), md.str());
-  }
-  if (a.Has("json"))
-  {
-    WriteTextFileAtomic(a.Get("json"), j.dump(2) + "\n");
-  }
+  WriteEvaluationResults(a, md.str(), j.dump(2) + "\n");
   return 0;
 }
 } // namespace spinereg
