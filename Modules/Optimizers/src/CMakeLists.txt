@@ -2,6 +2,7 @@ set(SpineRegOptimizers_SRCS
   itkCMAEvolutionStrategyCore.cxx
   itkPopulationEvaluators.cxx
   itkCMAEvolutionStrategyOptimizerv4.cxx
+  itkBestNeighborOptimizerv4.cxx
   itkSpineRegMPIContext.cxx
   )
 # MPI is optional: with it the MPI population evaluator and MPIContext talk

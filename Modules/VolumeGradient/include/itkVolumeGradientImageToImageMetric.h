@@ -52,8 +52,8 @@ namespace itk
  * smoothing). DetectorShrinkFactor > 1 renders and compares on a coarser
  * detector (block averages of the X-ray) in VRT, VGR and NormalizedVGC.
  *
- * EvaluateAt() is const and thread-safe: BestNeighborOptimizerv4 and a
- * population evaluator may call it from several threads at once.
+ * EvaluateAt() is const and thread-safe: a population evaluator
+ * (VolumeGradientPopulationEvaluator) may call it from several threads at once.
  *
  * Errors (itk::ExceptionObject from Initialize()): no gradient volume, no
  * view, an X-ray that does not match its view or holds NaN, a blank X-ray

@@ -3,7 +3,7 @@ set(SpineRegVolumeGradient_SRCS
   itkVolumeGradientRenderingFilter.cxx
   itkGradientImageSimilarity.cxx
   itkVolumeGradientImageToImageMetric.cxx
-  itkBestNeighborOptimizerv4.cxx
+  itkVolumeGradientPopulationEvaluator.cxx
   itkSpineRegXRayPreparation.cxx
   itkSpineRegXRayRegistration.cxx
   )

@@ -273,10 +273,13 @@ TEST(BestNeighborOptimizerv4, ThreadedNeighboursGiveTheSamePath)
     p[3] += 3.0;
     p[1] += 0.05;
     m->SetParameters(p);
+    auto ev = itk::VolumeGradientPopulationEvaluator::New();
+    ev->SetMetric(m);
+    ev->SetNumberOfWorkUnits(threads);
     auto opt = itk::BestNeighborOptimizerv4::New();
     opt->SetMetric(m);
     opt->SetScales(scales);
-    opt->SetNumberOfWorkUnits(threads);
+    opt->SetPopulationEvaluator(ev);
     opt->SetInitialStepLength(2.0);
     opt->SetMinimumStepLength(0.1);
     opt->StartOptimization();

@@ -16,6 +16,7 @@
 #include "itkThreadPoolPopulationEvaluator.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkVolumeGradientImageToImageMetric.h"
+#include "itkVolumeGradientPopulationEvaluator.h"
 #include "itkVolumeGradientRenderingFilter.h"
 #include "itkVolumeGradientTestHelpers.h"
 

@@ -6,11 +6,8 @@
  *=========================================================================*/
 #include "itkBestNeighborOptimizerv4.h"
 #include "itkMultiThreaderBase.h"
-#include "itkVolumeGradientImageToImageMetric.h"
 
 #include <cmath>
-#include <exception>
-#include <mutex>
 #include <sstream>
 
 namespace itk
@@ -40,36 +37,6 @@ BestNeighborOptimizerv4::EvaluateBatch(const PopulationType & population, Values
     {
       itkExceptionMacro(<< "the batch evaluator returned " << values.size() << " values for " << population.size()
                         << " members");
-    }
-  }
-  else if (const auto * vg = dynamic_cast<const VolumeGradientImageToImageMetric *>(this->m_Metric.GetPointer());
-           vg && this->m_NumberOfWorkUnits > 1 && population.size() > 1)
-  {
-    std::mutex         lock;
-    std::exception_ptr error;
-    auto               mt = MultiThreaderBase::New();
-    mt->SetNumberOfWorkUnits(std::min<unsigned>(this->m_NumberOfWorkUnits, population.size()));
-    mt->ParallelizeArray(
-      0,
-      population.size(),
-      [&](SizeValueType k) {
-        try
-        {
-          values[k] = vg->EvaluateAt(population[k], 1);
-        }
-        catch (...)
-        {
-          std::lock_guard<std::mutex> g(lock);
-          if (!error)
-          {
-            error = std::current_exception();
-          }
-        }
-      },
-      nullptr);
-    if (error)
-    {
-      std::rethrow_exception(error);
     }
   }
   else

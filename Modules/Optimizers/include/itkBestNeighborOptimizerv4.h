@@ -7,7 +7,7 @@
 #ifndef itkBestNeighborOptimizerv4_h
 #define itkBestNeighborOptimizerv4_h
 
-#include "SpineRegVolumeGradientExport.h"
+#include "SpineRegOptimizersExport.h"
 #include "itkObjectToObjectOptimizerBase.h"
 #include "itkPopulationEvaluator.h"
 
@@ -30,17 +30,16 @@ namespace itk
  *
  * The 2n neighbour values of one iteration are independent. They are
  * computed in one batch: through SetPopulationEvaluator() (serial, thread
- * pool or MPI ranks, from SpineRegOptimizers), else through
- * SetBatchEvaluator() (any callable), else, when the metric is a VolumeGradientImageToImageMetric, on
- * NumberOfWorkUnits threads through its thread-safe EvaluateAt(), else
- * serially through the metric. Ties go to the lowest neighbour index, so the
- * path is the same for any number of threads.
+ * pool, MPI ranks, or a metric's own, e.g. VolumeGradientPopulationEvaluator),
+ * else through SetBatchEvaluator() (any callable), else serially through the
+ * metric. Ties go to the lowest neighbour index, so the path is the same for
+ * any number of threads.
  *
  * The metric's value is MINIMISED.
  *
- * \ingroup SpineRegVolumeGradient
+ * \ingroup SpineRegOptimizers
  */
-class SpineRegVolumeGradient_EXPORT BestNeighborOptimizerv4 : public ObjectToObjectOptimizerBaseTemplate<double>
+class SpineRegOptimizers_EXPORT BestNeighborOptimizerv4 : public ObjectToObjectOptimizerBaseTemplate<double>
 {
 public:
   ITK_DISALLOW_COPY_AND_MOVE(BestNeighborOptimizerv4);
