@@ -11,6 +11,9 @@ set(_spinereg_cli_srcs
   spineregEvaluateCommand.cxx
   spineregEvaluateProtocol.cxx
   spineregEvaluateRigid.cxx
+  spineregEvaluateXRay.cxx
+  spineregEvaluateUS.cxx
+  spineregEvaluateGaussian.cxx
   spineregGroupwiseCommands.cxx
   spineregEvaluateGroupwise.cxx
   spineregReport.cxx
