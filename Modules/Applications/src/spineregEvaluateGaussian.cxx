@@ -52,11 +52,7 @@ public:
     m_CompareVGR = a.Has("compare-vgr");
     m_VGROptions.NumberOfThreads = Threads;
     // mTRE: the mean error over the registered vertebra's voxels (at most about 20000 of them).
-    m_VertebraVoxels = LabelVoxelPoints(c.Labels, Level, 1);
-    if (m_VertebraVoxels.size() > 20000)
-    {
-      m_VertebraVoxels = LabelVoxelPoints(c.Labels, Level, static_cast<unsigned>(m_VertebraVoxels.size() / 20000 + 1));
-    }
+    m_VertebraVoxels = VertebraVoxelSample(c, Level);
     if (Threads > 0)
     {
       // The route's projectors, voxelizers and v4 metric take ITK's default thread count.
@@ -74,30 +70,19 @@ public:
   }
 
   RigidTransformType::Pointer
-  Register(const Arguments &             a,
-           const EvaluationCase &        c,
-           long                          t,
-           long                          seed,
-           const RigidTransformType *    start,
-           const RigidTransformType *    reference,
-           const itk::Point<double, 3> & centreWorld,
-           Trial &                       trial,
-           double &                      routeSeconds) override
+  Register(const TrialStart & s, Trial & trial, double & routeSeconds) override
   {
-    (void)a;
-    (void)t;
-    (void)seed;
-    (void)centreWorld;
-    const auto                  r = RegisterGaussian(c.CT, c.Labels, Level, m_XRays, m_Views, start, m_Options);
+    const auto r = RegisterGaussian(s.Case.CT, s.Case.Labels, Level, m_XRays, m_Views, s.Start, m_Options);
     RigidTransformType::Pointer estimate = r.Transform;
     // The route's own time (reconstruction + registration), not the scoring
     // below (voxel TRE, SSIM and PSNR of the reconstruction against the truth).
     routeSeconds = r.Seconds;
     trial.CPUSeconds = r.ReconstructionCPUSeconds + r.RegistrationCPUSeconds;
     trial.Evaluations = r.Evaluations;
-    trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, m_VertebraVoxels);
-    trial.ReconstructionVoxelTRE = MeanTargetRegistrationError(r.ReconstructionTransform, reference, m_VertebraVoxels);
-    const auto q = ComputeReconstructionQuality(r.Reconstruction, reference, m_TruthVertebra);
+    trial.VoxelTRE = MeanTargetRegistrationError(estimate, s.Reference, m_VertebraVoxels);
+    trial.ReconstructionVoxelTRE =
+      MeanTargetRegistrationError(r.ReconstructionTransform, s.Reference, m_VertebraVoxels);
+    const auto q = ComputeReconstructionQuality(r.Reconstruction, s.Reference, m_TruthVertebra);
     trial.ReconSSIM = q.SSIM;
     trial.ReconPSNR = q.PSNR;
     if (m_CompareVGR)
@@ -107,9 +92,9 @@ public:
                                   m_Views,
                                   XRayRegistrationMethodEnum::VGR,
                                   XRayOptimizerEnum::BestNeighbor,
-                                  start,
+                                  s.Start,
                                   m_VGROptions);
-      trial.VgrVoxelTRE = MeanTargetRegistrationError(v.Transform, reference, m_VertebraVoxels);
+      trial.VgrVoxelTRE = MeanTargetRegistrationError(v.Transform, s.Reference, m_VertebraVoxels);
       trial.VgrSeconds = v.Seconds;
       trial.VgrCPUSeconds = v.CPUSeconds;
     }

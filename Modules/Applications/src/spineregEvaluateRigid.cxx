@@ -13,6 +13,7 @@
 #include "spineregEvaluateRigid.h"
 #include "spineregReport.h"
 
+#include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
@@ -69,6 +70,17 @@ ParseEvaluationLevel(const Arguments & a, const EvaluationCase & c)
   }
   GetLabelInfo(c.Labels, level);
   return level;
+}
+
+std::vector<itk::Point<double, 3>>
+VertebraVoxelSample(const EvaluationCase & c, int level)
+{
+  auto voxels = LabelVoxelPoints(c.Labels, level, 1);
+  if (voxels.size() > 20000)
+  {
+    voxels = LabelVoxelPoints(c.Labels, level, static_cast<unsigned>(voxels.size() / 20000 + 1));
+  }
+  return voxels;
 }
 
 void
@@ -153,7 +165,7 @@ RunEvaluateRigid(const Arguments & a, const std::string & name)
     trial.InitialTRE = Mean(VertebraTREs(c, start, mode.Levels));
     const auto t0 = std::chrono::steady_clock::now();
     double     routeSeconds = -1.0; // the route's own time, where it reports one
-    const auto estimate = mode.Register(a, c, t, seed, start, reference, centreWorld, trial, routeSeconds);
+    const auto estimate = mode.Register({ a, c, seed + t + 1, start, reference, centreWorld }, trial, routeSeconds);
     trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() - trial.VgrSeconds;
     if (routeSeconds >= 0.0)
     {

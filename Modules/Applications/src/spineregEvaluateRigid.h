@@ -63,6 +63,17 @@ struct EvaluationSummary
   unsigned            Threads{ 0 };
 };
 
+/** What a mode's Register is given for one start. */
+struct TrialStart
+{
+  const Arguments &                         Args;
+  const EvaluationCase &                    Case;
+  long                                      Seed; // the start's own seed: the protocol's + trial + 1
+  const itk::spinereg::RigidTransformType * Start;
+  const itk::spinereg::RigidTransformType * Reference; // the true pose the TRE is measured against
+  const itk::Point<double, 3> &             CentreWorld;
+};
+
 /** One rigid evaluate mode. RunEvaluateRigid calls Setup, Prepare, then
  * Register once per start, then WriteTables. */
 class RigidEvaluationMode
@@ -82,18 +93,10 @@ public:
     (void)c;
     (void)reference;
   }
-  /** Registers start `t` (seed `seed + t + 1`); fills the mode's fields of
-   * `trial`; `routeSeconds` >= 0 replaces the trial's wall time. */
+  /** Registers one start; fills the mode's fields of `trial`;
+   * `routeSeconds` >= 0 replaces the trial's wall time. */
   virtual itk::spinereg::RigidTransformType::Pointer
-  Register(const Arguments &                         a,
-           const EvaluationCase &                    c,
-           long                                      t,
-           long                                      seed,
-           const itk::spinereg::RigidTransformType * start,
-           const itk::spinereg::RigidTransformType * reference,
-           const itk::Point<double, 3> &             centreWorld,
-           Trial &                                   trial,
-           double &                                  routeSeconds) = 0;
+  Register(const TrialStart & s, Trial & trial, double & routeSeconds) = 0;
   /** Whether a trial succeeded: by default the mean of its TREs < SuccessMM. */
   virtual bool
   Succeeded(const Trial & trial) const;
@@ -133,6 +136,11 @@ ReadCaseXRays(const std::string &                                             di
  * for a name that is not a vertebra of the case. */
 int
 ParseEvaluationLevel(const Arguments & a, const EvaluationCase & c);
+
+/** The world points of the registered vertebra's voxels for its mTRE (at
+ * most about 20000 of them: every k-th voxel). */
+std::vector<itk::Point<double, 3>>
+VertebraVoxelSample(const EvaluationCase & c, int level);
 
 /** The wrong-level check's line (us, xray) and the trials' evaluations and
  * level shifts in the JSON; `off`: the check was not run. */

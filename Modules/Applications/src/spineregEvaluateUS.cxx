@@ -33,25 +33,14 @@ public:
   }
 
   RigidTransformType::Pointer
-  Register(const Arguments &             a,
-           const EvaluationCase &        c,
-           long                          t,
-           long                          seed,
-           const RigidTransformType *    start,
-           const RigidTransformType *    reference,
-           const itk::Point<double, 3> & centreWorld,
-           Trial &                       trial,
-           double &                      routeSeconds) override
+  Register(const TrialStart & s, Trial & trial, double & routeSeconds) override
   {
-    (void)reference;
-    (void)centreWorld;
-    (void)routeSeconds;
     UltrasoundRigidRegistrationOptions o;
     o.MaximumNumberOfThreads = Threads;
-    o.Seed = static_cast<unsigned>(seed + t + 1);
-    o.CheckNeighbouringLevels = !a.Has("no-level-check");
-    ParseUltrasoundRigidMeasures(a, o);
-    const auto r = RegisterUltrasoundRigid(c.CT, m_Ultrasound, m_Beam, c.Labels, start, o);
+    o.Seed = static_cast<unsigned>(s.Seed);
+    o.CheckNeighbouringLevels = !s.Args.Has("no-level-check");
+    ParseUltrasoundRigidMeasures(s.Args, o);
+    const auto r = RegisterUltrasoundRigid(s.Case.CT, m_Ultrasound, m_Beam, s.Case.Labels, s.Start, o);
     trial.Evaluations = static_cast<double>(r.Evaluations);
     trial.LevelShift = r.LevelShift;
     return r.Transform;

@@ -98,49 +98,34 @@ public:
     if (Level > 0)
     {
       // mTRE: the mean error over the registered vertebra's voxels (at most about 20000 of them).
-      m_VertebraVoxels = LabelVoxelPoints(c.Labels, Level, 1);
-      if (m_VertebraVoxels.size() > 20000)
-      {
-        m_VertebraVoxels =
-          LabelVoxelPoints(c.Labels, Level, static_cast<unsigned>(m_VertebraVoxels.size() / 20000 + 1));
-      }
+      m_VertebraVoxels = VertebraVoxelSample(c, Level);
     }
   }
 
   RigidTransformType::Pointer
-  Register(const Arguments &             a,
-           const EvaluationCase &        c,
-           long                          t,
-           long                          seed,
-           const RigidTransformType *    start,
-           const RigidTransformType *    reference,
-           const itk::Point<double, 3> & centreWorld,
-           Trial &                       trial,
-           double &                      routeSeconds) override
+  Register(const TrialStart & s, Trial & trial, double & routeSeconds) override
   {
-    (void)c;
-    (void)routeSeconds;
     XRayRegistrationOptions o = m_Options;
-    o.Seed = static_cast<unsigned>(seed + t + 1);
-    o.CheckNeighbouringLevels = a.Has("level-check");
-    const auto                  r = RegisterXRay(m_XRayCT, m_XRays, m_Views, m_Method, m_Optimizer, start, o);
+    o.Seed = static_cast<unsigned>(s.Seed);
+    o.CheckNeighbouringLevels = s.Args.Has("level-check");
+    const auto                  r = RegisterXRay(m_XRayCT, m_XRays, m_Views, m_Method, m_Optimizer, s.Start, o);
     RigidTransformType::Pointer estimate = r.Transform;
     trial.LevelShift = r.LevelShift;
     trial.Evaluations = static_cast<double>(r.Evaluations);
     trial.CPUSeconds = r.CPUSeconds;
     trial.StageEvaluations = r.StageEvaluations;
     trial.StageCPUSeconds = r.StageCPUSeconds;
-    const auto e = ComputeRigidPoseError(estimate, reference, centreWorld);
+    const auto e = ComputeRigidPoseError(estimate, s.Reference, s.CentreWorld);
     trial.TranslationMM = e.TranslationMM;
     trial.RotationDegrees = e.RotationDegrees;
     if (!m_VertebraVoxels.empty())
     {
-      trial.VoxelTRE = MeanTargetRegistrationError(estimate, reference, m_VertebraVoxels);
+      trial.VoxelTRE = MeanTargetRegistrationError(estimate, s.Reference, m_VertebraVoxels);
     }
     for (const auto & view : m_Views)
     {
       trial.InPlaneTRE +=
-        ComputeInPlaneTargetRegistrationError(estimate, reference, m_XRayTargets, view) / m_Views.size();
+        ComputeInPlaneTargetRegistrationError(estimate, s.Reference, m_XRayTargets, view) / m_Views.size();
     }
     return estimate;
   }
