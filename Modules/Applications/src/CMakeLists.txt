@@ -1,4 +1,4 @@
-# The spinereg executable: one translation unit per command group.
+# The spinereg executable: its commands, split by command and concern.
 set(_spinereg_cli_srcs
   spinereg.cxx
   spineregArguments.cxx
@@ -6,9 +6,16 @@ set(_spinereg_cli_srcs
   spineregPhantomCommands.cxx
   spineregProjectionCommands.cxx
   spineregDemoCommand.cxx
+  spineregDemoFigures.cxx
   spineregRegisterCommands.cxx
   spineregEvaluateCommand.cxx
+  spineregEvaluateProtocol.cxx
+  spineregEvaluateRigid.cxx
+  spineregEvaluateXRay.cxx
+  spineregEvaluateUS.cxx
+  spineregEvaluateGaussian.cxx
   spineregGroupwiseCommands.cxx
+  spineregEvaluateGroupwise.cxx
   spineregReport.cxx
   )
 add_executable(spinereg ${_spinereg_cli_srcs})
