@@ -433,12 +433,12 @@ SeriesOptionSpec()
 }
 
 itk::Image<float, 3>::Pointer
-ReadCTArgument(const Arguments & a, const std::string & option)
+ReadCTArgument(const Arguments & a, const std::string & option, bool checkValues)
 {
   itk::spinereg::DICOMSeriesInfo info;
   const std::string              file = a.Get(option);
   auto ct = itk::spinereg::ReadImage<itk::Image<float, 3>>(file, "CT", a.Get("series", ""), &info);
-  itk::spinereg::CheckImageIsUsable(ct.GetPointer(), "CT \"" + file + "\"");
+  itk::spinereg::CheckImageIsUsable(ct.GetPointer(), "CT \"" + file + "\"", checkValues);
   if (info.NumberOfSlices > 0)
   {
     std::ostringstream m;

@@ -208,10 +208,12 @@ OptionSpec
 SeriesOptionSpec();
 
 /** Reads --ct (or --OPTION: an ITK-readable file or a folder of DICOM slices, --series
- * picking the series), checks that it is usable, and says on stdout which
- * DICOM series it read. */
+ * picking the series), checks that it is usable (every voxel finite unless
+ * `checkValues` is false: for a consumer such as the DRR that checks each
+ * voxel in its own pass, which saves a pass over the CT), and says on stdout
+ * which DICOM series it read. */
 itk::Image<float, 3>::Pointer
-ReadCTArgument(const Arguments & a, const std::string & option = "ct");
+ReadCTArgument(const Arguments & a, const std::string & option = "ct", bool checkValues = true);
 
 /** Throws UsageError, naming the option, unless the folder of each given
  * output option's file (where present) exists and takes a new file: checked

@@ -14,6 +14,7 @@
 #include "itkImageRegionConstIterator.h"
 #include "itkTransformBase.h"
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -242,10 +243,12 @@ WriteImageAtomic(const TImage * image, const std::string & fileName)
   CommitTemporaryFile(tmp, fileName);
 }
 
-/** Throws unless the image has at least one pixel and every pixel is finite. */
+/** Throws unless the image has at least one pixel, a positive finite spacing
+ * and (unless `checkValues` is false, for a consumer that checks each value
+ * as it reads it anyway) every pixel finite. */
 template <typename TImage>
 void
-CheckImageIsUsable(const TImage * image, const std::string & what)
+CheckImageIsUsable(const TImage * image, const std::string & what, bool checkValues = true)
 {
   if (!image)
   {
@@ -263,13 +266,34 @@ CheckImageIsUsable(const TImage * image, const std::string & what)
       itkGenericExceptionMacro(<< what << " has a non-positive or non-finite spacing");
     }
   }
-  const auto * p = image->GetBufferPointer();
-  const auto   n = region.GetNumberOfPixels();
-  for (SizeValueType k = 0; k < n; ++k)
+  using PixelType = typename TImage::PixelType;
+  // Integers are always finite. Floats: chunks without an early exit (the
+  // compiler vectorises them), the first bad chunk searched for the offset, so
+  // that a pass over a CT costs about what reading it from memory does.
+  if constexpr (std::is_floating_point<PixelType>::value)
   {
-    if (!std::isfinite(static_cast<double>(p[k])))
+    if (!checkValues)
     {
-      itkGenericExceptionMacro(<< what << " contains a non-finite value (NaN or infinity) at pixel offset " << k);
+      return;
+    }
+    const PixelType *       p = image->GetBufferPointer();
+    const SizeValueType     n = region.GetNumberOfPixels();
+    constexpr SizeValueType chunk = 4096;
+    for (SizeValueType k0 = 0; k0 < n; k0 += chunk)
+    {
+      const SizeValueType k1 = std::min<SizeValueType>(n, k0 + chunk);
+      unsigned int        bad = 0;
+      for (SizeValueType k = k0; k < k1; ++k)
+      {
+        bad |= !(std::abs(p[k]) <= std::numeric_limits<PixelType>::max()); // NaN and infinity
+      }
+      for (SizeValueType k = k0; bad != 0 && k < k1; ++k)
+      {
+        if (!std::isfinite(p[k]))
+        {
+          itkGenericExceptionMacro(<< what << " contains a non-finite value (NaN or infinity) at pixel offset " << k);
+        }
+      }
     }
   }
 }
