@@ -14,11 +14,54 @@
 #include "itkXRayViewGeometry.h"
 
 #include <atomic>
+#include <cstddef>
 #include <iosfwd>
+#include <memory>
 #include <vector>
 
 namespace itk
 {
+namespace DRRImageFilterDetail
+{
+/** The float buffer of DRRImageFilter's attenuation cache. Unlike a
+ * std::vector it is not zero-filled (the cache build writes every element),
+ * and it is 2 MiB-aligned and advised to use transparent huge pages (Linux),
+ * so that building a cache of a few hundred MB takes few page faults, taken
+ * by the threads that fill it. Resize() to the current size keeps the memory. */
+class SpineRegProjection_EXPORT AttenuationBuffer
+{
+public:
+  void
+  Resize(std::size_t size);
+  void
+  Clear();
+  float *
+  Data()
+  {
+    return m_Data.get();
+  }
+  const float *
+  Data() const
+  {
+    return m_Data.get();
+  }
+  std::size_t
+  Size() const
+  {
+    return m_Size;
+  }
+
+private:
+  struct Free
+  {
+    void
+    operator()(float * p) const;
+  };
+  std::unique_ptr<float[], Free> m_Data;
+  std::size_t                    m_Size{ 0 };
+};
+} // namespace DRRImageFilterDetail
+
 /** \class DRRImageFilter
  * \brief Digitally reconstructed radiograph of a CT for one X-ray view.
  *
@@ -44,7 +87,9 @@ namespace itk
  * clipped to the volume in continuous index space (slab method), then walked
  * block by block (3D DDA); empty blocks are skipped, and in the others the
  * integral is computed exactly (Siddon) or by fixed-step trilinear sampling.
- * Both results are independent of the block grid. Rows of the detector are
+ * Both results are independent of the block grid and of the skipping, bit
+ * for bit. The cache is stored with the axis along which the rays mostly run
+ * fastest (GetPreferredMemoryAxis()). Rows of the detector are
  * processed in parallel (DynamicThreadedGenerateData); progress is reported.
  *
  * Errors (itk::ExceptionObject with a message): no input, an empty input, a
@@ -133,6 +178,13 @@ public:
   itkSetClampMacro(BlockSize, unsigned int, 1, 64);
   itkGetConstMacro(BlockSize, unsigned int);
 
+  /** Empty-space skipping (default on): rays jump over blocks whose mu and
+   * whose neighbours' mu are all 0 (air below the threshold, outside the
+   * body). It never changes a result, bit for bit; off walks every voxel. */
+  itkSetMacro(EmptySpaceSkipping, bool);
+  itkGetConstMacro(EmptySpaceSkipping, bool);
+  itkBooleanMacro(EmptySpaceSkipping);
+
   /** When on, an update where no ray meets the CT throws instead of warning. */
   itkSetMacro(ErrorOnNoIntersection, bool);
   itkGetConstMacro(ErrorOnNoIntersection, bool);
@@ -148,6 +200,15 @@ public:
   /** Fraction of the empty-space blocks that are all zero (after an update). */
   double
   GetEmptyBlockFraction() const;
+
+  /** The CT index axis (0, 1 or 2) along which the central ray of `view`
+   * travels most, with the current input's geometry (its information is
+   * enough) and transform. The attenuation cache stores this axis fastest, and
+   * is rebuilt when a new view prefers another: several views rendered in
+   * order of this axis convert the CT at most once per axis (RenderDRRs()).
+   * The layout never changes a result. */
+  unsigned int
+  GetPreferredMemoryAxis(const XRayViewGeometry & view) const;
 
 protected:
   DRRImageFilter();
@@ -178,9 +239,19 @@ private:
    * or the attenuation parameters changed since the last build. */
   void
   UpdateAttenuationCache();
-  /** Ray geometry for this update: world -> padded continuous index. */
-  void
-  ComputeRayGeometry();
+  /** Rays of a view in padded continuous index: c(lambda) = Source + lambda
+   * dir(i, j), dir(i, j) = Dir0 + i DirU + j DirV; FastAxis is the dominant
+   * axis of the central ray. */
+  struct RayGeometry
+  {
+    double       Source[3];
+    double       Dir0[3];
+    double       DirU[3];
+    double       DirV[3];
+    unsigned int FastAxis;
+  };
+  RayGeometry
+  ComputeRayGeometry(const XRayViewGeometry & view) const;
 
   template <bool VTrilinear>
   double
@@ -195,32 +266,29 @@ private:
   bool                  m_UseThreshold{ false };
   double                m_MuWater{ 0.02 };
   unsigned int          m_BlockSize{ 8 };
+  bool                  m_EmptySpaceSkipping{ true };
   bool                  m_ErrorOnNoIntersection{ false };
 
   // Attenuation cache: padded by one zero voxel on each side.
-  std::vector<float>         m_Mu;
-  std::vector<unsigned char> m_BlockNonEmpty;
-  SizeValueType              m_PaddedSize[3]{ 0, 0, 0 };
-  OffsetValueType            m_Stride[3]{ 0, 0, 0 };
-  SizeValueType              m_BlockGridSize[3]{ 0, 0, 0 };
-  unsigned int               m_CacheBlockSize{ 0 };
-  unsigned int               m_FastAxis{ 0 };
-  unsigned int               m_CacheFastAxis{ 0 };
-  const void *               m_CacheInput{ nullptr };
-  const void *               m_CacheBuffer{ nullptr };
-  ModifiedTimeType           m_CacheInputMTime{ 0 };
-  ModifiedTimeType           m_CacheInputUpdateMTime{ 0 };
-  double                     m_CacheMuWater{ -1.0 };
-  bool                       m_CacheUseThreshold{ false };
-  double                     m_CacheThreshold{ 0.0 };
+  DRRImageFilterDetail::AttenuationBuffer m_Mu;
+  std::vector<unsigned char>              m_BlockNonEmpty;
+  SizeValueType                           m_PaddedSize[3]{ 0, 0, 0 };
+  OffsetValueType                         m_Stride[3]{ 0, 0, 0 };
+  SizeValueType                           m_BlockGridSize[3]{ 0, 0, 0 };
+  unsigned int                            m_CacheBlockSize{ 0 };
+  bool                                    m_CacheEmptySpaceSkipping{ true };
+  unsigned int                            m_CacheFastAxis{ 0 };
+  const void *                            m_CacheInput{ nullptr };
+  const void *                            m_CacheBuffer{ nullptr };
+  ModifiedTimeType                        m_CacheInputMTime{ 0 };
+  ModifiedTimeType                        m_CacheInputUpdateMTime{ 0 };
+  double                                  m_CacheMuWater{ -1.0 };
+  bool                                    m_CacheUseThreshold{ false };
+  double                                  m_CacheThreshold{ 0.0 };
 
-  // Per update: padded continuous index c(lambda) = m_RaySource + lambda * dir(i, j),
-  // dir(i, j) = m_RayDir0 + i m_RayDirU + j m_RayDirV; world length |d - s|.
-  double m_RaySource[3];
-  double m_RayDir0[3];
-  double m_RayDirU[3];
-  double m_RayDirV[3];
-  double m_EffectiveStep{ 0.0 };
+  // Per update: the view's rays (world length of a ray: |d - s|).
+  RayGeometry m_Rays{};
+  double      m_EffectiveStep{ 0.0 };
 
   std::atomic<SizeValueType> m_IntersectingRaysAccumulator{ 0 };
   SizeValueType              m_NumberOfIntersectingRays{ 0 };

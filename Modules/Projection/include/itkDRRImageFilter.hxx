@@ -100,10 +100,14 @@ WalkGrid(const double          w0[3],
 /** Siddon's exact radiological path along c(lambda) = v0 + lambda d,
  * lambda in [la, lb], in voxel-cell coordinates (voxel k covers [k, k+1)
  * along each axis of the padded grid `n`), with empty-space skipping: the
- * voxels are grouped in blocks of B^3 and blocks whose flag is 0 are jumped
- * over in one step. One incremental 3D DDA (Amanatides and Woo) for the
- * voxels; it restarts only after a skipped block. Returns the integral of mu
- * over lambda (multiply by the ray's length for mm). */
+ * voxels are grouped in blocks of B^3 and a block whose flag is 0 (all its
+ * mu are 0) is crossed in one jump. One incremental 3D DDA (Amanatides and
+ * Woo) for the voxels. Every crossing time comes from its boundary by the
+ * same formula, b / d - v0 / d, and after a jump the walk is placed exactly
+ * where the voxel-by-voxel walk would be (ties go to the lower axis, as in
+ * the walk), so the result does not depend on the skipping at all: the
+ * skipped voxels would add exact zeros. Returns the integral of mu over
+ * lambda (multiply by the ray's length for mm). */
 inline double
 SiddonWithSkipping(const double          v0[3],
                    const double          d[3],
@@ -120,114 +124,116 @@ SiddonWithSkipping(const double          v0[3],
   const OffsetValueType Bo = static_cast<OffsetValueType>(B);
   const OffsetValueType gx = static_cast<OffsetValueType>(grid[0]);
   const OffsetValueType gxy = gx * static_cast<OffsetValueType>(grid[1]);
-  OffsetValueType       step[3], cell[3], block[3], remaining[3];
-  double                tDelta[3], tMax[3];
+  OffsetValueType       step[3], cell[3], block[3], remaining[3], hi[3];
+  double                inv[3], offset[3], boundary[3], tNext[3];
   for (unsigned a = 0; a < 3; ++a)
   {
     step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
-    tDelta[a] = step[a] != 0 ? 1.0 / std::abs(d[a]) : inf;
+    inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
+    offset[a] = v0[a] * inv[a];
+    hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
   }
-  // Places the DDA at lambda; `forced` >= 0 names an axis whose cell is given
-  // (the cell just across a skipped block's face), the others come from the
-  // position clamped to [lo, hi].
-  auto place =
-    [&](
-      double lambda, int forced, OffsetValueType forcedCell, const OffsetValueType lo[3], const OffsetValueType hi[3]) {
-      for (unsigned a = 0; a < 3; ++a)
-      {
-        OffsetValueType c;
-        if (static_cast<int>(a) == forced)
-        {
-          c = forcedCell;
-        }
-        else
-        {
-          const double w = v0[a] + lambda * d[a];
-          const double fl = std::floor(w);
-          c = static_cast<OffsetValueType>(fl);
-          if (step[a] < 0 && fl == w)
-          {
-            --c;
-          }
-          c = std::min(std::max(c, lo[a]), hi[a]);
-        }
-        cell[a] = c;
-        block[a] = c / Bo;
-        const OffsetValueType inBlock = c - block[a] * Bo;
-        remaining[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1;
-        tMax[a] = step[a] > 0 ? (static_cast<double>(c + 1) - v0[a]) / d[a]
-                              : (step[a] < 0 ? (static_cast<double>(c) - v0[a]) / d[a] : inf);
-      }
-    };
-  const OffsetValueType lo0[3] = { 0, 0, 0 };
-  const OffsetValueType hi0[3] = { static_cast<OffsetValueType>(n[0]) - 1,
-                                   static_cast<OffsetValueType>(n[1]) - 1,
-                                   static_cast<OffsetValueType>(n[2]) - 1 };
-  place(la, -1, 0, lo0, hi0);
+  // The time at which the ray crosses the boundary b (an integer) of axis a.
+  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+  // Derived state of axis a from cell[a]: its next boundary, crossing time, block.
+  auto setAxis = [&](unsigned a) {
+    const OffsetValueType c = cell[a];
+    boundary[a] = static_cast<double>(step[a] > 0 ? c + 1 : c);
+    tNext[a] = step[a] != 0 ? crossing(a, boundary[a]) : inf;
+    block[a] = c / Bo;
+    const OffsetValueType inBlock = c - block[a] * Bo;
+    remaining[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1;
+  };
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    const double w = v0[a] + la * d[a];
+    const double fl = std::floor(w);
+    cell[a] = static_cast<OffsetValueType>(fl);
+    if (step[a] < 0 && fl == w)
+    {
+      --cell[a]; // exactly on a boundary going down: the cell below
+    }
+    cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
+    setAxis(a);
+  }
   double lambda = la;
   double sum = 0.0;
   for (;;)
   {
-    if (block[0] < 0 || block[1] < 0 || block[2] < 0 || block[0] >= gx ||
-        block[1] >= static_cast<OffsetValueType>(grid[1]) || block[2] >= static_cast<OffsetValueType>(grid[2]))
-    {
-      return sum;
-    }
     if (!nonEmpty[block[0] + block[1] * gx + block[2] * gxy])
     {
-      // Jump to where the ray leaves this block.
-      int    exitAxis = 0;
-      double exitLambda = inf;
+      // The walk would leave this block first across the face whose crossing
+      // comes first (the lower axis on a tie).
+      unsigned e = 3;
+      double   te = inf;
       for (unsigned a = 0; a < 3; ++a)
       {
         if (step[a] != 0)
         {
-          const double t = tMax[a] + static_cast<double>(remaining[a] - 1) * tDelta[a];
-          if (t < exitLambda)
+          const double t = crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo));
+          if (t < te)
           {
-            exitLambda = t;
-            exitAxis = static_cast<int>(a);
+            te = t;
+            e = a;
           }
         }
       }
-      if (exitLambda >= lb)
+      if (e == 3 || te >= lb)
       {
         return sum;
       }
-      OffsetValueType lo[3], hi[3];
+      // Each other axis makes the crossings the walk makes before te (at te
+      // only those of a lower axis), all inside the block.
       for (unsigned a = 0; a < 3; ++a)
       {
-        lo[a] = block[a] * Bo;
-        hi[a] = std::min(lo[a] + Bo - 1, hi0[a]);
+        if (a == e || step[a] == 0)
+        {
+          continue;
+        }
+        OffsetValueType c = cell[a];
+        for (double t = tNext[a]; t < te || (t == te && a < e);)
+        {
+          c += step[a];
+          t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
+        }
+        if (c < 0 || c > hi[a])
+        {
+          return sum;
+        }
+        cell[a] = c;
+        setAxis(a);
       }
-      const OffsetValueType next = step[exitAxis] > 0 ? block[exitAxis] * Bo + Bo : block[exitAxis] * Bo - 1;
-      if (next < 0 || next > hi0[exitAxis])
+      cell[e] = step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo - 1;
+      if (cell[e] < 0 || cell[e] > hi[e])
       {
         return sum;
       }
-      place(exitLambda, exitAxis, next, lo, hi);
-      lambda = std::max(lambda, exitLambda);
+      setAxis(e);
+      lambda = te;
       continue;
     }
     // Walk the voxels of this non-empty block.
     OffsetValueType       idx = cell[0] * stride[0] + cell[1] * stride[1] + cell[2] * stride[2];
     const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
-    double                tx = tMax[0], ty = tMax[1], tz = tMax[2];
-    OffsetValueType       rx = remaining[0], ry = remaining[1], rz = remaining[2];
-    int                   crossed = -1;
+    const double          bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]),
+                 bz = static_cast<double>(step[2]);
+    double          tx = tNext[0], ty = tNext[1], tz = tNext[2];
+    double          wx = boundary[0], wy = boundary[1], wz = boundary[2];
+    OffsetValueType rx = remaining[0], ry = remaining[1], rz = remaining[2];
+    unsigned        crossed = 0;
     for (;;)
     {
       if (tx <= ty && tx <= tz)
       {
         if (tx >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (tx - lambda);
         lambda = tx;
         idx += sx;
-        tx += tDelta[0];
+        wx += bx;
+        tx = crossing(0, wx);
         if (--rx == 0)
         {
           crossed = 0;
@@ -238,13 +244,13 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (ty >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (ty - lambda);
         lambda = ty;
         idx += sy;
-        ty += tDelta[1];
+        wy += by;
+        ty = crossing(1, wy);
         if (--ry == 0)
         {
           crossed = 1;
@@ -255,13 +261,13 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (tz >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (tz - lambda);
         lambda = tz;
         idx += sz;
-        tz += tDelta[2];
+        wz += bz;
+        tz = crossing(2, wz);
         if (--rz == 0)
         {
           crossed = 2;
@@ -269,20 +275,23 @@ SiddonWithSkipping(const double          v0[3],
         }
       }
     }
-    // Crossed into the next block along axis `crossed`: recover the cells.
-    tMax[0] = tx;
-    tMax[1] = ty;
-    tMax[2] = tz;
-    remaining[0] = rx;
-    remaining[1] = ry;
-    remaining[2] = rz;
-    remaining[crossed] = Bo;
-    block[crossed] += step[crossed];
-    // cell[] (from which idx is rebuilt) follows from block and remaining.
+    // Into the next block along axis `crossed`: the cells follow from the
+    // boundaries walked (boundary = cell + 1 going up, cell going down).
+    const double w[3] = { wx, wy, wz };
     for (unsigned a = 0; a < 3; ++a)
     {
-      cell[a] =
-        step[a] > 0 ? block[a] * Bo + (Bo - remaining[a]) : (step[a] < 0 ? block[a] * Bo + remaining[a] - 1 : cell[a]);
+      if (step[a] != 0)
+      {
+        cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
+      }
+    }
+    if (cell[crossed] < 0 || cell[crossed] > hi[crossed])
+    {
+      return sum;
+    }
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      setAxis(a);
     }
   }
 }
@@ -520,8 +529,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheInputMTime == input->GetMTime() && m_CacheInputUpdateMTime == input->GetUpdateMTime() &&
       Math::ExactlyEquals(m_CacheMuWater, m_MuWater) && m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
-      m_CacheFastAxis == m_FastAxis && m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 &&
-      m_PaddedSize[2] == size[2] + 2)
+      m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
+      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
   {
     return;
   }
@@ -536,7 +545,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // cache lines and pages (a large gain over the image's own x-fastest layout
   // for views along y or z).
   {
-    const unsigned fast = m_FastAxis;
+    const unsigned fast = m_Rays.FastAxis;
     const unsigned o1 = fast == 0 ? 1 : 0;
     const unsigned o2 = fast == 2 ? 1 : 2;
     m_Stride[fast] = 1;
@@ -544,7 +553,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     m_Stride[o2] = static_cast<OffsetValueType>(m_PaddedSize[fast] * m_PaddedSize[o1]);
   }
   const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
-  m_Mu.assign(total, 0.0f);
+  m_Mu.Resize(total); // not zeroed: the pass below writes every voxel, the border too
 
   const unsigned B = m_BlockSize;
   for (unsigned a = 0; a < 3; ++a)
@@ -559,40 +568,55 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   const bool                 useThreshold = m_UseThreshold;
   const double               threshold = m_Threshold;
   const InputPixelType *     in = input->GetBufferPointer();
-  float *                    mu = m_Mu.data();
-  const SizeValueType        nx = size[0], ny = size[1], nz = size[2];
+  float *                    mu = m_Mu.Data();
+  const SizeValueType        nx = size[0], ny = size[1];
   std::atomic<SizeValueType> badVoxel{ std::numeric_limits<SizeValueType>::max() };
   const SizeValueType *      grid = m_BlockGridSize;
   const OffsetValueType *    stride = m_Stride;
 
   // One work item per slab of B padded slices, so that no two threads write
-  // the same block flag.
+  // the same block flag; each writes all of its slices, the zero border too
+  // (one pass over the buffer, first touched by the thread that fills it).
+  const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
   this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
   this->GetMultiThreader()->ParallelizeArray(
     0,
     grid[2],
     [&](SizeValueType bz) {
-      const SizeValueType zBegin = std::max<SizeValueType>(bz * B, 1);
-      const SizeValueType zEnd = std::min<SizeValueType>((bz + 1) * B, nz + 1);
-      for (SizeValueType pz = zBegin; pz < zEnd; ++pz)
+      const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+      const OffsetValueType sx = stride[0];
+      for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
       {
-        for (SizeValueType py = 1; py <= ny; ++py)
+        for (SizeValueType py = 0; py < py1; ++py)
         {
+          float * dst = mu + pz * stride[2] + py * stride[1];
+          if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
+          {
+            for (SizeValueType px = 0; px < px1; ++px)
+            {
+              dst[static_cast<OffsetValueType>(px) * sx] = 0.0f;
+            }
+            continue;
+          }
+          dst[0] = 0.0f;
+          dst[static_cast<OffsetValueType>(px1 - 1) * sx] = 0.0f;
+          dst += sx;
           const InputPixelType * src = in + ((pz - 1) * ny + (py - 1)) * nx;
-          float *                dst = mu + pz * stride[2] + py * stride[1] + stride[0];
-          const OffsetValueType  sx = stride[0];
           unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
           for (SizeValueType x = 0; x < nx; ++x)
           {
             const InputPixelType hu = src[x];
             const double         h = static_cast<double>(hu);
+            float                m = 0.0f;
             if (!std::isfinite(h))
             {
               SizeValueType expected = std::numeric_limits<SizeValueType>::max();
               badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
-              continue;
             }
-            float m = (useThreshold && h < threshold) ? 0.0f : toMu(hu);
+            else if (!useThreshold || !(h < threshold))
+            {
+              m = toMu(hu);
+            }
             dst[static_cast<OffsetValueType>(x) * sx] = m;
             if (m > 0.0f)
             {
@@ -606,7 +630,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
   {
     const SizeValueType v = badVoxel.load();
-    m_Mu.clear();
+    m_Mu.Clear();
     m_BlockNonEmpty.clear();
     itkExceptionMacro(<< "the input CT holds a non-finite value (NaN or infinity), e.g. at index [" << v % nx << ", "
                       << (v / nx) % ny << ", " << v / (nx * ny) << "] of the buffered region");
@@ -615,9 +639,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
-  m_BlockNonEmpty.assign(nBlocks, 0);
+  m_BlockNonEmpty.assign(nBlocks, m_EmptySpaceSkipping ? 0 : 1);
   const OffsetValueType gx = grid[0], gy = grid[1], gz = grid[2];
-  for (OffsetValueType z = 0; z < gz; ++z)
+  for (OffsetValueType z = 0; z < gz && m_EmptySpaceSkipping; ++z)
   {
     for (OffsetValueType y = 0; y < gy; ++y)
     {
@@ -649,13 +673,15 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheUseThreshold = m_UseThreshold;
   m_CacheThreshold = m_Threshold;
   m_CacheBlockSize = m_BlockSize;
-  m_CacheFastAxis = m_FastAxis;
+  m_CacheEmptySpaceSkipping = m_EmptySpaceSkipping;
+  m_CacheFastAxis = m_Rays.FastAxis;
 }
 
 template <typename TInputImage, typename TOutputImage>
-void
-DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
+auto
+DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry(const XRayViewGeometry & view) const -> RayGeometry
 {
+  RayGeometry            rays{};
   const InputImageType * input = this->GetInput();
   using P3 = Point<double, 3>;
 
@@ -695,7 +721,7 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
     }
   }
   const auto & origin = input->GetOrigin();
-  const auto   start = input->GetBufferedRegion().GetIndex();
+  const auto   start = input->GetLargestPossibleRegion().GetIndex();
   double       G[3][3];
   double       g[3];
   for (unsigned r = 0; r < 3; ++r)
@@ -712,11 +738,11 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
       g[r] += Minv[r][c] * (b[c] - origin[c]);
     }
   }
-  const auto & src = m_View.GetSource();
-  const auto & det = m_View.GetDetectorOrigin();
-  const auto & u = m_View.GetDetectorU();
-  const auto & v = m_View.GetDetectorV();
-  const auto & sp = m_View.GetSpacing();
+  const auto & src = view.GetSource();
+  const auto & det = view.GetDetectorOrigin();
+  const auto & u = view.GetDetectorU();
+  const auto & v = view.GetDetectorV();
+  const auto & sp = view.GetSpacing();
   for (unsigned r = 0; r < 3; ++r)
   {
     double s0 = g[r], d0 = 0.0, du = 0.0, dv = 0.0;
@@ -727,32 +753,44 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
       du += G[r][c] * sp[0] * u[c];
       dv += G[r][c] * sp[1] * v[c];
     }
-    m_RaySource[r] = s0;
-    m_RayDir0[r] = d0;
-    m_RayDirU[r] = du;
-    m_RayDirV[r] = dv;
+    rays.Source[r] = s0;
+    rays.Dir0[r] = d0;
+    rays.DirU[r] = du;
+    rays.DirV[r] = dv;
   }
-  m_EffectiveStep = this->GetEffectiveStepLength();
   // Dominant axis (in voxel steps) of the central ray.
-  const double ci = 0.5 * (static_cast<double>(m_View.GetSize()[0]) - 1.0);
-  const double cj = 0.5 * (static_cast<double>(m_View.GetSize()[1]) - 1.0);
+  const double ci = 0.5 * (static_cast<double>(view.GetSize()[0]) - 1.0);
+  const double cj = 0.5 * (static_cast<double>(view.GetSize()[1]) - 1.0);
   double       best = -1.0;
   for (unsigned a = 0; a < 3; ++a)
   {
-    const double da = std::abs(m_RayDir0[a] + ci * m_RayDirU[a] + cj * m_RayDirV[a]);
+    const double da = std::abs(rays.Dir0[a] + ci * rays.DirU[a] + cj * rays.DirV[a]);
     if (da > best)
     {
       best = da;
-      m_FastAxis = a;
+      rays.FastAxis = a;
     }
   }
+  return rays;
+}
+
+template <typename TInputImage, typename TOutputImage>
+unsigned int
+DRRImageFilter<TInputImage, TOutputImage>::GetPreferredMemoryAxis(const XRayViewGeometry & view) const
+{
+  if (this->GetInput() == nullptr)
+  {
+    itkExceptionMacro(<< "GetPreferredMemoryAxis needs an input");
+  }
+  return this->ComputeRayGeometry(view).FastAxis;
 }
 
 template <typename TInputImage, typename TOutputImage>
 void
 DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
 {
-  this->ComputeRayGeometry(); // also picks the cache's memory layout
+  m_Rays = this->ComputeRayGeometry(m_View); // also picks the cache's memory layout
+  m_EffectiveStep = this->GetEffectiveStepLength();
   this->UpdateAttenuationCache();
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;
@@ -767,7 +805,7 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
                                                         double       lambdaOut,
                                                         double       dLambda) const
 {
-  const float *         mu = m_Mu.data();
+  const float *         mu = m_Mu.Data();
   const unsigned char * nonEmpty = m_BlockNonEmpty.data();
   const double          invB = 1.0 / static_cast<double>(m_BlockSize);
   // Block cells: block k covers padded voxel cells [kB - 0.5, (k+1)B - 0.5).
@@ -892,7 +930,7 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       double       worldLength2 = 0.0;
       for (unsigned a = 0; a < 3; ++a)
       {
-        d[a] = m_RayDir0[a] + di * m_RayDirU[a] + dj * m_RayDirV[a];
+        d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
         const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
         worldLength2 += w * w;
       }
@@ -903,11 +941,11 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       {
         if (std::abs(d[a]) < 1e-300)
         {
-          miss = (m_RaySource[a] < lo[a] || m_RaySource[a] > hi[a]);
+          miss = (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a]);
           continue;
         }
-        double t0 = (lo[a] - m_RaySource[a]) / d[a];
-        double t1 = (hi[a] - m_RaySource[a]) / d[a];
+        double t0 = (lo[a] - m_Rays.Source[a]) / d[a];
+        double t1 = (hi[a] - m_Rays.Source[a]) / d[a];
         if (t0 > t1)
         {
           std::swap(t0, t1);
@@ -924,8 +962,8 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       ++hits;
       const double worldLength = std::sqrt(worldLength2);
       const double integral =
-        trilinear ? this->template IntegrateRay<true>(m_RaySource, d, lin, lout, m_EffectiveStep / worldLength)
-                  : this->template IntegrateRay<false>(m_RaySource, d, lin, lout, 0.0);
+        trilinear ? this->template IntegrateRay<true>(m_Rays.Source, d, lin, lout, m_EffectiveStep / worldLength)
+                  : this->template IntegrateRay<false>(m_Rays.Source, d, lin, lout, 0.0);
       *row = static_cast<OutputPixelType>(integral * worldLength);
     }
   }
@@ -972,6 +1010,7 @@ DRRImageFilter<TInputImage, TOutputImage>::PrintSelf(std::ostream & os, Indent i
   os << indent << "Threshold: " << m_Threshold << std::endl;
   os << indent << "MuWater: " << m_MuWater << std::endl;
   os << indent << "BlockSize: " << m_BlockSize << std::endl;
+  os << indent << "EmptySpaceSkipping: " << m_EmptySpaceSkipping << std::endl;
   os << indent << "ErrorOnNoIntersection: " << m_ErrorOnNoIntersection << std::endl;
   os << indent << "NumberOfIntersectingRays: " << m_NumberOfIntersectingRays << std::endl;
 }

@@ -14,6 +14,7 @@
 #include "itkXRayViewGeometry.h"
 
 #include <string>
+#include <vector>
 
 namespace itk
 {
@@ -52,6 +53,18 @@ SpineRegProjection_EXPORT ProjectionImageType::Pointer
                                     const XRayViewGeometry &        view,
                                     const Transform<double, 3, 3> * transform,
                                     const DRROptions &              options = DRROptions());
+
+/** Renders the DRRs of one CT for several views (same transform and options),
+ * result k for views[k]. The CT is prepared once (HU to mu, the block grid)
+ * and reused: the views are rendered grouped by the memory layout they prefer
+ * (DRRImageFilter::GetPreferredMemoryAxis), so the preparation runs at most
+ * once per CT axis. Each result equals RenderDRR() of its view bit for bit.
+ * Throws like RenderDRR(); an empty list gives an empty result. */
+SpineRegProjection_EXPORT std::vector<ProjectionImageType::Pointer>
+                          RenderDRRs(const CTImageType *                   ct,
+                                     const std::vector<XRayViewGeometry> & views,
+                                     const Transform<double, 3, 3> *       transform,
+                                     const DRROptions &                    options = DRROptions());
 } // namespace spinereg
 } // namespace itk
 

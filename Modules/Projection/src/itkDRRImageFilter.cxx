@@ -6,10 +6,54 @@
  *=========================================================================*/
 #include "itkDRRImageFilter.h"
 
+#include <algorithm>
+#include <cstdlib>
+#include <new>
 #include <ostream>
+#ifdef __linux__
+#  include <sys/mman.h>
+#endif
 
 namespace itk
 {
+namespace DRRImageFilterDetail
+{
+void
+AttenuationBuffer::Free::operator()(float * p) const
+{
+  std::free(p);
+}
+
+void
+AttenuationBuffer::Resize(std::size_t size)
+{
+  if (size == m_Size && m_Data)
+  {
+    return;
+  }
+  this->Clear();
+  constexpr std::size_t alignment = std::size_t{ 2 } << 20; // a huge page
+  const std::size_t bytes = (std::max<std::size_t>(size, 1) * sizeof(float) + alignment - 1) / alignment * alignment;
+  void *            p = std::aligned_alloc(alignment, bytes);
+  if (p == nullptr)
+  {
+    throw std::bad_alloc();
+  }
+#ifdef __linux__
+  madvise(p, bytes, MADV_HUGEPAGE); // advice only: no error if refused
+#endif
+  m_Data.reset(static_cast<float *>(p));
+  m_Size = size;
+}
+
+void
+AttenuationBuffer::Clear()
+{
+  m_Data.reset();
+  m_Size = 0;
+}
+} // namespace DRRImageFilterDetail
+
 std::ostream &
 operator<<(std::ostream & out, const DRRImageFilterEnums::Method value)
 {

@@ -37,6 +37,15 @@ RenderDRR(const CTImageType *             ct,
           const Transform<double, 3, 3> * transform,
           const DRROptions &              options)
 {
+  return RenderDRRs(ct, std::vector<XRayViewGeometry>{ view }, transform, options).front();
+}
+
+std::vector<ProjectionImageType::Pointer>
+RenderDRRs(const CTImageType *                   ct,
+           const std::vector<XRayViewGeometry> & views,
+           const Transform<double, 3, 3> *       transform,
+           const DRROptions &                    options)
+{
   if (ct == nullptr)
   {
     itkGenericExceptionMacro(<< "RenderDRR: no CT image");
@@ -48,7 +57,6 @@ RenderDRR(const CTImageType *             ct,
   using FilterType = DRRImageFilter<CTImageType, ProjectionImageType>;
   auto filter = FilterType::New();
   filter->SetInput(ct);
-  filter->SetView(view);
   filter->SetTransform(transform);
   filter->SetMethod(options.Method);
   if (options.Step > 0.0)
@@ -65,9 +73,23 @@ RenderDRR(const CTImageType *             ct,
     filter->GetMultiThreader()->SetMaximumNumberOfThreads(options.NumberOfThreads);
     filter->SetNumberOfWorkUnits(options.NumberOfThreads);
   }
-  filter->Update();
-  ProjectionImageType::Pointer out = filter->GetOutput();
-  out->DisconnectPipeline();
+  // Grouped by preferred layout (stable, so one layout keeps the given order).
+  std::vector<size_t>       order(views.size());
+  std::vector<unsigned int> axis(views.size());
+  for (size_t k = 0; k < views.size(); ++k)
+  {
+    order[k] = k;
+    axis[k] = filter->GetPreferredMemoryAxis(views[k]);
+  }
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return axis[a] < axis[b]; });
+  std::vector<ProjectionImageType::Pointer> out(views.size());
+  for (const size_t k : order)
+  {
+    filter->SetView(views[k]);
+    filter->Update();
+    out[k] = filter->GetOutput();
+    out[k]->DisconnectPipeline();
+  }
   return out;
 }
 } // namespace spinereg

@@ -20,8 +20,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
+#include <set>
 #include <unistd.h>
 
 namespace
@@ -589,10 +591,10 @@ TEST(DRRImageFilter, DeterministicAcrossThreadsAndCached)
   double mean = 0;
   EXPECT_EQ(maxAbsDiff(one, f->GetOutput(), &mean), 0.0) << "result independent of the number of threads";
 
-  // Block size changes only the skipping, not the result (to rounding).
+  // Block size changes only the skipping, not the result.
   f->SetBlockSize(3);
   f->Update();
-  EXPECT_LT(maxAbsDiff(one, f->GetOutput()), 1e-6);
+  EXPECT_EQ(maxAbsDiff(one, f->GetOutput()), 0.0);
 
   // MuWater scales the result linearly (the cache is rebuilt).
   f->SetMuWater(0.04);
@@ -745,4 +747,119 @@ TEST(DRRImageFilter, BadInputThrows)
     f->ErrorOnNoIntersectionOn();
     EXPECT_THROW(f->Update(), itk::ExceptionObject);
   }
+}
+
+namespace
+{
+/** True when both images have the same size and the same bits in every pixel. */
+bool
+bitwiseEqual(const ProjectionImageType * a, const ProjectionImageType * b)
+{
+  const size_t n = a->GetBufferedRegion().GetNumberOfPixels();
+  return a->GetBufferedRegion() == b->GetBufferedRegion() &&
+         std::memcmp(a->GetBufferPointer(), b->GetBufferPointer(), n * sizeof(float)) == 0;
+}
+
+/** An off-centre sphere in air plus a denser box and a slab of soft tissue,
+ * anisotropic spacing and an oblique direction: lots of air (empty blocks),
+ * and rays that cross block faces, edges and corners. */
+CTImageType::Pointer
+makeSkippingCT()
+{
+  auto                     ct = makeSphereCT(pt(3, -2, 1), 9.0, 800.0f, 0.7, 44);
+  CTImageType::SpacingType sp;
+  sp[0] = 0.7;
+  sp[1] = 0.9;
+  sp[2] = 0.6;
+  ct->SetSpacing(sp);
+  ct->SetDirection(rotation(0.2, -0.1, 0.3));
+  const int b0[3] = { 30, 5, 8 }, b1[3] = { 37, 12, 30 };
+  fillBox(ct, b0, b1, 1500.0f);
+  const int s0[3] = { 2, 30, 2 }, s1[3] = { 40, 33, 9 };
+  fillBox(ct, s0, s1, 40.0f);
+  return ct;
+}
+} // namespace
+
+TEST(DRRImageFilter, EmptySpaceSkippingChangesNoBit)
+{
+  auto                                ct = makeSkippingCT();
+  const PointType                     centre = pt(0, 0, 0);
+  const std::vector<XRayViewGeometry> views = { makeView(centre, 0, 0, 36, 0.9),
+                                                makeView(centre, 37, 11, 36, 0.9),
+                                                makeView(centre, 90, -20, 36, 0.9),
+                                                makeView(centre, 200, 70, 36, 0.9) };
+  for (const MethodEnum method : { MethodEnum::Siddon, MethodEnum::Trilinear })
+  {
+    for (size_t k = 0; k < views.size(); ++k)
+    {
+      auto plain = FilterType::New();
+      plain->SetInput(ct);
+      plain->SetView(views[k]);
+      plain->SetMethod(method);
+      plain->EmptySpaceSkippingOff();
+      plain->Update();
+      EXPECT_EQ(plain->GetEmptyBlockFraction(), 0.0);
+      ASSERT_GT(maxAbs(plain->GetOutput()), 0.5);
+      for (const unsigned block : { 1u, 2u, 3u, 8u })
+      {
+        auto skipping = FilterType::New();
+        skipping->SetInput(ct);
+        skipping->SetView(views[k]);
+        skipping->SetMethod(method);
+        skipping->SetBlockSize(block);
+        skipping->Update();
+        // The blocks next to non-empty ones count as non-empty: few are left at 8^3.
+        EXPECT_GT(skipping->GetEmptyBlockFraction(), block < 8 ? 0.2 : 0.02) << "block " << block;
+        EXPECT_TRUE(bitwiseEqual(plain->GetOutput(), skipping->GetOutput()))
+          << "view " << k << ", block " << block << ", method " << method << ": max |diff| "
+          << maxAbsDiff(plain->GetOutput(), skipping->GetOutput());
+      }
+    }
+  }
+}
+
+TEST(DRRImageFilter, RenderDRRsEqualsOneFilterPerViewBitForBit)
+{
+  auto            ct = makeSkippingCT();
+  const PointType centre = pt(0, 0, 0);
+  // Views that prefer different memory layouts, in an order the call regroups.
+  const std::vector<XRayViewGeometry> views = { makeView(centre, 90, 0, 30, 1.0),  makeView(centre, 0, 0, 30, 1.0),
+                                                makeView(centre, 0, 80, 24, 1.2),  makeView(centre, 95, 5, 30, 1.0),
+                                                makeView(centre, 10, -5, 28, 1.0), makeView(centre, 180, 85, 30, 1.0) };
+  auto                                rigid = itk::Euler3DTransform<double>::New();
+  rigid->SetRotation(0.05, -0.03, 0.1);
+  auto offset = rigid->GetOffset();
+  offset[0] = 1.5;
+  offset[2] = -2.0;
+  rigid->SetOffset(offset);
+  itk::spinereg::DRROptions options;
+  options.UseThreshold = true;
+  options.Threshold = -500.0;
+  options.MuWater = 0.021;
+  for (const MethodEnum method : { MethodEnum::Siddon, MethodEnum::Trilinear })
+  {
+    options.Method = method;
+    const auto many = itk::spinereg::RenderDRRs(ct, views, rigid, options);
+    ASSERT_EQ(many.size(), views.size());
+    std::set<unsigned> axes;
+    for (size_t k = 0; k < views.size(); ++k)
+    {
+      auto one = FilterType::New();
+      one->SetInput(ct);
+      one->SetView(views[k]);
+      one->SetTransform(rigid);
+      one->SetMethod(method);
+      one->SetThreshold(options.Threshold);
+      one->SetMuWater(options.MuWater);
+      axes.insert(one->GetPreferredMemoryAxis(views[k]));
+      one->Update();
+      ASSERT_GT(maxAbs(one->GetOutput()), 0.5);
+      EXPECT_TRUE(bitwiseEqual(one->GetOutput(), many[k])) << "view " << k << ", method " << method;
+      EXPECT_FALSE(k > 0 && bitwiseEqual(many[k - 1], many[k])) << "views " << k - 1 << " and " << k << " alike";
+    }
+    EXPECT_EQ(axes.size(), 3u) << "the views should prefer all three layouts";
+  }
+  EXPECT_TRUE(itk::spinereg::RenderDRRs(ct, {}, nullptr).empty());
+  EXPECT_THROW(itk::spinereg::RenderDRRs(nullptr, views, nullptr), itk::ExceptionObject);
 }
