@@ -4,7 +4,7 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// spinereg drr: a digitally reconstructed radiograph for one view.
+// spinereg drr: digitally reconstructed radiographs of a CT, one view or several.
 #include "spineregArguments.h"
 
 #include "itkSpineRegDRR.h"
@@ -13,19 +13,102 @@
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
+#include <map>
+#include <sstream>
 #include <stdexcept>
 
 namespace spinereg
 {
 namespace
 {
+/** The output file of each view with --out-dir: DIR/<stem of the view file>.mha. */
+std::vector<std::string>
+OutputNamesInDirectory(const std::vector<std::string> & viewFiles)
+{
+  std::vector<std::string>           names;
+  std::map<std::string, std::string> byName;
+  for (const auto & v : viewFiles)
+  {
+    const std::string name = std::filesystem::path(v).stem().string() + ".mha";
+    const auto        it = byName.find(name);
+    if (it != byName.end())
+    {
+      throw UsageError("--view " + it->second + " and --view " + v + " would both be written to --out-dir as " + name +
+                       ": give the view files different names");
+    }
+    byName[name] = v;
+    names.push_back(name);
+  }
+  return names;
+}
+
+void
+CheckOutputDirectory(const std::string & directory)
+{
+  std::error_code ec;
+  if (std::filesystem::exists(directory, ec) && !std::filesystem::is_directory(directory, ec))
+  {
+    throw UsageError("--out-dir " + directory + ": is a file, a folder is needed");
+  }
+}
+
+/** Throws unless some ray of the DRR met attenuating tissue; `viewFile`, when
+ * not empty, names the view in the message. */
+void
+CheckSeesTheCT(const itk::spinereg::ProjectionImageType * drr, const std::string & viewFile)
+{
+  const float * p = drr->GetBufferPointer();
+  const size_t  n = drr->GetBufferedRegion().GetNumberOfPixels();
+  float         maximum = 0.0f;
+  for (size_t k = 0; k < n; ++k)
+  {
+    maximum = std::max(maximum, p[k]);
+  }
+  if (!(maximum > 0.0f))
+  {
+    throw std::runtime_error("the view" + (viewFile.empty() ? std::string() : " " + viewFile) +
+                             " does not see the CT: every ray misses it or crosses only air "
+                             "(check the view geometry and --transform)");
+  }
+}
+
 int
 runDRR(const Arguments & a)
 {
   using namespace itk::spinereg;
-  CheckOutputLocations(a, { "out" });
-  const auto                  view = ReadView(a.Get("view"));
-  auto                        ct = ReadCTArgument(a);
+  const auto viewFiles = a.GetAll("view");
+  const bool toDirectory = a.Has("out-dir");
+  if (toDirectory && a.Has("out"))
+  {
+    throw UsageError("--out and --out-dir exclude each other: --out for one view, --out-dir for one DRR per view");
+  }
+  if (!toDirectory && !a.Has("out"))
+  {
+    throw UsageError("missing required option --out DRR.mha (or --out-dir DIR; see spinereg drr --help)");
+  }
+  if (!toDirectory && viewFiles.size() != 1)
+  {
+    throw UsageError("--out takes one --view; for " + std::to_string(viewFiles.size()) +
+                     " views use --out-dir DIR (one DRR per view)");
+  }
+  std::vector<std::string> outNames;
+  if (toDirectory)
+  {
+    outNames = OutputNamesInDirectory(viewFiles);
+    CheckOutputDirectory(a.Get("out-dir"));
+  }
+  else
+  {
+    CheckOutputLocations(a, { "out" });
+  }
+  std::vector<itk::XRayViewGeometry> views;
+  for (const auto & v : viewFiles)
+  {
+    views.push_back(ReadView(v));
+  }
+  // The DRR filter checks every voxel while it converts HU to mu (one pass less).
+  auto                        ct = ReadCTArgument(a, "ct", false);
   RigidTransformType::Pointer transform;
   if (a.Has("transform"))
   {
@@ -50,27 +133,32 @@ runDRR(const Arguments & a)
   }
   options.NumberOfThreads = ParseThreads(a);
   const auto t0 = std::chrono::steady_clock::now();
-  auto       drr = RenderDRR(ct, view, transform.GetPointer(), options);
+  const auto drrs = RenderDRRs(ct, views, transform.GetPointer(), options);
   const auto t1 = std::chrono::steady_clock::now();
+  for (size_t k = 0; k < drrs.size(); ++k)
   {
-    const float * p = drr->GetBufferPointer();
-    const size_t  n = drr->GetBufferedRegion().GetNumberOfPixels();
-    float         maximum = 0.0f;
-    for (size_t k = 0; k < n; ++k)
-    {
-      maximum = std::max(maximum, p[k]);
-    }
-    if (!(maximum > 0.0f))
-    {
-      throw std::runtime_error("the view does not see the CT: every ray misses it or crosses only air "
-                               "(check the view geometry and --transform)");
-    }
+    CheckSeesTheCT(drrs[k].GetPointer(), toDirectory ? viewFiles[k] : std::string());
   }
-  WriteImageAtomic(drr.GetPointer(), a.Get("out"));
   const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-  PrintStatus("drr",
-              "wrote " + a.Get("out") + " (" + std::to_string(view.GetSize()[0]) + "x" +
-                std::to_string(view.GetSize()[1]) + ", " + std::to_string(static_cast<long>(ms)) + " ms)");
+  if (!toDirectory)
+  {
+    WriteImageAtomic(drrs.front().GetPointer(), a.Get("out"));
+    PrintStatus("drr",
+                "wrote " + a.Get("out") + " (" + std::to_string(views.front().GetSize()[0]) + "x" +
+                  std::to_string(views.front().GetSize()[1]) + ", " + std::to_string(static_cast<long>(ms)) + " ms)");
+    return 0;
+  }
+  const std::string directory = a.Get("out-dir");
+  WriteDirectoryAtomic(directory, [&](const std::string & folder) {
+    for (size_t k = 0; k < drrs.size(); ++k)
+    {
+      WriteImageAtomic(drrs[k].GetPointer(), (std::filesystem::path(folder) / outNames[k]).string());
+    }
+  });
+  std::ostringstream m;
+  m << "wrote " << drrs.size() << " DRR" << (drrs.size() == 1 ? "" : "s") << " to " << directory << " ("
+    << static_cast<long>(ms) << " ms, " << static_cast<long>(ms / static_cast<double>(drrs.size())) << " ms per view)";
+  PrintStatus("drr", m.str());
   return 0;
 }
 } // namespace
@@ -80,14 +168,19 @@ AddProjectionCommands(CommandList & commands)
 {
   Command c;
   c.Name = "drr";
-  c.Synopsis = "Render a DRR (line integrals of attenuation) of a CT for one view.";
-  c.Description = "Pixel values are line integrals of mu = mu_water (1 + HU/1000), clamped at 0, from the source to\n"
-                  "each detector pixel centre (unitless). --transform maps world (X-ray) points to CT points.";
+  c.Synopsis = "Render a DRR (line integrals of attenuation) of a CT for one view, or one DRR per view.";
+  c.Description =
+    "Pixel values are line integrals of mu = mu_water (1 + HU/1000), clamped at 0, from the source to\n"
+    "each detector pixel centre (unitless). --transform maps world (X-ray) points to CT points.\n"
+    "One view: --view V.json --out DRR.mha. Several: --view A.json --view B.json ... --out-dir DIR writes\n"
+    "DIR/A.mha, DIR/B.mha, ... (named after each view file's stem, which must differ), all or none; the CT is\n"
+    "read and converted once for all views, and each DRR equals the one --out would write for its view.";
   c.Options = {
     { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
     SeriesOptionSpec(),
-    { "view", "VIEW.json", "view geometry (docs/cli.md)", true },
-    { "out", "DRR.mha", "output DRR (2D float image)", true },
+    { "view", "VIEW.json", "view geometry (docs/cli.md); several with --out-dir", true, true },
+    { "out", "DRR.mha", "output DRR (2D float image) of the one --view", false },
+    { "out-dir", "DIR", "instead of --out: one DRR per --view, DIR/<view file stem>.mha (DIR is created)", false },
     { "method", "NAME", "siddon (exact path) or trilinear (fixed step)", false, false, "siddon" },
     { "step", "MM", "sampling step for trilinear", false, false, "half the smallest CT spacing" },
     { "threshold", "HU", "treat voxels below this HU as air", false },

@@ -59,6 +59,15 @@ foreach(_case IN LISTS _drr_bad)
   set_tests_properties(SpineRegApplications.CLI.DRR${_name} PROPERTIES FIXTURES_REQUIRED cli_case)
 endforeach()
 set_tests_properties(SpineRegApplications.CLI.DRRWrongDimension PROPERTIES DEPENDS SpineRegApplications.CLI.DRR_siddon)
+# Several views in one process: one DRR per view file stem, each the same file
+# as the one-view form writes (same pixels, same writer).
+spinereg_cli_test(DRRManyViews ok ${_w}/drr_views/view_lat.mha ${_sr} drr --ct ${_w}/case/ct.nii.gz
+  --view ${_w}/case/view_lat.json --view ${_w}/case/view_ap.json --out-dir ${_w}/drr_views)
+set_tests_properties(SpineRegApplications.CLI.DRRManyViews PROPERTIES FIXTURES_REQUIRED cli_case)
+add_test(NAME SpineRegApplications.CLI.DRRManyViewsEqualOneView
+  COMMAND ${CMAKE_COMMAND} -E compare_files ${_w}/drr_siddon.mha ${_w}/drr_views/view_ap.mha)
+set_tests_properties(SpineRegApplications.CLI.DRRManyViewsEqualOneView PROPERTIES LABELS "cli"
+  DEPENDS "SpineRegApplications.CLI.DRR_siddon;SpineRegApplications.CLI.DRRManyViews")
 spinereg_cli_test(DRRMissesCT fail ${_w}/drr_miss.mha ${_sr} drr --ct ${_w}/case/ct.nii.gz --view ${_w}/miss_view.json --out ${_w}/drr_miss.mha)
 set_tests_properties(SpineRegApplications.CLI.DRRMissesCT PROPERTIES FIXTURES_REQUIRED cli_case)
 spinereg_cli_test(DemoSmall ok ${_w}/demo/report.html ${_sr} demo --out ${_w}/demo --size small)

@@ -131,6 +131,8 @@ with open(w("view_zero_spacing.json"), "w") as f:
     f.write('{"source": [0, -700, 0], "detector": {"origin": [0,400,0], "u": [1,0,0], "v": [0,0,-1], '
             '"spacing": [0,1], "size": [8,8]}}\n')
 
+shutil.copy(c("view_ap.json"), w("view_ap.json"))  # the stem of the case's own AP view
+
 tfm = "#Insight Transform File V1.0\n#Transform 0\nTransform: %s\nParameters: %s\nFixedParameters: 0 0 0\n"
 with open(w("affine.tfm"), "w") as f:
     f.write(tfm % ("AffineTransform_double_3_3", "1.2 0 0 0 1 0 0 0 1 0 0 0"))
@@ -210,6 +212,16 @@ cases = [
      w("bad_case")),
     ("unknown option", drr + ["--ct", c("ct.nii.gz"), "--out", w("o.mha"), "--colour", "red"], r"--colour",
      w("o.mha")),
+    ("--out-dir together with --out", drr + ["--ct", c("ct.nii.gz"), "--out", w("o.mha"), "--out-dir", w("views")],
+     r"--out-dir", w("views")),
+    ("--out with two views", drr + ["--ct", c("ct.nii.gz"), "--view", c("view_lat.json"), "--out", w("o.mha")],
+     r"--out-dir", w("o.mha")),
+    ("two views with one stem", drr + ["--ct", c("ct.nii.gz"), "--view", w("view_ap.json"), "--out-dir",
+                                       w("views")], r"view_ap.mha", w("views")),
+    ("--out-dir is a file", drr + ["--ct", c("ct.nii.gz"), "--out-dir", w("text.nii.gz")], r"is a file",
+     w("views")),
+    ("--out-dir view missing", drr + ["--ct", c("ct.nii.gz"), "--view", w("none.json"), "--out-dir", w("views")],
+     r"none.json", w("views")),
 ]
 
 progress = re.compile(r"^spinereg [a-z -]+: .* +[0-9]+%$")
