@@ -100,14 +100,16 @@ WalkGrid(const double          w0[3],
 /** Siddon's exact radiological path along c(lambda) = v0 + lambda d,
  * lambda in [la, lb], in voxel-cell coordinates (voxel k covers [k, k+1)
  * along each axis of the padded grid `n`), with empty-space skipping: the
- * voxels are grouped in blocks of B^3 and a block whose flag is 0 (all its
- * mu are 0) is crossed in one jump. One incremental 3D DDA (Amanatides and
- * Woo) for the voxels. Every crossing time comes from its boundary by the
- * same formula, b / d - v0 / d, and after a jump the walk is placed exactly
- * where the voxel-by-voxel walk would be (ties go to the lower axis, as in
- * the walk), so the result does not depend on the skipping at all: the
- * skipped voxels would add exact zeros. Returns the integral of mu over
- * lambda (multiply by the ray's length for mm). */
+ * voxels are grouped in blocks of B^3, and a run of blocks whose flag is 0
+ * (all their mu are 0) is crossed block by block without visiting voxels.
+ * One incremental 3D DDA (Amanatides and Woo) for the voxels. Every crossing
+ * time comes from its boundary by the same formula, b / d - v0 / d, block
+ * faces being voxel boundaries; after a jump the walk is placed exactly where
+ * the voxel-by-voxel walk would be (all crossings before the jump's time
+ * made, at that time only those of a lower axis, as the walk breaks ties), so
+ * the result does not depend on the skipping at all: the skipped voxels would
+ * add exact zeros. Returns the integral of mu over lambda (multiply by the
+ * ray's length for mm). */
 inline double
 SiddonWithSkipping(const double          v0[3],
                    const double          d[3],
@@ -122,30 +124,18 @@ SiddonWithSkipping(const double          v0[3],
 {
   constexpr double      inf = std::numeric_limits<double>::infinity();
   const OffsetValueType Bo = static_cast<OffsetValueType>(B);
-  const OffsetValueType gx = static_cast<OffsetValueType>(grid[0]);
-  const OffsetValueType gxy = gx * static_cast<OffsetValueType>(grid[1]);
-  OffsetValueType       step[3], cell[3], block[3], remaining[3], hi[3];
-  double                inv[3], offset[3], boundary[3], tNext[3];
+  const OffsetValueType blockStride[3] = { 1,
+                                           static_cast<OffsetValueType>(grid[0]),
+                                           static_cast<OffsetValueType>(grid[0] * grid[1]) };
+  OffsetValueType       step[3], cell[3], block[3], hi[3], lastBlock[3];
+  double                inv[3], offset[3];
   for (unsigned a = 0; a < 3; ++a)
   {
     step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
     inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
     offset[a] = v0[a] * inv[a];
     hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
-  }
-  // The time at which the ray crosses the boundary b (an integer) of axis a.
-  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
-  // Derived state of axis a from cell[a]: its next boundary, crossing time, block.
-  auto setAxis = [&](unsigned a) {
-    const OffsetValueType c = cell[a];
-    boundary[a] = static_cast<double>(step[a] > 0 ? c + 1 : c);
-    tNext[a] = step[a] != 0 ? crossing(a, boundary[a]) : inf;
-    block[a] = c / Bo;
-    const OffsetValueType inBlock = c - block[a] * Bo;
-    remaining[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1;
-  };
-  for (unsigned a = 0; a < 3; ++a)
-  {
+    lastBlock[a] = static_cast<OffsetValueType>(grid[a]) - 1;
     const double w = v0[a] + la * d[a];
     const double fl = std::floor(w);
     cell[a] = static_cast<OffsetValueType>(fl);
@@ -154,73 +144,114 @@ SiddonWithSkipping(const double          v0[3],
       --cell[a]; // exactly on a boundary going down: the cell below
     }
     cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
-    setAxis(a);
   }
+  // The time at which the ray crosses the boundary b (an integer) of axis a.
+  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+
+  // The voxel walk's state: the next boundary w and its crossing time t per
+  // axis, the voxels r left in the current block, the voxel and block offsets.
+  const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
+  const double bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]), bz = static_cast<double>(step[2]);
+  double       tx, ty, tz, wx, wy, wz;
+  OffsetValueType rx, ry, rz, idx, blockIndex;
+  auto            place = [&]() {
+    double          w[3], t[3];
+    OffsetValueType r[3];
+    idx = 0;
+    blockIndex = 0;
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      block[a] = cell[a] / Bo;
+      w[a] = static_cast<double>(step[a] > 0 ? cell[a] + 1 : cell[a]);
+      t[a] = step[a] != 0 ? crossing(a, w[a]) : inf;
+      const OffsetValueType inBlock = cell[a] - block[a] * Bo;
+      r[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1; // never reaches 0 when step is 0
+      idx += cell[a] * stride[a];
+      blockIndex += block[a] * blockStride[a];
+    }
+    tx = t[0], ty = t[1], tz = t[2];
+    wx = w[0], wy = w[1], wz = w[2];
+    rx = r[0], ry = r[1], rz = r[2];
+  };
+  place();
   double lambda = la;
   double sum = 0.0;
   for (;;)
   {
-    if (!nonEmpty[block[0] + block[1] * gx + block[2] * gxy])
+    if (!nonEmpty[blockIndex])
     {
-      // The walk would leave this block first across the face whose crossing
-      // comes first (the lower axis on a tie).
-      unsigned e = 3;
-      double   te = inf;
+      // Where the walk is now, from its next boundaries.
+      const double w[3] = { wx, wy, wz };
       for (unsigned a = 0; a < 3; ++a)
       {
         if (step[a] != 0)
         {
-          const double t = crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo));
-          if (t < te)
-          {
-            te = t;
-            e = a;
-          }
+          cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
         }
       }
-      if (e == 3 || te >= lb)
+      // Block by block (crossing the face that comes first, the lower axis
+      // on a tie) to the first non-empty block.
+      double tb[3];
+      for (unsigned a = 0; a < 3; ++a)
       {
-        return sum;
+        tb[a] =
+          step[a] != 0 ? crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo)) : inf;
       }
-      // Each other axis makes the crossings the walk makes before te (at te
-      // only those of a lower axis), all inside the block.
+      unsigned e;
+      double   te;
+      do
+      {
+        e = (tb[0] <= tb[1] && tb[0] <= tb[2]) ? 0 : (tb[1] <= tb[2] ? 1 : 2);
+        te = tb[e];
+        if (te >= lb)
+        {
+          return sum;
+        }
+        block[e] += step[e];
+        if (block[e] < 0 || block[e] > lastBlock[e])
+        {
+          return sum;
+        }
+        blockIndex += step[e] * blockStride[e];
+        tb[e] = crossing(e, static_cast<double>(step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo));
+      } while (!nonEmpty[blockIndex]);
+      // Place the walk at te: across the face along e, and along each other
+      // axis the crossings the walk makes before te (at te those of a lower
+      // axis), searched forward from a little before the position at te.
+      cell[e] = step[e] > 0 ? block[e] * Bo : block[e] * Bo + Bo - 1;
       for (unsigned a = 0; a < 3; ++a)
       {
         if (a == e || step[a] == 0)
         {
           continue;
         }
-        OffsetValueType c = cell[a];
-        for (double t = tNext[a]; t < te || (t == te && a < e);)
+        OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
+        c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]); // the walk never goes back
+        for (;;)
         {
+          const double t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
+          if (!(t < te || (t == te && a < e)))
+          {
+            break;
+          }
           c += step[a];
-          t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
         }
         if (c < 0 || c > hi[a])
         {
           return sum;
         }
         cell[a] = c;
-        setAxis(a);
       }
-      cell[e] = step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo - 1;
-      if (cell[e] < 0 || cell[e] > hi[e])
+      if (cell[e] > hi[e])
       {
         return sum;
       }
-      setAxis(e);
       lambda = te;
+      place();
       continue;
     }
     // Walk the voxels of this non-empty block.
-    OffsetValueType       idx = cell[0] * stride[0] + cell[1] * stride[1] + cell[2] * stride[2];
-    const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
-    const double          bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]),
-                 bz = static_cast<double>(step[2]);
-    double          tx = tNext[0], ty = tNext[1], tz = tNext[2];
-    double          wx = boundary[0], wy = boundary[1], wz = boundary[2];
-    OffsetValueType rx = remaining[0], ry = remaining[1], rz = remaining[2];
-    unsigned        crossed = 0;
+    unsigned crossed = 0;
     for (;;)
     {
       if (tx <= ty && tx <= tz)
@@ -236,6 +267,7 @@ SiddonWithSkipping(const double          v0[3],
         tx = crossing(0, wx);
         if (--rx == 0)
         {
+          rx = Bo;
           crossed = 0;
           break;
         }
@@ -253,6 +285,7 @@ SiddonWithSkipping(const double          v0[3],
         ty = crossing(1, wy);
         if (--ry == 0)
         {
+          ry = Bo;
           crossed = 1;
           break;
         }
@@ -270,29 +303,19 @@ SiddonWithSkipping(const double          v0[3],
         tz = crossing(2, wz);
         if (--rz == 0)
         {
+          rz = Bo;
           crossed = 2;
           break;
         }
       }
     }
-    // Into the next block along axis `crossed`: the cells follow from the
-    // boundaries walked (boundary = cell + 1 going up, cell going down).
-    const double w[3] = { wx, wy, wz };
-    for (unsigned a = 0; a < 3; ++a)
-    {
-      if (step[a] != 0)
-      {
-        cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
-      }
-    }
-    if (cell[crossed] < 0 || cell[crossed] > hi[crossed])
+    // Into the next block along `crossed`.
+    block[crossed] += step[crossed];
+    if (block[crossed] < 0 || block[crossed] > lastBlock[crossed])
     {
       return sum;
     }
-    for (unsigned a = 0; a < 3; ++a)
-    {
-      setAxis(a);
-    }
+    blockIndex += step[crossed] * blockStride[crossed];
   }
 }
 } // namespace DRRImageFilterDetail
