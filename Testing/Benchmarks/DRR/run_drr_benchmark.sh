@@ -3,8 +3,8 @@
 # `plastimatch drr -i exact` on matched geometry and attenuation model, and
 # against ITK's RayCastInterpolateImageFunction through ResampleImageFilter.
 #
-#   run_drr_benchmark.sh [--small] [--bench PATH] [--work DIR] [--repeat R]
-#                        [--threads T] [--no-itk]
+#   run_drr_benchmark.sh [--small] [--bench PATH] [--spinereg PATH] [--work DIR]
+#                        [--repeat R] [--threads T] [--views N] [--no-itk]
 #
 # Full size (default): a 512 x 512 x 256 body CT (0.8 x 0.8 x 1.25 mm) and a
 # 512 x 512 DRR. --small: 128 x 128 x 64 (3.2 x 3.2 x 5 mm), 128 x 128 DRR,
@@ -28,11 +28,22 @@
 #    are given too: ours from getrusage around the render, plastimatch's as
 #    the CPU time of the full command minus that of the same command with a
 #    4 x 4 detector (loading and converting the CT only).
+#  * whole processes (with --spinereg, found beside the bench by default):
+#    `spinereg drr` on the same uncompressed MetaImage CT and view against the
+#    whole plastimatch command (reading, converting, rendering, writing); N
+#    views (default 20, 360/N degrees apart) in one `spinereg drr --out-dir`
+#    process, per view, against plastimatch per view (one process per view,
+#    and its own N-angle run `-a N`).
+#  * scaling: ray casting alone (ours cached, plastimatch's "Total time") for
+#    detectors of 128^2 to 1024^2 pixels (32^2 to 256^2 with --small) over the
+#    same physical panel.
 set -euo pipefail
 
 small=0
 bench=""
+spinereg=""
 work=""
+views=20""
 repeat=3
 threads=""
 extra=()
@@ -40,6 +51,8 @@ while [[ $# -gt 0 ]]; do
   case "$1" in
     --small) small=1 ;;
     --bench) bench="$2"; shift ;;
+    --spinereg) spinereg="$2"; shift ;;
+    --views) views="$2"; shift ;;
     --work) work="$2"; shift ;;
     --repeat) repeat="$2"; shift ;;
     --threads) threads="$2"; shift ;;
@@ -63,14 +76,21 @@ if [[ -z "$work" ]]; then
 fi
 mkdir -p "$work"
 
-if [[ $small -eq 1 ]]; then
-  args=(--size 128 128 64 --spacing 3.2 3.2 5.0 --det 128)
-else
-  args=(--size 512 512 256 --spacing 0.8 0.8 1.25 --det 512)
+if [[ -z "$spinereg" ]]; then
+  c="$(dirname "$bench")/spinereg"
+  if [[ -x "$c" ]]; then spinereg="$c"; fi
 fi
-args+=(--repeat "$repeat" --out "$work")
+
+if [[ $small -eq 1 ]]; then
+  args=(--size 128 128 64 --spacing 3.2 3.2 5.0 --det 128 --scaling 32,64,128,256)
+else
+  args=(--size 512 512 256 --spacing 0.8 0.8 1.25 --det 512 --scaling 128,256,512,1024)
+fi
+args+=(--repeat "$repeat" --out "$work" --views "$views")
+thread_args=()
 if [[ -n "$threads" ]]; then
   args+=(--threads "$threads")
+  thread_args=(--threads "$threads")
   export OMP_NUM_THREADS="$threads"
 fi
 
@@ -81,6 +101,42 @@ source "$work/plastimatch_geometry.sh"
 # shellcheck disable=SC1091
 source "$work/ours_times.sh"
 
+# Wall time of one command (its output discarded), and the best of $repeat.
+wall_of() {
+  local t0 t1
+  t0=$(date +%s.%N)
+  "$@" > "$work/cmd.log" 2>&1 || { echo "failed: $*" >&2; cat "$work/cmd.log" >&2; return 1; }
+  t1=$(date +%s.%N)
+  awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }'
+}
+best_wall_of() {
+  local best="" t k
+  for ((k = 0; k < repeat; ++k)); do
+    t=$(wall_of "$@")
+    best=$(awk -v a="$t" -v b="$best" 'BEGIN { print (b == "" || a < b) ? a : b }')
+  done
+  echo "$best"
+}
+view_files=("$work"/view_[0-9][0-9].json)
+ours_whole=""
+ours_views=""
+if [[ -n "$spinereg" && -x "$spinereg" ]]; then
+  echo
+  echo "== spinereg drr as a whole process (read the CT, convert, render, write)"
+  drr_args=(--ct "$work/ct.mha" --threshold -800 --mu-water 0.022 --quiet "${thread_args[@]}")
+  ours_whole=$(best_wall_of "$spinereg" drr "${drr_args[@]}" --view "$work/view.json" --out "$work/ours_cli.mha")
+  view_args=()
+  for v in "${view_files[@]}"; do view_args+=(--view "$v"); done
+  rm -rf "$work/ours_views"
+  ours_views=$(best_wall_of "$spinereg" drr "${drr_args[@]}" "${view_args[@]}" --out-dir "$work/ours_views")
+  printf 'spinereg drr, one view: %.3f s wall (best of %d); %d views in one process: %.3f s, %.4f s per view\n' \
+    "$ours_whole" "$repeat" "${#view_files[@]}" "$ours_views" \
+    "$(awk -v t="$ours_views" -v n="${#view_files[@]}" 'BEGIN { print t / n }')"
+else
+  echo
+  echo "== spinereg not found beside the bench (pass --spinereg PATH): no whole-process numbers"
+fi
+
 echo
 if ! command -v plastimatch > /dev/null 2>&1; then
   echo "== plastimatch: NOT FOUND (apt-get install -y plastimatch); only our part and ITK's were run"
@@ -88,14 +144,20 @@ if ! command -v plastimatch > /dev/null 2>&1; then
 fi
 echo "== plastimatch drr -i exact ($(plastimatch --version 2>/dev/null | head -n1 || echo version unknown))"
 # One plastimatch run: prints "<its Total time> <wall> <user+sys CPU>".
+# Arguments after the fourth replace the view direction (-n, default the AP view).
 run_plastimatch() {
   local res="$1" size="$2" prefix="$3" log="$4"
+  shift 4
+  local direction=(-n "$PLM_NRM")
+  if [[ $# -gt 0 ]]; then direction=("$@"); fi
+  local center
+  center=$(awk -v r="${res%% *}" 'BEGIN { c = (r - 1) / 2; print c, c }')
   local t0 t1 cpu
   local TIMEFORMAT='%U %S'
   t0=$(date +%s.%N)
   cpu=$( { time plastimatch drr -i exact -P preprocess -t raw -A cpu \
-    --sad "$PLM_SAD" --sid "$PLM_SID" -r "$res" -z "$size" -c "$PLM_CENTER" \
-    -n "$PLM_NRM" --vup "$PLM_VUP" -o "$PLM_ISO" -O "$prefix" "$work/ct.mha" > "$log" 2>&1 ; } 2>&1 ) || {
+    --sad "$PLM_SAD" --sid "$PLM_SID" -r "$res" -z "$size" -c "$center" \
+    "${direction[@]}" --vup "$PLM_VUP" -o "$PLM_ISO" -O "$prefix" "$work/ct.mha" > "$log" 2>&1 ; } 2>&1 ) || {
     echo "plastimatch failed:" >&2; cat "$log" >&2; return 1; }
   t1=$(date +%s.%N)
   local total
@@ -137,3 +199,37 @@ awk -v p="$best_total" -v pc="$render_cpu" -v sb="$OURS_SIDDON_BEST" -v sf="$OUR
   printf "  wall: Siddon %.2fx (first render %.2fx), trilinear %.2fx\n", p / sb, p / sf, p / tb
   printf "  CPU:  Siddon %.2fx (first render %.2fx), trilinear %.2fx\n", pc / sbc, pc / sfc, pc / tbc }'
 "$bench" --out "$work" --compare-plastimatch "$raw"
+
+# plastimatch for the many views: its own N-angle run (the gantry stepped by
+# 360/N degrees about vup) as one process.
+plm_views=""
+if [[ ${#view_files[@]} -gt 0 ]]; then
+  read -r _ plm_views _ < <(run_plastimatch "$PLM_RES" "$PLM_SIZE" "$work/plm_views" "$work/plastimatch_views.log" \
+    -a "${#view_files[@]}" -N "$(awk -v n="${#view_files[@]}" 'BEGIN { print 360 / n }')")
+fi
+# Ray casting against the detector size, the same physical panel.
+scaling_lines=()
+for entry in $OURS_SCALING; do
+  n=${entry%%:*} ours_t=${entry#*:}
+  read -r plm_t _ _ < <(run_plastimatch "$n $n" "$PLM_SIZE" "$work/plm_scale" "$work/plastimatch_scale.log")
+  scaling_lines+=("$(awk -v n="$n" -v o="$ours_t" -v p="$plm_t" \
+    'BEGIN { printf "  %4d^2: ours %.4f s, plastimatch %.4f s (its Total time): %.2fx", n, o, p, p / o }')")
+done
+
+echo
+echo "== summary: plastimatch drr -i exact / ours, wall time, one run of this script (targets in brackets)"
+if [[ -n "$ours_whole" ]]; then
+  awk -v p="$best_wall" -v o="$ours_whole" 'BEGIN {
+    printf "whole process, one view (spinereg drr vs plastimatch drr, read to write): %.3f s vs %.3f s: %.2fx [>= 5x]\n", o, p, p / o }'
+fi
+awk -v p="$best_total" -v o="$OURS_SIDDON_BEST" 'BEGIN {
+  printf "ray casting only (ours cached Siddon vs its Total time): %.4f s vs %.4f s: %.2fx [>= 10x]\n", o, p, p / o }'
+if [[ -n "$ours_views" && -n "$plm_views" ]]; then
+  awk -v n="${#view_files[@]}" -v o="$ours_views" -v p1="$best_wall" -v pn="$plm_views" 'BEGIN {
+    printf "%d views in one spinereg process, per view: %.4f s; vs plastimatch one process per view %.3f s: %.2fx [>= 10x];\n", n, o / n, p1, p1 / (o / n)
+    printf "  vs plastimatch -a %d in one process, per view %.4f s: %.2fx\n", n, pn / n, (pn / n) / (o / n) }'
+fi
+if [[ ${#scaling_lines[@]} -gt 0 ]]; then
+  echo "ray casting against the detector size (best of $repeat for ours, one plastimatch run each):"
+  printf '%s\n' "${scaling_lines[@]}"
+fi

@@ -36,6 +36,7 @@
 #include <iomanip>
 #include <iostream>
 #include <random>
+#include <sstream>
 #include <sys/resource.h>
 #include <string>
 #include <vector>
@@ -49,18 +50,20 @@ using MethodEnum = itk::DRRImageFilterEnums::Method;
 
 struct Options
 {
-  unsigned    nx{ 512 }, ny{ 512 }, nz{ 256 };
-  double      sx{ 0.8 }, sy{ 0.8 }, sz{ 1.25 };
-  unsigned    det{ 512 };
-  double      pixel{ 0.0 }; // 0: chosen so the body's width fills ~90 % of the detector
-  double      sad{ 1000.0 }, sid{ 1500.0 };
-  unsigned    repeat{ 3 };
-  unsigned    threads{ 0 };
-  bool        itk{ true };
-  bool        writeCT{ true };
-  bool        trilinear{ true };
-  std::string out{ "." };
-  std::string comparePlastimatch;
+  unsigned              nx{ 512 }, ny{ 512 }, nz{ 256 };
+  double                sx{ 0.8 }, sy{ 0.8 }, sz{ 1.25 };
+  unsigned              det{ 512 };
+  double                pixel{ 0.0 }; // 0: chosen so the body's width fills ~90 % of the detector
+  double                sad{ 1000.0 }, sid{ 1500.0 };
+  unsigned              repeat{ 3 };
+  unsigned              threads{ 0 };
+  bool                  itk{ true };
+  bool                  writeCT{ true };
+  bool                  trilinear{ true };
+  std::string           out{ "." };
+  std::string           comparePlastimatch;
+  unsigned              views{ 20 }; // view files for the many-views run of run_drr_benchmark.sh
+  std::vector<unsigned> scaling;     // detector sizes of the ray-casting scaling run
 };
 
 double
@@ -152,7 +155,7 @@ makeBodyCT(const Options & o)
 }
 
 itk::XRayViewGeometry
-makeView(const Options & o, double pixel)
+makeView(const Options & o, double pixel, double gantryDegrees = 0.0)
 {
   // plastimatch: nrm = (0,-1,0) (source anterior), vup = (0,0,1), isocentre 0.
   // Its camera is iso + sad * nrm, the panel centre cam - sid * nrm, columns
@@ -161,7 +164,7 @@ makeView(const Options & o, double pixel)
   itk::XRayViewGeometry::CArmParameters c;
   c.SourceToIsocenterDistance = o.sad;
   c.SourceToDetectorDistance = o.sid;
-  c.GantryAngleDegrees = 0.0;
+  c.GantryAngleDegrees = gantryDegrees;
   c.Isocenter.Fill(0.0);
   c.DetectorSize = { { o.det, o.det } };
   c.DetectorSpacing.Fill(pixel);
@@ -396,6 +399,20 @@ main(int argc, char * argv[])
       need(1);
       o.out = argv[++i];
     }
+    else if (a == "--views")
+    {
+      need(1);
+      o.views = std::atoi(argv[++i]);
+    }
+    else if (a == "--scaling")
+    {
+      need(1);
+      std::istringstream list(argv[++i]);
+      for (std::string n; std::getline(list, n, ',');)
+      {
+        o.scaling.push_back(std::atoi(n.c_str()));
+      }
+    }
     else if (a == "--no-itk")
     {
       o.itk = false;
@@ -417,12 +434,14 @@ main(int argc, char * argv[])
     {
       std::cerr << "usage: " << argv[0]
                 << " [--size NX NY NZ] [--spacing SX SY SZ] [--det N] [--pixel MM] [--repeat R] [--threads T]"
-                   " [--out DIR] [--no-itk] [--no-ct] [--no-trilinear] [--compare-plastimatch FILE.raw]"
+                   " [--out DIR] [--views N] [--scaling N1,N2,...] [--no-itk] [--no-ct] [--no-trilinear]"
+                   " [--compare-plastimatch FILE.raw]"
                 << std::endl;
       return 2;
     }
   }
-  if (o.nx < 4 || o.ny < 4 || o.nz < 4 || o.det < 4 || o.repeat < 1)
+  if (o.nx < 4 || o.ny < 4 || o.nz < 4 || o.det < 4 || o.repeat < 1 ||
+      std::any_of(o.scaling.begin(), o.scaling.end(), [](unsigned n) { return n < 4; }))
   {
     std::cerr << "sizes must be at least 4 and repeat at least 1" << std::endl;
     return 2;
@@ -574,11 +593,52 @@ main(int argc, char * argv[])
                 << "speed-up ours Siddon (cached) vs ITK ray cast: " << tItk / tSidM.best
                 << "x; first render: " << tItk / tSidM.cold << "x" << std::defaultfloat << std::endl;
     }
+    // View files for `spinereg drr` as a whole process (run_drr_benchmark.sh):
+    // the matched AP view, and o.views views around the gantry (360 / views
+    // degrees apart, as `plastimatch drr -a N -N 360/N`).
+    view.WriteJSON(o.out + "/view.json");
+    for (unsigned k = 0; k < o.views; ++k)
+    {
+      std::ostringstream name;
+      name << o.out << "/view_" << std::setw(2) << std::setfill('0') << k << ".json";
+      makeView(o, pixel, 360.0 * k / o.views).WriteJSON(name.str());
+    }
+    // Ray casting alone against the detector size: the same physical detector
+    // sampled with N x N pixels, the attenuation cache built once.
+    std::ostringstream scaling;
+    if (!o.scaling.empty())
+    {
+      auto f = FilterType::New();
+      f->SetInput(ct);
+      f->SetMuWater(0.022);
+      f->SetThreshold(-800.0);
+      std::cout << std::fixed << std::setprecision(4);
+      for (const unsigned n : o.scaling)
+      {
+        Options on = o;
+        on.det = n;
+        f->SetView(makeView(on, pixel * o.det / n));
+        f->Update(); // the first one builds the cache
+        double best = 1e300;
+        for (unsigned r = 0; r < o.repeat; ++r)
+        {
+          f->Modified();
+          const double t = now();
+          f->Update();
+          best = std::min(best, now() - t);
+        }
+        std::cout << "ours Siddon ray casting " << n << " x " << n << ": best " << best << " s, "
+                  << 1e9 * best / (static_cast<double>(n) * n) << " ns per ray" << std::endl;
+        scaling << n << ":" << best << " ";
+      }
+      std::cout << std::defaultfloat;
+    }
     std::ofstream(o.out + "/ours_times.sh")
       << std::setprecision(6) << "OURS_SIDDON_BEST=" << tSidM.best << "\nOURS_SIDDON_FIRST=" << tSidM.cold
       << "\nOURS_TRILINEAR_BEST=" << tTriM.best << "\nOURS_TRILINEAR_FIRST=" << tTriM.cold
       << "\nOURS_SIDDON_BEST_CPU=" << tSidM.bestCpu << "\nOURS_SIDDON_FIRST_CPU=" << tSidM.coldCpu
-      << "\nOURS_TRILINEAR_BEST_CPU=" << tTriM.bestCpu << "\n";
+      << "\nOURS_TRILINEAR_BEST_CPU=" << tTriM.bestCpu << "\nOURS_SCALING=\"" << scaling.str() << "\"\n"
+      << "OURS_VIEWS=" << o.views << "\n";
   }
   catch (const itk::ExceptionObject & e)
   {
