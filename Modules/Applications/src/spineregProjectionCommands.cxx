@@ -12,6 +12,7 @@
 #include "itkSpineRegRigidPose.h"
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <filesystem>
 #include <map>
@@ -73,6 +74,47 @@ CheckSeesTheCT(const itk::spinereg::ProjectionImageType * drr, const std::string
   }
 }
 
+/** The --ct file as a reader that can read it in pieces (an uncompressed
+ * MetaImage, say), its header read and its data complete; nullptr for
+ * anything else (a compressed file, DICOM, an unreadable or odd file), which
+ * ReadCTArgument then reads whole and reports on. */
+itk::ImageFileReader<itk::spinereg::CTImageType>::Pointer
+OpenStreamableCT(const Arguments & a)
+{
+  const std::string file = a.Get("ct");
+  std::error_code   ec;
+  if (a.Has("series") || std::filesystem::is_directory(file, ec))
+  {
+    return nullptr;
+  }
+  try
+  {
+    auto reader = itk::ImageFileReader<itk::spinereg::CTImageType>::New();
+    reader->SetFileName(file);
+    reader->UpdateOutputInformation();
+    itk::ImageIOBase * io = reader->GetImageIO();
+    if (io == nullptr || !io->CanStreamRead() || io->GetNumberOfDimensions() != 3)
+    {
+      return nullptr;
+    }
+    itk::spinereg::CheckImageFileIsComplete(file, *io, "CT");
+    const auto * ct = reader->GetOutput();
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      if (ct->GetLargestPossibleRegion().GetSize(d) == 0 || !(ct->GetSpacing()[d] > 0.0) ||
+          !std::isfinite(ct->GetSpacing()[d]))
+      {
+        return nullptr;
+      }
+    }
+    return reader;
+  }
+  catch (const itk::ExceptionObject &)
+  {
+    return nullptr;
+  }
+}
+
 int
 runDRR(const Arguments & a)
 {
@@ -107,8 +149,21 @@ runDRR(const Arguments & a)
   {
     views.push_back(ReadView(v));
   }
-  // The DRR filter checks every voxel while it converts HU to mu (one pass less).
-  auto                        ct = ReadCTArgument(a, "ct", false);
+  // A CT file that can be read in pieces streams into the DRR's attenuation
+  // cache (read once, no CT-sized buffer); any other is read whole. Either
+  // way the DRR filter checks every voxel as it converts HU to mu.
+  auto                                streamed = OpenStreamableCT(a);
+  itk::spinereg::CTImageType::Pointer whole;
+  const itk::spinereg::CTImageType *  ct = nullptr;
+  if (streamed)
+  {
+    ct = streamed->GetOutput();
+  }
+  else
+  {
+    whole = ReadCTArgument(a, "ct", false);
+    ct = whole.GetPointer();
+  }
   RigidTransformType::Pointer transform;
   if (a.Has("transform"))
   {
@@ -132,6 +187,7 @@ runDRR(const Arguments & a)
     throw UsageError("--mu-water must be positive");
   }
   options.NumberOfThreads = ParseThreads(a);
+  options.StreamInput = streamed != nullptr;
   const auto t0 = std::chrono::steady_clock::now();
   const auto drrs = RenderDRRs(ct, views, transform.GetPointer(), options);
   const auto t1 = std::chrono::steady_clock::now();

@@ -185,6 +185,16 @@ public:
   itkGetConstMacro(EmptySpaceSkipping, bool);
   itkBooleanMacro(EmptySpaceSkipping);
 
+  /** Streamed input (default off): the input is pulled from its pipeline a
+   * few slabs of slices at a time while the attenuation cache is built,
+   * instead of being requested whole, so that a reader that can stream (an
+   * uncompressed MetaImage, say) reads the CT once into the cache and no
+   * CT-sized buffer exists. The cache then follows the input's pipeline
+   * (GetPipelineMTime), not its buffer. Results are the same bit for bit. */
+  itkSetMacro(StreamInput, bool);
+  itkGetConstMacro(StreamInput, bool);
+  itkBooleanMacro(StreamInput);
+
   /** When on, an update where no ray meets the CT throws instead of warning. */
   itkSetMacro(ErrorOnNoIntersection, bool);
   itkGetConstMacro(ErrorOnNoIntersection, bool);
@@ -267,6 +277,7 @@ private:
   double                m_MuWater{ 0.02 };
   unsigned int          m_BlockSize{ 8 };
   bool                  m_EmptySpaceSkipping{ true };
+  bool                  m_StreamInput{ false };
   bool                  m_ErrorOnNoIntersection{ false };
 
   // Attenuation cache: padded by one zero voxel on each side.

@@ -526,6 +526,13 @@ DRRImageFilter<TInputImage, TOutputImage>::GenerateInputRequestedRegion()
   if (input)
   {
     input->SetRequestedRegionToLargestPossibleRegion();
+    if (m_StreamInput)
+    {
+      // One slice now; the cache build pulls the slabs it converts.
+      auto first = input->GetLargestPossibleRegion();
+      first.SetSize(2, 1);
+      input->SetRequestedRegion(first);
+    }
   }
 }
 
@@ -541,16 +548,20 @@ template <typename TInputImage, typename TOutputImage>
 void
 DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
 {
-  const InputImageType * input = this->GetInput();
-  const auto             region = input->GetBufferedRegion();
-  const auto             size = region.GetSize();
-  if (region != input->GetLargestPossibleRegion())
+  InputImageType * input = const_cast<InputImageType *>(this->GetInput());
+  const auto       largest = input->GetLargestPossibleRegion();
+  const auto       size = largest.GetSize();
+  if (!m_StreamInput && input->GetBufferedRegion() != largest)
   {
     itkExceptionMacro(<< "the input CT must be fully buffered");
   }
-  if (m_CacheInput == static_cast<const void *>(input) && m_CacheBuffer == input->GetBufferPointer() &&
-      m_CacheInputMTime == input->GetMTime() && m_CacheInputUpdateMTime == input->GetUpdateMTime() &&
-      Math::ExactlyEquals(m_CacheMuWater, m_MuWater) && m_CacheUseThreshold == m_UseThreshold &&
+  // A streamed input's buffer holds one slab: its version is its pipeline's.
+  const void *           buffer = m_StreamInput ? nullptr : input->GetBufferPointer();
+  const ModifiedTimeType inputMTime = m_StreamInput ? input->GetPipelineMTime() : input->GetMTime();
+  const ModifiedTimeType inputUpdateMTime = m_StreamInput ? 0 : input->GetUpdateMTime();
+  if (m_CacheInput == static_cast<const void *>(input) && m_CacheBuffer == buffer && m_CacheInputMTime == inputMTime &&
+      m_CacheInputUpdateMTime == inputUpdateMTime && Math::ExactlyEquals(m_CacheMuWater, m_MuWater) &&
+      m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
       m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
       m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
@@ -590,7 +601,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   toMu.m_MuWater = m_MuWater;
   const bool                 useThreshold = m_UseThreshold;
   const double               threshold = m_Threshold;
-  const InputPixelType *     in = input->GetBufferPointer();
+  const InputPixelType *     in = nullptr; // the buffered slab, from input slice inZ on
+  SizeValueType              inZ = 0;
   float *                    mu = m_Mu.Data();
   const SizeValueType        nx = size[0], ny = size[1];
   std::atomic<SizeValueType> badVoxel{ std::numeric_limits<SizeValueType>::max() };
@@ -601,55 +613,84 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // the same block flag; each writes all of its slices, the zero border too
   // (one pass over the buffer, first touched by the thread that fills it).
   const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
+  // A streamed input is pulled in pieces of about 32 slices (whole slabs, at
+  // least two, converted in parallel).
+  const SizeValueType slabsPerPiece = m_StreamInput ? std::max<SizeValueType>(2, (32 + B - 1) / B) : grid[2];
   this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
-  this->GetMultiThreader()->ParallelizeArray(
-    0,
-    grid[2],
-    [&](SizeValueType bz) {
-      const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
-      const OffsetValueType sx = stride[0];
-      for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
+  for (SizeValueType bz0 = 0; bz0 < grid[2]; bz0 += slabsPerPiece)
+  {
+    const SizeValueType bz1 = std::min(grid[2], bz0 + slabsPerPiece);
+    // Input slices [z0, z1) of padded slices [bz0 B, bz1 B).
+    const SizeValueType z0 = std::max<SizeValueType>(bz0 * B, 1) - 1;
+    const SizeValueType z1 = std::min<SizeValueType>(bz1 * B, size[2] + 1) - 1;
+    if (z1 > z0)
+    {
+      auto piece = largest;
+      piece.SetIndex(2, largest.GetIndex(2) + static_cast<IndexValueType>(z0));
+      piece.SetSize(2, z1 - z0);
+      if (m_StreamInput && !input->GetBufferedRegion().IsInside(piece))
       {
-        for (SizeValueType py = 0; py < py1; ++py)
+        input->SetRequestedRegion(piece);
+        input->PropagateRequestedRegion();
+        input->UpdateOutputData();
+      }
+      const auto buffered = input->GetBufferedRegion();
+      if (!buffered.IsInside(piece) || buffered.GetSize(0) != size[0] || buffered.GetSize(1) != size[1])
+      {
+        itkExceptionMacro(<< "the input CT did not provide the slices " << z0 << " to " << z1 - 1);
+      }
+      in = input->GetBufferPointer();
+      inZ = static_cast<SizeValueType>(buffered.GetIndex(2) - largest.GetIndex(2));
+    }
+    this->GetMultiThreader()->ParallelizeArray(
+      bz0,
+      bz1,
+      [&](SizeValueType bz) {
+        const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+        const OffsetValueType sx = stride[0];
+        for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
         {
-          float * dst = mu + pz * stride[2] + py * stride[1];
-          if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
+          for (SizeValueType py = 0; py < py1; ++py)
           {
-            for (SizeValueType px = 0; px < px1; ++px)
+            float * dst = mu + pz * stride[2] + py * stride[1];
+            if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
             {
-              dst[static_cast<OffsetValueType>(px) * sx] = 0.0f;
+              for (SizeValueType px = 0; px < px1; ++px)
+              {
+                dst[static_cast<OffsetValueType>(px) * sx] = 0.0f;
+              }
+              continue;
             }
-            continue;
-          }
-          dst[0] = 0.0f;
-          dst[static_cast<OffsetValueType>(px1 - 1) * sx] = 0.0f;
-          dst += sx;
-          const InputPixelType * src = in + ((pz - 1) * ny + (py - 1)) * nx;
-          unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
-          for (SizeValueType x = 0; x < nx; ++x)
-          {
-            const InputPixelType hu = src[x];
-            const double         h = static_cast<double>(hu);
-            float                m = 0.0f;
-            if (!std::isfinite(h))
+            dst[0] = 0.0f;
+            dst[static_cast<OffsetValueType>(px1 - 1) * sx] = 0.0f;
+            dst += sx;
+            const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
+            unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+            for (SizeValueType x = 0; x < nx; ++x)
             {
-              SizeValueType expected = std::numeric_limits<SizeValueType>::max();
-              badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
-            }
-            else if (!useThreshold || !(h < threshold))
-            {
-              m = toMu(hu);
-            }
-            dst[static_cast<OffsetValueType>(x) * sx] = m;
-            if (m > 0.0f)
-            {
-              occRow[(x + 1) / B] = 1;
+              const InputPixelType hu = src[x];
+              const double         h = static_cast<double>(hu);
+              float                m = 0.0f;
+              if (!std::isfinite(h))
+              {
+                SizeValueType expected = std::numeric_limits<SizeValueType>::max();
+                badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+              }
+              else if (!useThreshold || !(h < threshold))
+              {
+                m = toMu(hu);
+              }
+              dst[static_cast<OffsetValueType>(x) * sx] = m;
+              if (m > 0.0f)
+              {
+                occRow[(x + 1) / B] = 1;
+              }
             }
           }
         }
-      }
-    },
-    nullptr);
+      },
+      nullptr);
+  }
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
   {
     const SizeValueType v = badVoxel.load();
@@ -689,9 +730,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   }
 
   m_CacheInput = input;
-  m_CacheBuffer = input->GetBufferPointer();
-  m_CacheInputMTime = input->GetMTime();
-  m_CacheInputUpdateMTime = input->GetUpdateMTime();
+  m_CacheBuffer = buffer;
+  m_CacheInputMTime = inputMTime;
+  m_CacheInputUpdateMTime = inputUpdateMTime;
   m_CacheMuWater = m_MuWater;
   m_CacheUseThreshold = m_UseThreshold;
   m_CacheThreshold = m_Threshold;
@@ -1034,6 +1075,7 @@ DRRImageFilter<TInputImage, TOutputImage>::PrintSelf(std::ostream & os, Indent i
   os << indent << "MuWater: " << m_MuWater << std::endl;
   os << indent << "BlockSize: " << m_BlockSize << std::endl;
   os << indent << "EmptySpaceSkipping: " << m_EmptySpaceSkipping << std::endl;
+  os << indent << "StreamInput: " << m_StreamInput << std::endl;
   os << indent << "ErrorOnNoIntersection: " << m_ErrorOnNoIntersection << std::endl;
   os << indent << "NumberOfIntersectingRays: " << m_NumberOfIntersectingRays << std::endl;
 }

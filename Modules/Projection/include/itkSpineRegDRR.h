@@ -36,6 +36,10 @@ struct SpineRegProjection_EXPORT DRROptions
   double MuWater{ 0.02 };
   /** Number of threads; 0 = ITK's default. */
   unsigned int NumberOfThreads{ 0 };
+  /** Pull the CT from its pipeline a few slabs at a time (DRRImageFilter::
+   * SetStreamInput): for a CT that is the output of a reader that can stream,
+   * read once into the attenuation cache with no CT-sized buffer. */
+  bool StreamInput{ false };
 };
 
 /** Parses "siddon" or "trilinear" (case-insensitive); throws otherwise. */

@@ -73,7 +73,15 @@ RenderDRRs(const CTImageType *                   ct,
     filter->GetMultiThreader()->SetMaximumNumberOfThreads(options.NumberOfThreads);
     filter->SetNumberOfWorkUnits(options.NumberOfThreads);
   }
-  // Grouped by preferred layout (stable, so one layout keeps the given order).
+  filter->SetStreamInput(options.StreamInput);
+  if (views.empty())
+  {
+    return {};
+  }
+  // Grouped by preferred layout (stable, so one layout keeps the given order);
+  // the layouts need the CT's information, which a reader has yet to read.
+  filter->SetView(views.front());
+  filter->UpdateOutputInformation();
   std::vector<size_t>       order(views.size());
   std::vector<unsigned int> axis(views.size());
   for (size_t k = 0; k < views.size(); ++k)

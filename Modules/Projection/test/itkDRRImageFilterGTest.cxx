@@ -863,3 +863,58 @@ TEST(DRRImageFilter, RenderDRRsEqualsOneFilterPerViewBitForBit)
   EXPECT_TRUE(itk::spinereg::RenderDRRs(ct, {}, nullptr).empty());
   EXPECT_THROW(itk::spinereg::RenderDRRs(nullptr, views, nullptr), itk::ExceptionObject);
 }
+
+TEST(DRRImageFilter, StreamedInputEqualsTheWholeCTBitForBit)
+{
+  // An uncompressed MetaImage read a few slabs at a time while the cache is
+  // built: the same DRRs as from the CT in memory, for views of different
+  // layouts, and the cache kept between views of one layout.
+  auto              ct = makeSkippingCT();
+  const std::string file =
+    (std::filesystem::temp_directory_path() / ("spinereg_drr_stream_" + std::to_string(::getpid()) + ".mha")).string();
+  auto writer = itk::ImageFileWriter<CTImageType>::New();
+  writer->SetInput(ct);
+  writer->SetFileName(file);
+  writer->Update();
+  const PointType                     centre = pt(0, 0, 0);
+  const std::vector<XRayViewGeometry> views = { makeView(centre, 0, 0, 30, 1.0),
+                                                makeView(centre, 90, 10, 30, 1.0),
+                                                makeView(centre, 5, -10, 26, 1.1) };
+  for (const unsigned block : { 2u, 8u })
+  {
+    auto reader = itk::ImageFileReader<CTImageType>::New();
+    reader->SetFileName(file);
+    auto streamed = FilterType::New();
+    streamed->SetInput(reader->GetOutput());
+    streamed->StreamInputOn();
+    streamed->SetBlockSize(block);
+    streamed->SetThreshold(-900.0);
+    for (const auto & view : views)
+    {
+      streamed->SetView(view);
+      streamed->Update();
+      // The reader never held the whole CT.
+      EXPECT_LT(reader->GetOutput()->GetBufferedRegion().GetSize(2), ct->GetLargestPossibleRegion().GetSize(2));
+      auto whole = FilterType::New();
+      whole->SetInput(ct);
+      whole->SetView(view);
+      whole->SetBlockSize(block);
+      whole->SetThreshold(-900.0);
+      whole->Update();
+      ASSERT_GT(maxAbs(whole->GetOutput()), 0.5);
+      EXPECT_TRUE(bitwiseEqual(whole->GetOutput(), streamed->GetOutput())) << "block " << block;
+    }
+  }
+  // RenderDRRs with StreamInput on a fresh reader: the same again.
+  auto reader = itk::ImageFileReader<CTImageType>::New();
+  reader->SetFileName(file);
+  itk::spinereg::DRROptions options;
+  options.StreamInput = true;
+  const auto streamedMany = itk::spinereg::RenderDRRs(reader->GetOutput(), views, nullptr, options);
+  const auto wholeMany = itk::spinereg::RenderDRRs(ct, views, nullptr, itk::spinereg::DRROptions());
+  for (size_t k = 0; k < views.size(); ++k)
+  {
+    EXPECT_TRUE(bitwiseEqual(wholeMany[k], streamedMany[k])) << "view " << k;
+  }
+  std::remove(file.c_str());
+}
