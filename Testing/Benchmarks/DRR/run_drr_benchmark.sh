@@ -117,7 +117,9 @@ best_wall_of() {
   done
   echo "$best"
 }
+shopt -s nullglob
 view_files=("$work"/view_[0-9][0-9].json)
+shopt -u nullglob
 ours_whole=""
 ours_views=""
 if [[ -n "$spinereg" && -x "$spinereg" ]]; then
@@ -125,13 +127,15 @@ if [[ -n "$spinereg" && -x "$spinereg" ]]; then
   echo "== spinereg drr as a whole process (read the CT, convert, render, write)"
   drr_args=(--ct "$work/ct.mha" --threshold -800 --mu-water 0.022 --quiet "${thread_args[@]}")
   ours_whole=$(best_wall_of "$spinereg" drr "${drr_args[@]}" --view "$work/view.json" --out "$work/ours_cli.mha")
-  view_args=()
-  for v in "${view_files[@]}"; do view_args+=(--view "$v"); done
-  rm -rf "$work/ours_views"
-  ours_views=$(best_wall_of "$spinereg" drr "${drr_args[@]}" "${view_args[@]}" --out-dir "$work/ours_views")
-  printf 'spinereg drr, one view: %.3f s wall (best of %d); %d views in one process: %.3f s, %.4f s per view\n' \
-    "$ours_whole" "$repeat" "${#view_files[@]}" "$ours_views" \
-    "$(awk -v t="$ours_views" -v n="${#view_files[@]}" 'BEGIN { print t / n }')"
+  printf 'spinereg drr, one view: %.3f s wall (best of %d)\n' "$ours_whole" "$repeat"
+  if [[ ${#view_files[@]} -gt 0 ]]; then
+    view_args=()
+    for v in "${view_files[@]}"; do view_args+=(--view "$v"); done
+    rm -rf "$work/ours_views"
+    ours_views=$(best_wall_of "$spinereg" drr "${drr_args[@]}" "${view_args[@]}" --out-dir "$work/ours_views")
+    printf '%d views in one spinereg drr process: %.3f s, %.4f s per view\n' "${#view_files[@]}" "$ours_views" \
+      "$(awk -v t="$ours_views" -v n="${#view_files[@]}" 'BEGIN { print t / n }')"
+  fi
 else
   echo
   echo "== spinereg not found beside the bench (pass --spinereg PATH): no whole-process numbers"
