@@ -228,6 +228,14 @@ if(EXISTS /usr/bin/python3)
   endforeach()
 endif()
 
+# spinereg drr streams an uncompressed MetaImage CT and reads others whole: the same DRRs.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME SpineRegApplications.CLI.DRRStreamedCTEqualsWholeCT
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/spinereg_drr_stream_check.py ${_sr} ${_w}/case ${_w}/drr_stream)
+  set_tests_properties(SpineRegApplications.CLI.DRRStreamedCTEqualsWholeCT PROPERTIES LABELS "cli"
+    FIXTURES_REQUIRED cli_case)
+endif()
+
 # The bad-input suite: malformed views, transforms, label maps, images,
 # truncated files and unusable folders, each one error line naming the problem,
 # a non-zero exit and no output (it prints how many cases it ran).

@@ -314,6 +314,24 @@ TEST(DRRImageFilter, OutputGeometryIsTheView)
   EXPECT_DOUBLE_EQ(maxAbs(drr), 0.0) << "an all-air CT gives a zero DRR";
 }
 
+namespace
+{
+/** Writes the CT as an uncompressed MetaImage in the temporary folder (the
+ * name carries `tag` and the process id); returns the file name. */
+std::string
+writeTemporaryMetaImage(const CTImageType * ct, const std::string & tag)
+{
+  const std::string file =
+    (std::filesystem::temp_directory_path() / ("spinereg_drr_" + tag + "_" + std::to_string(::getpid()) + ".mha"))
+      .string();
+  auto writer = itk::ImageFileWriter<CTImageType>::New();
+  writer->SetInput(ct);
+  writer->SetFileName(file);
+  writer->Update();
+  return file;
+}
+} // namespace
+
 TEST(DRRImageFilter, RendersFromALazyReaderInAPipeline)
 {
   // reader -> DRRImageFilter -> Update(), the reader not updated first: the
@@ -321,13 +339,8 @@ TEST(DRRImageFilter, RendersFromALazyReaderInAPipeline)
   const double sp[3] = { 1, 1, 1 };
   auto         ct = makeCT(8, 8, 8, sp, pt(0, 0, 0));
   ct->FillBuffer(1000.0f);
-  const std::string file =
-    (std::filesystem::temp_directory_path() / ("spinereg_drr_lazy_" + std::to_string(::getpid()) + ".mha")).string();
-  auto writer = itk::ImageFileWriter<CTImageType>::New();
-  writer->SetInput(ct);
-  writer->SetFileName(file);
-  writer->Update();
-  auto reader = itk::ImageFileReader<CTImageType>::New();
+  const std::string file = writeTemporaryMetaImage(ct, "lazy");
+  auto              reader = itk::ImageFileReader<CTImageType>::New();
   reader->SetFileName(file);
   auto filter = FilterType::New();
   filter->SetInput(reader->GetOutput());
@@ -869,13 +882,8 @@ TEST(DRRImageFilter, StreamedInputEqualsTheWholeCTBitForBit)
   // An uncompressed MetaImage read a few slabs at a time while the cache is
   // built: the same DRRs as from the CT in memory, for views of different
   // layouts, and the cache kept between views of one layout.
-  auto              ct = makeSkippingCT();
-  const std::string file =
-    (std::filesystem::temp_directory_path() / ("spinereg_drr_stream_" + std::to_string(::getpid()) + ".mha")).string();
-  auto writer = itk::ImageFileWriter<CTImageType>::New();
-  writer->SetInput(ct);
-  writer->SetFileName(file);
-  writer->Update();
+  auto                                ct = makeSkippingCT();
+  const std::string                   file = writeTemporaryMetaImage(ct, "stream");
   const PointType                     centre = pt(0, 0, 0);
   const std::vector<XRayViewGeometry> views = { makeView(centre, 0, 0, 30, 1.0),
                                                 makeView(centre, 90, 10, 30, 1.0),
