@@ -100,10 +100,16 @@ WalkGrid(const double          w0[3],
 /** Siddon's exact radiological path along c(lambda) = v0 + lambda d,
  * lambda in [la, lb], in voxel-cell coordinates (voxel k covers [k, k+1)
  * along each axis of the padded grid `n`), with empty-space skipping: the
- * voxels are grouped in blocks of B^3 and blocks whose flag is 0 are jumped
- * over in one step. One incremental 3D DDA (Amanatides and Woo) for the
- * voxels; it restarts only after a skipped block. Returns the integral of mu
- * over lambda (multiply by the ray's length for mm). */
+ * voxels are grouped in blocks of B^3, and a run of blocks whose flag is 0
+ * (all their mu are 0) is crossed block by block without visiting voxels.
+ * One incremental 3D DDA (Amanatides and Woo) for the voxels. Every crossing
+ * time comes from its boundary by the same formula, b / d - v0 / d, block
+ * faces being voxel boundaries; after a jump the walk is placed exactly where
+ * the voxel-by-voxel walk would be (all crossings before the jump's time
+ * made, at that time only those of a lower axis, as the walk breaks ties), so
+ * the result does not depend on the skipping at all: the skipped voxels would
+ * add exact zeros. Returns the integral of mu over lambda (multiply by the
+ * ray's length for mm). */
 inline double
 SiddonWithSkipping(const double          v0[3],
                    const double          d[3],
@@ -118,118 +124,150 @@ SiddonWithSkipping(const double          v0[3],
 {
   constexpr double      inf = std::numeric_limits<double>::infinity();
   const OffsetValueType Bo = static_cast<OffsetValueType>(B);
-  const OffsetValueType gx = static_cast<OffsetValueType>(grid[0]);
-  const OffsetValueType gxy = gx * static_cast<OffsetValueType>(grid[1]);
-  OffsetValueType       step[3], cell[3], block[3], remaining[3];
-  double                tDelta[3], tMax[3];
+  const OffsetValueType blockStride[3] = { 1,
+                                           static_cast<OffsetValueType>(grid[0]),
+                                           static_cast<OffsetValueType>(grid[0] * grid[1]) };
+  OffsetValueType       step[3], cell[3], block[3], hi[3], lastBlock[3];
+  double                inv[3], offset[3];
   for (unsigned a = 0; a < 3; ++a)
   {
     step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
-    tDelta[a] = step[a] != 0 ? 1.0 / std::abs(d[a]) : inf;
+    inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
+    offset[a] = v0[a] * inv[a];
+    hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
+    lastBlock[a] = static_cast<OffsetValueType>(grid[a]) - 1;
+    const double w = v0[a] + la * d[a];
+    const double fl = std::floor(w);
+    cell[a] = static_cast<OffsetValueType>(fl);
+    if (step[a] < 0 && fl == w)
+    {
+      --cell[a]; // exactly on a boundary going down: the cell below
+    }
+    cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
   }
-  // Places the DDA at lambda; `forced` >= 0 names an axis whose cell is given
-  // (the cell just across a skipped block's face), the others come from the
-  // position clamped to [lo, hi].
-  auto place =
-    [&](
-      double lambda, int forced, OffsetValueType forcedCell, const OffsetValueType lo[3], const OffsetValueType hi[3]) {
-      for (unsigned a = 0; a < 3; ++a)
-      {
-        OffsetValueType c;
-        if (static_cast<int>(a) == forced)
-        {
-          c = forcedCell;
-        }
-        else
-        {
-          const double w = v0[a] + lambda * d[a];
-          const double fl = std::floor(w);
-          c = static_cast<OffsetValueType>(fl);
-          if (step[a] < 0 && fl == w)
-          {
-            --c;
-          }
-          c = std::min(std::max(c, lo[a]), hi[a]);
-        }
-        cell[a] = c;
-        block[a] = c / Bo;
-        const OffsetValueType inBlock = c - block[a] * Bo;
-        remaining[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1;
-        tMax[a] = step[a] > 0 ? (static_cast<double>(c + 1) - v0[a]) / d[a]
-                              : (step[a] < 0 ? (static_cast<double>(c) - v0[a]) / d[a] : inf);
-      }
-    };
-  const OffsetValueType lo0[3] = { 0, 0, 0 };
-  const OffsetValueType hi0[3] = { static_cast<OffsetValueType>(n[0]) - 1,
-                                   static_cast<OffsetValueType>(n[1]) - 1,
-                                   static_cast<OffsetValueType>(n[2]) - 1 };
-  place(la, -1, 0, lo0, hi0);
+  // The time at which the ray crosses the boundary b (an integer) of axis a.
+  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+
+  // The voxel walk's state: the next boundary w and its crossing time t per
+  // axis, the voxels r left in the current block, the voxel and block offsets.
+  const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
+  const double bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]), bz = static_cast<double>(step[2]);
+  double       tx, ty, tz, wx, wy, wz;
+  OffsetValueType rx, ry, rz, idx, blockIndex;
+  auto            place = [&]() {
+    double          w[3], t[3];
+    OffsetValueType r[3];
+    idx = 0;
+    blockIndex = 0;
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      block[a] = cell[a] / Bo;
+      w[a] = static_cast<double>(step[a] > 0 ? cell[a] + 1 : cell[a]);
+      t[a] = step[a] != 0 ? crossing(a, w[a]) : inf;
+      const OffsetValueType inBlock = cell[a] - block[a] * Bo;
+      r[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1; // never reaches 0 when step is 0
+      idx += cell[a] * stride[a];
+      blockIndex += block[a] * blockStride[a];
+    }
+    tx = t[0], ty = t[1], tz = t[2];
+    wx = w[0], wy = w[1], wz = w[2];
+    rx = r[0], ry = r[1], rz = r[2];
+  };
+  place();
   double lambda = la;
   double sum = 0.0;
   for (;;)
   {
-    if (block[0] < 0 || block[1] < 0 || block[2] < 0 || block[0] >= gx ||
-        block[1] >= static_cast<OffsetValueType>(grid[1]) || block[2] >= static_cast<OffsetValueType>(grid[2]))
+    if (!nonEmpty[blockIndex])
     {
-      return sum;
-    }
-    if (!nonEmpty[block[0] + block[1] * gx + block[2] * gxy])
-    {
-      // Jump to where the ray leaves this block.
-      int    exitAxis = 0;
-      double exitLambda = inf;
+      // Where the walk is now, from its next boundaries.
+      const double w[3] = { wx, wy, wz };
       for (unsigned a = 0; a < 3; ++a)
       {
         if (step[a] != 0)
         {
-          const double t = tMax[a] + static_cast<double>(remaining[a] - 1) * tDelta[a];
-          if (t < exitLambda)
-          {
-            exitLambda = t;
-            exitAxis = static_cast<int>(a);
-          }
+          cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
         }
       }
-      if (exitLambda >= lb)
-      {
-        return sum;
-      }
-      OffsetValueType lo[3], hi[3];
+      // Block by block (crossing the face that comes first, the lower axis
+      // on a tie) to the first non-empty block.
+      double tb[3];
       for (unsigned a = 0; a < 3; ++a)
       {
-        lo[a] = block[a] * Bo;
-        hi[a] = std::min(lo[a] + Bo - 1, hi0[a]);
+        tb[a] =
+          step[a] != 0 ? crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo)) : inf;
       }
-      const OffsetValueType next = step[exitAxis] > 0 ? block[exitAxis] * Bo + Bo : block[exitAxis] * Bo - 1;
-      if (next < 0 || next > hi0[exitAxis])
+      unsigned e;
+      double   te;
+      do
+      {
+        e = (tb[0] <= tb[1] && tb[0] <= tb[2]) ? 0 : (tb[1] <= tb[2] ? 1 : 2);
+        te = tb[e];
+        if (te >= lb)
+        {
+          return sum;
+        }
+        block[e] += step[e];
+        if (block[e] < 0 || block[e] > lastBlock[e])
+        {
+          return sum;
+        }
+        blockIndex += step[e] * blockStride[e];
+        tb[e] = crossing(e, static_cast<double>(step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo));
+      } while (!nonEmpty[blockIndex]);
+      // Place the walk at te: across the face along e, and along each other
+      // axis the crossings the walk makes before te (at te those of a lower
+      // axis), searched forward from a little before the position at te.
+      cell[e] = step[e] > 0 ? block[e] * Bo : block[e] * Bo + Bo - 1;
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        if (a == e || step[a] == 0)
+        {
+          continue;
+        }
+        OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
+        c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]); // the walk never goes back
+        for (;;)
+        {
+          const double t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
+          if (!(t < te || (t == te && a < e)))
+          {
+            break;
+          }
+          c += step[a];
+        }
+        if (c < 0 || c > hi[a])
+        {
+          return sum;
+        }
+        cell[a] = c;
+      }
+      if (cell[e] > hi[e])
       {
         return sum;
       }
-      place(exitLambda, exitAxis, next, lo, hi);
-      lambda = std::max(lambda, exitLambda);
+      lambda = te;
+      place();
       continue;
     }
     // Walk the voxels of this non-empty block.
-    OffsetValueType       idx = cell[0] * stride[0] + cell[1] * stride[1] + cell[2] * stride[2];
-    const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
-    double                tx = tMax[0], ty = tMax[1], tz = tMax[2];
-    OffsetValueType       rx = remaining[0], ry = remaining[1], rz = remaining[2];
-    int                   crossed = -1;
+    unsigned crossed = 0;
     for (;;)
     {
       if (tx <= ty && tx <= tz)
       {
         if (tx >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (tx - lambda);
         lambda = tx;
         idx += sx;
-        tx += tDelta[0];
+        wx += bx;
+        tx = crossing(0, wx);
         if (--rx == 0)
         {
+          rx = Bo;
           crossed = 0;
           break;
         }
@@ -238,15 +276,16 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (ty >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (ty - lambda);
         lambda = ty;
         idx += sy;
-        ty += tDelta[1];
+        wy += by;
+        ty = crossing(1, wy);
         if (--ry == 0)
         {
+          ry = Bo;
           crossed = 1;
           break;
         }
@@ -255,35 +294,28 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (tz >= lb)
         {
-          sum += static_cast<double>(mu[idx]) * (lb - lambda);
-          return sum;
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
         }
         sum += static_cast<double>(mu[idx]) * (tz - lambda);
         lambda = tz;
         idx += sz;
-        tz += tDelta[2];
+        wz += bz;
+        tz = crossing(2, wz);
         if (--rz == 0)
         {
+          rz = Bo;
           crossed = 2;
           break;
         }
       }
     }
-    // Crossed into the next block along axis `crossed`: recover the cells.
-    tMax[0] = tx;
-    tMax[1] = ty;
-    tMax[2] = tz;
-    remaining[0] = rx;
-    remaining[1] = ry;
-    remaining[2] = rz;
-    remaining[crossed] = Bo;
+    // Into the next block along `crossed`.
     block[crossed] += step[crossed];
-    // cell[] (from which idx is rebuilt) follows from block and remaining.
-    for (unsigned a = 0; a < 3; ++a)
+    if (block[crossed] < 0 || block[crossed] > lastBlock[crossed])
     {
-      cell[a] =
-        step[a] > 0 ? block[a] * Bo + (Bo - remaining[a]) : (step[a] < 0 ? block[a] * Bo + remaining[a] - 1 : cell[a]);
+      return sum;
     }
+    blockIndex += step[crossed] * blockStride[crossed];
   }
 }
 } // namespace DRRImageFilterDetail
@@ -494,6 +526,13 @@ DRRImageFilter<TInputImage, TOutputImage>::GenerateInputRequestedRegion()
   if (input)
   {
     input->SetRequestedRegionToLargestPossibleRegion();
+    if (m_StreamInput)
+    {
+      // One slice now; the cache build pulls the slabs it converts.
+      auto first = input->GetLargestPossibleRegion();
+      first.SetSize(2, 1);
+      input->SetRequestedRegion(first);
+    }
   }
 }
 
@@ -509,19 +548,23 @@ template <typename TInputImage, typename TOutputImage>
 void
 DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
 {
-  const InputImageType * input = this->GetInput();
-  const auto             region = input->GetBufferedRegion();
-  const auto             size = region.GetSize();
-  if (region != input->GetLargestPossibleRegion())
+  InputImageType * input = const_cast<InputImageType *>(this->GetInput());
+  const auto       largest = input->GetLargestPossibleRegion();
+  const auto       size = largest.GetSize();
+  if (!m_StreamInput && input->GetBufferedRegion() != largest)
   {
     itkExceptionMacro(<< "the input CT must be fully buffered");
   }
-  if (m_CacheInput == static_cast<const void *>(input) && m_CacheBuffer == input->GetBufferPointer() &&
-      m_CacheInputMTime == input->GetMTime() && m_CacheInputUpdateMTime == input->GetUpdateMTime() &&
-      Math::ExactlyEquals(m_CacheMuWater, m_MuWater) && m_CacheUseThreshold == m_UseThreshold &&
+  // A streamed input's buffer holds one slab: its version is its pipeline's.
+  const void *           buffer = m_StreamInput ? nullptr : input->GetBufferPointer();
+  const ModifiedTimeType inputMTime = m_StreamInput ? input->GetPipelineMTime() : input->GetMTime();
+  const ModifiedTimeType inputUpdateMTime = m_StreamInput ? 0 : input->GetUpdateMTime();
+  if (m_CacheInput == static_cast<const void *>(input) && m_CacheBuffer == buffer && m_CacheInputMTime == inputMTime &&
+      m_CacheInputUpdateMTime == inputUpdateMTime && Math::ExactlyEquals(m_CacheMuWater, m_MuWater) &&
+      m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
-      m_CacheFastAxis == m_FastAxis && m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 &&
-      m_PaddedSize[2] == size[2] + 2)
+      m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
+      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
   {
     return;
   }
@@ -536,7 +579,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // cache lines and pages (a large gain over the image's own x-fastest layout
   // for views along y or z).
   {
-    const unsigned fast = m_FastAxis;
+    const unsigned fast = m_Rays.FastAxis;
     const unsigned o1 = fast == 0 ? 1 : 0;
     const unsigned o2 = fast == 2 ? 1 : 2;
     m_Stride[fast] = 1;
@@ -544,7 +587,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     m_Stride[o2] = static_cast<OffsetValueType>(m_PaddedSize[fast] * m_PaddedSize[o1]);
   }
   const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
-  m_Mu.assign(total, 0.0f);
+  m_Mu.Resize(total); // not zeroed: the pass below writes every voxel, the border too
 
   const unsigned B = m_BlockSize;
   for (unsigned a = 0; a < 3; ++a)
@@ -558,55 +601,100 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   toMu.m_MuWater = m_MuWater;
   const bool                 useThreshold = m_UseThreshold;
   const double               threshold = m_Threshold;
-  const InputPixelType *     in = input->GetBufferPointer();
-  float *                    mu = m_Mu.data();
-  const SizeValueType        nx = size[0], ny = size[1], nz = size[2];
+  const InputPixelType *     in = nullptr; // the buffered slab, from input slice inZ on
+  SizeValueType              inZ = 0;
+  float *                    mu = m_Mu.Data();
+  const SizeValueType        nx = size[0], ny = size[1];
   std::atomic<SizeValueType> badVoxel{ std::numeric_limits<SizeValueType>::max() };
   const SizeValueType *      grid = m_BlockGridSize;
   const OffsetValueType *    stride = m_Stride;
 
   // One work item per slab of B padded slices, so that no two threads write
-  // the same block flag.
+  // the same block flag; each writes all of its slices, the zero border too
+  // (one pass over the buffer, first touched by the thread that fills it).
+  const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
+  // A streamed input is pulled in pieces of about 32 slices (whole slabs, at
+  // least two, converted in parallel).
+  const SizeValueType slabsPerPiece = m_StreamInput ? std::max<SizeValueType>(2, (32 + B - 1) / B) : grid[2];
   this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
-  this->GetMultiThreader()->ParallelizeArray(
-    0,
-    grid[2],
-    [&](SizeValueType bz) {
-      const SizeValueType zBegin = std::max<SizeValueType>(bz * B, 1);
-      const SizeValueType zEnd = std::min<SizeValueType>((bz + 1) * B, nz + 1);
-      for (SizeValueType pz = zBegin; pz < zEnd; ++pz)
+  for (SizeValueType bz0 = 0; bz0 < grid[2]; bz0 += slabsPerPiece)
+  {
+    const SizeValueType bz1 = std::min(grid[2], bz0 + slabsPerPiece);
+    // Input slices [z0, z1) of padded slices [bz0 B, bz1 B).
+    const SizeValueType z0 = std::max<SizeValueType>(bz0 * B, 1) - 1;
+    const SizeValueType z1 = std::min<SizeValueType>(bz1 * B, size[2] + 1) - 1;
+    if (z1 > z0)
+    {
+      auto piece = largest;
+      piece.SetIndex(2, largest.GetIndex(2) + static_cast<IndexValueType>(z0));
+      piece.SetSize(2, z1 - z0);
+      if (m_StreamInput && !input->GetBufferedRegion().IsInside(piece))
       {
-        for (SizeValueType py = 1; py <= ny; ++py)
+        input->SetRequestedRegion(piece);
+        input->PropagateRequestedRegion();
+        input->UpdateOutputData();
+      }
+      const auto buffered = input->GetBufferedRegion();
+      if (!buffered.IsInside(piece) || buffered.GetSize(0) != size[0] || buffered.GetSize(1) != size[1])
+      {
+        itkExceptionMacro(<< "the input CT did not provide the slices " << z0 << " to " << z1 - 1);
+      }
+      in = input->GetBufferPointer();
+      inZ = static_cast<SizeValueType>(buffered.GetIndex(2) - largest.GetIndex(2));
+    }
+    this->GetMultiThreader()->ParallelizeArray(
+      bz0,
+      bz1,
+      [&](SizeValueType bz) {
+        const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+        const OffsetValueType sx = stride[0];
+        for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
         {
-          const InputPixelType * src = in + ((pz - 1) * ny + (py - 1)) * nx;
-          float *                dst = mu + pz * stride[2] + py * stride[1] + stride[0];
-          const OffsetValueType  sx = stride[0];
-          unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
-          for (SizeValueType x = 0; x < nx; ++x)
+          for (SizeValueType py = 0; py < py1; ++py)
           {
-            const InputPixelType hu = src[x];
-            const double         h = static_cast<double>(hu);
-            if (!std::isfinite(h))
+            float * dst = mu + pz * stride[2] + py * stride[1];
+            if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
             {
-              SizeValueType expected = std::numeric_limits<SizeValueType>::max();
-              badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+              for (SizeValueType px = 0; px < px1; ++px)
+              {
+                dst[static_cast<OffsetValueType>(px) * sx] = 0.0f;
+              }
               continue;
             }
-            float m = (useThreshold && h < threshold) ? 0.0f : toMu(hu);
-            dst[static_cast<OffsetValueType>(x) * sx] = m;
-            if (m > 0.0f)
+            dst[0] = 0.0f;
+            dst[static_cast<OffsetValueType>(px1 - 1) * sx] = 0.0f;
+            dst += sx;
+            const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
+            unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+            for (SizeValueType x = 0; x < nx; ++x)
             {
-              occRow[(x + 1) / B] = 1;
+              const InputPixelType hu = src[x];
+              const double         h = static_cast<double>(hu);
+              float                m = 0.0f;
+              if (!std::isfinite(h))
+              {
+                SizeValueType expected = std::numeric_limits<SizeValueType>::max();
+                badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+              }
+              else if (!useThreshold || !(h < threshold))
+              {
+                m = toMu(hu);
+              }
+              dst[static_cast<OffsetValueType>(x) * sx] = m;
+              if (m > 0.0f)
+              {
+                occRow[(x + 1) / B] = 1;
+              }
             }
           }
         }
-      }
-    },
-    nullptr);
+      },
+      nullptr);
+  }
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
   {
     const SizeValueType v = badVoxel.load();
-    m_Mu.clear();
+    m_Mu.Clear();
     m_BlockNonEmpty.clear();
     itkExceptionMacro(<< "the input CT holds a non-finite value (NaN or infinity), e.g. at index [" << v % nx << ", "
                       << (v / nx) % ny << ", " << v / (nx * ny) << "] of the buffered region");
@@ -615,9 +703,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
-  m_BlockNonEmpty.assign(nBlocks, 0);
+  m_BlockNonEmpty.assign(nBlocks, m_EmptySpaceSkipping ? 0 : 1);
   const OffsetValueType gx = grid[0], gy = grid[1], gz = grid[2];
-  for (OffsetValueType z = 0; z < gz; ++z)
+  for (OffsetValueType z = 0; z < gz && m_EmptySpaceSkipping; ++z)
   {
     for (OffsetValueType y = 0; y < gy; ++y)
     {
@@ -642,20 +730,22 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   }
 
   m_CacheInput = input;
-  m_CacheBuffer = input->GetBufferPointer();
-  m_CacheInputMTime = input->GetMTime();
-  m_CacheInputUpdateMTime = input->GetUpdateMTime();
+  m_CacheBuffer = buffer;
+  m_CacheInputMTime = inputMTime;
+  m_CacheInputUpdateMTime = inputUpdateMTime;
   m_CacheMuWater = m_MuWater;
   m_CacheUseThreshold = m_UseThreshold;
   m_CacheThreshold = m_Threshold;
   m_CacheBlockSize = m_BlockSize;
-  m_CacheFastAxis = m_FastAxis;
+  m_CacheEmptySpaceSkipping = m_EmptySpaceSkipping;
+  m_CacheFastAxis = m_Rays.FastAxis;
 }
 
 template <typename TInputImage, typename TOutputImage>
-void
-DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
+auto
+DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry(const XRayViewGeometry & view) const -> RayGeometry
 {
+  RayGeometry            rays{};
   const InputImageType * input = this->GetInput();
   using P3 = Point<double, 3>;
 
@@ -695,7 +785,7 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
     }
   }
   const auto & origin = input->GetOrigin();
-  const auto   start = input->GetBufferedRegion().GetIndex();
+  const auto   start = input->GetLargestPossibleRegion().GetIndex();
   double       G[3][3];
   double       g[3];
   for (unsigned r = 0; r < 3; ++r)
@@ -712,11 +802,11 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
       g[r] += Minv[r][c] * (b[c] - origin[c]);
     }
   }
-  const auto & src = m_View.GetSource();
-  const auto & det = m_View.GetDetectorOrigin();
-  const auto & u = m_View.GetDetectorU();
-  const auto & v = m_View.GetDetectorV();
-  const auto & sp = m_View.GetSpacing();
+  const auto & src = view.GetSource();
+  const auto & det = view.GetDetectorOrigin();
+  const auto & u = view.GetDetectorU();
+  const auto & v = view.GetDetectorV();
+  const auto & sp = view.GetSpacing();
   for (unsigned r = 0; r < 3; ++r)
   {
     double s0 = g[r], d0 = 0.0, du = 0.0, dv = 0.0;
@@ -727,32 +817,44 @@ DRRImageFilter<TInputImage, TOutputImage>::ComputeRayGeometry()
       du += G[r][c] * sp[0] * u[c];
       dv += G[r][c] * sp[1] * v[c];
     }
-    m_RaySource[r] = s0;
-    m_RayDir0[r] = d0;
-    m_RayDirU[r] = du;
-    m_RayDirV[r] = dv;
+    rays.Source[r] = s0;
+    rays.Dir0[r] = d0;
+    rays.DirU[r] = du;
+    rays.DirV[r] = dv;
   }
-  m_EffectiveStep = this->GetEffectiveStepLength();
   // Dominant axis (in voxel steps) of the central ray.
-  const double ci = 0.5 * (static_cast<double>(m_View.GetSize()[0]) - 1.0);
-  const double cj = 0.5 * (static_cast<double>(m_View.GetSize()[1]) - 1.0);
+  const double ci = 0.5 * (static_cast<double>(view.GetSize()[0]) - 1.0);
+  const double cj = 0.5 * (static_cast<double>(view.GetSize()[1]) - 1.0);
   double       best = -1.0;
   for (unsigned a = 0; a < 3; ++a)
   {
-    const double da = std::abs(m_RayDir0[a] + ci * m_RayDirU[a] + cj * m_RayDirV[a]);
+    const double da = std::abs(rays.Dir0[a] + ci * rays.DirU[a] + cj * rays.DirV[a]);
     if (da > best)
     {
       best = da;
-      m_FastAxis = a;
+      rays.FastAxis = a;
     }
   }
+  return rays;
+}
+
+template <typename TInputImage, typename TOutputImage>
+unsigned int
+DRRImageFilter<TInputImage, TOutputImage>::GetPreferredMemoryAxis(const XRayViewGeometry & view) const
+{
+  if (this->GetInput() == nullptr)
+  {
+    itkExceptionMacro(<< "GetPreferredMemoryAxis needs an input");
+  }
+  return this->ComputeRayGeometry(view).FastAxis;
 }
 
 template <typename TInputImage, typename TOutputImage>
 void
 DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
 {
-  this->ComputeRayGeometry(); // also picks the cache's memory layout
+  m_Rays = this->ComputeRayGeometry(m_View); // also picks the cache's memory layout
+  m_EffectiveStep = this->GetEffectiveStepLength();
   this->UpdateAttenuationCache();
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;
@@ -767,7 +869,7 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
                                                         double       lambdaOut,
                                                         double       dLambda) const
 {
-  const float *         mu = m_Mu.data();
+  const float *         mu = m_Mu.Data();
   const unsigned char * nonEmpty = m_BlockNonEmpty.data();
   const double          invB = 1.0 / static_cast<double>(m_BlockSize);
   // Block cells: block k covers padded voxel cells [kB - 0.5, (k+1)B - 0.5).
@@ -892,7 +994,7 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       double       worldLength2 = 0.0;
       for (unsigned a = 0; a < 3; ++a)
       {
-        d[a] = m_RayDir0[a] + di * m_RayDirU[a] + dj * m_RayDirV[a];
+        d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
         const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
         worldLength2 += w * w;
       }
@@ -903,11 +1005,11 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       {
         if (std::abs(d[a]) < 1e-300)
         {
-          miss = (m_RaySource[a] < lo[a] || m_RaySource[a] > hi[a]);
+          miss = (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a]);
           continue;
         }
-        double t0 = (lo[a] - m_RaySource[a]) / d[a];
-        double t1 = (hi[a] - m_RaySource[a]) / d[a];
+        double t0 = (lo[a] - m_Rays.Source[a]) / d[a];
+        double t1 = (hi[a] - m_Rays.Source[a]) / d[a];
         if (t0 > t1)
         {
           std::swap(t0, t1);
@@ -924,8 +1026,8 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       ++hits;
       const double worldLength = std::sqrt(worldLength2);
       const double integral =
-        trilinear ? this->template IntegrateRay<true>(m_RaySource, d, lin, lout, m_EffectiveStep / worldLength)
-                  : this->template IntegrateRay<false>(m_RaySource, d, lin, lout, 0.0);
+        trilinear ? this->template IntegrateRay<true>(m_Rays.Source, d, lin, lout, m_EffectiveStep / worldLength)
+                  : this->template IntegrateRay<false>(m_Rays.Source, d, lin, lout, 0.0);
       *row = static_cast<OutputPixelType>(integral * worldLength);
     }
   }
@@ -972,6 +1074,8 @@ DRRImageFilter<TInputImage, TOutputImage>::PrintSelf(std::ostream & os, Indent i
   os << indent << "Threshold: " << m_Threshold << std::endl;
   os << indent << "MuWater: " << m_MuWater << std::endl;
   os << indent << "BlockSize: " << m_BlockSize << std::endl;
+  os << indent << "EmptySpaceSkipping: " << m_EmptySpaceSkipping << std::endl;
+  os << indent << "StreamInput: " << m_StreamInput << std::endl;
   os << indent << "ErrorOnNoIntersection: " << m_ErrorOnNoIntersection << std::endl;
   os << indent << "NumberOfIntersectingRays: " << m_NumberOfIntersectingRays << std::endl;
 }
