@@ -6,6 +6,9 @@
  *=========================================================================*/
 #include "itkUltrasoundTestHelpers.h"
 
+#include "itkCommand.h"
+#include "itkUltrasoundRigidRegistrationMethod.h"
+
 
 using namespace ultrasound_test;
 
@@ -304,4 +307,59 @@ TEST(UltrasoundRigidRegistration, ShrinkCTByAveragingKeepsGeometry)
   EXPECT_EQ(copy->GetPixel({ { 5, 6, 3 } }), ct->GetPixel({ { 5, 6, 3 } }));
   EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(ct, { { 0, 1, 1 } }), itk::ExceptionObject);
   EXPECT_THROW(itk::spinereg::ShrinkCTByAveraging(nullptr, { { 1, 1, 1 } }), itk::ExceptionObject);
+}
+
+TEST(UltrasoundRigidRegistrationMethod, GivesTheFreeFunctionsResultWithEventsAndAbort)
+{
+  // The process object runs RegisterUltrasoundRigid() on its inputs: the same
+  // transform bit for bit, an IterationEvent per progress report, the
+  // progress 1 at the end; an observer's AbortGenerateDataOn() stops it.
+  const auto   k = MakeRigidCase();
+  const double deg = itk::Math::pi / 180.0;
+  auto         init = itk::spinereg::ComposeRigid(
+    k.Truth, itk::spinereg::MakeRigidTransform(k.C, 4.0 * deg, -3.0 * deg, 3.0 * deg, 4.0, -3.0, 3.0));
+  itk::spinereg::UltrasoundRigidRegistrationOptions options;
+  options.CheckNeighbouringLevels = false;
+  options.FirstLevelRuns = 1;
+  const auto reference =
+    itk::spinereg::RegisterUltrasoundRigid(k.Scene.CT, k.US, Vec(0, 0, 1), k.Scene.Labels, init, options);
+
+  auto method = itk::UltrasoundRigidRegistrationMethod::New();
+  method->SetCT(k.Scene.CT);
+  method->SetUltrasound(k.US);
+  method->SetLabels(k.Scene.Labels);
+  method->SetBeamDirection(Vec(0, 0, 1));
+  method->SetInitialTransform(init);
+  method->SetOptions(options);
+  size_t iterations = 0;
+  auto   count = itk::CStyleCommand::New();
+  count->SetCallback([](itk::Object *, const itk::EventObject &, void * data) { ++*static_cast<size_t *>(data); });
+  count->SetClientData(&iterations);
+  method->AddObserver(itk::IterationEvent(), count);
+  method->Update();
+  ASSERT_NE(method->GetTransform(), nullptr);
+  EXPECT_EQ(method->GetTransform()->GetParameters(), reference.Transform->GetParameters());
+  EXPECT_EQ(method->GetTransform()->GetCenter(), reference.Transform->GetCenter());
+  EXPECT_EQ(method->GetResult().Evaluations, reference.Evaluations);
+  EXPECT_GT(iterations, 5u);
+  EXPECT_EQ(method->GetProgress(), 1.0f);
+  EXPECT_EQ(method->GetLastProgressReport().Stage.rfind("level ", 0), 0u) << method->GetLastProgressReport().Stage;
+
+  auto aborting = itk::UltrasoundRigidRegistrationMethod::New();
+  aborting->SetCT(k.Scene.CT);
+  aborting->SetUltrasound(k.US);
+  aborting->SetBeamDirection(Vec(0, 0, 1));
+  aborting->SetInitialTransform(init);
+  aborting->SetOptions(options);
+  auto stop = itk::CStyleCommand::New();
+  stop->SetCallback([](itk::Object * caller, const itk::EventObject &, void *) {
+    static_cast<itk::ProcessObject *>(caller)->AbortGenerateDataOn();
+  });
+  aborting->AddObserver(itk::IterationEvent(), stop);
+  EXPECT_THROW(aborting->Update(), itk::ProcessAborted);
+  EXPECT_EQ(aborting->GetTransform(), nullptr);
+  // Without an ultrasound: an ExceptionObject, not a crash.
+  auto missing = itk::UltrasoundRigidRegistrationMethod::New();
+  missing->SetCT(k.Scene.CT);
+  EXPECT_THROW(missing->Update(), itk::ExceptionObject);
 }

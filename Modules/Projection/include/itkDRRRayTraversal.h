@@ -1,0 +1,325 @@
+/*=========================================================================
+ *
+ *  SpineReg: spine CT to intraoperative image registration for ITK.
+ *  Licensed under the Apache License, Version 2.0.
+ *
+ *=========================================================================*/
+#ifndef itkDRRRayTraversal_h
+#define itkDRRRayTraversal_h
+
+// The ray traversals of DRRImageFilter (an implementation header, included by
+// itkDRRImageFilter.hxx): the cell walk of a regular grid and Siddon's exact
+// radiological path with empty-block skipping.
+
+#include "itkIntTypes.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace itk
+{
+namespace DRRImageFilterDetail
+{
+/** Walks the unit cells of a regular grid (cell k covers [k, k+1) along each
+ * axis, k in [0, n)) crossed by the segment w(lambda) = w0 + lambda dw,
+ * lambda in [la, lb], in order (3D DDA, Amanatides and Woo), and calls
+ * visit(cell, linearIndex, lambda0, lambda1) for each piece. The visitor
+ * returns nothing. The first cell is clamped into the grid so that segments
+ * that start on the grid boundary are handled. */
+template <typename TVisitor>
+inline void
+WalkGrid(const double          w0[3],
+         const double          dw[3],
+         double                la,
+         double                lb,
+         const SizeValueType   n[3],
+         const OffsetValueType stride[3],
+         TVisitor &&           visit)
+{
+  OffsetValueType  cell[3];
+  OffsetValueType  step[3];
+  double           tMax[3];
+  double           tDelta[3];
+  OffsetValueType  linear = 0;
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    const double    w = w0[a] + la * dw[a];
+    double          fl = std::floor(w);
+    OffsetValueType c = static_cast<OffsetValueType>(fl);
+    if (dw[a] < 0.0 && fl == w)
+    {
+      --c; // exactly on a boundary going down: the cell below
+    }
+    c = std::min<OffsetValueType>(std::max<OffsetValueType>(c, 0), static_cast<OffsetValueType>(n[a]) - 1);
+    cell[a] = c;
+    linear += c * stride[a];
+    if (dw[a] > 0.0)
+    {
+      step[a] = 1;
+      tDelta[a] = 1.0 / dw[a];
+      tMax[a] = (static_cast<double>(c + 1) - w0[a]) / dw[a];
+    }
+    else if (dw[a] < 0.0)
+    {
+      step[a] = -1;
+      tDelta[a] = -1.0 / dw[a];
+      tMax[a] = (static_cast<double>(c) - w0[a]) / dw[a];
+    }
+    else
+    {
+      step[a] = 0;
+      tDelta[a] = inf;
+      tMax[a] = inf;
+    }
+  }
+  double lambda = la;
+  for (;;)
+  {
+    const unsigned axis = (tMax[0] < tMax[1]) ? (tMax[0] < tMax[2] ? 0 : 2) : (tMax[1] < tMax[2] ? 1 : 2);
+    const double   next = std::min(tMax[axis], lb);
+    if (next > lambda)
+    {
+      visit(cell, linear, lambda, next);
+      lambda = next;
+    }
+    if (tMax[axis] >= lb)
+    {
+      return;
+    }
+    cell[axis] += step[axis];
+    if (cell[axis] < 0 || cell[axis] >= static_cast<OffsetValueType>(n[axis]))
+    {
+      return;
+    }
+    linear += step[axis] * stride[axis];
+    tMax[axis] += tDelta[axis];
+  }
+}
+
+/** Siddon's exact radiological path along c(lambda) = v0 + lambda d,
+ * lambda in [la, lb], in voxel-cell coordinates (voxel k covers [k, k+1)
+ * along each axis of the padded grid `n`), with empty-space skipping: the
+ * voxels are grouped in blocks of B^3, and a run of blocks whose flag is 0
+ * (all their mu are 0) is crossed block by block without visiting voxels.
+ * One incremental 3D DDA (Amanatides and Woo) for the voxels. Every crossing
+ * time comes from its boundary by the same formula, b / d - v0 / d, block
+ * faces being voxel boundaries; after a jump the walk is placed exactly where
+ * the voxel-by-voxel walk would be (all crossings before the jump's time
+ * made, at that time only those of a lower axis, as the walk breaks ties), so
+ * the result does not depend on the skipping at all: the skipped voxels would
+ * add exact zeros. Returns the integral of mu over lambda (multiply by the
+ * ray's length for mm). */
+inline double
+SiddonWithSkipping(const double          v0[3],
+                   const double          d[3],
+                   double                la,
+                   double                lb,
+                   const float *         mu,
+                   const SizeValueType   n[3],
+                   const OffsetValueType stride[3],
+                   const unsigned char * nonEmpty,
+                   const SizeValueType   grid[3],
+                   unsigned              B)
+{
+  constexpr double      inf = std::numeric_limits<double>::infinity();
+  const OffsetValueType Bo = static_cast<OffsetValueType>(B);
+  const OffsetValueType blockStride[3] = { 1,
+                                           static_cast<OffsetValueType>(grid[0]),
+                                           static_cast<OffsetValueType>(grid[0] * grid[1]) };
+  OffsetValueType       step[3], cell[3], block[3], hi[3], lastBlock[3];
+  double                inv[3], offset[3];
+  for (unsigned a = 0; a < 3; ++a)
+  {
+    step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
+    inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
+    offset[a] = v0[a] * inv[a];
+    hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
+    lastBlock[a] = static_cast<OffsetValueType>(grid[a]) - 1;
+    const double w = v0[a] + la * d[a];
+    const double fl = std::floor(w);
+    cell[a] = static_cast<OffsetValueType>(fl);
+    if (step[a] < 0 && fl == w)
+    {
+      --cell[a]; // exactly on a boundary going down: the cell below
+    }
+    cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
+  }
+  // The time at which the ray crosses the boundary b (an integer) of axis a.
+  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+
+  // The voxel walk's state: the next boundary w and its crossing time t per
+  // axis, the voxels r left in the current block, the voxel and block offsets.
+  const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
+  const double bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]), bz = static_cast<double>(step[2]);
+  double       tx, ty, tz, wx, wy, wz;
+  OffsetValueType rx, ry, rz, idx, blockIndex;
+  auto            place = [&]() {
+    double          w[3], t[3];
+    OffsetValueType r[3];
+    idx = 0;
+    blockIndex = 0;
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      block[a] = cell[a] / Bo;
+      w[a] = static_cast<double>(step[a] > 0 ? cell[a] + 1 : cell[a]);
+      t[a] = step[a] != 0 ? crossing(a, w[a]) : inf;
+      const OffsetValueType inBlock = cell[a] - block[a] * Bo;
+      r[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1; // never reaches 0 when step is 0
+      idx += cell[a] * stride[a];
+      blockIndex += block[a] * blockStride[a];
+    }
+    tx = t[0], ty = t[1], tz = t[2];
+    wx = w[0], wy = w[1], wz = w[2];
+    rx = r[0], ry = r[1], rz = r[2];
+  };
+  place();
+  double lambda = la;
+  double sum = 0.0;
+  for (;;)
+  {
+    if (!nonEmpty[blockIndex])
+    {
+      // Where the walk is now, from its next boundaries.
+      const double w[3] = { wx, wy, wz };
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        if (step[a] != 0)
+        {
+          cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
+        }
+      }
+      // Block by block (crossing the face that comes first, the lower axis
+      // on a tie) to the first non-empty block.
+      double tb[3];
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        tb[a] =
+          step[a] != 0 ? crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo)) : inf;
+      }
+      unsigned e;
+      double   te;
+      do
+      {
+        e = (tb[0] <= tb[1] && tb[0] <= tb[2]) ? 0 : (tb[1] <= tb[2] ? 1 : 2);
+        te = tb[e];
+        if (te >= lb)
+        {
+          return sum;
+        }
+        block[e] += step[e];
+        if (block[e] < 0 || block[e] > lastBlock[e])
+        {
+          return sum;
+        }
+        blockIndex += step[e] * blockStride[e];
+        tb[e] = crossing(e, static_cast<double>(step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo));
+      } while (!nonEmpty[blockIndex]);
+      // Place the walk at te: across the face along e, and along each other
+      // axis the crossings the walk makes before te (at te those of a lower
+      // axis), searched forward from a little before the position at te.
+      cell[e] = step[e] > 0 ? block[e] * Bo : block[e] * Bo + Bo - 1;
+      for (unsigned a = 0; a < 3; ++a)
+      {
+        if (a == e || step[a] == 0)
+        {
+          continue;
+        }
+        OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
+        c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]); // the walk never goes back
+        for (;;)
+        {
+          const double t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
+          if (!(t < te || (t == te && a < e)))
+          {
+            break;
+          }
+          c += step[a];
+        }
+        if (c < 0 || c > hi[a])
+        {
+          return sum;
+        }
+        cell[a] = c;
+      }
+      if (cell[e] > hi[e])
+      {
+        return sum;
+      }
+      lambda = te;
+      place();
+      continue;
+    }
+    // Walk the voxels of this non-empty block.
+    unsigned crossed = 0;
+    for (;;)
+    {
+      if (tx <= ty && tx <= tz)
+      {
+        if (tx >= lb)
+        {
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+        }
+        sum += static_cast<double>(mu[idx]) * (tx - lambda);
+        lambda = tx;
+        idx += sx;
+        wx += bx;
+        tx = crossing(0, wx);
+        if (--rx == 0)
+        {
+          rx = Bo;
+          crossed = 0;
+          break;
+        }
+      }
+      else if (ty <= tz)
+      {
+        if (ty >= lb)
+        {
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+        }
+        sum += static_cast<double>(mu[idx]) * (ty - lambda);
+        lambda = ty;
+        idx += sy;
+        wy += by;
+        ty = crossing(1, wy);
+        if (--ry == 0)
+        {
+          ry = Bo;
+          crossed = 1;
+          break;
+        }
+      }
+      else
+      {
+        if (tz >= lb)
+        {
+          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+        }
+        sum += static_cast<double>(mu[idx]) * (tz - lambda);
+        lambda = tz;
+        idx += sz;
+        wz += bz;
+        tz = crossing(2, wz);
+        if (--rz == 0)
+        {
+          rz = Bo;
+          crossed = 2;
+          break;
+        }
+      }
+    }
+    // Into the next block along `crossed`.
+    block[crossed] += step[crossed];
+    if (block[crossed] < 0 || block[crossed] > lastBlock[crossed])
+    {
+      return sum;
+    }
+    blockIndex += step[crossed] * blockStride[crossed];
+  }
+}
+} // namespace DRRImageFilterDetail
+} // namespace itk
+
+#endif
