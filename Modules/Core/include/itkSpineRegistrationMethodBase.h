@@ -62,8 +62,9 @@ namespace itk
  *   world). Until the first registration has run, the decorator holds the
  *   start (the initial transform, or the identity), which is what a
  *   downstream filter sees when it plans its requested region before the
- *   registration runs; the method itself requests every input whole, so a
- *   reader shared with the resampler reads the whole CT.
+ *   registration runs; the method requests every input whole (ProcessObject's
+ *   default), so a reader shared with the resampler reads the whole CT. A
+ *   required input left unset is an ExceptionObject at Update().
  * - During GenerateData() every optimiser iteration invokes an
  *   IterationEvent and a ProgressEvent (GetProgress(): the fraction of the
  *   evaluation budget spent; GetLastProgressReport(): stage, evaluations,
@@ -135,10 +136,6 @@ protected:
   DataObject::Pointer
   MakeOutput(DataObjectPointerArraySizeType idx) override;
 
-  /** Every input image whole (the registrations read all of it). */
-  void
-  GenerateInputRequestedRegion() override;
-
   /** Before the first result: the start in output 0 (see the class comment). */
   void
   GenerateOutputInformation() override;
@@ -158,15 +155,11 @@ protected:
   void
   SetResultTransform(const TransformType * t);
 
-  /** Throws an ExceptionObject naming `what` when the named input is unset. */
-  const DataObject *
-  GetRequiredInput(const char * name, const char * what) const;
-
-  /** The X-ray methods' views: view i is input "XRay<i>" with its geometry,
-   * set in index order (0..n-1). */
+  /** The X-ray methods' views: view i is the required input "XRay<i>" with
+   * its geometry, set in index order (0..n-1). */
   void
   SetXRayInput(unsigned int i, const ProjectionImageType * xray, const XRayViewGeometry & view);
-  /** Every view's X-ray (each required; at least one view). */
+  /** Every view's X-ray (an ExceptionObject without a view). */
   std::vector<ProjectionImageType::ConstPointer>
   GetXRayInputs() const;
   const std::vector<XRayViewGeometry> &

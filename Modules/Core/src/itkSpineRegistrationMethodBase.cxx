@@ -6,8 +6,6 @@
  *=========================================================================*/
 #include "itkSpineRegistrationMethodBase.h"
 
-#include "itkImageBase.h"
-
 namespace itk
 {
 SpineRegistrationMethodBase::SpineRegistrationMethodBase()
@@ -73,23 +71,6 @@ SpineRegistrationMethodBase::GetTransform() const
   return m_HasResult && out ? dynamic_cast<const TransformType *>(out->Get()) : nullptr;
 }
 
-void
-SpineRegistrationMethodBase::GenerateInputRequestedRegion()
-{
-  Superclass::GenerateInputRequestedRegion();
-  for (const auto & name : this->GetInputNames())
-  {
-    if (auto * image = dynamic_cast<ImageBase<3> *>(this->ProcessObject::GetInput(name)))
-    {
-      image->SetRequestedRegionToLargestPossibleRegion();
-    }
-    else if (auto * image2 = dynamic_cast<ImageBase<2> *>(this->ProcessObject::GetInput(name)))
-    {
-      image2->SetRequestedRegionToLargestPossibleRegion();
-    }
-  }
-}
-
 spinereg::RegistrationProgressCallback
 SpineRegistrationMethodBase::MakeProgressCallback(const spinereg::RegistrationProgressCallback & user)
 {
@@ -133,17 +114,6 @@ SpineRegistrationMethodBase::SetResultTransform(const TransformType * t)
   this->UpdateProgress(1.0f);
 }
 
-const DataObject *
-SpineRegistrationMethodBase::GetRequiredInput(const char * name, const char * what) const
-{
-  const DataObject * input = this->ProcessObject::GetInput(name);
-  if (!input)
-  {
-    itkExceptionMacro(<< "no " << what << " set (input \"" << name << "\")");
-  }
-  return input;
-}
-
 void
 SpineRegistrationMethodBase::SetXRayInput(unsigned int                i,
                                           const ProjectionImageType * xray,
@@ -161,7 +131,9 @@ SpineRegistrationMethodBase::SetXRayInput(unsigned int                i,
   {
     m_Views[i] = view;
   }
-  this->SetInput("XRay" + std::to_string(i), const_cast<ProjectionImageType *>(xray));
+  const std::string name = "XRay" + std::to_string(i);
+  this->AddRequiredInputName(name);
+  this->SetInput(name, const_cast<ProjectionImageType *>(xray));
 }
 
 std::vector<SpineRegistrationMethodBase::ProjectionImageType::ConstPointer>
@@ -175,7 +147,7 @@ SpineRegistrationMethodBase::GetXRayInputs() const
   for (size_t i = 0; i < m_Views.size(); ++i)
   {
     const std::string name = "XRay" + std::to_string(i);
-    xrays.emplace_back(static_cast<const ProjectionImageType *>(this->GetRequiredInput(name.c_str(), "X-ray")));
+    xrays.emplace_back(static_cast<const ProjectionImageType *>(this->ProcessObject::GetInput(name)));
   }
   return xrays;
 }

@@ -16,9 +16,9 @@ GroupwiseUltrasoundRegistrationMethod::GroupwiseUltrasoundRegistrationMethod()
 void
 GroupwiseUltrasoundRegistrationMethod::GenerateData()
 {
-  const auto * ct = static_cast<const CTImageType *>(this->GetRequiredInput("CT", "CT"));
-  const auto * us = static_cast<const UltrasoundImageType *>(this->GetRequiredInput("Ultrasound", "ultrasound"));
-  const auto * labels = static_cast<const LabelImageType *>(this->GetRequiredInput("Labels", "label map"));
+  const auto * ct = this->GetCT();
+  const auto * us = this->GetUltrasound();
+  const auto * labels = this->GetLabels();
   OptionsType  options = m_Options;
   options.Progress = this->MakeProgressCallback(m_Options.Progress);
   options.Rigid.Progress = this->MakeProgressCallback(m_Options.Rigid.Progress);

@@ -16,8 +16,8 @@ GaussianRegistrationMethod::GaussianRegistrationMethod()
 void
 GaussianRegistrationMethod::GenerateData()
 {
-  const auto * ct = static_cast<const CTImageType *>(this->GetRequiredInput("CT", "CT"));
-  const auto * labels = static_cast<const LabelImageType *>(this->GetRequiredInput("Labels", "label map"));
+  const auto * ct = this->GetCT();
+  const auto * labels = this->GetLabels();
   if (m_Level <= 0)
   {
     itkExceptionMacro(<< "no vertebra chosen (SetLevel with the vertebra's label)");

@@ -28,8 +28,8 @@ UltrasoundRegistrationMethodBase::GetUltrasound() const
 void
 UltrasoundRigidRegistrationMethod::GenerateData()
 {
-  const auto * ct = static_cast<const CTImageType *>(this->GetRequiredInput("CT", "CT"));
-  const auto * us = static_cast<const UltrasoundImageType *>(this->GetRequiredInput("Ultrasound", "ultrasound"));
+  const auto * ct = this->GetCT();
+  const auto * us = this->GetUltrasound();
   OptionsType  options = m_Options;
   options.Progress = this->MakeProgressCallback(m_Options.Progress);
   m_Result = spinereg::RegisterUltrasoundRigid(

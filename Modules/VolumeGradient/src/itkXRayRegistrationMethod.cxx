@@ -11,7 +11,7 @@ namespace itk
 void
 XRayRegistrationMethod::GenerateData()
 {
-  const auto * ct = static_cast<const CTImageType *>(this->GetRequiredInput("CT", "CT"));
+  const auto * ct = this->GetCT();
   const auto   xrays = this->GetXRayInputs();
   OptionsType  options = m_Options;
   options.Progress = this->MakeProgressCallback(m_Options.Progress);
