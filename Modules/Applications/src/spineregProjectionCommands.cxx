@@ -234,7 +234,7 @@ AddProjectionCommands(CommandList & commands)
   c.Options = {
     { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
     SeriesOptionSpec(),
-    { "view", "VIEW.json", "view geometry (docs/cli.md); several with --out-dir", true, true },
+    { "view", "VIEW.json", "view geometry (docs/formats.md); several with --out-dir", true, true },
     { "out", "DRR.mha", "output DRR (2D float image) of the one --view", false },
     { "out-dir", "DIR", "instead of --out: one DRR per --view, DIR/<view file stem>.mha (DIR is created)", false },
     { "method", "NAME", "siddon (exact path) or trilinear (fixed step)", false, false, "siddon" },

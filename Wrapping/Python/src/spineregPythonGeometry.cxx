@@ -224,7 +224,7 @@ BindViewGeometry(py::module_ & m)
       "matrix"_a,
       "spacing"_a,
       "size"_a)
-    .def_static("read_json", &View::ReadJSON, "path"_a, "Reads a view.json (docs/cli.md).")
+    .def_static("read_json", &View::ReadJSON, "path"_a, "Reads a view.json (docs/formats.md).")
     .def_static(
       "from_json", [](const std::string & text) { return View::FromJSONString(text); }, "text"_a)
     .def("write_json", &View::WriteJSON, "path"_a)
