@@ -7,6 +7,7 @@ endif()
 itk_module(SpineReg
   DEPENDS
     SpineRegCore
+    SpineRegEvaluation
     SpineRegProjection
     SpineRegPhantom
     SpineRegOptimizers

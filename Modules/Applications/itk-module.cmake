@@ -3,6 +3,7 @@ commands and the demo, on top of the SpineReg library modules.")
 itk_module(SpineRegApplications
   DEPENDS
     SpineRegCore
+    SpineRegEvaluation
     SpineRegProjection
     SpineRegPhantom
     SpineRegVolumeGradient

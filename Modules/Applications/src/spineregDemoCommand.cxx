@@ -32,7 +32,6 @@
 #endif
 
 #include <fstream>
-#include <random>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -254,8 +253,8 @@ DemoRun::PrepareRegistrations()
     }
   }
   m_WorldCentre = InvertRigid(m_Truth.Global)->TransformPoint(spineCentre);
-  std::mt19937 rng(m_Options.Seed + 101);
-  m_Start = PerturbedStart(m_Truth.Global, m_WorldCentre, 8.0, 6.0, rng);
+  RandomStartGenerator starts(m_Options.Seed + 101, 8.0, 6.0);
+  m_Start = starts.NextStart(m_Truth.Global, m_WorldCentre);
   m_StartTRE = MeanTRE(m_Start, {});
   // Per-vertebra TRE of every method (bars), in evalCase.Info order.
   m_TRESeries = { "start" };

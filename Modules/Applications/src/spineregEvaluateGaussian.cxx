@@ -24,14 +24,12 @@ using namespace itk::spinereg;
 
 namespace
 {
-class GaussianEvaluation : public RigidEvaluationMode
+class GaussianEvaluation : public XRayCaseEvaluation
 {
 public:
   void
-  Setup(const Arguments & a, const std::string & dir, const EvaluationCase & c) override
+  SetupXRays(const Arguments &, const EvaluationCase & c, int level) override
   {
-    ReadCaseXRays(dir, m_XRays, m_Views);
-    int level = ParseEvaluationLevel(a, c);
     if (level == 0)
     {
       level = c.Info[c.Info.size() / 2].Label;
@@ -117,11 +115,13 @@ public:
   {
     (void)a;
     // The RadGS-Reg table, and on the same starts the biplanar VGR registration of the vertebra.
-    std::vector<double> vt, rt, ss, ps, cpu, ev, vvt, vsec, vcpu;
-    size_t              vgrOK = 0;
-    double              capture = 0, vgrCapture = 0;
+    std::vector<double> initial, vt, rt, ss, ps, cpu, ev, vvt, vsec, vcpu;
+    std::vector<bool>   success, vgrSuccess;
     for (const auto & r : results)
     {
+      initial.push_back(r.InitialTRE);
+      success.push_back(r.Success);
+      vgrSuccess.push_back(m_CompareVGR && r.VgrVoxelTRE < SuccessMM);
       vt.push_back(r.VoxelTRE);
       rt.push_back(r.ReconstructionVoxelTRE);
       ss.push_back(r.ReconSSIM);
@@ -131,16 +131,10 @@ public:
       vvt.push_back(r.VgrVoxelTRE);
       vsec.push_back(r.VgrSeconds);
       vcpu.push_back(r.VgrCPUSeconds);
-      vgrOK += r.VgrVoxelTRE < SuccessMM ? 1 : 0;
-      if (r.Success)
-      {
-        capture = std::max(capture, r.InitialTRE);
-      }
-      if (m_CompareVGR && r.VgrVoxelTRE < SuccessMM)
-      {
-        vgrCapture = std::max(vgrCapture, r.InitialTRE);
-      }
     }
+    const size_t      vgrOK = CountBelow(vvt, SuccessMM);
+    const double      capture = LargestSuccessfulInitialTRE(initial, success);
+    const double      vgrCapture = LargestSuccessfulInitialTRE(initial, vgrSuccess);
     const std::string vgrCol = m_CompareVGR ? " VGR (biplanar, best-neighbour) |" : "";
     const std::string vgrSep = m_CompareVGR ? "---|" : "";
     auto              cell = [&](const std::string & s) { return m_CompareVGR ? " " + s + " |" : std::string(); };
@@ -210,15 +204,13 @@ public:
   }
 
 private:
-  std::vector<ProjectionImageType::ConstPointer> m_XRays;
-  std::vector<itk::XRayViewGeometry>             m_Views;
-  GaussianRegistrationOptions                    m_Options;
-  GaussianVertebraPreparation                    m_GaussianCT;
-  DensityImageType::Pointer                      m_TruthVertebra;
-  std::vector<itk::Point<double, 3>>             m_VertebraVoxels;
-  bool                                           m_CompareVGR{ false };
-  PreparedXRayCT                                 m_VGRCT;
-  XRayRegistrationOptions                        m_VGROptions;
+  GaussianRegistrationOptions        m_Options;
+  GaussianVertebraPreparation        m_GaussianCT;
+  DensityImageType::Pointer          m_TruthVertebra;
+  std::vector<itk::Point<double, 3>> m_VertebraVoxels;
+  bool                               m_CompareVGR{ false };
+  PreparedXRayCT                     m_VGRCT;
+  XRayRegistrationOptions            m_VGROptions;
 };
 } // namespace
 

@@ -366,8 +366,8 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<double>                           initialTRE;
   std::vector<int>                              rigidLevelShift; // the rigid step's wrong-level check, per trial
   // E at the true per-vertebra poses under each rest definition (cases with per-vertebra truth).
-  std::vector<double> truthEnergyCT, truthEnergyAxial;
-  std::mt19937        rng(static_cast<unsigned>(seed));
+  std::vector<double>  truthEnergyCT, truthEnergyAxial;
+  RandomStartGenerator starts(static_cast<unsigned>(seed), rangeMM, rangeDeg);
   // The thesis' per-vertebra perturbations: their own stream, so the global starts are the case protocol's.
   std::mt19937                           perturbRng(static_cast<unsigned>(seed) * 2654435761u + 97u);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
@@ -375,7 +375,7 @@ RunEvaluateGroupwise(const Arguments & a)
   progress->SetStage("evaluate groupwise", std::to_string(trials) + " trials x " + std::to_string(nrows) + " methods");
   for (long t = 0; t < trials; ++t)
   {
-    auto start = PerturbedStart(c.Truth.Global, centreWorld, rangeMM, rangeDeg, rng);
+    auto start = starts.NextStart(c.Truth.Global, centreWorld);
     // What this trial registers: the case itself, or (thesis) its CT with each vertebra v moved by P_v
     // (perturbed CT -> CT, about v's centroid): v's truth becomes P_v^-1 o truth, and its TRE corners
     // P_v^-1 of the natural corners (the same anatomical points in the world).

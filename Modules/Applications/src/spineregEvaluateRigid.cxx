@@ -13,7 +13,6 @@
 #include "spineregEvaluateRigid.h"
 #include "spineregReport.h"
 
-#include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
@@ -22,23 +21,22 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <random>
 
 namespace spinereg
 {
 using namespace itk::spinereg;
 
-double
-Median(std::vector<double> v)
-{
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
-
 bool
 RigidEvaluationMode::Succeeded(const Trial & trial) const
 {
   return Mean(trial.TRE) < SuccessMM;
+}
+
+void
+XRayCaseEvaluation::Setup(const Arguments & a, const std::string & dir, const EvaluationCase & c)
+{
+  ReadCaseXRays(dir, m_XRays, m_Views);
+  SetupXRays(a, c, ParseEvaluationLevel(a, c));
 }
 
 void
@@ -72,17 +70,6 @@ ParseEvaluationLevel(const Arguments & a, const EvaluationCase & c)
   return level;
 }
 
-std::vector<itk::Point<double, 3>>
-VertebraVoxelSample(const EvaluationCase & c, int level)
-{
-  auto voxels = LabelVoxelPoints(c.Labels, level, 1);
-  if (voxels.size() > 20000)
-  {
-    voxels = LabelVoxelPoints(c.Labels, level, static_cast<unsigned>(voxels.size() / 20000 + 1));
-  }
-  return voxels;
-}
-
 void
 WriteLevelShiftLine(const std::vector<Trial> & results, bool off, std::ostringstream & md, nlohmann::json & j)
 {
@@ -104,8 +91,9 @@ int
 RunEvaluateRigid(const Arguments & a, const std::string & name)
 {
   CheckOutputLocations(a, { "out", "json" });
-  const std::string dir = a.Get("data");
-  const auto [trials, seed, rangeMM, rangeDeg] = ParseEvaluationProtocol(a);
+  const std::string        dir = a.Get("data");
+  const EvaluationProtocol protocol = ParseEvaluationProtocol(a);
+  const auto [trials, seed, rangeMM, rangeDeg] = protocol;
   const unsigned threads = ParseThreads(a);
   auto           c = LoadEvaluationCase(dir);
 
@@ -123,30 +111,8 @@ RunEvaluateRigid(const Arguments & a, const std::string & name)
   mode.Setup(a, dir, c);
 
   // The rotation centre of the random offsets: the registered region's centre in the world.
-  itk::Point<double, 3> centreCT;
-  centreCT.Fill(0.0);
-  {
-    double n = 0;
-    for (const auto & info : c.Info)
-    {
-      if (mode.Levels.empty() || std::find(mode.Levels.begin(), mode.Levels.end(), info.Label) != mode.Levels.end())
-      {
-        for (unsigned d = 0; d < 3; ++d)
-        {
-          centreCT[d] += info.Centroid[d];
-        }
-        n += 1;
-      }
-    }
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      centreCT[d] /= n;
-    }
-  }
-  const auto * reference = mode.Level > 0 && c.Truth.Vertebrae.count(mode.Level)
-                             ? c.Truth.Vertebrae.at(mode.Level).GetPointer()
-                             : c.Truth.Global.GetPointer();
-  const auto   centreWorld = InvertRigid(reference)->TransformPoint(centreCT);
+  const auto * reference = TruePose(c, mode.Level);
+  const auto   centreWorld = InvertRigid(reference)->TransformPoint(RegionCentre(c, mode.Levels));
 
   // The CT side of the registration, once for every trial.
   mode.Prepare(a, c, reference);
@@ -154,18 +120,19 @@ RunEvaluateRigid(const Arguments & a, const std::string & name)
   // --write-transforms DIR: every start and result, written as one folder once all trials ran.
   const std::string transformDir = a.Get("write-transforms", "");
   std::vector<std::pair<RigidTransformType::Pointer, RigidTransformType::Pointer>> trialTransforms;
-  std::mt19937                                                                     rng(static_cast<unsigned>(seed));
+  RandomStartGenerator                                                             starts(protocol);
   std::vector<Trial>                                                               results;
   ProgressPrinter::Pointer                                                         progress = ProgressPrinter::New();
   progress->SetStage("evaluate " + name, std::to_string(trials) + " trials");
   for (long t = 0; t < trials; ++t)
   {
     Trial trial;
-    auto  start = PerturbedStart(reference, centreWorld, rangeMM, rangeDeg, rng);
+    auto  start = starts.NextStart(reference, centreWorld);
     trial.InitialTRE = Mean(VertebraTREs(c, start, mode.Levels));
     const auto t0 = std::chrono::steady_clock::now();
     double     routeSeconds = -1.0; // the route's own time, where it reports one
-    const auto estimate = mode.Register({ a, c, seed + t + 1, start, reference, centreWorld }, trial, routeSeconds);
+    const auto estimate =
+      mode.Register({ a, c, TrialSeed(protocol, t), start, reference, centreWorld }, trial, routeSeconds);
     trial.Seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() - trial.VgrSeconds;
     if (routeSeconds >= 0.0)
     {
@@ -199,14 +166,15 @@ RunEvaluateRigid(const Arguments & a, const std::string & name)
     }
   }
   std::vector<double> initial, final, seconds;
-  size_t              successes = 0;
+  std::vector<bool>   success;
   for (const auto & r : results)
   {
     initial.push_back(r.InitialTRE);
     final.push_back(Mean(r.TRE));
     seconds.push_back(r.Seconds);
-    successes += r.Success ? 1 : 0;
+    success.push_back(r.Success);
   }
+  const size_t       successes = static_cast<size_t>(std::count(success.begin(), success.end(), true));
   std::ostringstream md;
   md << "# spinereg evaluate " << name << "\n\n"
      << "Case `" << dir << "`; " << mode.Protocol << "; " << trials << " starts, uniform +-" << rangeMM << " mm / +-"
@@ -253,20 +221,14 @@ RunEvaluateRigid(const Arguments & a, const std::string & name)
   }
   // Capture range: success by initial TRE.
   md << "\n| initial TRE (mm) | trials | success |\n|---|---|---|\n";
-  for (int bin = 0; bin < 5; ++bin)
+  const auto bins = SuccessByInitialTRE(initial, success);
+  for (size_t b = 0; b < bins.size(); ++b)
   {
-    const double lo = 5.0 * bin, hi = bin == 4 ? 1e9 : 5.0 * (bin + 1);
-    size_t       n = 0, s = 0;
-    for (const auto & r : results)
-    {
-      if (r.InitialTRE >= lo && r.InitialTRE < hi)
-      {
-        ++n;
-        s += r.Success ? 1 : 0;
-      }
-    }
-    md << "| " << lo << (bin == 4 ? "+" : "-" + FormatNumber(hi, 0)) << " | " << n << " | "
-       << (n ? FormatNumber(100.0 * s / n, 1) + " %" : std::string("-")) << " |\n";
+    const bool last = b + 1 == bins.size();
+    md << "| " << bins[b].Lower << (last ? "+" : "-" + FormatNumber(bins[b].Upper, 0)) << " | " << bins[b].Trials
+       << " | "
+       << (bins[b].Trials ? FormatNumber(100.0 * bins[b].Successes / bins[b].Trials, 1) + " %" : std::string("-"))
+       << " |\n";
   }
   for (const auto & r : results)
   {

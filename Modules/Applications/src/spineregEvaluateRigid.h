@@ -115,16 +115,29 @@ public:
   unsigned         Threads{ 0 };
 };
 
+/** A mode on the case's AP and lateral X-rays (xray, gaussian): Setup reads
+ * them (ReadCaseXRays) and --level (ParseEvaluationLevel), then SetupXRays
+ * does the mode's part with that level. */
+class XRayCaseEvaluation : public RigidEvaluationMode
+{
+public:
+  void
+  Setup(const Arguments & a, const std::string & dir, const EvaluationCase & c) final;
+
+protected:
+  virtual void
+  SetupXRays(const Arguments & a, const EvaluationCase & c, int level) = 0;
+
+  std::vector<itk::spinereg::ProjectionImageType::ConstPointer> m_XRays;
+  std::vector<itk::XRayViewGeometry>                            m_Views;
+};
+
 std::unique_ptr<RigidEvaluationMode>
 MakeXRayEvaluation();
 std::unique_ptr<RigidEvaluationMode>
 MakeUltrasoundEvaluation();
 std::unique_ptr<RigidEvaluationMode>
 MakeGaussianEvaluation();
-
-/** The median (0 for none). */
-double
-Median(std::vector<double> v);
 
 /** The case's AP and lateral X-rays and views, checked against each other. */
 void
@@ -136,11 +149,6 @@ ReadCaseXRays(const std::string &                                             di
  * for a name that is not a vertebra of the case. */
 int
 ParseEvaluationLevel(const Arguments & a, const EvaluationCase & c);
-
-/** The world points of the registered vertebra's voxels for its mTRE (at
- * most about 20000 of them: every k-th voxel). */
-std::vector<itk::Point<double, 3>>
-VertebraVoxelSample(const EvaluationCase & c, int level);
 
 /** The wrong-level check's line (us, xray) and the trials' evaluations and
  * level shifts in the JSON; `off`: the check was not run. */

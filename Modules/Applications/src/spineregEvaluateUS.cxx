@@ -50,12 +50,7 @@ public:
   bool
   Succeeded(const Trial & trial) const override
   {
-    bool success = true;
-    for (double e : trial.TRE)
-    {
-      success = success && e < SuccessMM;
-    }
-    return success;
+    return AllBelow(trial.TRE, SuccessMM);
   }
 
   void

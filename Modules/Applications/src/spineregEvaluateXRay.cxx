@@ -10,7 +10,6 @@
 #include "spineregEvaluateRigid.h"
 #include "spineregReport.h"
 
-#include "itkRadiativeGaussianRegistration.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegXRayRegistration.h"
@@ -23,14 +22,12 @@ using namespace itk::spinereg;
 
 namespace
 {
-class XRayEvaluation : public RigidEvaluationMode
+class XRayEvaluation : public XRayCaseEvaluation
 {
 public:
   void
-  Setup(const Arguments & a, const std::string & dir, const EvaluationCase & c) override
+  SetupXRays(const Arguments & a, const EvaluationCase &, int level) override
   {
-    ReadCaseXRays(dir, m_XRays, m_Views);
-    const int level = ParseEvaluationLevel(a, c);
     m_Method = XRayRegistrationMethodFromString(a.Get("method", "vgc"));
     const std::string optimizerName = a.Get("optimizer", "best-neighbor");
     try
@@ -141,7 +138,6 @@ public:
     // The paper's table (Wein et al. 2005): pose errors, mTRE, success, time,
     // evaluations; plus the error one view can observe (perpendicular to its rays).
     std::vector<double> te, re, ip, ev, cpu, vt, vtOK;
-    size_t              inPlaneOK = 0;
     for (const auto & r : results)
     {
       vt.push_back(r.VoxelTRE);
@@ -154,8 +150,8 @@ public:
       ip.push_back(r.InPlaneTRE);
       ev.push_back(r.Evaluations);
       cpu.push_back(r.CPUSeconds);
-      inPlaneOK += r.InPlaneTRE < SuccessMM ? 1 : 0;
     }
+    const size_t inPlaneOK = CountBelow(ip, SuccessMM);
     j["in_plane_success_rate"] = static_cast<double>(inPlaneOK) / summary.Trials;
     const bool oneView = m_Views.size() == 1;
     md << "\n| X-ray measure | value |\n|---|---|\n"
@@ -230,15 +226,13 @@ public:
   }
 
 private:
-  std::vector<ProjectionImageType::ConstPointer> m_XRays;
-  std::vector<itk::XRayViewGeometry>             m_Views;
-  std::string                                    m_ViewNames;
-  XRayRegistrationMethodEnum                     m_Method = XRayRegistrationMethodEnum::VGC;
-  XRayOptimizerEnum                              m_Optimizer = XRayOptimizerEnum::BestNeighbor;
-  XRayRegistrationOptions                        m_Options;
-  PreparedXRayCT                                 m_XRayCT;
-  PointListType                                  m_XRayTargets;
-  std::vector<itk::Point<double, 3>>             m_VertebraVoxels;
+  std::string                        m_ViewNames;
+  XRayRegistrationMethodEnum         m_Method = XRayRegistrationMethodEnum::VGC;
+  XRayOptimizerEnum                  m_Optimizer = XRayOptimizerEnum::BestNeighbor;
+  XRayRegistrationOptions            m_Options;
+  PreparedXRayCT                     m_XRayCT;
+  PointListType                      m_XRayTargets;
+  std::vector<itk::Point<double, 3>> m_VertebraVoxels;
 };
 } // namespace
 

@@ -224,21 +224,6 @@ RegisterGaussian(const CTImageType *                                    ct,
                  const RigidTransformType *                             init,
                  const GaussianRegistrationOptions &                    options = GaussianRegistrationOptions());
 
-/** Evaluation of a registration against the truth: the physical points (CT
- * space) of the voxels of one label, every stride-th voxel in raster order
- * (stride 1 = all). Throws on an empty label. */
-SpineRegRadiativeGaussians_EXPORT std::vector<Point<double, 3>>
-                                  LabelVoxelPoints(const LabelImageType * labels, int label, unsigned int stride = 1);
-
-/** Mean target registration error (mm) over CT-space points: each point p is
- * placed in the world by the truth (w = truth^-1(p)) and mapped back by the
- * estimate; the error is |estimate(w) - p|. Both are world-to-CT transforms.
- * Throws on an empty point list. */
-SpineRegRadiativeGaussians_EXPORT double
-MeanTargetRegistrationError(const RigidTransformType *            estimate,
-                            const RigidTransformType *            truth,
-                            const std::vector<Point<double, 3>> & ctPoints);
-
 /** Reconstruction quality against the truth vertebra: SSIM and PSNR (ComputeImageSSIM / PSNR). */
 struct ReconstructionQuality
 {

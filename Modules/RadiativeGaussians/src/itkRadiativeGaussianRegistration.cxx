@@ -12,7 +12,6 @@
 
 #include "itkCorrelationImageToImageMetricv4.h"
 #include "itkImageMomentsCalculator.h"
-#include "itkImageRegionConstIteratorWithIndex.h"
 #include "itkImageRegistrationMethodv4.h"
 #include "itkLinearInterpolateImageFunction.h"
 #include "itkResampleImageFilter.h"
@@ -273,55 +272,6 @@ RegisterVolumes3D(const DensityImageType *           fixed,
     result.MetricInitial = result.MetricFinal;
   }
   return result;
-}
-
-std::vector<Point<double, 3>>
-LabelVoxelPoints(const LabelImageType * labels, int label, unsigned int stride)
-{
-  if (!labels)
-  {
-    itkGenericExceptionMacro(<< "LabelVoxelPoints: null label map");
-  }
-  stride = std::max(1u, stride);
-  std::vector<Point<double, 3>>                     points;
-  ImageRegionConstIteratorWithIndex<LabelImageType> it(labels, labels->GetBufferedRegion());
-  size_t                                            k = 0;
-  for (; !it.IsAtEnd(); ++it)
-  {
-    if (static_cast<int>(it.Get()) != label)
-    {
-      continue;
-    }
-    if (k++ % stride == 0)
-    {
-      Point<double, 3> p;
-      labels->TransformIndexToPhysicalPoint(it.GetIndex(), p);
-      points.push_back(p);
-    }
-  }
-  if (points.empty())
-  {
-    itkGenericExceptionMacro(<< "LabelVoxelPoints: label " << label << " has no voxel");
-  }
-  return points;
-}
-
-double
-MeanTargetRegistrationError(const RigidTransformType *            estimate,
-                            const RigidTransformType *            truth,
-                            const std::vector<Point<double, 3>> & ctPoints)
-{
-  if (!estimate || !truth || ctPoints.empty())
-  {
-    itkGenericExceptionMacro(<< "MeanTargetRegistrationError: null transform or no point");
-  }
-  const auto inverse = InvertRigid(truth);
-  double     sum = 0.0;
-  for (const auto & p : ctPoints)
-  {
-    sum += (estimate->TransformPoint(inverse->TransformPoint(p)) - p).GetNorm();
-  }
-  return sum / static_cast<double>(ctPoints.size());
 }
 
 ReconstructionQuality

@@ -515,33 +515,9 @@ TEST(RadiativeGaussianRegistration, Volumes3DRecoversAPoseWhateverTheThreadCount
   EXPECT_EQ(r2.History.back().second, r2.MetricFinal);
 }
 
-TEST(RadiativeGaussianRegistration, EvaluationHelpers)
+TEST(RadiativeGaussianRegistration, ReconstructionQuality)
 {
-  // Label voxels: a 3x4x5 block of label 7 in a 10^3 map with spacing 2.
-  auto                     labels = LabelImageType::New();
-  LabelImageType::SizeType size = { { 10, 10, 10 } };
-  labels->SetRegions(size);
-  LabelImageType::SpacingType sp;
-  sp.Fill(2.0);
-  labels->SetSpacing(sp);
-  labels->Allocate();
-  labels->FillBuffer(0);
-  for (int z = 2; z < 7; ++z)
-    for (int y = 3; y < 7; ++y)
-      for (int x = 1; x < 4; ++x)
-      {
-        LabelImageType::IndexType idx = { { x, y, z } };
-        labels->SetPixel(idx, 7);
-      }
-  EXPECT_EQ(LabelVoxelPoints(labels, 7).size(), 60u);
-  EXPECT_EQ(LabelVoxelPoints(labels, 7, 7).size(), 9u); // voxels 0, 7, ..., 56
-  EXPECT_THROW(LabelVoxelPoints(labels, 8), itk::ExceptionObject);
-  const auto pts = LabelVoxelPoints(labels, 7);
-  EXPECT_DOUBLE_EQ(pts.front()[0], 2.0);
-  EXPECT_DOUBLE_EQ(pts.front()[2], 4.0);
-
-  // TRE: an estimate off the truth by a pure translation d has error |d| everywhere;
-  // by a rotation about a point, the mean distance of the points' rotation.
+  // The truth, and an estimate 5 mm off it (a pure translation).
   RigidTransformType::InputPointType c;
   c.Fill(5.0);
   const auto truth = MakeRigidTransform(c, 0.1, 0.2, -0.1, 4.0, 1.0, -2.0);
@@ -551,9 +527,6 @@ TEST(RadiativeGaussianRegistration, EvaluationHelpers)
   p[3] += 3.0;
   p[5] += 4.0;
   shifted->SetParameters(p);
-  EXPECT_NEAR(MeanTargetRegistrationError(shifted, truth, pts), 5.0, 1e-9);
-  EXPECT_NEAR(MeanTargetRegistrationError(truth, truth, pts), 0.0, 1e-12);
-  EXPECT_THROW(MeanTargetRegistrationError(truth, truth, {}), itk::ExceptionObject);
 
   // Reconstruction quality: a set voxelized in the world, scored against the same set
   // moved into the CT by the truth, is near perfect; against a wrong truth it is not.

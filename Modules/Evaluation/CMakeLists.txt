@@ -1,0 +1,6 @@
+project(SpineRegEvaluation)
+if(SPINEREG_STANDALONE)
+  spinereg_module_impl()
+else()
+  itk_module_impl()
+endif()
