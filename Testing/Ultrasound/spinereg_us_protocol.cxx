@@ -15,18 +15,17 @@
 // Usage: spinereg_us_protocol --data DIR [--trials N] [--seed S]
 //          [--optimizer one-plus-one|cmaes] [--shrink 4,2] [--threads N]
 //          [--elastix] [--elastix-only] [--work DIR] [--verbose]
-// The starts are those of `spinereg evaluate us --data DIR --seed S` (same
-// generator and draw order as the CLI's PerturbedStart).
-#include "itkSpineRegCaseTruth.h"
+// The starts, TREs and statistics are the Evaluation module's, those of
+// `spinereg evaluate us --data DIR --seed S`.
+#include "itkSpineRegEvaluationCase.h"
+#include "itkSpineRegEvaluationStatistics.h"
 #include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegRandomStarts.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 
 #include "itkCastImageFilter.h"
 #include "itkImageFileWriter.h"
-
-#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <filesystem>
@@ -36,38 +35,11 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
-#include <random>
 #include <sstream>
 
 namespace
 {
 using namespace itk::spinereg;
-
-double
-Mean(const std::vector<double> & v)
-{
-  double s = 0.0;
-  for (double x : v)
-    s += x;
-  return v.empty() ? 0.0 : s / v.size();
-}
-double
-Std(const std::vector<double> & v)
-{
-  const double m = Mean(v);
-  double       s = 0.0;
-  for (double x : v)
-    s += (x - m) * (x - m);
-  return v.size() < 2 ? 0.0 : std::sqrt(s / (v.size() - 1));
-}
-double
-Median(std::vector<double> v)
-{
-  if (v.empty())
-    return 0.0;
-  std::sort(v.begin(), v.end());
-  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
 
 struct Column
 {
@@ -260,56 +232,20 @@ main(int argc, char * argv[])
   }
   try
   {
-    auto           ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
-    auto           labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
-    auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    auto           truth = ReadCaseTruthDirectory(dir);
-    nlohmann::json j;
-    std::ifstream(dir + "/us.json") >> j;
-    itk::Vector<double, 3> beam;
-    for (unsigned k = 0; k < 3; ++k)
-      beam[k] = j.at("beam_direction").at(k).get<double>();
+    const auto c = LoadEvaluationCase(dir);
+    auto       us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+    const auto beam = ReadCaseBeamDirection(dir);
     // As `spinereg evaluate us`: the vertebrae the case's ultrasound covers
-    // (its truth's us_levels) when it says so, every labelled one otherwise.
-    auto infos = ComputeLabelInfo(labels);
-    if (!truth.ScoredLabels.empty())
-    {
-      std::vector<LabelInfo> scored;
-      for (const auto & info : infos)
-        if (std::find(truth.ScoredLabels.begin(), truth.ScoredLabels.end(), info.Label) != truth.ScoredLabels.end())
-          scored.push_back(info);
-      infos = scored;
-    }
-
-    // As `spinereg evaluate us`: centre = mean of the scored vertebrae's centroids, seen through the truth.
-    itk::Point<double, 3> centreCT;
-    centreCT.Fill(0.0);
-    for (const auto & info : infos)
-      for (unsigned d = 0; d < 3; ++d)
-        centreCT[d] += info.Centroid[d] / infos.size();
-    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
-    std::mt19937 rng(static_cast<unsigned>(seed));
-    auto         perturbedStart = [&]() {
-      std::uniform_real_distribution<double> u(-1.0, 1.0);
-      const double                           r = 10.0 * M_PI / 180.0;
-      const double                           ax = u(rng) * r, ay = u(rng) * r, az = u(rng) * r;
-      const double                           tx = u(rng) * 10.0, ty = u(rng) * 10.0, tz = u(rng) * 10.0;
-      return ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, ax, ay, az, tx, ty, tz));
-    };
-    auto tres = [&](const RigidTransformType * estimate) {
-      std::vector<double> out;
-      for (const auto & info : infos)
-      {
-        const auto    it = truth.Vertebrae.find(info.Label);
-        const auto *  t = it != truth.Vertebrae.end() ? it->second.GetPointer() : truth.Global.GetPointer();
-        auto          inverse = InvertRigid(t);
-        PointListType world;
-        for (const auto & c : info.Corners)
-          world.push_back(inverse->TransformPoint(c));
-        out.push_back(ComputeTargetRegistrationError(estimate, t, world));
-      }
-      return out;
-    };
+    // (its truth's us_levels) when it says so, every labelled one otherwise;
+    // the offsets about their centre, seen through the truth.
+    const std::vector<int> & levels = c.Truth.ScoredLabels;
+    std::vector<LabelInfo>   infos;
+    for (const auto & info : c.Info)
+      if (levels.empty() || std::find(levels.begin(), levels.end(), info.Label) != levels.end())
+        infos.push_back(info);
+    const auto           centreWorld = InvertRigid(c.Truth.Global)->TransformPoint(RegionCentre(c, levels));
+    RandomStartGenerator starts(static_cast<unsigned>(seed), 10.0, 10.0);
+    auto                 tres = [&](const RigidTransformType * estimate) { return VertebraTREs(c, estimate, levels); };
 
     UltrasoundRigidRegistrationOptions options;
     options.MaximumNumberOfThreads = threads;
@@ -362,7 +298,7 @@ main(int argc, char * argv[])
       paramFile = work + "/rigid_mi.txt";
       // elastix reads the CT fastest uncompressed; the ultrasound keeps its grid (direction included).
       ctFile = work + "/ct.nii";
-      WriteImageAtomic(ct.GetPointer(), ctFile);
+      WriteImageAtomic(c.CT.GetPointer(), ctFile);
       WriteImageAtomic(us.GetPointer(), usFile);
       WriteImageAtomic(MakeUltrasoundFieldOfViewMask(us).GetPointer(), maskFile);
       WriteElastixParameters(paramFile);
@@ -377,15 +313,13 @@ main(int argc, char * argv[])
     elx.Name = "elastix (Mattes MI)";
     for (long t = 0; t < trials; ++t)
     {
-      auto start = perturbedStart();
+      auto start = starts.NextStart(c.Truth.Global, centreWorld);
       if (!only.empty() && std::find(only.begin(), only.end(), t) == only.end())
         continue;
       initialTRE.push_back(Mean(tres(start)));
       auto record = [&](Column & col, const RigidTransformType * estimate, double seconds, double evaluations) {
         const auto e = tres(estimate);
-        bool       ok = true;
-        for (double x : e)
-          ok = ok && x < 3.0;
+        const bool ok = AllBelow(e, 3.0);
         col.TRE.push_back(e);
         col.Seconds.push_back(seconds);
         col.Evaluations.push_back(evaluations);
@@ -397,7 +331,7 @@ main(int argc, char * argv[])
       if (runLC2)
       {
         options.Seed = static_cast<unsigned>(seed + t + 1);
-        const auto r = RegisterUltrasoundRigid(ct, us, beam, labels, start, options);
+        const auto r = RegisterUltrasoundRigid(c.CT, us, beam, c.Labels, start, options);
         record(lc2, r.Transform, r.Seconds, static_cast<double>(r.Evaluations));
         if (verbose)
         {
@@ -441,7 +375,7 @@ main(int argc, char * argv[])
     std::ostringstream md;
     md << std::fixed << std::setprecision(2);
     md << "Case " << dir << ": " << initialTRE.size() << " starts, uniform +-10 mm / +-10 deg, seed " << seed
-       << "; initial TRE " << Mean(initialTRE) << " (" << Std(initialTRE) << ") mm, range "
+       << "; initial TRE " << Mean(initialTRE) << " (" << StandardDeviation(initialTRE) << ") mm, range "
        << *std::min_element(initialTRE.begin(), initialTRE.end()) << "-"
        << *std::max_element(initialTRE.begin(), initialTRE.end()) << " mm\n\n| method |";
     for (const auto & info : infos)
@@ -460,7 +394,7 @@ main(int argc, char * argv[])
         std::vector<double> v;
         for (const auto & e : col->TRE)
           v.push_back(e[k]);
-        md << " " << Mean(v) << " (" << Std(v) << ") |";
+        md << " " << Mean(v) << " (" << StandardDeviation(v) << ") |";
       }
       std::vector<double> all;
       size_t              ok = 0;
@@ -469,9 +403,9 @@ main(int argc, char * argv[])
         all.push_back(Mean(col->TRE[t]));
         ok += col->Success[t] ? 1 : 0;
       }
-      md << " " << Mean(all) << " (" << Std(all) << ") | " << std::setprecision(1) << 100.0 * ok / col->TRE.size()
-         << " % (" << ok << "/" << col->TRE.size() << ") | " << std::setprecision(2) << Median(col->Seconds) << " | "
-         << std::setprecision(0) << Median(col->Evaluations) << " |\n"
+      md << " " << Mean(all) << " (" << StandardDeviation(all) << ") | " << std::setprecision(1)
+         << 100.0 * ok / col->TRE.size() << " % (" << ok << "/" << col->TRE.size() << ") | " << std::setprecision(2)
+         << Median(col->Seconds) << " | " << std::setprecision(0) << Median(col->Evaluations) << " |\n"
          << std::setprecision(2);
     }
     std::cout << md.str();

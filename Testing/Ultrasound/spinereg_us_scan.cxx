@@ -14,19 +14,16 @@
 // Prints, per parameter, the offsets and -LC2 values and the offset of the
 // minimum; a minimum away from 0 is a bias of the metric (or the phantom).
 #include "itkLC2Metric.h"
+#include "itkSpineRegEvaluationCase.h"
 #include "itkSpineRegIO.h"
-#include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 #include "itkSmoothingRecursiveGaussianImageFilter.h"
 
-#include <nlohmann/json.hpp>
-
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <iomanip>
 #include <iostream>
 
@@ -88,19 +85,13 @@ main(int argc, char * argv[])
   }
   try
   {
-    auto           ct = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
-    auto           labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
-    auto           us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
-    auto           truth = ReadCaseTruthDirectory(dir);
-    nlohmann::json j;
-    std::ifstream(dir + "/us.json") >> j;
-    itk::Vector<double, 3> beam;
-    for (unsigned k = 0; k < 3; ++k)
-    {
-      beam[k] = j.at("beam_direction").at(k).get<double>();
-    }
+    const auto   evalCase = LoadEvaluationCase(dir);
+    auto         us = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+    const auto   beam = ReadCaseBeamDirection(dir);
+    const auto & ct = evalCase.CT;
+    const auto & truth = evalCase.Truth;
     // The rotation centre RegisterUltrasoundRigid uses: the labelled spine's centroid in the world.
-    const auto            infos = ComputeLabelInfo(labels);
+    const auto &          infos = evalCase.Info;
     double                w = 0.0;
     itk::Point<double, 3> c;
     c.Fill(0.0);
