@@ -74,12 +74,14 @@ CheckSeesTheCT(const itk::spinereg::ProjectionImageType * drr, const std::string
   }
 }
 
-/** The --ct file as a reader that can read it in pieces (an uncompressed
- * MetaImage, say), its header read and its data complete; nullptr for
- * anything else (a compressed file, DICOM, an unreadable or odd file), which
- * ReadCTArgument then reads whole and reports on. */
-itk::ImageFileReader<itk::spinereg::CTImageType>::Pointer
-OpenStreamableCT(const Arguments & a)
+/** The --ct file as a reader of TImage that can read it in pieces (an
+ * uncompressed MetaImage, say), its header read and its data complete;
+ * nullptr for anything else (a compressed file, DICOM, an unreadable or odd
+ * file), which ReadCTArgument then reads whole and reports on. With
+ * `onlyShort`, also nullptr unless the file stores 16-bit signed integers. */
+template <typename TImage>
+typename itk::ImageFileReader<TImage>::Pointer
+OpenStreamableCT(const Arguments & a, bool onlyShort)
 {
   const std::string file = a.Get("ct");
   std::error_code   ec;
@@ -89,11 +91,12 @@ OpenStreamableCT(const Arguments & a)
   }
   try
   {
-    auto reader = itk::ImageFileReader<itk::spinereg::CTImageType>::New();
+    auto reader = itk::ImageFileReader<TImage>::New();
     reader->SetFileName(file);
     reader->UpdateOutputInformation();
     itk::ImageIOBase * io = reader->GetImageIO();
-    if (io == nullptr || !io->CanStreamRead() || io->GetNumberOfDimensions() != 3)
+    if (io == nullptr || !io->CanStreamRead() || io->GetNumberOfDimensions() != 3 ||
+        (onlyShort && (io->GetComponentType() != itk::IOComponentEnum::SHORT || io->GetNumberOfComponents() != 1)))
     {
       return nullptr;
     }
@@ -150,16 +153,19 @@ runDRR(const Arguments & a)
     views.push_back(ReadView(v));
   }
   // A CT file that can be read in pieces streams into the DRR's attenuation
-  // cache (read once, no CT-sized buffer); any other is read whole. Either
+  // cache (read once, no CT-sized buffer), as its 16-bit integers when it
+  // stores them (no conversion to float); any other is read whole. Either
   // way the DRR filter checks every voxel as it converts HU to mu.
-  auto                                streamed = OpenStreamableCT(a);
+  using ShortCTImageType = itk::Image<short, 3>;
+  auto                                shortStreamed = OpenStreamableCT<ShortCTImageType>(a, true);
+  auto                                streamed = shortStreamed ? nullptr : OpenStreamableCT<CTImageType>(a, false);
   itk::spinereg::CTImageType::Pointer whole;
   const itk::spinereg::CTImageType *  ct = nullptr;
   if (streamed)
   {
     ct = streamed->GetOutput();
   }
-  else
+  else if (!shortStreamed)
   {
     whole = ReadCTArgument(a, "ct", false);
     ct = whole.GetPointer();
@@ -187,9 +193,10 @@ runDRR(const Arguments & a)
     throw UsageError("--mu-water must be positive");
   }
   options.NumberOfThreads = ParseThreads(a);
-  options.StreamInput = streamed != nullptr;
+  options.StreamInput = streamed || shortStreamed;
   const auto t0 = std::chrono::steady_clock::now();
-  const auto drrs = RenderDRRs(ct, views, transform.GetPointer(), options);
+  const auto drrs = shortStreamed ? RenderDRRs(shortStreamed->GetOutput(), views, transform.GetPointer(), options)
+                                  : RenderDRRs(ct, views, transform.GetPointer(), options);
   const auto t1 = std::chrono::steady_clock::now();
   for (size_t k = 0; k < drrs.size(); ++k)
   {

@@ -23,42 +23,48 @@ namespace itk
 {
 namespace DRRImageFilterDetail
 {
-/** The float buffer of DRRImageFilter's attenuation cache. Unlike a
- * std::vector it is not zero-filled (the cache build writes every element),
- * and it is 2 MiB-aligned and advised to use transparent huge pages (Linux),
- * so that building a cache of a few hundred MB takes few page faults, taken
- * by the threads that fill it. Resize() to the current size keeps the memory. */
+/** The buffer of DRRImageFilter's attenuation cache (float mu, or 16-bit
+ * integers: see DRRImageFilter). Unlike a std::vector it is not zero-filled
+ * (the cache build writes every element), and it is 2 MiB-aligned and advised
+ * to use transparent huge pages (Linux), so that building a cache of a few
+ * hundred MB takes few page faults, taken by the threads that fill it.
+ * Resize() to the current size keeps the memory. */
 class SpineRegProjection_EXPORT AttenuationBuffer
 {
 public:
+  /** `count` elements of `elementSize` bytes each. */
   void
-  Resize(std::size_t size);
+  Resize(std::size_t count, std::size_t elementSize);
   void
   Clear();
-  float *
+  template <typename T>
+  T *
   Data()
   {
-    return m_Data.get();
+    return static_cast<T *>(m_Data.get());
   }
-  const float *
+  template <typename T>
+  const T *
   Data() const
   {
-    return m_Data.get();
+    return static_cast<const T *>(m_Data.get());
   }
+  /** Bytes per element (0 when empty). */
   std::size_t
-  Size() const
+  ElementSize() const
   {
-    return m_Size;
+    return m_ElementSize;
   }
 
 private:
   struct Free
   {
     void
-    operator()(float * p) const;
+    operator()(void * p) const;
   };
-  std::unique_ptr<float[], Free> m_Data;
-  std::size_t                    m_Size{ 0 };
+  std::unique_ptr<void, Free> m_Data;
+  std::size_t                 m_Count{ 0 };
+  std::size_t                 m_ElementSize{ 0 };
 };
 } // namespace DRRImageFilterDetail
 
@@ -80,16 +86,20 @@ private:
  * direction are all honoured. The output image has the view's size and
  * spacing, origin 0 and identity direction (XRayViewGeometry::AllocateImage()).
  *
- * Speed: the attenuation volume is computed once per input change (a float
- * buffer with a one-voxel zero border, cached on the input's modification
- * time, MuWater and Threshold) together with a coarse grid of blocks of
+ * Speed: the attenuation volume is computed once per input change (a buffer
+ * with a one-voxel zero border, cached on the input's modification time,
+ * MuWater and Threshold) together with a coarse grid of blocks of
  * BlockSize^3 voxels that records which blocks are all zero. Each ray is
  * clipped to the volume in continuous index space (slab method), then walked
  * block by block (3D DDA); empty blocks are skipped, and in the others the
  * integral is computed exactly (Siddon) or by fixed-step trilinear sampling.
  * Both results are independent of the block grid and of the skipping, bit
  * for bit. The cache is stored with the axis along which the rays mostly run
- * fastest (GetPreferredMemoryAxis()). Rows of the detector are
+ * fastest (GetPreferredMemoryAxis()). A CT of integer HU (an integer pixel
+ * type, or float holding integers, from -1000 to 64535) is cached in 16 bits
+ * as q = HU + 1000 (0 below), exactly: mu = MuWater q / 1000, the factor
+ * applied to each ray's integral, which is thus the same sum of exact terms
+ * in double; any other CT as float mu. Rows of the detector are
  * processed in parallel (DynamicThreadedGenerateData); progress is reported.
  *
  * Errors (itk::ExceptionObject with a message): no input, an empty input, a
@@ -207,6 +217,14 @@ public:
     return m_NumberOfIntersectingRays;
   }
 
+  /** Whether the last update's attenuation cache was the 16-bit one (integer
+   * HU; see the class comment) rather than float mu. */
+  bool
+  GetAttenuationCacheIsCompact() const
+  {
+    return m_CacheCompact;
+  }
+
   /** Fraction of the empty-space blocks that are all zero (after an update). */
   double
   GetEmptyBlockFraction() const;
@@ -263,7 +281,7 @@ private:
   RayGeometry
   ComputeRayGeometry(const XRayViewGeometry & view) const;
 
-  template <bool VTrilinear>
+  template <bool VTrilinear, typename TCacheValue>
   double
   IntegrateRay(const double origin[3], const double direction[3], double lambdaIn, double lambdaOut, double dLambda)
     const;
@@ -296,6 +314,8 @@ private:
   double                                  m_CacheMuWater{ -1.0 };
   bool                                    m_CacheUseThreshold{ false };
   double                                  m_CacheThreshold{ 0.0 };
+  // The cache holds q = HU + 1000 as uint16 (mu = m_CacheMuWater q / 1000), else float mu.
+  bool m_CacheCompact{ false };
 
   // Per update: the view's rays (world length of a ray: |d - s|).
   RayGeometry m_Rays{};

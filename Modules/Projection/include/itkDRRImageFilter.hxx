@@ -15,7 +15,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <type_traits>
+#include <utility>
 
 namespace itk
 {
@@ -287,7 +290,6 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     m_Stride[o2] = static_cast<OffsetValueType>(m_PaddedSize[fast] * m_PaddedSize[o1]);
   }
   const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
-  m_Mu.Resize(total); // not zeroed: the pass below writes every voxel, the border too
 
   const unsigned B = m_BlockSize;
   for (unsigned a = 0; a < 3; ++a)
@@ -303,16 +305,120 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   const double               threshold = m_Threshold;
   const InputPixelType *     in = nullptr; // the buffered slab, from input slice inZ on
   SizeValueType              inZ = 0;
-  float *                    mu = m_Mu.Data();
   const SizeValueType        nx = size[0], ny = size[1];
   std::atomic<SizeValueType> badVoxel{ std::numeric_limits<SizeValueType>::max() };
+  std::atomic<bool>          notCompact{ false };
   const SizeValueType *      grid = m_BlockGridSize;
   const OffsetValueType *    stride = m_Stride;
+
+  // The cache holds q = HU + 1000 (0 for mu = 0) in 16 bits while every voxel
+  // so far is an integer HU that fits (mu = MuWater q / 1000 exactly, the
+  // factor applied to each ray's integral): half the memory of float mu, to
+  // fill and to walk. At the first voxel that does not fit (a float CT with
+  // fractional values) it turns to float mu: the slices done are converted
+  // exactly, the current piece is done again.
+  m_CacheCompact = true;
+  m_Mu.Resize(total, sizeof(std::uint16_t)); // not zeroed: the pass below writes every voxel, the border too
 
   // One work item per slab of B padded slices, so that no two threads write
   // the same block flag; each writes all of its slices, the zero border too
   // (one pass over the buffer, first touched by the thread that fills it).
   const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
+  auto                convertSlab = [&](auto * cache, SizeValueType bz) {
+    using CacheValueType = std::remove_pointer_t<decltype(cache)>;
+    constexpr bool        compact = std::is_same<CacheValueType, std::uint16_t>::value;
+    const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+    const OffsetValueType sx = stride[0];
+    for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
+    {
+      for (SizeValueType py = 0; py < py1; ++py)
+      {
+        if (compact && notCompact.load(std::memory_order_relaxed))
+        {
+          return; // the piece is done again as float
+        }
+        CacheValueType * dst = cache + pz * stride[2] + py * stride[1];
+        if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
+        {
+          for (SizeValueType px = 0; px < px1; ++px)
+          {
+            dst[static_cast<OffsetValueType>(px) * sx] = CacheValueType{};
+          }
+          continue;
+        }
+        dst[0] = CacheValueType{};
+        dst[static_cast<OffsetValueType>(px1 - 1) * sx] = CacheValueType{};
+        dst += sx;
+        const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
+        unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+        for (SizeValueType x = 0; x < nx; ++x)
+        {
+          const InputPixelType hu = src[x];
+          const double         h = static_cast<double>(hu);
+          CacheValueType       m{};
+          if (!std::isfinite(h))
+          {
+            SizeValueType expected = std::numeric_limits<SizeValueType>::max();
+            badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+          }
+          else if (!useThreshold || !(h < threshold))
+          {
+            if constexpr (compact)
+            {
+              const double q = h + 1000.0; // exact for any integer HU
+              if (q > 0.0)
+              {
+                if (q <= 65535.0 && (std::is_integral<InputPixelType>::value || q == std::floor(q)))
+                {
+                  m = static_cast<CacheValueType>(q);
+                }
+                else
+                {
+                  notCompact.store(true, std::memory_order_relaxed);
+                }
+              }
+            }
+            else
+            {
+              m = toMu(hu);
+            }
+          }
+          dst[static_cast<OffsetValueType>(x) * sx] = m;
+          if (m > CacheValueType{})
+          {
+            occRow[(x + 1) / B] = 1;
+          }
+        }
+      }
+    }
+  };
+  // The compact slices [0, slices) as float mu, the same values the float
+  // pass gives (q = 0 is mu = 0, else mu = toMu(q - 1000)).
+  auto toFloatCache = [&](SizeValueType slices) {
+    DRRImageFilterDetail::AttenuationBuffer floatMu;
+    floatMu.Resize(total, sizeof(float));
+    const std::uint16_t * q = m_Mu.template Data<std::uint16_t>();
+    float *               f = floatMu.template Data<float>();
+    this->GetMultiThreader()->ParallelizeArray(
+      0,
+      std::min(slices, pz1),
+      [&](SizeValueType pz) {
+        for (SizeValueType py = 0; py < py1; ++py)
+        {
+          for (SizeValueType px = 0; px < px1; ++px)
+          {
+            const OffsetValueType k = static_cast<OffsetValueType>(pz) * stride[2] +
+                                      static_cast<OffsetValueType>(py) * stride[1] +
+                                      static_cast<OffsetValueType>(px) * stride[0];
+            f[k] = q[k] == 0 ? 0.0f : toMu(static_cast<InputPixelType>(static_cast<int>(q[k]) - 1000));
+          }
+        }
+      },
+      nullptr);
+    m_Mu = std::move(floatMu);
+    m_CacheCompact = false;
+  };
+
   // A streamed input is pulled in pieces of about 32 slices (whole slabs, at
   // least two, converted in parallel).
   const SizeValueType slabsPerPiece = m_StreamInput ? std::max<SizeValueType>(2, (32 + B - 1) / B) : grid[2];
@@ -342,54 +448,22 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       in = input->GetBufferPointer();
       inZ = static_cast<SizeValueType>(buffered.GetIndex(2) - largest.GetIndex(2));
     }
-    this->GetMultiThreader()->ParallelizeArray(
-      bz0,
-      bz1,
-      [&](SizeValueType bz) {
-        const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
-        const OffsetValueType sx = stride[0];
-        for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
-        {
-          for (SizeValueType py = 0; py < py1; ++py)
-          {
-            float * dst = mu + pz * stride[2] + py * stride[1];
-            if (pz == 0 || pz == pz1 - 1 || py == 0 || py == py1 - 1)
-            {
-              for (SizeValueType px = 0; px < px1; ++px)
-              {
-                dst[static_cast<OffsetValueType>(px) * sx] = 0.0f;
-              }
-              continue;
-            }
-            dst[0] = 0.0f;
-            dst[static_cast<OffsetValueType>(px1 - 1) * sx] = 0.0f;
-            dst += sx;
-            const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
-            unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
-            for (SizeValueType x = 0; x < nx; ++x)
-            {
-              const InputPixelType hu = src[x];
-              const double         h = static_cast<double>(hu);
-              float                m = 0.0f;
-              if (!std::isfinite(h))
-              {
-                SizeValueType expected = std::numeric_limits<SizeValueType>::max();
-                badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
-              }
-              else if (!useThreshold || !(h < threshold))
-              {
-                m = toMu(hu);
-              }
-              dst[static_cast<OffsetValueType>(x) * sx] = m;
-              if (m > 0.0f)
-              {
-                occRow[(x + 1) / B] = 1;
-              }
-            }
-          }
-        }
-      },
-      nullptr);
+    if (m_CacheCompact)
+    {
+      std::uint16_t * cache = m_Mu.template Data<std::uint16_t>();
+      this->GetMultiThreader()->ParallelizeArray(
+        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+      if (notCompact.load())
+      {
+        toFloatCache(bz0 * B);
+      }
+    }
+    if (!m_CacheCompact)
+    {
+      float * cache = m_Mu.template Data<float>();
+      this->GetMultiThreader()->ParallelizeArray(
+        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+    }
   }
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
   {
@@ -561,7 +635,7 @@ DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
 }
 
 template <typename TInputImage, typename TOutputImage>
-template <bool VTrilinear>
+template <bool VTrilinear, typename TCacheValue>
 double
 DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
                                                         const double d[3],
@@ -569,7 +643,7 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
                                                         double       lambdaOut,
                                                         double       dLambda) const
 {
-  const float *         mu = m_Mu.Data();
+  const TCacheValue *   mu = m_Mu.template Data<TCacheValue>();
   const unsigned char * nonEmpty = m_BlockNonEmpty.data();
   const double          invB = 1.0 / static_cast<double>(m_BlockSize);
   // Block cells: block k covers padded voxel cells [kB - 0.5, (k+1)B - 0.5).
@@ -600,58 +674,58 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   const OffsetValueType maxIndex[3] = { static_cast<OffsetValueType>(padded[0]) - 2,
                                         static_cast<OffsetValueType>(padded[1]) - 2,
                                         static_cast<OffsetValueType>(padded[2]) - 2 };
-  DRRImageFilterDetail::WalkGrid(w0,
-                                 dw,
-                                 lambdaIn,
-                                 lambdaOut,
-                                 m_BlockGridSize,
-                                 blockStride,
-                                 [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
-                                   if (!nonEmpty[block])
-                                   {
-                                     return;
-                                   }
-                                   OffsetValueType k0 =
-                                     static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
-                                   OffsetValueType k1 =
-                                     static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
-                                   k0 = std::max<OffsetValueType>(k0, 0);
-                                   k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
-                                   for (OffsetValueType k = k0; k < k1; ++k)
-                                   {
-                                     const double    lambda = lambdaIn + (static_cast<double>(k) + 0.5) * h;
-                                     OffsetValueType i[3];
-                                     double          f[3];
-                                     for (unsigned a = 0; a < 3; ++a)
-                                     {
-                                       const double    q = o[a] + lambda * d[a];
-                                       double          fl = std::floor(q);
-                                       OffsetValueType c = static_cast<OffsetValueType>(fl);
-                                       double          fr = q - fl;
-                                       if (c < 0)
-                                       {
-                                         c = 0;
-                                         fr = 0.0;
-                                       }
-                                       else if (c > maxIndex[a])
-                                       {
-                                         c = maxIndex[a];
-                                         fr = 1.0;
-                                       }
-                                       i[a] = c;
-                                       f[a] = fr;
-                                     }
-                                     const float * p = mu + i[0] * stride[0] + i[1] * stride[1] + i[2] * stride[2];
-                                     const OffsetValueType s0 = stride[0], s1 = stride[1], s2 = stride[2];
-                                     const double          c00 = p[0] + f[0] * (p[s0] - p[0]);
-                                     const double          c10 = p[s1] + f[0] * (p[s1 + s0] - p[s1]);
-                                     const double          c01 = p[s2] + f[0] * (p[s2 + s0] - p[s2]);
-                                     const double          c11 = p[s2 + s1] + f[0] * (p[s2 + s1 + s0] - p[s2 + s1]);
-                                     const double          c0 = c00 + f[1] * (c10 - c00);
-                                     const double          c1 = c01 + f[1] * (c11 - c01);
-                                     sum += c0 + f[2] * (c1 - c0);
-                                   }
-                                 });
+  DRRImageFilterDetail::WalkGrid(
+    w0,
+    dw,
+    lambdaIn,
+    lambdaOut,
+    m_BlockGridSize,
+    blockStride,
+    [&](const OffsetValueType *, OffsetValueType block, double la, double lb) {
+      if (!nonEmpty[block])
+      {
+        return;
+      }
+      OffsetValueType k0 = static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
+      OffsetValueType k1 = static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
+      k0 = std::max<OffsetValueType>(k0, 0);
+      k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
+      for (OffsetValueType k = k0; k < k1; ++k)
+      {
+        const double    lambda = lambdaIn + (static_cast<double>(k) + 0.5) * h;
+        OffsetValueType i[3];
+        double          f[3];
+        for (unsigned a = 0; a < 3; ++a)
+        {
+          const double    q = o[a] + lambda * d[a];
+          double          fl = std::floor(q);
+          OffsetValueType c = static_cast<OffsetValueType>(fl);
+          double          fr = q - fl;
+          if (c < 0)
+          {
+            c = 0;
+            fr = 0.0;
+          }
+          else if (c > maxIndex[a])
+          {
+            c = maxIndex[a];
+            fr = 1.0;
+          }
+          i[a] = c;
+          f[a] = fr;
+        }
+        const TCacheValue *   p = mu + i[0] * stride[0] + i[1] * stride[1] + i[2] * stride[2];
+        const OffsetValueType s0 = stride[0], s1 = stride[1], s2 = stride[2];
+        auto                  at = [p](OffsetValueType k) { return static_cast<double>(p[k]); };
+        const double          c00 = at(0) + f[0] * (at(s0) - at(0));
+        const double          c10 = at(s1) + f[0] * (at(s1 + s0) - at(s1));
+        const double          c01 = at(s2) + f[0] * (at(s2 + s0) - at(s2));
+        const double          c11 = at(s2 + s1) + f[0] * (at(s2 + s1 + s0) - at(s2 + s1));
+        const double          c0 = c00 + f[1] * (c10 - c00);
+        const double          c1 = c01 + f[1] * (c11 - c01);
+        sum += c0 + f[2] * (c1 - c0);
+      }
+    });
   return sum * h;
 }
 
@@ -725,9 +799,20 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       }
       ++hits;
       const double worldLength = std::sqrt(worldLength2);
-      const double integral =
-        trilinear ? this->template IntegrateRay<true>(m_Rays.Source, d, lin, lout, m_EffectiveStep / worldLength)
-                  : this->template IntegrateRay<false>(m_Rays.Source, d, lin, lout, 0.0);
+      const double dLambda = m_EffectiveStep / worldLength;
+      double       integral;
+      if (m_CacheCompact)
+      {
+        // q = HU + 1000 in the cache: mu = MuWater q / 1000.
+        integral = (trilinear ? this->template IntegrateRay<true, std::uint16_t>(m_Rays.Source, d, lin, lout, dLambda)
+                              : this->template IntegrateRay<false, std::uint16_t>(m_Rays.Source, d, lin, lout, 0.0)) *
+                   (m_CacheMuWater * 0.001);
+      }
+      else
+      {
+        integral = trilinear ? this->template IntegrateRay<true, float>(m_Rays.Source, d, lin, lout, dLambda)
+                             : this->template IntegrateRay<false, float>(m_Rays.Source, d, lin, lout, 0.0);
+      }
       *row = static_cast<OutputPixelType>(integral * worldLength);
     }
   }

@@ -111,12 +111,13 @@ WalkGrid(const double          w0[3],
  * the result does not depend on the skipping at all: the skipped voxels would
  * add exact zeros. Returns the integral of mu over lambda (multiply by the
  * ray's length for mm). */
-inline double
+template <typename TCacheValue>
+double
 SiddonWithSkipping(const double          v0[3],
                    const double          d[3],
                    double                la,
                    double                lb,
-                   const float *         mu,
+                   const TCacheValue *   mu,
                    const SizeValueType   n[3],
                    const OffsetValueType stride[3],
                    const unsigned char * nonEmpty,

@@ -69,6 +69,14 @@ SpineRegProjection_EXPORT std::vector<ProjectionImageType::Pointer>
                                      const std::vector<XRayViewGeometry> & views,
                                      const Transform<double, 3, 3> *       transform,
                                      const DRROptions &                    options = DRROptions());
+/** The same for a CT of 16-bit integer HU (as a scanner stores it), read
+ * without a conversion to float; the DRRs equal those of the same HU in a
+ * float CT bit for bit. */
+SpineRegProjection_EXPORT std::vector<ProjectionImageType::Pointer>
+                          RenderDRRs(const Image<short, 3> *               ct,
+                                     const std::vector<XRayViewGeometry> & views,
+                                     const Transform<double, 3, 3> *       transform,
+                                     const DRROptions &                    options = DRROptions());
 } // namespace spinereg
 } // namespace itk
 

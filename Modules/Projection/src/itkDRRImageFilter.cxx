@@ -19,22 +19,22 @@ namespace itk
 namespace DRRImageFilterDetail
 {
 void
-AttenuationBuffer::Free::operator()(float * p) const
+AttenuationBuffer::Free::operator()(void * p) const
 {
   std::free(p);
 }
 
 void
-AttenuationBuffer::Resize(std::size_t size)
+AttenuationBuffer::Resize(std::size_t count, std::size_t elementSize)
 {
-  if (size == m_Size && m_Data)
+  if (count == m_Count && elementSize == m_ElementSize && m_Data)
   {
     return;
   }
   this->Clear();
   constexpr std::size_t alignment = std::size_t{ 2 } << 20; // a huge page
-  const std::size_t bytes = (std::max<std::size_t>(size, 1) * sizeof(float) + alignment - 1) / alignment * alignment;
-  void *            p = std::aligned_alloc(alignment, bytes);
+  const std::size_t     bytes = (std::max<std::size_t>(count, 1) * elementSize + alignment - 1) / alignment * alignment;
+  void *                p = std::aligned_alloc(alignment, bytes);
   if (p == nullptr)
   {
     throw std::bad_alloc();
@@ -42,15 +42,17 @@ AttenuationBuffer::Resize(std::size_t size)
 #ifdef __linux__
   madvise(p, bytes, MADV_HUGEPAGE); // advice only: no error if refused
 #endif
-  m_Data.reset(static_cast<float *>(p));
-  m_Size = size;
+  m_Data.reset(p);
+  m_Count = count;
+  m_ElementSize = elementSize;
 }
 
 void
 AttenuationBuffer::Clear()
 {
   m_Data.reset();
-  m_Size = 0;
+  m_Count = 0;
+  m_ElementSize = 0;
 }
 } // namespace DRRImageFilterDetail
 

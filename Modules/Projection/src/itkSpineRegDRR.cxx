@@ -40,11 +40,14 @@ RenderDRR(const CTImageType *             ct,
   return RenderDRRs(ct, std::vector<XRayViewGeometry>{ view }, transform, options).front();
 }
 
+namespace
+{
+template <typename TCTImage>
 std::vector<ProjectionImageType::Pointer>
-RenderDRRs(const CTImageType *                   ct,
-           const std::vector<XRayViewGeometry> & views,
-           const Transform<double, 3, 3> *       transform,
-           const DRROptions &                    options)
+RenderDRRsOf(const TCTImage *                      ct,
+             const std::vector<XRayViewGeometry> & views,
+             const Transform<double, 3, 3> *       transform,
+             const DRROptions &                    options)
 {
   if (ct == nullptr)
   {
@@ -54,7 +57,7 @@ RenderDRRs(const CTImageType *                   ct,
   {
     itkGenericExceptionMacro(<< "RenderDRR: the step must be positive (mm), or 0 for automatic; got " << options.Step);
   }
-  using FilterType = DRRImageFilter<CTImageType, ProjectionImageType>;
+  using FilterType = DRRImageFilter<TCTImage, ProjectionImageType>;
   auto filter = FilterType::New();
   filter->SetInput(ct);
   filter->SetTransform(transform);
@@ -99,6 +102,25 @@ RenderDRRs(const CTImageType *                   ct,
     out[k]->DisconnectPipeline();
   }
   return out;
+}
+} // namespace
+
+std::vector<ProjectionImageType::Pointer>
+RenderDRRs(const CTImageType *                   ct,
+           const std::vector<XRayViewGeometry> & views,
+           const Transform<double, 3, 3> *       transform,
+           const DRROptions &                    options)
+{
+  return RenderDRRsOf(ct, views, transform, options);
+}
+
+std::vector<ProjectionImageType::Pointer>
+RenderDRRs(const Image<short, 3> *               ct,
+           const std::vector<XRayViewGeometry> & views,
+           const Transform<double, 3, 3> *       transform,
+           const DRROptions &                    options)
+{
+  return RenderDRRsOf(ct, views, transform, options);
 }
 } // namespace spinereg
 } // namespace itk

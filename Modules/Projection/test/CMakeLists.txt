@@ -1,5 +1,6 @@
 set(SpineRegProjectionGTests
   itkDRRImageFilterGTest.cxx
+  itkDRRImageFilterCompactCacheGTest.cxx
   itkHUToAttenuationImageFilterGTest.cxx
   )
 set(SpineRegProjectionTests

@@ -874,7 +874,7 @@ TEST(DRRImageFilter, RenderDRRsEqualsOneFilterPerViewBitForBit)
     EXPECT_EQ(axes.size(), 3u) << "the views should prefer all three layouts";
   }
   EXPECT_TRUE(itk::spinereg::RenderDRRs(ct, {}, nullptr).empty());
-  EXPECT_THROW(itk::spinereg::RenderDRRs(nullptr, views, nullptr), itk::ExceptionObject);
+  EXPECT_THROW(itk::spinereg::RenderDRRs(static_cast<const CTImageType *>(nullptr), views, nullptr), itk::ExceptionObject);
 }
 
 TEST(DRRImageFilter, StreamedInputEqualsTheWholeCTBitForBit)

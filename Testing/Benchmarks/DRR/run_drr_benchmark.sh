@@ -5,10 +5,14 @@
 #
 #   run_drr_benchmark.sh [--small] [--bench PATH] [--spinereg PATH] [--work DIR]
 #                        [--repeat R] [--threads T] [--views N] [--no-itk]
+#                        [--fractional-hu]
 #
 # Full size (default): a 512 x 512 x 256 body CT (0.8 x 0.8 x 1.25 mm) and a
 # 512 x 512 DRR. --small: 128 x 128 x 64 (3.2 x 3.2 x 5 mm), 128 x 128 DRR,
-# which is what the CTest entry (label "benchmark") runs.
+# which is what the CTest entry (label "benchmark") runs. The CT holds integer
+# HU and is written as 16-bit integers, as a scanner stores it;
+# --fractional-hu keeps the noise's fractions and writes float (DRRImageFilter
+# then caches float mu instead of 16-bit values).
 #
 # What is matched (see spinereg_bench_drr.cxx):
 #  * geometry: plastimatch places the source at iso + SAD * nrm and the panel
@@ -57,6 +61,7 @@ while [[ $# -gt 0 ]]; do
     --repeat) repeat="$2"; shift ;;
     --threads) threads="$2"; shift ;;
     --no-itk) extra+=(--no-itk) ;;
+    --fractional-hu) extra+=(--fractional-hu) ;;
     *) echo "run_drr_benchmark.sh: unknown option $1" >&2; exit 2 ;;
   esac
   shift

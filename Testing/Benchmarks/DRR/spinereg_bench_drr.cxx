@@ -22,6 +22,7 @@
 #include "itkXRayViewGeometry.h"
 
 #include "itkImageFileReader.h"
+#include "itkCastImageFilter.h"
 #include "itkImageFileWriter.h"
 #include "itkMultiThreaderBase.h"
 #include "itkRayCastInterpolateImageFunction.h"
@@ -60,6 +61,7 @@ struct Options
   bool                  itk{ true };
   bool                  writeCT{ true };
   bool                  trilinear{ true };
+  bool                  fractionalHU{ false }; // float HU with fractions (written as float) instead of integers
   std::string           out{ "." };
   std::string           comparePlastimatch;
   unsigned              views{ 20 }; // view files for the many-views run of run_drr_benchmark.sh
@@ -75,7 +77,9 @@ now()
 /** A body-like CT in HU: air (with noise) around an elliptical body of fat and
  * soft tissue, a lumbar-spine-like column of vertebrae (cortical shell,
  * cancellous core, posterior elements) separated by discs, and two iliac
- * bone plates. Deterministic (seeded). Values are never exactly -800 HU. */
+ * bone plates. Deterministic (seeded). Values are never exactly -800 HU.
+ * Integer HU (as a scanner stores them; written as 16-bit) unless
+ * o.fractionalHU, which keeps the noise's fractions (written as float). */
 CTImageType::Pointer
 makeBodyCT(const Options & o)
 {
@@ -142,9 +146,13 @@ makeBodyCT(const Options & o)
             }
           }
           float v = static_cast<float>(hu) + noise(rng);
+          if (!o.fractionalHU)
+          {
+            v = std::round(v);
+          }
           if (v == -800.0f)
           {
-            v = -800.5f;
+            v = o.fractionalHU ? -800.5f : -801.0f;
           }
           p[(static_cast<size_t>(z) * o.ny + y) * o.nx + x] = v;
         }
@@ -421,6 +429,10 @@ main(int argc, char * argv[])
     {
       o.trilinear = false;
     }
+    else if (a == "--fractional-hu")
+    {
+      o.fractionalHU = true;
+    }
     else if (a == "--no-ct")
     {
       o.writeCT = false;
@@ -432,11 +444,12 @@ main(int argc, char * argv[])
     }
     else
     {
-      std::cerr << "usage: " << argv[0]
-                << " [--size NX NY NZ] [--spacing SX SY SZ] [--det N] [--pixel MM] [--repeat R] [--threads T]"
-                   " [--out DIR] [--views N] [--scaling N1,N2,...] [--no-itk] [--no-ct] [--no-trilinear]"
-                   " [--compare-plastimatch FILE.raw]"
-                << std::endl;
+      std::cerr
+        << "usage: " << argv[0]
+        << " [--size NX NY NZ] [--spacing SX SY SZ] [--det N] [--pixel MM] [--repeat R] [--threads T]"
+           " [--out DIR] [--views N] [--scaling N1,N2,...] [--no-itk] [--no-ct] [--no-trilinear] [--fractional-hu]"
+           " [--compare-plastimatch FILE.raw]"
+        << std::endl;
       return 2;
     }
   }
@@ -478,7 +491,17 @@ main(int argc, char * argv[])
     if (o.writeCT)
     {
       t0 = now();
-      write(ct.GetPointer(), o.out + "/ct.mha");
+      if (o.fractionalHU)
+      {
+        write(ct.GetPointer(), o.out + "/ct.mha");
+      }
+      else
+      {
+        auto cast = itk::CastImageFilter<CTImageType, itk::Image<short, 3>>::New();
+        cast->SetInput(ct);
+        cast->Update();
+        write(cast->GetOutput(), o.out + "/ct.mha");
+      }
       std::cout << "CT written in " << now() - t0 << " s" << std::endl;
     }
 
