@@ -324,7 +324,13 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // the same block flag; each writes all of its slices, the zero border too
   // (one pass over the buffer, first touched by the thread that fills it).
   const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
-  auto                convertSlab = [&](auto * cache, SizeValueType bz) {
+  // A signed integer CT of at most 16 bits always fits; it keeps the voxels
+  // of HU >= lowestKept (above -1000, and not below the threshold).
+  constexpr bool shortInput =
+    std::is_integral<InputPixelType>::value && std::is_signed<InputPixelType>::value && sizeof(InputPixelType) <= 2;
+  const long lowestKept =
+    std::max(-999L, useThreshold ? static_cast<long>(std::ceil(std::min(std::max(threshold, -1.0e6), 1.0e6))) : -999L);
+  auto convertSlab = [&](auto * cache, SizeValueType bz) {
     using CacheValueType = std::remove_pointer_t<decltype(cache)>;
     constexpr bool        compact = std::is_same<CacheValueType, std::uint16_t>::value;
     const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
@@ -351,6 +357,18 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
         dst += sx;
         const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
         unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+        if constexpr (compact && shortInput)
+        {
+          // Every value fits: q = HU + 1000 from the lowest kept HU on.
+          for (SizeValueType x = 0; x < nx; ++x)
+          {
+            const long           v = static_cast<long>(src[x]);
+            const CacheValueType m = v >= lowestKept ? static_cast<CacheValueType>(v + 1000) : CacheValueType{};
+            dst[static_cast<OffsetValueType>(x) * sx] = m;
+            occRow[(x + 1) / B] |= static_cast<unsigned char>(m != 0);
+          }
+          continue;
+        }
         for (SizeValueType x = 0; x < nx; ++x)
         {
           const InputPixelType hu = src[x];
