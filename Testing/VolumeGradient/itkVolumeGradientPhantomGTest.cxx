@@ -108,8 +108,7 @@ TEST(VolumeGradientIntegration, VGRMatchesFiniteDifferencesOfTheProjectionModule
   auto gvf = itk::GradientVolumeFilter::New();
   gvf->SetInput(ct);
   gvf->SetThresholdMode(itk::GradientVolumeFilter::ThresholdModeEnum::Absolute);
-  gvf->SetThresholdValue(0.0);
-  gvf->Update();
+  gvf->SetThresholdValue(0.0); // run by vgr->Update() below, through its GradientVolume output
   itk::XRayViewGeometry::CArmParameters cp;
   cp.GantryAngleDegrees = 40.0;
   cp.CranioCaudalAngleDegrees = -12.0;

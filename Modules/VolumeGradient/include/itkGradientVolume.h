@@ -9,8 +9,8 @@
 
 #include "SpineRegVolumeGradientExport.h"
 #include "itkCovariantVector.h"
+#include "itkDataObject.h"
 #include "itkImage.h"
-#include "itkObject.h"
 #include "itkObjectFactory.h"
 
 #include <array>
@@ -191,19 +191,25 @@ struct SignificantVoxel
  *
  * All images share the CT's grid (origin, spacing, direction).
  *
+ * A DataObject, so that it can be GradientVolumeFilter's output 1 in a
+ * pipeline: a consumer that holds it (VolumeGradientRenderingFilter's input,
+ * the metric's Initialize()) updates the filter when it is out of date. It
+ * has no regions: it is produced whole, as ITK's DataObjectDecorator, whose
+ * DataObject defaults (requested region = everything) it keeps.
+ *
  * \ingroup SpineRegVolumeGradient
  */
-class SpineRegVolumeGradient_EXPORT GradientVolume : public Object
+class SpineRegVolumeGradient_EXPORT GradientVolume : public DataObject
 {
 public:
   ITK_DISALLOW_COPY_AND_MOVE(GradientVolume);
 
   using Self = GradientVolume;
-  using Superclass = Object;
+  using Superclass = DataObject;
   using Pointer = SmartPointer<Self>;
   using ConstPointer = SmartPointer<const Self>;
   itkNewMacro(Self);
-  itkTypeMacro(GradientVolume, Object);
+  itkTypeMacro(GradientVolume, DataObject);
 
   using AttenuationImageType = Image<float, 3>;
   using GradientPixelType = CovariantVector<float, 3>;
@@ -232,6 +238,15 @@ public:
   }
   /** Bytes the dense gradient image takes (12 per voxel), whether kept or not. */
   SizeValueType DenseGradientMemorySize{ 0 };
+
+  /** Empties the bundle (no images, no voxels, no cells; the pipeline calls
+   * it before the source regenerates it). */
+  void
+  Initialize() override;
+  /** Copies the bundle of another GradientVolume (the images are shared, the
+   * voxel list and the cells copied); throws for another DataObject type. */
+  void
+  Graft(const DataObject * data) override;
 
 protected:
   GradientVolume() = default;

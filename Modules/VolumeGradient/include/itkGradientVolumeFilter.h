@@ -34,11 +34,13 @@ namespace itk
  *  5. optional restriction to a mask (a label map, one label or any non-zero),
  *     dilated by MaskDilationRadius voxels so the bone's outer edge is kept.
  *
- * The output image is the dense gradient with non-significant voxels set to
- * zero. GetGradientVolume() returns the bundle with the compact voxel list
+ * Output 0 is the dense gradient with non-significant voxels set to zero.
+ * Output 1 (GetGradientVolume()) is the bundle with the compact voxel list
  * (memory proportional to the selection), the empty-block cells (with the
  * gradient bricks if BuildBricks) and (if KeepAttenuationImage) the windowed
- * attenuation image.
+ * attenuation image; connected to a consumer (VolumeGradientRenderingFilter,
+ * the metric), it is brought up to date by the consumer's update. Both
+ * outputs are always produced whole.
  *
  * Throws on a null, empty or non-finite CT, a mask that does not match the
  * CT, an empty mask, and a threshold that keeps no voxel.
@@ -115,12 +117,23 @@ public:
   itkGetConstMacro(BuildBricks, bool);
   itkBooleanMacro(BuildBricks);
 
-  /** The bundle (valid after Update()). */
+  /** The bundle, output 1 (filled by the filter's update; the same object
+   * across updates). */
   GradientVolume *
   GetGradientVolume()
   {
-    return m_GradientVolume.GetPointer();
+    return static_cast<GradientVolume *>(this->ProcessObject::GetOutput(1));
   }
+  const GradientVolume *
+  GetGradientVolume() const
+  {
+    return static_cast<const GradientVolume *>(this->ProcessObject::GetOutput(1));
+  }
+
+  /** Output 0: the gradient image; output 1: the GradientVolume. */
+  using Superclass::MakeOutput;
+  ProcessObject::DataObjectPointer
+  MakeOutput(ProcessObject::DataObjectPointerArraySizeType idx) override;
 
 protected:
   GradientVolumeFilter();
@@ -130,8 +143,15 @@ protected:
   GenerateInputRequestedRegion() override;
   void
   EnlargeOutputRequestedRegion(DataObject * output) override;
+  /** Checks, the windowed attenuation and the dilated mask. */
   void
-  GenerateData() override;
+  BeforeThreadedGenerateData() override;
+  /** The Sobel gradient of the output voxels in the region. */
+  void
+  DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread) override;
+  /** The threshold (a pass over the whole gradient), the voxel list and the cells. */
+  void
+  AfterThreadedGenerateData() override;
   void
   PrintSelf(std::ostream & os, Indent indent) const override;
 
@@ -148,7 +168,12 @@ private:
   bool                        m_AttenuationRelativeToWindow{ true };
   unsigned int                m_OctreeBaseBlockSize{ 4 };
   bool                        m_BuildBricks{ true };
-  GradientVolume::Pointer     m_GradientVolume;
+  // Between BeforeThreadedGenerateData and AfterThreadedGenerateData: the
+  // windowed attenuation, the eligible voxels (empty: all) and the
+  // index-to-physical gradient matrix (direction / (32 spacing)).
+  GradientVolume::AttenuationImageType::Pointer m_Attenuation;
+  std::vector<std::uint8_t>                     m_Eligible;
+  double                                        m_IndexToPhysicalGradient[3][3]{};
 };
 
 } // namespace itk

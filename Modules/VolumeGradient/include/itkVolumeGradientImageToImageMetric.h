@@ -96,7 +96,8 @@ public:
   static std::string
   ModeToString(ModeEnum mode);
 
-  /** The CT's gradient volume (GradientVolumeFilter::GetGradientVolume()). */
+  /** The CT's gradient volume (GradientVolumeFilter::GetGradientVolume());
+   * Initialize() updates its source first. */
   itkSetConstObjectMacro(GradientVolume, GradientVolume);
   itkGetConstObjectMacro(GradientVolume, GradientVolume);
   /** World-to-CT transform being optimised (MatrixOffsetTransformBase, e.g. Euler3D). */

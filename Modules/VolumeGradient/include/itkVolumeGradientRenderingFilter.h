@@ -13,6 +13,8 @@
 #include "itkMatrixOffsetTransformBase.h"
 #include "itkXRayViewGeometry.h"
 
+#include <mutex>
+
 namespace itk
 {
 namespace spinereg
@@ -40,6 +42,18 @@ RenderGradientImages(const GradientVolume &      volume,
                      bool                        useOctree,
                      float *                     du,
                      float *                     dv,
+                     unsigned int                workUnits);
+/** As RenderGradientImages, for the pixels i in [pixels[0], pixels[1]) and
+ * j in [pixels[2], pixels[3]) only (the buffers are still whole images). */
+SpineRegVolumeGradient_EXPORT SizeValueType
+RenderGradientPixels(const GradientVolume &      volume,
+                     const XRayViewGeometry &    view,
+                     const LinearTransformType * worldToCT,
+                     double                      stepMM,
+                     bool                        useOctree,
+                     float *                     du,
+                     float *                     dv,
+                     const unsigned int          pixels[4],
                      unsigned int                workUnits);
 
 /** Ray-cast DRR (trilinear, fixed step on the same lambda grid) of an
@@ -100,9 +114,11 @@ public:
   using OutputImageType = Image<float, 2>;
   using TransformType = spinereg::LinearTransformType;
 
-  /** The gradient volume (from GradientVolumeFilter); must hold the dense image. */
-  itkSetConstObjectMacro(GradientVolume, GradientVolume);
-  itkGetConstObjectMacro(GradientVolume, GradientVolume);
+  /** The gradient volume (GradientVolumeFilter's output 1, a required
+   * pipeline input: the filter runs when it is out of date); must hold the
+   * dense image. */
+  itkSetInputMacro(GradientVolume, GradientVolume);
+  itkGetInputMacro(GradientVolume, GradientVolume);
   /** World-to-CT transform; null means identity. */
   itkSetConstObjectMacro(Transform, TransformType);
   itkGetConstObjectMacro(Transform, TransformType);
@@ -148,17 +164,22 @@ protected:
   void
   GenerateOutputInformation() override;
   void
-  GenerateData() override;
+  EnlargeOutputRequestedRegion(DataObject * output) override;
+  void
+  BeforeThreadedGenerateData() override;
+  /** The rays of the region's pixels, in both outputs. */
+  void
+  DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread) override;
   void
   PrintSelf(std::ostream & os, Indent indent) const override;
 
 private:
-  GradientVolume::ConstPointer m_GradientVolume;
-  TransformType::ConstPointer  m_Transform;
-  XRayViewGeometry             m_View;
-  double                       m_StepLength{ 1.0 };
-  bool                         m_UseOctree{ true };
-  SizeValueType                m_NumberOfSamples{ 0 };
+  TransformType::ConstPointer m_Transform;
+  XRayViewGeometry            m_View;
+  double                      m_StepLength{ 1.0 };
+  bool                        m_UseOctree{ true };
+  SizeValueType               m_NumberOfSamples{ 0 };
+  std::mutex                  m_SamplesMutex;
 };
 
 } // namespace itk

@@ -242,6 +242,44 @@ GradientOctree::GetMemorySize() const
 }
 
 void
+GradientVolume::Initialize()
+{
+  Superclass::Initialize();
+  GradientImage = nullptr;
+  AttenuationImage = nullptr;
+  Voxels.clear();
+  Voxels.shrink_to_fit();
+  Octree = GradientOctree();
+  Threshold = 0.0;
+  MaximumMagnitude = 0.0;
+  NumberOfEligibleVoxels = 0;
+  DenseGradientMemorySize = 0;
+}
+
+void
+GradientVolume::Graft(const DataObject * data)
+{
+  Superclass::Graft(data);
+  if (!data)
+  {
+    return;
+  }
+  const auto * other = dynamic_cast<const GradientVolume *>(data);
+  if (!other)
+  {
+    itkExceptionMacro(<< "cannot graft a " << data->GetNameOfClass() << " onto a GradientVolume");
+  }
+  GradientImage = other->GradientImage;
+  AttenuationImage = other->AttenuationImage;
+  Voxels = other->Voxels;
+  Octree = other->Octree;
+  Threshold = other->Threshold;
+  MaximumMagnitude = other->MaximumMagnitude;
+  NumberOfEligibleVoxels = other->NumberOfEligibleVoxels;
+  DenseGradientMemorySize = other->DenseGradientMemorySize;
+}
+
+void
 GradientVolume::PrintSelf(std::ostream & os, Indent indent) const
 {
   Superclass::PrintSelf(os, indent);
@@ -258,7 +296,19 @@ GradientVolume::PrintSelf(std::ostream & os, Indent indent) const
 
 GradientVolumeFilter::GradientVolumeFilter()
 {
-  m_GradientVolume = GradientVolume::New();
+  this->SetNumberOfRequiredOutputs(2);
+  this->SetNthOutput(1, this->MakeOutput(1));
+  this->DynamicMultiThreadingOn();
+}
+
+ProcessObject::DataObjectPointer
+GradientVolumeFilter::MakeOutput(ProcessObject::DataObjectPointerArraySizeType idx)
+{
+  if (idx == 1)
+  {
+    return GradientVolume::New().GetPointer();
+  }
+  return Superclass::MakeOutput(idx);
 }
 
 void
@@ -276,11 +326,14 @@ void
 GradientVolumeFilter::EnlargeOutputRequestedRegion(DataObject * output)
 {
   Superclass::EnlargeOutputRequestedRegion(output);
+  // The image too when the request came through the GradientVolume: the
+  // bundle is built from the whole gradient.
   output->SetRequestedRegionToLargestPossibleRegion();
+  this->GetOutput()->SetRequestedRegionToLargestPossibleRegion();
 }
 
 void
-GradientVolumeFilter::GenerateData()
+GradientVolumeFilter::BeforeThreadedGenerateData()
 {
   const InputImageType * ct = this->GetInput();
   spinereg::CheckImageIsUsable(ct, "GradientVolumeFilter: CT");
@@ -323,7 +376,10 @@ GradientVolumeFilter::GenerateData()
     float *       out = mu->GetBufferPointer();
     const double  lo = m_WindowMinimum, hi = m_WindowMaximum, mw = m_MuWater;
     const double  floor = m_AttenuationRelativeToWindow ? std::max(0.0, mw * (1.0 + lo / 1000.0)) : 0.0;
-    MultiThreaderBase::New()->ParallelizeArray(
+    // Not per output voxel (an intermediate image): the filter's threader, by slice.
+    MultiThreaderBase * mt = this->GetMultiThreader();
+    mt->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
+    mt->ParallelizeArray(
       0,
       nz,
       [&](SizeValueType z) {
@@ -337,7 +393,8 @@ GradientVolumeFilter::GenerateData()
   }
 
   // Eligibility mask (dilated).
-  std::vector<std::uint8_t> eligible;
+  std::vector<std::uint8_t> & eligible = m_Eligible;
+  eligible.clear();
   if (m_MaskImage)
   {
     eligible.assign(n, 0);
@@ -381,70 +438,88 @@ GradientVolumeFilter::GenerateData()
     }
   }
 
-  // 3: Sobel gradient into the output.
-  OutputImageType * out = this->GetOutput();
-  out->SetBufferedRegion(out->GetRequestedRegion());
-  out->Allocate();
-  const auto    dir = ct->GetDirection();
-  const auto    sp = ct->GetSpacing();
-  const float * m = mu->GetBufferPointer();
-  auto *        g = out->GetBufferPointer();
-  double        R[3][3];
+  m_Attenuation = mu;
+  const auto dir = ct->GetDirection();
+  const auto sp = ct->GetSpacing();
   for (unsigned r = 0; r < 3; ++r)
   {
     for (unsigned c = 0; c < 3; ++c)
     {
-      R[r][c] = dir(r, c) / (32.0 * sp[c]);
+      m_IndexToPhysicalGradient[r][c] = dir(r, c) / (32.0 * sp[c]);
     }
   }
-  MultiThreaderBase::New()->ParallelizeArray(
-    0,
-    nz,
-    [&](SizeValueType z) {
-      const long zz[3] = { std::max<long>(0, static_cast<long>(z) - 1),
-                           static_cast<long>(z),
-                           std::min<long>(static_cast<long>(nz) - 1, static_cast<long>(z) + 1) };
-      for (SizeValueType y = 0; y < ny; ++y)
+}
+
+void
+GradientVolumeFilter::DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread)
+{
+  // 3: Sobel gradient of the region's voxels (each reads its 27 neighbours of mu).
+  const auto          sz = this->GetInput()->GetLargestPossibleRegion().GetSize();
+  const SizeValueType nx = sz[0], ny = sz[1], nz = sz[2];
+  const float *       m = m_Attenuation->GetBufferPointer();
+  auto *              g = this->GetOutput()->GetBufferPointer();
+  const auto &        R = m_IndexToPhysicalGradient;
+  const auto          start = outputRegionForThread.GetIndex();
+  const auto          size = outputRegionForThread.GetSize();
+  for (SizeValueType z = start[2]; z < start[2] + size[2]; ++z)
+  {
+    const long zz[3] = { std::max<long>(0, static_cast<long>(z) - 1),
+                         static_cast<long>(z),
+                         std::min<long>(static_cast<long>(nz) - 1, static_cast<long>(z) + 1) };
+    for (SizeValueType y = start[1]; y < start[1] + size[1]; ++y)
+    {
+      const long yy[3] = { std::max<long>(0, static_cast<long>(y) - 1),
+                           static_cast<long>(y),
+                           std::min<long>(static_cast<long>(ny) - 1, static_cast<long>(y) + 1) };
+      for (SizeValueType x = start[0]; x < start[0] + size[0]; ++x)
       {
-        const long yy[3] = { std::max<long>(0, static_cast<long>(y) - 1),
-                             static_cast<long>(y),
-                             std::min<long>(static_cast<long>(ny) - 1, static_cast<long>(y) + 1) };
-        for (SizeValueType x = 0; x < nx; ++x)
+        const long              xx[3] = { std::max<long>(0, static_cast<long>(x) - 1),
+                                          static_cast<long>(x),
+                                          std::min<long>(static_cast<long>(nx) - 1, static_cast<long>(x) + 1) };
+        static constexpr double w[3] = { 1.0, 2.0, 1.0 };
+        static constexpr double dw[3] = { -1.0, 0.0, 1.0 };
+        double                  gi[3] = { 0.0, 0.0, 0.0 };
+        for (int c = 0; c < 3; ++c)
         {
-          const long              xx[3] = { std::max<long>(0, static_cast<long>(x) - 1),
-                                            static_cast<long>(x),
-                                            std::min<long>(static_cast<long>(nx) - 1, static_cast<long>(x) + 1) };
-          static constexpr double w[3] = { 1.0, 2.0, 1.0 };
-          static constexpr double dw[3] = { -1.0, 0.0, 1.0 };
-          double                  gi[3] = { 0.0, 0.0, 0.0 };
-          for (int c = 0; c < 3; ++c)
+          for (int b = 0; b < 3; ++b)
           {
-            for (int b = 0; b < 3; ++b)
+            const float * row = m + (zz[c] * ny + yy[b]) * nx;
+            for (int a = 0; a < 3; ++a)
             {
-              const float * row = m + (zz[c] * ny + yy[b]) * nx;
-              for (int a = 0; a < 3; ++a)
-              {
-                const double v = row[xx[a]];
-                gi[0] += dw[a] * w[b] * w[c] * v;
-                gi[1] += w[a] * dw[b] * w[c] * v;
-                gi[2] += w[a] * w[b] * dw[c] * v;
-              }
+              const double v = row[xx[a]];
+              gi[0] += dw[a] * w[b] * w[c] * v;
+              gi[1] += w[a] * dw[b] * w[c] * v;
+              gi[2] += w[a] * w[b] * dw[c] * v;
             }
           }
-          auto & o = g[(z * ny + y) * nx + x];
-          for (unsigned r = 0; r < 3; ++r)
-          {
-            o[r] = static_cast<float>(R[r][0] * gi[0] + R[r][1] * gi[1] + R[r][2] * gi[2]);
-          }
+        }
+        auto & o = g[(z * ny + y) * nx + x];
+        for (unsigned r = 0; r < 3; ++r)
+        {
+          o[r] = static_cast<float>(R[r][0] * gi[0] + R[r][1] * gi[1] + R[r][2] * gi[2]);
         }
       }
-    },
-    this);
+    }
+  }
+}
+
+void
+GradientVolumeFilter::AfterThreadedGenerateData()
+{
+  const InputImageType *                        ct = this->GetInput();
+  OutputImageType *                             out = this->GetOutput();
+  auto *                                        g = out->GetBufferPointer();
+  const std::vector<std::uint8_t> &             eligible = m_Eligible;
+  const auto                                    sz = ct->GetLargestPossibleRegion().GetSize();
+  const SizeValueType                           nx = sz[0], ny = sz[1], nz = sz[2];
+  const SizeValueType                           n = nx * ny * nz;
+  GradientVolume::AttenuationImageType::Pointer mu = m_Attenuation;
+  m_Attenuation = nullptr;
 
   // 4: threshold.
-  GradientVolume::Pointer gv = GradientVolume::New();
-  double                  maxMag = 0.0;
-  SizeValueType           nEligible = 0;
+  GradientVolume * gv = this->GetGradientVolume();
+  double           maxMag = 0.0;
+  SizeValueType    nEligible = 0;
   for (SizeValueType k = 0; k < n; ++k)
   {
     if (!eligible.empty() && !eligible[k])
@@ -552,7 +627,8 @@ GradientVolumeFilter::GenerateData()
   {
     gv->AttenuationImage = mu;
   }
-  m_GradientVolume = gv;
+  m_Eligible.clear();
+  m_Eligible.shrink_to_fit();
 }
 
 void

@@ -276,6 +276,11 @@ VolumeGradientImageToImageMetric::Initialize()
   {
     itkExceptionMacro(<< "no GradientVolume set");
   }
+  // A GradientVolumeFilter's output: bring it up to date (as ITK's metrics do their images).
+  if (m_GradientVolume->GetSource())
+  {
+    m_GradientVolume->GetSource()->Update();
+  }
   if (!m_Transform)
   {
     itkExceptionMacro(<< "no transform set");

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 
 namespace itk
 {
@@ -239,6 +240,23 @@ RenderGradientImages(const GradientVolume &      volume,
                      float *                     dv,
                      unsigned int                workUnits)
 {
+  const unsigned int pixels[4] = {
+    0, static_cast<unsigned>(view.GetSize()[0]), 0, static_cast<unsigned>(view.GetSize()[1])
+  };
+  return RenderGradientPixels(volume, view, worldToCT, stepMM, useOctree, du, dv, pixels, workUnits);
+}
+
+SizeValueType
+RenderGradientPixels(const GradientVolume &      volume,
+                     const XRayViewGeometry &    view,
+                     const LinearTransformType * worldToCT,
+                     double                      stepMM,
+                     bool                        useOctree,
+                     float *                     du,
+                     float *                     dv,
+                     const unsigned int          pixels[4],
+                     unsigned int                workUnits)
+{
   const auto * gimg = volume.GradientImage.GetPointer();
   if (!gimg)
   {
@@ -360,10 +378,13 @@ RenderGradientImages(const GradientVolume &      volume,
       acc[d] += static_cast<double>(lam * val);
     }
   };
-  std::vector<SizeValueType> samples(r.NV, 0);
-  ForEachRow(r.NV, workUnits, [&](unsigned j) {
-    SizeValueType ns = 0;
-    for (unsigned i = 0; i < r.NU; ++i)
+  const unsigned             iBegin = std::min(pixels[0], r.NU), iEnd = std::min(pixels[1], r.NU);
+  const unsigned             jBegin = std::min(pixels[2], r.NV), jEnd = std::max(jBegin, std::min(pixels[3], r.NV));
+  std::vector<SizeValueType> samples(jEnd - jBegin, 0);
+  ForEachRow(jEnd - jBegin, workUnits, [&](unsigned row) {
+    const unsigned j = jBegin + row;
+    SizeValueType  ns = 0;
+    for (unsigned i = iBegin; i < iEnd; ++i)
     {
       double e[3], dl;
       long   k0, k1;
@@ -443,7 +464,7 @@ RenderGradientImages(const GradientVolume &      volume,
       du[o] = static_cast<float>(r.Step * (acc[0] * r.AU[0] + acc[1] * r.AU[1] + acc[2] * r.AU[2]));
       dv[o] = static_cast<float>(r.Step * (acc[0] * r.AV[0] + acc[1] * r.AV[1] + acc[2] * r.AV[2]));
     }
-    samples[j] = ns;
+    samples[row] = ns;
   });
   SizeValueType total = 0;
   for (auto s : samples)
@@ -665,6 +686,7 @@ ShrinkImage(const Image<float, 2> * image, unsigned int factor)
 
 VolumeGradientRenderingFilter::VolumeGradientRenderingFilter()
 {
+  this->AddRequiredInputName("GradientVolume");
   this->SetNumberOfRequiredOutputs(2);
   this->SetNthOutput(0, this->MakeOutput(0));
   this->SetNthOutput(1, this->MakeOutput(1));
@@ -697,27 +719,42 @@ VolumeGradientRenderingFilter::GenerateOutputInformation()
 }
 
 void
-VolumeGradientRenderingFilter::GenerateData()
+VolumeGradientRenderingFilter::EnlargeOutputRequestedRegion(DataObject * output)
 {
-  if (!m_GradientVolume)
-  {
-    itkExceptionMacro(<< "no GradientVolume set");
-  }
-  auto * ou = this->GetOutput(0);
-  auto * ov = this->GetOutput(1);
-  for (auto * o : { ou, ov })
-  {
-    o->SetBufferedRegion(o->GetLargestPossibleRegion());
-    o->Allocate();
-  }
-  m_NumberOfSamples = spinereg::detail::RenderGradientImages(*m_GradientVolume,
-                                                             m_View,
-                                                             m_Transform.GetPointer(),
-                                                             m_StepLength,
-                                                             m_UseOctree,
-                                                             ou->GetBufferPointer(),
-                                                             ov->GetBufferPointer(),
-                                                             this->GetNumberOfWorkUnits());
+  // Both images whole: the renderer writes whole-image buffers.
+  Superclass::EnlargeOutputRequestedRegion(output);
+  this->GetOutput(0)->SetRequestedRegionToLargestPossibleRegion();
+  this->GetOutput(1)->SetRequestedRegionToLargestPossibleRegion();
+}
+
+void
+VolumeGradientRenderingFilter::BeforeThreadedGenerateData()
+{
+  m_NumberOfSamples = 0;
+}
+
+void
+VolumeGradientRenderingFilter::DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread)
+{
+  // Each pixel's ray is independent: the region's pixels, written into the
+  // whole-image buffers (row-major, as the outputs).
+  const auto                  start = outputRegionForThread.GetIndex();
+  const auto                  size = outputRegionForThread.GetSize();
+  const unsigned int          pixels[4] = { static_cast<unsigned>(start[0]),
+                                            static_cast<unsigned>(start[0] + size[0]),
+                                            static_cast<unsigned>(start[1]),
+                                            static_cast<unsigned>(start[1] + size[1]) };
+  const SizeValueType         samples = spinereg::detail::RenderGradientPixels(*this->GetGradientVolume(),
+                                                                       m_View,
+                                                                       m_Transform.GetPointer(),
+                                                                       m_StepLength,
+                                                                       m_UseOctree,
+                                                                       this->GetOutput(0)->GetBufferPointer(),
+                                                                       this->GetOutput(1)->GetBufferPointer(),
+                                                                       pixels,
+                                                                       1);
+  std::lock_guard<std::mutex> lock(m_SamplesMutex);
+  m_NumberOfSamples += samples;
 }
 
 void

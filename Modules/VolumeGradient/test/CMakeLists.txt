@@ -1,6 +1,7 @@
 set(SpineRegVolumeGradientGTests
   itkGradientVolumeFilterGTest.cxx
   itkVolumeGradientRenderingGTest.cxx
+  itkGradientVolumePipelineGTest.cxx
   itkVolumeGradientMetricGTest.cxx
   itkBestNeighborOptimizerv4GTest.cxx
   itkVolumeGradientRegistrationGTest.cxx
