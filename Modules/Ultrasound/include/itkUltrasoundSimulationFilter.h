@@ -63,7 +63,9 @@ public:
   itkSetConstObjectMacro(Transform, TransformType);
   itkGetConstObjectMacro(Transform, TransformType);
 
-  /** If set, the output grid is this image's grid (overrides size/origin/spacing/direction). */
+  /** If set, the output grid is this image's grid (overrides size/origin/spacing/direction).
+   * A reader's output need not be updated: its header is read with this
+   * filter's output information. */
   itkSetConstObjectMacro(ReferenceImage, ImageBase<3>);
   itkGetConstObjectMacro(ReferenceImage, ImageBase<3>);
 

@@ -41,6 +41,11 @@ UltrasoundSimulationFilter::GenerateOutputInformation()
   DirectionType direction = m_OutputDirection;
   if (m_ReferenceImage)
   {
+    // A reader's output not yet read (the grid only, not the voxels).
+    if (m_ReferenceImage->GetSource())
+    {
+      m_ReferenceImage->GetSource()->UpdateOutputInformation();
+    }
     const auto region = m_ReferenceImage->GetLargestPossibleRegion();
     size = region.GetSize();
     m_ReferenceImage->TransformIndexToPhysicalPoint(region.GetIndex(), origin);

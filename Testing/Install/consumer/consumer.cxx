@@ -5,22 +5,54 @@
  *
  *=========================================================================*/
 // What a user's own program does with the installed SpineReg: a phantom case
-// and lazy pipelines (reader -> filter -> writer, nothing updated before the
-// last stage), one of them a registration method observed through ITK's
-// ProgressEvent whose transform output drives a ResampleImageFilter.
+// and lazy pipelines (reader -> filter(s) -> writer, nothing updated before
+// the last stage; each output checked finite and not all zero), one of them
+// a registration method observed through ITK's ProgressEvent whose transform
+// output drives a ResampleImageFilter.
 //   consumer WORK_DIR
 #include "itkCommand.h"
 #include "itkDRRImageFilter.h"
 #include "itkGradientVolumeFilter.h"
 #include "itkImageFileReader.h"
 #include "itkImageFileWriter.h"
+#include "itkRadiativeGaussianSource.h"
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegPhantomCase.h"
 #include "itkResampleImageFilter.h"
+#include "itkUltrasoundAcquisitionSimulator.h"
+#include "itkUltrasoundSimulationFilter.h"
+#include "itkVolumeGradientRenderingFilter.h"
 #include "itkXRayRegistrationMethod.h"
 
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
 #include <iostream>
+
+namespace
+{
+/** True when every pixel of the buffer is finite and one is not zero;
+ * prints what it found. */
+template <typename TImage>
+bool
+NonTrivial(const TImage * image, const char * what)
+{
+  const auto * p = image->GetBufferPointer();
+  const size_t n = image->GetBufferedRegion().GetNumberOfPixels();
+  size_t       nonZero = 0;
+  bool         finite = n > 0;
+  for (size_t k = 0; k < n; ++k)
+  {
+    finite = finite && std::isfinite(static_cast<double>(p[k]));
+    nonZero += p[k] != 0 ? 1 : 0;
+  }
+  std::cout << "consumer: " << what << ": " << n << " pixels, " << nonZero << " non-zero"
+            << (finite ? "" : ", NOT FINITE") << std::endl;
+  return finite && nonZero > 0;
+}
+} // namespace
 
 int
 main(int argc, char * argv[])
@@ -50,20 +82,88 @@ main(int argc, char * argv[])
     writer->SetFileName(std::string(argv[1]) + "/drr_ap.mha");
     writer->Update();
 
-    // reader -> GradientVolumeFilter, updated as the last stage.
+    bool       ok = NonTrivial(drr->GetOutput(), "reader -> DRRImageFilter -> writer");
+    const auto truth = ReadCaseTruth(dir + "/truth.json");
+
+    // reader -> GradientVolumeFilter -> (its GradientVolume output)
+    // VolumeGradientRenderingFilter -> writer: the writer's Update() reads the
+    // CT, builds the gradient volume and renders dI/di of the AP view.
     auto reader2 = itk::ImageFileReader<CTImageType>::New();
     reader2->SetFileName(dir + "/ct.nii.gz");
     auto gradient = itk::GradientVolumeFilter::New();
     gradient->SetInput(reader2->GetOutput());
-    gradient->Update();
+    auto vgr = itk::VolumeGradientRenderingFilter::New();
+    vgr->SetGradientVolume(gradient->GetGradientVolume());
+    vgr->SetView(itk::XRayViewGeometry::ReadJSON(dir + "/view_ap.json"));
+    vgr->SetTransform(truth.Global);
+    auto vgrWriter = itk::ImageFileWriter<ProjectionImageType>::New();
+    vgrWriter->SetInput(vgr->GetGradientU());
+    vgrWriter->SetFileName(std::string(argv[1]) + "/vgr_u_ap.mha");
+    vgrWriter->Update();
     const auto voxels = gradient->GetGradientVolume()->Voxels.size(); // the significant gradient voxels
+    ok = NonTrivial(vgr->GetGradientU(), "reader -> GradientVolumeFilter -> VolumeGradientRenderingFilter -> writer") &&
+         ok;
+
+    // reader -> UltrasoundSimulationFilter (on the grid of the ultrasound,
+    // a second reader not updated either) -> writer.
+    WriteUltrasoundCase(dir, phantom);
+    nlohmann::json probe;
+    {
+      std::ifstream in(dir + "/us.json");
+      in >> probe;
+    }
+    itk::Vector<double, 3> beam;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      beam[d] = probe.at("beam_direction").at(d).get<double>();
+    }
+    auto reader3 = itk::ImageFileReader<CTImageType>::New();
+    reader3->SetFileName(dir + "/ct.nii.gz");
+    auto usReader = itk::ImageFileReader<UltrasoundImageType>::New();
+    usReader->SetFileName(dir + "/us.nii.gz");
+    auto simulation = itk::UltrasoundSimulationFilter::New();
+    simulation->SetInput(reader3->GetOutput());
+    simulation->SetReferenceImage(usReader->GetOutput());
+    simulation->SetBeamDirection(beam);
+    simulation->SetTransform(truth.Global);
+    auto usWriter = itk::ImageFileWriter<UltrasoundImageType>::New();
+    usWriter->SetInput(simulation->GetReflectionOutput());
+    usWriter->SetFileName(std::string(argv[1]) + "/us_simulated.nii.gz");
+    usWriter->Update();
+    ok = NonTrivial(simulation->GetReflectionOutput(), "reader -> UltrasoundSimulationFilter -> writer") && ok;
+
+    // RadiativeGaussianSource (three Gaussians, a 40^3 grid of 1.5 mm) -> writer.
+    itk::RadiativeGaussianSet gaussians;
+    for (int k = -1; k <= 1; ++k)
+    {
+      itk::RadiativeGaussianSet::Gaussian g;
+      g.Density = 0.02;
+      g.Center = { { 10.0 * k, 3.0 * k, -2.0 * k } };
+      g.LogScale = { { std::log(4.0), std::log(2.5), std::log(6.0) } };
+      gaussians.AddGaussian(g);
+    }
+    auto source = itk::RadiativeGaussianSource::New();
+    source->SetGaussians(gaussians);
+    itk::RadiativeGaussianSource::SizeType size;
+    size.Fill(40);
+    source->SetSize(size);
+    itk::RadiativeGaussianSource::SpacingType spacing;
+    spacing.Fill(1.5);
+    source->SetSpacing(spacing);
+    itk::RadiativeGaussianSource::PointType origin;
+    origin.Fill(-29.25);
+    source->SetOrigin(origin);
+    auto gaussianWriter = itk::ImageFileWriter<itk::RadiativeGaussianSource::OutputImageType>::New();
+    gaussianWriter->SetInput(source->GetOutput());
+    gaussianWriter->SetFileName(std::string(argv[1]) + "/gaussians.nii.gz");
+    gaussianWriter->Update();
+    ok = NonTrivial(source->GetOutput(), "RadiativeGaussianSource -> writer") && ok;
 
     // reader -> XRayRegistrationMethod (watched by an ITK observer) ->
     // ResampleImageFilter -> writer: the writer's Update() reads the CT and
     // the X-rays, registers from the true pose moved by 4 mm and resamples
     // the CT into the X-rays' world.
-    const auto truth = ReadCaseTruth(dir + "/truth.json");
-    auto       start = RigidTransformType::New();
+    auto start = RigidTransformType::New();
     start->SetFixedParameters(truth.Global->GetFixedParameters());
     auto p = truth.Global->GetParameters();
     p[3] += 4.0;
@@ -105,7 +205,7 @@ main(int argc, char * argv[])
     std::cout << "consumer: DRR written, " << voxels << " gradient voxels, registration " << before << " -> " << after
               << " mm at the centre, " << events << " progress events, " << method->GetResult().Evaluations
               << " evaluations, the CT resampled into the world" << std::endl;
-    if (voxels == 0 || events == 0 || !(after < 1.0))
+    if (!ok || voxels == 0 || events == 0 || !(after < 1.0))
     {
       std::cerr << "consumer: FAILED" << std::endl;
       return 1;
