@@ -210,9 +210,25 @@ protected:
   void
   GenerateInputRequestedRegion() override;
   void
-  GenerateData() override;
+  EnlargeOutputRequestedRegion(DataObject * output) override;
+  /** Prepare(), the overlap image and the blocks' transforms. */
+  void
+  BeforeThreadedGenerateData() override;
+  /** Composite() of the region's voxels (each output voxel is independent). */
+  void
+  DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread) override;
 
 private:
+  /** Computes voxels [lo, hi) of output row `row` (index i1 + n1 i2). */
+  using RowFunctionType = std::function<void(SizeValueType row, int lo, int hi)>;
+  /** Composite()'s body; runRows calls its argument for each row (and voxel
+   * range) to compute, on whatever threads it chooses. */
+  void
+  CompositeRows(const std::vector<const RigidTransformType *> &      transforms,
+                float *                                              hu,
+                unsigned char *                                      overlap,
+                const std::function<void(const RowFunctionType &)> & runRows) const;
+
   struct SubVolume
   {
     int                Label{ 0 };
@@ -270,6 +286,7 @@ private:
   long                                          m_CTSize[3]{ 0, 0, 0 };
   double                                        m_GridIndexToPhysical[9];
   OverlapImageType::Pointer                     m_OverlapImage;
+  std::vector<const RigidTransformType *>       m_Transforms; // during an update
 };
 } // namespace itk
 

@@ -407,6 +407,7 @@ VertebraCompositingFilter::Prepare()
     GridToCTIndexMap(m_BackgroundTransform, cache->Map);
     cache->HU.resize(ng);
     cache->Overlap.resize(ng);
+    // A cache for every later Composite(), not an update's output region: the threader, by row.
     this->GetMultiThreader()->ParallelizeArray(
       0,
       static_cast<SizeValueType>(g1 * g2),
@@ -621,6 +622,40 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
                                      const RowRangeFunctionType &                    rowRange,
                                      MultiThreaderBase *                             threader) const
 {
+  MultiThreaderBase::Pointer local;
+  if (!threader)
+  {
+    local = MultiThreaderBase::New();
+    threader = local;
+  }
+  const long n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
+  CompositeRows(transforms, hu, overlap, [&](const RowFunctionType & row) {
+    threader->ParallelizeArray(
+      0,
+      static_cast<SizeValueType>(n1 * n2),
+      [&](SizeValueType r) {
+        int lo = 0, hi = static_cast<int>(n0);
+        if (rowRange)
+        {
+          rowRange(r, lo, hi);
+          lo = std::max(lo, 0);
+          hi = std::min(hi, static_cast<int>(n0));
+        }
+        if (lo < hi)
+        {
+          row(r, lo, hi);
+        }
+      },
+      nullptr);
+  });
+}
+
+void
+VertebraCompositingFilter::CompositeRows(const std::vector<const RigidTransformType *> &      transforms,
+                                         float *                                              hu,
+                                         unsigned char *                                      overlap,
+                                         const std::function<void(const RowFunctionType &)> & runRows) const
+{
   if (!m_Prepared || !m_SubVolumes)
   {
     itkExceptionMacro(<< "compositing: Prepare() has not been called (or failed)");
@@ -660,125 +695,104 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
   const BackgroundOnGrid * bgCache = bg && m_BackgroundOnGrid && std::equal(bgMap, bgMap + 12, m_BackgroundOnGrid->Map)
                                        ? m_BackgroundOnGrid.get()
                                        : nullptr;
-  const long               n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
+  const long               n0 = m_OutputSize[0], n1 = m_OutputSize[1];
   const float              fill = static_cast<float>(m_EffectiveFillValue);
   const double             ctHi[3] = { m_CTSize[0] - 0.5, m_CTSize[1] - 0.5, m_CTSize[2] - 0.5 };
-  MultiThreaderBase::Pointer local;
-  if (!threader)
-  {
-    local = MultiThreaderBase::New();
-    threader = local;
-  }
-  threader->ParallelizeArray(
-    0,
-    static_cast<SizeValueType>(n1 * n2),
-    [&](SizeValueType r) {
-      int lo = 0, hi = static_cast<int>(n0);
-      if (rowRange)
+  runRows([&](SizeValueType r, int lo, int hi) {
+    const long      i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
+    float *         h = hu + static_cast<size_t>(r) * n0;
+    unsigned char * ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
+    // Without a background, the voxels a block has reached (the first one
+    // sets the value); with one, every voxel takes part in the maximum,
+    // starting from the background (or the fill).
+    char * covered = nullptr;
+    if (!bg)
+    {
+      thread_local std::vector<char> reached;
+      reached.assign(static_cast<size_t>(n0), 0);
+      covered = reached.data();
+    }
+    if (bgCache)
+    {
+      const size_t row0 = static_cast<size_t>(r) * n0;
+      std::copy(bgCache->HU.begin() + row0 + lo, bgCache->HU.begin() + row0 + hi, h + lo);
+      if (ov)
       {
-        rowRange(r, lo, hi);
-        lo = std::max(lo, 0);
-        hi = std::min(hi, static_cast<int>(n0));
+        std::copy(bgCache->Overlap.begin() + row0 + lo, bgCache->Overlap.begin() + row0 + hi, ov + lo);
       }
-      if (lo >= hi)
+    }
+    else if (bg)
+    {
+      SampleBackgroundRow(bgMap, i1, i2, lo, hi, h, ov);
+    }
+    else
+    {
+      std::fill(h + lo, h + hi, fill);
+      if (ov)
       {
-        return;
+        std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
       }
-      const long      i1 = static_cast<long>(r) % n1, i2 = static_cast<long>(r) / n1;
-      float *         h = hu + static_cast<size_t>(r) * n0;
-      unsigned char * ov = overlap ? overlap + static_cast<size_t>(r) * n0 : nullptr;
-      // Without a background, the voxels a block has reached (the first one
-      // sets the value); with one, every voxel takes part in the maximum,
-      // starting from the background (or the fill).
-      char * covered = nullptr;
-      if (!bg)
+    }
+    for (size_t b = 0; b < nb; ++b)
+    {
+      const double *        c0 = maps.data() + 12 * b;
+      const double *        M = c0 + 3;
+      const SubVolume &     sv = subs[b];
+      const unsigned char * opaque = sv.Opaque.empty() ? nullptr : sv.Opaque.data();
+      double                s[3], m[3];
+      for (int d = 0; d < 3; ++d)
       {
-        thread_local std::vector<char> reached;
-        reached.assign(static_cast<size_t>(n0), 0);
-        covered = reached.data();
+        s[d] = c0[d] + M[3 * d + 1] * i1 + M[3 * d + 2] * i2;
+        m[d] = M[3 * d];
       }
-      if (bgCache)
+      long a0, a1;
+      // Without a background, a voxel overlaps where any block maps it into
+      // the CT; with one, the background's coverage (fixed while the blocks
+      // move) and the voxels where a block's own bone wins (below).
+      if (ov && !bg && LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
       {
-        const size_t row0 = static_cast<size_t>(r) * n0;
-        std::copy(bgCache->HU.begin() + row0 + lo, bgCache->HU.begin() + row0 + hi, h + lo);
-        if (ov)
+        for (long i = a0; i < a1; ++i)
         {
-          std::copy(bgCache->Overlap.begin() + row0 + lo, bgCache->Overlap.begin() + row0 + hi, ov + lo);
-        }
-      }
-      else if (bg)
-      {
-        SampleBackgroundRow(bgMap, i1, i2, lo, hi, h, ov);
-      }
-      else
-      {
-        std::fill(h + lo, h + hi, fill);
-        if (ov)
-        {
-          std::fill(ov + lo, ov + hi, static_cast<unsigned char>(0));
-        }
-      }
-      for (size_t b = 0; b < nb; ++b)
-      {
-        const double *        c0 = maps.data() + 12 * b;
-        const double *        M = c0 + 3;
-        const SubVolume &     sv = subs[b];
-        const unsigned char * opaque = sv.Opaque.empty() ? nullptr : sv.Opaque.data();
-        double                s[3], m[3];
-        for (int d = 0; d < 3; ++d)
-        {
-          s[d] = c0[d] + M[3 * d + 1] * i1 + M[3 * d + 2] * i2;
-          m[d] = M[3 * d];
-        }
-        long a0, a1;
-        // Without a background, a voxel overlaps where any block maps it into
-        // the CT; with one, the background's coverage (fixed while the blocks
-        // move) and the voxels where a block's own bone wins (below).
-        if (ov && !bg && LineBoxInterval(s, m, ctHi, lo, hi, a0, a1))
-        {
-          for (long i = a0; i < a1; ++i)
+          if (Inside(s[0] + m[0] * i, s[1] + m[1] * i, s[2] + m[2] * i, ctHi))
           {
-            if (Inside(s[0] + m[0] * i, s[1] + m[1] * i, s[2] + m[2] * i, ctHi))
-            {
-              ov[i] = 1;
-            }
+            ov[i] = 1;
           }
         }
-        const double ss[3] = { s[0] - sv.Lower[0], s[1] - sv.Lower[1], s[2] - sv.Lower[2] };
-        const double bhi[3] = { sv.Size[0] - 0.5, sv.Size[1] - 0.5, sv.Size[2] - 0.5 };
-        if (!LineBoxInterval(ss, m, bhi, lo, hi, a0, a1))
+      }
+      const double ss[3] = { s[0] - sv.Lower[0], s[1] - sv.Lower[1], s[2] - sv.Lower[2] };
+      const double bhi[3] = { sv.Size[0] - 0.5, sv.Size[1] - 0.5, sv.Size[2] - 0.5 };
+      if (!LineBoxInterval(ss, m, bhi, lo, hi, a0, a1))
+      {
+        continue;
+      }
+      for (long i = a0; i < a1; ++i)
+      {
+        const double x = ss[0] + m[0] * i, y = ss[1] + m[1] * i, z = ss[2] + m[2] * i;
+        if (!Inside(x, y, z, bhi))
         {
           continue;
         }
-        for (long i = a0; i < a1; ++i)
+        float v;
+        if (!Trilinear(sv.Data.data(), opaque, sv.Size, x, y, z, v))
         {
-          const double x = ss[0] + m[0] * i, y = ss[1] + m[1] * i, z = ss[2] + m[2] * i;
-          if (!Inside(x, y, z, bhi))
+          continue; // transparent: loses every maximum
+        }
+        if (covered && !covered[i])
+        {
+          h[i] = v;
+          covered[i] = 1;
+        }
+        else if (v > h[i])
+        {
+          h[i] = v;
+          if (ov && bg)
           {
-            continue;
-          }
-          float v;
-          if (!Trilinear(sv.Data.data(), opaque, sv.Size, x, y, z, v))
-          {
-            continue; // transparent: loses every maximum
-          }
-          if (covered && !covered[i])
-          {
-            h[i] = v;
-            covered[i] = 1;
-          }
-          else if (v > h[i])
-          {
-            h[i] = v;
-            if (ov && bg)
-            {
-              ov[i] = 1;
-            }
+            ov[i] = 1;
           }
         }
       }
-    },
-    nullptr);
+    }
+  });
 }
 
 void
@@ -814,30 +828,49 @@ VertebraCompositingFilter::GenerateInputRequestedRegion()
 }
 
 void
-VertebraCompositingFilter::GenerateData()
+VertebraCompositingFilter::EnlargeOutputRequestedRegion(DataObject * output)
+{
+  // Whole: the overlap image beside it is, and the rows index the whole grid.
+  Superclass::EnlargeOutputRequestedRegion(output);
+  output->SetRequestedRegionToLargestPossibleRegion();
+}
+
+void
+VertebraCompositingFilter::BeforeThreadedGenerateData()
 {
   Prepare();
-  CTImageType * out = this->GetOutput();
-  out->SetBufferedRegion(out->GetRequestedRegion());
-  if (out->GetRequestedRegion() != out->GetLargestPossibleRegion())
-  {
-    out->SetBufferedRegion(out->GetLargestPossibleRegion());
-  }
-  out->Allocate();
+  const CTImageType * out = this->GetOutput();
   m_OverlapImage = OverlapImageType::New();
   m_OverlapImage->CopyInformation(out);
   m_OverlapImage->SetRegions(out->GetLargestPossibleRegion());
   m_OverlapImage->Allocate();
-  std::vector<const RigidTransformType *> transforms;
+  m_Transforms.clear();
   for (unsigned b = 0; b < m_Parameterization->GetNumberOfBlocks(); ++b)
   {
-    transforms.push_back(m_Parameterization->GetTransform(b));
+    m_Transforms.push_back(m_Parameterization->GetTransform(b));
   }
-  Composite(transforms,
-            out->GetBufferPointer(),
-            m_OverlapImage->GetBufferPointer(),
-            RowRangeFunctionType(),
-            this->GetMultiThreader());
+}
+
+void
+VertebraCompositingFilter::DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread)
+{
+  const auto start = outputRegionForThread.GetIndex();
+  const auto size = outputRegionForThread.GetSize();
+  const long n1 = m_OutputSize[1];
+  CompositeRows(m_Transforms,
+                this->GetOutput()->GetBufferPointer(),
+                m_OverlapImage->GetBufferPointer(),
+                [&](const RowFunctionType & row) {
+                  for (long i2 = start[2]; i2 < start[2] + static_cast<long>(size[2]); ++i2)
+                  {
+                    for (long i1 = start[1]; i1 < start[1] + static_cast<long>(size[1]); ++i1)
+                    {
+                      row(static_cast<SizeValueType>(i1 + n1 * i2),
+                          static_cast<int>(start[0]),
+                          static_cast<int>(start[0] + static_cast<long>(size[0])));
+                    }
+                  }
+                });
 }
 
 void

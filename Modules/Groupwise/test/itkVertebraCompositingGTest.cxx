@@ -173,6 +173,47 @@ TEST(VertebraCompositingFilter, SoftTissueBackgroundStaysBlocksCarryOnlyTheirVer
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 30, 30, 5 } }), -42.0, 1e-6);
 }
 
+TEST(VertebraCompositingFilter, TheSameBitsOnAnyNumberOfWorkUnitsAndAsComposite)
+{
+  auto scene = MakeScene();
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 7.5);
+  auto background = RigidTransformType::New();
+  background->SetOffset(itk::Vector<double, 3>(0.4));
+  std::vector<float>         hu1;
+  std::vector<unsigned char> overlap1;
+  for (unsigned units : { 1u, 3u, 7u })
+  {
+    auto f = MakeCompositor(scene, p);
+    f->SetBackgroundTransform(background);
+    f->SetTissueShellMM(2.0);
+    f->SetNumberOfWorkUnits(units);
+    f->Update();
+    const auto                 n = f->GetOutput()->GetBufferedRegion().GetNumberOfPixels();
+    std::vector<float>         hu(f->GetOutput()->GetBufferPointer(), f->GetOutput()->GetBufferPointer() + n);
+    std::vector<unsigned char> overlap(f->GetOverlapImage()->GetBufferPointer(),
+                                       f->GetOverlapImage()->GetBufferPointer() + n);
+    if (units == 1)
+    {
+      hu1 = hu;
+      overlap1 = overlap;
+      // The engine the metrics call, on the global threader, gives the filter's voxels.
+      std::vector<const RigidTransformType *> transforms;
+      for (unsigned b = 0; b < p->GetNumberOfBlocks(); ++b)
+      {
+        transforms.push_back(p->GetTransform(b));
+      }
+      std::vector<float>         direct(n);
+      std::vector<unsigned char> directOverlap(n);
+      f->Composite(transforms, direct.data(), directOverlap.data(), {}, nullptr);
+      EXPECT_TRUE(direct == hu1);
+      EXPECT_TRUE(directOverlap == overlap1);
+      continue;
+    }
+    EXPECT_TRUE(hu == hu1) << units << " work units";
+    EXPECT_TRUE(overlap == overlap1) << units << " work units";
+  }
+}
+
 TEST(VertebraCompositingFilter, ATissueShellMovesWithItsVertebra)
 {
   auto scene = MakeScene();
