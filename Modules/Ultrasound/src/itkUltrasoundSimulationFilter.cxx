@@ -112,6 +112,8 @@ UltrasoundSimulationFilter::GenerateData()
   kernel.SetGridFromImage(refl);
   kernel.SetProbe(m_ProbeGeometry);
   kernel.SetParameters(m_SimulationParameters);
+  // Not per output region: a voxel's reflection depends on the voxels before it along its scan
+  // line (attenuation, occlusion), so the kernel threads over whole scan lines, not regions.
   kernel.SetMultiThreader(this->GetMultiThreader());
   kernel.Prepare();
   TransformType::ConstPointer t = m_Transform;

@@ -89,9 +89,10 @@ public:
   itkGetEnumMacro(ThresholdMode, ThresholdModeEnum);
   itkSetMacro(ThresholdValue, double);
   itkGetConstMacro(ThresholdValue, double);
-  /** Optional mask (label map on the CT grid); null means the whole volume. */
-  itkSetConstObjectMacro(MaskImage, MaskImageType);
-  itkGetConstObjectMacro(MaskImage, MaskImageType);
+  /** Optional mask (label map on the CT grid, an optional pipeline input:
+   * a reader's output need not be updated); null means the whole volume. */
+  itkSetInputMacro(MaskImage, MaskImageType);
+  itkGetInputMacro(MaskImage, MaskImageType);
   /** Label of the mask to keep; 0 keeps every non-zero label. */
   itkSetMacro(MaskLabel, int);
   itkGetConstMacro(MaskLabel, int);
@@ -143,6 +144,10 @@ protected:
   GenerateInputRequestedRegion() override;
   void
   EnlargeOutputRequestedRegion(DataObject * output) override;
+  /** The mask's grid against the CT's (after the readers have read their
+   * headers; the superclass's exact check is replaced by this one). */
+  void
+  VerifyInputInformation() ITKv5_CONST override;
   /** Checks, the windowed attenuation and the dilated mask. */
   void
   BeforeThreadedGenerateData() override;
@@ -156,18 +161,17 @@ protected:
   PrintSelf(std::ostream & os, Indent indent) const override;
 
 private:
-  double                      m_WindowMinimum{ -1000.0 };
-  double                      m_WindowMaximum{ 3000.0 };
-  double                      m_MuWater{ 0.02 };
-  ThresholdModeEnum           m_ThresholdMode{ ThresholdModeEnum::FractionOfVoxels };
-  double                      m_ThresholdValue{ 0.03 };
-  MaskImageType::ConstPointer m_MaskImage;
-  int                         m_MaskLabel{ 0 };
-  unsigned int                m_MaskDilationRadius{ 2 };
-  bool                        m_KeepAttenuationImage{ true };
-  bool                        m_AttenuationRelativeToWindow{ true };
-  unsigned int                m_OctreeBaseBlockSize{ 4 };
-  bool                        m_BuildBricks{ true };
+  double            m_WindowMinimum{ -1000.0 };
+  double            m_WindowMaximum{ 3000.0 };
+  double            m_MuWater{ 0.02 };
+  ThresholdModeEnum m_ThresholdMode{ ThresholdModeEnum::FractionOfVoxels };
+  double            m_ThresholdValue{ 0.03 };
+  int               m_MaskLabel{ 0 };
+  unsigned int      m_MaskDilationRadius{ 2 };
+  bool              m_KeepAttenuationImage{ true };
+  bool              m_AttenuationRelativeToWindow{ true };
+  unsigned int      m_OctreeBaseBlockSize{ 4 };
+  bool              m_BuildBricks{ true };
   // Between BeforeThreadedGenerateData and AfterThreadedGenerateData: the
   // windowed attenuation, the eligible voxels (empty: all) and the
   // index-to-physical gradient matrix (direction / (32 spacing)).

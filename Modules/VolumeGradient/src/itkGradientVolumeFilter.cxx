@@ -320,6 +320,20 @@ GradientVolumeFilter::GenerateInputRequestedRegion()
   {
     input->SetRequestedRegionToLargestPossibleRegion();
   }
+  auto * mask = const_cast<MaskImageType *>(this->GetMaskImage());
+  if (mask)
+  {
+    mask->SetRequestedRegionToLargestPossibleRegion();
+  }
+}
+
+void
+GradientVolumeFilter::VerifyInputInformation() ITKv5_CONST
+{
+  if (const MaskImageType * mask = this->GetMaskImage())
+  {
+    spinereg::CheckLabelMapMatches(this->GetInput(), mask);
+  }
 }
 
 void
@@ -354,10 +368,6 @@ GradientVolumeFilter::BeforeThreadedGenerateData()
   {
     itkExceptionMacro(<< "bad ThresholdValue " << m_ThresholdValue
                       << " (a magnitude for Absolute, a fraction in (0, 1] otherwise)");
-  }
-  if (m_MaskImage)
-  {
-    spinereg::CheckLabelMapMatches(ct, m_MaskImage);
   }
 
   const auto          region = ct->GetLargestPossibleRegion();
@@ -395,10 +405,10 @@ GradientVolumeFilter::BeforeThreadedGenerateData()
   // Eligibility mask (dilated).
   std::vector<std::uint8_t> & eligible = m_Eligible;
   eligible.clear();
-  if (m_MaskImage)
+  if (const MaskImageType * mask = this->GetMaskImage())
   {
     eligible.assign(n, 0);
-    const auto *  lab = m_MaskImage->GetBufferPointer();
+    const auto *  lab = mask->GetBufferPointer();
     SizeValueType count = 0;
     for (SizeValueType k = 0; k < n; ++k)
     {

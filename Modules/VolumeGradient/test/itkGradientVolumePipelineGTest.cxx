@@ -15,49 +15,52 @@ using namespace vgtest;
 
 namespace
 {
-/** A reader stand-in: the CT's information comes from GenerateOutputInformation
- * and its voxels only from GenerateData (copied from a CT built in code); it
- * counts how often it ran. */
-class LazyCTSource : public itk::ImageSource<CT>
+/** A reader stand-in: the image's information comes from
+ * GenerateOutputInformation and its voxels only from GenerateData (copied
+ * from an image built in code); it counts how often it ran. */
+template <typename TImage>
+class LazySource : public itk::ImageSource<TImage>
 {
 public:
-  ITK_DISALLOW_COPY_AND_MOVE(LazyCTSource);
-  using Self = LazyCTSource;
+  ITK_DISALLOW_COPY_AND_MOVE(LazySource);
+  using Self = LazySource;
   using Pointer = itk::SmartPointer<Self>;
   itkNewMacro(Self);
-  itkTypeMacro(LazyCTSource, ImageSource);
+  itkTypeMacro(LazySource, ImageSource);
 
   void
-  SetCT(const CT * ct)
+  SetImage(const TImage * image)
   {
-    m_CT = ct;
+    m_Image = image;
     this->Modified();
   }
   unsigned int Runs{ 0 };
 
 protected:
-  LazyCTSource() = default;
+  LazySource() = default;
   void
   GenerateOutputInformation() override
   {
-    CT * out = this->GetOutput();
-    out->CopyInformation(m_CT);
-    out->SetLargestPossibleRegion(m_CT->GetLargestPossibleRegion());
+    TImage * out = this->GetOutput();
+    out->CopyInformation(m_Image);
+    out->SetLargestPossibleRegion(m_Image->GetLargestPossibleRegion());
   }
   void
   GenerateData() override
   {
     ++Runs;
-    CT * out = this->GetOutput();
+    TImage * out = this->GetOutput();
     out->SetBufferedRegion(out->GetLargestPossibleRegion());
     out->Allocate();
     std::copy_n(
-      m_CT->GetBufferPointer(), m_CT->GetLargestPossibleRegion().GetNumberOfPixels(), out->GetBufferPointer());
+      m_Image->GetBufferPointer(), m_Image->GetLargestPossibleRegion().GetNumberOfPixels(), out->GetBufferPointer());
   }
 
 private:
-  CT::ConstPointer m_CT;
+  typename TImage::ConstPointer m_Image;
 };
+using LazyCTSource = LazySource<CT>;
+using LazyLabelSource = LazySource<itk::spinereg::LabelImageType>;
 
 double
 SumAbs(const Proj * image)
@@ -74,7 +77,7 @@ SumAbs(const Proj * image)
 TEST(GradientVolumePipeline, RenderingFromALazySourceUpdatesTheFilterAndReRunsItWhenModified)
 {
   auto source = LazyCTSource::New();
-  source->SetCT(MakeCT(40, 1.5, VertebraHU));
+  source->SetImage(MakeCT(40, 1.5, VertebraHU));
   auto gvf = GradientVolumeFilter::New();
   gvf->SetInput(source->GetOutput());
   gvf->SetThresholdValue(0.05);
@@ -121,7 +124,7 @@ TEST(GradientVolumePipeline, MetricInitializeUpdatesTheFilter)
 {
   const auto & F = Fixture();
   auto         source = LazyCTSource::New();
-  source->SetCT(F.ct);
+  source->SetImage(F.ct);
   auto gvf = GradientVolumeFilter::New();
   gvf->SetInput(source->GetOutput());
   gvf->SetThresholdValue(0.05); // as the fixture's volume
@@ -196,4 +199,51 @@ TEST(GradientVolumePipeline, ThreadedStagesGiveTheSameBitsOnAnyNumberOfWorkUnits
   EXPECT_TRUE(du == u1);
   EXPECT_TRUE(dv == v1);
   EXPECT_EQ(samples, samples1);
+}
+
+TEST(GradientVolumePipeline, TheMaskIsAPipelineInputCheckedAgainstTheCTOnceBothHeadersAreRead)
+{
+  auto ct = MakeCT(32, 1.5, VertebraHU);
+  auto labels = itk::spinereg::LabelImageType::New();
+  labels->CopyInformation(ct);
+  labels->SetRegions(ct->GetLargestPossibleRegion());
+  labels->Allocate();
+  labels->FillBuffer(0);
+  for (size_t k = 0; k < labels->GetBufferedRegion().GetNumberOfPixels() / 3; ++k)
+  {
+    labels->GetBufferPointer()[k] = 4; // the lowest third of the slices
+  }
+  auto expected = GradientVolumeFilter::New();
+  expected->SetInput(ct);
+  expected->SetMaskImage(labels);
+  expected->Update();
+  const size_t maskedVoxels = expected->GetGradientVolume()->Voxels.size();
+  ASSERT_GT(maskedVoxels, 0u);
+
+  auto ctSource = LazyCTSource::New();
+  ctSource->SetImage(ct);
+  auto maskSource = LazyLabelSource::New();
+  maskSource->SetImage(labels);
+  auto gvf = GradientVolumeFilter::New();
+  gvf->SetInput(ctSource->GetOutput());
+  gvf->SetMaskImage(maskSource->GetOutput());
+  auto vgr = itk::VolumeGradientRenderingFilter::New();
+  vgr->SetGradientVolume(gvf->GetGradientVolume());
+  vgr->SetView(MakeView(0.0, 0.0, 48, 1.5));
+  vgr->Update();
+  EXPECT_EQ(maskSource->Runs, 1u);
+  EXPECT_EQ(gvf->GetGradientVolume()->Voxels.size(), maskedVoxels);
+
+  // A mask on another grid: refused from the headers, before either source reads its voxels.
+  auto other = MakeCT(32, 1.6, VertebraHU);
+  auto shifted = itk::spinereg::LabelImageType::New();
+  shifted->CopyInformation(other);
+  shifted->SetRegions(other->GetLargestPossibleRegion());
+  shifted->Allocate();
+  shifted->FillBuffer(4);
+  maskSource->SetImage(shifted);
+  ctSource->Modified();
+  EXPECT_THROW(vgr->Update(), itk::ExceptionObject);
+  EXPECT_EQ(maskSource->Runs, 1u);
+  EXPECT_EQ(ctSource->Runs, 1u);
 }
