@@ -33,7 +33,9 @@ namespace detail
  * trilinear interpolation of the gradient, in CT space through the
  * world-to-CT transform. With useOctree, samples in empty octree cells are
  * skipped (same result, fewer samples). workUnits <= 1 runs on the calling
- * thread. Returns the number of gradient samples taken. */
+ * thread. With `pixels`, only i in [pixels[0], pixels[1]) and j in
+ * [pixels[2], pixels[3]) are rendered (the buffers are still whole images).
+ * Returns the number of gradient samples taken. */
 SpineRegVolumeGradient_EXPORT SizeValueType
 RenderGradientImages(const GradientVolume &      volume,
                      const XRayViewGeometry &    view,
@@ -42,20 +44,8 @@ RenderGradientImages(const GradientVolume &      volume,
                      bool                        useOctree,
                      float *                     du,
                      float *                     dv,
-                     unsigned int                workUnits);
-/** As RenderGradientImages, for the pixels i in [pixels[0], pixels[1]) and
- * j in [pixels[2], pixels[3]) only (the buffers are still whole images). */
-SpineRegVolumeGradient_EXPORT SizeValueType
-RenderGradientPixels(const GradientVolume &      volume,
-                     const XRayViewGeometry &    view,
-                     const LinearTransformType * worldToCT,
-                     double                      stepMM,
-                     bool                        useOctree,
-                     float *                     du,
-                     float *                     dv,
-                     const unsigned int          pixels[4],
-                     unsigned int                workUnits);
-
+                     unsigned int                workUnits,
+                     const unsigned int *        pixels = nullptr);
 /** Ray-cast DRR (trilinear, fixed step on the same lambda grid) of an
  * attenuation volume (1/mm) into one row-major buffer; pixel = line integral. */
 SpineRegVolumeGradient_EXPORT void

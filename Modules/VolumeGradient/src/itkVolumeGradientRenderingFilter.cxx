@@ -238,24 +238,8 @@ RenderGradientImages(const GradientVolume &      volume,
                      bool                        useOctree,
                      float *                     du,
                      float *                     dv,
-                     unsigned int                workUnits)
-{
-  const unsigned int pixels[4] = {
-    0, static_cast<unsigned>(view.GetSize()[0]), 0, static_cast<unsigned>(view.GetSize()[1])
-  };
-  return RenderGradientPixels(volume, view, worldToCT, stepMM, useOctree, du, dv, pixels, workUnits);
-}
-
-SizeValueType
-RenderGradientPixels(const GradientVolume &      volume,
-                     const XRayViewGeometry &    view,
-                     const LinearTransformType * worldToCT,
-                     double                      stepMM,
-                     bool                        useOctree,
-                     float *                     du,
-                     float *                     dv,
-                     const unsigned int          pixels[4],
-                     unsigned int                workUnits)
+                     unsigned int                workUnits,
+                     const unsigned int *        pixels)
 {
   const auto * gimg = volume.GradientImage.GetPointer();
   if (!gimg)
@@ -378,8 +362,10 @@ RenderGradientPixels(const GradientVolume &      volume,
       acc[d] += static_cast<double>(lam * val);
     }
   };
-  const unsigned             iBegin = std::min(pixels[0], r.NU), iEnd = std::min(pixels[1], r.NU);
-  const unsigned             jBegin = std::min(pixels[2], r.NV), jEnd = std::max(jBegin, std::min(pixels[3], r.NV));
+  const unsigned             all[4] = { 0, r.NU, 0, r.NV };
+  const unsigned *           box = pixels ? pixels : all;
+  const unsigned             iBegin = std::min(box[0], r.NU), iEnd = std::min(box[1], r.NU);
+  const unsigned             jBegin = std::min(box[2], r.NV), jEnd = std::max(jBegin, std::min(box[3], r.NV));
   std::vector<SizeValueType> samples(jEnd - jBegin, 0);
   ForEachRow(jEnd - jBegin, workUnits, [&](unsigned row) {
     const unsigned j = jBegin + row;
@@ -744,15 +730,15 @@ VolumeGradientRenderingFilter::DynamicThreadedGenerateData(const OutputImageRegi
                                             static_cast<unsigned>(start[0] + size[0]),
                                             static_cast<unsigned>(start[1]),
                                             static_cast<unsigned>(start[1] + size[1]) };
-  const SizeValueType         samples = spinereg::detail::RenderGradientPixels(*this->GetGradientVolume(),
+  const SizeValueType         samples = spinereg::detail::RenderGradientImages(*this->GetGradientVolume(),
                                                                        m_View,
                                                                        m_Transform.GetPointer(),
                                                                        m_StepLength,
                                                                        m_UseOctree,
                                                                        this->GetOutput(0)->GetBufferPointer(),
                                                                        this->GetOutput(1)->GetBufferPointer(),
-                                                                       pixels,
-                                                                       1);
+                                                                       1,
+                                                                       pixels);
   std::lock_guard<std::mutex> lock(m_SamplesMutex);
   m_NumberOfSamples += samples;
 }

@@ -62,6 +62,19 @@ private:
 using LazyCTSource = LazySource<CT>;
 using LazyLabelSource = LazySource<itk::spinereg::LabelImageType>;
 
+/** A label map on the grid of `grid`, `label` on its first `count` voxels (x fastest), 0 elsewhere. */
+itk::spinereg::LabelImageType::Pointer
+Labels(const itk::ImageBase<3> * grid, int label, size_t count)
+{
+  auto labels = itk::spinereg::LabelImageType::New();
+  labels->CopyInformation(grid);
+  labels->SetRegions(grid->GetLargestPossibleRegion());
+  labels->Allocate();
+  labels->FillBuffer(0);
+  std::fill_n(labels->GetBufferPointer(), std::min(count, labels->GetBufferedRegion().GetNumberOfPixels()), label);
+  return labels;
+}
+
 double
 SumAbs(const Proj * image)
 {
@@ -204,15 +217,7 @@ TEST(GradientVolumePipeline, ThreadedStagesGiveTheSameBitsOnAnyNumberOfWorkUnits
 TEST(GradientVolumePipeline, TheMaskIsAPipelineInputCheckedAgainstTheCTOnceBothHeadersAreRead)
 {
   auto ct = MakeCT(32, 1.5, VertebraHU);
-  auto labels = itk::spinereg::LabelImageType::New();
-  labels->CopyInformation(ct);
-  labels->SetRegions(ct->GetLargestPossibleRegion());
-  labels->Allocate();
-  labels->FillBuffer(0);
-  for (size_t k = 0; k < labels->GetBufferedRegion().GetNumberOfPixels() / 3; ++k)
-  {
-    labels->GetBufferPointer()[k] = 4; // the lowest third of the slices
-  }
+  auto labels = Labels(ct, 4, ct->GetLargestPossibleRegion().GetNumberOfPixels() / 3); // the lowest third of the slices
   auto expected = GradientVolumeFilter::New();
   expected->SetInput(ct);
   expected->SetMaskImage(labels);
@@ -235,13 +240,7 @@ TEST(GradientVolumePipeline, TheMaskIsAPipelineInputCheckedAgainstTheCTOnceBothH
   EXPECT_EQ(gvf->GetGradientVolume()->Voxels.size(), maskedVoxels);
 
   // A mask on another grid: refused from the headers, before either source reads its voxels.
-  auto other = MakeCT(32, 1.6, VertebraHU);
-  auto shifted = itk::spinereg::LabelImageType::New();
-  shifted->CopyInformation(other);
-  shifted->SetRegions(other->GetLargestPossibleRegion());
-  shifted->Allocate();
-  shifted->FillBuffer(4);
-  maskSource->SetImage(shifted);
+  maskSource->SetImage(Labels(MakeCT(32, 1.6, VertebraHU), 4, 32 * 32 * 32));
   ctSource->Modified();
   EXPECT_THROW(vgr->Update(), itk::ExceptionObject);
   EXPECT_EQ(maskSource->Runs, 1u);
