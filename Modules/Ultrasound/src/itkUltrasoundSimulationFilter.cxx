@@ -41,6 +41,11 @@ UltrasoundSimulationFilter::GenerateOutputInformation()
   DirectionType direction = m_OutputDirection;
   if (m_ReferenceImage)
   {
+    // A reader's output not yet read (the grid only, not the voxels).
+    if (m_ReferenceImage->GetSource())
+    {
+      m_ReferenceImage->GetSource()->UpdateOutputInformation();
+    }
     const auto region = m_ReferenceImage->GetLargestPossibleRegion();
     size = region.GetSize();
     m_ReferenceImage->TransformIndexToPhysicalPoint(region.GetIndex(), origin);
@@ -107,6 +112,8 @@ UltrasoundSimulationFilter::GenerateData()
   kernel.SetGridFromImage(refl);
   kernel.SetProbe(m_ProbeGeometry);
   kernel.SetParameters(m_SimulationParameters);
+  // Not per output region: a voxel's reflection depends on the voxels before it along its scan
+  // line (attenuation, occlusion), so the kernel threads over whole scan lines, not regions.
   kernel.SetMultiThreader(this->GetMultiThreader());
   kernel.Prepare();
   TransformType::ConstPointer t = m_Transform;

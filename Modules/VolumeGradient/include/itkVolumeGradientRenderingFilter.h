@@ -13,6 +13,8 @@
 #include "itkMatrixOffsetTransformBase.h"
 #include "itkXRayViewGeometry.h"
 
+#include <mutex>
+
 namespace itk
 {
 namespace spinereg
@@ -31,7 +33,9 @@ namespace detail
  * trilinear interpolation of the gradient, in CT space through the
  * world-to-CT transform. With useOctree, samples in empty octree cells are
  * skipped (same result, fewer samples). workUnits <= 1 runs on the calling
- * thread. Returns the number of gradient samples taken. */
+ * thread. With `pixels`, only i in [pixels[0], pixels[1]) and j in
+ * [pixels[2], pixels[3]) are rendered (the buffers are still whole images).
+ * Returns the number of gradient samples taken. */
 SpineRegVolumeGradient_EXPORT SizeValueType
 RenderGradientImages(const GradientVolume &      volume,
                      const XRayViewGeometry &    view,
@@ -40,8 +44,8 @@ RenderGradientImages(const GradientVolume &      volume,
                      bool                        useOctree,
                      float *                     du,
                      float *                     dv,
-                     unsigned int                workUnits);
-
+                     unsigned int                workUnits,
+                     const unsigned int *        pixels = nullptr);
 /** Ray-cast DRR (trilinear, fixed step on the same lambda grid) of an
  * attenuation volume (1/mm) into one row-major buffer; pixel = line integral. */
 SpineRegVolumeGradient_EXPORT void
@@ -100,9 +104,11 @@ public:
   using OutputImageType = Image<float, 2>;
   using TransformType = spinereg::LinearTransformType;
 
-  /** The gradient volume (from GradientVolumeFilter); must hold the dense image. */
-  itkSetConstObjectMacro(GradientVolume, GradientVolume);
-  itkGetConstObjectMacro(GradientVolume, GradientVolume);
+  /** The gradient volume (GradientVolumeFilter's output 1, a required
+   * pipeline input: the filter runs when it is out of date); must hold the
+   * dense image. */
+  itkSetInputMacro(GradientVolume, GradientVolume);
+  itkGetInputMacro(GradientVolume, GradientVolume);
   /** World-to-CT transform; null means identity. */
   itkSetConstObjectMacro(Transform, TransformType);
   itkGetConstObjectMacro(Transform, TransformType);
@@ -148,17 +154,22 @@ protected:
   void
   GenerateOutputInformation() override;
   void
-  GenerateData() override;
+  EnlargeOutputRequestedRegion(DataObject * output) override;
+  void
+  BeforeThreadedGenerateData() override;
+  /** The rays of the region's pixels, in both outputs. */
+  void
+  DynamicThreadedGenerateData(const OutputImageRegionType & outputRegionForThread) override;
   void
   PrintSelf(std::ostream & os, Indent indent) const override;
 
 private:
-  GradientVolume::ConstPointer m_GradientVolume;
-  TransformType::ConstPointer  m_Transform;
-  XRayViewGeometry             m_View;
-  double                       m_StepLength{ 1.0 };
-  bool                         m_UseOctree{ true };
-  SizeValueType                m_NumberOfSamples{ 0 };
+  TransformType::ConstPointer m_Transform;
+  XRayViewGeometry            m_View;
+  double                      m_StepLength{ 1.0 };
+  bool                        m_UseOctree{ true };
+  SizeValueType               m_NumberOfSamples{ 0 };
+  std::mutex                  m_SamplesMutex;
 };
 
 } // namespace itk
