@@ -1,5 +1,7 @@
 set(SpineRegProjectionGTests
   itkDRRImageFilterGTest.cxx
+  itkDRRImageFilterGeometryGTest.cxx
+  itkDRRImageFilterBitExactGTest.cxx
   itkDRRImageFilterCompactCacheGTest.cxx
   itkHUToAttenuationImageFilterGTest.cxx
   )
