@@ -8,10 +8,8 @@
 #define itkGroupwiseLC2Metric_h
 
 #include "SpineRegGroupwiseExport.h"
-#include "itkLC2Moments.h"
-#include "itkPatchLC2.h"
+#include "itkLC2Evaluation.h"
 #include "itkVertebraBlockMetricBase.h"
-#include "itkUltrasoundSimulationKernel.h"
 #include "itkVertebraCompositingFilter.h"
 #include "itkVertebraRigidParameterization.h"
 
@@ -79,26 +77,9 @@ public:
   /* The blocks (world -> CT per vertebra), whose parameters are the metric's:
    * SetParameterization() of VertebraBlockMetricBase. */
 
-  /** Probe geometry; or the beam direction of a linear probe. */
-  void
-  SetProbeGeometry(const spinereg::UltrasoundProbeGeometry & probe)
-  {
-    m_ProbeGeometry = probe;
-    this->Modified();
-  }
-  void
-  SetBeamDirection(const Vector<double, 3> & d)
-  {
-    m_ProbeGeometry = spinereg::UltrasoundProbeGeometry::MakeLinear(d);
-    this->Modified();
-  }
-  /** Simulation constants (tau at the ultrasound's own resolution). */
-  void
-  SetSimulationParameters(const spinereg::UltrasoundSimulationParameters & p)
-  {
-    m_SimulationParameters = p;
-    this->Modified();
-  }
+  /** Probe geometry, beam direction and simulation constants (tau at the
+   * ultrasound's own resolution). */
+  spineregUltrasoundSimulationSettingsMacro();
   /** Evaluate on a grid this many times coarser than the ultrasound (>= 1). */
   itkSetClampMacro(EvaluationShrinkFactor, unsigned int, 1, 64);
   itkGetConstMacro(EvaluationShrinkFactor, unsigned int);
@@ -228,15 +209,22 @@ protected:
 private:
   void
   PrepareKernel();
+  /** The options of LC2Evaluation::Fit from this metric's settings. */
+  spinereg::LC2Evaluation::FitOptions
+  GetFitOptions() const;
   /** The evaluation voxels within PatchRegionMarginMM of a block's vertebra box at the current poses. */
   std::vector<unsigned char>
   VertebraNeighbourhood() const;
+  /** The blocks' transforms (world -> CT), in block order. */
+  std::vector<const spinereg::RigidTransformType *>
+  BlockTransforms() const;
+  /** Composes the blocks at the current parameters into the scratch CT and
+   * its overlap flags, on the kernel's rows. */
+  void
+  CompositeBlocks() const;
   /** Field-of-view voxels the last composite covers (its overlap flags). */
   SizeValueType
   CountCoveredFieldOfViewVoxels() const;
-  /** Patch-weighted LC2 from the last simulation's buffers. \param bone the bone-interface value */
-  double
-  PatchLC2(double bone) const;
 
   FixedImageType::ConstPointer                          m_FixedImage;
   MovingImageType::ConstPointer                         m_MovingImage;
@@ -265,26 +253,15 @@ private:
   double                                     m_FiniteDifferenceStep{ 0.01 };
   unsigned int                               m_MaximumNumberOfThreads{ 0 };
 
-  bool                                         m_Initialized{ false };
-  ImageBase<3>::SizeType                       m_EvalSize{ { 0, 0, 0 } };
-  ImageBase<3>::PointType                      m_EvalOrigin;
-  ImageBase<3>::SpacingType                    m_EvalSpacing;
-  std::vector<float>                           m_EvalU;
-  std::vector<unsigned char>                   m_EvalMask;
-  double                                       m_UMax{ 0.0 };
-  double                                       m_UMean{ 0.0 };
-  double                                       m_FieldOfViewN{ 0.0 }, m_FieldOfViewSU{ 0.0 }, m_FieldOfViewSUU{ 0.0 };
-  spinereg::IntensityGradientPatchLC2          m_IntensityGradientPatches;
-  VertebraCompositingFilter::Pointer           m_Compositor;
-  MultiThreaderBase::Pointer                   m_Threader;
-  mutable spinereg::UltrasoundSimulationKernel m_Kernel;
-  mutable std::vector<float>                   m_HU;
-  mutable std::vector<unsigned char>           m_Overlap;
-  mutable std::vector<float>                   m_BufR, m_BufP, m_Channels;
-  mutable std::vector<unsigned char>           m_BufLabel;
-  mutable spinereg::LC2Result                  m_LastResult;
-  mutable SizeValueType                        m_NumberOfEvaluations{ 0 };
-  mutable bool                                 m_LastNoOverlap{ false };
+  bool                               m_Initialized{ false };
+  spinereg::LC2Evaluation            m_Evaluation;
+  VertebraCompositingFilter::Pointer m_Compositor;
+  MultiThreaderBase::Pointer         m_Threader;
+  mutable std::vector<float>         m_HU;
+  mutable std::vector<unsigned char> m_Overlap;
+  mutable spinereg::LC2Result        m_LastResult;
+  mutable SizeValueType              m_NumberOfEvaluations{ 0 };
+  mutable bool                       m_LastNoOverlap{ false };
 };
 } // namespace itk
 

@@ -8,9 +8,8 @@
 #define itkLC2Metric_h
 
 #include "SpineRegUltrasoundExport.h"
+#include "itkLC2Evaluation.h"
 #include "itkObjectToObjectMetricBase.h"
-#include "itkPatchLC2.h"
-#include "itkUltrasoundSimulationKernel.h"
 
 #include <memory>
 #include <vector>
@@ -104,37 +103,9 @@ public:
   itkSetObjectMacro(MovingTransform, TransformType);
   itkGetModifiableObjectMacro(MovingTransform, TransformType);
 
-  /** Probe geometry (linear: beam direction; curvilinear: fan). */
-  void
-  SetProbeGeometry(const ProbeGeometryType & probe)
-  {
-    m_ProbeGeometry = probe;
-    this->Modified();
-  }
-  const ProbeGeometryType &
-  GetProbeGeometry() const
-  {
-    return m_ProbeGeometry;
-  }
-  /** Shortcut for a linear probe with this beam direction (physical). */
-  void
-  SetBeamDirection(const Vector<double, 3> & d)
-  {
-    m_ProbeGeometry = ProbeGeometryType::MakeLinear(d);
-    this->Modified();
-  }
-  /** Simulation constants (tau at the ultrasound's own resolution, a, mapping). */
-  void
-  SetSimulationParameters(const SimulationParametersType & p)
-  {
-    m_SimulationParameters = p;
-    this->Modified();
-  }
-  const SimulationParametersType &
-  GetSimulationParameters() const
-  {
-    return m_SimulationParameters;
-  }
+  /** Probe geometry, beam direction and simulation constants (tau at the
+   * ultrasound's own resolution). */
+  spineregUltrasoundSimulationSettingsMacro();
 
   /** Evaluate on a grid this many times coarser than the ultrasound (>= 1). */
   itkSetClampMacro(EvaluationShrinkFactor, unsigned int, 1, 64);
@@ -249,7 +220,7 @@ public:
   double
   GetUltrasoundMaximum() const
   {
-    return m_UMax;
+    return m_Evaluation.GetGrid().UMax;
   }
   /** The evaluation grid as an image (no buffer) and U block-averaged onto it. */
   FixedImageType::Pointer
@@ -267,12 +238,11 @@ protected:
   PrintSelf(std::ostream & os, Indent indent) const override;
 
 private:
-  double
-  PatchLC2() const;
-  double
-  BoneValue(const spinereg::LC2Moments & m) const;
   void
   CopySettingsTo(Self * other) const;
+  /** The options of LC2Evaluation::Fit from this metric's settings. */
+  spinereg::LC2Evaluation::FitOptions
+  GetFitOptions() const;
 
   FixedImageType::ConstPointer  m_FixedImage;
   MovingImageType::ConstPointer m_MovingImage;
@@ -295,26 +265,12 @@ private:
   unsigned int                  m_MaximumNumberOfThreads{ 0 };
 
   // Prepared state.
-  bool                                         m_Initialized{ false };
-  ImageBase<3>::SizeType                       m_EvalSize{ { 0, 0, 0 } };
-  ImageBase<3>::PointType                      m_EvalOrigin;
-  ImageBase<3>::SpacingType                    m_EvalSpacing;
-  std::vector<float>                           m_EvalU;
-  std::vector<unsigned char>                   m_EvalMask;
-  double                                       m_UMax{ 0.0 };
-  double                                       m_UMean{ 0.0 };
-  double                                       m_FieldOfViewN{ 0.0 };
-  double                                       m_FieldOfViewSU{ 0.0 };
-  double                                       m_FieldOfViewSUU{ 0.0 };
-  mutable spinereg::UltrasoundSimulationKernel m_Kernel;
-  spinereg::IntensityGradientPatchLC2          m_IntensityGradientPatches;
-  mutable MultiThreaderBase::Pointer           m_PatchThreader;
-  mutable std::vector<float>                   m_BufR, m_BufP;
-  mutable std::vector<unsigned char>           m_BufLabel;
-  mutable std::vector<float>                   m_Channels;
-  mutable spinereg::LC2Result                  m_LastResult;
-  mutable SizeValueType                        m_NumberOfEvaluations{ 0 };
-  mutable bool                                 m_LastNoOverlap{ false };
+  bool                        m_Initialized{ false };
+  spinereg::LC2Evaluation     m_Evaluation;
+  MultiThreaderBase::Pointer  m_Threader;
+  mutable spinereg::LC2Result m_LastResult;
+  mutable SizeValueType       m_NumberOfEvaluations{ 0 };
+  mutable bool                m_LastNoOverlap{ false };
 };
 } // namespace itk
 

@@ -79,38 +79,8 @@ public:
   itkSetMacro(OutputDirection, DirectionType);
   itkGetConstReferenceMacro(OutputDirection, DirectionType);
 
-  /** Probe geometry (linear: beam direction; curvilinear: fan). */
-  void
-  SetProbeGeometry(const ProbeGeometryType & probe)
-  {
-    m_ProbeGeometry = probe;
-    this->Modified();
-  }
-  const ProbeGeometryType &
-  GetProbeGeometry() const
-  {
-    return m_ProbeGeometry;
-  }
-  /** Shortcut: a linear probe with this beam direction (physical; normalised). */
-  void
-  SetBeamDirection(const Vector<double, 3> & direction)
-  {
-    m_ProbeGeometry = ProbeGeometryType::MakeLinear(direction);
-    this->Modified();
-  }
-
-  /** Simulation constants (tau, a, mu offset, mapped-CT line). */
-  void
-  SetSimulationParameters(const ParametersType & p)
-  {
-    m_SimulationParameters = p;
-    this->Modified();
-  }
-  const ParametersType &
-  GetSimulationParameters() const
-  {
-    return m_SimulationParameters;
-  }
+  /** Probe geometry, beam direction and simulation constants. */
+  spineregUltrasoundSimulationSettingsMacro();
 
   OutputImageType *
   GetReflectionOutput()

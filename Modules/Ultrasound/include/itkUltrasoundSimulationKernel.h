@@ -389,4 +389,37 @@ private:
 } // namespace spinereg
 } // namespace itk
 
+/** Declares the probe and simulation settings of a class that runs the
+ * ultrasound simulation (members m_ProbeGeometry and m_SimulationParameters):
+ * SetProbeGeometry / GetProbeGeometry (linear: beam direction; curvilinear:
+ * fan), SetBeamDirection (a linear probe with this physical beam direction),
+ * and SetSimulationParameters / GetSimulationParameters (tau at the
+ * ultrasound's own resolution, a, the mu offset and the mapped-CT line).
+ * Every setter calls Modified(). */
+#define spineregUltrasoundSimulationSettingsMacro()                                                                    \
+  void SetProbeGeometry(const ::itk::spinereg::UltrasoundProbeGeometry & probe)                                        \
+  {                                                                                                                    \
+    m_ProbeGeometry = probe;                                                                                           \
+    this->Modified();                                                                                                  \
+  }                                                                                                                    \
+  const ::itk::spinereg::UltrasoundProbeGeometry & GetProbeGeometry() const                                            \
+  {                                                                                                                    \
+    return m_ProbeGeometry;                                                                                            \
+  }                                                                                                                    \
+  void SetBeamDirection(const ::itk::Vector<double, 3> & direction)                                                    \
+  {                                                                                                                    \
+    m_ProbeGeometry = ::itk::spinereg::UltrasoundProbeGeometry::MakeLinear(direction);                                 \
+    this->Modified();                                                                                                  \
+  }                                                                                                                    \
+  void SetSimulationParameters(const ::itk::spinereg::UltrasoundSimulationParameters & p)                              \
+  {                                                                                                                    \
+    m_SimulationParameters = p;                                                                                        \
+    this->Modified();                                                                                                  \
+  }                                                                                                                    \
+  const ::itk::spinereg::UltrasoundSimulationParameters & GetSimulationParameters() const                              \
+  {                                                                                                                    \
+    return m_SimulationParameters;                                                                                     \
+  }                                                                                                                    \
+  ITK_MACROEND_NOOP_STATEMENT
+
 #endif

@@ -3,6 +3,7 @@ set(SpineRegUltrasound_SRCS
   itkPatchLC2.cxx
   itkUltrasoundProbeGeometry.cxx
   itkLC2EvaluationGrid.cxx
+  itkLC2Evaluation.cxx
   itkUltrasoundSimulationKernel.cxx
   itkUltrasoundSimulationKernelResample.cxx
   itkUltrasoundSimulationKernelMarch.cxx

@@ -20,35 +20,18 @@ namespace itk
 
 LC2Metric::LC2Metric()
 {
-  m_EvalOrigin.Fill(0.0);
-  m_EvalSpacing.Fill(1.0);
+  m_Threader = spinereg::MakeThreader(0);
 }
 
 void
 LC2Metric::CopySettingsTo(Self * o) const
 {
-  o->m_FixedImage = m_FixedImage;
-  o->m_MovingImage = m_MovingImage;
-  o->m_FixedImageMask = m_FixedImageMask;
+  spinereg::CopyLC2Settings(*this, *o);
   if (m_MovingTransform)
   {
     o->m_MovingTransform = m_MovingTransform->Clone();
   }
-  o->m_ProbeGeometry = m_ProbeGeometry;
-  o->m_SimulationParameters = m_SimulationParameters;
-  o->m_EvaluationShrinkFactor = m_EvaluationShrinkFactor;
-  o->m_UsePatchLC2 = m_UsePatchLC2;
-  o->m_UseIntensityGradientPatchLC2 = m_UseIntensityGradientPatchLC2;
-  o->m_PatchGradientFeatures = m_PatchGradientFeatures;
-  o->m_PatchRadius = m_PatchRadius;
-  o->m_PatchStride = m_PatchStride;
-  o->m_MinimumOverlapFraction = m_MinimumOverlapFraction;
-  o->m_FitBoneInterfaceValue = m_FitBoneInterfaceValue;
-  o->m_ScoreWholeFieldOfView = m_ScoreWholeFieldOfView;
-  o->m_NoOverlapValue = m_NoOverlapValue;
-  o->m_FiniteDifferenceStep = m_FiniteDifferenceStep;
   o->m_ParameterSteps = m_ParameterSteps;
-  o->m_MaximumNumberOfThreads = m_MaximumNumberOfThreads;
 }
 
 LightObject::Pointer
@@ -59,33 +42,13 @@ LC2Metric::InternalClone() const
   if (m_Initialized)
   {
     // Copy the prepared state instead of re-validating the inputs.
-    clone->m_EvalSize = m_EvalSize;
-    clone->m_EvalOrigin = m_EvalOrigin;
-    clone->m_EvalSpacing = m_EvalSpacing;
-    clone->m_EvalU = m_EvalU;
-    clone->m_EvalMask = m_EvalMask;
-    clone->m_UMax = m_UMax;
-    clone->m_UMean = m_UMean;
-    clone->m_FieldOfViewN = m_FieldOfViewN;
-    clone->m_FieldOfViewSU = m_FieldOfViewSU;
-    clone->m_FieldOfViewSUU = m_FieldOfViewSUU;
-    clone->m_IntensityGradientPatches = m_IntensityGradientPatches;
-    auto & k = clone->m_Kernel;
-    k.SetCT(m_MovingImage);
-    k.SetGrid(m_EvalSize, m_EvalOrigin, m_EvalSpacing, m_FixedImage->GetDirection());
-    k.SetProbe(m_ProbeGeometry);
-    auto p = m_SimulationParameters;
-    p.BoneGradientThreshold /= m_EvaluationShrinkFactor;
-    k.SetParameters(p);
-    k.SetMask(&clone->m_EvalMask);
-    auto threader = MultiThreaderBase::New();
-    if (m_MaximumNumberOfThreads > 0)
-    {
-      threader->SetMaximumNumberOfThreads(m_MaximumNumberOfThreads);
-      threader->SetNumberOfWorkUnits(m_MaximumNumberOfThreads);
-    }
-    k.SetMultiThreader(threader);
-    k.Prepare();
+    clone->m_Evaluation.CopyPreparedState(m_Evaluation);
+    clone->m_Evaluation.PrepareKernel(m_MovingImage,
+                                      m_FixedImage->GetDirection(),
+                                      m_ProbeGeometry,
+                                      m_SimulationParameters,
+                                      m_EvaluationShrinkFactor,
+                                      clone->m_Threader);
     clone->m_Initialized = true;
   }
   return clone.GetPointer();
@@ -97,8 +60,8 @@ LC2Metric::SetMaximumNumberOfThreads(unsigned int n)
   if (n != m_MaximumNumberOfThreads)
   {
     m_MaximumNumberOfThreads = n;
-    m_Kernel.SetMultiThreader(spinereg::MakeThreader(n));
-    m_PatchThreader = spinereg::MakeThreader(n);
+    m_Threader = spinereg::MakeThreader(n);
+    m_Evaluation.GetKernel().SetMultiThreader(m_Threader);
     this->Modified();
   }
 }
@@ -119,31 +82,11 @@ LC2Metric::Initialize()
   {
     itkExceptionMacro(<< "LC2: no moving transform set");
   }
-  spinereg::CheckImageIsUsable(m_FixedImage.GetPointer(), "ultrasound volume");
   spinereg::CheckImageIsUsable(m_MovingImage.GetPointer(), "CT");
-  m_ProbeGeometry.Validate();
-  const auto usRegion = m_FixedImage->GetBufferedRegion();
-  if (usRegion != m_FixedImage->GetLargestPossibleRegion())
-  {
-    itkExceptionMacro(<< "LC2: the ultrasound volume must be fully buffered");
-  }
-  if (m_FixedImageMask)
-  {
-    spinereg::CheckLabelMapMatches(m_FixedImage.GetPointer(), m_FixedImageMask.GetPointer());
-  }
 
   // Evaluation grid: blocks of s^3 ultrasound voxels.
   const unsigned s = m_EvaluationShrinkFactor;
-  {
-    auto grid = spinereg::MakeLC2EvaluationGrid(m_FixedImage, m_FixedImageMask, s, "LC2");
-    m_EvalSize = grid.Size;
-    m_EvalOrigin = grid.Origin;
-    m_EvalSpacing = grid.Spacing;
-    m_EvalU = std::move(grid.U);
-    m_EvalMask = std::move(grid.Mask);
-    m_UMax = grid.UMax;
-    m_UMean = grid.UMean;
-  }
+  m_Evaluation.SetUltrasound(m_FixedImage, m_FixedImageMask, m_ProbeGeometry, s, "LC2");
 
   // The CT must contain at least one bone interface (|grad HU| >= tau, HU/mm).
   {
@@ -181,39 +124,19 @@ LC2Metric::Initialize()
     }
   }
 
-  m_Kernel = spinereg::UltrasoundSimulationKernel();
-  m_Kernel.SetCT(m_MovingImage);
-  m_Kernel.SetGrid(m_EvalSize, m_EvalOrigin, m_EvalSpacing, m_FixedImage->GetDirection());
-  m_Kernel.SetProbe(m_ProbeGeometry);
-  auto p = m_SimulationParameters;
-  p.BoneGradientThreshold /= s;
-  m_Kernel.SetParameters(p);
-  m_Kernel.SetMask(&m_EvalMask);
-  auto threader = MultiThreaderBase::New();
-  if (m_MaximumNumberOfThreads > 0)
-  {
-    threader->SetMaximumNumberOfThreads(m_MaximumNumberOfThreads);
-    threader->SetNumberOfWorkUnits(m_MaximumNumberOfThreads);
-  }
-  m_Kernel.SetMultiThreader(threader);
-  m_Kernel.Prepare();
-  m_Kernel.ComputeFieldOfViewTotals(m_EvalU.data(), m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
+  m_Evaluation.PrepareKernel(
+    m_MovingImage, m_FixedImage->GetDirection(), m_ProbeGeometry, m_SimulationParameters, s, m_Threader);
+  m_Evaluation.ComputeFieldOfViewTotals();
   if (m_UseIntensityGradientPatchLC2)
   {
-    const long n[3] = { static_cast<long>(m_EvalSize[0]),
-                        static_cast<long>(m_EvalSize[1]),
-                        static_cast<long>(m_EvalSize[2]) };
-    m_IntensityGradientPatches.Prepare(
-      n, m_Kernel.GetGradientMatrix(), m_EvalU, m_Kernel.GetFieldOfViewMask(), m_PatchRadius, m_PatchStride);
-    const auto   d = m_ProbeGeometry.GetCentralBeamDirection();
-    const double beam[3] = { d[0], d[1], d[2] };
-    m_IntensityGradientPatches.SetGradientFeatures(m_PatchGradientFeatures, beam);
+    m_Evaluation.PrepareIntensityGradientPatches(
+      m_PatchRadius, m_PatchStride, m_PatchGradientFeatures, m_ProbeGeometry);
   }
   m_Initialized = true;
 
   // The initial pose must overlap.
   spinereg::LC2Moments mom;
-  m_Kernel.Run(m_MovingTransform, nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
+  m_Evaluation.GetKernel().Run(m_MovingTransform, nullptr, nullptr, nullptr, m_Evaluation.GetGrid().U.data(), &mom);
   if (mom.GetTotalCount() == 0.0)
   {
     m_Initialized = false;
@@ -221,40 +144,12 @@ LC2Metric::Initialize()
   }
 }
 
-double
-LC2Metric::PatchLC2() const
+spinereg::LC2Evaluation::FitOptions
+LC2Metric::GetFitOptions() const
 {
-  const long n[3] = { static_cast<long>(m_EvalSize[0]),
-                      static_cast<long>(m_EvalSize[1]),
-                      static_cast<long>(m_EvalSize[2]) };
-  auto       threader = MultiThreaderBase::New();
-  if (m_MaximumNumberOfThreads > 0)
-  {
-    threader->SetMaximumNumberOfThreads(m_MaximumNumberOfThreads);
-    threader->SetNumberOfWorkUnits(m_MaximumNumberOfThreads);
-  }
-  return spinereg::ComputePatchLC2(m_EvalU.data(),
-                                   m_BufP.data(),
-                                   m_BufR.data(),
-                                   m_BufLabel.data(),
-                                   n,
-                                   static_cast<float>(m_SimulationParameters.MappedCTOffset),
-                                   static_cast<float>(m_UMean),
-                                   m_PatchRadius,
-                                   m_PatchStride,
-                                   m_UMax - m_UMean,
-                                   threader,
-                                   m_Channels);
-}
-
-double
-LC2Metric::BoneValue(const spinereg::LC2Moments & m) const
-{
-  if (m_FitBoneInterfaceValue && m.BoneN > 0.0)
-  {
-    return m.BoneSU / m.BoneN;
-  }
-  return m_UMax;
+  // Patch-wise LC2 here gives the bone-interface voxels max U (Gill 2009),
+  // whatever FitBoneInterfaceValue says for the global fit.
+  return spinereg::MakeLC2FitOptions(*this, false);
 }
 
 LC2Metric::MeasureType
@@ -265,60 +160,19 @@ LC2Metric::GetValue() const
     itkExceptionMacro(<< "LC2: Initialize() has not been called (or failed)");
   }
   ++m_NumberOfEvaluations;
+  auto & kernel = m_Evaluation.GetKernel();
   if (m_UseIntensityGradientPatchLC2)
   {
-    const double covered = static_cast<double>(m_Kernel.SampleCT(m_MovingTransform));
-    m_LastNoOverlap = covered < std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
-    m_LastResult = spinereg::LC2Result();
-    if (m_LastNoOverlap)
-    {
-      return m_NoOverlapValue;
-    }
-    if (!m_PatchThreader)
-    {
-      m_PatchThreader = spinereg::MakeThreader(m_MaximumNumberOfThreads);
-    }
-    m_LastResult.LC2 = m_IntensityGradientPatches.Evaluate(m_Kernel.GetSampledHU(), m_PatchThreader);
-    m_LastResult.NumberOfVoxels = covered;
-    m_LastResult.Valid = true;
-    return -m_LastResult.LC2;
+    const double covered = static_cast<double>(kernel.SampleCT(m_MovingTransform));
+    m_LastResult = m_Evaluation.FitIntensityGradientPatches(
+      kernel.GetSampledHU(), covered, m_MinimumOverlapFraction, m_Threader, m_LastNoOverlap);
+    return m_LastNoOverlap ? m_NoOverlapValue : -m_LastResult.LC2;
   }
   spinereg::LC2Moments mom;
-  if (m_UsePatchLC2)
-  {
-    const SizeValueType nv = m_Kernel.GetNumberOfVoxels();
-    m_BufR.resize(nv);
-    m_BufP.resize(nv);
-    m_BufLabel.resize(nv);
-    m_Kernel.Run(m_MovingTransform, m_BufR.data(), m_BufP.data(), m_BufLabel.data(), m_EvalU.data(), &mom);
-  }
-  else
-  {
-    m_Kernel.Run(m_MovingTransform, nullptr, nullptr, nullptr, m_EvalU.data(), &mom);
-  }
-  m_LastNoOverlap = false;
-  const double needed = std::max(1.0, m_MinimumOverlapFraction * m_Kernel.GetNumberOfMaskVoxels());
-  if (mom.GetTotalCount() < needed)
-  {
-    m_LastNoOverlap = true;
-    m_LastResult = spinereg::LC2Result();
-    return m_NoOverlapValue;
-  }
-  if (m_ScoreWholeFieldOfView)
-  {
-    mom.SetFieldOfViewTotals(m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
-  }
-  m_LastResult = spinereg::ComputeLC2FromMoments(mom, BoneValue(mom));
-  if (!m_LastResult.Valid)
-  {
-    m_LastNoOverlap = true;
-    return m_NoOverlapValue;
-  }
-  if (m_UsePatchLC2)
-  {
-    m_LastResult.LC2 = PatchLC2();
-  }
-  return -m_LastResult.LC2;
+  const auto           buffers = m_Evaluation.GetSimulationBuffers(m_UsePatchLC2);
+  kernel.Run(m_MovingTransform, buffers.R, buffers.P, buffers.Labels, m_Evaluation.GetGrid().U.data(), &mom);
+  m_LastResult = m_Evaluation.Fit(mom, GetFitOptions(), m_Threader, m_LastNoOverlap);
+  return m_LastNoOverlap ? m_NoOverlapValue : -m_LastResult.LC2;
 }
 
 void
@@ -331,24 +185,16 @@ LC2Metric::GetDerivative(DerivativeType & derivative) const
 void
 LC2Metric::GetValueAndDerivative(MeasureType & value, DerivativeType & derivative) const
 {
-  const NumberOfParametersType np = GetNumberOfParameters();
   const ParametersType         p0 = m_MovingTransform->GetParameters();
-  derivative.SetSize(np);
-  ParametersType p = p0;
-  for (NumberOfParametersType i = 0; i < np; ++i)
-  {
-    const double h = (m_ParameterSteps.size() == np) ? m_ParameterSteps[i] : m_FiniteDifferenceStep;
-    p[i] = p0[i] + h;
-    m_MovingTransform->SetParameters(p);
-    const double fp = GetValue();
-    p[i] = p0[i] - h;
-    m_MovingTransform->SetParameters(p);
-    const double fm = GetValue();
-    p[i] = p0[i];
-    // ITK v4 convention: the derivative points downhill (optimisers add it).
-    derivative[i] = -(fp - fm) / (2.0 * h);
-  }
-  m_MovingTransform->SetParameters(p0);
+  const NumberOfParametersType np = p0.GetSize();
+  spinereg::CentralDifferenceDerivative(
+    p0,
+    [this](const ParametersType & p) { m_MovingTransform->SetParameters(p); },
+    [this] { return GetValue(); },
+    [this, np](NumberOfParametersType i) {
+      return (m_ParameterSteps.size() == np) ? m_ParameterSteps[i] : m_FiniteDifferenceStep;
+    },
+    derivative);
   value = GetValue();
 }
 
@@ -401,15 +247,16 @@ LC2Metric::GetEvaluationUltrasound() const
   {
     itkExceptionMacro(<< "LC2: not initialised");
   }
+  const auto &               grid = m_Evaluation.GetGrid();
   auto                       img = FixedImageType::New();
   FixedImageType::RegionType region;
-  region.SetSize(m_EvalSize);
+  region.SetSize(grid.Size);
   img->SetRegions(region);
-  img->SetOrigin(m_EvalOrigin);
-  img->SetSpacing(m_EvalSpacing);
+  img->SetOrigin(grid.Origin);
+  img->SetSpacing(grid.Spacing);
   img->SetDirection(m_FixedImage->GetDirection());
   img->Allocate();
-  std::copy(m_EvalU.begin(), m_EvalU.end(), img->GetBufferPointer());
+  std::copy(grid.U.begin(), grid.U.end(), img->GetBufferPointer());
   return img;
 }
 
@@ -417,16 +264,16 @@ LC2Metric::FixedImageType::Pointer
 LC2Metric::ComputeSimulatedUltrasound() const
 {
   auto                       img = GetEvaluationUltrasound();
-  const SizeValueType        nv = m_Kernel.GetNumberOfVoxels();
+  const SizeValueType        nv = m_Evaluation.GetKernel().GetNumberOfVoxels();
   std::vector<float>         R(nv), P(nv);
   std::vector<unsigned char> L(nv);
   spinereg::LC2Moments       mom;
-  m_Kernel.Run(m_MovingTransform, R.data(), P.data(), L.data(), m_EvalU.data(), &mom);
+  m_Evaluation.GetKernel().Run(m_MovingTransform, R.data(), P.data(), L.data(), m_Evaluation.GetGrid().U.data(), &mom);
   if (m_ScoreWholeFieldOfView)
   {
-    mom.SetFieldOfViewTotals(m_FieldOfViewN, m_FieldOfViewSU, m_FieldOfViewSUU);
+    m_Evaluation.SetFieldOfViewTotals(mom);
   }
-  const double bone = BoneValue(mom);
+  const double bone = m_Evaluation.GetBoneValue(mom, m_FitBoneInterfaceValue);
   const auto   res = spinereg::ComputeLC2FromMoments(mom, bone);
   float *      f = img->GetBufferPointer();
   for (SizeValueType v = 0; v < nv; ++v)
@@ -453,21 +300,7 @@ void
 LC2Metric::PrintSelf(std::ostream & os, Indent indent) const
 {
   Superclass::PrintSelf(os, indent);
-  os << indent << "FixedImage: " << m_FixedImage.GetPointer() << std::endl;
-  os << indent << "MovingImage: " << m_MovingImage.GetPointer() << std::endl;
-  os << indent << "FixedImageMask: " << m_FixedImageMask.GetPointer() << std::endl;
+  spinereg::PrintLC2Settings(*this, os, indent);
   os << indent << "MovingTransform: " << m_MovingTransform.GetPointer() << std::endl;
-  os << indent << "EvaluationShrinkFactor: " << m_EvaluationShrinkFactor << std::endl;
-  os << indent << "UsePatchLC2: " << m_UsePatchLC2 << std::endl;
-  os << indent << "UseIntensityGradientPatchLC2: " << m_UseIntensityGradientPatchLC2 << std::endl;
-  os << indent << "PatchGradientFeatures: " << static_cast<int>(m_PatchGradientFeatures) << std::endl;
-  os << indent << "ScoreWholeFieldOfView: " << m_ScoreWholeFieldOfView << std::endl;
-  os << indent << "PatchRadius: " << m_PatchRadius << std::endl;
-  os << indent << "PatchStride: " << m_PatchStride << std::endl;
-  os << indent << "MinimumOverlapFraction: " << m_MinimumOverlapFraction << std::endl;
-  os << indent << "FitBoneInterfaceValue: " << m_FitBoneInterfaceValue << std::endl;
-  os << indent << "NoOverlapValue: " << m_NoOverlapValue << std::endl;
-  os << indent << "FiniteDifferenceStep: " << m_FiniteDifferenceStep << std::endl;
-  os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
 }
 } // namespace itk
