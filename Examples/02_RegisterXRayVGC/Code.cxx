@@ -16,17 +16,13 @@
 // afford hundreds of them.
 //
 // Usage: Example02_RegisterXRayVGC [caseDir] [result.tfm]
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
+#include "SpineRegExampleCase.h"
 #include "itkSpineRegXRayRegistration.h"
 
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 int
 main(int argc, char * argv[])
@@ -42,39 +38,16 @@ main(int argc, char * argv[])
     //    data you would point caseDir at it instead. The X-rays are simulated
     //    from the analytic anatomy with a polychromatic spectrum, scatter and
     //    noise, not with the DRR model the registration uses.
-    if (!FileIsReadable(caseDir + "/ct.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 2;
-      WritePhantomCase(caseDir, phantom);
-    }
-    auto ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
-    std::vector<ProjectionImageType::ConstPointer> xrays;
-    std::vector<itk::XRayViewGeometry>             views;
-    for (const std::string v : { "ap", "lat" })
-    {
-      views.push_back(itk::XRayViewGeometry::ReadJSON(caseDir + "/view_" + v + ".json"));
-      xrays.push_back(ReadImage<ProjectionImageType>(caseDir + "/xray_" + v + ".mha", "X-ray " + v).GetPointer());
-    }
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
+    //    (ReadXRayCase, SpineRegExampleCase.h, reads these files.)
+    const XRayCase    data = ReadXRayCase(caseDir, SmallPhantom(2));
+    const CaseTruth & truth = data.Truth;
 
     // 2. A start. Every pose in SpineReg maps a point of the X-ray world to the
     //    CT (p_ct = T(p_world)). In the operating room the start comes from the
     //    patient's position on the table; here we take the true pose and
     //    displace it by 6 mm and 5 degrees, about the centre of the spine.
-    const auto            info = ComputeLabelInfo(labels);
-    itk::Point<double, 3> centreCT;
-    centreCT.Fill(0.0);
-    for (const auto & i : info)
-    {
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        centreCT[d] += i.Centroid[d] / info.size();
-      }
-    }
-    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    const auto   info = ComputeLabelInfo(data.Labels);
+    const auto   centreWorld = SpineCentreInWorld(info, truth.Global);
     const double deg = itk::Math::pi / 180.0;
     auto         offset = MakeRigidTransform(centreWorld, 3 * deg, -4 * deg, 3 * deg, 5.0, -3.0, 2.0);
     auto         start = ComposeRigid(truth.Global, offset);
@@ -86,15 +59,7 @@ main(int argc, char * argv[])
       std::vector<double> tre;
       for (const auto & i : info)
       {
-        const auto * pose =
-          truth.Vertebrae.count(i.Label) ? truth.Vertebrae.at(i.Label).GetPointer() : truth.Global.GetPointer();
-        auto          inverse = InvertRigid(pose);
-        PointListType corners;
-        for (const auto & c : i.Corners)
-        {
-          corners.push_back(inverse->TransformPoint(c));
-        }
-        tre.push_back(ComputeTargetRegistrationError(estimate, pose, corners));
+        tre.push_back(VertebraTRE(i, TruePose(truth, i.Label), estimate));
       }
       return tre;
     };
@@ -104,8 +69,15 @@ main(int argc, char * argv[])
     //    spine mask), then runs a coarse-to-fine best-neighbour search on the
     //    VGC metric of both views. Level 0 = the whole labelled spine.
     XRayRegistrationOptions options; // the defaults the evaluation uses
-    const auto              result = RegisterXRay(
-      ct, labels, 0, xrays, views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, start, options);
+    const auto              result = RegisterXRay(data.CT,
+                                     data.Labels,
+                                     0,
+                                     data.XRays,
+                                     data.Views,
+                                     XRayRegistrationMethodEnum::VGC,
+                                     XRayOptimizerEnum::BestNeighbor,
+                                     start,
+                                     options);
     std::cout << "VGC: " << result.NumberOfSignificantVoxels << " significant voxels, " << result.Evaluations
               << " evaluations in " << std::setprecision(3) << result.Seconds << " s (" << result.PreprocessingSeconds
               << " s building the gradient volume)\n";

@@ -16,21 +16,14 @@
 // UltrasoundSimulationFilter does this for a CT seen through a transform.
 //
 // Usage: Example03_SimulateUltrasound [caseDir] [simulated.nii.gz]
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
-#include "itkUltrasoundAcquisitionSimulator.h"
+#include "SpineRegExampleCase.h"
 #include "itkUltrasoundSimulationFilter.h"
 
-#include <nlohmann/json.hpp>
-
 #include <cmath>
-#include <fstream>
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 namespace
 {
@@ -75,25 +68,13 @@ main(int argc, char * argv[])
     //    ultrasound acquisition is its own model (speckle, a point spread
     //    function, attenuation, shadows from the analytic anatomy), not the
     //    simulation below, so their agreement means something.
-    if (!FileIsReadable(caseDir + "/us.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 3;
-      WritePhantomCase(caseDir, phantom);
-      WriteUltrasoundCase(caseDir, phantom);
-    }
-    auto            ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto            us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
-    // The probe: us.json holds the beam direction in the ultrasound's world.
-    nlohmann::json probe;
-    std::ifstream(caseDir + "/us.json") >> probe;
-    itk::Vector<double, 3> beam;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      beam[d] = probe.at("beam_direction").at(d).get<double>();
-    }
+    //    The probe: us.json holds the beam direction in the ultrasound's world
+    //    (ReadUltrasoundCase, SpineRegExampleCase.h, reads it with the images).
+    const UltrasoundCase data = ReadUltrasoundCase(caseDir, SmallPhantom(3));
+    const auto &         ct = data.CT;
+    const auto &         us = data.Ultrasound;
+    const auto &         beam = data.Beam;
+    const CaseTruth &    truth = data.Truth;
     std::cout << "ultrasound: " << us->GetLargestPossibleRegion().GetSize() << " voxels of " << us->GetSpacing()
               << " mm, beam " << beam << "\n";
 

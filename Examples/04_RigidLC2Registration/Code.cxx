@@ -20,21 +20,13 @@
 // true pose (see the printed TRE).
 //
 // Usage: Example04_RigidLC2Registration [caseDir] [result.tfm]
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
+#include "SpineRegExampleCase.h"
 #include "itkSpineRegUltrasoundRegistration.h"
-#include "itkUltrasoundAcquisitionSimulator.h"
 
-#include <nlohmann/json.hpp>
-
-#include <fstream>
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 int
 main(int argc, char * argv[])
@@ -44,38 +36,12 @@ main(int argc, char * argv[])
   try
   {
     // 1. The data: CT, labels, 3D ultrasound and its beam direction, truth.
-    if (!FileIsReadable(caseDir + "/us.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 4;
-      WritePhantomCase(caseDir, phantom);
-      WriteUltrasoundCase(caseDir, phantom);
-    }
-    auto            ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto            labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
-    auto            us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
-    nlohmann::json  probe;
-    std::ifstream(caseDir + "/us.json") >> probe;
-    itk::Vector<double, 3> beam;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      beam[d] = probe.at("beam_direction").at(d).get<double>();
-    }
+    const UltrasoundCase data = ReadUltrasoundCase(caseDir, SmallPhantom(4));
+    const CaseTruth &    truth = data.Truth;
 
     // 2. A start 5 mm / 4 degrees away from the truth, about the spine's centre.
-    const auto            info = ComputeLabelInfo(labels);
-    itk::Point<double, 3> centreCT;
-    centreCT.Fill(0.0);
-    for (const auto & i : info)
-    {
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        centreCT[d] += i.Centroid[d] / info.size();
-      }
-    }
-    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    const auto   info = ComputeLabelInfo(data.Labels);
+    const auto   centreWorld = SpineCentreInWorld(info, truth.Global);
     const double deg = itk::Math::pi / 180.0;
     auto         start =
       ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, 2 * deg, 4 * deg, -3 * deg, -4.0, 3.0, 2.0));
@@ -83,13 +49,7 @@ main(int argc, char * argv[])
       double sum = 0.0;
       for (const auto & i : info)
       {
-        auto          inverse = InvertRigid(truth.Global);
-        PointListType corners;
-        for (const auto & c : i.Corners)
-        {
-          corners.push_back(inverse->TransformPoint(c));
-        }
-        sum += ComputeTargetRegistrationError(estimate, truth.Global, corners) / info.size();
+        sum += VertebraTRE(i, truth.Global, estimate) / info.size();
       }
       return sum;
     };
@@ -99,7 +59,7 @@ main(int argc, char * argv[])
     //    simulation constants; the stop reason names the optimiser. The labels only give the rotation
     //    centre (the spine's centroid).
     UltrasoundRigidRegistrationOptions options;
-    const auto                         result = RegisterUltrasoundRigid(ct, us, beam, labels, start, options);
+    const auto result = RegisterUltrasoundRigid(data.CT, data.Ultrasound, data.Beam, data.Labels, start, options);
     std::cout << std::fixed << std::setprecision(3);
     std::cout << "-LC2 (lower is better): " << result.MetricInitial << " -> " << result.MetricFinal << " after "
               << result.Evaluations << " evaluations, " << result.Seconds << " s; stop: " << result.StopReason << "\n";

@@ -18,21 +18,13 @@
 // 6 n parameters, starting from a rigid LC2 registration (example 04).
 //
 // Usage: Example05_GroupwiseUltrasound [caseDir] [outDir]
-#include "itkSpineRegCaseTruth.h"
+#include "SpineRegExampleCase.h"
 #include "itkSpineRegGroupwiseRegistration.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
-#include "itkUltrasoundAcquisitionSimulator.h"
 
-#include <nlohmann/json.hpp>
-
-#include <fstream>
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 int
 main(int argc, char * argv[])
@@ -45,53 +37,20 @@ main(int argc, char * argv[])
     //    joints between the CT and the ultrasound (CurveChangeDegrees, as
     //    `spinereg phantom --curve-change 15`): the truth holds one pose per
     //    vertebra. Three levels keep the example quick.
-    if (!FileIsReadable(caseDir + "/us.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 5;
-      phantom.Levels = "L2-L4";
-      phantom.CurveChangeDegrees = 15.0;
-      WritePhantomCase(caseDir, phantom);
-      WriteUltrasoundCase(caseDir, phantom);
-    }
-    auto            ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto            labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
-    auto            us = ReadImage<UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
-    nlohmann::json  probe;
-    std::ifstream(caseDir + "/us.json") >> probe;
-    itk::Vector<double, 3> beam;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      beam[d] = probe.at("beam_direction").at(d).get<double>();
-    }
-    const auto info = ComputeLabelInfo(labels);
+    PhantomCaseOptions phantom = SmallPhantom(5);
+    phantom.Levels = "L2-L4";
+    phantom.CurveChangeDegrees = 15.0;
+    const UltrasoundCase data = ReadUltrasoundCase(caseDir, phantom);
+    const CaseTruth &    truth = data.Truth;
+    const auto           info = ComputeLabelInfo(data.Labels);
 
     // The error of one vertebra: TRE over its box corners against its own truth.
     auto vertebraTRE = [&](const LabelInfo & i, const RigidTransformType * estimate) {
-      const auto * pose =
-        truth.Vertebrae.count(i.Label) ? truth.Vertebrae.at(i.Label).GetPointer() : truth.Global.GetPointer();
-      auto          inverse = InvertRigid(pose);
-      PointListType corners;
-      for (const auto & c : i.Corners)
-      {
-        corners.push_back(inverse->TransformPoint(c));
-      }
-      return ComputeTargetRegistrationError(estimate, pose, corners);
+      return VertebraTRE(i, TruePose(truth, i.Label), estimate);
     };
 
     // 2. The start: the spine's global pose, displaced by 3 mm / 2 degrees.
-    itk::Point<double, 3> centreCT;
-    centreCT.Fill(0.0);
-    for (const auto & i : info)
-    {
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        centreCT[d] += i.Centroid[d] / info.size();
-      }
-    }
-    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    const auto   centreWorld = SpineCentreInWorld(info, truth.Global);
     const double deg = itk::Math::pi / 180.0;
     auto         start =
       ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, 2 * deg, -2 * deg, 1 * deg, 3.0, -2.0, 2.0));
@@ -102,7 +61,7 @@ main(int argc, char * argv[])
     //    the defaults).
     UltrasoundGroupwiseRegistrationOptions options;
     options.EvaluationsPerLevel = { 400, 150 };
-    const auto result = RegisterUltrasoundGroupwise(ct, us, beam, labels, start, options);
+    const auto result = RegisterUltrasoundGroupwise(data.CT, data.Ultrasound, data.Beam, data.Labels, start, options);
     std::cout << std::fixed << std::setprecision(3);
     std::cout << "rigid step: " << result.RigidSeconds << " s; groupwise: " << result.Evaluations << " evaluations in "
               << result.GroupwiseSeconds << " s; stop: " << result.StopReason << "\n";

@@ -17,13 +17,9 @@
 // prior), place them at the initial pose and refine them against the X-rays.
 //
 // Usage: Example06_GaussianReconstruction [caseDir] [reconstruction.nii.gz]
+#include "SpineRegExampleCase.h"
 #include "itkRadiativeGaussianPriorFit.h"
 #include "itkRadiativeGaussianRegistration.h"
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
 
 #include "itkLinearInterpolateImageFunction.h"
 #include "itkResampleImageFilter.h"
@@ -31,7 +27,7 @@
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 int
 main(int argc, char * argv[])
@@ -41,27 +37,14 @@ main(int argc, char * argv[])
   try
   {
     // 1. The data: CT, labels, the two X-rays with their views, the truth.
-    if (!FileIsReadable(caseDir + "/ct.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 6;
-      WritePhantomCase(caseDir, phantom);
-    }
-    auto ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
-    std::vector<ProjectionImageType::ConstPointer> xrays;
-    std::vector<itk::XRayViewGeometry>             views;
-    for (const std::string v : { "ap", "lat" })
-    {
-      views.push_back(itk::XRayViewGeometry::ReadJSON(caseDir + "/view_" + v + ".json"));
-      xrays.push_back(ReadImage<ProjectionImageType>(caseDir + "/xray_" + v + ".mha", "X-ray " + v).GetPointer());
-    }
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
-    const int       level = VertebraLabelFromName("L3");
-    const auto      info = GetLabelInfo(labels, level);
-    const auto *    pose =
-      truth.Vertebrae.count(level) ? truth.Vertebrae.at(level).GetPointer() : truth.Global.GetPointer();
+    //    (ReadXRayCase, SpineRegExampleCase.h, writes the small phantom first
+    //    when caseDir holds no case.)
+    const XRayCase data = ReadXRayCase(caseDir, SmallPhantom(6));
+    const auto &   ct = data.CT;
+    const auto &   labels = data.Labels;
+    const int      level = VertebraLabelFromName("L3");
+    const auto     info = GetLabelInfo(labels, level);
+    const auto *   pose = TruePose(data.Truth, level);
 
     // 2. The prior (preoperative): Gaussians fitted to the attenuation of L3
     //    in excess of water (an X-ray shows bone against soft tissue, so the
@@ -84,7 +67,7 @@ main(int argc, char * argv[])
     //    refined (L1 + D-SSIM against the X-rays, TV, a pull towards the
     //    prior), the set is voxelized on a world grid and registered to the CT
     //    vertebra with ITK's v4 rigid registration.
-    const auto result = RegisterGaussian(ct, labels, level, xrays, views, start, options);
+    const auto result = RegisterGaussian(ct, labels, level, data.XRays, data.Views, start, options);
     std::cout << "reconstruction: " << result.ReconstructionSeconds << " s, projection SSIM " << result.ProjectionSSIM
               << ", pose loss " << result.PoseLossInitial << " -> " << result.PoseLossFinal << "\n";
     std::cout << "3D/3D registration: " << result.RegistrationSeconds << " s, metric " << result.MetricInitial << " -> "

@@ -14,12 +14,8 @@
 // searches), coarse-to-fine, with an observer that prints every iteration.
 //
 // Usage: Example07_MetricInITKOptimizer [caseDir]
+#include "SpineRegExampleCase.h"
 #include "itkGradientVolumeFilter.h"
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
 #include "itkVolumeGradientImageToImageMetric.h"
 
 #include "itkCommand.h"
@@ -28,7 +24,7 @@
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 using OptimizerType = itk::PowellOptimizerv4<double>;
 using MetricType = itk::VolumeGradientImageToImageMetric;
 
@@ -75,34 +71,19 @@ main(int argc, char * argv[])
   try
   {
     // 1. The data, as in example 02.
-    if (!FileIsReadable(caseDir + "/ct.nii.gz"))
-    {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 7;
-      WritePhantomCase(caseDir, phantom);
-    }
-    auto                                      ct = ReadImage<CTImageType>(caseDir + "/ct.nii.gz", "CT");
-    auto                                      labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
-    std::vector<ProjectionImageType::Pointer> xrays;
-    std::vector<itk::XRayViewGeometry>        views;
-    for (const std::string v : { "ap", "lat" })
-    {
-      views.push_back(itk::XRayViewGeometry::ReadJSON(caseDir + "/view_" + v + ".json"));
-      xrays.push_back(ReadImage<ProjectionImageType>(caseDir + "/xray_" + v + ".mha", "X-ray " + v));
-    }
-    const CaseTruth truth = ReadCaseTruth(caseDir + "/truth.json");
+    const XRayCase    data = ReadXRayCase(caseDir, SmallPhantom(7));
+    const CaseTruth & truth = data.Truth;
 
     // 2. The CT's gradient volume: Sobel gradient of the bone-windowed
     //    attenuation, keeping the 5% strongest voxels inside the (dilated)
     //    spine mask. This is preprocessing, done once.
     auto gradients = itk::GradientVolumeFilter::New();
-    gradients->SetInput(ct);
+    gradients->SetInput(data.CT);
     gradients->SetWindowMinimum(150.0);
     gradients->SetWindowMaximum(1500.0);
     gradients->SetThresholdMode(itk::GradientVolumeFilter::ThresholdModeEnum::FractionOfVoxels);
     gradients->SetThresholdValue(0.05);
-    gradients->SetMaskImage(labels);
+    gradients->SetMaskImage(data.Labels);
     gradients->SetMaskLabel(0); // every vertebra
     gradients->SetMaskDilationRadius(2);
     gradients->Update();
@@ -111,32 +92,17 @@ main(int argc, char * argv[])
     // 3. The transform the metric moves: world -> CT, rotating about the
     //    spine's centroid in the world; the start is the truth displaced by
     //    5 mm / 4 degrees.
-    const auto            info = ComputeLabelInfo(labels);
-    itk::Point<double, 3> centreCT;
-    centreCT.Fill(0.0);
-    for (const auto & i : info)
-    {
-      for (unsigned d = 0; d < 3; ++d)
-      {
-        centreCT[d] += i.Centroid[d] / info.size();
-      }
-    }
-    const auto   centreWorld = InvertRigid(truth.Global)->TransformPoint(centreCT);
+    const auto   info = ComputeLabelInfo(data.Labels);
+    const auto   centreWorld = SpineCentreInWorld(info, truth.Global);
     const double deg = itk::Math::pi / 180.0;
     auto         start =
       ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, -3 * deg, 3 * deg, 2 * deg, 4.0, 3.0, -3.0));
     RigidTransformType::Pointer transform = ToRigidTransform(start, centreWorld);
     auto                        meanTRE = [&](const RigidTransformType * estimate) {
       double sum = 0.0;
-      auto   inverse = InvertRigid(truth.Global);
       for (const auto & i : info)
       {
-        PointListType corners;
-        for (const auto & c : i.Corners)
-        {
-          corners.push_back(inverse->TransformPoint(c));
-        }
-        sum += ComputeTargetRegistrationError(estimate, truth.Global, corners) / info.size();
+        sum += VertebraTRE(i, truth.Global, estimate) / info.size();
       }
       return sum;
     };
@@ -160,10 +126,10 @@ main(int argc, char * argv[])
       metric->SetGradientVolume(gradients->GetGradientVolume());
       metric->SetTransform(transform);
       metric->SetMode(MetricType::ModeEnum::VGC);
-      metric->SetXRaySmoothingSigma(sigmaMM[stage] / views[0].GetSpacing()[0]); // in pixels
-      for (size_t v = 0; v < views.size(); ++v)
+      metric->SetXRaySmoothingSigma(sigmaMM[stage] / data.Views[0].GetSpacing()[0]); // in pixels
+      for (size_t v = 0; v < data.Views.size(); ++v)
       {
-        metric->AddView(views[v], xrays[v]);
+        metric->AddView(data.Views[v], data.XRays[v]);
       }
       metric->Initialize();
       if (stage == 0)

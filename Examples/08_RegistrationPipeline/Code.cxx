@@ -17,21 +17,18 @@
 // the CT resampled into the X-rays' world (the patient on the table).
 //
 // Usage: Example08_RegistrationPipeline [caseDir] [ct_in_world.nii.gz]
+#include "SpineRegExampleCase.h"
+#include "itkXRayRegistrationMethod.h"
+
 #include "itkCommand.h"
 #include "itkImageFileReader.h"
 #include "itkImageFileWriter.h"
 #include "itkResampleImageFilter.h"
-#include "itkSpineRegCaseTruth.h"
-#include "itkSpineRegIO.h"
-#include "itkSpineRegLabelUtilities.h"
-#include "itkSpineRegPhantomCase.h"
-#include "itkSpineRegRigidPose.h"
-#include "itkXRayRegistrationMethod.h"
 
 #include <iomanip>
 #include <iostream>
 
-using namespace itk::spinereg;
+using namespace spinereg_example;
 
 namespace
 {
@@ -86,10 +83,7 @@ main(int argc, char * argv[])
     // The small synthetic case (see Example 02), unless caseDir holds one.
     if (!FileIsReadable(caseDir + "/ct.nii.gz"))
     {
-      PhantomCaseOptions phantom;
-      phantom.Preset = "small";
-      phantom.Seed = 2;
-      WritePhantomCase(caseDir, phantom);
+      WritePhantomCase(caseDir, SmallPhantom(2));
     }
 
     // 1. Readers: nothing is read yet.
@@ -145,13 +139,7 @@ main(int argc, char * argv[])
     double worst = 0.0;
     for (const auto & info : ComputeLabelInfo(labelReader->GetOutput()))
     {
-      auto          inverse = InvertRigid(truth.Global);
-      PointListType corners;
-      for (const auto & c : info.Corners)
-      {
-        corners.push_back(inverse->TransformPoint(c));
-      }
-      const double tre = ComputeTargetRegistrationError(method->GetTransform(), truth.Global, corners);
+      const double tre = VertebraTRE(info, truth.Global, method->GetTransform());
       std::cout << "  " << VertebraName(info.Label) << " TRE " << std::setprecision(2) << tre << " mm\n";
       worst = std::max(worst, tre);
     }
