@@ -6,8 +6,28 @@
  *=========================================================================*/
 #include "itkGroupwiseTestHelpers.h"
 
+#include <utility>
 
 using namespace groupwise_test;
+
+namespace
+{
+/** Vertebra 21 (block 1) moved (parameters 1, 3 and 5 of its block set to
+ * 0.04, 2 and -1.5) and the ultrasound of the CT composed that way (seed 4):
+ * the true blocks and the ultrasound they explain. */
+std::pair<Param::ParametersType, UltrasoundImageType::Pointer>
+MoveVertebra21(const Scene & scene, const UltrasoundImageType * us)
+{
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 2.0;
+  q[6 + 5] = -1.5;
+  q[6 + 1] = 0.04;
+  truth->SetParameters(q);
+  auto moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
+  return { q, MakeUltrasound(moved, 4) };
+}
+} // namespace
 
 TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
 {
@@ -32,14 +52,7 @@ TEST(GroupwiseLC2Metric, EqualBlocksGiveTheRigidLC2AndTheTrueBlocksWin)
 
   // An ultrasound of the spine with vertebra 21 moved: the true blocks score
   // better than the rigid pose, and BCLC2 = -LC2 + sigma E.
-  auto truth = IdentityBlocks(scene.Labels);
-  auto q = truth->GetParameters();
-  q[6 + 3] = 2.0;
-  q[6 + 5] = -1.5;
-  q[6 + 1] = 0.04;
-  truth->SetParameters(q);
-  auto         moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
-  auto         us2 = MakeUltrasound(moved, 4);
+  auto [q, us2] = MoveVertebra21(scene, us);
   auto         p = IdentityBlocks(scene.Labels);
   auto         gw = MakeGroupwiseMetric(scene, us2, p);
   const double rigidValue = gw->GetValue();
@@ -114,14 +127,7 @@ TEST(GroupwiseLC2Metric, PatchWiseLC2MatchesTheRigidPatchLC2AndTheTrueBlocksWin)
   EXPECT_DOUBLE_EQ(c->GetValue(), patchValue);
 
   // Vertebra 21 moved in the ultrasound: the true blocks win in patch mode too.
-  auto truth = IdentityBlocks(scene.Labels);
-  auto q = truth->GetParameters();
-  q[6 + 3] = 2.0;
-  q[6 + 5] = -1.5;
-  q[6 + 1] = 0.04;
-  truth->SetParameters(q);
-  auto moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
-  auto us2 = MakeUltrasound(moved, 4);
+  auto [q, us2] = MoveVertebra21(scene, us);
   auto p2 = IdentityBlocks(scene.Labels);
   auto gw2 = MakeGroupwiseMetric(scene, us2, p2);
   gw2->SetUsePatchLC2(true);
@@ -164,14 +170,7 @@ TEST(GroupwiseLC2Metric, IntensityGradientPatchesMatchTheRigidMeasureAndTheTrueB
   EXPECT_GT(std::abs(region - patchValue), 1e-4);
 
   // Vertebra 21 moved in the ultrasound: the true blocks win, with and without the restriction.
-  auto truth = IdentityBlocks(scene.Labels);
-  auto q = truth->GetParameters();
-  q[6 + 3] = 2.0;
-  q[6 + 5] = -1.5;
-  q[6 + 1] = 0.04;
-  truth->SetParameters(q);
-  auto   moved = MakeGroupwiseMetric(scene, us, truth)->ComputeComposite();
-  auto   us2 = MakeUltrasound(moved, 4);
+  auto [q, us2] = MoveVertebra21(scene, us);
   double gain[2] = { 0.0, 0.0 };
   for (int restricted = 0; restricted < 2; ++restricted)
   {

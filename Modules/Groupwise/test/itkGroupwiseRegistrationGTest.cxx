@@ -6,8 +6,27 @@
  *=========================================================================*/
 #include "itkGroupwiseTestHelpers.h"
 
-
 using namespace groupwise_test;
+
+namespace
+{
+// The start of the short searches below: no rigid step, no soft-tissue
+// background (this scene's ultrasound comes from the box compositing, whose
+// soft tissue moves with each vertebra; the background is tested with the
+// compositing filter and on the phantom), full resolution, 5 % overlap and
+// two threads; each test sets the rest.
+itk::spinereg::UltrasoundGroupwiseRegistrationOptions
+ShortSearchOptions()
+{
+  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
+  o.RigidInitialization = false;
+  o.SoftTissueBackground = false;
+  o.ShrinkFactors = { 1 };
+  o.MinimumOverlapFraction = 0.05;
+  o.MaximumNumberOfThreads = 2;
+  return o;
+}
+} // namespace
 
 TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
 {
@@ -76,18 +95,14 @@ TEST(GroupwiseRegistration, DepthCheckMovesTheWholeSpineAlongTheBeam)
   // by millimetres, so only the depth check before the second level can.
   auto scene = MakeScene();
   Smooth(scene.CT);
-  auto                                                  us = MakeUltrasound(scene.CT, 9);
-  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
-  o.RigidInitialization = false;
-  o.SoftTissueBackground = false;
+  auto us = MakeUltrasound(scene.CT, 9);
+  auto o = ShortSearchOptions();
   o.Sigma = 0.0;
   o.ShrinkFactors = { 1, 1 };
   o.EvaluationsPerLevel = { 24 };
   o.RunsPerLevel = { 1 };
   o.InitialSigmaMM = 0.001;
   o.InitialSigmaDegrees = 0.001;
-  o.MinimumOverlapFraction = 0.05;
-  o.MaximumNumberOfThreads = 2;
   auto                                 init = RigidTransformType::New();
   RigidTransformType::OutputVectorType t;
   t[0] = 0.0;
@@ -140,19 +155,14 @@ TEST(GroupwiseRegistration, KeepsAtTheRigidPoseWhatScoresNoBetter)
   q[6 + 5] = -2.0;
   truth->SetParameters(q);
   auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
-  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
-  o.RigidInitialization = false;
-  o.SoftTissueBackground = false;
+  auto o = ShortSearchOptions();
   o.Sigma = 0.5;
   o.SigmaScalePerLevel = { 1.0 };
-  o.ShrinkFactors = { 1 };
   o.EvaluationsPerLevel = { 120 };
   o.InitialSigmaMM = 1.5;
   o.InitialSigmaDegrees = 1.5;
-  o.MinimumOverlapFraction = 0.05;
   o.DepthCheckShiftsMM.clear();
   o.Seed = 5;
-  o.MaximumNumberOfThreads = 2;
   o.KeepUnsupportedVertebraeAtRigid = false;
   const auto off = itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
   o.KeepUnsupportedVertebraeAtRigid = true;
@@ -195,17 +205,11 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   q[6 + 0] = 0.03;
   truth->SetParameters(q);
   auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
-  itk::spinereg::UltrasoundGroupwiseRegistrationOptions o;
-  o.RigidInitialization = false;
-  // This scene's ultrasound is made from the box compositing (each box's soft tissue moves with its
-  // vertebra); the soft-tissue background is tested with the compositing filter and on the phantom.
-  o.SoftTissueBackground = false;
+  auto o = ShortSearchOptions();
   o.Sigma = 0.0;
-  o.ShrinkFactors = { 1 };
   o.EvaluationsPerLevel = { 600 };
   o.InitialSigmaMM = 0.7;
   o.InitialSigmaDegrees = 0.7;
-  o.MinimumOverlapFraction = 0.05;
   o.Seed = 3;
   o.RunsPerLevel = { 1 };       // two runs per level: below
   o.DepthCheckShiftsMM.clear(); // tested below (DepthCheckMovesTheWholeSpineAlongTheBeam)

@@ -142,16 +142,11 @@ TEST(LC2, SingularSystemsAreGuarded)
 
 TEST(LC2Metric, OneForTheExactSimulationInvariantToScaleAndOffsetDropsWithMisalignment)
 {
-  auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
-  PointType o;
-  o[0] = 15;
-  o[1] = 15;
-  o[2] = 5;
-  grid->SetOrigin(o);
+  auto             scene = MakeSpineScene();
+  auto             grid = MakeUltrasoundGrid(60, 70, 50, 15, 15, 5);
   auto             t = itk::Euler3DTransform<double>::New();
   const VectorType beam = Vec(0, 0, 1);
-  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam);
   auto             m = MakeMetric(scene.CT, us, t, beam);
   EXPECT_NEAR(m->GetValue(), -1.0, 1e-5);
   EXPECT_NEAR(m->GetLastResult().Alpha, 0.04, 1e-4);
@@ -184,16 +179,11 @@ TEST(LC2Metric, OneForTheExactSimulationInvariantToScaleAndOffsetDropsWithMisali
 
 TEST(LC2Metric, CoarseGridPatchWiseMaskAndClone)
 {
-  auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
-  PointType o;
-  o[0] = 15;
-  o[1] = 15;
-  o[2] = 5;
-  grid->SetOrigin(o);
+  auto             scene = MakeSpineScene();
+  auto             grid = MakeUltrasoundGrid(60, 70, 50, 15, 15, 5);
   auto             t = itk::Euler3DTransform<double>::New();
   const VectorType beam = Vec(0, 0, 1);
-  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam);
   auto             m = itk::LC2Metric::New();
   m->SetFixedImage(us);
   m->SetMovingImage(scene.CT);
@@ -224,7 +214,7 @@ TEST(LC2Metric, CoarseGridPatchWiseMaskAndClone)
 
   // A mask restricts the voxels: half the volume.
   auto mask = MakeImage<itk::spinereg::UltrasoundMaskImageType>(60, 70, 50, 1.0, 0);
-  mask->SetOrigin(o);
+  mask->SetOrigin(grid->GetOrigin());
   for (itk::ImageRegionIteratorWithIndex<itk::spinereg::UltrasoundMaskImageType> it(mask, mask->GetBufferedRegion());
        !it.IsAtEnd();
        ++it)
@@ -260,16 +250,11 @@ TEST(LC2Metric, CoarseGridPatchWiseMaskAndClone)
 
 TEST(LC2Metric, DerivativePointsDownhill)
 {
-  auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
-  PointType o;
-  o[0] = 15;
-  o[1] = 15;
-  o[2] = 5;
-  grid->SetOrigin(o);
+  auto             scene = MakeSpineScene();
+  auto             grid = MakeUltrasoundGrid(60, 70, 50, 15, 15, 5);
   auto             t0 = itk::Euler3DTransform<double>::New();
   const VectorType beam = Vec(0, 0, 1);
-  auto             us = ExactUltrasound(scene.CT, grid, t0, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             us = ExactUltrasound(scene.CT, grid, t0, beam);
   auto             t = itk::Euler3DTransform<double>::New();
   t->SetTranslation(Vec(2.0, 0.0, 0.0));
   auto m = MakeMetric(scene.CT, us, t, beam);
@@ -290,23 +275,18 @@ TEST(LC2Metric, DerivativePointsDownhill)
 
 TEST(LC2Metric, BadInput)
 {
-  auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(30, 30, 30, 1.0, 0.0f);
-  PointType o;
-  o[0] = 20;
-  o[1] = 20;
-  o[2] = 10;
-  grid->SetOrigin(o);
+  auto             scene = MakeSpineScene();
+  auto             grid = MakeUltrasoundGrid(30, 30, 30, 20, 20, 10);
   auto             t = itk::Euler3DTransform<double>::New();
   const VectorType beam = Vec(0, 0, 1);
-  auto             us = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto             us = ExactUltrasound(scene.CT, grid, t, beam);
   // No overlap at the initial pose.
   auto far = itk::Euler3DTransform<double>::New();
   far->SetTranslation(Vec(500, 0, 0));
   EXPECT_THROW(MakeMetric(scene.CT, us, far, beam), itk::ExceptionObject);
   // Constant ultrasound.
   auto flat = MakeImage<UltrasoundImageType>(30, 30, 30, 1.0, 77.0f);
-  flat->SetOrigin(o);
+  flat->SetOrigin(grid->GetOrigin());
   EXPECT_THROW(MakeMetric(scene.CT, flat, t, beam), itk::ExceptionObject);
   // Zero beam direction.
   EXPECT_THROW(MakeMetric(scene.CT, us, t, Vec(0, 0, 0)), itk::ExceptionObject);
@@ -314,7 +294,7 @@ TEST(LC2Metric, BadInput)
   auto soft = MakeImage<CTImageType>(60, 60, 60, 1.0, 40.0f);
   EXPECT_THROW(MakeMetric(soft, us, t, beam), itk::ExceptionObject);
   // NaN in the ultrasound.
-  auto nan = ExactUltrasound(scene.CT, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto nan = ExactUltrasound(scene.CT, grid, t, beam);
   nan->SetPixel({ { 3, 3, 3 } }, std::nanf(""));
   EXPECT_THROW(MakeMetric(scene.CT, nan, t, beam), itk::ExceptionObject);
   // During optimisation, leaving the CT gives NoOverlapValue rather than NaN or a throw.
@@ -329,13 +309,8 @@ TEST(LC2Metric, FittedBoneValueIsExactWhereMaxUIsNot)
   // Bone-interface voxels at 90 while max U is the bright tissue elsewhere: with
   // f = max U (Gill 2009) LC2 < 1; with the bone value fitted (its mean U) the
   // exact simulation gives LC2 = 1 again.
-  auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
-  PointType o;
-  o[0] = 15;
-  o[1] = 15;
-  o[2] = 5;
-  grid->SetOrigin(o);
+  auto scene = MakeSpineScene();
+  auto grid = MakeUltrasoundGrid(60, 70, 50, 15, 15, 5);
   auto identity = itk::Euler3DTransform<double>::New();
   auto us = ExactUltrasound(scene.CT, grid, identity, Vec(0, 0, 1), 0.05, 120.0, 140.0, 12.0, 90.0);
   auto m = MakeMetric(scene.CT, us, identity, Vec(0, 0, 1));

@@ -146,14 +146,9 @@ TEST(UltrasoundRigidRegistration, CMAESWithMetricClonesOnAThreadPool)
   // Plumbing of the CMA-ES path (bounds, scales, one metric clone per thread):
   // on an ultrasound made by the simulation itself the optimum is the truth.
   auto      scene = MakeSpineScene();
-  auto      grid = MakeImage<UltrasoundImageType>(60, 70, 50, 1.0, 0.0f);
-  PointType o;
-  o[0] = 15;
-  o[1] = 15;
-  o[2] = 5;
-  grid->SetOrigin(o);
+  auto      grid = MakeUltrasoundGrid(60, 70, 50, 15, 15, 5);
   auto      identity = itk::Euler3DTransform<double>::New();
-  auto      us = ExactUltrasound(scene.CT, grid, identity, Vec(0, 0, 1), 0.04, 90.0, 110.0, 12.0, 400.0);
+  auto      us = ExactUltrasound(scene.CT, grid, identity, Vec(0, 0, 1));
   PointType c;
   c[0] = 45;
   c[1] = 50;

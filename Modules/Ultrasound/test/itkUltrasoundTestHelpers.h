@@ -279,6 +279,29 @@ ExactUltrasound(const CTImageType *                  ct,
   return us;
 }
 
+/** ExactUltrasound with the constants most tests use: a 0.04, b 90, g 110, psi 12, bone 400. */
+inline UltrasoundImageType::Pointer
+ExactUltrasound(const CTImageType *                  ct,
+                const UltrasoundImageType *          grid,
+                const itk::Transform<double, 3, 3> * t,
+                const VectorType &                   beam)
+{
+  return ExactUltrasound(ct, grid, t, beam, 0.04, 90.0, 110.0, 12.0, 400.0);
+}
+
+/** An empty ultrasound grid of 1 mm voxels whose first voxel is at (ox, oy, oz) mm. */
+inline UltrasoundImageType::Pointer
+MakeUltrasoundGrid(unsigned nx, unsigned ny, unsigned nz, double ox, double oy, double oz)
+{
+  auto      grid = MakeImage<UltrasoundImageType>(nx, ny, nz, 1.0, 0.0f);
+  PointType o;
+  o[0] = ox;
+  o[1] = oy;
+  o[2] = oz;
+  grid->SetOrigin(o);
+  return grid;
+}
+
 inline itk::LC2Metric::Pointer
 MakeMetric(const CTImageType *             ct,
            const UltrasoundImageType *     us,
