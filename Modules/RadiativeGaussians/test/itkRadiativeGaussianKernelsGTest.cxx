@@ -23,6 +23,37 @@ using namespace itk::radgs;
 
 namespace
 {
+// Checks the gradient with respect to rho, p and M (gRho, gP, gM) of a
+// function f of one Gaussian's 11 parameters (rho, p, q, log s), chained to q
+// and log s, against central differences of f at par (relative tolerance).
+template <typename F>
+void
+ExpectParameterGradientMatches(F            f,
+                               const double par[11],
+                               double       gRho,
+                               const Vec3 & gP,
+                               const Mat3 & gM,
+                               double       tolerance)
+{
+  const Vec4 q(par[4], par[5], par[6], par[7]);
+  const Vec3 ls(par[8], par[9], par[10]);
+  Vec4       gq = Vec4::Zero();
+  Vec3       gs = Vec3::Zero();
+  ChainInverseCovarianceGradient(q, ls, gM, gq, gs);
+  const double analytic[11] = { gRho, gP[0], gP[1], gP[2], gq[0], gq[1], gq[2], gq[3], gs[0], gs[1], gs[2] };
+  for (int k = 0; k < 11; ++k)
+  {
+    double       xp[11], xm[11];
+    const double h = 1e-6;
+    std::copy(par, par + 11, xp);
+    std::copy(par, par + 11, xm);
+    xp[k] += h;
+    xm[k] -= h;
+    const double fd = (f(xp) - f(xm)) / (2 * h);
+    EXPECT_NEAR(analytic[k], fd, tolerance * (1 + std::abs(fd))) << "parameter " << k;
+  }
+}
+
 // Brute-force line integral by composite Simpson on [-L, L] around the closest point.
 double
 NumericLineIntegral(double rho, const Vec3 & p, const Mat3 & M, const Vec3 & s, const Vec3 & omega)
@@ -154,21 +185,7 @@ TEST(RadiativeGaussianKernels, LineIntegralGradientsMatchFiniteDifferences)
   Vec3   gP = Vec3::Zero();
   Mat3   gM = Mat3::Zero();
   AccumulateLineIntegralGradient(t, M, omega, 1.0, gRho, gP, gM);
-  Vec4 gq = Vec4::Zero();
-  Vec3 gs = Vec3::Zero();
-  ChainInverseCovarianceGradient(q, ls, gM, gq, gs);
-  const double analytic[11] = { gRho, gP[0], gP[1], gP[2], gq[0], gq[1], gq[2], gq[3], gs[0], gs[1], gs[2] };
-  for (int k = 0; k < 11; ++k)
-  {
-    double       xp[11], xm[11];
-    const double h = 1e-6;
-    std::copy(par, par + 11, xp);
-    std::copy(par, par + 11, xm);
-    xp[k] += h;
-    xm[k] -= h;
-    const double fd = (f(xp) - f(xm)) / (2 * h);
-    EXPECT_NEAR(analytic[k], fd, 1e-6 * (1 + std::abs(fd))) << "parameter " << k;
-  }
+  ExpectParameterGradientMatches(f, par, gRho, gP, gM, 1e-6);
 }
 
 TEST(RadiativeGaussianKernels, DensityGradientsMatchFiniteDifferences)
@@ -186,21 +203,7 @@ TEST(RadiativeGaussianKernels, DensityGradientsMatchFiniteDifferences)
   Vec3       gP = Vec3::Zero();
   Mat3       gM = Mat3::Zero();
   AccumulateDensityGradient(par[0], M, x - Vec3(par[1], par[2], par[3]), 1e9, 1.0, gRho, gP, gM);
-  Vec4 gq = Vec4::Zero();
-  Vec3 gs = Vec3::Zero();
-  ChainInverseCovarianceGradient(q, ls, gM, gq, gs);
-  const double analytic[11] = { gRho, gP[0], gP[1], gP[2], gq[0], gq[1], gq[2], gq[3], gs[0], gs[1], gs[2] };
-  for (int k = 0; k < 11; ++k)
-  {
-    double       xp[11], xm[11];
-    const double h = 1e-6;
-    std::copy(par, par + 11, xp);
-    std::copy(par, par + 11, xm);
-    xp[k] += h;
-    xm[k] -= h;
-    const double fd = (f(xp) - f(xm)) / (2 * h);
-    EXPECT_NEAR(analytic[k], fd, 1e-7 * (1 + std::abs(fd))) << "parameter " << k;
-  }
+  ExpectParameterGradientMatches(f, par, gRho, gP, gM, 1e-7);
 }
 
 // ---------------------------------------------------------------- the set
