@@ -22,6 +22,10 @@ BindUltrasoundRegistration(py::module_ & m)
     .value("SIMULATION_PATCHES", UO::MeasureType::SimulationPatches)
     .value("PATCHES", UO::MeasureType::IntensityGradientPatches)
     .value("BEAM_PATCHES", UO::MeasureType::IntensityGradientBeamPatches);
+  // The entry points of register_us's modes take the same arguments.
+  const auto defRegister = [&m](const char * name, auto function) {
+    m.def(name, function, "ct"_a, "us"_a, "beam_direction"_a, "labels"_a, "init"_a, "options"_a, "progress"_a);
+  };
   py::class_<UO> rigidOptions(m, "UltrasoundRigidRegistrationOptions", "RegisterUltrasoundRigid's settings.");
   BindUltrasoundOptionFields(rigidOptions);
   rigidOptions.def_readwrite("iterations_per_level", &UO::IterationsPerLevel)
@@ -46,15 +50,7 @@ BindUltrasoundRegistration(py::module_ & m)
   BindRigidResultFields(rigidResult);
   rigidResult.def_readonly("level_shift", &UR::LevelShift);
 
-  m.def("_register_us_rigid",
-        &RegisterUltrasoundWith<UO, UR, &RegisterUltrasoundRigid>,
-        "ct"_a,
-        "us"_a,
-        "beam_direction"_a,
-        "labels"_a,
-        "init"_a,
-        "options"_a,
-        "progress"_a);
+  defRegister("_register_us_rigid", &RegisterUltrasoundWith<UO, UR, &RegisterUltrasoundRigid>);
 
   // ---------------------------------------------------------------- ultrasound, groupwise
   using GO = UltrasoundGroupwiseRegistrationOptions;
@@ -113,15 +109,7 @@ BindUltrasoundRegistration(py::module_ & m)
       "directory"_a,
       "Writes DIR/rigid.tfm and DIR/vertebra_<label>.tfm.");
 
-  m.def("_register_us_groupwise",
-        &RegisterUltrasoundWith<GO, GR, &RegisterUltrasoundGroupwise>,
-        "ct"_a,
-        "us"_a,
-        "beam_direction"_a,
-        "labels"_a,
-        "init"_a,
-        "options"_a,
-        "progress"_a);
+  defRegister("_register_us_groupwise", &RegisterUltrasoundWith<GO, GR, &RegisterUltrasoundGroupwise>);
 }
 
 } // namespace spinereg_python
