@@ -34,6 +34,13 @@ namespace spinereg
 class SpineRegUltrasound_EXPORT LC2Evaluation
 {
 public:
+  // The kernel keeps a pointer to the grid's mask: a copy would point into
+  // the original. Clones take the state with CopyPreparedState instead.
+  LC2Evaluation() = default;
+  LC2Evaluation(const LC2Evaluation &) = delete;
+  LC2Evaluation &
+  operator=(const LC2Evaluation &) = delete;
+
   /** The metric settings the fit reads (same names as the metrics' options). */
   struct FitOptions
   {
@@ -131,6 +138,7 @@ public:
                               MultiThreaderBase * threader,
                               bool &              noOverlap) const;
 
+  /** The ultrasound on the evaluation grid (after SetUltrasound). */
   const LC2EvaluationGrid &
   GetGrid() const
   {
@@ -139,11 +147,14 @@ public:
   /** The grid size as the patch code's long[3]. */
   void
   GetGridSize(long n[3]) const;
+  /** The kernel on the grid (after PrepareKernel); a metric runs it from its
+   * const GetValue, hence mutable. */
   UltrasoundSimulationKernel &
   GetKernel() const
   {
     return m_Kernel;
   }
+  /** The intensity-gradient patches (after PrepareIntensityGradientPatches). */
   IntensityGradientPatchLC2 &
   GetIntensityGradientPatches()
   {
