@@ -11,6 +11,8 @@
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 
@@ -403,23 +405,66 @@ BiomechanicalConstraintTerm::ReadStiffnessFile(const std::string & fileName, con
     {
       def = parse(nlohmann::json{ { "diagonal", j.at("diagonal") } }, "\"diagonal\"");
     }
+    // A pair's key: the VerSe names ("L3-L4"), the label values ("22-23"),
+    // or, when every registered label is in 1..5 (a lumbar 1..5 map), the
+    // lumbar names of those values ("L3-L4" for 3-4).
+    const bool lumbarOneToFive =
+      !labels.empty() && std::all_of(labels.begin(), labels.end(), [](int l) { return l >= 1 && l <= 5; });
+    auto keysOf = [&](int first, int second) {
+      std::vector<std::string> keys = { spinereg::VertebraName(first) + "-" + spinereg::VertebraName(second),
+                                        std::to_string(first) + "-" + std::to_string(second) };
+      if (lumbarOneToFive)
+      {
+        keys.push_back("L" + std::to_string(first) + "-L" + std::to_string(second));
+      }
+      return keys;
+    };
+    const nlohmann::json levels = j.contains("levels") ? j.at("levels") : nlohmann::json::object();
+    if (!levels.is_object())
+    {
+      itkGenericExceptionMacro(<< "\"levels\" must be an object of pairs such as \"L3-L4\"");
+    }
+    // Every key names a pair of vertebrae, so that a typo is an error, not the default.
+    for (const auto & item : levels.items())
+    {
+      const std::string & key = item.key();
+      const size_t        dash = key.find('-');
+      auto                isVertebra = [](const std::string & part) {
+        if (spinereg::VertebraLabelFromName(part) >= 0 || part == "S")
+        {
+          return true;
+        }
+        return !part.empty() && part.size() < 4 &&
+               std::all_of(part.begin(), part.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
+      };
+      if (dash == std::string::npos || !isVertebra(key.substr(0, dash)) || !isVertebra(key.substr(dash + 1)))
+      {
+        itkGenericExceptionMacro(<< "level \"" << key
+                                 << "\" is not a pair of vertebra names (\"L3-L4\") or label values (\"22-23\")");
+      }
+    }
     std::vector<StiffnessMatrixType> out;
+    std::string                      pairs;
+    size_t                           matched = 0;
     for (size_t p = 0; p + 1 < labels.size(); ++p)
     {
-      const std::string byName = spinereg::VertebraName(labels[p]) + "-" + spinereg::VertebraName(labels[p + 1]);
-      const std::string byValue = std::to_string(labels[p]) + "-" + std::to_string(labels[p + 1]);
-      if (j.contains("levels") && j["levels"].contains(byName))
+      const auto keys = keysOf(labels[p], labels[p + 1]);
+      pairs += (pairs.empty() ? "" : ", ") + (lumbarOneToFive ? keys.back() : keys.front());
+      const auto found =
+        std::find_if(keys.begin(), keys.end(), [&](const std::string & k) { return levels.contains(k); });
+      if (found != keys.end())
       {
-        out.push_back(parse(j["levels"][byName], "level " + byName));
-      }
-      else if (j.contains("levels") && j["levels"].contains(byValue))
-      {
-        out.push_back(parse(j["levels"][byValue], "level " + byValue));
+        out.push_back(parse(levels.at(*found), "level " + *found));
+        ++matched;
       }
       else
       {
         out.push_back(def);
       }
+    }
+    if (!levels.empty() && matched == 0)
+    {
+      itkGenericExceptionMacro(<< "none of its \"levels\" is a pair of the registered vertebrae (" << pairs << ")");
     }
     return out;
   }

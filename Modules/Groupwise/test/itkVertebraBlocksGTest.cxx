@@ -303,6 +303,25 @@ TEST(BiomechanicalConstraintTerm, StiffnessChecksAndUnits)
     o << R"({"levels": {"20-21": {"diagonal": [1, 1, -5, 1, 1, 1]}}})";
   }
   EXPECT_THROW(Term::ReadStiffnessFile(file, { 20, 21 }), itk::ExceptionObject);
+  // A lumbar 1..5 label map: "L2-L3" is the pair of labels 2 and 3.
+  {
+    std::ofstream o(file);
+    o << R"({"levels": {"L2-L3": {"diagonal": [7, 7, 70, 700, 700, 7000]}, "L4-L5": [1, 1, 1, 1, 1, 1]}})";
+  }
+  const auto lumbar = Term::ReadStiffnessFile(file, { 3, 2, 4 });
+  ASSERT_EQ(lumbar.size(), 2u);
+  EXPECT_NEAR(lumbar[0](2, 2), 70.0, 1e-12);
+  EXPECT_NEAR(lumbar[1](2, 2), Term::GetDefaultStiffness()(2, 2), 1e-12); // L3-L4: the default
+  // A key that names no vertebrae, and levels none of which is a registered pair: errors, not the default.
+  for (const char * levels :
+       { R"({"L2_L3": [1, 1, 1, 1, 1, 1]})", R"({"L2-X3": [1, 1, 1, 1, 1, 1]})", R"({"T1-T2": [1, 1, 1, 1, 1, 1]})" })
+  {
+    {
+      std::ofstream o(file);
+      o << R"({"levels": )" << levels << "}";
+    }
+    EXPECT_THROW(Term::ReadStiffnessFile(file, { 21, 22, 23 }), itk::ExceptionObject) << levels;
+  }
   std::remove(file.c_str());
   EXPECT_THROW(Term::ReadStiffnessFile(file, { 20, 21 }), itk::ExceptionObject);
 }
