@@ -818,19 +818,14 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       ++hits;
       const double worldLength = std::sqrt(worldLength2);
       const double dLambda = m_EffectiveStep / worldLength;
-      double       integral;
-      if (m_CacheCompact)
-      {
-        // q = HU + 1000 in the cache: mu = MuWater q / 1000.
-        integral = (trilinear ? this->template IntegrateRay<true, std::uint16_t>(m_Rays.Source, d, lin, lout, dLambda)
-                              : this->template IntegrateRay<false, std::uint16_t>(m_Rays.Source, d, lin, lout, 0.0)) *
-                   (m_CacheMuWater * 0.001);
-      }
-      else
-      {
-        integral = trilinear ? this->template IntegrateRay<true, float>(m_Rays.Source, d, lin, lout, dLambda)
-                             : this->template IntegrateRay<false, float>(m_Rays.Source, d, lin, lout, 0.0);
-      }
+      auto         integrate = [&](auto cacheValue) {
+        using CacheValueType = decltype(cacheValue);
+        return trilinear ? this->template IntegrateRay<true, CacheValueType>(m_Rays.Source, d, lin, lout, dLambda)
+                                 : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, d, lin, lout, 0.0);
+      };
+      // A compact cache holds q = HU + 1000: mu = MuWater q / 1000.
+      const double integral =
+        m_CacheCompact ? integrate(std::uint16_t{}) * (m_CacheMuWater * 0.001) : integrate(float{});
       *row = static_cast<OutputPixelType>(integral * worldLength);
     }
   }
