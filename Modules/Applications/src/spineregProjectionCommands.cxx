@@ -74,14 +74,12 @@ CheckSeesTheCT(const itk::spinereg::ProjectionImageType * drr, const std::string
   }
 }
 
-/** The --ct file as a reader of TImage that can read it in pieces (an
- * uncompressed MetaImage, say), its header read and its data complete;
- * nullptr for anything else (a compressed file, DICOM, an unreadable or odd
- * file), which ReadCTArgument then reads whole and reports on. With
- * `onlyShort`, also nullptr unless the file stores 16-bit signed integers. */
-template <typename TImage>
-typename itk::ImageFileReader<TImage>::Pointer
-OpenStreamableCT(const Arguments & a, bool onlyShort)
+/** The --ct file as a reader that can read it in pieces (an uncompressed
+ * MetaImage, say), its header read and its data complete; nullptr for
+ * anything else (a compressed file, DICOM, an unreadable or odd file), which
+ * ReadCTArgument then reads whole and reports on. */
+itk::ImageFileReader<itk::spinereg::CTImageType>::Pointer
+OpenStreamableCT(const Arguments & a)
 {
   const std::string file = a.Get("ct");
   std::error_code   ec;
@@ -91,12 +89,11 @@ OpenStreamableCT(const Arguments & a, bool onlyShort)
   }
   try
   {
-    auto reader = itk::ImageFileReader<TImage>::New();
+    auto reader = itk::ImageFileReader<itk::spinereg::CTImageType>::New();
     reader->SetFileName(file);
     reader->UpdateOutputInformation();
     itk::ImageIOBase * io = reader->GetImageIO();
-    if (io == nullptr || !io->CanStreamRead() || io->GetNumberOfDimensions() != 3 ||
-        (onlyShort && (io->GetComponentType() != itk::IOComponentEnum::SHORT || io->GetNumberOfComponents() != 1)))
+    if (io == nullptr || !io->CanStreamRead() || io->GetNumberOfDimensions() != 3)
     {
       return nullptr;
     }
@@ -156,9 +153,18 @@ runDRR(const Arguments & a)
   // cache (read once, no CT-sized buffer), as its 16-bit integers when it
   // stores them (no conversion to float); any other is read whole. Either
   // way the DRR filter checks every voxel as it converts HU to mu.
+  auto streamed = OpenStreamableCT(a);
   using ShortCTImageType = itk::Image<short, 3>;
-  auto                                shortStreamed = OpenStreamableCT<ShortCTImageType>(a, true);
-  auto                                streamed = shortStreamed ? nullptr : OpenStreamableCT<CTImageType>(a, false);
+  itk::ImageFileReader<ShortCTImageType>::Pointer shortStreamed;
+  if (streamed && streamed->GetImageIO()->GetComponentType() == itk::IOComponentEnum::SHORT &&
+      streamed->GetImageIO()->GetNumberOfComponents() == 1)
+  {
+    // The same file and ImageIO, read as its 16-bit integers.
+    shortStreamed = itk::ImageFileReader<ShortCTImageType>::New();
+    shortStreamed->SetFileName(a.Get("ct"));
+    shortStreamed->SetImageIO(streamed->GetImageIO());
+    streamed = nullptr;
+  }
   itk::spinereg::CTImageType::Pointer whole;
   const itk::spinereg::CTImageType *  ct = nullptr;
   if (streamed)
