@@ -2,15 +2,15 @@
 # integration test, and spinereg_gw_scan (1D scans of the groupwise measure
 # through a case's truth). The evaluation cases (per-vertebra perturbations,
 # curvature change between CT and ultrasound) come from `spinereg phantom`.
-if(NOT TARGET SpineRegGroupwise OR NOT TARGET SpineRegPhantom)
+if(NOT TARGET SpineRegGroupwise OR NOT TARGET SpineRegPhantom OR NOT TARGET SpineRegEvaluation)
   return()
 endif()
 if(BUILD_TESTING)
   add_executable(SpineRegGroupwiseIntegrationGTest itkGroupwisePhantomGTest.cxx)
   target_link_libraries(SpineRegGroupwiseIntegrationGTest PRIVATE
-    SpineRegGroupwise SpineRegPhantom nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+    SpineRegGroupwise SpineRegPhantom SpineRegEvaluation GTest::gtest GTest::gtest_main)
   gtest_discover_tests(SpineRegGroupwiseIntegrationGTest TEST_PREFIX "SpineRegGroupwise.Integration."
     DISCOVERY_MODE PRE_TEST PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)
 endif()
 add_executable(spinereg_gw_scan spinereg_gw_scan.cxx)
-target_link_libraries(spinereg_gw_scan PRIVATE SpineRegGroupwise nlohmann_json::nlohmann_json)
+target_link_libraries(spinereg_gw_scan PRIVATE SpineRegGroupwise SpineRegEvaluation)

@@ -25,12 +25,11 @@
 #include "spineregGroupwiseCases.h"
 #include "itkSpineRegCaseTruth.h"
 
-#include <nlohmann/json.hpp>
+#include "itkSpineRegEvaluationCase.h"
 
 #include <gtest/gtest.h>
 
 #include <chrono>
-#include <fstream>
 #include <unistd.h>
 
 namespace
@@ -55,13 +54,7 @@ ReadPhantomCase(const std::string & dir)
   c.Labels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
   c.US = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
   c.Truth = ReadCaseTruthDirectory(dir);
-  std::ifstream  in(dir + "/us.json");
-  nlohmann::json j;
-  in >> j;
-  for (unsigned k = 0; k < 3; ++k)
-  {
-    c.Beam[k] = j.at("beam_direction").at(k).get<double>();
-  }
+  c.Beam = ReadCaseBeamDirection(dir);
   return c;
 }
 

@@ -35,11 +35,10 @@
 #include "itkSpineRegRigidPose.h"
 #include "itkSpineRegUltrasoundRegistration.h"
 
-#include <nlohmann/json.hpp>
+#include "itkSpineRegEvaluationCase.h"
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <iostream>
 
 int
@@ -151,15 +150,8 @@ main(int argc, char * argv[])
         it = (it->first >= *lo && it->first <= *hi) ? std::next(it) : truth.Vertebrae.erase(it);
       }
     }
-    itk::Vector<double, 3> beam;
-    std::ifstream          in(dir + "/us.json");
-    nlohmann::json         j;
-    in >> j;
-    for (unsigned k = 0; k < 3; ++k)
-    {
-      beam[k] = j.at("beam_direction").at(k).get<double>();
-    }
-    auto mask = UltrasoundMaskImageType::New();
+    const itk::Vector<double, 3> beam = itk::spinereg::ReadCaseBeamDirection(dir);
+    auto                         mask = UltrasoundMaskImageType::New();
     mask->CopyInformation(us);
     mask->SetRegions(us->GetLargestPossibleRegion());
     mask->Allocate();

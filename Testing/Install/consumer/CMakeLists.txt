@@ -6,5 +6,5 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 find_package(SpineReg REQUIRED)
 add_executable(consumer consumer.cxx)
-target_link_libraries(consumer SpineRegPhantom SpineRegProjection SpineRegRadiativeGaussians SpineRegUltrasound
-  SpineRegVolumeGradient nlohmann_json::nlohmann_json)
+target_link_libraries(consumer SpineRegEvaluation SpineRegPhantom SpineRegProjection SpineRegRadiativeGaussians
+  SpineRegUltrasound SpineRegVolumeGradient)

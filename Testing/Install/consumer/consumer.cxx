@@ -17,6 +17,7 @@
 #include "itkImageFileWriter.h"
 #include "itkRadiativeGaussianSource.h"
 #include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegEvaluationCase.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegPhantomCase.h"
 #include "itkResampleImageFilter.h"
@@ -25,10 +26,8 @@
 #include "itkVolumeGradientRenderingFilter.h"
 #include "itkXRayRegistrationMethod.h"
 
-#include <nlohmann/json.hpp>
 
 #include <cmath>
-#include <fstream>
 #include <iostream>
 
 namespace
@@ -107,17 +106,8 @@ main(int argc, char * argv[])
     // reader -> UltrasoundSimulationFilter (on the grid of the ultrasound,
     // a second reader not updated either) -> writer.
     WriteUltrasoundCase(dir, phantom);
-    nlohmann::json probe;
-    {
-      std::ifstream in(dir + "/us.json");
-      in >> probe;
-    }
-    itk::Vector<double, 3> beam;
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      beam[d] = probe.at("beam_direction").at(d).get<double>();
-    }
-    auto reader3 = itk::ImageFileReader<CTImageType>::New();
+    const auto beam = itk::spinereg::ReadCaseBeamDirection(dir);
+    auto       reader3 = itk::ImageFileReader<CTImageType>::New();
     reader3->SetFileName(dir + "/ct.nii.gz");
     auto usReader = itk::ImageFileReader<UltrasoundImageType>::New();
     usReader->SetFileName(dir + "/us.nii.gz");
