@@ -1,6 +1,7 @@
 # Volume-gradient registration: integration tests with the Projection and
 # Phantom modules, and the benchmark/protocol program spinereg_bench_vg.
-if(NOT TARGET SpineRegVolumeGradient OR NOT TARGET SpineRegProjection OR NOT TARGET SpineRegPhantom)
+if(NOT TARGET SpineRegVolumeGradient OR NOT TARGET SpineRegProjection OR NOT TARGET SpineRegPhantom
+   OR NOT TARGET SpineRegEvaluation)
   return()
 endif()
 if(BUILD_TESTING)
@@ -12,7 +13,7 @@ if(BUILD_TESTING)
 endif()
 if(SPINEREG_BUILD_BENCHMARKS)
   add_executable(spinereg_bench_vg spinereg_bench_vg.cxx)
-  target_link_libraries(spinereg_bench_vg PRIVATE SpineRegVolumeGradient SpineRegProjection SpineRegPhantom)
+  target_link_libraries(spinereg_bench_vg PRIVATE SpineRegVolumeGradient SpineRegProjection SpineRegPhantom SpineRegEvaluation)
   # Where the metrics' optimum lies at the true pose (case X-rays and our DRR).
   add_executable(spinereg_vg_bias spinereg_vg_bias.cxx)
   target_link_libraries(spinereg_vg_bias PRIVATE SpineRegVolumeGradient SpineRegProjection)

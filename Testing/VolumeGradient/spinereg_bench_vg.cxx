@@ -21,6 +21,7 @@
 #include "itkGradientVolumeFilter.h"
 #include "itkSpineRegCaseTruth.h"
 #include "itkSpineRegDRR.h"
+#include "itkSpineRegEvaluationStatistics.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegPhantomCase.h"
@@ -38,7 +39,6 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
-#include <numeric>
 #include <random>
 #include <sstream>
 
@@ -53,27 +53,13 @@ Seconds(Clock::time_point a)
   return std::chrono::duration<double>(Clock::now() - a).count();
 }
 
+/** The upper middle value for an even count (this program's tables; the
+ * Evaluation module's Median averages the two middle values). */
 double
-Median(std::vector<double> v)
+UpperMedian(std::vector<double> v)
 {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
-double
-Mean(const std::vector<double> & v)
-{
-  return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
-}
-
-double
-Std(const std::vector<double> & v)
-{
-  const double m = Mean(v);
-  double       s = 0;
-  for (double x : v)
-    s += (x - m) * (x - m);
-  return v.size() > 1 ? std::sqrt(s / (v.size() - 1)) : 0.0;
 }
 
 struct Case
@@ -161,7 +147,7 @@ TimeEvaluation(const itk::VolumeGradientImageToImageMetric * m, unsigned threads
     // on a shared, busy machine overstates it); several: the wall clock
     t.push_back(threads == 1 ? static_cast<double>(std::clock() - c) / CLOCKS_PER_SEC : Seconds(a));
   }
-  return Median(t);
+  return UpperMedian(t);
 }
 
 double
@@ -308,7 +294,7 @@ main(int argc, char * argv[])
       auto d = RenderDRR(c.ct, c.views[0], c.truth.Global, dro);
       td.push_back(Seconds(t));
     }
-    const double tDRR = Median(td);
+    const double tDRR = UpperMedian(td);
     std::cout << "  Projection RenderDRR (Siddon) " << tDRR << " s (median of 3, the first includes its cache)"
               << std::endl;
     std::cout << "  VGC evaluation " << tVGC * 1e3 << " ms (" << threads << " threads): " << tDRR / tVGC
@@ -411,10 +397,11 @@ main(int argc, char * argv[])
           okInPlane += ip < 2.0 ? 1 : 0;
         }
         std::cout << std::fixed << std::setprecision(2) << "| " << mname << " | " << nViews << " | " << Mean(te) << " ("
-                  << Std(te) << ") | " << Mean(re) << " (" << Std(re) << ") | " << Mean(tre) << " (" << Std(tre)
-                  << ") | " << 100.0 * ok / trials << "% | " << Mean(inplane) << " (" << Std(inplane) << ") | "
-                  << 100.0 * okInPlane / trials << "% | " << std::setprecision(3) << Median(secs) << " | "
-                  << std::setprecision(0) << Mean(evals) << " |" << std::defaultfloat << std::endl;
+                  << StandardDeviation(te) << ") | " << Mean(re) << " (" << StandardDeviation(re) << ") | " << Mean(tre)
+                  << " (" << StandardDeviation(tre) << ") | " << 100.0 * ok / trials << "% | " << Mean(inplane) << " ("
+                  << StandardDeviation(inplane) << ") | " << 100.0 * okInPlane / trials << "% | "
+                  << std::setprecision(3) << UpperMedian(secs) << " | " << std::setprecision(0) << Mean(evals) << " |"
+                  << std::defaultfloat << std::endl;
       }
     }
   }
