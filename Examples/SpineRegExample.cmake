@@ -9,8 +9,8 @@ enable_language(C)
 
 # spinereg_example(<NN_Name> MODULE <module> [ARGS <file>...] PASS <regex>)
 # Builds Example<NN_Name> from Code.cxx, linked to <module>, SpineRegPhantom
-# and nlohmann_json (SpineRegExampleCase.h, beside this file, reads the case's
-# JSON files); with BUILD_TESTING, adds the test SpineRegExamples.<NN_Name>
+# and SpineRegEvaluation (SpineRegExampleCase.h, beside this file, writes and
+# reads the case); with BUILD_TESTING, adds the test SpineRegExamples.<NN_Name>
 # (label "example"), which runs it on <file>... (paths in the example's build
 # folder) and passes when its output matches <regex>. Inside the tree with
 # <module> or the phantom disabled, the example is left out.
@@ -24,13 +24,13 @@ function(spinereg_example name)
     include(${ITK_USE_FILE})
     find_package(SpineReg REQUIRED)
   endif()
-  if(NOT TARGET SpineRegPhantom)
+  if(NOT TARGET SpineRegPhantom OR NOT TARGET SpineRegEvaluation)
     return()
   endif()
   set(exe Example${name})
   add_executable(${exe} Code.cxx)
   target_include_directories(${exe} PRIVATE ${SPINEREG_EXAMPLES_DIR})
-  target_link_libraries(${exe} ${_e_MODULE} SpineRegPhantom nlohmann_json::nlohmann_json)
+  target_link_libraries(${exe} ${_e_MODULE} SpineRegPhantom SpineRegEvaluation)
   if(BUILD_TESTING)
     set(args "")
     foreach(a IN LISTS _e_ARGS)

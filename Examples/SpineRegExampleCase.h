@@ -12,6 +12,7 @@
 // yet), read back from its files; the centre of the spine about which they
 // displace the start; and the error they report.
 #include "itkSpineRegCaseTruth.h"
+#include "itkSpineRegEvaluationCase.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegPhantomCase.h"
@@ -19,9 +20,7 @@
 #include "itkUltrasoundAcquisitionSimulator.h"
 #include "itkXRayViewGeometry.h"
 
-#include <nlohmann/json.hpp>
 
-#include <fstream>
 #include <string>
 #include <vector>
 
@@ -103,12 +102,7 @@ ReadUltrasoundCase(const std::string & caseDir, const PhantomCaseOptions & phant
   c.Labels = ReadImage<LabelImageType>(caseDir + "/labels.nii.gz", "labels");
   c.Ultrasound = ReadImage<UltrasoundCase::UltrasoundImageType>(caseDir + "/us.nii.gz", "ultrasound");
   c.Truth = ReadCaseTruth(caseDir + "/truth.json");
-  nlohmann::json probe;
-  std::ifstream(caseDir + "/us.json") >> probe;
-  for (unsigned d = 0; d < 3; ++d)
-  {
-    c.Beam[d] = probe.at("beam_direction").at(d).get<double>();
-  }
+  c.Beam = ReadCaseBeamDirection(caseDir);
   return c;
 }
 
