@@ -190,6 +190,7 @@ EvaluateOptions()
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[5] },
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[6] },
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[7] },
+    { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[8] },
     { XRay | US | Gaussian,
       { "write-transforms",
         "DIR",

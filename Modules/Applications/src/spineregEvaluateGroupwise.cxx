@@ -526,7 +526,7 @@ RunEvaluateGroupwise(const Arguments & a)
   md << "; success = every vertebra's TRE < 3 mm (RMS over its bounding-box corners). Groupwise rows start from "
         "the rigid row's result; their time includes it. Groupwise levels: shrink "
      << joinList(shrinks) << ", CMA-ES evaluations " << joinList(budgets) << " (IPOP restarts " << restarts << ", runs "
-     << joinList(runs) << "), "
+     << joinList(runs) << "), search " << SearchWords(gwMeasures.VertebraWisePerLevel) << ", "
      << "measure " << MeasureWords(gwMeasures.MeasurePerLevel) << " (patch half-width "
      << joinList(gwMeasures.PatchHalfWidthMM) << " mm), rigid measure "
      << MeasureWords(gwMeasures.Rigid.MeasurePerLevel) << " (" << joinList(gwMeasures.Rigid.PatchHalfWidthMM)
@@ -570,6 +570,7 @@ RunEvaluateGroupwise(const Arguments & a)
   j["gw_evaluations"] = budgets;
   j["gw_restarts"] = restarts;
   j["gw_runs"] = runs;
+  j["gw_search"] = SearchWords(gwMeasures.VertebraWisePerLevel);
   j["gw_depth_check"] = depthCheck;
   j["gw_measure"] = MeasureWords(gwMeasures.MeasurePerLevel);
   j["soft_tissue"] = !gwMeasures.SoftTissueBackground ? "moves" : gwMeasures.TissueShellMM > 0.0 ? "shell" : "fixed";

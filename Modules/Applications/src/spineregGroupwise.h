@@ -50,6 +50,10 @@ NumberList(const Arguments & a, const std::string & name, const std::string & fa
 std::string
 MeasureWords(const std::vector<itk::spinereg::UltrasoundRigidRegistrationOptions::MeasureType> & measures);
 
+/** The CLI words (joint, vertebra) of the groupwise levels' searches, comma-joined. */
+std::string
+SearchWords(const std::vector<bool> & vertebraWisePerLevel);
+
 /** `spinereg register-us --mode groupwise [--sigma S]`: rigid LC2
  * initialisation, then per-vertebra BCLC2 registration (CMA-ES); writes
  * OUT/rigid.tfm and OUT/vertebra_<label>.tfm (and --report). */

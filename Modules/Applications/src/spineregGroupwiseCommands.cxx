@@ -143,6 +143,17 @@ MeasureWords(const std::vector<UltrasoundRigidRegistrationOptions::MeasureType> 
   return out;
 }
 
+std::string
+SearchWords(const std::vector<bool> & vertebraWisePerLevel)
+{
+  std::string out;
+  for (const bool v : vertebraWisePerLevel)
+  {
+    out += (out.empty() ? "" : ",") + std::string(v ? "vertebra" : "joint");
+  }
+  return out;
+}
+
 void
 ParseUltrasoundRigidMeasures(const Arguments & a, UltrasoundRigidRegistrationOptions & options)
 {
@@ -203,6 +214,24 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistr
   if (a.Has("gw-patch-mm"))
   {
     options.PatchHalfWidthMM = NumberList(a, "gw-patch-mm", "", 0.5, 100.0);
+  }
+  if (a.Has("gw-search"))
+  {
+    options.VertebraWisePerLevel.clear();
+    std::istringstream is(a.Get("gw-search"));
+    std::string        word;
+    while (std::getline(is, word, ','))
+    {
+      if (word != "joint" && word != "vertebra")
+      {
+        throw UsageError("--gw-search takes joint or vertebra per level, not \"" + word + "\"");
+      }
+      options.VertebraWisePerLevel.push_back(word == "vertebra");
+    }
+    if (options.VertebraWisePerLevel.empty())
+    {
+      throw UsageError("--gw-search needs a value per level");
+    }
   }
 }
 
@@ -267,6 +296,14 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       false,
                       false,
                       "5" });
+    specs.push_back({ "gw-search",
+                      "LIST",
+                      "groupwise: the search of each groupwise level (the last repeats): joint (all vertebrae's "
+                      "parameters at once) or vertebra (each vertebra alone in turn, the others held; --gw-runs and "
+                      "--gw-evaluations then count per vertebra)",
+                      false,
+                      false,
+                      "joint" });
   }
   return specs;
 }

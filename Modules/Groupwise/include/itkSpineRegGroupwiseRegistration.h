@@ -74,6 +74,12 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * 1), each from the level's start with its own seed and the level's whole
    * evaluation budget; the level keeps the best (lowest -BCLC2). */
   std::vector<unsigned int> RunsPerLevel{ 1 };
+  /** Per groupwise level (the last value repeats): true searches each
+   * vertebra alone, in block order, with its 6 parameters and the others
+   * held where they are (ParameterSubsetMetric): RunsPerLevel runs of
+   * EvaluationsPerLevel evaluations per vertebra, the best kept. false: one
+   * joint search of all 6 n parameters. */
+  std::vector<bool> VertebraWisePerLevel{ false };
   /** Depth check before every level after the first: the previous level's
    * best pose with the whole spine (every block) moved along the beam by +d
    * and -d, for each d of this list (mm), is evaluated on the new level's

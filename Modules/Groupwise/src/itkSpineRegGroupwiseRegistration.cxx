@@ -8,6 +8,7 @@
 
 #include "itkBCLC2Metric.h"
 #include "itkCMAEvolutionStrategyOptimizerv4.h"
+#include "itkParameterSubsetMetric.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
@@ -232,7 +233,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
   {
     budget += static_cast<double>(ValueForLevel(options.EvaluationsPerLevel, level, 2000u)) *
-              std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u));
+              std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u)) *
+              (ValueForLevel(options.VertebraWisePerLevel, level, false) ? infos.size() : 1u);
   }
   const SizeValueType groupwiseStartEvaluations = result.Evaluations;
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
@@ -325,62 +327,114 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     result.History.emplace_back(result.Evaluations, levelStartValue);
 
     // RunsPerLevel independent CMA-ES runs from the level's start (own seeds,
-    // the level's budget each); the best result wins.
+    // the level's budget each); the best result wins. On a vertebra-wise
+    // level, each vertebra in turn is searched so, alone (its 6 parameters,
+    // the others held where they are).
     const unsigned runs = std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u));
-    // One pool of single-threaded metric clones for the level's runs.
-    ThreadPoolPopulationEvaluator::Pointer pool;
-    if (threads > 1)
+    const bool     vertebraWise = ValueForLevel(options.VertebraWisePerLevel, level, false);
+    double         currentValue = levelStartValue;
+    // One search of the entries `active` of the blocks' parameters through `searched` (the level's metric or a
+    // subset of it); `block` only varies the seeds.
+    auto search = [&](ObjectToObjectMetricBase * searched, const std::vector<unsigned> & active, unsigned block) {
+      const auto                                      na = static_cast<unsigned>(active.size());
+      const auto                                      full = param->GetParameters();
+      CMAEvolutionStrategyOptimizerv4::ParametersType from(na), lo(na), hi(na);
+      CMAEvolutionStrategyOptimizerv4::ScalesType     sc(na);
+      for (unsigned k = 0; k < na; ++k)
+      {
+        from[k] = full[active[k]];
+        lo[k] = lower[active[k]];
+        hi[k] = upper[active[k]];
+        sc[k] = scales[active[k]];
+      }
+      // One pool of single-threaded metric clones for the search's runs.
+      ThreadPoolPopulationEvaluator::Pointer pool;
+      if (threads > 1)
+      {
+        pool = ThreadPoolPopulationEvaluator::New();
+        pool->SetNumberOfWorkUnits(threads);
+        pool->SetMetricFactory([searched]() {
+          LightObject::Pointer       c = searched->Clone();
+          ObjectToObjectMetricBase * m = dynamic_cast<ObjectToObjectMetricBase *>(c.GetPointer());
+          auto *                     subset = dynamic_cast<ParameterSubsetMetric *>(m);
+          auto *                     bclc2 = dynamic_cast<BCLC2Metric *>(subset ? subset->GetMetric() : m);
+          bclc2->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
+          return ObjectToObjectMetricBase::Pointer(m);
+        });
+      }
+      auto configure = [&](CMAEvolutionStrategyOptimizerv4 * optimizer, unsigned run) {
+        optimizer->SetScales(sc);
+        optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
+        optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run + 15485863u * block);
+        optimizer->SetPopulationSize(options.PopulationSize);
+        optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
+        optimizer->SetMaximumNumberOfEvaluations(ValueForLevel(options.EvaluationsPerLevel, level, 2000u));
+        optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
+        optimizer->SetFunctionTolerance(1e-7);
+        optimizer->SetLowerBounds(lo);
+        optimizer->SetUpperBounds(hi);
+      };
+      // History: the best value so far over the level's runs, one entry per generation, and each run's end
+      // (the last generation may not have reported the run's final evaluations).
+      const SizeValueType searchStartEvaluations = result.Evaluations;
+      auto                record = [&](SizeValueType evaluations, double best, bool runEnd) {
+        if (!runEnd || result.History.back().first != searchStartEvaluations + evaluations)
+        {
+          result.History.emplace_back(searchStartEvaluations + evaluations, best);
+        }
+        ReportProgress(options.Progress,
+                       t0,
+                       "groupwise level " + std::to_string(level + 1) + "/" + std::to_string(shrinkFactors.size()),
+                       searchStartEvaluations + evaluations,
+                       best,
+                       static_cast<double>(searchStartEvaluations + evaluations - groupwiseStartEvaluations) /
+                         std::max(1.0, budget));
+      };
+      const auto searches = RunIndependentCMAES(searched, from, currentValue, runs, pool, configure, record);
+      allConverged = allConverged && searches.Converged;
+      result.Evaluations += searches.Evaluations;
+      currentValue = searches.BestValue;
+      for (unsigned run = 0; run < runs; ++run)
+      {
+        std::ostringstream os;
+        os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << ")";
+        if (vertebraWise)
+        {
+          os << " " << VertebraName(param->GetLabel(block));
+        }
+        if (runs > 1)
+        {
+          os << " run " << run;
+        }
+        os << ": " << searches.StopConditions[run];
+        stops += (stops.empty() ? "" : "; ") + os.str();
+      }
+    };
+    if (!vertebraWise)
     {
-      pool = ThreadPoolPopulationEvaluator::New();
-      pool->SetNumberOfWorkUnits(threads);
-      BCLC2Metric * parent = metric;
-      pool->SetMetricFactory([parent]() {
-        BCLC2Metric::Pointer c = parent->Clone();
-        c->GetSimilarityMetric()->SetMaximumNumberOfThreads(1);
-        return ObjectToObjectMetricBase::Pointer(c.GetPointer());
-      });
+      std::vector<unsigned> all(np);
+      for (unsigned i = 0; i < np; ++i)
+      {
+        all[i] = i;
+      }
+      search(metric, all, 0);
     }
-    auto configure = [&](CMAEvolutionStrategyOptimizerv4 * optimizer, unsigned run) {
-      optimizer->SetScales(scales);
-      optimizer->SetInitialSigma(rr * std::pow(0.5, static_cast<double>(level)));
-      optimizer->SetSeed(options.Seed + 7919u * static_cast<unsigned>(level) + 104729u * run);
-      optimizer->SetPopulationSize(options.PopulationSize);
-      optimizer->SetNumberOfRestarts(options.NumberOfRestarts);
-      optimizer->SetMaximumNumberOfEvaluations(ValueForLevel(options.EvaluationsPerLevel, level, 2000u));
-      optimizer->SetParametersTolerance(options.Epsilon * rr / tr);
-      optimizer->SetFunctionTolerance(1e-7);
-      optimizer->SetLowerBounds(lower);
-      optimizer->SetUpperBounds(upper);
-    };
-    // History: the best value so far over the level's runs, one entry per generation, and each run's end
-    // (the last generation may not have reported the run's final evaluations).
-    const SizeValueType levelStartEvaluations = result.Evaluations;
-    auto                record = [&](SizeValueType evaluations, double best, bool runEnd) {
-      if (!runEnd || result.History.back().first != levelStartEvaluations + evaluations)
-      {
-        result.History.emplace_back(levelStartEvaluations + evaluations, best);
-      }
-      ReportProgress(options.Progress,
-                     t0,
-                     "groupwise level " + std::to_string(level + 1) + "/" + std::to_string(shrinkFactors.size()),
-                     levelStartEvaluations + evaluations,
-                     best,
-                     static_cast<double>(levelStartEvaluations + evaluations - groupwiseStartEvaluations) /
-                       std::max(1.0, budget));
-    };
-    const auto searches = RunIndependentCMAES(metric, levelStart, levelStartValue, runs, pool, configure, record);
-    allConverged = allConverged && searches.Converged;
-    result.Evaluations += searches.Evaluations;
-    for (unsigned run = 0; run < runs; ++run)
+    else
     {
-      std::ostringstream os;
-      os << "groupwise level " << level << " (shrink " << shrinkFactors[level] << ")";
-      if (runs > 1)
+      for (unsigned b = 0; b < param->GetNumberOfBlocks(); ++b)
       {
-        os << " run " << run;
+        std::vector<unsigned> active;
+        for (unsigned k = 0; k < VertebraRigidParameterization::BlockSize; ++k)
+        {
+          active.push_back(b * VertebraRigidParameterization::BlockSize + k);
+        }
+        auto subset = ParameterSubsetMetric::New();
+        subset->SetMetric(metric);
+        subset->SetFullParameters(param->GetParameters());
+        subset->SetActiveParameters(active);
+        subset->Initialize();
+        search(subset, active, b);
       }
-      os << ": " << searches.StopConditions[run];
-      stops += (stops.empty() ? "" : "; ") + os.str();
     }
     if (finest && options.KeepUnsupportedVertebraeAtRigid)
     {

@@ -24,6 +24,7 @@ ShortSearchOptions()
   o.ShrinkFactors = { 1 };
   o.MinimumOverlapFraction = 0.05;
   o.MaximumNumberOfThreads = 2;
+  o.VertebraWisePerLevel = { false }; // the vertebra-wise search: VertebraWiseSearchRecoversTheOffsetOneVertebraAtATime
   return o;
 }
 } // namespace
@@ -324,6 +325,66 @@ TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
   bad.RestShape[infos.back().Label + 1] = RigidTransformType::New();
   EXPECT_THROW(itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, bad),
                itk::ExceptionObject);
+}
+
+TEST(GroupwiseRegistration, VertebraWiseSearchRecoversTheOffsetOneVertebraAtATime)
+{
+  // Block 1 offset by 2.7 mm / 2.3 deg: each vertebra searched alone (its 6
+  // parameters, the other held) finds its pose.
+  auto scene = MakeScene();
+  Smooth(scene.CT);
+  auto truth = IdentityBlocks(scene.Labels);
+  auto q = truth->GetParameters();
+  q[6 + 3] = 2.5;
+  q[6 + 4] = -1.0;
+  q[6 + 1] = 0.04;
+  truth->SetParameters(q);
+  auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
+  auto o = ShortSearchOptions();
+  o.Sigma = 0.0;
+  o.VertebraWisePerLevel = { true };
+  o.EvaluationsPerLevel = { 300 };
+  o.InitialSigmaMM = 1.0;
+  o.InitialSigmaDegrees = 1.0;
+  o.Seed = 5;
+  o.DepthCheckShiftsMM.clear();
+  o.SigmaScalePerLevel = { 1.0 };
+  o.KeepUnsupportedVertebraeAtRigid = false;
+  auto run = [&](unsigned threads) {
+    o.MaximumNumberOfThreads = threads;
+    return itk::spinereg::RegisterUltrasoundGroupwise(scene.CT, us, Vec(0, 0, 1), scene.Labels, nullptr, o);
+  };
+  const auto   r = run(2);
+  const auto & infos = itk::spinereg::ComputeLabelInfo(scene.Labels);
+  ASSERT_EQ(r.Vertebrae->GetNumberOfBlocks(), 2u);
+  for (unsigned b = 0; b < 2; ++b)
+  {
+    const double tre = itk::spinereg::ComputeTargetRegistrationError(
+      r.Vertebrae->GetTransform(b), truth->GetTransform(b), infos[b].Corners);
+    EXPECT_LT(tre, 0.6) << "block " << b;
+    // One search per vertebra, named in the stop reasons, with its own budget.
+    const std::string name = itk::spinereg::VertebraName(r.Vertebrae->GetLabel(b));
+    EXPECT_NE(r.StopReason.find("groupwise level 0 (shrink 1) " + name + ": "), std::string::npos) << r.StopReason;
+  }
+  EXPECT_LE(r.Evaluations, 2u * 300u);
+  EXPECT_GT(r.Evaluations, 300u);
+  // The history stays non-increasing from one vertebra's search to the next.
+  for (size_t k = 1; k < r.History.size(); ++k)
+  {
+    EXPECT_GT(r.History[k].first, r.History[k - 1].first) << k;
+    EXPECT_LE(r.History[k].second, r.History[k - 1].second) << k;
+  }
+  EXPECT_EQ(r.History.back().first, r.Evaluations);
+  EXPECT_NEAR(r.History.back().second, r.MetricFinal, 1e-9);
+  // The same result on one and on three threads.
+  o.EvaluationsPerLevel = { 80 };
+  const auto r1 = run(1);
+  const auto r3 = run(3);
+  EXPECT_EQ(r1.Evaluations, r3.Evaluations);
+  for (unsigned i = 0; i < 12; ++i)
+  {
+    EXPECT_DOUBLE_EQ(r1.Vertebrae->GetParameters()[i], r3.Vertebrae->GetParameters()[i]);
+  }
 }
 
 TEST(GroupwiseRegistration, ShrinkFactorsForSpacingRoundTheGridSpacingToTheUltrasound)

@@ -3,6 +3,7 @@ set(SpineRegOptimizers_SRCS
   itkPopulationEvaluators.cxx
   itkCMAEvolutionStrategyOptimizerv4.cxx
   itkBestNeighborOptimizerv4.cxx
+  itkParameterSubsetMetric.cxx
   itkSpineRegMPIContext.cxx
   )
 # MPI is optional: with it the MPI population evaluator and MPIContext talk

@@ -2,6 +2,7 @@ set(SpineRegOptimizersGTests
   itkCMAEvolutionStrategyCoreGTest.cxx
   itkPopulationEvaluatorGTest.cxx
   itkCMAEvolutionStrategyOptimizerv4GTest.cxx
+  itkParameterSubsetMetricGTest.cxx
   )
 if(SPINEREG_STANDALONE)
   spinereg_add_gtest_driver(SpineRegOptimizers SOURCES ${SpineRegOptimizersGTests})

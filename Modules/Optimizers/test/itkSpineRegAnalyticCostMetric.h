@@ -131,6 +131,15 @@ public:
 protected:
   AnalyticCostMetric() = default;
   ~AnalyticCostMetric() override = default;
+  /** A clone with the same cost and parameters (and no recorded points). */
+  LightObject::Pointer
+  InternalClone() const override
+  {
+    Pointer c = Self::New();
+    c->m_Cost = m_Cost;
+    c->m_Parameters = m_Parameters;
+    return c.GetPointer();
+  }
 
 private:
   CostType                            m_Cost;
