@@ -231,9 +231,10 @@ DRRImageFilter<TInputImage, TOutputImage>::GenerateInputRequestedRegion()
     input->SetRequestedRegionToLargestPossibleRegion();
     if (m_StreamInput)
     {
-      // One slice now; the cache build pulls the slabs it converts.
+      // The first B slices now, the cache build pulls the others slab by slab
+      // (B slices each, so the reader's buffer never grows).
       auto first = input->GetLargestPossibleRegion();
-      first.SetSize(2, 1);
+      first.SetSize(2, std::min<SizeValueType>(first.GetSize(2), m_BlockSize));
       input->SetRequestedRegion(first);
     }
   }
@@ -320,9 +321,10 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheCompact = true;
   m_Mu.Resize(total, sizeof(std::uint16_t)); // not zeroed: the pass below writes every voxel, the border too
 
-  // One work item per slab of B padded slices, so that no two threads write
-  // the same block flag; each writes all of its slices, the zero border too
-  // (one pass over the buffer, first touched by the thread that fills it).
+  // One work item per row of blocks (B padded slices by B padded rows), so
+  // that no two threads write the same block flag; each writes all of its
+  // voxels, the zero border too (one pass over the buffer, first touched by
+  // the thread that fills it).
   const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
   // A signed integer CT of at most 16 bits always fits; it keeps the voxels
   // of HU >= lowestKept (above -1000, and not below the threshold).
@@ -330,14 +332,15 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     std::is_integral<InputPixelType>::value && std::is_signed<InputPixelType>::value && sizeof(InputPixelType) <= 2;
   const long lowestKept =
     std::max(-999L, useThreshold ? static_cast<long>(std::ceil(std::min(std::max(threshold, -1.0e6), 1.0e6))) : -999L);
-  auto convertSlab = [&](auto * cache, SizeValueType bz) {
+  auto convertBlockRow = [&](auto * cache, SizeValueType bz, SizeValueType by) {
     using CacheValueType = std::remove_pointer_t<decltype(cache)>;
     constexpr bool        compact = std::is_same<CacheValueType, std::uint16_t>::value;
     const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+    const SizeValueType   yEnd = std::min<SizeValueType>((by + 1) * B, py1);
     const OffsetValueType sx = stride[0];
     for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
     {
-      for (SizeValueType py = 0; py < py1; ++py)
+      for (SizeValueType py = by * B; py < yEnd; ++py)
       {
         if (compact && notCompact.load(std::memory_order_relaxed))
         {
@@ -376,8 +379,11 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
           CacheValueType       m{};
           if (!std::isfinite(h))
           {
-            SizeValueType expected = std::numeric_limits<SizeValueType>::max();
-            badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+            // The lowest such index, whichever thread finds it first.
+            const SizeValueType bad = ((pz - 1) * ny + (py - 1)) * nx + x;
+            SizeValueType       seen = badVoxel.load(std::memory_order_relaxed);
+            while (bad < seen && !badVoxel.compare_exchange_weak(seen, bad))
+            {}
           }
           else if (!useThreshold || !(h < threshold))
           {
@@ -437,9 +443,17 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     m_CacheCompact = false;
   };
 
-  // A streamed input is pulled in pieces of about 32 slices (whole slabs, at
-  // least two, converted in parallel).
-  const SizeValueType slabsPerPiece = m_StreamInput ? std::max<SizeValueType>(2, (32 + B - 1) / B) : grid[2];
+  // A streamed input is pulled one slab of B slices at a time: the reader's
+  // buffer is then small, and its fresh pages, each a page fault, are few.
+  const SizeValueType slabsPerPiece = m_StreamInput ? 1 : grid[2];
+  // The block rows of slabs [bz0, bz1), converted in parallel.
+  auto convertSlabs = [&](auto * cache, SizeValueType bz0, SizeValueType bz1) {
+    this->GetMultiThreader()->ParallelizeArray(
+      bz0 * grid[1],
+      bz1 * grid[1],
+      [&](SizeValueType k) { convertBlockRow(cache, k / grid[1], k % grid[1]); },
+      nullptr);
+  };
   this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
   for (SizeValueType bz0 = 0; bz0 < grid[2]; bz0 += slabsPerPiece)
   {
@@ -454,7 +468,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       piece.SetSize(2, z1 - z0);
       if (m_StreamInput && !input->GetBufferedRegion().IsInside(piece))
       {
-        input->SetRequestedRegion(piece);
+        auto read = piece; // B slices where the CT has them, as the first request
+        read.SetSize(2, std::min<SizeValueType>(size[2] - z0, B));
+        input->SetRequestedRegion(read);
         input->PropagateRequestedRegion();
         input->UpdateOutputData();
       }
@@ -469,8 +485,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     if (m_CacheCompact)
     {
       std::uint16_t * cache = m_Mu.template Data<std::uint16_t>();
-      this->GetMultiThreader()->ParallelizeArray(
-        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+      convertSlabs(cache, bz0, bz1);
       if (notCompact.load())
       {
         toFloatCache(bz0 * B);
@@ -479,8 +494,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     if (!m_CacheCompact)
     {
       float * cache = m_Mu.template Data<float>();
-      this->GetMultiThreader()->ParallelizeArray(
-        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+      convertSlabs(cache, bz0, bz1);
     }
   }
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
