@@ -8,6 +8,7 @@
 #define itkDRRImageFilter_hxx
 
 #include "itkDRRImageFilter.h"
+#include "itkDRRAttenuationCacheFill.h"
 #include "itkDRRRayTraversal.h"
 #include "itkHUToAttenuationImageFilter.h"
 #include "itkImageRegionIteratorWithIndex.h"
@@ -340,6 +341,25 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     const OffsetValueType sx = stride[0];
     for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
     {
+      if constexpr (compact && shortInput)
+      {
+        if (pz != 0 && pz != pz1 - 1)
+        {
+          // Every value fits: q = HU + 1000 from the lowest kept HU on.
+          DRRImageFilterDetail::FillCompactRows(in + (pz - 1 - inZ) * ny * nx,
+                                                nx,
+                                                cache + pz * stride[2],
+                                                stride,
+                                                by * B,
+                                                yEnd,
+                                                py1,
+                                                B,
+                                                grid[0],
+                                                occupied.data() + (bz * grid[1] + by) * grid[0],
+                                                lowestKept);
+          continue;
+        }
+      }
       for (SizeValueType py = by * B; py < yEnd; ++py)
       {
         if (compact && notCompact.load(std::memory_order_relaxed))
@@ -360,18 +380,6 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
         dst += sx;
         const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
         unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
-        if constexpr (compact && shortInput)
-        {
-          // Every value fits: q = HU + 1000 from the lowest kept HU on.
-          for (SizeValueType x = 0; x < nx; ++x)
-          {
-            const long           v = static_cast<long>(src[x]);
-            const CacheValueType m = v >= lowestKept ? static_cast<CacheValueType>(v + 1000) : CacheValueType{};
-            dst[static_cast<OffsetValueType>(x) * sx] = m;
-            occRow[(x + 1) / B] |= static_cast<unsigned char>(m != 0);
-          }
-          continue;
-        }
         for (SizeValueType x = 0; x < nx; ++x)
         {
           const InputPixelType hu = src[x];
@@ -509,30 +517,13 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
-  m_BlockNonEmpty.assign(nBlocks, m_EmptySpaceSkipping ? 0 : 1);
-  const OffsetValueType gx = grid[0], gy = grid[1], gz = grid[2];
-  for (OffsetValueType z = 0; z < gz && m_EmptySpaceSkipping; ++z)
+  if (m_EmptySpaceSkipping)
   {
-    for (OffsetValueType y = 0; y < gy; ++y)
-    {
-      for (OffsetValueType x = 0; x < gx; ++x)
-      {
-        if (!occupied[(z * gy + y) * gx + x])
-        {
-          continue;
-        }
-        for (OffsetValueType dz = std::max<OffsetValueType>(z - 1, 0); dz <= std::min(z + 1, gz - 1); ++dz)
-        {
-          for (OffsetValueType dy = std::max<OffsetValueType>(y - 1, 0); dy <= std::min(y + 1, gy - 1); ++dy)
-          {
-            for (OffsetValueType dx = std::max<OffsetValueType>(x - 1, 0); dx <= std::min(x + 1, gx - 1); ++dx)
-            {
-              m_BlockNonEmpty[(dz * gy + dy) * gx + dx] = 1;
-            }
-          }
-        }
-      }
-    }
+    DRRImageFilterDetail::DilateBlockFlags(occupied, grid, m_BlockNonEmpty);
+  }
+  else
+  {
+    m_BlockNonEmpty.assign(nBlocks, 1);
   }
 
   m_CacheInput = input;

@@ -5,7 +5,8 @@
  *
  *=========================================================================*/
 // DRRImageFilter's 16-bit attenuation cache (integer HU) against its float
-// cache: the same DRRs to float rounding, and the turn to float mid-stream.
+// cache: the same DRRs to float rounding, the turn to float mid-stream, and
+// the 16-bit CT's own fill against the float CT's.
 #include "itkDRRTestHelpers.h"
 
 #include "itkImageFileReader.h"
@@ -15,6 +16,8 @@
 #include <algorithm>
 #include <cstdio>
 #include <random>
+#include <string>
+#include <vector>
 
 using namespace drr_test;
 
@@ -144,4 +147,70 @@ TEST(DRRImageFilter, StreamedCacheTurnsToFloatAtTheFirstFractionalHU)
     EXPECT_TRUE(bitwiseEqual(whole, streamed->GetOutput()));
   }
   std::remove(file.c_str());
+}
+
+TEST(DRRImageFilter, ShortCTFillsTheCompactCacheAsTheFloatCTBitForBit)
+{
+  // The 16-bit fill (tiles transposed in registers where the cache's fastest
+  // axis is y, rows where it is x, a plain loop otherwise and at the block
+  // edges) against the float CT's fill of the same HU: the same block flags
+  // and the same DRRs bit for bit, for each fastest axis (views along y and
+  // x, and along the CT's z through its direction), block sizes that do and
+  // do not give full 8 x 8 tiles, with and without a threshold.
+  for (const bool alongZ : { false, true })
+  {
+    auto ct = makeIntegerCT();
+    if (alongZ)
+    {
+      ct->SetDirection(rotation(itk::Math::pi_over_2, 0.0, 0.0));
+    }
+    auto sct = ShortCTImageType::New();
+    sct->CopyInformation(ct);
+    sct->SetRegions(ct->GetLargestPossibleRegion());
+    sct->Allocate();
+    std::copy(ct->GetBufferPointer(),
+              ct->GetBufferPointer() + ct->GetBufferedRegion().GetNumberOfPixels(),
+              sct->GetBufferPointer());
+    for (const double gantry : alongZ ? std::vector<double>{ 0.0 } : std::vector<double>{ 0.0, 90.0 })
+    {
+      for (const unsigned block : { 8u, 5u, 3u })
+      {
+        for (const bool threshold : { true, false })
+        {
+          for (const MethodEnum method : { MethodEnum::Siddon, MethodEnum::Trilinear })
+          {
+            auto sf = itk::DRRImageFilter<ShortCTImageType>::New();
+            auto ff = FilterType::New();
+            sf->SetInput(sct);
+            ff->SetInput(ct);
+            sf->SetView(compactView(gantry));
+            ff->SetView(compactView(gantry));
+            sf->SetBlockSize(block);
+            ff->SetBlockSize(block);
+            sf->SetMethod(method);
+            ff->SetMethod(method);
+            if (threshold)
+            {
+              sf->SetThreshold(-600.0);
+              ff->SetThreshold(-600.0);
+            }
+            sf->Update();
+            ff->Update();
+            const std::string what = "along z " + std::to_string(alongZ) + ", gantry " + std::to_string(gantry) +
+                                     ", block " + std::to_string(block) + ", threshold " + std::to_string(threshold);
+            EXPECT_EQ(sf->GetPreferredMemoryAxis(compactView(gantry)), alongZ ? 2u : (gantry == 0.0 ? 1u : 0u)) << what;
+            EXPECT_TRUE(sf->GetAttenuationCacheIsCompact()) << what;
+            EXPECT_TRUE(ff->GetAttenuationCacheIsCompact()) << what;
+            EXPECT_EQ(sf->GetEmptyBlockFraction(), ff->GetEmptyBlockFraction()) << what;
+            if (block == 3u)
+            {
+              EXPECT_GT(sf->GetEmptyBlockFraction(), 0.0) << what; // air blocks are skipped
+            }
+            ASSERT_GT(maxAbs(ff->GetOutput()), 1.0) << what;
+            EXPECT_TRUE(bitwiseEqual(sf->GetOutput(), ff->GetOutput())) << what;
+          }
+        }
+      }
+    }
+  }
 }
