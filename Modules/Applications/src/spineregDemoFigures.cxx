@@ -15,10 +15,9 @@
 #include "itkResampleImageFilter.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegRigidPose.h"
-#ifdef SPINEREG_HAVE_VISUALIZATION
-#  include "itkSpineRegSurfaceRendering.h"
-#  include "itkSpineRegVertebraSurface.h"
-#endif
+#include "spineregDemoSurfaces.h"
+
+#include <dlfcn.h>
 
 #include <algorithm>
 #include <cmath>
@@ -290,141 +289,82 @@ DemoRun::ReportReconstruction()
 void
 DemoRun::ReportSurfaces()
 {
-  // 8. 3D: vertebra surfaces in world space and off-screen renderings.
-#ifdef SPINEREG_HAVE_VISUALIZATION
-  if (m_VGCResult)
+  // 8. 3D: vertebra surfaces in world space and off-screen renderings, by the
+  // plugin, loaded here only (and kept: VTK is not made to be unloaded), so
+  // that no other command loads VTK.
+  void *     plugin = dlopen(SurfacesPlugin, RTLD_NOW | RTLD_LOCAL);
+  const auto built =
+    plugin != nullptr ? reinterpret_cast<SurfacesBuiltFunction>(dlsym(plugin, SurfacesBuiltSymbol)) : nullptr;
+  const auto surfaces =
+    plugin != nullptr ? reinterpret_cast<SurfacesFunction>(dlsym(plugin, SurfacesSymbol)) : SurfacesFunction{};
+  if (built == nullptr || surfaces == nullptr)
   {
-    RunStage("3D surfaces and renderings", [&]() {
-      const auto ctSurfaces = ExtractVertebraSurfaces(m_Case.Labels);
-      MakeDirectories(m_Out + "/surfaces");
-      std::vector<SurfaceMesh> registered, atStart, atTruth, atUS;
-      for (const auto & s : ctSurfaces)
-      {
-        registered.push_back(SurfaceToWorld(s, m_VGCResult));
-        atStart.push_back(SurfaceToWorld(s, m_Start));
-        atTruth.push_back(SurfaceToWorld(s, m_Truth.Global));
-        if (m_UltrasoundResult)
-        {
-          atUS.push_back(SurfaceToWorld(s, m_UltrasoundResult));
-        }
-        const std::string base = m_Out + "/surfaces/" + VertebraName(s.Label) + "_xray_vgc";
-        WriteSurface(registered.back(), base + ".vtp");
-        WriteSurface(registered.back(), base + ".stl");
-      }
-      std::string why;
-      m_Report.Section("3D: registered vertebrae",
-                       "Vertebra surfaces from the label map (discrete flying edges, windowed-sinc smoothing, quadric "
-                       "decimation) placed in the X-ray world by the biplanar VGC result (the inverse of its "
-                       "world-to-CT transform): surfaces/<level>_xray_vgc.vtp and .stl open in ParaView or 3D Slicer "
-                       "in the X-rays' world frame.");
-      if (!OffScreenRenderingAvailable(&why))
-      {
-        m_Report.Paragraph("3D renderings skipped: " + why + ".");
-        return std::to_string(ctSurfaces.size()) + " surfaces written, no renderings (" + why + ")";
-      }
-      const std::array<double, 3> colours[] = {
-        { { 0.90, 0.55, 0.45 } }, { { 0.55, 0.75, 0.90 } }, { { 0.60, 0.85, 0.55 } },
-        { { 0.90, 0.80, 0.45 } }, { { 0.75, 0.60, 0.90 } }, { { 0.55, 0.85, 0.80 } },
-      };
-      auto scene = [&](const std::vector<SurfaceMesh> & meshes, double opacity) {
-        std::vector<RenderedSurface> s;
-        for (size_t k = 0; k < meshes.size(); ++k)
-        {
-          RenderedSurface r;
-          r.Mesh = &meshes[k];
-          r.Colour = colours[k % 6];
-          r.Opacity = opacity;
-          s.push_back(r);
-        }
-        return s;
-      };
-      const auto     apCamera = CameraFromXRayView(m_Views[0]);
-      const auto     size = m_Views[0].GetSize();
-      const unsigned w = 380, h = static_cast<unsigned>(std::lround(380.0 * size[1] / size[0]));
-      WritePNG(RenderScene(scene(atStart, 1.0), {}, apCamera, w, h), m_Out + "/render_ap_start.png");
-      WritePNG(RenderScene(scene(registered, 1.0), {}, apCamera, w, h), m_Out + "/render_ap_vgc.png");
-      m_Report.Figure({ "xray_ap.png", "render_ap_start.png", "render_ap_vgc.png" },
-                      { "AP X-ray",
-                        "vertebrae at the start pose, seen from the AP source",
-                        "vertebrae after biplanar VGC, seen from the AP source (compare with the X-ray)" });
-      if (m_Ultrasound && m_UltrasoundResult)
-      {
-        // Bright ultrasound echoes (the top 0.2% of the field of view) as the
-        // ultrasound's view of the bone surface, in the ultrasound world.
-        std::vector<float> values;
-        const float *      p = m_Ultrasound->GetBufferPointer();
-        const size_t       n = m_Ultrasound->GetBufferedRegion().GetNumberOfPixels();
-        for (size_t k = 0; k < n; ++k)
-        {
-          if (p[k] > 0.0f)
-          {
-            values.push_back(p[k]);
-          }
-        }
-        RenderedPoints echoes;
-        if (!values.empty())
-        {
-          std::nth_element(
-            values.begin(), values.begin() + static_cast<long>(0.998 * (values.size() - 1)), values.end());
-          const float threshold = values[static_cast<size_t>(0.998 * (values.size() - 1))];
-          itk::ImageRegionConstIteratorWithIndex<UltrasoundImageType> it(m_Ultrasound,
-                                                                         m_Ultrasound->GetBufferedRegion());
-          for (; !it.IsAtEnd(); ++it)
-          {
-            if (it.Get() >= threshold && it.Get() > 0.0f)
-            {
-              itk::Point<double, 3> q;
-              m_Ultrasound->TransformIndexToPhysicalPoint(it.GetIndex(), q);
-              echoes.Points.push_back(q);
-            }
-          }
-        }
-        echoes.Colour = { { 0.85, 0.1, 0.1 } };
-        echoes.PointSize = 3.0;
-        // Camera on the probe's side, looking along the beam at the spine.
-        RenderCamera probe;
-        probe.FocalPoint = m_WorldCentre;
-        itk::Vector<double, 3> beam = m_UltrasoundBeam;
-        beam.Normalize();
-        for (unsigned d = 0; d < 3; ++d)
-        {
-          probe.Position[d] = m_WorldCentre[d] - 500.0 * beam[d];
-        }
-        // Up: the world axis least aligned with the beam, made orthogonal to it.
-        itk::Vector<double, 3> up;
-        up.Fill(0.0);
-        unsigned axis = 0;
-        for (unsigned d = 1; d < 3; ++d)
-        {
-          if (std::abs(beam[d]) < std::abs(beam[axis]))
-          {
-            axis = d;
-          }
-        }
-        up[axis] = 1.0;
-        up -= (up * beam) * beam;
-        probe.ViewUp = up;
-        probe.ViewAngleDegrees = 20.0;
-        WritePNG(RenderScene(scene(atTruth, 0.6), { echoes }, probe, 380, 380), m_Out + "/render_us_truth.png");
-        WritePNG(RenderScene(scene(atUS, 0.6), { echoes }, probe, 380, 380), m_Out + "/render_us_lc2.png");
-        m_Report.Section("3D: ultrasound bone echoes against the CT surfaces",
-                         "Red points: the brightest voxels of the ultrasound's field of view (its top 0.2%, with every "
-                         "voxel tied at the top value of the 8-bit image: " +
-                           std::to_string(echoes.Points.size()) +
-                           " voxels, bone echoes and saturated speckle), seen from the probe's side along the beam; "
-                           "the CT vertebra "
-                           "surfaces placed by the true pose (left) and by the LC2 rigid result (right).");
-        m_Report.Figure({ "render_us_truth.png", "render_us_lc2.png" },
-                        { "CT surfaces at the true pose", "CT surfaces at the LC2 rigid result" });
-      }
-      return std::to_string(ctSurfaces.size()) + " surfaces written, renderings done";
-    });
+    const char *      error = dlerror();
+    const std::string why = error ? error : "no entry point";
+    if (m_VGCResult)
+    {
+      RunStage("3D surfaces and renderings",
+               [&]() -> std::string { itkGenericExceptionMacro(<< "cannot load " << SurfacesPlugin << ": " << why); });
+    }
+    return;
   }
-#else
-  m_Report.Section("3D",
-                   "This spinereg was built without the Visualization module (VTK 9 not found): no surfaces "
-                   "or 3D renderings.");
-#endif
+  if (!built())
+  {
+    m_Report.Section("3D",
+                     "This spinereg was built without the Visualization module (VTK 9 not found): no surfaces "
+                     "or 3D renderings.");
+    return;
+  }
+  if (!m_VGCResult)
+  {
+    return;
+  }
+  SurfacesInput in;
+  in.Labels = m_Case.Labels;
+  in.Registered = m_VGCResult;
+  in.Start = m_Start;
+  in.Truth = m_Truth.Global;
+  in.UltrasoundResult = m_UltrasoundResult;
+  in.Ultrasound = m_Ultrasound;
+  in.UltrasoundBeam = m_UltrasoundBeam;
+  in.WorldCentre = m_WorldCentre;
+  in.View = m_Views[0];
+  in.Out = m_Out;
+  SurfacesOutput out;
+  RunStage("3D surfaces and renderings", [&]() {
+    surfaces(in, out);
+    m_Report.Section("3D: registered vertebrae",
+                     "Vertebra surfaces from the label map (discrete flying edges, windowed-sinc smoothing, quadric "
+                     "decimation) placed in the X-ray world by the biplanar VGC result (the inverse of its "
+                     "world-to-CT transform): surfaces/<level>_xray_vgc.vtp and .stl open in ParaView or 3D Slicer "
+                     "in the X-rays' world frame.");
+    if (!out.APStart)
+    {
+      m_Report.Paragraph("3D renderings skipped: " + out.WhyNotRendered + ".");
+      return std::to_string(out.Surfaces) + " surfaces written, no renderings (" + out.WhyNotRendered + ")";
+    }
+    WritePNG(out.APStart, m_Out + "/render_ap_start.png");
+    WritePNG(out.APRegistered, m_Out + "/render_ap_vgc.png");
+    m_Report.Figure({ "xray_ap.png", "render_ap_start.png", "render_ap_vgc.png" },
+                    { "AP X-ray",
+                      "vertebrae at the start pose, seen from the AP source",
+                      "vertebrae after biplanar VGC, seen from the AP source (compare with the X-ray)" });
+    if (out.UltrasoundTruth)
+    {
+      WritePNG(out.UltrasoundTruth, m_Out + "/render_us_truth.png");
+      WritePNG(out.UltrasoundRegistered, m_Out + "/render_us_lc2.png");
+      m_Report.Section("3D: ultrasound bone echoes against the CT surfaces",
+                       "Red points: the brightest voxels of the ultrasound's field of view (its top 0.2%, with every "
+                       "voxel tied at the top value of the 8-bit image: " +
+                         std::to_string(out.EchoVoxels) +
+                         " voxels, bone echoes and saturated speckle), seen from the probe's side along the beam; "
+                         "the CT vertebra "
+                         "surfaces placed by the true pose (left) and by the LC2 rigid result (right).");
+      m_Report.Figure({ "render_us_truth.png", "render_us_lc2.png" },
+                      { "CT surfaces at the true pose", "CT surfaces at the LC2 rigid result" });
+    }
+    return std::to_string(out.Surfaces) + " surfaces written, renderings done";
+  });
 }
 
 void
