@@ -211,7 +211,7 @@ runDRR(const Arguments & a)
   const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
   if (!toDirectory)
   {
-    WriteImageAtomic(drrs.front().GetPointer(), a.Get("out"));
+    WriteImageAtomic(drrs.front().GetPointer(), a.Get("out"), false);
     PrintStatus("drr",
                 "wrote " + a.Get("out") + " (" + std::to_string(views.front().GetSize()[0]) + "x" +
                   std::to_string(views.front().GetSize()[1]) + ", " + std::to_string(static_cast<long>(ms)) + " ms)");
@@ -221,7 +221,7 @@ runDRR(const Arguments & a)
   WriteDirectoryAtomic(directory, [&](const std::string & folder) {
     for (size_t k = 0; k < drrs.size(); ++k)
     {
-      WriteImageAtomic(drrs[k].GetPointer(), (std::filesystem::path(folder) / outNames[k]).string());
+      WriteImageAtomic(drrs[k].GetPointer(), (std::filesystem::path(folder) / outNames[k]).string(), false);
     }
   });
   std::ostringstream m;
@@ -243,7 +243,9 @@ AddProjectionCommands(CommandList & commands)
     "each detector pixel centre (unitless). --transform maps world (X-ray) points to CT points.\n"
     "One view: --view V.json --out DRR.mha. Several: --view A.json --view B.json ... --out-dir DIR writes\n"
     "DIR/A.mha, DIR/B.mha, ... (named after each view file's stem, which must differ), all or none; the CT is\n"
-    "read and converted once for all views, and each DRR equals the one --out would write for its view.";
+    "read and converted once for all views, and each DRR equals the one --out would write for its view.\n"
+    "DRRs are written uncompressed: compressed, a float DRR keeps some 80 % of its size, and zlib took\n"
+    "5 % of a one-view run's instructions; a .gz name (e.g. DRR.nii.gz) still compresses.";
   c.Options = {
     { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
     SeriesOptionSpec(),

@@ -221,10 +221,11 @@ ReadImage(const std::string & fileName,
   }
 }
 
-/** Writes an image atomically (temporary file, then rename), with compression. */
+/** Writes an image atomically (temporary file, then rename), compressed
+ * unless `compress` is false (where the format leaves it to the writer). */
 template <typename TImage>
 void
-WriteImageAtomic(const TImage * image, const std::string & fileName)
+WriteImageAtomic(const TImage * image, const std::string & fileName, bool compress = true)
 {
   const std::string tmp = TemporarySiblingName(fileName);
   try
@@ -232,7 +233,7 @@ WriteImageAtomic(const TImage * image, const std::string & fileName)
     auto writer = ImageFileWriter<TImage>::New();
     writer->SetInput(image);
     writer->SetFileName(tmp);
-    writer->SetUseCompression(true);
+    writer->SetUseCompression(compress);
     writer->Update();
   }
   catch (const ExceptionObject & e)
