@@ -380,8 +380,14 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
         dst += sx;
         const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
         unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
+        SizeValueType          kx = 0, nextBlock = B - 1; // the block of padded column x + 1, without a division
         for (SizeValueType x = 0; x < nx; ++x)
         {
+          if (x == nextBlock)
+          {
+            ++kx;
+            nextBlock += B;
+          }
           const InputPixelType hu = src[x];
           const double         h = static_cast<double>(hu);
           CacheValueType       m{};
@@ -400,9 +406,11 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
               const double q = h + 1000.0; // exact for any integer HU
               if (q > 0.0)
               {
-                if (q <= 65535.0 && (std::is_integral<InputPixelType>::value || q == std::floor(q)))
+                // q in (0, 65535] truncated, and an integer if that is q.
+                const CacheValueType iq = q <= 65535.0 ? static_cast<CacheValueType>(q) : CacheValueType{};
+                if (iq != 0 && (std::is_integral<InputPixelType>::value || static_cast<double>(iq) == q))
                 {
-                  m = static_cast<CacheValueType>(q);
+                  m = iq;
                 }
                 else
                 {
@@ -418,7 +426,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
           dst[static_cast<OffsetValueType>(x) * sx] = m;
           if (m > CacheValueType{})
           {
-            occRow[(x + 1) / B] = 1;
+            occRow[kx] = 1;
           }
         }
       }
