@@ -48,6 +48,20 @@ makeIntegerCT()
   return ct;
 }
 
+/** The same HU (integers) in a 16-bit CT of the same geometry. */
+ShortCTImageType::Pointer
+toShortCT(const CTImageType * ct)
+{
+  auto sct = ShortCTImageType::New();
+  sct->CopyInformation(ct);
+  sct->SetRegions(ct->GetLargestPossibleRegion());
+  sct->Allocate();
+  std::copy(ct->GetBufferPointer(),
+            ct->GetBufferPointer() + ct->GetBufferedRegion().GetNumberOfPixels(),
+            sct->GetBufferPointer());
+  return sct;
+}
+
 /** A view through the centre (source 400 mm from it, detector 700 mm from
  * the source) whose rays miss the CT's corner voxels. */
 XRayViewGeometry
@@ -101,13 +115,7 @@ TEST(DRRImageFilter, IntegerHUCacheIsCompactAndGivesTheFloatCachesDRR)
     }
   }
   // A short CT holding the same HU: the same DRR bit for bit.
-  auto sct = ShortCTImageType::New();
-  sct->CopyInformation(ct);
-  sct->SetRegions(ct->GetLargestPossibleRegion());
-  sct->Allocate();
-  std::copy(ct->GetBufferPointer(),
-            ct->GetBufferPointer() + ct->GetBufferedRegion().GetNumberOfPixels(),
-            sct->GetBufferPointer());
+  auto sct = toShortCT(ct);
   auto sf = itk::DRRImageFilter<ShortCTImageType>::New();
   sf->SetInput(sct);
   sf->SetView(compactView(33.0));
@@ -164,13 +172,7 @@ TEST(DRRImageFilter, ShortCTFillsTheCompactCacheAsTheFloatCTBitForBit)
     {
       ct->SetDirection(rotation(itk::Math::pi_over_2, 0.0, 0.0));
     }
-    auto sct = ShortCTImageType::New();
-    sct->CopyInformation(ct);
-    sct->SetRegions(ct->GetLargestPossibleRegion());
-    sct->Allocate();
-    std::copy(ct->GetBufferPointer(),
-              ct->GetBufferPointer() + ct->GetBufferedRegion().GetNumberOfPixels(),
-              sct->GetBufferPointer());
+    auto sct = toShortCT(ct);
     for (const double gantry : alongZ ? std::vector<double>{ 0.0 } : std::vector<double>{ 0.0, 90.0 })
     {
       for (const unsigned block : { 8u, 5u, 3u })
