@@ -8,6 +8,7 @@
 #define itkDRRImageFilter_hxx
 
 #include "itkDRRImageFilter.h"
+#include "itkDRRAttenuationCacheFill.h"
 #include "itkDRRRayTraversal.h"
 #include "itkHUToAttenuationImageFilter.h"
 #include "itkImageRegionIteratorWithIndex.h"
@@ -231,9 +232,10 @@ DRRImageFilter<TInputImage, TOutputImage>::GenerateInputRequestedRegion()
     input->SetRequestedRegionToLargestPossibleRegion();
     if (m_StreamInput)
     {
-      // One slice now; the cache build pulls the slabs it converts.
+      // The first B slices now, the cache build pulls the others slab by slab
+      // (B slices each, so the reader's buffer never grows).
       auto first = input->GetLargestPossibleRegion();
-      first.SetSize(2, 1);
+      first.SetSize(2, std::min<SizeValueType>(first.GetSize(2), m_BlockSize));
       input->SetRequestedRegion(first);
     }
   }
@@ -320,9 +322,10 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheCompact = true;
   m_Mu.Resize(total, sizeof(std::uint16_t)); // not zeroed: the pass below writes every voxel, the border too
 
-  // One work item per slab of B padded slices, so that no two threads write
-  // the same block flag; each writes all of its slices, the zero border too
-  // (one pass over the buffer, first touched by the thread that fills it).
+  // One work item per row of blocks (B padded slices by B padded rows), so
+  // that no two threads write the same block flag; each writes all of its
+  // voxels, the zero border too (one pass over the buffer, first touched by
+  // the thread that fills it).
   const SizeValueType pz1 = m_PaddedSize[2], py1 = m_PaddedSize[1], px1 = m_PaddedSize[0];
   // A signed integer CT of at most 16 bits always fits; it keeps the voxels
   // of HU >= lowestKept (above -1000, and not below the threshold).
@@ -330,14 +333,34 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     std::is_integral<InputPixelType>::value && std::is_signed<InputPixelType>::value && sizeof(InputPixelType) <= 2;
   const long lowestKept =
     std::max(-999L, useThreshold ? static_cast<long>(std::ceil(std::min(std::max(threshold, -1.0e6), 1.0e6))) : -999L);
-  auto convertSlab = [&](auto * cache, SizeValueType bz) {
+  auto convertBlockRow = [&](auto * cache, SizeValueType bz, SizeValueType by) {
     using CacheValueType = std::remove_pointer_t<decltype(cache)>;
     constexpr bool        compact = std::is_same<CacheValueType, std::uint16_t>::value;
     const SizeValueType   zEnd = std::min<SizeValueType>((bz + 1) * B, pz1);
+    const SizeValueType   yEnd = std::min<SizeValueType>((by + 1) * B, py1);
     const OffsetValueType sx = stride[0];
     for (SizeValueType pz = bz * B; pz < zEnd; ++pz)
     {
-      for (SizeValueType py = 0; py < py1; ++py)
+      if constexpr (compact && shortInput)
+      {
+        if (pz != 0 && pz != pz1 - 1)
+        {
+          // Every value fits: q = HU + 1000 from the lowest kept HU on.
+          DRRImageFilterDetail::FillCompactRows(in + (pz - 1 - inZ) * ny * nx,
+                                                nx,
+                                                cache + pz * stride[2],
+                                                stride,
+                                                by * B,
+                                                yEnd,
+                                                py1,
+                                                B,
+                                                grid[0],
+                                                occupied.data() + (bz * grid[1] + by) * grid[0],
+                                                lowestKept);
+          continue;
+        }
+      }
+      for (SizeValueType py = by * B; py < yEnd; ++py)
       {
         if (compact && notCompact.load(std::memory_order_relaxed))
         {
@@ -357,27 +380,24 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
         dst += sx;
         const InputPixelType * src = in + ((pz - 1 - inZ) * ny + (py - 1)) * nx;
         unsigned char *        occRow = occupied.data() + (bz * grid[1] + py / B) * grid[0];
-        if constexpr (compact && shortInput)
-        {
-          // Every value fits: q = HU + 1000 from the lowest kept HU on.
-          for (SizeValueType x = 0; x < nx; ++x)
-          {
-            const long           v = static_cast<long>(src[x]);
-            const CacheValueType m = v >= lowestKept ? static_cast<CacheValueType>(v + 1000) : CacheValueType{};
-            dst[static_cast<OffsetValueType>(x) * sx] = m;
-            occRow[(x + 1) / B] |= static_cast<unsigned char>(m != 0);
-          }
-          continue;
-        }
+        SizeValueType          kx = 0, nextBlock = B - 1; // the block of padded column x + 1, without a division
         for (SizeValueType x = 0; x < nx; ++x)
         {
+          if (x == nextBlock)
+          {
+            ++kx;
+            nextBlock += B;
+          }
           const InputPixelType hu = src[x];
           const double         h = static_cast<double>(hu);
           CacheValueType       m{};
           if (!std::isfinite(h))
           {
-            SizeValueType expected = std::numeric_limits<SizeValueType>::max();
-            badVoxel.compare_exchange_strong(expected, ((pz - 1) * ny + (py - 1)) * nx + x);
+            // The lowest such index, whichever thread finds it first.
+            const SizeValueType bad = ((pz - 1) * ny + (py - 1)) * nx + x;
+            SizeValueType       seen = badVoxel.load(std::memory_order_relaxed);
+            while (bad < seen && !badVoxel.compare_exchange_weak(seen, bad))
+            {}
           }
           else if (!useThreshold || !(h < threshold))
           {
@@ -386,9 +406,11 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
               const double q = h + 1000.0; // exact for any integer HU
               if (q > 0.0)
               {
-                if (q <= 65535.0 && (std::is_integral<InputPixelType>::value || q == std::floor(q)))
+                // q in (0, 65535] truncated, and an integer if that is q.
+                const CacheValueType iq = q <= 65535.0 ? static_cast<CacheValueType>(q) : CacheValueType{};
+                if (iq != 0 && (std::is_integral<InputPixelType>::value || static_cast<double>(iq) == q))
                 {
-                  m = static_cast<CacheValueType>(q);
+                  m = iq;
                 }
                 else
                 {
@@ -404,7 +426,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
           dst[static_cast<OffsetValueType>(x) * sx] = m;
           if (m > CacheValueType{})
           {
-            occRow[(x + 1) / B] = 1;
+            occRow[kx] = 1;
           }
         }
       }
@@ -437,9 +459,17 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     m_CacheCompact = false;
   };
 
-  // A streamed input is pulled in pieces of about 32 slices (whole slabs, at
-  // least two, converted in parallel).
-  const SizeValueType slabsPerPiece = m_StreamInput ? std::max<SizeValueType>(2, (32 + B - 1) / B) : grid[2];
+  // A streamed input is pulled one slab of B slices at a time: the reader's
+  // buffer is then small, and its fresh pages, each a page fault, are few.
+  const SizeValueType slabsPerPiece = m_StreamInput ? 1 : grid[2];
+  // The block rows of slabs [bz0, bz1), converted in parallel.
+  auto convertSlabs = [&](auto * cache, SizeValueType bz0, SizeValueType bz1) {
+    this->GetMultiThreader()->ParallelizeArray(
+      bz0 * grid[1],
+      bz1 * grid[1],
+      [&](SizeValueType k) { convertBlockRow(cache, k / grid[1], k % grid[1]); },
+      nullptr);
+  };
   this->GetMultiThreader()->SetNumberOfWorkUnits(this->GetNumberOfWorkUnits());
   for (SizeValueType bz0 = 0; bz0 < grid[2]; bz0 += slabsPerPiece)
   {
@@ -454,7 +484,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       piece.SetSize(2, z1 - z0);
       if (m_StreamInput && !input->GetBufferedRegion().IsInside(piece))
       {
-        input->SetRequestedRegion(piece);
+        auto read = piece; // B slices where the CT has them, as the first request
+        read.SetSize(2, std::min<SizeValueType>(size[2] - z0, B));
+        input->SetRequestedRegion(read);
         input->PropagateRequestedRegion();
         input->UpdateOutputData();
       }
@@ -469,8 +501,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     if (m_CacheCompact)
     {
       std::uint16_t * cache = m_Mu.template Data<std::uint16_t>();
-      this->GetMultiThreader()->ParallelizeArray(
-        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+      convertSlabs(cache, bz0, bz1);
       if (notCompact.load())
       {
         toFloatCache(bz0 * B);
@@ -479,8 +510,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
     if (!m_CacheCompact)
     {
       float * cache = m_Mu.template Data<float>();
-      this->GetMultiThreader()->ParallelizeArray(
-        bz0, bz1, [&](SizeValueType bz) { convertSlab(cache, bz); }, nullptr);
+      convertSlabs(cache, bz0, bz1);
     }
   }
   if (badVoxel.load() != std::numeric_limits<SizeValueType>::max())
@@ -495,30 +525,13 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
-  m_BlockNonEmpty.assign(nBlocks, m_EmptySpaceSkipping ? 0 : 1);
-  const OffsetValueType gx = grid[0], gy = grid[1], gz = grid[2];
-  for (OffsetValueType z = 0; z < gz && m_EmptySpaceSkipping; ++z)
+  if (m_EmptySpaceSkipping)
   {
-    for (OffsetValueType y = 0; y < gy; ++y)
-    {
-      for (OffsetValueType x = 0; x < gx; ++x)
-      {
-        if (!occupied[(z * gy + y) * gx + x])
-        {
-          continue;
-        }
-        for (OffsetValueType dz = std::max<OffsetValueType>(z - 1, 0); dz <= std::min(z + 1, gz - 1); ++dz)
-        {
-          for (OffsetValueType dy = std::max<OffsetValueType>(y - 1, 0); dy <= std::min(y + 1, gy - 1); ++dy)
-          {
-            for (OffsetValueType dx = std::max<OffsetValueType>(x - 1, 0); dx <= std::min(x + 1, gx - 1); ++dx)
-            {
-              m_BlockNonEmpty[(dz * gy + dy) * gx + dx] = 1;
-            }
-          }
-        }
-      }
-    }
+    DRRImageFilterDetail::DilateBlockFlags(occupied, grid, m_BlockNonEmpty);
+  }
+  else
+  {
+    m_BlockNonEmpty.assign(nBlocks, 1);
   }
 
   m_CacheInput = input;
