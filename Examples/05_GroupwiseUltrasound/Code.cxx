@@ -55,12 +55,12 @@ main(int argc, char * argv[])
     auto         start =
       ComposeRigid(truth.Global, MakeRigidTransform(centreWorld, 2 * deg, -2 * deg, 1 * deg, 3.0, -2.0, 2.0));
 
-    // 3. Register: the rigid LC2 step, then CMA-ES over the 3 x 6 block
-    //    parameters, first on LC2 alone, then on BCLC2 with the default sigma,
-    //    a budget kept small for the example (the evaluation protocol uses
-    //    the defaults).
+    // 3. Register: the rigid LC2 step, then CMA-ES, first on each vertebra's
+    //    6 parameters alone on LC2, then over all 3 x 6 block parameters on
+    //    BCLC2 with the default sigma, a budget kept small for the example
+    //    (the evaluation protocol uses the defaults).
     UltrasoundGroupwiseRegistrationOptions options;
-    options.EvaluationsPerLevel = { 400, 150 };
+    options.EvaluationsPerLevel = { 150, 150 };
     const auto result = RegisterUltrasoundGroupwise(data.CT, data.Ultrasound, data.Beam, data.Labels, start, options);
     std::cout << std::fixed << std::setprecision(3);
     std::cout << "rigid step: " << result.RigidSeconds << " s; groupwise: " << result.Evaluations << " evaluations in "

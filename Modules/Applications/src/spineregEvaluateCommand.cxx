@@ -149,10 +149,11 @@ EvaluateOptions()
     { Groupwise,
       { "gw-evaluations",
         "LIST",
-        "groupwise: CMA-ES evaluations per groupwise level and run (the last repeats), each in [10, 1e7]",
+        "groupwise: CMA-ES evaluations per groupwise level and run (the last repeats; per vertebra on a level that "
+        "--gw-search vertebra searches), each in [10, 1e7]",
         false,
         false,
-        "1500,600" } },
+        "500,600" } },
     { Groupwise,
       { "gw-restarts",
         "N",

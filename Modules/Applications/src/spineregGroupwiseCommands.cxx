@@ -303,7 +303,7 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       "--gw-evaluations then count per vertebra)",
                       false,
                       false,
-                      "joint" });
+                      "vertebra,joint" });
   }
   return specs;
 }

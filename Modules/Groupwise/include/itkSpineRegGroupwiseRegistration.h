@@ -56,11 +56,11 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * ShrinkFactorsForSpacing(this, the ultrasound); empty (the default): the
    * rigid step's own ShrinkFactors, as RegisterUltrasoundRigid. */
   std::vector<double> RigidLevelSpacingMM;
-  /** CMA-ES evaluation budget per level and run (the last value repeats).
-   * With three vertebrae (18 parameters) CMA-ES stops on its tolerances
-   * before 1500 evaluations; larger budgets gave the same poses
-   * (docs/groupwise.md). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 1500, 600 };
+  /** CMA-ES evaluation budget per level and run (the last value repeats),
+   * per vertebra on a vertebra-wise level (VertebraWisePerLevel): 500 for
+   * each vertebra's 6 parameters on the first level, 600 for the joint
+   * refinement with the springs (docs/groupwise.md). */
+  std::vector<unsigned int> EvaluationsPerLevel{ 500, 600 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
   double InitialSigmaMM{ 2.0 };
   double InitialSigmaDegrees{ 2.0 };
@@ -78,8 +78,12 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * vertebra alone, in block order, with its 6 parameters and the others
    * held where they are (ParameterSubsetMetric): RunsPerLevel runs of
    * EvaluationsPerLevel evaluations per vertebra, the best kept. false: one
-   * joint search of all 6 n parameters. */
-  std::vector<bool> VertebraWisePerLevel{ false };
+   * joint search of all 6 n parameters. By default the first level (LC2
+   * alone) is vertebra-wise: a vertebra far from the rigid pose is reached
+   * where the joint 18-parameter search stalled (dev_groupwise's L3), and
+   * the refining level is joint, with the springs
+   * (docs/results/groupwise.md). */
+  std::vector<bool> VertebraWisePerLevel{ true, false };
   /** Depth check before every level after the first: the previous level's
    * best pose with the whole spine (every block) moved along the beam by +d
    * and -d, for each d of this list (mm), is evaluated on the new level's
