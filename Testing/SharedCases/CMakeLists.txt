@@ -42,12 +42,12 @@ spinereg_shared_case_test(RigidUltrasound.SyntheticSpineFromTruth us dev_phantom
 # Groupwise (one block per vertebra of the ultrasound's us_levels, the springs
 # resting in the CT's own shape, the library's defaults), two random starts
 # each (seed 1) after the rigid step: the spine bent after the CT (dev_curved)
-# and vertebrae moved inside still tissue (dev_groupwise). The groupwise row
-# must succeed at least as often as the rigid row (which fails on both: the
-# rigid pose leaves 4-8 mm), at least once, with the successes' mean TRE
-# bounded; and from the true global pose it must succeed.
-spinereg_shared_case_test(Groupwise.CurvedSpine groupwise dev_curved 2 1 2.5 --sigmas 1)
-spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 1 2.0 --sigmas 1)
+# and vertebrae moved inside still tissue (dev_groupwise). The rigid row fails
+# on both (the rigid pose leaves 4-8 mm); the groupwise row must succeed on
+# both starts with the successes' mean TRE bounded, and from the true global
+# pose it must succeed.
+spinereg_shared_case_test(Groupwise.CurvedSpine groupwise dev_curved 2 2 2.5 --sigmas 1)
+spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 2 2.0 --sigmas 1)
 spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 2.5 --sigmas 1 --range-mm 0 --range-deg 0)
 spinereg_shared_case_test(Groupwise.MovedVertebraeFromTruth groupwise dev_groupwise 1 1 2.0 --sigmas 1 --range-mm 0
   --range-deg 0)
