@@ -27,6 +27,32 @@ ShortSearchOptions()
   o.VertebraWisePerLevel = { false }; // the vertebra-wise search: VertebraWiseSearchRecoversTheOffsetOneVertebraAtATime
   return o;
 }
+
+// The smoothed two-vertebra scene, its true blocks (block 1 moved by the
+// given parameter values, by index within the block) and the ultrasound of
+// the CT composed at them.
+struct OffsetBlockCase
+{
+  Scene                        scene;
+  Param::Pointer               truth;
+  UltrasoundImageType::Pointer us;
+};
+OffsetBlockCase
+MakeOffsetBlockCase(const std::vector<std::pair<unsigned, double>> & block1Offsets)
+{
+  OffsetBlockCase c;
+  c.scene = MakeScene();
+  Smooth(c.scene.CT);
+  c.truth = IdentityBlocks(c.scene.Labels);
+  auto q = c.truth->GetParameters();
+  for (const auto & o : block1Offsets)
+  {
+    q[6 + o.first] = o.second;
+  }
+  c.truth->SetParameters(q);
+  c.us = MakeUltrasound(MakeGroupwiseMetric(c.scene, MakeUltrasound(c.scene.CT), c.truth)->ComputeComposite(), 9);
+  return c;
+}
 } // namespace
 
 TEST(GroupwiseRegistration, CouplingGelReplacesOnlyTheAirConnectedToTheBorder)
@@ -197,16 +223,11 @@ TEST(GroupwiseRegistration, KeepsAtTheRigidPoseWhatScoresNoBetter)
 
 TEST(GroupwiseRegistration, RecoversAPerVertebraOffsetDeterministically)
 {
-  auto scene = MakeScene();
-  Smooth(scene.CT);
-  auto truth = IdentityBlocks(scene.Labels);
-  auto q = truth->GetParameters();
-  q[6 + 3] = 1.5;
-  q[6 + 5] = -2.0;
-  q[6 + 0] = 0.03;
-  truth->SetParameters(q);
-  auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
-  auto o = ShortSearchOptions();
+  const auto   c = MakeOffsetBlockCase({ { 3, 1.5 }, { 5, -2.0 }, { 0, 0.03 } });
+  const auto & scene = c.scene;
+  const auto & truth = c.truth;
+  const auto & us = c.us;
+  auto         o = ShortSearchOptions();
   o.Sigma = 0.0;
   o.EvaluationsPerLevel = { 600 };
   o.InitialSigmaMM = 0.7;
@@ -331,16 +352,11 @@ TEST(GroupwiseRegistration, VertebraWiseSearchRecoversTheOffsetOneVertebraAtATim
 {
   // Block 1 offset by 2.7 mm / 2.3 deg: each vertebra searched alone (its 6
   // parameters, the other held) finds its pose.
-  auto scene = MakeScene();
-  Smooth(scene.CT);
-  auto truth = IdentityBlocks(scene.Labels);
-  auto q = truth->GetParameters();
-  q[6 + 3] = 2.5;
-  q[6 + 4] = -1.0;
-  q[6 + 1] = 0.04;
-  truth->SetParameters(q);
-  auto us = MakeUltrasound(MakeGroupwiseMetric(scene, MakeUltrasound(scene.CT), truth)->ComputeComposite(), 9);
-  auto o = ShortSearchOptions();
+  const auto   c = MakeOffsetBlockCase({ { 3, 2.5 }, { 4, -1.0 }, { 1, 0.04 } });
+  const auto & scene = c.scene;
+  const auto & truth = c.truth;
+  const auto & us = c.us;
+  auto         o = ShortSearchOptions();
   o.Sigma = 0.0;
   o.VertebraWisePerLevel = { true };
   o.EvaluationsPerLevel = { 300 };
