@@ -328,8 +328,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
 
     // RunsPerLevel independent CMA-ES runs from the level's start (own seeds,
     // the level's budget each); the best result wins. On a vertebra-wise
-    // level, each vertebra in turn is searched so, alone (its 6 parameters,
-    // the others held where they are).
+    // level the same runs search each vertebra in turn by itself (its 6
+    // parameters, the others held where they are).
     const unsigned runs = std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u));
     const bool     vertebraWise = ValueForLevel(options.VertebraWisePerLevel, level, false);
     double         currentValue = levelStartValue;
