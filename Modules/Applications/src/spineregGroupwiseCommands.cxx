@@ -99,29 +99,58 @@ const std::pair<const char *, UltrasoundRigidRegistrationOptions::MeasureType> k
   { "beam-patches", UltrasoundRigidRegistrationOptions::MeasureType::IntensityGradientBeamPatches },
 };
 
-/** --NAME LIST of measure words (kMeasureNames), at least one. */
-std::vector<UltrasoundRigidRegistrationOptions::MeasureType>
-measureList(const Arguments & a, const std::string & name)
+/** The CLI word of each groupwise level's search (VertebraWisePerLevel). */
+const std::pair<const char *, bool> kSearchNames[] = { { "joint", false }, { "vertebra", true } };
+
+/** --NAME LIST of words of `names` (its table of word and value), at least
+ * one; a usage error names `choices` for a word not in the table and `what`
+ * for an empty list. */
+template <typename T, size_t N>
+std::vector<T>
+wordList(const Arguments &   a,
+         const std::string & name,
+         const std::pair<const char *, T> (&names)[N],
+         const std::string & choices,
+         const std::string & what)
 {
-  std::vector<UltrasoundRigidRegistrationOptions::MeasureType> out;
-  std::stringstream                                            in(a.Get(name));
-  std::string                                                  word;
+  std::vector<T>    out;
+  std::stringstream in(a.Get(name));
+  std::string       word;
   while (std::getline(in, word, ','))
   {
-    const auto it =
-      std::find_if(std::begin(kMeasureNames), std::end(kMeasureNames), [&](const auto & m) { return word == m.first; });
-    if (it == std::end(kMeasureNames))
+    const auto it = std::find_if(std::begin(names), std::end(names), [&](const auto & m) { return word == m.first; });
+    if (it == std::end(names))
     {
-      throw UsageError(
-        "--" + name + " takes simulation, simulation-patches, patches or beam-patches per level; got \"" + word + "\"");
+      throw UsageError("--" + name + " takes " + choices + " per level; got \"" + word + "\"");
     }
     out.push_back(it->second);
   }
   if (out.empty())
   {
-    throw UsageError("--" + name + " needs at least one measure");
+    throw UsageError("--" + name + " needs at least one " + what);
   }
   return out;
+}
+
+/** The words of `values` in the table `names`, comma-joined. */
+template <typename TList, typename T, size_t N>
+std::string
+joinWords(const TList & values, const std::pair<const char *, T> (&names)[N])
+{
+  std::string out;
+  for (const T v : values)
+  {
+    const auto it = std::find_if(std::begin(names), std::end(names), [v](const auto & n) { return n.second == v; });
+    out += (out.empty() ? "" : ",") + std::string(it->first);
+  }
+  return out;
+}
+
+/** --NAME LIST of measure words (kMeasureNames), at least one. */
+std::vector<UltrasoundRigidRegistrationOptions::MeasureType>
+measureList(const Arguments & a, const std::string & name)
+{
+  return wordList(a, name, kMeasureNames, "simulation, simulation-patches, patches or beam-patches", "measure");
 }
 
 const char * const kMeasureWords =
@@ -133,25 +162,13 @@ const char * const kMeasureWords =
 std::string
 MeasureWords(const std::vector<UltrasoundRigidRegistrationOptions::MeasureType> & measures)
 {
-  std::string out;
-  for (const auto m : measures)
-  {
-    const auto it =
-      std::find_if(std::begin(kMeasureNames), std::end(kMeasureNames), [m](const auto & n) { return n.second == m; });
-    out += (out.empty() ? "" : ",") + std::string(it->first);
-  }
-  return out;
+  return joinWords(measures, kMeasureNames);
 }
 
 std::string
 SearchWords(const std::vector<bool> & vertebraWisePerLevel)
 {
-  std::string out;
-  for (const bool v : vertebraWisePerLevel)
-  {
-    out += (out.empty() ? "" : ",") + std::string(v ? "vertebra" : "joint");
-  }
-  return out;
+  return joinWords(vertebraWisePerLevel, kSearchNames);
 }
 
 void
@@ -217,21 +234,7 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistr
   }
   if (a.Has("gw-search"))
   {
-    options.VertebraWisePerLevel.clear();
-    std::istringstream is(a.Get("gw-search"));
-    std::string        word;
-    while (std::getline(is, word, ','))
-    {
-      if (word != "joint" && word != "vertebra")
-      {
-        throw UsageError("--gw-search takes joint or vertebra per level, not \"" + word + "\"");
-      }
-      options.VertebraWisePerLevel.push_back(word == "vertebra");
-    }
-    if (options.VertebraWisePerLevel.empty())
-    {
-      throw UsageError("--gw-search needs a value per level");
-    }
+    options.VertebraWisePerLevel = wordList(a, "gw-search", kSearchNames, "joint or vertebra", "search");
   }
 }
 
