@@ -234,7 +234,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
   {
     budget += static_cast<double>(ValueForLevel(options.EvaluationsPerLevel, level, 2000u)) *
               std::max(1u, ValueForLevel(options.RunsPerLevel, level, 1u)) *
-              (ValueForLevel(options.VertebraWisePerLevel, level, false) ? infos.size() : 1u);
+              (ValueForLevel(options.VertebraWisePerLevel, level, false) ? param->GetNumberOfBlocks() : 1u);
   }
   const SizeValueType groupwiseStartEvaluations = result.Evaluations;
   for (size_t level = 0; level < shrinkFactors.size(); ++level)
