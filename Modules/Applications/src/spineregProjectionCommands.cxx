@@ -244,8 +244,8 @@ AddProjectionCommands(CommandList & commands)
     "One view: --view V.json --out DRR.mha. Several: --view A.json --view B.json ... --out-dir DIR writes\n"
     "DIR/A.mha, DIR/B.mha, ... (named after each view file's stem, which must differ), all or none; the CT is\n"
     "read and converted once for all views, and each DRR equals the one --out would write for its view.\n"
-    "DRRs are written uncompressed: compressed, a float DRR keeps some 80 % of its size, and zlib took\n"
-    "5 % of a one-view run's instructions; a .gz name (e.g. DRR.nii.gz) still compresses.";
+    "DRRs are written uncompressed, which is faster (a float DRR compresses poorly; docs/results/benchmarks.md);\n"
+    "a .gz name (e.g. DRR.nii.gz) still compresses.";
   c.Options = {
     { "ct", "CT", "CT volume in HU (any ITK-readable file, or a folder of DICOM slices)", true },
     SeriesOptionSpec(),
