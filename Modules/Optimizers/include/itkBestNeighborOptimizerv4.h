@@ -18,7 +18,8 @@ namespace itk
 {
 /** \class BestNeighborOptimizerv4
  * \brief Best-neighbour search (Wein et al. 2005): from the current position
- * evaluate the 2n neighbours at +-step along each parameter, move to the best
+ * evaluate the 2n neighbours at +-step along each parameter (or along the
+ * SearchDirections), move to the best
  * one if it improves the value, otherwise multiply the step by
  * StepReductionFactor (0.5: step halving); stop when the step falls below
  * MinimumStepLength, when MaximumNumberOfEvaluations is reached or after
@@ -96,6 +97,26 @@ public:
   itkGetConstMacro(PatternMoves, bool);
   itkBooleanMacro(PatternMoves);
 
+  /** Search directions (empty, the default: the n parameter axes): the 2m
+   * neighbours are x +- step D_k / Scales (entry-wise) for the m given
+   * directions D_k, each of n entries in scaled units, normalised to unit
+   * length when the search starts. Directions that span a subspace keep the
+   * search in the affine subspace through the start (e.g. a rigid pose whose
+   * translation along one X-ray view's rays is held); pattern moves follow
+   * the moves made, so they stay in it too. StartOptimization() throws for a
+   * direction of the wrong size, a zero or a non-finite one. */
+  void
+  SetSearchDirections(const std::vector<ParametersType> & directions)
+  {
+    m_SearchDirections = directions;
+    this->Modified();
+  }
+  const std::vector<ParametersType> &
+  GetSearchDirections() const
+  {
+    return m_SearchDirections;
+  }
+
   /** Optional population evaluator (takes precedence over the batch evaluator). */
   itkSetObjectMacro(PopulationEvaluator, PopulationEvaluator);
   itkGetModifiableObjectMacro(PopulationEvaluator, PopulationEvaluator);
@@ -151,6 +172,7 @@ private:
   bool                         m_PatternMoves{ false };
   BatchEvaluatorType           m_BatchEvaluator;
   PopulationEvaluator::Pointer m_PopulationEvaluator;
+  std::vector<ParametersType>  m_SearchDirections;
 };
 
 } // namespace itk

@@ -77,6 +77,33 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
       itkExceptionMacro(<< "Scales must be positive and finite (entry " << k << " is " << scales[k] << ")");
     }
   }
+  // The moves along given directions, as parameter offsets per unit step
+  // (none: along the parameter axes, by step / Scales[k]).
+  std::vector<ParametersType> moves;
+  for (size_t j = 0; j < m_SearchDirections.size(); ++j)
+  {
+    const ParametersType & D = m_SearchDirections[j];
+    double                 norm = 0.0;
+    bool                   finite = D.GetSize() == n;
+    for (unsigned k = 0; finite && k < n; ++k)
+    {
+      finite = std::isfinite(D[k]);
+      norm += D[k] * D[k];
+    }
+    if (D.GetSize() != n || !finite || !(norm > 0.0))
+    {
+      itkExceptionMacro(<< "search direction " << j << " must have " << n << " finite entries, not all zero (it has "
+                        << D.GetSize() << ")");
+    }
+    ParametersType d(n);
+    for (unsigned k = 0; k < n; ++k)
+    {
+      d[k] = D[k] / std::sqrt(norm) / scales[k];
+    }
+    moves.push_back(d);
+  }
+  const bool   axes = moves.empty();
+  const size_t m = axes ? n : moves.size();
   m_NumberOfEvaluations = 0;
   m_CurrentIteration = 0;
   m_CurrentStepLength = m_InitialStepLength;
@@ -95,7 +122,7 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
   }
   m_InitialValue = this->m_CurrentMetricValue;
   this->InvokeEvent(StartEvent());
-  PopulationType neighbours(2 * n, x);
+  PopulationType neighbours(2 * m, x);
   ValuesType     values;
   // Pattern moves: the positions before the last two successful moves.
   std::vector<ParametersType> moved;
@@ -111,7 +138,7 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
       m_StopCondition = StopConditionEnum::MinimumStepReached;
       break;
     }
-    if (m_NumberOfEvaluations + 2 * n > m_MaximumNumberOfEvaluations)
+    if (m_NumberOfEvaluations + 2 * m > m_MaximumNumberOfEvaluations)
     {
       m_StopCondition = StopConditionEnum::MaximumEvaluationsReached;
       break;
@@ -121,12 +148,21 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
       m_StopCondition = StopConditionEnum::MaximumIterationsReached;
       break;
     }
-    for (unsigned k = 0; k < n; ++k)
+    for (size_t j = 0; j < m; ++j)
     {
-      neighbours[2 * k] = x;
-      neighbours[2 * k][k] += m_CurrentStepLength / scales[k];
-      neighbours[2 * k + 1] = x;
-      neighbours[2 * k + 1][k] -= m_CurrentStepLength / scales[k];
+      neighbours[2 * j] = x;
+      neighbours[2 * j + 1] = x;
+      if (axes)
+      {
+        neighbours[2 * j][j] += m_CurrentStepLength / scales[j];
+        neighbours[2 * j + 1][j] -= m_CurrentStepLength / scales[j];
+        continue;
+      }
+      for (unsigned k = 0; k < n; ++k)
+      {
+        neighbours[2 * j][k] += m_CurrentStepLength * moves[j][k];
+        neighbours[2 * j + 1][k] -= m_CurrentStepLength * moves[j][k];
+      }
     }
     this->EvaluateBatch(neighbours, values);
     ++m_CurrentIteration;
@@ -164,7 +200,7 @@ BestNeighborOptimizerv4::StartOptimization(bool doOnlyInitialization)
           }
           return std::sqrt(sum);
         };
-        while (!m_Stop && m_NumberOfEvaluations + 1 + 2 * n <= m_MaximumNumberOfEvaluations &&
+        while (!m_Stop && m_NumberOfEvaluations + 1 + 2 * m <= m_MaximumNumberOfEvaluations &&
                scaledLength(direction) <= 64.0 * m_InitialStepLength)
         {
           PopulationType one(1, x);
@@ -235,6 +271,8 @@ BestNeighborOptimizerv4::PrintSelf(std::ostream & os, Indent indent) const
   os << indent << "MaximumNumberOfEvaluations: " << m_MaximumNumberOfEvaluations << std::endl;
   os << indent << "MaximumNumberOfIterations: " << m_MaximumNumberOfIterations << std::endl;
   os << indent << "PatternMoves: " << m_PatternMoves << std::endl;
+  os << indent << "SearchDirections: " << m_SearchDirections.size()
+     << (m_SearchDirections.empty() ? " (the parameter axes)" : "") << std::endl;
   os << indent << "CurrentStepLength: " << m_CurrentStepLength << std::endl;
   os << indent << "NumberOfEvaluations: " << m_NumberOfEvaluations << std::endl;
   os << indent << "StopCondition: " << GetStopConditionDescription() << std::endl;

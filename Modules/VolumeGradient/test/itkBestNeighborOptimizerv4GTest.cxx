@@ -291,3 +291,47 @@ TEST(BestNeighborOptimizerv4, ThreadedNeighboursGiveTheSamePath)
     EXPECT_EQ(results[0][k], results[2][k]);
   }
 }
+
+TEST(BestNeighborOptimizerv4, SearchDirectionsKeepTheSearchInTheirSubspace)
+{
+  // The QuadraticMetric (minimum (3, -40, 0.7), weights 1, 0.01, 100) searched
+  // along (1, 0, 1) and (0, 1, 0) from the origin: the search stays on the
+  // plane x0 = x2 and finds the minimum there, x0 = x2 = (3 + 100 0.7) / 101,
+  // x1 = -40; along the axes it would reach (3, -40, 0.7).
+  for (int pattern = 0; pattern < 2; ++pattern)
+  {
+    auto                                          m = QuadraticMetric::New();
+    auto                                          opt = itk::BestNeighborOptimizerv4::New();
+    itk::OptimizerParameters<double>              scales(3);
+    std::vector<itk::OptimizerParameters<double>> directions(2, itk::OptimizerParameters<double>(3, 0.0));
+    scales.Fill(1.0);
+    scales[1] = 0.1; // a step of 1 moves x1 by 10: the directions are in scaled units
+    directions[0][0] = 2.0;
+    directions[0][2] = 2.0; // normalised by the optimiser
+    directions[1][1] = 1.0;
+    opt->SetMetric(m);
+    opt->SetScales(scales);
+    opt->SetInitialStepLength(1.0);
+    opt->SetMinimumStepLength(1e-5);
+    opt->SetMaximumNumberOfEvaluations(100000);
+    opt->SetPatternMoves(pattern == 1);
+    opt->SetSearchDirections(directions);
+    EXPECT_EQ(opt->GetSearchDirections().size(), 2u);
+    opt->StartOptimization();
+    const auto & x = m->GetParameters();
+    EXPECT_EQ(x[0], x[2]) << "pattern " << pattern;
+    EXPECT_NEAR(x[0], 73.0 / 101.0, 1e-4) << "pattern " << pattern;
+    EXPECT_NEAR(x[1], -40.0, 1e-3) << "pattern " << pattern;
+    EXPECT_EQ(opt->GetStopCondition(), itk::BestNeighborOptimizerv4::StopConditionEnum::MinimumStepReached);
+  }
+  // Bad directions: the wrong size, zero, not finite.
+  auto m = QuadraticMetric::New();
+  auto opt = UnitStepOptimizer(m, nullptr);
+  for (const auto & d : { itk::OptimizerParameters<double>(2, 1.0),
+                          itk::OptimizerParameters<double>(3, 0.0),
+                          itk::OptimizerParameters<double>(3, std::nan("")) })
+  {
+    opt->SetSearchDirections({ d });
+    EXPECT_THROW(opt->StartOptimization(), itk::ExceptionObject);
+  }
+}
