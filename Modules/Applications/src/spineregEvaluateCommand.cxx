@@ -177,6 +177,7 @@ EvaluateOptions()
         "+-4 mm; a move is taken only with a better BCLC2)",
         false } },
     { XRay, { "level-check", "", "xray: the wrong-level check (register-xray --level-check; off by default)", false } },
+    { XRay, { "free-depth", "", "xray, one view: search the depth too (register-xray --free-depth)", false } },
     { US | Groupwise,
       { "no-level-check",
         "",

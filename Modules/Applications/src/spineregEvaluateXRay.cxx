@@ -105,6 +105,7 @@ public:
     XRayRegistrationOptions o = m_Options;
     o.Seed = static_cast<unsigned>(s.Seed);
     o.CheckNeighbouringLevels = s.Args.Has("level-check");
+    o.HoldDepthWithOneView = !s.Args.Has("free-depth");
     const auto                  r = RegisterXRay(m_XRayCT, m_XRays, m_Views, m_Method, m_Optimizer, s.Start, o);
     RigidTransformType::Pointer estimate = r.Transform;
     trial.LevelShift = r.LevelShift;

@@ -161,6 +161,7 @@ runRegisterXRay(const Arguments & a)
   }
   options.Seed = static_cast<unsigned>(seed);
   options.CheckNeighbouringLevels = a.Has("level-check");
+  options.HoldDepthWithOneView = !a.Has("free-depth");
   options.MPI = &mpi;
   options.Progress = TerminalProgress("register-xray");
   const auto prepared = PrepareXRayCT(in.CT,
@@ -362,6 +363,11 @@ AddRegisterCommands(CommandList & commands)
       { "init", "T0", "initial world-to-CT transform", false, false, "identity" },
       { "out", "T", "output transform (.tfm, .h5)", true },
       { "report", "R.json", "write a JSON report", false },
+      { "free-depth",
+        "",
+        "with one view: search the depth along its rays too (by default the best-neighbour search holds the start's "
+        "depth, which one view barely observes)",
+        false },
       { "level-check",
         "",
         "with --labels, --level and two views: the wrong-level check (every stage again from the result moved to each "

@@ -148,6 +148,17 @@ struct XRayRegistrationOptions
    * views that fix the depth. 1 = one. */
   unsigned int Rounds{ 2 };
   double       FirstStageStartOffset{ 8.0 };
+  /** With views that leave the depth weakly determined (one view:
+   * XRayRegistrationResult::DepthWeaklyDetermined), the best-neighbour
+   * search moves the three rotations and the translation across the first
+   * view's central ray only (BestNeighborOptimizerv4::SetSearchDirections),
+   * and the first stage's extra starts move across the ray and about the
+   * axes: the anatomy at the registered region's centroid keeps the depth it
+   * has at the initial pose, whatever the rotation. Left free, the measure pulled the depth
+   * 10-18 mm from the truth, and the magnification that goes with it put the
+   * in-plane error of AP-only VGC above 2 mm (docs/xray.md). CMA-ES and
+   * Powell search all six parameters. */
+  bool HoldDepthWithOneView{ true };
   /** First stage (of several) by CMA-ES whatever the optimiser of the others. */
   bool CMAESFirstStage{ false };
   /** Best-neighbour search: pattern moves along the direction of the last

@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <ctime>
 #include <cmath>
@@ -295,6 +296,29 @@ MakeStageMetrics(const PreparedXRayCT &                                 prepared
   return metrics;
 }
 
+// Two orthonormal translation-parameter directions that keep the depth of the
+// anatomy at the pose's centre c as it is at the start pose T0 (world to CT,
+// p_ct = R (p - c) + c + t): the CT point at world c, c + t, lay at the world
+// point c + R0^-1 (t - t0) at the start, so the anatomy there has moved by
+// -R0^-1 (t - t0), across the world direction `depth` (unit) exactly when t -
+// t0 is orthogonal to R0 depth, whatever the rotation since.
+std::array<Vector<double, 3>, 2>
+TranslationsAcross(const RigidTransformType::MatrixType & R0, const Vector<double, 3> & depth)
+{
+  Vector<double, 3> a = R0 * depth;
+  a.Normalize();
+  unsigned least = 0;
+  for (unsigned d = 1; d < 3; ++d)
+  {
+    least = std::abs(a[d]) < std::abs(a[least]) ? d : least;
+  }
+  Vector<double, 3> u(0.0);
+  u[least] = 1.0;
+  u -= a * (u * a);
+  u.Normalize();
+  return { u, CrossProduct(a, u) };
+}
+
 bool
 UsesMPI(const XRayRegistrationOptions & options)
 {
@@ -349,6 +373,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // Pose with its centre at the registered region's centroid (in world space).
   RigidTransformType::Pointer              T = InitialPose(prepared, init);
   const RigidTransformType::ParametersType initialParameters = T->GetParameters();
+  const RigidTransformType::MatrixType     startRotation = T->GetMatrix();
 
   XRayRegistrationResult result;
   result.NumberOfSignificantVoxels = prepared.Volume->Voxels.size();
@@ -405,6 +430,8 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   result.StageEvaluations.assign(stages, 0);
   result.StageSeconds.assign(stages, 0.0);
   result.StageCPUSeconds.assign(stages, 0.0);
+  // With one view (DepthWeaklyDetermined, set below): HoldDepthWithOneView.
+  bool holdDepth = false;
   auto runStage = [&](unsigned s, XRayOptimizerEnum which) -> double {
     const auto          stageWall0 = std::chrono::steady_clock::now();
     const std::clock_t  stageCPU0 = std::clock();
@@ -431,6 +458,19 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetMinimumStepLength(minStep);
       opt->SetMaximumNumberOfEvaluations(budgetLeft);
       opt->SetPatternMoves(options.PatternMoves);
+      if (holdDepth)
+      {
+        // The three rotations and the two translations across the view's ray.
+        std::vector<OptimizerParameters<double>> directions(5, OptimizerParameters<double>(6, 0.0));
+        const auto                               across = TranslationsAcross(startRotation, result.DepthDirection);
+        for (unsigned k = 0; k < 3; ++k)
+        {
+          directions[k][k] = 1.0;
+          directions[3][3 + k] = across[0][k];
+          directions[4][3 + k] = across[1][k];
+        }
+        opt->SetSearchDirections(directions);
+      }
       const BestNeighborOptimizerv4 * o = opt;
       auto                            onEvent = [&record, o](const EventObject &) {
         record(o->GetNumberOfEvaluations(), o->GetCurrentMetricValue());
@@ -522,15 +562,37 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       RigidTransformType::ParametersType       best = from;
       double                                   bestValue = std::numeric_limits<double>::infinity();
       const unsigned                           extra = std::min(12u, extraStarts);
-      for (unsigned k = 0; k <= extra; ++k)
+      // The offsets' axes: tx, ty, tz, rx, ry, rz (a parameter, moved by
+      // the offset over its scale); with the depth held, the two
+      // translations across the ray (parameter directions) instead of the
+      // three.
+      std::vector<std::pair<int, Vector<double, 3>>> axes;
+      if (holdDepth)
+      {
+        for (const auto & d : TranslationsAcross(startRotation, result.DepthDirection))
+        {
+          axes.emplace_back(-1, d);
+        }
+      }
+      for (unsigned j = holdDepth ? 3 : 0; j < 6; ++j)
+      {
+        axes.emplace_back(j < 3 ? j + 3 : j - 3, Vector<double, 3>(0.0)); // Euler3D: angles 0..2, translation 3..5
+      }
+      for (unsigned k = 0; k <= std::min<unsigned>(extra, 2 * static_cast<unsigned>(axes.size())); ++k)
       {
         RigidTransformType::ParametersType p = from;
         if (k > 0)
         {
-          const unsigned j = (k - 1) / 2;                   // 0..5: tx, ty, tz, rx, ry, rz
-          const unsigned parameter = j < 3 ? j + 3 : j - 3; // Euler3D: angles 0..2, translation 3..5
-          const double   sign = (k - 1) % 2 == 0 ? 1.0 : -1.0;
-          p[parameter] += sign * options.FirstStageStartOffset / scales[parameter];
+          const double sign = (k - 1) % 2 == 0 ? 1.0 : -1.0;
+          const auto & axis = axes[(k - 1) / 2];
+          if (axis.first >= 0)
+          {
+            p[axis.first] += sign * options.FirstStageStartOffset / scales[axis.first];
+          }
+          for (unsigned q = 0; axis.first < 0 && q < 3; ++q)
+          {
+            p[3 + q] += sign * options.FirstStageStartOffset * axis.second[q];
+          }
         }
         T->SetParameters(p);
         const double v = runStage(s, which);
@@ -575,7 +637,8 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // than they repaired a start (NVGC AP only, synthetic spine: in-plane
   // success 18 -> 6 of 20).
   const bool checks = !result.DepthWeaklyDetermined;
-  double     finalValue = runAllStages(true);
+  holdDepth = result.DepthWeaklyDetermined && options.HoldDepthWithOneView;
+  double finalValue = runAllStages(true);
   // A further run starts only with the evaluations of a whole first round
   // left (a run cut short by the budget would compare a coarse stage's value);
   // a rejected run leaves the kept run's stop reason.

@@ -143,6 +143,14 @@ Recover(XRayRegistrationMethodEnum method, unsigned nViews)
     std::cout << what << ": in-plane TRE " << ip0 << " -> " << ip << " mm" << std::endl;
     EXPECT_LT(ip, 1.0) << what;
     EXPECT_LT(ip, 0.15 * ip0) << what;
+    // HoldDepthWithOneView: the anatomy at the pose's centre moved across the
+    // view's ray, not along it.
+    const auto   c = r.Transform->GetCenter();
+    const auto   moved = c - InvertRigid(C.init)->TransformPoint(r.Transform->TransformPoint(c));
+    const double depth = std::abs(moved * r.DepthDirection);
+    std::cout << what << ": moved " << moved.GetNorm() << " mm, " << depth << " mm of it along the ray" << std::endl;
+    EXPECT_GT(moved.GetNorm(), 5.0) << what;
+    EXPECT_LT(depth, 1e-6) << what;
   }
   std::cout << what << ": TRE " << initTRE << " -> " << tre << " mm, " << r.Evaluations << " evaluations, " << r.Seconds
             << " s" << std::endl;
