@@ -24,7 +24,8 @@
 // gel; this tool replaces all air, the registration only the outside air);
 // --ig-patch-mm MM: the registration's default measure instead, intensity-gradient
 // beam patches of half-width MM (GroupwiseLC2Metric::UseIntensityGradientPatchLC2),
-// with the outside air as coupling gel. Only the case's us_levels are blocks.
+// with the outside air as coupling gel; --ig-magnitude / --ig-beam: with it, one
+// gradient feature instead of both. Only the case's us_levels are blocks.
 #include "itkBiomechanicalConstraintTerm.h"
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
@@ -59,6 +60,7 @@ main(int argc, char * argv[])
            regionMM = 5, shellMM = 0;
     bool        fixedFill = false, background = false, tissueMoves = false, paramScan = false, line = false;
     std::string resultDir;
+    auto        igFeatures = itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam;
     for (int i = 2; i < argc; ++i)
     {
       const std::string k = argv[i];
@@ -72,6 +74,13 @@ main(int argc, char * argv[])
         // With --result: no soft-tissue background (each box's soft tissue moves with its vertebra).
         tissueMoves = true;
         background = false;
+        continue;
+      }
+      if (k == "--ig-magnitude" || k == "--ig-beam")
+      {
+        // With --ig-patch-mm: one gradient feature instead of both.
+        igFeatures = k == "--ig-magnitude" ? itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude
+                                           : itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Beam;
         continue;
       }
       if (k == "--scan")
@@ -218,6 +227,7 @@ main(int argc, char * argv[])
       if (igPatchMM > 0)
       {
         m->SetUseIntensityGradientPatchLC2(true);
+        m->SetPatchGradientFeatures(igFeatures);
         m->SetPatchRegionMarginMM(regionMM);
         m->SetTissueShellMM(shellMM);
         m->SetPatchRadius(std::max(1u, static_cast<unsigned>(std::lround(igPatchMM / (shrink * us->GetSpacing()[0])))));
