@@ -84,6 +84,9 @@ foreach(method vgc vgr)
   spinereg_shared_case_test(XRay.SyntheticSpineFromTruth.${method} xray dev_phantom_xray 1 1 2.0 --max-voxel-tre 1.0
     --method ${method} --level L3 --threads 2 --range-mm 0 --range-deg 0)
 endforeach()
+# VGR's capture by VGC's coarse stages (VGRCaptureWithVGC): all 20 starts of
+# the real CT's L2, two of which VGR's own first stage left 2.1 and 2.5 mm off.
+spinereg_shared_case_test(XRay.RealCT.vgr.L2AllStarts xray dev_xray 20 20 1.5 --method vgr --level L2 --threads 2)
 # The wrong-level check (off by default, --level-check) on the 20 starts of
 # the synthetic spine's L3, where one VGC start without it ends on L2 (32 mm):
 # all 20 must succeed.

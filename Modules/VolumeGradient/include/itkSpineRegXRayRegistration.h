@@ -147,7 +147,17 @@ struct XRayRegistrationOptions
    * starts about it) and is kept only with a lower final value; only with
    * views that fix the depth. 1 = one. */
   unsigned int Rounds{ 2 };
-  double       FirstStageStartOffset{ 8.0 };
+  /** VGR with views that fix the depth and two or more stages: after the
+   * rounds, the schedule runs again from the initial pose with VGC's coarse
+   * stages (splatting, with their extra starts; cheap) in place of VGR's,
+   * then, unless that ends within the last stage's initial step of the
+   * result so far, VGR's last stage; the lower final VGR value is kept (so
+   * the result is never worse than without). VGR's failures on SpineReg's
+   * phantom were rotation optima of its own first stage, from starts that
+   * VGC's coarse stages capture (docs/xray.md). Their evaluations count in
+   * the stages' StageEvaluations. */
+  bool   VGRCaptureWithVGC{ true };
+  double FirstStageStartOffset{ 8.0 };
   /** With views that leave the depth weakly determined (one view:
    * XRayRegistrationResult::DepthWeaklyDetermined), the best-neighbour
    * search moves the three rotations and the translation across the first

@@ -236,7 +236,17 @@ InitialPose(const PreparedXRayCT & prepared, const RigidTransformType * init)
   return MakeRigidTransform(prepared.CentroidCT, 0, 0, 0, 0, 0, 0);
 }
 
-/** The metric of every coarse-to-fine stage, initialised, on the transform T. */
+/** Whether VGR also runs VGC's coarse stages from the start (VGRCaptureWithVGC:
+ * two or more views, two or more stages). */
+bool
+UsesVGCCapture(XRayRegistrationMethodEnum method, const XRayRegistrationOptions & options, size_t views)
+{
+  return method == XRayRegistrationMethodEnum::VGR && options.VGRCaptureWithVGC && views >= 2 &&
+         options.SmoothingSigmaMM.size() >= 2;
+}
+
+/** The metric of every coarse-to-fine stage, initialised, on the transform T
+ * (for VGR's capture by VGC, VGC's coarse stages after them). */
 std::vector<VolumeGradientImageToImageMetric::Pointer>
 MakeStageMetrics(const PreparedXRayCT &                                 prepared,
                  const std::vector<ProjectionImageType::ConstPointer> & xrays,
@@ -247,8 +257,17 @@ MakeStageMetrics(const PreparedXRayCT &                                 prepared
                  unsigned int                                           workUnits)
 {
   std::vector<VolumeGradientImageToImageMetric::Pointer> metrics;
-  for (size_t s = 0; s < options.SmoothingSigmaMM.size(); ++s)
+  // VGR's capture by VGC (VGRCaptureWithVGC): VGC's coarse stages follow
+  // VGR's stages in the list (indices stages .. 2 stages - 2).
+  const size_t stages = options.SmoothingSigmaMM.size();
+  const bool   capture = UsesVGCCapture(method, options, views.size());
+  for (size_t k = 0; k < (capture ? 2 * stages - 1 : stages); ++k)
   {
+    const size_t s = k < stages ? k : k - stages;
+    if (k >= stages)
+    {
+      method = XRayRegistrationMethodEnum::VGC;
+    }
     auto       metric = VolumeGradientImageToImageMetric::New();
     const bool splat = method == XRayRegistrationMethodEnum::VGC || method == XRayRegistrationMethodEnum::NormalizedVGC;
     const bool coarse = s + 1 < options.SmoothingSigmaMM.size() && prepared.CoarseVolume;
@@ -432,16 +451,17 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   result.StageCPUSeconds.assign(stages, 0.0);
   // With one view (DepthWeaklyDetermined, set below): HoldDepthWithOneView.
   bool holdDepth = false;
-  auto runStage = [&](unsigned s, XRayOptimizerEnum which) -> double {
+  // metricIndex: the stage's metric (VGC's coarse stages for VGR's capture lie after VGR's).
+  auto runStage = [&](unsigned s, XRayOptimizerEnum which, unsigned metricIndex) -> double {
     const auto          stageWall0 = std::chrono::steady_clock::now();
     const std::clock_t  stageCPU0 = std::clock();
     const SizeValueType stageEvaluations0 = evaluations;
     currentStage = s;
-    const auto & metric = metrics[s];
+    const auto & metric = metrics[metricIndex];
     metric->ResetNumberOfEvaluations();
     auto selector = XRayStageSelector::New();
     selector->Inner = shared;
-    selector->Stage = s;
+    selector->Stage = metricIndex;
     const SizeValueType budgetLeft =
       options.MaximumEvaluations > evaluations ? options.MaximumEvaluations - evaluations : 0;
     const double minStep = s + 1 < stages                              ? 0.5 * options.InitialStep[s + 1]
@@ -535,20 +555,23 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     return value;
   };
   // Every stage, coarse to fine, from T; returns the last stage's final value.
-  auto runAllStages = [&](bool withExtraStarts) {
+  // viaVGC: VGC's coarse stages, then VGR's last (VGRCaptureWithVGC).
+  // upTo: the stages run (the coarse ones only: stages - 1).
+  auto runAllStages = [&](bool withExtraStarts, bool viaVGC, unsigned upTo) {
     double lastValue = std::numeric_limits<double>::infinity();
-    for (unsigned s = 0; s < stages; ++s)
+    for (unsigned s = 0; s < upTo; ++s)
     {
       stageStarted = false;
-      const bool first = s == 0 && stages > 1;
-      const auto which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
+      const bool     first = s == 0 && stages > 1;
+      const unsigned metricIndex = viaVGC && s + 1 < stages ? stages + s : s;
+      const auto     which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
       // Every mode but VRT (whose full DRR per evaluation makes 13 first stages dear).
       const bool     multiStart = method != XRayRegistrationMethodEnum::VRT;
       const unsigned extraStarts =
         views.size() < 2 ? options.SingleViewFirstStageExtraStarts : options.FirstStageExtraStarts;
       if (!first || !multiStart || extraStarts == 0 || !withExtraStarts)
       {
-        const double v = runStage(s, which);
+        const double v = runStage(s, which, metricIndex);
         if (s + 1 == stages)
         {
           lastValue = v;
@@ -595,7 +618,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
           }
         }
         T->SetParameters(p);
-        const double v = runStage(s, which);
+        const double v = runStage(s, which, metricIndex);
         if (v < bestValue)
         {
           bestValue = v;
@@ -638,7 +661,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // success 18 -> 6 of 20).
   const bool checks = !result.DepthWeaklyDetermined;
   holdDepth = result.DepthWeaklyDetermined && options.HoldDepthWithOneView;
-  double finalValue = runAllStages(true);
+  double finalValue = runAllStages(true, false, stages);
   // A further run starts only with the evaluations of a whole first round
   // left (a run cut short by the budget would compare a coarse stage's value);
   // a rejected run leaves the kept run's stop reason.
@@ -658,7 +681,35 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   for (unsigned round = 1; checks && round < options.Rounds && budgetAllows(); ++round)
   {
     const RigidTransformType::ParametersType kept = T->GetParameters();
-    const double                             v = runAllStages(true);
+    const double                             v = runAllStages(true, false, stages);
+    keep(v < finalValue);
+    if (v < finalValue)
+    {
+      finalValue = v;
+    }
+    else
+    {
+      T->SetParameters(kept);
+    }
+  }
+  // VGR's capture by VGC, after the rounds: from the start, VGC's coarse
+  // stages (the splatting is cheap, and VGR's first-stage failures are
+  // rotation optima VGC's coarse stages do not have), then VGR's last stage;
+  // the lower final VGR value is kept. It takes what the budget has left.
+  if (checks && UsesVGCCapture(method, options, views.size()) && evaluations < options.MaximumEvaluations)
+  {
+    const RigidTransformType::ParametersType kept = T->GetParameters();
+    T->SetParameters(initialParameters);
+    runAllStages(true, true, stages - 1);
+    // VGR's last stage again only from a pose away from the result so far:
+    // within its initial step (scaled) it would end there too.
+    double away = 0.0;
+    for (unsigned k = 0; k < 6; ++k)
+    {
+      away = std::max(away, std::abs(T->GetParameters()[k] - kept[k]) * scales[k]);
+    }
+    const double v = away > options.InitialStep[stages - 1] ? runStage(stages - 1, optimizer, stages - 1)
+                                                            : std::numeric_limits<double>::infinity();
     keep(v < finalValue);
     if (v < finalValue)
     {
@@ -699,7 +750,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
         p[3 + d] += move.first[d];
       }
       T->SetParameters(p);
-      const double v = runAllStages(false);
+      const double v = runAllStages(false, false, stages);
       keep(v < finalValue);
       if (v < finalValue)
       {
@@ -711,7 +762,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     T->SetParameters(best);
   }
   // Report both values with the finest stage's metric.
-  const auto & last = metrics.back();
+  const auto & last = metrics[stages - 1];
   result.MetricFinal = last->EvaluateAt(T->GetParameters(), 1);
   result.MetricInitial = last->EvaluateAt(initialParameters, 1);
   result.Evaluations = evaluations;

@@ -623,3 +623,36 @@ TEST(XRayRegistrationMethod, MissingInputsThrow)
   EXPECT_THROW(noCT->Update(), itk::ExceptionObject);
   EXPECT_THROW(noCT->SetXRay(2, C.xrays[1], C.views[1]), itk::ExceptionObject); // views in order
 }
+
+TEST(RegisterXRay, VGRCaptureByVGCKeepsTheBetterRun)
+{
+  // From a start 17 deg and 8 mm off on every parameter, biplanar VGR with
+  // and without the capture by VGC's coarse stages (VGRCaptureWithVGC): the
+  // capture runs (more first-stage evaluations), the kept result is never
+  // worse in VGR's final value, and it reaches the truth. (On this small
+  // object VGR captures from there by itself; the starts the capture
+  // repairs are on real-sized data: SpineReg.SharedData.XRay.RealCT.vgr.L2AllStarts.)
+  const auto &          C = GetCase();
+  itk::Point<double, 3> c(0.0);
+  const auto start = MakeRigidTransform(c, 0.04 + 0.30, -0.03 - 0.25, 0.06 + 0.30, 1.5 - 8.0, -2.0 + 8.0, 2.5 - 8.0);
+  XRayRegistrationOptions o;
+  o.NumberOfThreads = 2;
+  o.WindowMinimumHU = -1000.0;
+  o.WindowMaximumHU = 3000.0;
+  o.CoarsePixelMM = 4.0;
+  o.FinePixelMM = 2.0;
+  XRayRegistrationResult r[2];
+  for (int capture = 0; capture < 2; ++capture)
+  {
+    o.VGRCaptureWithVGC = capture == 1;
+    r[capture] = RegisterXRay(
+      C.ct, nullptr, 0, C.xrays, C.views, XRayRegistrationMethodEnum::VGR, XRayOptimizerEnum::BestNeighbor, start, o);
+    std::cout << "capture " << capture << ": TRE " << ComputeTargetRegistrationError(start, C.truth, C.corners)
+              << " -> " << ComputeTargetRegistrationError(r[capture].Transform, C.truth, C.corners) << " mm, value "
+              << r[capture].MetricFinal << ", " << r[capture].StageEvaluations[0] << " first-stage evaluations"
+              << std::endl;
+  }
+  EXPECT_GT(r[1].StageEvaluations[0], r[0].StageEvaluations[0]);
+  EXPECT_LE(r[1].MetricFinal, r[0].MetricFinal);
+  EXPECT_LT(ComputeTargetRegistrationError(r[1].Transform, C.truth, C.corners), 1.5);
+}
