@@ -694,8 +694,8 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
-    return DRRImageFilterDetail::SiddonWithSkipping(
-      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize);
+    return DRRImageFilterDetail::SiddonRay(
+      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis);
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].

@@ -3,6 +3,7 @@ set(SpineRegProjectionGTests
   itkDRRImageFilterGeometryGTest.cxx
   itkDRRImageFilterBitExactGTest.cxx
   itkDRRImageFilterCompactCacheGTest.cxx
+  itkDRRRayTraversalGTest.cxx
   itkHUToAttenuationImageFilterGTest.cxx
   )
 set(SpineRegProjectionTests
