@@ -301,6 +301,7 @@ private:
   // Attenuation cache: padded by one zero voxel on each side.
   DRRImageFilterDetail::AttenuationBuffer m_Mu;
   std::vector<unsigned char>              m_BlockNonEmpty;
+  std::vector<std::int32_t>               m_BlockColumns; // non-empty range of each block column along the rays' axis
   SizeValueType                           m_PaddedSize[3]{ 0, 0, 0 };
   OffsetValueType                         m_Stride[3]{ 0, 0, 0 };
   SizeValueType                           m_BlockGridSize[3]{ 0, 0, 0 };

@@ -661,6 +661,7 @@ DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
   m_Rays = this->ComputeRayGeometry(m_View); // also picks the cache's memory layout
   m_EffectiveStep = this->GetEffectiveStepLength();
   this->UpdateAttenuationCache();
+  DRRImageFilterDetail::BlockColumnRanges(m_BlockNonEmpty.data(), m_BlockGridSize, m_Rays.FastAxis, m_BlockColumns);
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;
 }
@@ -694,8 +695,9 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
+    const std::int32_t * columns = m_BlockColumns.data();
     return DRRImageFilterDetail::SiddonRay(
-      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis);
+      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis, columns);
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].

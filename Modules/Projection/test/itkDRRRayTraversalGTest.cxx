@@ -6,8 +6,8 @@
  *=========================================================================*/
 // The slab walk (SiddonSlabWalk) against the voxel-by-voxel Siddon walk
 // (SiddonWithSkipping) on random and degenerate rays through a padded grid
-// of both cache types, with and without empty-block skipping; and the SSE2
-// run sum against a plain loop.
+// of both cache types, without empty-block skipping and with it (block by
+// block and by columns); and the SSE2 run sums against a plain loop.
 #include "itkDRRRayTraversal.h"
 
 #include <gtest/gtest.h>
@@ -207,11 +207,13 @@ template <typename T>
 void
 CompareWalks(unsigned f, unsigned B, unsigned seed)
 {
-  std::mt19937        rng(seed);
-  const SizeValueType inner[3] = { 21, 17, 26 };
-  const Grid<T>       g(inner, f, B, rng);
-  const auto          rays = MakeRays(g.n, f, rng, 3000);
-  int                 nonZero = 0, compared = 0;
+  std::mt19937              rng(seed);
+  const SizeValueType       inner[3] = { 21, 17, 26 };
+  const Grid<T>             g(inner, f, B, rng);
+  const auto                rays = MakeRays(g.n, f, rng, 3000);
+  std::vector<std::int32_t> columns; // each column's non-empty blocks along f
+  detail::BlockColumnRanges(g.flags.data(), g.grid, f, columns);
+  int nonZero = 0, compared = 0;
   for (const auto & r : rays)
   {
     const double * v0 = r.data();
@@ -228,7 +230,10 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
       detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f);
     const double skipping =
       detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f);
-    const double viaRay = detail::SiddonRay(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f);
+    const double columnSkipping =
+      detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data());
+    const double viaRay =
+      detail::SiddonRay(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data());
     // Rounding only: a few ulps of the sum of the slabs' terms, which are at
     // most max(mu) (lb - la) in all.
     const double      maxMu = static_cast<double>(*std::max_element(g.mu.begin(), g.mu.end()));
@@ -239,6 +244,8 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
     ASSERT_NEAR(plain, reference, tol) << what;
     // Skipping changes no bit.
     ASSERT_EQ(std::memcmp(&plain, &skipping, sizeof(double)), 0) << what << ": " << plain << " " << skipping;
+    ASSERT_EQ(std::memcmp(&plain, &columnSkipping, sizeof(double)), 0)
+      << what << ": " << plain << " " << columnSkipping;
     ASSERT_EQ(std::memcmp(&plain, &viaRay, sizeof(double)), 0) << what;
     nonZero += reference > 0.0 ? 1 : 0;
   }
@@ -315,8 +322,12 @@ TEST(DRRRayTraversal, SlabWalkFindsAThinWall)
   }
 }
 
-TEST(DRRRayTraversal, RunSumIsThePlainSum)
+TEST(DRRRayTraversal, RunSumsArePlainSums)
 {
+  // Runs of random 16-bit values (the full range: the signed bias must undo
+  // itself) at every offset near the buffer's start and end (there the masked
+  // loads would read past it: the plain loop), added to one accumulator as a
+  // ray adds its runs.
   std::mt19937                            rng(3u);
   std::uniform_int_distribution<unsigned> value(0, 65535);
   std::vector<std::uint16_t>              buffer(300);
@@ -324,7 +335,9 @@ TEST(DRRRayTraversal, RunSumIsThePlainSum)
   {
     v = static_cast<std::uint16_t>(value(rng));
   }
-  const std::uint16_t * end = buffer.data() + buffer.size();
+  const std::uint16_t *          end = buffer.data() + buffer.size();
+  detail::RunSums<std::uint16_t> all;
+  std::uint64_t                  plainAll = 0;
   for (OffsetValueType start : { 0, 1, 7, 100, 250, 283, 290, 299 })
   {
     for (OffsetValueType n = 0; start + n <= static_cast<OffsetValueType>(buffer.size()) && n <= 50; ++n)
@@ -334,9 +347,15 @@ TEST(DRRRayTraversal, RunSumIsThePlainSum)
       {
         plain += buffer[start + k];
       }
-      // Near the end the masked loads would read past it: the plain loop.
-      EXPECT_EQ(detail::RunSum(buffer.data() + start, n, end), plain) << "start " << start << ", n " << n;
+      detail::RunSums<std::uint16_t> one;
+      one.Add(buffer.data() + start, n, end);
+      EXPECT_EQ(one.Total(), static_cast<double>(plain)) << "start " << start << ", n " << n;
+      all.Add(buffer.data() + start, n, end);
+      plainAll += plain;
     }
   }
-  EXPECT_EQ(detail::RunSum(buffer.data(), 300, end), std::accumulate(buffer.begin(), buffer.end(), std::uint64_t{ 0 }));
+  EXPECT_EQ(all.Total(), static_cast<double>(plainAll));
+  detail::RunSums<std::uint16_t> whole;
+  whole.Add(buffer.data(), 300, end);
+  EXPECT_EQ(whole.Total(), static_cast<double>(std::accumulate(buffer.begin(), buffer.end(), std::uint64_t{ 0 })));
 }
