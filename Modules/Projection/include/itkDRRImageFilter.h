@@ -90,12 +90,15 @@ private:
  * with a one-voxel zero border, cached on the input's modification time,
  * MuWater and Threshold) together with a coarse grid of blocks of
  * BlockSize^3 voxels that records which blocks are all zero. Each ray is
- * clipped to the volume in continuous index space (slab method), then walked
- * block by block (3D DDA); empty blocks are skipped, and in the others the
- * integral is computed exactly (Siddon) or by fixed-step trilinear sampling.
- * Both results are independent of the block grid and of the skipping, bit
- * for bit. The cache is stored with the axis along which the rays mostly run
- * fastest (GetPreferredMemoryAxis()). A CT of integer HU (an integer pixel
+ * clipped to the volume in continuous index space (slab method). Siddon
+ * computes the integral exactly, plane by plane along the cache's fastest
+ * axis where the ray runs mostly along it (each run of voxels between two
+ * crossings of the other axes summed at once), else voxel by voxel; the
+ * empty blocks at the ray's ends (voxel by voxel: all of them) are skipped.
+ * Trilinear walks the blocks (3D DDA), skips the empty ones and samples the
+ * others at a fixed step. Both results are independent of the block grid and
+ * of the skipping, bit for bit. The cache is stored with the axis along
+ * which the rays mostly run fastest (GetPreferredMemoryAxis()). A CT of integer HU (an integer pixel
  * type, or float holding integers, from -1000 to 64535) is cached in 16 bits
  * as q = HU + 1000 (0 below), exactly: mu = MuWater q / 1000, the factor
  * applied to each ray's integral, which is thus the same sum of exact terms

@@ -695,9 +695,10 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
-    const std::int32_t * columns = m_BlockColumns.data();
-    return DRRImageFilterDetail::SiddonRay(
-      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis, columns);
+    const DRRImageFilterDetail::SiddonVolume<TCacheValue> vol{
+      mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis, m_BlockColumns.data()
+    };
+    return DRRImageFilterDetail::SiddonRay(v0, d, lambdaIn, lambdaOut, vol);
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].

@@ -116,48 +116,29 @@ WalkGrid(const double          w0[3],
  * ray's length for mm). */
 template <typename TCacheValue>
 double
-SiddonWithSkipping(const double          v0[3],
-                   const double          d[3],
-                   double                la,
-                   double                lb,
-                   const TCacheValue *   mu,
-                   const SizeValueType   n[3],
-                   const OffsetValueType stride[3],
-                   const unsigned char * nonEmpty,
-                   const SizeValueType   grid[3],
-                   unsigned              B)
+SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
   constexpr double      inf = std::numeric_limits<double>::infinity();
-  const OffsetValueType Bo = static_cast<OffsetValueType>(B);
+  const OffsetValueType Bo = static_cast<OffsetValueType>(vol.B);
   const OffsetValueType blockStride[3] = { 1,
-                                           static_cast<OffsetValueType>(grid[0]),
-                                           static_cast<OffsetValueType>(grid[0] * grid[1]) };
-  OffsetValueType       step[3], cell[3], block[3], hi[3], lastBlock[3];
-  double                inv[3], offset[3];
+                                           static_cast<OffsetValueType>(vol.grid[0]),
+                                           static_cast<OffsetValueType>(vol.grid[0] * vol.grid[1]) };
+  RayStart              ray(v0, d, la, vol.n);
+  OffsetValueType       block[3], lastBlock[3];
   for (unsigned a = 0; a < 3; ++a)
   {
-    step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
-    inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
-    offset[a] = v0[a] * inv[a];
-    hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
-    lastBlock[a] = static_cast<OffsetValueType>(grid[a]) - 1;
-    const double w = v0[a] + la * d[a];
-    const double fl = std::floor(w);
-    cell[a] = static_cast<OffsetValueType>(fl);
-    if (step[a] < 0 && fl == w)
-    {
-      --cell[a]; // exactly on a boundary going down: the cell below
-    }
-    cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
+    lastBlock[a] = static_cast<OffsetValueType>(vol.grid[a]) - 1;
   }
   // The time at which the ray crosses the boundary b (an integer) of axis a.
-  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+  auto crossing = [&](unsigned a, double b) { return b * ray.inv[a] - ray.offset[a]; };
 
   // The voxel walk's state: the next boundary w and its crossing time t per
   // axis, the voxels r left in the current block, the voxel and block offsets.
-  const OffsetValueType sx = step[0] * stride[0], sy = step[1] * stride[1], sz = step[2] * stride[2];
-  const double bx = static_cast<double>(step[0]), by = static_cast<double>(step[1]), bz = static_cast<double>(step[2]);
-  double       tx, ty, tz, wx, wy, wz;
+  const OffsetValueType sx = ray.step[0] * vol.stride[0], sy = ray.step[1] * vol.stride[1],
+                        sz = ray.step[2] * vol.stride[2];
+  const double bx = static_cast<double>(ray.step[0]), by = static_cast<double>(ray.step[1]),
+               bz = static_cast<double>(ray.step[2]);
+  double          tx, ty, tz, wx, wy, wz;
   OffsetValueType rx, ry, rz, idx, blockIndex;
   auto            place = [&]() {
     double          w[3], t[3];
@@ -166,12 +147,12 @@ SiddonWithSkipping(const double          v0[3],
     blockIndex = 0;
     for (unsigned a = 0; a < 3; ++a)
     {
-      block[a] = cell[a] / Bo;
-      w[a] = static_cast<double>(step[a] > 0 ? cell[a] + 1 : cell[a]);
-      t[a] = step[a] != 0 ? crossing(a, w[a]) : inf;
-      const OffsetValueType inBlock = cell[a] - block[a] * Bo;
-      r[a] = step[a] > 0 ? Bo - inBlock : inBlock + 1; // never reaches 0 when step is 0
-      idx += cell[a] * stride[a];
+      block[a] = ray.cell[a] / Bo;
+      w[a] = static_cast<double>(ray.step[a] > 0 ? ray.cell[a] + 1 : ray.cell[a]);
+      t[a] = ray.step[a] != 0 ? crossing(a, w[a]) : inf;
+      const OffsetValueType inBlock = ray.cell[a] - block[a] * Bo;
+      r[a] = ray.step[a] > 0 ? Bo - inBlock : inBlock + 1; // never reaches 0 when step is 0
+      idx += ray.cell[a] * vol.stride[a];
       blockIndex += block[a] * blockStride[a];
     }
     tx = t[0], ty = t[1], tz = t[2];
@@ -183,15 +164,15 @@ SiddonWithSkipping(const double          v0[3],
   double sum = 0.0;
   for (;;)
   {
-    if (!nonEmpty[blockIndex])
+    if (!vol.nonEmpty[blockIndex])
     {
       // Where the walk is now, from its next boundaries.
       const double w[3] = { wx, wy, wz };
       for (unsigned a = 0; a < 3; ++a)
       {
-        if (step[a] != 0)
+        if (ray.step[a] != 0)
         {
-          cell[a] = static_cast<OffsetValueType>(w[a]) - (step[a] > 0 ? 1 : 0);
+          ray.cell[a] = static_cast<OffsetValueType>(w[a]) - (ray.step[a] > 0 ? 1 : 0);
         }
       }
       // Block by block (crossing the face that comes first, the lower axis
@@ -199,8 +180,9 @@ SiddonWithSkipping(const double          v0[3],
       double tb[3];
       for (unsigned a = 0; a < 3; ++a)
       {
-        tb[a] =
-          step[a] != 0 ? crossing(a, static_cast<double>(step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo)) : inf;
+        tb[a] = ray.step[a] != 0
+                  ? crossing(a, static_cast<double>(ray.step[a] > 0 ? (block[a] + 1) * Bo : block[a] * Bo))
+                  : inf;
       }
       unsigned e;
       double   te;
@@ -212,42 +194,22 @@ SiddonWithSkipping(const double          v0[3],
         {
           return sum;
         }
-        block[e] += step[e];
+        block[e] += ray.step[e];
         if (block[e] < 0 || block[e] > lastBlock[e])
         {
           return sum;
         }
-        blockIndex += step[e] * blockStride[e];
-        tb[e] = crossing(e, static_cast<double>(step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo));
-      } while (!nonEmpty[blockIndex]);
-      // Place the walk at te: across the face along e, and along each other
-      // axis the crossings the walk makes before te (at te those of a lower
-      // axis), searched forward from a little before the position at te.
-      cell[e] = step[e] > 0 ? block[e] * Bo : block[e] * Bo + Bo - 1;
-      for (unsigned a = 0; a < 3; ++a)
+        blockIndex += ray.step[e] * blockStride[e];
+        tb[e] = crossing(e, static_cast<double>(ray.step[e] > 0 ? (block[e] + 1) * Bo : block[e] * Bo));
+      } while (!vol.nonEmpty[blockIndex]);
+      // Place the walk at te: across the face along e, along the others as
+      // the walk reaches te.
+      ray.cell[e] = ray.step[e] > 0 ? block[e] * Bo : block[e] * Bo + Bo - 1;
+      if (!ray.PlaceAt(v0, d, te, e))
       {
-        if (a == e || step[a] == 0)
-        {
-          continue;
-        }
-        OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
-        c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]); // the walk never goes back
-        for (;;)
-        {
-          const double t = crossing(a, static_cast<double>(step[a] > 0 ? c + 1 : c));
-          if (!(t < te || (t == te && a < e)))
-          {
-            break;
-          }
-          c += step[a];
-        }
-        if (c < 0 || c > hi[a])
-        {
-          return sum;
-        }
-        cell[a] = c;
+        return sum;
       }
-      if (cell[e] > hi[e])
+      if (ray.cell[e] > ray.hi[e])
       {
         return sum;
       }
@@ -263,9 +225,9 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (tx >= lb)
         {
-          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
         }
-        sum += static_cast<double>(mu[idx]) * (tx - lambda);
+        sum += static_cast<double>(vol.mu[idx]) * (tx - lambda);
         lambda = tx;
         idx += sx;
         wx += bx;
@@ -281,9 +243,9 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (ty >= lb)
         {
-          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
         }
-        sum += static_cast<double>(mu[idx]) * (ty - lambda);
+        sum += static_cast<double>(vol.mu[idx]) * (ty - lambda);
         lambda = ty;
         idx += sy;
         wy += by;
@@ -299,9 +261,9 @@ SiddonWithSkipping(const double          v0[3],
       {
         if (tz >= lb)
         {
-          return sum + static_cast<double>(mu[idx]) * (lb - lambda);
+          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
         }
-        sum += static_cast<double>(mu[idx]) * (tz - lambda);
+        sum += static_cast<double>(vol.mu[idx]) * (tz - lambda);
         lambda = tz;
         idx += sz;
         wz += bz;
@@ -315,12 +277,12 @@ SiddonWithSkipping(const double          v0[3],
       }
     }
     // Into the next block along `crossed`.
-    block[crossed] += step[crossed];
+    block[crossed] += ray.step[crossed];
     if (block[crossed] < 0 || block[crossed] > lastBlock[crossed])
     {
       return sum;
     }
-    blockIndex += step[crossed] * blockStride[crossed];
+    blockIndex += ray.step[crossed] * blockStride[crossed];
   }
 }
 /** Siddon's path of one ray: the slab walk along the cache's fastest axis f
@@ -329,25 +291,15 @@ SiddonWithSkipping(const double          v0[3],
  * voxel-by-voxel walk. */
 template <typename TCacheValue>
 double
-SiddonRay(const double          v0[3],
-          const double          d[3],
-          double                la,
-          double                lb,
-          const TCacheValue *   mu,
-          const SizeValueType   n[3],
-          const OffsetValueType stride[3],
-          const unsigned char * nonEmpty,
-          const SizeValueType   grid[3],
-          unsigned              B,
-          unsigned              f,
-          const std::int32_t *  columns = nullptr)
+SiddonRay(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
-  const double adf = std::abs(d[f]);
-  if (stride[f] == 1 && adf > 0.0 && adf >= std::abs(d[(f + 1) % 3]) && adf >= std::abs(d[(f + 2) % 3]))
+  const unsigned f = vol.f;
+  const double   adf = std::abs(d[f]);
+  if (vol.stride[f] == 1 && adf > 0.0 && adf >= std::abs(d[(f + 1) % 3]) && adf >= std::abs(d[(f + 2) % 3]))
   {
-    return SiddonSlabWalk(v0, d, la, lb, mu, n, stride, nonEmpty, grid, B, f, columns);
+    return SiddonSlabWalk(v0, d, la, lb, vol);
   }
-  return SiddonWithSkipping(v0, d, la, lb, mu, n, stride, nonEmpty, grid, B);
+  return SiddonWithSkipping(v0, d, la, lb, vol);
 }
 } // namespace DRRImageFilterDetail
 } // namespace itk

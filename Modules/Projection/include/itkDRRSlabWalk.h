@@ -26,6 +26,85 @@ namespace itk
 {
 namespace DRRImageFilterDetail
 {
+/** What the Siddon walks read of the attenuation cache: the values (padded
+ * grid n, strides), the B^3 block flags (block grid), and for the slab walk
+ * its axis f (stride 1) and the block columns' non-empty ranges along it
+ * (BlockColumnRanges; nullptr: the block walks go block by block). */
+template <typename TCacheValue>
+struct SiddonVolume
+{
+  const TCacheValue *     mu;
+  const SizeValueType *   n;
+  const OffsetValueType * stride;
+  const unsigned char *   nonEmpty;
+  const SizeValueType *   grid;
+  unsigned                B;
+  unsigned                f;
+  const std::int32_t *    columns;
+};
+
+/** A ray's walk in voxel cells (cell k covers [k, k + 1) along each axis of
+ * the padded grid n): per axis the step (+1, -1 or 0), 1 / d and v0 / d (the
+ * crossing time of boundary b is b inv - offset), the last cell, and the cell
+ * at la (on a boundary going down, the cell below; clamped into the grid). */
+struct RayStart
+{
+  OffsetValueType step[3], cell[3], hi[3];
+  double          inv[3], offset[3];
+
+  RayStart(const double v0[3], const double d[3], double la, const SizeValueType n[3])
+  {
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
+      inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
+      offset[a] = v0[a] * inv[a];
+      hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
+      const double w = v0[a] + la * d[a];
+      const double fl = std::floor(w);
+      cell[a] = static_cast<OffsetValueType>(fl);
+      if (step[a] < 0 && fl == w)
+      {
+        --cell[a]; // exactly on a boundary going down: the cell below
+      }
+      cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
+    }
+  }
+
+  /** After a jump to time te across a face of axis e: along each other axis,
+   * the cell after the crossings the walk makes before te (at te those of a
+   * lower axis), searched forward from a little before the position at te
+   * (the walk never goes back). False if one leaves the grid. */
+  bool
+  PlaceAt(const double v0[3], const double d[3], double te, unsigned e)
+  {
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      if (a == e || step[a] == 0)
+      {
+        continue;
+      }
+      OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
+      c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]);
+      for (;;)
+      {
+        const double t = static_cast<double>(step[a] > 0 ? c + 1 : c) * inv[a] - offset[a];
+        if (!(t < te || (t == te && a < e)))
+        {
+          break;
+        }
+        c += step[a];
+      }
+      if (c < 0 || c > hi[a])
+      {
+        return false;
+      }
+      cell[a] = c;
+    }
+    return true;
+  }
+};
+
 /** For each column of blocks along axis f (the blocks with the same indices
  * along the two other axes a1 < a2, column b1 + grid[a1] b2), the first and
  * the last non-empty block along f (grid[f] and -1 when none): what lets the
@@ -451,61 +530,37 @@ struct RunSums<float>
  * plus, at each crossing of another axis at time t in a slab that ends at T,
  * the change of value times (T - t), and the first and last slabs' partial
  * lengths: the voxels between two crossings of the other axes are one
- * contiguous run in memory, summed in one loop. Mathematically the same sum
- * as the voxel-by-voxel walk; it differs from SiddonWithSkipping by rounding
- * only. A run of empty blocks at the ray's start is skipped as there; the
- * skipped voxels would add exact zeros (the 16-bit sum is an integer), so the
- * result does not depend on the skipping. Returns the integral of mu over
- * lambda (multiply by the ray's length for mm). */
+ * contiguous run in memory, summed at once. Mathematically the same sum as
+ * the voxel-by-voxel walk; it differs from SiddonWithSkipping by rounding
+ * only. The empty blocks at the ray's start and end are skipped
+ * (LeadingEmptyBlocks, TrailingEmptyBlocks; by columns where `columns`, from
+ * BlockColumnRanges, is given); the skipped voxels would add exact zeros (the
+ * 16-bit sum is an integer, the float one is added in order), so the result
+ * does not depend on the skipping. Returns the integral of mu over lambda
+ * (multiply by the ray's length for mm). */
 template <typename TCacheValue>
 double
-SiddonSlabWalk(const double          v0[3],
-               const double          d[3],
-               double                la,
-               double                lb,
-               const TCacheValue *   mu,
-               const SizeValueType   n[3],
-               const OffsetValueType stride[3],
-               const unsigned char * nonEmpty,
-               const SizeValueType   grid[3],
-               unsigned              B,
-               unsigned              f,
-               const std::int32_t *  columns = nullptr)
+SiddonSlabWalk(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
+  const unsigned        f = vol.f; // the slab axis
   constexpr double      inf = std::numeric_limits<double>::infinity();
-  const OffsetValueType Bo = static_cast<OffsetValueType>(B);
-  OffsetValueType       step[3], cell[3], hi[3];
-  double                inv[3], offset[3];
-  for (unsigned a = 0; a < 3; ++a)
-  {
-    step[a] = d[a] > 0.0 ? 1 : (d[a] < 0.0 ? -1 : 0);
-    inv[a] = step[a] != 0 ? 1.0 / d[a] : 0.0;
-    offset[a] = v0[a] * inv[a];
-    hi[a] = static_cast<OffsetValueType>(n[a]) - 1;
-    const double w = v0[a] + la * d[a];
-    const double fl = std::floor(w);
-    cell[a] = static_cast<OffsetValueType>(fl);
-    if (step[a] < 0 && fl == w)
-    {
-      --cell[a]; // exactly on a boundary going down: the cell below
-    }
-    cell[a] = std::min(std::max<OffsetValueType>(cell[a], 0), hi[a]);
-  }
-  auto crossing = [&](unsigned a, double b) { return b * inv[a] - offset[a]; };
+  const OffsetValueType Bo = static_cast<OffsetValueType>(vol.B);
+  RayStart              ray(v0, d, la, vol.n);
+  auto                  crossing = [&](unsigned a, double b) { return b * ray.inv[a] - ray.offset[a]; };
   // The boundary that the walk crosses next along a from cell c.
-  auto next = [&](unsigned a, OffsetValueType c) { return static_cast<double>(step[a] > 0 ? c + 1 : c); };
+  auto next = [&](unsigned a, OffsetValueType c) { return static_cast<double>(ray.step[a] > 0 ? c + 1 : c); };
 
   // Sums: of the values the slabs start in (an integer for 16-bit values), and
   // of the corrections in double.
   RunSums<TCacheValue> sums;
   double               corr = 0.0;
   bool                 skipped = false;
-  const SlabWalkBlocks blocks{ v0, d, step, inv, offset, nonEmpty, grid, Bo, f, columns };
+  const SlabWalkBlocks blocks{ v0, d, ray.step, ray.inv, ray.offset, vol.nonEmpty, vol.grid, Bo, f, vol.columns };
   {
     OffsetValueType block[3];
     for (unsigned a = 0; a < 3; ++a)
     {
-      block[a] = cell[a] / Bo;
+      block[a] = ray.cell[a] / Bo;
     }
     if (!blocks.NonEmpty(block))
     {
@@ -517,32 +572,12 @@ SiddonSlabWalk(const double          v0[3],
         return 0.0;
       }
       // The walk's state just before that crossing: along e the last cell of
-      // the empty block; along each other axis the crossings made before te
-      // (at te those of a lower axis), searched forward from a little before
-      // the position at te. Every voxel behind is empty: both sums are 0.
-      cell[e] = step[e] > 0 ? block[e] * Bo - 1 : block[e] * Bo + Bo;
-      for (unsigned a = 0; a < 3; ++a)
+      // the empty block, along the others as the walk reaches te. Every voxel
+      // behind is empty: both sums are 0.
+      ray.cell[e] = ray.step[e] > 0 ? block[e] * Bo - 1 : block[e] * Bo + Bo;
+      if (!ray.PlaceAt(v0, d, te, e))
       {
-        if (a == e || step[a] == 0)
-        {
-          continue;
-        }
-        OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
-        c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]); // the walk never goes back
-        for (;;)
-        {
-          const double t = crossing(a, next(a, c));
-          if (!(t < te || (t == te && a < e)))
-          {
-            break;
-          }
-          c += step[a];
-        }
-        if (c < 0 || c > hi[a])
-        {
-          return 0.0;
-        }
-        cell[a] = c;
+        return 0.0;
       }
       skipped = true;
     }
@@ -551,27 +586,27 @@ SiddonSlabWalk(const double          v0[3],
   // The two other axes, a1 < a2, their next crossings t1, t2 (at boundaries
   // w1, w2) and memory steps.
   const unsigned        a1 = f == 0 ? 1 : 0, a2 = f == 2 ? 1 : 2;
-  const OffsetValueType s12[2] = { step[a1] * stride[a1], step[a2] * stride[a2] };
-  OffsetValueType       idx = cell[0] * stride[0] + cell[1] * stride[1] + cell[2] * stride[2];
-  double                w12[2] = { next(a1, cell[a1]), next(a2, cell[a2]) };
-  double         t12[2] = { step[a1] != 0 ? crossing(a1, w12[0]) : inf, step[a2] != 0 ? crossing(a2, w12[1]) : inf };
-  const double   b12[2] = { static_cast<double>(step[a1]), static_cast<double>(step[a2]) };
-  const double   inv12[2] = { inv[a1], inv[a2] }, offset12[2] = { offset[a1], offset[a2] };
-  const unsigned axis12[2] = { a1, a2 };
-  const OffsetValueType sf = step[f];
-  OffsetValueType       kf = cell[f]; // the slab the walk is in
+  const OffsetValueType s12[2] = { ray.step[a1] * vol.stride[a1], ray.step[a2] * vol.stride[a2] };
+  OffsetValueType       idx = ray.cell[0] * vol.stride[0] + ray.cell[1] * vol.stride[1] + ray.cell[2] * vol.stride[2];
+  double                w12[2] = { next(a1, ray.cell[a1]), next(a2, ray.cell[a2]) };
+  double t12[2] = { ray.step[a1] != 0 ? crossing(a1, w12[0]) : inf, ray.step[a2] != 0 ? crossing(a2, w12[1]) : inf };
+  const double          b12[2] = { static_cast<double>(ray.step[a1]), static_cast<double>(ray.step[a2]) };
+  const double          inv12[2] = { ray.inv[a1], ray.inv[a2] }, offset12[2] = { ray.offset[a1], ray.offset[a2] };
+  const unsigned        axis12[2] = { a1, a2 };
+  const OffsetValueType sf = ray.step[f];
+  OffsetValueType       kf = ray.cell[f]; // the slab the walk is in
   // The walk ends before the crossing (tEnd, axis eEnd): at lb before every
   // crossing there, or where the trailing empty blocks begin.
   double   tEnd = lb;
   unsigned eEnd = 0;
   TrailingEmptyBlocks(blocks, la, lb, &tEnd, &eEnd);
-  const TCacheValue * muEnd = mu + n[0] * n[1] * n[2];
+  const TCacheValue * muEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
   auto                add = [&](const TCacheValue * p, OffsetValueType k) { sums.Add(p, k, muEnd); };
   if (!skipped)
   {
     // The first slab from la only.
-    add(mu + idx, 1);
-    corr = -(static_cast<double>(mu[idx]) * (la - crossing(f, next(f, kf) - static_cast<double>(sf))));
+    add(vol.mu + idx, 1);
+    corr = -(static_cast<double>(vol.mu[idx]) * (la - crossing(f, next(f, kf) - static_cast<double>(sf))));
   }
   for (;;)
   {
@@ -599,21 +634,21 @@ SiddonSlabWalk(const double          v0[3],
       T = crossing(f, next(f, k));
     }
     const OffsetValueType runLength = (k - kf) * sf;
-    add(sf > 0 ? mu + idx + 1 : mu + idx - runLength, runLength);
+    add(sf > 0 ? vol.mu + idx + 1 : vol.mu + idx - runLength, runLength);
     idx += runLength * sf;
     kf = k;
     if (end)
     {
-      corr -= static_cast<double>(mu[idx]) * (T - tEnd);
+      corr -= static_cast<double>(vol.mu[idx]) * (T - tEnd);
       break;
     }
     const OffsetValueType s = s12[j];
-    corr += (static_cast<double>(mu[idx + s]) - static_cast<double>(mu[idx])) * (T - te);
+    corr += (static_cast<double>(vol.mu[idx + s]) - static_cast<double>(vol.mu[idx])) * (T - te);
     idx += s;
     w12[j] += b12[j];
     t12[j] = w12[j] * inv12[j] - offset12[j];
   }
-  return sums.Total() * std::abs(inv[f]) + corr;
+  return sums.Total() * std::abs(ray.inv[f]) + corr;
 }
 } // namespace DRRImageFilterDetail
 } // namespace itk

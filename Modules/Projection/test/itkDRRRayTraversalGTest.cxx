@@ -213,7 +213,12 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
   const auto                rays = MakeRays(g.n, f, rng, 3000);
   std::vector<std::int32_t> columns; // each column's non-empty blocks along f
   detail::BlockColumnRanges(g.flags.data(), g.grid, f, columns);
-  int nonZero = 0, compared = 0;
+  // Without skipping (every block flagged non-empty), with it block by block,
+  // and by columns.
+  const detail::SiddonVolume<T> all{ g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f, nullptr };
+  const detail::SiddonVolume<T> blocks{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, nullptr };
+  const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data() };
+  int                           nonZero = 0, compared = 0;
   for (const auto & r : rays)
   {
     const double * v0 = r.data();
@@ -224,16 +229,11 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
       continue;
     }
     ++compared;
-    const double reference =
-      detail::SiddonWithSkipping(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B);
-    const double plain =
-      detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f);
-    const double skipping =
-      detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f);
-    const double columnSkipping =
-      detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data());
-    const double viaRay =
-      detail::SiddonRay(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data());
+    const double reference = detail::SiddonWithSkipping(v0, d, la, lb, all);
+    const double plain = detail::SiddonSlabWalk(v0, d, la, lb, all);
+    const double skipping = detail::SiddonSlabWalk(v0, d, la, lb, blocks);
+    const double columnSkipping = detail::SiddonSlabWalk(v0, d, la, lb, byColumns);
+    const double viaRay = detail::SiddonRay(v0, d, la, lb, byColumns);
     // Rounding only: a few ulps of the sum of the slabs' terms, which are at
     // most max(mu) (lb - la) in all.
     const double      maxMu = static_cast<double>(*std::max_element(g.mu.begin(), g.mu.end()));
@@ -313,11 +313,10 @@ TEST(DRRRayTraversal, SlabWalkFindsAThinWall)
       d[f] = k % 2 ? 24.0 : -24.0;
       double la, lb;
       ASSERT_TRUE(Clip(v0, d, g.n, &la, &lb));
-      const double expected = 1000.0 / 24.0;
-      EXPECT_NEAR(detail::SiddonSlabWalk(v0, d, la, lb, g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f),
-                  expected,
-                  1e-10)
-        << "fast axis " << f << ", ray " << k;
+      const double                              expected = 1000.0 / 24.0;
+      const detail::SiddonVolume<std::uint16_t> wall{ g.mu.data(), g.n, g.stride, g.flags.data(),
+                                                      g.grid,      g.B, f,        nullptr };
+      EXPECT_NEAR(detail::SiddonSlabWalk(v0, d, la, lb, wall), expected, 1e-10) << "fast axis " << f << ", ray " << k;
     }
   }
 }
