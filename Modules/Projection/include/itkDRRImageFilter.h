@@ -92,8 +92,8 @@ private:
  * BlockSize^3 voxels that records which blocks are all zero. Each ray is
  * clipped to the volume in continuous index space (slab method). Siddon
  * computes the integral exactly, plane by plane along the cache's fastest
- * axis where the ray runs mostly along it (each run of voxels between two
- * crossings of the other axes summed at once), else voxel by voxel; the
+ * axis where the ray crosses the other axes' planes rarely (each run of
+ * voxels between two such crossings summed at once), else voxel by voxel; the
  * empty blocks at the ray's ends (voxel by voxel: all of them) are skipped.
  * Trilinear walks the blocks (3D DDA), skips the empty ones and samples the
  * others at a fixed step. Both results are independent of the block grid and

@@ -285,17 +285,26 @@ SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, 
     blockIndex += ray.step[crossed] * blockStride[crossed];
   }
 }
+/** Whether the slab walk pays for a ray along d with slab axis f: each
+ * crossing of the other two axes costs it some 3 times a voxel step of the
+ * voxel-by-voxel walk, each plane of f a fraction of one, so it is the
+ * faster while those crossings, (|d[a1]| + |d[a2]|) / |d[f]| a plane, are
+ * fewer than about 0.4 (20 views around the CT: 0.3 and 0.5 faster than
+ * the voxel walk alone, 0.8 slower). */
+inline bool
+SlabWalkPays(const double d[3], unsigned f)
+{
+  const double adf = std::abs(d[f]);
+  return adf > 0.0 && std::abs(d[(f + 1) % 3]) + std::abs(d[(f + 2) % 3]) <= 0.5 * adf;
+}
+
 /** Siddon's path of one ray: the slab walk along the cache's fastest axis f
- * where the ray runs mostly along it (then the slabs are short next to the
- * runs and D is small, so the sum keeps its precision), else the
- * voxel-by-voxel walk. */
+ * where it pays (SlabWalkPays), else the voxel-by-voxel walk. */
 template <typename TCacheValue>
 double
 SiddonRay(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
-  const unsigned f = vol.f;
-  const double   adf = std::abs(d[f]);
-  if (vol.stride[f] == 1 && adf > 0.0 && adf >= std::abs(d[(f + 1) % 3]) && adf >= std::abs(d[(f + 2) % 3]))
+  if (vol.stride[vol.f] == 1 && SlabWalkPays(d, vol.f))
   {
     return SiddonSlabWalk(v0, d, la, lb, vol);
   }

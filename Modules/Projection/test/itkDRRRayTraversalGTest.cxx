@@ -218,7 +218,7 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
   const detail::SiddonVolume<T> all{ g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> blocks{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data() };
-  int                           nonZero = 0, compared = 0;
+  int                           nonZero = 0, compared = 0, slab = 0;
   for (const auto & r : rays)
   {
     const double * v0 = r.data();
@@ -246,11 +246,16 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
     ASSERT_EQ(std::memcmp(&plain, &skipping, sizeof(double)), 0) << what << ": " << plain << " " << skipping;
     ASSERT_EQ(std::memcmp(&plain, &columnSkipping, sizeof(double)), 0)
       << what << ": " << plain << " " << columnSkipping;
-    ASSERT_EQ(std::memcmp(&plain, &viaRay, sizeof(double)), 0) << what;
+    // SiddonRay: the slab walk where it pays, else the voxel walk.
+    const double chosen = detail::SlabWalkPays(d, f) ? plain : reference;
+    ASSERT_EQ(std::memcmp(&chosen, &viaRay, sizeof(double)), 0) << what;
+    slab += detail::SlabWalkPays(d, f) ? 1 : 0;
     nonZero += reference > 0.0 ? 1 : 0;
   }
   EXPECT_GT(compared, 1000);
   EXPECT_GT(nonZero, compared / 8); // many rays meet the boxes
+  EXPECT_GT(slab, compared / 8);    // both walks are chosen
+  EXPECT_LT(slab, compared);
 }
 } // namespace
 
