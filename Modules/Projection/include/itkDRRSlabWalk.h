@@ -460,7 +460,7 @@ struct RunSums<std::uint16_t>
   Add(const std::uint16_t * p, OffsetValueType n, const std::uint16_t * end)
   {
 #if defined(__SSE2__)
-    if (p + ((n + 15) & ~OffsetValueType{ 15 }) <= end)
+    if (end - p >= ((n + 15) & ~OffsetValueType{ 15 }))
     {
       const __m128i bias = _mm_set1_epi16(static_cast<short>(-32768));
       const __m128i ones = _mm_set1_epi16(1);
