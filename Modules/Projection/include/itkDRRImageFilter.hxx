@@ -661,6 +661,7 @@ DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
   m_Rays = this->ComputeRayGeometry(m_View); // also picks the cache's memory layout
   m_EffectiveStep = this->GetEffectiveStepLength();
   this->UpdateAttenuationCache();
+  DRRImageFilterDetail::BlockColumnRanges(m_BlockNonEmpty.data(), m_BlockGridSize, m_Rays.FastAxis, m_BlockColumns);
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;
 }
@@ -694,8 +695,10 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
-    return DRRImageFilterDetail::SiddonWithSkipping(
-      v0, d, lambdaIn, lambdaOut, mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize);
+    const DRRImageFilterDetail::SiddonVolume<TCacheValue> vol{
+      mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis, m_BlockColumns.data()
+    };
+    return DRRImageFilterDetail::SiddonRay(v0, d, lambdaIn, lambdaOut, vol);
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].
