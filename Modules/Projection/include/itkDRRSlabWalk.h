@@ -459,6 +459,10 @@ struct RunSums<std::uint16_t>
   void
   Add(const std::uint16_t * p, OffsetValueType n, const std::uint16_t * end)
   {
+    if (n <= 0)
+    {
+      return; // an empty run reads nothing (the masked loads below would read 16 values)
+    }
 #if defined(__SSE2__)
     if (end - p >= ((n + 15) & ~OffsetValueType{ 15 }))
     {
