@@ -449,8 +449,12 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   result.StageEvaluations.assign(stages, 0);
   result.StageSeconds.assign(stages, 0.0);
   result.StageCPUSeconds.assign(stages, 0.0);
-  // With one view (DepthWeaklyDetermined, set below): HoldDepthWithOneView.
-  bool holdDepth = false;
+  // With one view (DepthWeaklyDetermined, set below) and HoldDepthWithOneView:
+  // the two translations across the view's ray (TranslationsAcross), and the
+  // best-neighbour search's directions, the three rotations and those two;
+  // both empty when the depth is free.
+  std::vector<Vector<double, 3>>           across;
+  std::vector<OptimizerParameters<double>> heldDepthDirections;
   // metricIndex: the stage's metric (VGC's coarse stages for VGR's capture lie after VGR's).
   auto runStage = [&](unsigned s, XRayOptimizerEnum which, unsigned metricIndex) -> double {
     const auto          stageWall0 = std::chrono::steady_clock::now();
@@ -478,19 +482,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       opt->SetMinimumStepLength(minStep);
       opt->SetMaximumNumberOfEvaluations(budgetLeft);
       opt->SetPatternMoves(options.PatternMoves);
-      if (holdDepth)
-      {
-        // The three rotations and the two translations across the view's ray.
-        std::vector<OptimizerParameters<double>> directions(5, OptimizerParameters<double>(6, 0.0));
-        const auto                               across = TranslationsAcross(startRotation, result.DepthDirection);
-        for (unsigned k = 0; k < 3; ++k)
-        {
-          directions[k][k] = 1.0;
-          directions[3][3 + k] = across[0][k];
-          directions[4][3 + k] = across[1][k];
-        }
-        opt->SetSearchDirections(directions);
-      }
+      opt->SetSearchDirections(heldDepthDirections);
       const BestNeighborOptimizerv4 * o = opt;
       auto                            onEvent = [&record, o](const EventObject &) {
         record(o->GetNumberOfEvaluations(), o->GetCurrentMetricValue());
@@ -590,14 +582,11 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       // translations across the ray (parameter directions) instead of the
       // three.
       std::vector<std::pair<int, Vector<double, 3>>> axes;
-      if (holdDepth)
+      for (const auto & d : across)
       {
-        for (const auto & d : TranslationsAcross(startRotation, result.DepthDirection))
-        {
-          axes.emplace_back(-1, d);
-        }
+        axes.emplace_back(-1, d);
       }
-      for (unsigned j = holdDepth ? 3 : 0; j < 6; ++j)
+      for (unsigned j = across.empty() ? 0 : 3; j < 6; ++j)
       {
         axes.emplace_back(j < 3 ? j + 3 : j - 3, Vector<double, 3>(0.0)); // Euler3D: angles 0..2, translation 3..5
       }
@@ -660,7 +649,18 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // than they repaired a start (NVGC AP only, synthetic spine: in-plane
   // success 18 -> 6 of 20).
   const bool checks = !result.DepthWeaklyDetermined;
-  holdDepth = result.DepthWeaklyDetermined && options.HoldDepthWithOneView;
+  if (result.DepthWeaklyDetermined && options.HoldDepthWithOneView)
+  {
+    const auto a = TranslationsAcross(startRotation, result.DepthDirection);
+    across.assign(a.begin(), a.end());
+    heldDepthDirections.assign(5, OptimizerParameters<double>(6, 0.0));
+    for (unsigned k = 0; k < 3; ++k)
+    {
+      heldDepthDirections[k][k] = 1.0;
+      heldDepthDirections[3][3 + k] = across[0][k];
+      heldDepthDirections[4][3 + k] = across[1][k];
+    }
+  }
   double finalValue = runAllStages(true, false, stages);
   // A further run starts only with the evaluations of a whole first round
   // left (a run cut short by the budget would compare a coarse stage's value);
