@@ -57,6 +57,8 @@ public:
       itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(Threads);
     }
     m_Options.Reconstruction.PoseMeasure = ParsePoseMeasure(a);
+    m_Options.MaximumCTSpacingMM = a.GetDoubleInRange("max-ct-spacing", m_Options.MaximumCTSpacingMM, 0.0, 100.0);
+    m_VGROptions.MaximumCTSpacingMM = m_Options.MaximumCTSpacingMM;
     m_GaussianCT = PrepareGaussianVertebra(c.CT, c.Labels, Level, m_Options, a.Get("prior", ""));
     m_Options.Prior = m_GaussianCT.Prior;
     m_Options.Target = m_GaussianCT.Target.GetPointer();

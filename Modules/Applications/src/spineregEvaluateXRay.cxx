@@ -68,12 +68,13 @@ public:
   }
 
   void
-  Prepare(const Arguments &, const EvaluationCase & c, const RigidTransformType * reference) override
+  Prepare(const Arguments & a, const EvaluationCase & c, const RigidTransformType * reference) override
   {
     // The CT's gradient volume is built once for every trial. The stage
     // schedule is RegisterXRay's, from the registered region's size: the wide
     // one for the whole spine, the narrow one for a vertebra.
     m_Options.NumberOfThreads = Threads;
+    m_Options.MaximumCTSpacingMM = a.GetDoubleInRange("max-ct-spacing", m_Options.MaximumCTSpacingMM, 0.0, 100.0);
     m_XRayCT = PrepareXRayCT(c.CT,
                              c.Labels,
                              Level,

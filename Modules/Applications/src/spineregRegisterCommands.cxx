@@ -162,6 +162,7 @@ runRegisterXRay(const Arguments & a)
   options.Seed = static_cast<unsigned>(seed);
   options.CheckNeighbouringLevels = a.Has("level-check");
   options.HoldDepthWithOneView = !a.Has("free-depth");
+  options.MaximumCTSpacingMM = a.GetDoubleInRange("max-ct-spacing", options.MaximumCTSpacingMM, 0.0, 100.0);
   options.MPI = &mpi;
   options.Progress = TerminalProgress("register-xray");
   const auto prepared = PrepareXRayCT(in.CT,
@@ -289,6 +290,7 @@ runRegisterGaussian(const Arguments & a)
   }
   GaussianRegistrationOptions options;
   options.Reconstruction.PoseMeasure = ParsePoseMeasure(a);
+  options.MaximumCTSpacingMM = a.GetDoubleInRange("max-ct-spacing", options.MaximumCTSpacingMM, 0.0, 100.0);
   options.Progress = TerminalProgress("register-gaussian");
   // The preoperative part (prior fit, 3D/3D target) once per CT vertebra: --prior caches the fit.
   const auto prep = PrepareGaussianVertebra(in.CT, in.Labels, in.Level, options, a.Get("prior", ""));
@@ -373,6 +375,13 @@ AddRegisterCommands(CommandList & commands)
         "with --labels, --level and two views: the wrong-level check (every stage again from the result moved to each "
         "neighbouring vertebra; a move is taken only with a better value; look-alike vertebrae can fool it)",
         false },
+      { "max-ct-spacing",
+        "MM",
+        "a CT coarser than MM along an axis is resampled (trilinear) to MM there, over the registered region, before "
+        "its gradient (thick slices otherwise bias VGC and NVGC); 0: the CT's own grid",
+        false,
+        false,
+        "1.5" },
       { "max-evaluations", "N", "metric evaluation budget", false, false, "8000" },
       { "seed", "N", "seed of the cmaes sampling", false, false, "1" },
       kThreads,
@@ -445,6 +454,13 @@ AddRegisterCommands(CommandList & commands)
         false,
         false,
         "gradient" },
+      { "max-ct-spacing",
+        "MM",
+        "a CT coarser than MM along an axis is resampled (trilinear) to MM there, around the vertebra, before the "
+        "prior's fit and the 3D/3D target; 0: the CT's own grid",
+        false,
+        false,
+        "1.5" },
       kThreads,
     };
     c.Run = runRegisterGaussian;

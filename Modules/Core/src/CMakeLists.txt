@@ -2,6 +2,7 @@ set(SpineRegCore_SRCS
   itkXRayViewGeometry.cxx
   itkSpineRegRigidPose.cxx
   itkSpineRegLabelUtilities.cxx
+  itkSpineRegResampleCT.cxx
   itkSpineRegIO.cxx
   itkSpineRegCaseTruth.cxx
   itkSpineRegThreading.cxx

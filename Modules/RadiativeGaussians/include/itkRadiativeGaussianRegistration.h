@@ -106,6 +106,11 @@ struct GaussianRegistrationOptions
   Rigid3DRegistrationOptions     Registration;
   /** Voxel size of the voxelized reconstruction (mm; axis-aligned world grid). */
   double ReconstructionSpacing{ 2.0 };
+  /** A CT coarser than this (mm) along an axis is resampled there to this
+   * spacing (ResampleCoarseCT, around the vertebra) before the prior's fit
+   * and the 3D/3D target: on a 3 mm CT the route ended 2-5 mm (mTRE) from
+   * the truth. 0: the CT's own grid. */
+  double MaximumCTSpacingMM{ 1.5 };
   /** Start the 3D/3D registration from the reconstruction's rigid estimate
    * (true) or from the user's initial transform (false). */
   bool InitializeFromReconstruction{ true };

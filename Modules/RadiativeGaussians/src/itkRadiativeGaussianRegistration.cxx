@@ -8,6 +8,7 @@
 #include "itkRadiativeGaussianSource.h"
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
+#include "itkSpineRegResampleCT.h"
 #include "itkSpineRegRigidPose.h"
 
 #include "itkCorrelationImageToImageMetricv4.h"
@@ -309,6 +310,29 @@ PrepareGaussianVertebra(const CTImageType *                 ct,
 {
   const auto                  t0 = std::chrono::steady_clock::now();
   GaussianVertebraPreparation out;
+  // A thick-voxel CT: the vertebra and its surroundings (the fit's and the
+  // target's margins) on a finer grid.
+  CTImageType::Pointer    fineCT;
+  LabelImageType::Pointer fineLabels;
+  if (ct && labels)
+  {
+    CheckLabelMapMatches(ct, labels);
+    const auto & sp = ct->GetSpacing();
+    const double margin = std::max(options.PriorFit.MarginMM, GaussianRegistrationTargetMarginMM) + 3.0;
+    const double smallest = std::min(sp[0], std::min(sp[1], sp[2]));
+    if (ResampleCoarseCT(ct,
+                         labels,
+                         level,
+                         options.MaximumCTSpacingMM,
+                         static_cast<unsigned>(std::ceil(margin / smallest)),
+                         0,
+                         fineCT,
+                         fineLabels))
+    {
+      ct = fineCT;
+      labels = fineLabels;
+    }
+  }
   out.Target = ComputeVertebraAttenuation(
     ct, labels, level, options.PriorFit.MuWater, GaussianRegistrationTargetMarginMM, options.PriorFit.BackgroundHU);
   if (options.Prior.Empty())

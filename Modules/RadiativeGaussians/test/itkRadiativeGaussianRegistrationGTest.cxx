@@ -583,3 +583,27 @@ TEST(RadiativeGaussianRegistration, PriorCacheFile)
   EXPECT_THROW(PrepareGaussianVertebra(s.Case.CT, s.Case.Labels, 22, options, file), itk::ExceptionObject);
   std::remove(file.c_str());
 }
+
+// A thick-voxel CT (3 mm) is resampled (MaximumCTSpacingMM, 1.5 mm) before
+// the prior's fit and the 3D/3D target; with 0 it keeps its own grid.
+TEST(RadiativeGaussianRegistration, ThickVoxelCTIsResampledForThePriorAndTarget)
+{
+  const auto                  coarse = radgstest::MakeVertebraCT(3.0);
+  GaussianRegistrationOptions options;
+  options.PriorFit = FastPrior();
+  options.PriorFit.Iterations = 10;
+  EXPECT_EQ(options.MaximumCTSpacingMM, 1.5);
+  const auto fine = PrepareGaussianVertebra(coarse.CT, coarse.Labels, 22, options);
+  options.MaximumCTSpacingMM = 0.0;
+  const auto own = PrepareGaussianVertebra(coarse.CT, coarse.Labels, 22, options);
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    EXPECT_DOUBLE_EQ(fine.Target->GetSpacing()[d], 1.5);
+    EXPECT_DOUBLE_EQ(own.Target->GetSpacing()[d], 3.0);
+  }
+  // The same vertebra either way: the priors' centroids within a voxel.
+  const auto a = fine.Prior.ComputeCentroid(), b = own.Prior.ComputeCentroid();
+  EXPECT_LT(std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]), 1.5);
+  options.MaximumCTSpacingMM = -1.0;
+  EXPECT_THROW(PrepareGaussianVertebra(coarse.CT, coarse.Labels, 22, options), itk::ExceptionObject);
+}

@@ -76,6 +76,12 @@ struct XRayRegistrationOptions
   double CoarseSignificantVoxelFraction{ 0.05 };
   /** Mask dilation (voxels) around the chosen vertebra. */
   unsigned int MaskDilationRadius{ 2 };
+  /** A CT coarser than this (mm) along any axis is resampled (trilinear; the
+   * label map by nearest neighbour) to this spacing along those axes, over
+   * the registered region's box, before its gradient: a thick-slice CT
+   * otherwise gives too few significant voxels, placed on its coarse grid,
+   * and the splatting methods' optimum moves off. 0: the CT's own grid. */
+  double MaximumCTSpacingMM{ 1.5 };
   /** Similarity for VRT, VGR and NVGC. */
   GradientSimilarityEnum Similarity{ GradientSimilarityEnum::GradientCorrelation };
   /** Ray step (mm) for VRT and VGR; 0 = CT's smallest spacing (VGR's last

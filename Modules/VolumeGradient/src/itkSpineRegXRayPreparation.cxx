@@ -11,6 +11,7 @@
 #include "itkSpineRegIO.h"
 #include "itkSpineRegLabelUtilities.h"
 #include "itkSpineRegRigidPose.h"
+#include "itkSpineRegResampleCT.h"
 
 #include <algorithm>
 #include <chrono>
@@ -168,6 +169,36 @@ PrepareXRayCT(const CTImageType *             ct,
       }
     }
   }
+  if (!(options.MaximumCTSpacingMM >= 0.0) || !std::isfinite(options.MaximumCTSpacingMM))
+  {
+    itkGenericExceptionMacro(<< "RegisterXRay: MaximumCTSpacingMM must be finite and >= 0 (0: the CT's own grid), got "
+                             << options.MaximumCTSpacingMM);
+  }
+  // A thick-slice CT: its registered region on a finer grid (the centroid and
+  // the neighbours' offsets above come from the CT's own label map).
+  CTImageType::Pointer    fineCT;
+  LabelImageType::Pointer fineLabels;
+  ResampleCoarseCT(ct,
+                   labels,
+                   labels ? level : 0,
+                   options.MaximumCTSpacingMM,
+                   options.MaskDilationRadius + 3,
+                   threads,
+                   fineCT,
+                   fineLabels);
+  // The mask's dilation keeps its physical size on the finer grid.
+  unsigned dilation = options.MaskDilationRadius;
+  if (fineCT)
+  {
+    double ratio = 1.0;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      ratio = std::max(ratio, ct->GetSpacing()[d] / fineCT->GetSpacing()[d]);
+    }
+    dilation = static_cast<unsigned>(std::ceil(options.MaskDilationRadius * ratio - 1e-9));
+    ct = fineCT;
+    labels = fineLabels ? fineLabels.GetPointer() : labels;
+  }
   auto gvf = GradientVolumeFilter::New();
   gvf->SetInput(ct);
   gvf->SetWindowMinimum(options.WindowMinimumHU);
@@ -188,7 +219,7 @@ PrepareXRayCT(const CTImageType *             ct,
   {
     gvf->SetMaskImage(labels);
     gvf->SetMaskLabel(level);
-    gvf->SetMaskDilationRadius(options.MaskDilationRadius);
+    gvf->SetMaskDilationRadius(dilation);
   }
   gvf->Update();
   p.Volume = gvf->GetGradientVolume();

@@ -656,3 +656,58 @@ TEST(RegisterXRay, VGRCaptureByVGCKeepsTheBetterRun)
   EXPECT_LE(r[1].MetricFinal, r[0].MetricFinal);
   EXPECT_LT(ComputeTargetRegistrationError(r[1].Transform, C.truth, C.corners), 1.5);
 }
+
+// A thick-voxel CT (3 mm) is resampled to MaximumCTSpacingMM before its
+// gradient: the prepared grid is finer, its box and the region's centroid
+// the same, and VGC started at the truth stays closer to it than on the
+// CT's own coarse grid. The X-rays are those of the fine (1.2 mm) CT.
+TEST(RegisterXRay, ThickVoxelCTIsResampledBeforeItsGradient)
+{
+  const auto & C = GetCase();
+  auto         coarse = MakeCT(24, 3.0, VertebraHU);
+  auto         o = FullRangeOptions(2);
+  ASSERT_EQ(o.MaximumCTSpacingMM, 1.5);
+  const auto fine = PrepareXRayCT(coarse, nullptr, 0, o, false, false);
+  auto       own = o;
+  own.MaximumCTSpacingMM = 0.0;
+  const auto asIs = PrepareXRayCT(coarse, nullptr, 0, own, false, false);
+  const auto spacingOf = [](const PreparedXRayCT & p) { return p.Volume->GradientImage->GetSpacing(); };
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    EXPECT_DOUBLE_EQ(spacingOf(fine)[d], 1.5);
+    EXPECT_DOUBLE_EQ(spacingOf(asIs)[d], 3.0);
+    EXPECT_NEAR(fine.CentroidCT[d], asIs.CentroidCT[d], 1e-9);
+  }
+  EXPECT_EQ(fine.Volume->GradientImage->GetLargestPossibleRegion().GetSize()[0], 48u);
+  EXPECT_GT(fine.Volume->Voxels.size(), 4 * asIs.Volume->Voxels.size());
+  // The same physical box: the first voxel's centre moved by half a coarse
+  // voxel less half a fine one, along the CT's own axes.
+  itk::ContinuousIndex<double, 3> first;
+  first.Fill(-0.25);
+  itk::Point<double, 3> expected;
+  coarse->TransformContinuousIndexToPhysicalPoint(first, expected);
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    EXPECT_NEAR(fine.Volume->GradientImage->GetOrigin()[d], expected[d], 1e-9);
+  }
+
+  double error[2];
+  for (unsigned k = 0; k < 2; ++k)
+  {
+    const auto r = RegisterXRay(k == 0 ? fine : asIs,
+                                C.xrays,
+                                C.views,
+                                XRayRegistrationMethodEnum::VGC,
+                                XRayOptimizerEnum::BestNeighbor,
+                                C.truth,
+                                k == 0 ? o : own);
+    error[k] = ProjectionDistance(C.views[0], r.Transform, C.truth, C.corners) +
+               ProjectionDistance(C.views[1], r.Transform, C.truth, C.corners);
+  }
+  std::cout << "VGC from the truth on a 3 mm CT: " << error[0] << " mm resampled, " << error[1] << " mm as it is"
+            << std::endl;
+  EXPECT_LT(error[0], 0.5 * error[1]);
+
+  own.MaximumCTSpacingMM = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(PrepareXRayCT(coarse, nullptr, 0, own, false, false), itk::ExceptionObject);
+}
