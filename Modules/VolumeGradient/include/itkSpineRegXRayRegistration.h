@@ -138,6 +138,13 @@ struct XRayRegistrationOptions
    * docs/xray.md). */
   unsigned int FirstStageExtraStarts{ 6 };
   unsigned int SingleViewFirstStageExtraStarts{ 12 };
+  /** With the first stage's extra starts: the best this many of its results
+   * that lie apart (each more than the stage's initial step, scaled, from
+   * the others on some parameter) each go on through the later stages, and
+   * the lowest value of the last stage run decides. The coarse first stage
+   * alone can rank a look-alike place above the true one that the finer
+   * stages tell apart. 1: the best first-stage result only. */
+  unsigned int FirstStageCandidates{ 2 };
   /** With one labelled vertebra (PreparedXRayCT::NeighbourOffsetsCT): after
    * the rounds, every stage again (without extra starts) from the result
    * moved in CT space by the offset to each labelled neighbour (an end

@@ -551,6 +551,16 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // upTo: the stages run (the coarse ones only: stages - 1).
   auto runAllStages = [&](bool withExtraStarts, bool viaVGC, unsigned upTo) {
     double lastValue = std::numeric_limits<double>::infinity();
+    // The stages after the first, from T: the value of the last one run.
+    auto runLater = [&](unsigned upToStage) {
+      double v = std::numeric_limits<double>::infinity();
+      for (unsigned s = 1; s < upToStage; ++s)
+      {
+        stageStarted = false;
+        v = runStage(s, optimizer, viaVGC && s + 1 < stages ? stages + s : s);
+      }
+      return v;
+    };
     for (unsigned s = 0; s < upTo; ++s)
     {
       stageStarted = false;
@@ -572,11 +582,11 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
       }
       // The first stage from the start and from the start moved by
       // +-FirstStageStartOffset along each translation, then each rotation
-      // parameter: the best first-stage result goes on to the next stages.
-      const RigidTransformType::ParametersType from = T->GetParameters();
-      RigidTransformType::ParametersType       best = from;
-      double                                   bestValue = std::numeric_limits<double>::infinity();
-      const unsigned                           extra = std::min(12u, extraStarts);
+      // parameter: the best FirstStageCandidates first-stage results that
+      // lie apart go on to the next stages, the lowest last value decides.
+      const RigidTransformType::ParametersType                           from = T->GetParameters();
+      std::vector<std::pair<double, RigidTransformType::ParametersType>> results;
+      const unsigned                                                     extra = std::min(12u, extraStarts);
       // The offsets' axes: tx, ty, tz, rx, ry, rz (a parameter, moved by
       // the offset over its scale); with the depth held, the two
       // translations across the ray (parameter directions) instead of the
@@ -608,6 +618,41 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
         }
         T->SetParameters(p);
         const double v = runStage(s, which, metricIndex);
+        results.emplace_back(v, T->GetParameters());
+      }
+      // The best results, in order, each apart from those chosen before it
+      // (stable: equal values keep the order of the starts).
+      std::stable_sort(
+        results.begin(), results.end(), [](const auto & a, const auto & b) { return a.first < b.first; });
+      std::vector<RigidTransformType::ParametersType> candidates;
+      for (const auto & r : results)
+      {
+        const bool apart = std::all_of(candidates.begin(), candidates.end(), [&](const auto & c) {
+          double d = 0.0;
+          for (unsigned q = 0; q < 6; ++q)
+          {
+            d = std::max(d, std::abs(r.second[q] - c[q]) * scales[q]);
+          }
+          return d > options.InitialStep[s];
+        });
+        if (candidates.size() < std::max(1u, options.FirstStageCandidates) && apart)
+        {
+          candidates.push_back(r.second);
+        }
+      }
+      if (candidates.size() == 1 || upTo < 2)
+      {
+        T->SetParameters(candidates.front());
+        continue;
+      }
+      // Each candidate through the later stages; the lowest value of the
+      // last stage run decides (a first one on ties).
+      RigidTransformType::ParametersType best = candidates.front();
+      double                             bestValue = std::numeric_limits<double>::infinity();
+      for (const auto & c : candidates)
+      {
+        T->SetParameters(c);
+        const double v = runLater(upTo);
         if (v < bestValue)
         {
           bestValue = v;
@@ -615,6 +660,11 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
         }
       }
       T->SetParameters(best);
+      if (upTo == stages)
+      {
+        lastValue = bestValue;
+      }
+      break;
     }
     return lastValue;
   };

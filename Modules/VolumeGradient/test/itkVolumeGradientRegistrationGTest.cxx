@@ -711,3 +711,31 @@ TEST(RegisterXRay, ThickVoxelCTIsResampledBeforeItsGradient)
   own.MaximumCTSpacingMM = std::numeric_limits<double>::quiet_NaN();
   EXPECT_THROW(PrepareXRayCT(coarse, nullptr, 0, own, false, false), itk::ExceptionObject);
 }
+
+// The first stage's candidates (FirstStageCandidates): with one round, the
+// second-best first-stage result that lies apart also runs the later stages
+// (more later-stage evaluations), and the result kept has a final value no
+// worse than the best first-stage result's alone.
+TEST(RegisterXRay, FirstStageCandidatesNeverWorsenTheRound)
+{
+  const auto &          C = GetCase();
+  itk::Point<double, 3> c(0.0);
+  const auto start = MakeRigidTransform(c, 0.04 + 0.20, -0.03 - 0.20, 0.06 + 0.20, 1.5 - 9.0, -2.0 + 9.0, 2.5 - 9.0);
+  auto       o = FullRangeOptions(2);
+  o.Rounds = 1;
+  EXPECT_EQ(o.FirstStageCandidates, 2u);
+  XRayRegistrationResult r[2];
+  for (unsigned k = 0; k < 2; ++k)
+  {
+    o.FirstStageCandidates = k + 1;
+    r[k] = RegisterXRay(
+      C.ct, nullptr, 0, C.xrays, C.views, XRayRegistrationMethodEnum::VGC, XRayOptimizerEnum::BestNeighbor, start, o);
+    std::cout << o.FirstStageCandidates << " candidate(s): value " << r[k].MetricFinal << ", later-stage evaluations "
+              << r[k].StageEvaluations.back() << ", TRE "
+              << ComputeTargetRegistrationError(r[k].Transform, C.truth, C.corners) << " mm" << std::endl;
+  }
+  EXPECT_EQ(r[0].StageEvaluations[0], r[1].StageEvaluations[0]);
+  EXPECT_GT(r[1].StageEvaluations.back(), r[0].StageEvaluations.back());
+  EXPECT_LE(r[1].MetricFinal, r[0].MetricFinal);
+  EXPECT_LT(ComputeTargetRegistrationError(r[1].Transform, C.truth, C.corners), 1.5);
+}
