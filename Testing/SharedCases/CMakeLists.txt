@@ -92,3 +92,23 @@ spinereg_shared_case_test(XRay.RealCT.vgr.L2AllStarts xray dev_xray 20 20 1.5 --
 # all 20 must succeed.
 spinereg_shared_case_test(XRay.SyntheticSpine.vgc.LevelCheck xray dev_phantom_xray 20 20 1.5 --method vgc --level L3
   --threads 2 --level-check)
+
+# SpineReg's X-ray simulator on the real patient CT of ../shared/data (3 mm
+# voxels, TotalSegmentator labels): the X-rays image the whole abdomen, the
+# CT handed to the registration is cropped 30 mm across the spine. Three
+# random starts of L3 each (seed 1), every one must succeed with the
+# successes' mean bbox-TRE under 1.5 mm. VGC fails there on the CT's own 3 mm
+# grid (0 of 20 starts, 2.1-3.9 mm; from the truth 3.8 mm): the CT is
+# resampled to 1.5 mm before its gradient (MaximumCTSpacingMM).
+function(spinereg_ct_phantom_test name mode trials minSuccesses maxTRE)
+  add_test(NAME SpineReg.SharedData.${name}
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_ct_phantom.sh $<TARGET_FILE:spinereg>
+            ${SPINEREG_SHARED_DATA}/totalseg-lumbar-ct/example_ct.nii.gz
+            ${SPINEREG_SHARED_DATA}/totalseg-lumbar-ct/vertebrae_labels_T11-S1.nii.gz
+            ${CMAKE_CURRENT_BINARY_DIR}/${name} ${mode} ${trials} ${minSuccesses} ${maxTRE} ${ARGN})
+  set_tests_properties(SpineReg.SharedData.${name} PROPERTIES LABELS "shared-data;integration" TIMEOUT 900
+    SKIP_RETURN_CODE 77)
+endfunction()
+foreach(method vgc vgr)
+  spinereg_ct_phantom_test(XRay.OwnSimulatorRealCT.${method} xray 3 3 1.5 --method ${method} --level L3 --threads 2)
+endforeach()

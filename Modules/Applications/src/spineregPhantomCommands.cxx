@@ -7,6 +7,7 @@
 // spinereg phantom: the synthetic lumbar-spine case of docs/cli.md.
 #include "spineregArguments.h"
 #include "itkSpineRegIO.h"
+#include "itkSpineRegLabelUtilities.h"
 
 #include "itkSpineRegPhantomCase.h"
 #include "itkUltrasoundAcquisitionSimulator.h"
@@ -124,7 +125,38 @@ namespace
 int
 runPhantom(const Arguments & a)
 {
-  auto                     o = PhantomOptionsFromArguments(a);
+  auto o = PhantomOptionsFromArguments(a);
+  // With --ct, a given CT and label map take the synthetic spine's place.
+  using itk::spinereg::LabelImageType;
+  itk::spinereg::CTImageType::Pointer ct;
+  LabelImageType::Pointer             labels;
+  if (a.Has("ct") != a.Has("labels"))
+  {
+    throw UsageError("--ct and --labels go together");
+  }
+  if (a.Has("label-convention") && !a.Has("labels"))
+  {
+    throw UsageError("--label-convention needs --ct and --labels");
+  }
+  if (a.Has("ct"))
+  {
+    if (a.Has("curvature"))
+    {
+      throw UsageError("--curvature shapes the synthetic spine: not with --ct");
+    }
+    const std::string convention = a.Get("label-convention", "verse");
+    if (convention != "verse" && convention != "totalsegmentator")
+    {
+      throw UsageError("--label-convention must be verse or totalsegmentator");
+    }
+    ct = ReadCTArgument(a);
+    labels = itk::spinereg::ReadImage<LabelImageType>(a.Get("labels"), "label map");
+    itk::spinereg::CheckLabelMapMatches(ct, labels);
+    if (convention == "totalsegmentator")
+    {
+      labels = itk::spinereg::RelabelTotalSegmentatorVertebrae(labels);
+    }
+  }
   ProgressPrinter::Pointer progress = ProgressPrinter::New();
   std::string              stage;
   o.Progress = [&](const std::string & s, double f) {
@@ -138,9 +170,16 @@ runPhantom(const Arguments & a)
   const auto t0 = std::chrono::steady_clock::now();
   // The case appears as a whole: written into a temporary folder, then renamed.
   itk::spinereg::WriteDirectoryAtomic(a.Get("out"), [&](const std::string & folder) {
-    itk::spinereg::WritePhantomCase(folder, o);
+    if (ct)
+    {
+      itk::spinereg::WriteCTCase(folder, ct, labels, o);
+    }
+    else
+    {
+      itk::spinereg::WritePhantomCase(folder, o);
+    }
     progress->Done();
-    if (!a.Has("no-ultrasound"))
+    if (!ct && !a.Has("no-ultrasound"))
     {
       progress->SetStage("phantom", "ultrasound");
       itk::spinereg::UltrasoundCaseOptions us;
@@ -152,8 +191,8 @@ runPhantom(const Arguments & a)
   });
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   PrintStatus("phantom",
-              "wrote case " + a.Get("out") + " (" + o.Levels + ", " + o.Preset + ", " +
-                std::to_string(static_cast<int>(s * 10) / 10.0).substr(0, 4) + " s)");
+              "wrote case " + a.Get("out") + " (" + (ct ? "the given CT, X-rays only, " : "") + o.Levels + ", " +
+                o.Preset + ", " + std::to_string(static_cast<int>(s * 10) / 10.0).substr(0, 4) + " s)");
   return 0;
 }
 } // namespace
@@ -169,10 +208,29 @@ AddPhantomCommands(CommandList & commands)
     "DIR/xray_lat.mha (polychromatic, scatter, Poisson noise, detector blur; line-integral domain) with\n"
     "DIR/view_ap.json and DIR/view_lat.json, and DIR/truth.json (world-to-CT poses, global and per vertebra), and "
     "DIR/us.nii.gz with DIR/us.json (a\n"
-    "freehand-like 3D ultrasound over the posterior elements: speckle, PSF, shadows, attenuation).";
+    "freehand-like 3D ultrasound over the posterior elements: speckle, PSF, shadows, attenuation).\n"
+    "With --ct CT --labels L the same simulator images a given patient CT instead (X-rays only): the poses drawn\n"
+    "as for the phantom about the centroids of --levels' labels, the X-rays of the whole given CT, the CT written\n"
+    "with --noise-hu of noise and, with --ct-crop-mm, cropped across the spine.";
   c.Options = PhantomOptionSpecs();
   c.Options.insert(c.Options.begin(), { "out", "DIR", "case directory (created)", true });
   c.Options.push_back({ "no-ultrasound", "", "skip us.nii.gz / us.json" });
+  c.Options.push_back(
+    { "ct",
+      "CT",
+      "image the given CT (HU) instead of the synthetic spine: the X-rays of the whole CT (HU as water "
+      "and cortical bone, 1250 HU all bone), the CT written with --noise-hu of noise and cropped by "
+      "--ct-crop-mm; the poses from --seed, --global-*, --perturb-*, --curve-*; no ultrasound" });
+  c.Options.push_back(
+    { "labels", "L", "with --ct: its vertebra label map (on the CT's grid); --levels name its labels" });
+  c.Options.push_back(
+    { "label-convention",
+      "C",
+      "with --ct: verse (L1 = 20 ... L5 = 24, or 1..5 = L1..L5) or totalsegmentator (31 = L1 ... 27 = "
+      "L5, written as VerSe)",
+      false,
+      false,
+      "verse" });
   c.Run = runPhantom;
   commands.push_back(c);
 }

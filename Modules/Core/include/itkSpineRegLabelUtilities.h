@@ -70,6 +70,13 @@ SpineRegCore_EXPORT std::string
 SpineRegCore_EXPORT int
 VertebraLabelFromName(const std::string & name, const std::vector<LabelInfo> & present);
 
+/** A TotalSegmentator (v2) label map with its vertebrae in VerSe's values:
+ * 31 L1 ... 27 L5 -> 20 ... 24, 32 T12 ... 43 T1 -> 19 ... 8, 44 C7 ... 50
+ * C1 -> 7 ... 1, the sacrum (25) and S1 (26) -> 26; every other class (the
+ * organs) -> 0. Throws when no vertebra is there. */
+SpineRegCore_EXPORT LabelImageType::Pointer
+                    RelabelTotalSegmentatorVertebrae(const LabelImageType * labels);
+
 } // namespace spinereg
 } // namespace itk
 

@@ -255,5 +255,36 @@ VertebraLabelFromName(const std::string & name, const std::vector<LabelInfo> & p
   return verse;
 }
 
+LabelImageType::Pointer
+RelabelTotalSegmentatorVertebrae(const LabelImageType * labels)
+{
+  if (!labels || labels->GetBufferedRegion().GetNumberOfPixels() == 0)
+  {
+    itkGenericExceptionMacro(<< "TotalSegmentator labels: no label map given (or an empty one)");
+  }
+  auto out = LabelImageType::New();
+  out->CopyInformation(labels);
+  out->SetRegions(labels->GetBufferedRegion());
+  out->Allocate();
+  const LabelPixelType * in = labels->GetBufferPointer();
+  LabelPixelType *       o = out->GetBufferPointer();
+  const size_t           n = labels->GetBufferedRegion().GetNumberOfPixels();
+  bool                   anyVertebra = false;
+  for (size_t i = 0; i < n; ++i)
+  {
+    const int code = static_cast<int>(in[i]);
+    // 25 sacrum and 26 S1 -> 26 (sacrum); 27 L5 ... 31 L1 -> 24 ... 20;
+    // 32 T12 ... 43 T1 -> 19 ... 8; 44 C7 ... 50 C1 -> 7 ... 1.
+    const int verse = code == 25 || code == 26 ? 26 : (code >= 27 && code <= 50 ? 51 - code : 0);
+    anyVertebra = anyVertebra || verse != 0;
+    o[i] = static_cast<LabelPixelType>(verse);
+  }
+  if (!anyVertebra)
+  {
+    itkGenericExceptionMacro(<< "TotalSegmentator labels: no vertebra (codes 25-50) in the label map");
+  }
+  return out;
+}
+
 } // namespace spinereg
 } // namespace itk

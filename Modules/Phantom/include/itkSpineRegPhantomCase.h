@@ -111,6 +111,30 @@ SpineRegPhantom_EXPORT std::vector<RigidTransformType::Pointer>
 SpineRegPhantom_EXPORT void
 WritePhantomCase(const std::string & dir, const PhantomCaseOptions & options);
 
+/** Writes a case of the same layout from a given CT (HU) and its label map
+ * (VerSe values, or 1..5 = L1..L5; RelabelTotalSegmentatorVertebrae()
+ * converts TotalSegmentator's), so that SpineReg's X-ray simulator images a
+ * real patient. The truth is made as in WritePhantomCase() (options.Seed,
+ * Levels, GlobalMM / GlobalDegrees, PerturbMM / PerturbDegrees, the curve
+ * change), about the centroids of options.Levels' labels. The X-rays image
+ * the whole given CT, its HU read as two materials with the phantom's
+ * calibration (below 0 HU water of density 1 + HU / 1000; above, water and
+ * ICRU-44 cortical bone by volume, 1250 HU being all bone at 1.85 g/cm^3),
+ * on a world grid of options.MaterialSpacingMM (preset: full 1.2 mm, small
+ * 2.5 mm); a moved vertebra carries its labelled voxels, the place it left is
+ * filled with soft tissue (40 HU). The CT written is the given one plus
+ * Gaussian noise of options.NoiseSigmaHU, cropped across the spine by
+ * options.CTCropMarginMM (so the X-rays hold anatomy the written CT lacks),
+ * with its label map likewise. options.CurvatureDegrees is not used. Throws
+ * an itk::ExceptionObject for a CT holding NaN, a label map that does not
+ * match it, levels absent from it, and every bad option of WritePhantomCase();
+ * no partial case is left. */
+SpineRegPhantom_EXPORT void
+WriteCTCase(const std::string &        dir,
+            const CTImageType *        ct,
+            const LabelImageType *     labels,
+            const PhantomCaseOptions & options);
+
 } // namespace spinereg
 } // namespace itk
 

@@ -13,12 +13,15 @@
 #include "itkSpineRegRigidPose.h"
 #include "itkRegionOfInterestImageFilter.h"
 #include "itkXRayAcquisitionSimulator.h"
+#include "itkMultiThreaderBase.h"
 
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
+#include <map>
 #include <array>
 #include <random>
 #include <vector>
@@ -158,14 +161,15 @@ MakeCurvatureChange(const std::vector<RigidTransformType::InputPointType> & cent
   return motion;
 }
 
-void
-WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
+namespace
 {
-  // ---- Options.
+// Every option both case writers share, checked before anything is built.
+void
+CheckCaseOptions(const std::string & dir, const PhantomCaseOptions & o)
+{
   CheckOption(!dir.empty(), "no output directory given");
   CheckOption(o.Preset == "full" || o.Preset == "small",
               "preset must be \"full\" or \"small\", got \"" + o.Preset + "\"");
-  const bool small = o.Preset == "small";
   CheckOption(std::isfinite(o.PerturbMM) && o.PerturbMM >= 0.0 && o.PerturbMM <= 50.0,
               "--perturb-mm must be within 0..50");
   CheckOption(std::isfinite(o.CurveChangeDegrees) && std::abs(o.CurveChangeDegrees) <= 60.0,
@@ -196,36 +200,42 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
               "the CT crop margin must be in [0, 500] mm");
   CheckOption(std::isfinite(o.MaterialSpacingMM) && o.MaterialSpacingMM >= 0.0 && o.MaterialSpacingMM <= 10.0,
               "material grid spacing must be within 0..10 mm");
-  const unsigned detSize = o.DetectorSize > 0 ? o.DetectorSize : (small ? 96u : 512u);
-  const double   detSpacing = o.DetectorSpacingMM > 0.0 ? o.DetectorSpacingMM : (small ? 3.2 : 0.6);
-  const double   matSpacing = o.MaterialSpacingMM > 0.0 ? o.MaterialSpacingMM : (small ? 2.5 : 1.2);
-
-  const double sad = o.SourceToIsocenterDistance;
-  const double sid = o.SourceToDetectorDistance;
-  CheckOption(std::isfinite(sad) && std::isfinite(sid) && sad > 200.0 && sid > sad,
+  CheckOption(std::isfinite(o.SourceToIsocenterDistance) && std::isfinite(o.SourceToDetectorDistance) &&
+                o.SourceToIsocenterDistance > 200.0 && o.SourceToDetectorDistance > o.SourceToIsocenterDistance,
               "C-arm distances must satisfy 200 < SAD < SID");
-  auto gen = SpinePhantomGenerator::New();
-  gen->SetPreset(small ? SpinePhantomGenerator::SizePreset::Small : SpinePhantomGenerator::SizePreset::Full);
-  gen->SetLevels(o.Levels);
-  gen->SetCurvatureDegrees(o.CurvatureDegrees);
-  gen->SetNoiseSigmaHU(o.NoiseSigmaHU);
-  gen->SetSeed(o.Seed);
-  gen->SetNumberOfWorkUnits(o.NumberOfWorkUnits);
+}
 
-  // Fail early if the folder cannot be made.
-  MakeDirectories(dir);
+// The preset's detector and material grid, where the options leave them 0.
+struct CaseGeometry
+{
+  unsigned DetectorSize;
+  double   DetectorSpacing;
+  double   MaterialSpacing;
+};
 
-  // ---- CT and labels.
-  Report(o, "ct", 0.0);
-  gen->Update();
-  Report(o, "ct", 0.3);
+CaseGeometry
+GetCaseGeometry(const PhantomCaseOptions & o)
+{
+  const bool small = o.Preset == "small";
+  return { o.DetectorSize > 0 ? o.DetectorSize : (small ? 96u : 512u),
+           o.DetectorSpacingMM > 0.0 ? o.DetectorSpacingMM : (small ? 3.2 : 0.6),
+           o.MaterialSpacingMM > 0.0 ? o.MaterialSpacingMM : (small ? 2.5 : 1.2) };
+}
 
-  // ---- Truth: a random global pose, and per-vertebra perturbations on top.
+// The truth of a case from the vertebral centres (CT space, by label,
+// superior first): a random global pose about the spine's centre, the
+// per-vertebra perturbations on top, then the change of curvature (its own
+// random stream, so cases without it keep their poses). `info` receives
+// "perturbations" and, with a curve change, its joints.
+CaseTruth
+MakeTruth(const std::map<int, RigidTransformType::InputPointType> & centers,
+          const PhantomCaseOptions &                                o,
+          RigidTransformType::InputPointType &                      spineCentre,
+          nlohmann::json &                                          info)
+{
   std::seed_seq                          seq{ o.Seed, 0xCA5Eu };
   std::mt19937                           rng(seq);
   std::uniform_real_distribution<double> uni(-1.0, 1.0);
-  const auto                             centers = gen->GetVertebraCenters();
-  RigidTransformType::InputPointType     spineCentre;
   spineCentre.Fill(0.0);
   for (const auto & kv : centers)
   {
@@ -258,9 +268,8 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
       truth.Vertebrae[kv.first] = ComposeRigid(MakeRigidTransform(kv.second, 0, 0, 0, 0, 0, 0), truth.Global);
     }
   }
+  info["perturbations"] = perturbations;
 
-  // ---- Curvature change: rotations about the joints, the middle vertebra fixed
-  // (its own random stream, so cases without it keep their poses).
   nlohmann::json curve = nlohmann::json::array();
   if (o.CurveChangeDegrees != 0.0 && centers.size() > 1)
   {
@@ -286,60 +295,56 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
       }
     }
   }
-
-  // ---- Material volumes of the intraoperative anatomy on a world grid that
-  // holds the body outline and the views' cone over the detector height.
-  Report(o, "materials", 0.3);
-  const double                     coneHalf = 0.5 * detSize * detSpacing * (sad + 180.0) / sid;
-  SpinePhantomGenerator::PointType lower, upper;
-  gen->GetBodyBoundingBox(0.0, lower, upper);
-  const double margin = o.GlobalMM + 5.0;
-  const double zc = 0.5 * (lower[2] + upper[2]);
-  const double zHalf = std::max(0.5 * (upper[2] - lower[2]) + 20.0, coneHalf + 10.0) + margin;
-  auto         grid = SpinePhantomGenerator::MaterialImageType::New();
+  if (!curve.empty())
   {
-    SpinePhantomGenerator::MaterialImageType::SizeType  size;
-    SpinePhantomGenerator::MaterialImageType::PointType origin;
-    const double                                        lo[3] = { lower[0] - margin, lower[1] - margin, zc - zHalf };
-    const double                                        hi[3] = { upper[0] + margin, upper[1] + margin, zc + zHalf };
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      size[d] = static_cast<SizeValueType>(std::ceil((hi[d] - lo[d]) / matSpacing));
-      origin[d] = 0.5 * (lo[d] + hi[d]) - 0.5 * (size[d] - 1.0) * matSpacing;
-    }
-    grid->SetRegions(SpinePhantomGenerator::MaterialImageType::RegionType(size));
-    grid->SetOrigin(origin);
-    SpinePhantomGenerator::MaterialImageType::SpacingType sp;
-    sp.Fill(matSpacing);
-    grid->SetSpacing(sp);
+    info["curvature_change_deg"] = o.CurveChangeDegrees;
+    info["curvature_change_jitter_deg"] = o.CurveChangeJitterDegrees;
+    info["curvature_change_joints"] = curve;
   }
-  const auto materials = gen->GenerateMaterialVolumes(grid, truth, 1u);
-  Report(o, "materials", 0.55);
+  nlohmann::json c = nlohmann::json::object();
+  for (const auto & kv : centers)
+  {
+    c[std::to_string(kv.first)] = { kv.second[0], kv.second[1], kv.second[2] };
+  }
+  info["vertebra_centers_ct"] = c;
+  return truth;
+}
 
-  // ---- X-ray views (AP and lateral, centred on the spine in the world).
-  auto                             inverse = InvertRigid(truth.Global);
-  const auto                       iso = inverse->TransformPoint(spineCentre);
+using MaterialImageType = XRayAcquisitionSimulator::MaterialImageType;
+using XRayImageType = XRayAcquisitionSimulator::OutputImageType;
+
+// The AP and lateral views, centred on the spine in the world, and their
+// simulated X-rays of the material volumes.
+void
+SimulateViews(const MaterialImageType *                  softTissue,
+              const MaterialImageType *                  bone,
+              const CaseTruth &                          truth,
+              const RigidTransformType::InputPointType & spineCentre,
+              const PhantomCaseOptions &                 o,
+              XRayViewGeometry                           views[2],
+              XRayImageType::Pointer                     images[2])
+{
+  const CaseGeometry               g = GetCaseGeometry(o);
+  const auto                       iso = InvertRigid(truth.Global)->TransformPoint(spineCentre);
   XRayViewGeometry::CArmParameters carm;
-  carm.SourceToIsocenterDistance = sad;
-  carm.SourceToDetectorDistance = sid;
-  carm.DetectorSize[0] = detSize;
-  carm.DetectorSize[1] = detSize;
-  carm.DetectorSpacing.Fill(detSpacing);
+  carm.SourceToIsocenterDistance = o.SourceToIsocenterDistance;
+  carm.SourceToDetectorDistance = o.SourceToDetectorDistance;
+  carm.DetectorSize[0] = g.DetectorSize;
+  carm.DetectorSize[1] = g.DetectorSize;
+  carm.DetectorSpacing.Fill(g.DetectorSpacing);
   for (unsigned d = 0; d < 3; ++d)
   {
     carm.Isocenter[d] = iso[d];
   }
-  const double                                       pixelAtIso = detSpacing * sad / sid;
-  XRayViewGeometry                                   views[2];
-  XRayAcquisitionSimulator::OutputImageType::Pointer images[2];
-  const char * const                                 names[2] = { "ap", "lat" };
+  const double       pixelAtIso = g.DetectorSpacing * o.SourceToIsocenterDistance / o.SourceToDetectorDistance;
+  const char * const names[2] = { "ap", "lat" };
   for (unsigned v = 0; v < 2; ++v)
   {
     carm.GantryAngleDegrees = v == 0 ? 0.0 : 90.0;
     views[v] = XRayViewGeometry::FromCArm(carm);
     auto sim = XRayAcquisitionSimulator::New();
-    sim->SetSoftTissueDensity(materials.SoftTissue);
-    sim->SetBoneDensity(materials.Bone);
+    sim->SetSoftTissueDensity(softTissue);
+    sim->SetBoneDensity(bone);
     sim->SetGeometry(views[v]);
     sim->SetTubeVoltageKVp(o.TubeVoltageKVp);
     sim->SetPhotonsPerPixel(o.PhotonsPerPixel);
@@ -347,20 +352,21 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
     sim->SetDetectorBlurSigmaMM(o.DetectorBlurSigmaMM);
     // Sub-rays average the pixel's area; they matter where a pixel's footprint
     // at the isocentre is not much smaller than a material voxel.
-    sim->SetSupersampling(pixelAtIso * 2.0 >= matSpacing ? 2u : 1u);
+    sim->SetSupersampling(pixelAtIso * 2.0 >= g.MaterialSpacing ? 2u : 1u);
     sim->SetSeed(o.Seed * 2u + v + 1u);
     sim->SetNumberOfWorkUnits(o.NumberOfWorkUnits);
     sim->Update();
     images[v] = sim->GetOutput();
     Report(o, std::string("xray_") + names[v], 0.55 + 0.13 * (v + 1));
   }
+}
 
-  // ---- Description of how the case was made.
-  nlohmann::json info;
-  info["generator"] = "SpineReg SpinePhantomGenerator + XRayAcquisitionSimulator";
+// What every case's truth.json says of its acquisition.
+void
+AddAcquisitionInfo(const PhantomCaseOptions & o, nlohmann::json & info)
+{
   info["seed"] = o.Seed;
   info["levels"] = o.Levels;
-  info["curvature_deg"] = o.CurvatureDegrees;
   info["perturb_mm"] = o.PerturbMM;
   info["perturb_deg"] = o.PerturbDegrees;
   info["global_range_mm"] = o.GlobalMM;
@@ -368,29 +374,26 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
   info["preset"] = o.Preset;
   info["ct_noise_sigma_hu"] = o.NoiseSigmaHU;
   info["ct_crop_margin_mm"] = o.CTCropMarginMM;
-  info["perturbations"] = perturbations;
-  if (!curve.empty())
-  {
-    info["curvature_change_deg"] = o.CurveChangeDegrees;
-    info["curvature_change_jitter_deg"] = o.CurveChangeJitterDegrees;
-    info["curvature_change_joints"] = curve;
-  }
   info["xray"] = { { "kvp", o.TubeVoltageKVp },
                    { "photons_per_pixel", o.PhotonsPerPixel },
                    { "scatter_to_primary", o.ScatterToPrimaryRatio },
                    { "detector_blur_sigma_mm", o.DetectorBlurSigmaMM },
-                   { "material_spacing_mm", matSpacing },
-                   { "sad_mm", sad },
-                   { "sid_mm", sid } };
-  nlohmann::json c = nlohmann::json::object();
-  for (const auto & kv : centers)
-  {
-    c[std::to_string(kv.first)] = { kv.second[0], kv.second[1], kv.second[2] };
-  }
-  info["vertebra_centers_ct"] = c;
-  truth.InfoJSON = info.dump();
+                   { "material_spacing_mm", GetCaseGeometry(o).MaterialSpacing },
+                   { "sad_mm", o.SourceToIsocenterDistance },
+                   { "sid_mm", o.SourceToDetectorDistance } };
+}
 
-  // ---- Write, all or nothing.
+// Writes the case's files, all or nothing: the CT and labels (cropped across
+// the spine when asked), the X-rays, the views and the truth.
+void
+WriteCaseFiles(const std::string &          dir,
+               CTImageType::Pointer         ct,
+               LabelImageType::Pointer      labels,
+               const XRayImageType::Pointer images[2],
+               const XRayViewGeometry       views[2],
+               const CaseTruth &            truth,
+               const PhantomCaseOptions &   o)
+{
   Report(o, "write", 0.85);
   const std::filesystem::path d(dir);
   std::vector<std::string>    written;
@@ -400,8 +403,6 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
       written.push_back((d / name).string());
       return written.back();
     };
-    CTImageType::Pointer    ct = gen->GetCT();
-    LabelImageType::Pointer labels = gen->GetLabels();
     if (o.CTCropMarginMM > 0.0)
     {
       CropToSpine(ct, labels, o.CTCropMarginMM);
@@ -424,6 +425,434 @@ WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
     throw;
   }
   Report(o, "done", 1.0);
+}
+} // namespace
+
+void
+WritePhantomCase(const std::string & dir, const PhantomCaseOptions & o)
+{
+  CheckCaseOptions(dir, o);
+  const bool         small = o.Preset == "small";
+  const CaseGeometry geometry = GetCaseGeometry(o);
+
+  auto gen = SpinePhantomGenerator::New();
+  gen->SetPreset(small ? SpinePhantomGenerator::SizePreset::Small : SpinePhantomGenerator::SizePreset::Full);
+  gen->SetLevels(o.Levels);
+  gen->SetCurvatureDegrees(o.CurvatureDegrees);
+  gen->SetNoiseSigmaHU(o.NoiseSigmaHU);
+  gen->SetSeed(o.Seed);
+  gen->SetNumberOfWorkUnits(o.NumberOfWorkUnits);
+
+  // Fail early if the folder cannot be made.
+  MakeDirectories(dir);
+
+  // ---- CT and labels.
+  Report(o, "ct", 0.0);
+  gen->Update();
+  Report(o, "ct", 0.3);
+
+  // ---- Truth: a random global pose, per-vertebra perturbations, the curve change.
+  nlohmann::json                     info;
+  RigidTransformType::InputPointType spineCentre;
+  info["generator"] = "SpineReg SpinePhantomGenerator + XRayAcquisitionSimulator";
+  const CaseTruth truth = MakeTruth(gen->GetVertebraCenters(), o, spineCentre, info);
+
+  // ---- Material volumes of the intraoperative anatomy on a world grid that
+  // holds the body outline and the views' cone over the detector height.
+  Report(o, "materials", 0.3);
+  const double coneHalf = 0.5 * geometry.DetectorSize * geometry.DetectorSpacing *
+                          (o.SourceToIsocenterDistance + 180.0) / o.SourceToDetectorDistance;
+  SpinePhantomGenerator::PointType lower, upper;
+  gen->GetBodyBoundingBox(0.0, lower, upper);
+  const double margin = o.GlobalMM + 5.0;
+  const double zc = 0.5 * (lower[2] + upper[2]);
+  const double zHalf = std::max(0.5 * (upper[2] - lower[2]) + 20.0, coneHalf + 10.0) + margin;
+  auto         grid = MaterialImageType::New();
+  {
+    MaterialImageType::SizeType  size;
+    MaterialImageType::PointType origin;
+    const double                 lo[3] = { lower[0] - margin, lower[1] - margin, zc - zHalf };
+    const double                 hi[3] = { upper[0] + margin, upper[1] + margin, zc + zHalf };
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      size[d] = static_cast<SizeValueType>(std::ceil((hi[d] - lo[d]) / geometry.MaterialSpacing));
+      origin[d] = 0.5 * (lo[d] + hi[d]) - 0.5 * (size[d] - 1.0) * geometry.MaterialSpacing;
+    }
+    grid->SetRegions(MaterialImageType::RegionType(size));
+    grid->SetOrigin(origin);
+    MaterialImageType::SpacingType sp;
+    sp.Fill(geometry.MaterialSpacing);
+    grid->SetSpacing(sp);
+  }
+  const auto materials = gen->GenerateMaterialVolumes(grid, truth, 1u);
+  Report(o, "materials", 0.55);
+
+  // ---- X-ray views (AP and lateral, centred on the spine in the world).
+  XRayViewGeometry       views[2];
+  XRayImageType::Pointer images[2];
+  SimulateViews(materials.SoftTissue, materials.Bone, truth, spineCentre, o, views, images);
+
+  // ---- Description of how the case was made.
+  AddAcquisitionInfo(o, info);
+  info["curvature_deg"] = o.CurvatureDegrees;
+  CaseTruth written = truth;
+  written.InfoJSON = info.dump();
+  WriteCaseFiles(dir, gen->GetCT(), gen->GetLabels(), images, views, written, o);
+}
+
+namespace
+{
+// The given CT's HU as the two materials of XRayAcquisitionSimulator, with the
+// calibration of SpineReg's phantom (cortical bone 1250 HU is 1.85 g/cm^3 of
+// ICRU-44 bone): below 0 HU water of density 1 + HU / 1000 (air to water),
+// above it a mixture of water and cortical bone by volume, HU / 1250 of bone.
+constexpr double kCorticalBoneHU = 1250.0;
+constexpr double kCorticalBoneDensity = 1.85;
+// What fills the place a moved vertebra left in the CT (soft tissue).
+constexpr double kVacatedHU = 40.0;
+
+inline void
+MaterialsOfHU(double hu, float & soft, float & bone)
+{
+  if (hu < 0.0)
+  {
+    soft = static_cast<float>(std::max(0.0, 1.0 + hu / 1000.0));
+    bone = 0.0f;
+    return;
+  }
+  const double f = hu / kCorticalBoneHU;
+  soft = static_cast<float>(std::max(0.0, 1.0 - f));
+  bone = static_cast<float>(kCorticalBoneDensity * f);
+}
+
+// A world-grid index -> CT continuous index map, x -> A x + b, for one pose
+// (world -> CT) and the label it moves (0: the global pose).
+struct IndexMap
+{
+  double A[3][3];
+  double b[3];
+  int    Label;
+};
+
+IndexMap
+MakeIndexMap(const MaterialImageType * grid, const CTImageType * ct, const RigidTransformType * pose, int label)
+{
+  // CT index = P (R (o + S x) + t - o_ct), P = the CT's physical-to-index matrix.
+  const auto & m = pose->GetMatrix();
+  const auto   t = pose->GetOffset();
+  // The CT's physical-to-index matrix: inverse direction over spacing.
+  const auto & invDir = ct->GetInverseDirection();
+  double       P[3][3];
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      P[r][c] = invDir(r, c) / ct->GetSpacing()[r];
+    }
+  }
+  const auto & go = grid->GetOrigin();
+  const auto & gs = grid->GetSpacing();
+  const auto & co = ct->GetOrigin();
+  IndexMap     map;
+  map.Label = label;
+  double q[3];
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    q[r] = t[r] - co[r];
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      q[r] += m(r, c) * go[c];
+    }
+  }
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    map.b[r] = 0.0;
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      map.b[r] += P[r][c] * q[c];
+      double a = 0.0;
+      for (unsigned k = 0; k < 3; ++k)
+      {
+        a += P[r][k] * m(k, c);
+      }
+      map.A[r][c] = a * gs[c];
+    }
+  }
+  return map;
+}
+
+bool
+SamePose(const RigidTransformType * a, const RigidTransformType * b)
+{
+  for (unsigned r = 0; r < 3; ++r)
+  {
+    if (std::abs(a->GetOffset()[r] - b->GetOffset()[r]) > 1e-9)
+    {
+      return false;
+    }
+    for (unsigned c = 0; c < 3; ++c)
+    {
+      if (std::abs(a->GetMatrix()(r, c) - b->GetMatrix()(r, c)) > 1e-12)
+      {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+// The material volumes of the intraoperative anatomy made from a CT: at world
+// point p the bone of moved vertebra v is the CT's at truth.Vertebrae[v](p)
+// where the label map there says v; elsewhere the CT at truth.Global(p), the
+// places the moved vertebrae left filled with soft tissue; air outside the CT.
+// The grid covers the CT's box in the world, grown by `marginMM`.
+void
+MaterialsFromCT(const CTImageType *          ct,
+                const LabelImageType *       labels,
+                const CaseTruth &            truth,
+                double                       spacingMM,
+                double                       marginMM,
+                unsigned                     workUnits,
+                MaterialImageType::Pointer & soft,
+                MaterialImageType::Pointer & bone)
+{
+  // The CT's box (voxel edges) in the world.
+  const auto size = ct->GetBufferedRegion().GetSize();
+  const auto toWorld = InvertRigid(truth.Global);
+  double     lo[3], hi[3];
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    lo[d] = std::numeric_limits<double>::max();
+    hi[d] = std::numeric_limits<double>::lowest();
+  }
+  for (unsigned corner = 0; corner < 8; ++corner)
+  {
+    ContinuousIndex<double, 3> ci;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      ci[d] = (corner >> d & 1u) ? size[d] - 0.5 : -0.5;
+    }
+    Point<double, 3> p;
+    ct->TransformContinuousIndexToPhysicalPoint(ci, p);
+    const auto w = toWorld->TransformPoint(p);
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      lo[d] = std::min(lo[d], w[d] - marginMM);
+      hi[d] = std::max(hi[d], w[d] + marginMM);
+    }
+  }
+  MaterialImageType::SizeType    gsize;
+  MaterialImageType::PointType   origin;
+  MaterialImageType::SpacingType sp;
+  sp.Fill(spacingMM);
+  for (unsigned d = 0; d < 3; ++d)
+  {
+    gsize[d] = static_cast<SizeValueType>(std::ceil((hi[d] - lo[d]) / spacingMM));
+    origin[d] = 0.5 * (lo[d] + hi[d]) - 0.5 * (gsize[d] - 1.0) * spacingMM;
+  }
+  auto make = [&]() {
+    auto image = MaterialImageType::New();
+    image->SetRegions(MaterialImageType::RegionType(gsize));
+    image->SetOrigin(origin);
+    image->SetSpacing(sp);
+    image->Allocate();
+    return image;
+  };
+  soft = make();
+  bone = make();
+
+  // The moved vertebrae first (label order), then the global pose.
+  std::vector<IndexMap> moved;
+  for (const auto & kv : truth.Vertebrae)
+  {
+    if (!SamePose(kv.second, truth.Global))
+    {
+      moved.push_back(MakeIndexMap(soft, ct, kv.second, kv.first));
+    }
+  }
+  const IndexMap global = MakeIndexMap(soft, ct, truth.Global, 0);
+
+  const float *          hu = ct->GetBufferPointer();
+  const LabelPixelType * lab = labels->GetBufferPointer();
+  const long             n[3] = { static_cast<long>(size[0]), static_cast<long>(size[1]), static_cast<long>(size[2]) };
+  const long             sy = n[0], sz = n[0] * n[1];
+  auto                   labelAt = [&](const double c[3]) -> int {
+    long i[3];
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      i[d] = std::lround(c[d]);
+      if (i[d] < 0 || i[d] >= n[d])
+      {
+        return -1;
+      }
+    }
+    return lab[i[0] + i[1] * sy + i[2] * sz];
+  };
+  // Trilinear HU; air outside the CT.
+  auto huAt = [&](const double c[3]) -> double {
+    long   i0[3];
+    double f[3];
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      const double fl = std::floor(c[d]);
+      i0[d] = static_cast<long>(fl);
+      f[d] = c[d] - fl;
+    }
+    double v = 0.0;
+    for (unsigned corner = 0; corner < 8; ++corner)
+    {
+      double w = 1.0;
+      long   off = 0;
+      bool   inside = true;
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        const long k = i0[d] + (corner >> d & 1u);
+        w *= (corner >> d & 1u) ? f[d] : 1.0 - f[d];
+        inside = inside && k >= 0 && k < n[d];
+        off += k * (d == 0 ? 1 : d == 1 ? sy : sz);
+      }
+      v += w * (inside ? static_cast<double>(hu[off]) : -1000.0);
+    }
+    return v;
+  };
+  float *    softOut = soft->GetBufferPointer();
+  float *    boneOut = bone->GetBufferPointer();
+  const long gx = static_cast<long>(gsize[0]), gy = static_cast<long>(gsize[1]);
+  auto       threader = MultiThreaderBase::New();
+  if (workUnits > 0)
+  {
+    threader->SetNumberOfWorkUnits(workUnits);
+  }
+  threader->ParallelizeArray(
+    0,
+    static_cast<SizeValueType>(gsize[2]),
+    [&](SizeValueType k) {
+      for (long j = 0; j < gy; ++j)
+      {
+        for (long i = 0; i < gx; ++i)
+        {
+          const double x[3] = { static_cast<double>(i), static_cast<double>(j), static_cast<double>(k) };
+          auto         apply = [&](const IndexMap & m, double c[3]) {
+            for (unsigned r = 0; r < 3; ++r)
+            {
+              c[r] = m.A[r][0] * x[0] + m.A[r][1] * x[1] + m.A[r][2] * x[2] + m.b[r];
+            }
+          };
+          double c[3];
+          double value = 0.0;
+          bool   found = false;
+          for (const auto & m : moved)
+          {
+            apply(m, c);
+            if (labelAt(c) == m.Label)
+            {
+              value = huAt(c);
+              found = true;
+              break;
+            }
+          }
+          if (!found)
+          {
+            apply(global, c);
+            const int  l = labelAt(c);
+            const bool vacated =
+              l > 0 && std::any_of(moved.begin(), moved.end(), [l](const IndexMap & m) { return m.Label == l; });
+            value = vacated ? kVacatedHU : huAt(c);
+          }
+          const size_t o = static_cast<size_t>(i + gx * (j + gy * static_cast<long>(k)));
+          MaterialsOfHU(value, softOut[o], boneOut[o]);
+        }
+      }
+    },
+    nullptr);
+}
+} // namespace
+
+void
+WriteCTCase(const std::string &        dir,
+            const CTImageType *        ct,
+            const LabelImageType *     labels,
+            const PhantomCaseOptions & o)
+{
+  CheckCaseOptions(dir, o);
+  CheckOption(ct != nullptr && labels != nullptr, "no CT or no label map given");
+  const auto size = ct->GetBufferedRegion().GetSize();
+  CheckOption(size[0] > 1 && size[1] > 1 && size[2] > 1, "the CT is empty (or one voxel thick)");
+  CheckLabelMapMatches(ct, labels);
+  {
+    const float * p = ct->GetBufferPointer();
+    const size_t  count = ct->GetBufferedRegion().GetNumberOfPixels();
+    CheckOption(std::all_of(p, p + count, [](float v) { return std::isfinite(v); }), "the CT holds NaN or infinite HU");
+  }
+  const auto present = ComputeLabelInfo(labels);
+  // The levels as label values, each in the label map.
+  const auto dash = o.Levels.find('-');
+  const auto firstName = o.Levels.substr(0, dash);
+  const auto lastName = dash == std::string::npos ? firstName : o.Levels.substr(dash + 1);
+  const int  first = VertebraLabelFromName(firstName, present);
+  const int  last = VertebraLabelFromName(lastName, present);
+  CheckOption(first > 0 && last >= first,
+              "levels \"" + o.Levels + "\" are not a range of vertebrae (e.g. \"L1-L5\", \"T12-L3\", \"L3\")");
+  std::map<int, RigidTransformType::InputPointType> centers;
+  for (int l = first; l <= last; ++l)
+  {
+    const auto it = std::find_if(present.begin(), present.end(), [l](const LabelInfo & i) { return i.Label == l; });
+    CheckOption(it != present.end(),
+                VertebraName(l, present) + " (label " + std::to_string(l) + ") of levels \"" + o.Levels +
+                  "\" is not in the label map");
+    centers[l] = it->Centroid;
+  }
+  MakeDirectories(dir);
+
+  Report(o, "ct", 0.0);
+  nlohmann::json                     info;
+  RigidTransformType::InputPointType spineCentre;
+  info["generator"] = "SpineReg XRayAcquisitionSimulator on a given CT";
+  info["hu_cortical_bone"] = kCorticalBoneHU;
+  const CaseTruth truth = MakeTruth(centers, o, spineCentre, info);
+
+  Report(o, "materials", 0.3);
+  MaterialImageType::Pointer soft, bone;
+  MaterialsFromCT(
+    ct, labels, truth, GetCaseGeometry(o).MaterialSpacing, o.PerturbMM + 20.0, o.NumberOfWorkUnits, soft, bone);
+  Report(o, "materials", 0.55);
+
+  XRayViewGeometry       views[2];
+  XRayImageType::Pointer images[2];
+  SimulateViews(soft, bone, truth, spineCentre, o, views, images);
+  soft = nullptr;
+  bone = nullptr;
+
+  // The CT handed to the registration: the given one with noise of its own
+  // (the X-rays saw the CT without it), the labels as given.
+  auto noisy = CTImageType::New();
+  noisy->CopyInformation(ct);
+  noisy->SetRegions(ct->GetBufferedRegion());
+  noisy->Allocate();
+  {
+    std::seed_seq                    seq{ o.Seed, 0xC7u };
+    std::mt19937                     rng(seq);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const float *                    in = ct->GetBufferPointer();
+    float *                          out = noisy->GetBufferPointer();
+    const size_t                     count = ct->GetBufferedRegion().GetNumberOfPixels();
+    for (size_t i = 0; i < count; ++i)
+    {
+      out[i] = static_cast<float>(in[i] + (o.NoiseSigmaHU > 0.0 ? o.NoiseSigmaHU * normal(rng) : 0.0));
+    }
+  }
+  LabelImageType::Pointer labelsOut = LabelImageType::New();
+  labelsOut->CopyInformation(labels);
+  labelsOut->SetRegions(labels->GetBufferedRegion());
+  labelsOut->Allocate();
+  std::copy(labels->GetBufferPointer(),
+            labels->GetBufferPointer() + labels->GetBufferedRegion().GetNumberOfPixels(),
+            labelsOut->GetBufferPointer());
+
+  AddAcquisitionInfo(o, info);
+  CaseTruth written = truth;
+  written.InfoJSON = info.dump();
+  WriteCaseFiles(dir, noisy, labelsOut, images, views, written, o);
 }
 
 } // namespace spinereg

@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <random>
 #include <fstream>
+#include <limits>
 #include <set>
 
 using namespace itk::spinereg;
@@ -272,4 +273,232 @@ TEST(PhantomCase, CurveChangeBendsTheTruthAndRecordsIt)
   EXPECT_NE(truth.InfoJSON.find("curvature_change_joints"), std::string::npos);
   o.CurveChangeDegrees = 90.0;
   EXPECT_THROW(WritePhantomCase(dir + "_bad", o), itk::ExceptionObject);
+}
+
+namespace
+{
+// A CT of air at 2 mm holding two bone cubes, labelled L2 (21) and L3 (22),
+// 8 voxels a side, 52 mm apart along z; the label map on its grid.
+void
+MakeCubeCT(CTImageType::Pointer & ct, LabelImageType::Pointer & labels)
+{
+  CTImageType::SizeType size = { { 40, 40, 48 } };
+  ct = CTImageType::New();
+  ct->SetRegions(CTImageType::RegionType(size));
+  CTImageType::SpacingType sp;
+  sp.Fill(2.0);
+  ct->SetSpacing(sp);
+  CTImageType::PointType origin;
+  origin[0] = -39.0;
+  origin[1] = -41.0;
+  origin[2] = -47.0;
+  ct->SetOrigin(origin);
+  ct->Allocate();
+  ct->FillBuffer(-1000.0f);
+  labels = LabelImageType::New();
+  labels->CopyInformation(ct);
+  labels->SetRegions(ct->GetBufferedRegion());
+  labels->Allocate();
+  labels->FillBuffer(0);
+  for (int k = 0; k < 48; ++k)
+  {
+    for (int j = 16; j < 24; ++j)
+    {
+      for (int i = 16; i < 24; ++i)
+      {
+        const int label = k >= 2 && k < 10 ? 21 : (k >= 28 && k < 36 ? 22 : 0);
+        if (label)
+        {
+          CTImageType::IndexType idx = { { i, j, k } };
+          ct->SetPixel(idx, 1250.0f);
+          labels->SetPixel(idx, static_cast<LabelPixelType>(label));
+        }
+      }
+    }
+  }
+}
+
+// The centroid of an X-ray's bright plateau near (i, j): the pixels within
+// `radius` pixels of it above half their maximum (a bone cube's shadow, not
+// the fainter soft tissue beside it).
+void
+Centroid(const ProjectionImageType * xray, double i, double j, double radius, double & ci, double & cj, double & mass)
+{
+  const auto   size = xray->GetBufferedRegion().GetSize();
+  const auto * b = xray->GetBufferPointer();
+  double       peak = 0.0;
+  for (unsigned pass = 0; pass < 2; ++pass)
+  {
+    ci = cj = mass = 0.0;
+    for (unsigned y = 0; y < size[1]; ++y)
+    {
+      for (unsigned x = 0; x < size[0]; ++x)
+      {
+        const double v = b[x + y * size[0]];
+        if (std::hypot(x - i, y - j) > radius)
+        {
+          continue;
+        }
+        peak = pass == 0 ? std::max(peak, v) : peak;
+        if (pass == 1 && v > 0.5 * peak)
+        {
+          ci += x;
+          cj += y;
+          mass += 1.0;
+        }
+      }
+    }
+  }
+  if (mass > 0.0)
+  {
+    ci /= mass;
+    cj /= mass;
+  }
+}
+} // namespace
+
+// Our X-ray simulator on a given CT: the vertebra of the levels moves with its
+// own truth, the rest (here the L2 cube) with the global pose, the place the
+// moved vertebra left holds soft tissue, and the CT written carries its noise.
+TEST(CTCase, ImagesTheGivenCTAtTheTruthsPoses)
+{
+  CTImageType::Pointer    ct;
+  LabelImageType::Pointer labels;
+  MakeCubeCT(ct, labels);
+  PhantomCaseOptions o;
+  o.Preset = "small";
+  o.Seed = 3;
+  o.Levels = "L3";
+  o.GlobalMM = 6.0;
+  o.GlobalDegrees = 4.0;
+  o.PerturbMM = 15.0;
+  o.PerturbDegrees = 0.0;
+  o.PhotonsPerPixel = 0.0;
+  o.ScatterToPrimaryRatio = 0.0;
+  o.DetectorBlurSigmaMM = 0.0;
+  o.DetectorSize = 200;
+  o.DetectorSpacingMM = 1.0;
+  o.MaterialSpacingMM = 1.0;
+  o.NoiseSigmaHU = 10.0;
+  const std::string dir = TempDir("ctcase");
+  WriteCTCase(dir, ct, labels, o);
+
+  const auto truth = ReadCaseTruth(dir + "/truth.json");
+  ASSERT_EQ(truth.Vertebrae.size(), 1u);
+  const auto l3 = GetLabelInfo(labels, 22), l2 = GetLabelInfo(labels, 21);
+  // L3's centroid is the spine's centre: the global pose turns about it.
+  const auto toWorldGlobal = InvertRigid(truth.Global);
+  const auto toWorldL3 = InvertRigid(truth.Vertebrae.at(22));
+  const auto l3Moved = toWorldL3->TransformPoint(l3.Centroid);
+  const auto l3Left = toWorldGlobal->TransformPoint(l3.Centroid);
+  const auto l2World = toWorldGlobal->TransformPoint(l2.Centroid);
+  unsigned   vacatedSeen = 0;
+  for (const std::string v : { "ap", "lat" })
+  {
+    const auto view = itk::XRayViewGeometry::ReadJSON(dir + "/view_" + v + ".json");
+    auto       xray = ReadImage<ProjectionImageType>(dir + "/xray_" + v + ".mha", "X-ray");
+    double     mi, mj, li, lj, ti, tj;
+    ASSERT_TRUE(view.Project(l3Moved, mi, mj));
+    ASSERT_TRUE(view.Project(l3Left, li, lj));
+    ASSERT_TRUE(view.Project(l2World, ti, tj));
+    // The perturbation moved L3 by several pixels in this view (else the test
+    // says nothing); each cube's shadow is about 26 pixels wide.
+    ASSERT_GT(std::hypot(mi - li, mj - lj), 6.0) << v;
+    double ci, cj, mass;
+    Centroid(xray, mi, mj, 22.0, ci, cj, mass);
+    EXPECT_GT(mass, 0.0) << v;
+    EXPECT_NEAR(ci, mi, 0.8) << v;
+    EXPECT_NEAR(cj, mj, 0.8) << v;
+    Centroid(xray, ti, tj, 22.0, ci, cj, mass);
+    EXPECT_NEAR(ci, ti, 0.8) << v;
+    EXPECT_NEAR(cj, tj, 0.8) << v;
+    // Where L3 was, outside its new shadow, only the soft tissue that fills
+    // its place: more than nothing, well under the bone's line integral.
+    const auto size = xray->GetBufferedRegion().GetSize();
+    const auto at = [&](double i, double j) {
+      return xray->GetBufferPointer()[std::lround(i) + std::lround(j) * size[0]];
+    };
+    if (std::max(std::abs(mi - li), std::abs(mj - lj)) > 16.0)
+    {
+      ++vacatedSeen;
+      EXPECT_GT(at(li, lj), 0.1 * at(mi, mj)) << v;
+      EXPECT_LT(at(li, lj), 0.6 * at(mi, mj)) << v;
+    }
+  }
+  EXPECT_GT(vacatedSeen, 0u);
+  // The CT written: the given one plus noise of 10 HU; the labels as given.
+  auto written = ReadImage<CTImageType>(dir + "/ct.nii.gz", "CT");
+  auto writtenLabels = ReadImage<LabelImageType>(dir + "/labels.nii.gz", "labels");
+  ASSERT_EQ(written->GetBufferedRegion(), ct->GetBufferedRegion());
+  double       s = 0.0, s2 = 0.0;
+  const size_t n = ct->GetBufferedRegion().GetNumberOfPixels();
+  for (size_t k = 0; k < n; ++k)
+  {
+    const double d = written->GetBufferPointer()[k] - ct->GetBufferPointer()[k];
+    s += d;
+    s2 += d * d;
+    ASSERT_EQ(writtenLabels->GetBufferPointer()[k], labels->GetBufferPointer()[k]);
+  }
+  EXPECT_NEAR(s / n, 0.0, 0.2);
+  EXPECT_NEAR(std::sqrt(s2 / n), 10.0, 0.2);
+
+  // The same seed, the same case.
+  const std::string again = TempDir("ctcase_again");
+  WriteCTCase(again, ct, labels, o);
+  auto         a = ReadImage<ProjectionImageType>(dir + "/xray_ap.mha", "X-ray");
+  auto         b = ReadImage<ProjectionImageType>(again + "/xray_ap.mha", "X-ray");
+  const size_t m = a->GetBufferedRegion().GetNumberOfPixels();
+  EXPECT_TRUE(std::equal(a->GetBufferPointer(), a->GetBufferPointer() + m, b->GetBufferPointer()));
+}
+
+TEST(CTCase, RejectsBadInputAndLeavesNoFiles)
+{
+  CTImageType::Pointer    ct;
+  LabelImageType::Pointer labels;
+  MakeCubeCT(ct, labels);
+  PhantomCaseOptions o;
+  o.Preset = "small";
+  o.Levels = "L2-L3";
+  const std::string dir = TempDir("ctcase_bad");
+  // Levels the label map does not hold.
+  o.Levels = "L3-L4";
+  EXPECT_THROW(WriteCTCase(dir, ct, labels, o), itk::ExceptionObject);
+  o.Levels = "L2-L3";
+  // A label map on another grid.
+  auto shifted = LabelImageType::New();
+  shifted->Graft(labels);
+  auto origin = labels->GetOrigin();
+  origin[0] += 1.0;
+  shifted->SetOrigin(origin);
+  EXPECT_THROW(WriteCTCase(dir, ct, shifted, o), itk::ExceptionObject);
+  // NaN in the CT.
+  CTImageType::IndexType idx = { { 3, 4, 5 } };
+  ct->SetPixel(idx, std::numeric_limits<float>::quiet_NaN());
+  EXPECT_THROW(WriteCTCase(dir, ct, labels, o), itk::ExceptionObject);
+  EXPECT_THROW(WriteCTCase(dir, nullptr, labels, o), itk::ExceptionObject);
+  if (std::filesystem::exists(dir))
+  {
+    EXPECT_TRUE(std::filesystem::is_empty(dir));
+  }
+}
+
+TEST(CTCase, TotalSegmentatorVertebraeBecomeVerSe)
+{
+  auto                     labels = LabelImageType::New();
+  LabelImageType::SizeType size = { { 8, 1, 1 } };
+  labels->SetRegions(LabelImageType::RegionType(size));
+  labels->Allocate();
+  const int codes[8] = { 31, 27, 32, 43, 50, 26, 5, 0 };
+  const int verse[8] = { 20, 24, 19, 8, 1, 26, 0, 0 };
+  for (unsigned k = 0; k < 8; ++k)
+  {
+    labels->GetBufferPointer()[k] = static_cast<LabelPixelType>(codes[k]);
+  }
+  auto out = RelabelTotalSegmentatorVertebrae(labels);
+  for (unsigned k = 0; k < 8; ++k)
+  {
+    EXPECT_EQ(out->GetBufferPointer()[k], verse[k]) << codes[k];
+  }
+  labels->FillBuffer(5);
+  EXPECT_THROW(RelabelTotalSegmentatorVertebrae(labels), itk::ExceptionObject);
 }
