@@ -131,8 +131,8 @@ struct XRayRegistrationOptions
    * stages dear): the first stage (of several) also runs from the start
    * moved by +-FirstStageStartOffset (1 = 1 mm / 1 degree) along each
    * translation, then each rotation parameter (up to 12 extra starts, in that
-   * order), and the start with the best first-stage value goes on to the next
-   * stages: FirstStageExtraStarts with two or more views,
+   * order), and the best first-stage results go on to the next stages
+   * (FirstStageCandidates): FirstStageExtraStarts with two or more views,
    * SingleViewFirstStageExtraStarts with one. The failures they remove are
    * first-stage optima (biplanar VGR and AP-only VGC on independent X-rays:
    * docs/xray.md). */
