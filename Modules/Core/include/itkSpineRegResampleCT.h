@@ -22,7 +22,8 @@ namespace spinereg
  * without a label map. The direction and the box's outer voxel edges are
  * kept, the fine voxels centred in it. Returns false (the outputs left
  * null) when the CT is fine enough or maxSpacingMM is 0; throws for a
- * negative or non-finite maxSpacingMM or an absent level. The registration
+ * negative or non-finite maxSpacingMM, a label map that does not match the
+ * CT (CheckLabelMapMatches) or an absent level. The registration
  * routes that splat or fit the CT's voxels (VGC, NVGC, the Gaussian prior)
  * move off the truth on a 3 mm grid (docs/xray.md). */
 SpineRegCore_EXPORT bool

@@ -39,6 +39,10 @@ ResampleCoarseCT(const CTImageType *       ct,
     itkGenericExceptionMacro(<< "the largest CT spacing must be finite and >= 0 mm (0: the CT's own grid), got "
                              << maxSpacing);
   }
+  if (labels)
+  {
+    CheckLabelMapMatches(ct, labels);
+  }
   const auto & sp = ct->GetSpacing();
   if (maxSpacing == 0.0 || (sp[0] <= maxSpacing && sp[1] <= maxSpacing && sp[2] <= maxSpacing))
   {

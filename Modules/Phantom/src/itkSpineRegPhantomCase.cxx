@@ -62,7 +62,7 @@ ExtractRegion(const TImage * image, const typename TImage::RegionType & region)
 // spine's axis (the largest extent) is kept whole. Physical coordinates are
 // unchanged (the origin moves with the region), so the truth stays valid.
 void
-CropToSpine(CTImageType::Pointer & ct, LabelImageType::Pointer & labels, double marginMM)
+CropToSpine(CTImageType::ConstPointer & ct, LabelImageType::ConstPointer & labels, double marginMM)
 {
   const auto info = ComputeLabelInfo(labels);
   if (info.empty())
@@ -387,8 +387,8 @@ AddAcquisitionInfo(const PhantomCaseOptions & o, nlohmann::json & info)
 // the spine when asked), the X-rays, the views and the truth.
 void
 WriteCaseFiles(const std::string &          dir,
-               CTImageType::Pointer         ct,
-               LabelImageType::Pointer      labels,
+               CTImageType::ConstPointer    ct,
+               LabelImageType::ConstPointer labels,
                const XRayImageType::Pointer images[2],
                const XRayViewGeometry       views[2],
                const CaseTruth &            truth,
@@ -778,12 +778,8 @@ WriteCTCase(const std::string &        dir,
   CheckOption(ct != nullptr && labels != nullptr, "no CT or no label map given");
   const auto size = ct->GetBufferedRegion().GetSize();
   CheckOption(size[0] > 1 && size[1] > 1 && size[2] > 1, "the CT is empty (or one voxel thick)");
+  CheckImageIsUsable(ct, "CT");
   CheckLabelMapMatches(ct, labels);
-  {
-    const float * p = ct->GetBufferPointer();
-    const size_t  count = ct->GetBufferedRegion().GetNumberOfPixels();
-    CheckOption(std::all_of(p, p + count, [](float v) { return std::isfinite(v); }), "the CT holds NaN or infinite HU");
-  }
   const auto present = ComputeLabelInfo(labels);
   // The levels as label values, each in the label map.
   const auto dash = o.Levels.find('-');
@@ -841,18 +837,11 @@ WriteCTCase(const std::string &        dir,
       out[i] = static_cast<float>(in[i] + (o.NoiseSigmaHU > 0.0 ? o.NoiseSigmaHU * normal(rng) : 0.0));
     }
   }
-  LabelImageType::Pointer labelsOut = LabelImageType::New();
-  labelsOut->CopyInformation(labels);
-  labelsOut->SetRegions(labels->GetBufferedRegion());
-  labelsOut->Allocate();
-  std::copy(labels->GetBufferPointer(),
-            labels->GetBufferPointer() + labels->GetBufferedRegion().GetNumberOfPixels(),
-            labelsOut->GetBufferPointer());
 
   AddAcquisitionInfo(o, info);
   CaseTruth written = truth;
   written.InfoJSON = info.dump();
-  WriteCaseFiles(dir, noisy, labelsOut, images, views, written, o);
+  WriteCaseFiles(dir, noisy.GetPointer(), labels, images, views, written, o);
 }
 
 } // namespace spinereg

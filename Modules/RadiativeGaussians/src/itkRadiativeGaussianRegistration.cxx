@@ -316,7 +316,6 @@ PrepareGaussianVertebra(const CTImageType *                 ct,
   LabelImageType::Pointer fineLabels;
   if (ct && labels)
   {
-    CheckLabelMapMatches(ct, labels);
     const auto & sp = ct->GetSpacing();
     const double margin = std::max(options.PriorFit.MarginMM, GaussianRegistrationTargetMarginMM) + 3.0;
     const double smallest = std::min(sp[0], std::min(sp[1], sp[2]));

@@ -551,13 +551,15 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
   // upTo: the stages run (the coarse ones only: stages - 1).
   auto runAllStages = [&](bool withExtraStarts, bool viaVGC, unsigned upTo) {
     double lastValue = std::numeric_limits<double>::infinity();
+    // Stage s's metric: with viaVGC, VGC's coarse stages (after VGR's own).
+    auto stageMetric = [&](unsigned s) { return viaVGC && s + 1 < stages ? stages + s : s; };
     // The stages after the first, from T: the value of the last one run.
     auto runLater = [&](unsigned upToStage) {
       double v = std::numeric_limits<double>::infinity();
       for (unsigned s = 1; s < upToStage; ++s)
       {
         stageStarted = false;
-        v = runStage(s, optimizer, viaVGC && s + 1 < stages ? stages + s : s);
+        v = runStage(s, optimizer, stageMetric(s));
       }
       return v;
     };
@@ -565,7 +567,7 @@ RegisterXRay(const PreparedXRayCT &                                 prepared,
     {
       stageStarted = false;
       const bool     first = s == 0 && stages > 1;
-      const unsigned metricIndex = viaVGC && s + 1 < stages ? stages + s : s;
+      const unsigned metricIndex = stageMetric(s);
       const auto     which = first && options.CMAESFirstStage ? XRayOptimizerEnum::CMAES : optimizer;
       // Every mode but VRT (whose full DRR per evaluation makes 13 first stages dear).
       const bool     multiStart = method != XRayRegistrationMethodEnum::VRT;
