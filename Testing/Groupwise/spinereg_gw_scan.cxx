@@ -25,7 +25,8 @@
 // --ig-patch-mm MM: the registration's default measure instead, intensity-gradient
 // beam patches of half-width MM (GroupwiseLC2Metric::UseIntensityGradientPatchLC2),
 // with the outside air as coupling gel; --ig-magnitude / --ig-beam: with it, one
-// gradient feature instead of both. Only the case's us_levels are blocks.
+// gradient feature instead of both; --ig-echo MM: with the
+// bone-echo feature of that depth (GroupwiseLC2Metric::SetPatchEchoDepth). Only the case's us_levels are blocks.
 #include "itkBiomechanicalConstraintTerm.h"
 #include "itkGroupwiseLC2Metric.h"
 #include "itkLC2Metric.h"
@@ -57,7 +58,7 @@ main(int argc, char * argv[])
   {
     const std::string dir = argv[1];
     double margin = 3.0, fill = 0.0, smoothFactor = 0.5, gel = 1e30, scanShrink = 2, patch = 0, igPatchMM = 0,
-           regionMM = 5, shellMM = 0;
+           regionMM = 5, shellMM = 0, igEcho = 0;
     bool        fixedFill = false, background = false, tissueMoves = false, paramScan = false, line = false;
     std::string resultDir;
     auto        igFeatures = itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam;
@@ -125,6 +126,8 @@ main(int argc, char * argv[])
         regionMM = v;
       else if (k == "--shell")
         shellMM = v;
+      else if (k == "--ig-echo")
+        igEcho = v;
       else
         throw std::runtime_error("unknown option " + k);
     }
@@ -228,6 +231,7 @@ main(int argc, char * argv[])
       {
         m->SetUseIntensityGradientPatchLC2(true);
         m->SetPatchGradientFeatures(igFeatures);
+        m->SetPatchEchoDepth(igEcho);
         m->SetPatchRegionMarginMM(regionMM);
         m->SetTissueShellMM(shellMM);
         m->SetPatchRadius(std::max(1u, static_cast<unsigned>(std::lround(igPatchMM / (shrink * us->GetSpacing()[0])))));

@@ -111,6 +111,13 @@ public:
   /** The gradient features of the intensity-gradient patches (default MagnitudeAndBeam). */
   itkSetEnumMacro(PatchGradientFeatures, spinereg::IntensityGradientPatchLC2::GradientFeatures);
   itkGetEnumMacro(PatchGradientFeatures, spinereg::IntensityGradientPatchLC2::GradientFeatures);
+  /** The depth (mm) of the intensity-gradient patches' bone-echo feature:
+   * the beam-facing gradient summed over that depth above each voxel, so a
+   * thick echo (pulse length, reverberation) is explained from the bone's
+   * surface down (IntensityGradientPatchLC2::SetGradientFeatures). 0: no
+   * such feature. Default 0. */
+  itkSetClampMacro(PatchEchoDepth, double, 0.0, 100.0);
+  itkGetConstMacro(PatchEchoDepth, double);
   /** Intensity-gradient patches: only the patches centred within this
    * margin (mm) of a moving vertebra's label bounding box, at the blocks'
    * poses when Initialize() runs, take part; the rest of the field of view
@@ -238,6 +245,7 @@ private:
   bool                                                  m_FitBoneInterfaceValue{ true };
   bool                                                  m_UsePatchLC2{ false };
   bool                                                  m_UseIntensityGradientPatchLC2{ false };
+  double                                                m_PatchEchoDepth{ 0.0 };
   spinereg::IntensityGradientPatchLC2::GradientFeatures m_PatchGradientFeatures{
     spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
   };

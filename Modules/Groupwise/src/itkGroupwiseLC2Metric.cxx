@@ -89,7 +89,7 @@ GroupwiseLC2Metric::Initialize()
   if (m_UseIntensityGradientPatchLC2)
   {
     m_Evaluation.PrepareIntensityGradientPatches(
-      m_PatchRadius, m_PatchStride, m_PatchGradientFeatures, m_ProbeGeometry);
+      m_PatchRadius, m_PatchStride, m_PatchGradientFeatures, m_ProbeGeometry, m_PatchEchoDepth);
     if (m_PatchRegionMarginMM > 0.0)
     {
       m_Evaluation.GetIntensityGradientPatches().RestrictPatches(VertebraNeighbourhood());

@@ -90,12 +90,15 @@ public:
   }
 
   /** Prepares the intensity-gradient patches on the grid (after
-   * PrepareKernel); the beam is the probe's central beam direction. */
+   * PrepareKernel); the beam is the probe's central beam direction, and
+   * echoDepth (mm, 0: none) the depth of their bone-echo feature
+   * (IntensityGradientPatchLC2::SetGradientFeatures). */
   void
   PrepareIntensityGradientPatches(unsigned int                                radius,
                                   unsigned int                                stride,
                                   IntensityGradientPatchLC2::GradientFeatures features,
-                                  const UltrasoundProbeGeometry &             probe);
+                                  const UltrasoundProbeGeometry &             probe,
+                                  double                                      echoDepth);
 
   /** Takes another evaluation's grid, totals and patches (a metric clone);
    * PrepareKernel must follow. */
@@ -204,6 +207,7 @@ CopyLC2Settings(const TMetric & from, TMetric & to)
   to.SetUsePatchLC2(from.GetUsePatchLC2());
   to.SetUseIntensityGradientPatchLC2(from.GetUseIntensityGradientPatchLC2());
   to.SetPatchGradientFeatures(from.GetPatchGradientFeatures());
+  to.SetPatchEchoDepth(from.GetPatchEchoDepth());
   to.SetPatchRadius(from.GetPatchRadius());
   to.SetPatchStride(from.GetPatchStride());
   to.SetMinimumOverlapFraction(from.GetMinimumOverlapFraction());
@@ -226,6 +230,7 @@ PrintLC2Settings(const TMetric & m, std::ostream & os, Indent indent)
   os << indent << "UsePatchLC2: " << m.GetUsePatchLC2() << std::endl;
   os << indent << "UseIntensityGradientPatchLC2: " << m.GetUseIntensityGradientPatchLC2() << std::endl;
   os << indent << "PatchGradientFeatures: " << static_cast<int>(m.GetPatchGradientFeatures()) << std::endl;
+  os << indent << "PatchEchoDepth: " << m.GetPatchEchoDepth() << std::endl;
   os << indent << "ScoreWholeFieldOfView: " << m.GetScoreWholeFieldOfView() << std::endl;
   os << indent << "PatchRadius: " << m.GetPatchRadius() << std::endl;
   os << indent << "PatchStride: " << m.GetPatchStride() << std::endl;

@@ -127,6 +127,13 @@ public:
   using GradientFeaturesType = spinereg::IntensityGradientPatchLC2::GradientFeatures;
   itkSetEnumMacro(PatchGradientFeatures, GradientFeaturesType);
   itkGetEnumMacro(PatchGradientFeatures, GradientFeaturesType);
+  /** The depth (mm) of the intensity-gradient patches' bone-echo feature:
+   * the beam-facing gradient summed over that depth above each voxel, so a
+   * thick echo (pulse length, reverberation) is explained from the bone's
+   * surface down (IntensityGradientPatchLC2::SetGradientFeatures). 0: no
+   * such feature. Default 0. */
+  itkSetClampMacro(PatchEchoDepth, double, 0.0, 100.0);
+  itkGetConstMacro(PatchEchoDepth, double);
   /** Patch half-size r: patches of (2r+1)^3 evaluation voxels (3 -> 7^3). */
   itkSetClampMacro(PatchRadius, unsigned int, 1, 32);
   itkGetConstMacro(PatchRadius, unsigned int);
@@ -254,6 +261,7 @@ private:
   bool                          m_UsePatchLC2{ false };
   bool                          m_UseIntensityGradientPatchLC2{ false };
   GradientFeaturesType          m_PatchGradientFeatures{ GradientFeaturesType::Magnitude };
+  double                        m_PatchEchoDepth{ 0.0 };
   unsigned int                  m_PatchRadius{ 3 };
   unsigned int                  m_PatchStride{ 0 };
   double                        m_MinimumOverlapFraction{ 0.05 };

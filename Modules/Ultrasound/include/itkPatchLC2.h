@@ -11,6 +11,7 @@
 #include "itkLC2Moments.h"
 #include "itkMultiThreaderBase.h"
 
+#include <array>
 #include <vector>
 
 namespace itk
@@ -134,28 +135,51 @@ public:
     /** Both. */
     MagnitudeAndBeam
   };
-  /** The features and the beam direction (physical, unit); before Evaluate(). */
+  /** The features and the beam direction (physical, unit); after Prepare(),
+   * before Evaluate().
+   * \param echoDepth with a positive depth (mm), each patch's fit gets one
+   * more feature, the bone echo: at every voxel, the sum of max(0, d . grad HU)
+   * over the voxels above it (towards the probe) up to echoDepth, one grid
+   * step along the beam apart. A bone echo is as thick as the scanner's pulse
+   * and its reverberation make it; with |grad HU| alone the fit lines the CT's
+   * surface up with the middle of the echo, deeper than the bone, and with
+   * this feature it can explain the whole echo from the surface down.
+   * 0: no echo feature. Throws for a negative or non-finite depth, or before
+   * Prepare(). */
   void
-  SetGradientFeatures(GradientFeatures features, const double beam[3])
+  SetGradientFeatures(GradientFeatures features, const double beam[3], double echoDepth = 0.0);
+
+  /** The echo feature's steps: one index offset per voxel step along the beam (empty: no echo feature). */
+  const std::vector<std::array<long, 3>> &
+  GetEchoOffsets() const
   {
-    m_Features = features;
-    std::copy(beam, beam + 3, m_Beam);
+    return m_EchoOffsets;
   }
 
 private:
-  GradientFeatures            m_Features{ GradientFeatures::Magnitude };
-  double                      m_Beam[3]{ 0, 0, 1 };
-  long                        m_Size[3]{ 0, 0, 0 };
-  long                        m_Lattice[3]{ 0, 0, 0 };
-  long                        m_Radius{ 1 };
-  long                        m_Stride{ 1 };
-  double                      m_Gradient[9]{};
-  std::vector<float>          m_U;
-  std::vector<unsigned char>  m_Mask;
-  std::vector<int>            m_RowLo, m_RowHi; // per x row: the span of its field-of-view voxels
-  std::vector<Patch>          m_Patches;
-  double                      m_WeightSum{ 0.0 };
-  mutable std::vector<double> m_SumX, m_SumY, m_SumZ;
+  GradientFeatures           m_Features{ GradientFeatures::Magnitude };
+  double                     m_Beam[3]{ 0, 0, 1 };
+  long                       m_Size[3]{ 0, 0, 0 };
+  long                       m_Lattice[3]{ 0, 0, 0 };
+  long                       m_Radius{ 1 };
+  long                       m_Stride{ 1 };
+  double                     m_Gradient[9]{};
+  std::vector<float>         m_U;
+  std::vector<unsigned char> m_Mask;
+  std::vector<int>           m_RowLo, m_RowHi; // per x row: the span of its field-of-view voxels
+  // Per x row: the span of the field-of-view voxels that some patch's window
+  // holds (Evaluate's features are made there only), and where the echo
+  // feature reads the beam-facing gradient.
+  std::vector<int> m_UseLo, m_UseHi, m_AlongLo, m_AlongHi;
+  /** Sets the spans above from the patches and the echo offsets. */
+  void
+                                   UpdateSpans();
+  std::vector<Patch>               m_Patches;
+  double                           m_WeightSum{ 0.0 };
+  double                           m_EchoDepth{ 0.0 };
+  std::vector<std::array<long, 3>> m_EchoOffsets;
+  mutable std::vector<double>      m_SumX, m_SumY, m_SumZ;
+  mutable std::vector<float>       m_Along; // the beam-facing gradient per voxel (echo feature)
 };
 
 } // namespace spinereg

@@ -225,13 +225,15 @@ SpineRegUltrasound_EXPORT CTImageType::Pointer
  * any class with their patch setters): the measure, its gradient features and
  * the patch radius r = halfWidthMM / gridSpacingMM, rounded, at least 1.
  * \param metric the metric \param measure the level's measure
- * \param halfWidthMM patch half-width \param gridSpacingMM the level's evaluation-grid spacing */
+ * \param halfWidthMM patch half-width \param gridSpacingMM the level's evaluation-grid spacing
+ * \param echoDepthMM the intensity-gradient patches' bone-echo depth (0: none; SetPatchEchoDepth) */
 template <typename TMetric>
 void
 SetUltrasoundMeasure(TMetric *                                       metric,
                      UltrasoundRigidRegistrationOptions::MeasureType measure,
                      double                                          halfWidthMM,
-                     double                                          gridSpacingMM)
+                     double                                          gridSpacingMM,
+                     double                                          echoDepthMM = 0.0)
 {
   using Measure = UltrasoundRigidRegistrationOptions::MeasureType;
   metric->SetPatchRadius(std::max(1u, static_cast<unsigned>(std::lround(halfWidthMM / gridSpacingMM))));
@@ -241,6 +243,7 @@ SetUltrasoundMeasure(TMetric *                                       metric,
   metric->SetPatchGradientFeatures(measure == Measure::IntensityGradientBeamPatches
                                      ? IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
                                      : IntensityGradientPatchLC2::GradientFeatures::Magnitude);
+  metric->SetPatchEchoDepth(echoDepthMM);
 }
 
 /** The field of view of an ultrasound volume: 1 where the intensity is

@@ -74,7 +74,8 @@ void
 LC2Evaluation::PrepareIntensityGradientPatches(unsigned int                                radius,
                                                unsigned int                                stride,
                                                IntensityGradientPatchLC2::GradientFeatures features,
-                                               const UltrasoundProbeGeometry &             probe)
+                                               const UltrasoundProbeGeometry &             probe,
+                                               double                                      echoDepth)
 {
   long n[3];
   GetGridSize(n);
@@ -83,7 +84,7 @@ LC2Evaluation::PrepareIntensityGradientPatches(unsigned int                     
     n, m_Kernel.GetGradientMatrix(), m_Grid.U, m_Kernel.GetFieldOfViewMask(), radius, stride);
   const auto   d = probe.GetCentralBeamDirection();
   const double beam[3] = { d[0], d[1], d[2] };
-  m_IntensityGradientPatches.SetGradientFeatures(features, beam);
+  m_IntensityGradientPatches.SetGradientFeatures(features, beam, echoDepth);
 }
 
 void

@@ -130,7 +130,7 @@ LC2Metric::Initialize()
   if (m_UseIntensityGradientPatchLC2)
   {
     m_Evaluation.PrepareIntensityGradientPatches(
-      m_PatchRadius, m_PatchStride, m_PatchGradientFeatures, m_ProbeGeometry);
+      m_PatchRadius, m_PatchStride, m_PatchGradientFeatures, m_ProbeGeometry, m_PatchEchoDepth);
   }
   m_Initialized = true;
 

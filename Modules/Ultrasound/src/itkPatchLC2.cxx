@@ -365,6 +365,106 @@ IntensityGradientPatchLC2::Prepare(const long                         size[3],
     itkGenericExceptionMacro(<< "intensity-gradient patch LC2: no patch of " << 2 * m_Radius + 1
                              << "^3 voxels lies at least half in the field of view with a non-constant ultrasound");
   }
+  m_EchoOffsets.clear();
+  UpdateSpans();
+}
+
+void
+IntensityGradientPatchLC2::UpdateSpans()
+{
+  const long   n0 = m_Size[0], n1 = m_Size[1], n2 = m_Size[2];
+  const size_t rows = static_cast<size_t>(n1) * n2;
+  m_UseLo.assign(rows, static_cast<int>(n0));
+  m_UseHi.assign(rows, 0);
+  // The windows of the patches (on the lattice: centre t * stride, half-width r), clipped to each row's field of view.
+  for (const auto & p : m_Patches)
+  {
+    const long c0 = static_cast<long>(p.Cell % m_Lattice[0]) * m_Stride;
+    const long c1 = static_cast<long>((p.Cell / m_Lattice[0]) % m_Lattice[1]) * m_Stride;
+    const long c2 = static_cast<long>(p.Cell / (static_cast<size_t>(m_Lattice[0]) * m_Lattice[1])) * m_Stride;
+    for (long i2 = std::max(0L, c2 - m_Radius); i2 <= std::min(n2 - 1, c2 + m_Radius); ++i2)
+    {
+      for (long i1 = std::max(0L, c1 - m_Radius); i1 <= std::min(n1 - 1, c1 + m_Radius); ++i1)
+      {
+        const size_t row = static_cast<size_t>(i1 + n1 * i2);
+        const int    lo = std::max(m_RowLo[row], static_cast<int>(std::max(0L, c0 - m_Radius)));
+        const int    hi = std::min(m_RowHi[row], static_cast<int>(std::min(n0, c0 + m_Radius + 1)));
+        if (lo < hi)
+        {
+          m_UseLo[row] = std::min(m_UseLo[row], lo);
+          m_UseHi[row] = std::max(m_UseHi[row], hi);
+        }
+      }
+    }
+  }
+  // The echo feature at a used voxel reads the voxels one to EchoOffsets steps above it.
+  m_AlongLo.assign(rows, static_cast<int>(n0));
+  m_AlongHi.assign(rows, 0);
+  for (const auto & o : m_EchoOffsets)
+  {
+    for (long i2 = 0; i2 < n2; ++i2)
+    {
+      for (long i1 = 0; i1 < n1; ++i1)
+      {
+        const size_t row = static_cast<size_t>(i1 + n1 * i2);
+        const long   j1 = i1 - o[1], j2 = i2 - o[2];
+        if (m_UseLo[row] >= m_UseHi[row] || j1 < 0 || j1 >= n1 || j2 < 0 || j2 >= n2)
+        {
+          continue;
+        }
+        const size_t src = static_cast<size_t>(j1 + n1 * j2);
+        const int    lo = std::max(m_RowLo[src], static_cast<int>(std::max(0L, m_UseLo[row] - o[0])));
+        const int    hi = std::min(m_RowHi[src], static_cast<int>(std::min(n0, m_UseHi[row] - o[0])));
+        if (lo < hi)
+        {
+          m_AlongLo[src] = std::min(m_AlongLo[src], lo);
+          m_AlongHi[src] = std::max(m_AlongHi[src], hi);
+        }
+      }
+    }
+  }
+}
+
+void
+IntensityGradientPatchLC2::SetGradientFeatures(GradientFeatures features, const double beam[3], double echoDepth)
+{
+  if (m_Patches.empty())
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: SetGradientFeatures needs Prepare() first");
+  }
+  if (!(echoDepth >= 0.0) || !std::isfinite(echoDepth))
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: the bone echo depth must be finite and >= 0, not "
+                             << echoDepth);
+  }
+  m_Features = features;
+  std::copy(beam, beam + 3, m_Beam);
+  m_EchoDepth = echoDepth;
+  m_EchoOffsets.clear();
+  m_Along.clear();
+  if (echoDepth > 0.0)
+  {
+    // The beam in index space (M^-1 d = G^T d, voxels per mm); one step is a
+    // voxel along its dominant axis.
+    double di[3], largest = 0.0;
+    for (unsigned j = 0; j < 3; ++j)
+    {
+      di[j] = m_Gradient[j] * beam[0] + m_Gradient[3 + j] * beam[1] + m_Gradient[6 + j] * beam[2];
+      largest = std::max(largest, std::abs(di[j]));
+    }
+    if (!(largest > 0.0))
+    {
+      itkGenericExceptionMacro(<< "intensity-gradient patch LC2: the beam direction is zero");
+    }
+    const double step = 1.0 / largest;
+    const long   steps = std::max(1L, std::lround(echoDepth / step));
+    for (long k = 1; k <= steps; ++k)
+    {
+      m_EchoOffsets.push_back(
+        { std::lround(k * step * di[0]), std::lround(k * step * di[1]), std::lround(k * step * di[2]) });
+    }
+  }
+  UpdateSpans();
 }
 
 size_t
@@ -397,6 +497,7 @@ IntensityGradientPatchLC2::RestrictPatches(const std::vector<unsigned char> & ce
   }
   m_Patches = std::move(kept);
   m_WeightSum = weights;
+  UpdateSpans();
   return m_Patches.size();
 }
 
@@ -411,23 +512,81 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
   const long     st[3] = { 1, n0, n0 * n1 };
   const long     ns[3] = { n0, n1, n2 };
   const double * G = m_Gradient;
+  const double   d0 = m_Beam[0], d1 = m_Beam[1], d2 = m_Beam[2];
+  // The physical gradient of HU at a field-of-view voxel: central differences,
+  // one-sided at the grid's faces (the field of view dilated by one voxel is
+  // sampled, so every neighbour inside the grid is valid).
+  auto gradient = [&](SizeValueType v, long i0, long i1, long i2, bool interiorRow, double g[3]) {
+    double gI[3];
+    if (interiorRow && i0 > 0 && i0 + 1 < n0)
+    {
+      gI[0] = 0.5 * (double(hu[v + 1]) - double(hu[v - 1]));
+      gI[1] = 0.5 * (double(hu[v + st[1]]) - double(hu[v - st[1]]));
+      gI[2] = 0.5 * (double(hu[v + st[2]]) - double(hu[v - st[2]]));
+    }
+    else
+    {
+      const long i[3] = { i0, i1, i2 };
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        const long   dn = i[d] > 0 ? st[d] : 0, up = i[d] + 1 < ns[d] ? st[d] : 0;
+        const double h = (dn && up) ? 0.5 : ((dn || up) ? 1.0 : 0.0);
+        gI[d] = h * (double(hu[v + up]) - double(hu[v - dn]));
+      }
+    }
+    g[0] = G[0] * gI[0] + G[1] * gI[1] + G[2] * gI[2];
+    g[1] = G[3] * gI[0] + G[4] * gI[1] + G[5] * gI[2];
+    g[2] = G[6] * gI[0] + G[7] * gI[1] + G[8] * gI[2];
+  };
+  // The echo feature: the beam-facing gradient at the voxels above (nearer
+  // the probe) within EchoDepth, one voxel step along the beam apart.
+  const bool echo = m_EchoDepth > 0.0;
+  if (echo)
+  {
+    if (m_Along.size() != 2 * static_cast<size_t>(n0) * n1 * n2)
+    {
+      // Per voxel |grad HU| and the beam-facing gradient; outside the field of view: stays 0.
+      m_Along.assign(2 * static_cast<size_t>(n0) * n1 * n2, 0.0f);
+    }
+    threader->ParallelizeArray(
+      0,
+      static_cast<SizeValueType>(n1 * n2),
+      [&](SizeValueType row) {
+        const long i1 = static_cast<long>(row) % n1, i2 = static_cast<long>(row) / n1;
+        const bool interiorRow = i1 > 0 && i1 + 1 < n1 && i2 > 0 && i2 + 1 < n2;
+        // Where the echo feature reads, and where the row pass below needs the features.
+        const long lo = std::min(m_AlongLo[row], m_UseLo[row]), hi = std::max(m_AlongHi[row], m_UseHi[row]);
+        for (long i0 = lo; i0 < hi; ++i0)
+        {
+          const SizeValueType v = static_cast<SizeValueType>(row) * n0 + i0;
+          if (m_Mask[v])
+          {
+            double g[3];
+            gradient(v, i0, i1, i2, interiorRow, g);
+            m_Along[2 * v] = static_cast<float>(std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+            m_Along[2 * v + 1] = static_cast<float>(std::max(0.0, d0 * g[0] + d1 * g[1] + d2 * g[2]));
+          }
+        }
+      },
+      nullptr);
+  }
   // Features per voxel: HU, then |grad HU| and/or the gradient along the beam
-  // (clamped at 0: surfaces facing the probe); channels: their sums, their
-  // products and their products with U, made row by row and summed along x
-  // to the lattice at once (no per-voxel buffer); then the window sums along
-  // y and z.
-  const unsigned K = m_Features == GradientFeatures::MagnitudeAndBeam ? 3u : 2u;
+  // (clamped at 0: surfaces facing the probe), then the echo feature;
+  // channels: their sums, their products and their products with U, made row
+  // by row and summed along x to the lattice at once (no per-voxel buffer);
+  // then the window sums along y and z.
+  const unsigned K = (m_Features == GradientFeatures::MagnitudeAndBeam ? 3u : 2u) + (echo ? 1u : 0u);
   const unsigned C = K + K * (K + 1) / 2 + K;
   const long     L0 = m_Lattice[0];
   const long     r = m_Radius, s = m_Stride;
-  const double   d0 = m_Beam[0], d1 = m_Beam[1], d2 = m_Beam[2];
+  const long     echoSteps = static_cast<long>(m_EchoOffsets.size());
   // Rows without a field-of-view voxel are never written: their sums stay the
   // zeros of the first allocation (the buffer only changes size with K).
   if (m_SumX.size() != static_cast<size_t>(L0) * n1 * n2 * C)
   {
     m_SumX.assign(static_cast<size_t>(L0) * n1 * n2 * C, 0.0);
   }
-  // The row pass with the number of features known at compile time (2 or 3).
+  // The row pass with the number of features known at compile time (2 to 4).
   auto rowPass = [&](auto features) {
     constexpr unsigned K = decltype(features)::value;
     constexpr unsigned C = K + K * (K + 1) / 2 + K;
@@ -435,7 +594,9 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
       0,
       static_cast<SizeValueType>(n1 * n2),
       [&](SizeValueType row) {
-        const int lo = m_RowLo[row], hi = m_RowHi[row];
+        // Only the voxels some patch's window holds (a row no window reaches keeps zeros or
+        // sums no patch reads).
+        const int lo = m_UseLo[row], hi = m_UseHi[row];
         if (lo >= hi)
         {
           return;
@@ -459,34 +620,37 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
             }
             continue;
           }
-          // Central differences; one-sided at the grid's faces (the field of view
-          // dilated by one voxel is sampled, so every neighbour inside the grid is valid).
-          double gI[3];
-          if (interiorRow && i0 > 0 && i0 + 1 < n0)
+          double magnitude, along;
+          if (echo)
           {
-            gI[0] = 0.5 * (double(hu[v + 1]) - double(hu[v - 1]));
-            gI[1] = 0.5 * (double(hu[v + st[1]]) - double(hu[v - st[1]]));
-            gI[2] = 0.5 * (double(hu[v + st[2]]) - double(hu[v - st[2]]));
+            magnitude = m_Along[2 * v];
+            along = m_Along[2 * v + 1];
           }
           else
           {
-            const long i[3] = { i0, i1, i2 };
-            for (unsigned d = 0; d < 3; ++d)
-            {
-              const long   dn = i[d] > 0 ? st[d] : 0, up = i[d] + 1 < ns[d] ? st[d] : 0;
-              const double h = (dn && up) ? 0.5 : ((dn || up) ? 1.0 : 0.0);
-              gI[d] = h * (double(hu[v + up]) - double(hu[v - dn]));
-            }
+            double g[3];
+            gradient(v, i0, i1, i2, interiorRow, g);
+            magnitude = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+            along = std::max(0.0, d0 * g[0] + d1 * g[1] + d2 * g[2]);
           }
-          const double gx = G[0] * gI[0] + G[1] * gI[1] + G[2] * gI[2];
-          const double gy = G[3] * gI[0] + G[4] * gI[1] + G[5] * gI[2];
-          const double gz = G[6] * gI[0] + G[7] * gI[1] + G[8] * gI[2];
-          const double magnitude = std::sqrt(gx * gx + gy * gy + gz * gz);
-          const double along = std::max(0.0, d0 * gx + d1 * gy + d2 * gz);
-          double       f[3] = { hu[v], magnitude, along };
+          double f[4] = { hu[v], magnitude, along, 0.0 };
           if (m_Features == GradientFeatures::Beam)
           {
             f[1] = along;
+          }
+          if (echo)
+          {
+            double tail = 0.0;
+            for (long k = 0; k < echoSteps; ++k)
+            {
+              const long * o = m_EchoOffsets[k].data();
+              const long   j0 = i0 - o[0], j1 = i1 - o[1], j2 = i2 - o[2];
+              if (j0 >= 0 && j0 < n0 && j1 >= 0 && j1 < n1 && j2 >= 0 && j2 < n2)
+              {
+                tail += m_Along[2 * static_cast<SizeValueType>(j0 + n0 * (j1 + n1 * j2)) + 1];
+              }
+            }
+            f[K - 1] = tail;
           }
           const double uv = m_U[v];
           unsigned     c = 0;
@@ -520,7 +684,11 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
       },
       nullptr);
   };
-  if (K == 3)
+  if (K == 4)
+  {
+    rowPass(std::integral_constant<unsigned, 4>());
+  }
+  else if (K == 3)
   {
     rowPass(std::integral_constant<unsigned, 3>());
   }
@@ -545,7 +713,7 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
     {
       continue;
     }
-    double   mean[3], A[3][3], raw[3], bvec[3], scale[3];
+    double   mean[4], A[4][4], raw[4], bvec[4], scale[4];
     unsigned c = K;
     for (unsigned k = 0; k < K; ++k)
     {
@@ -573,7 +741,7 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
     }
     // Scaled system S A S y = S b (unit diagonal where a feature varies); a
     // tiny ridge keeps collinear features solvable.
-    double L[3][3] = {}, y[3] = {};
+    double L[4][4] = {}, y[4] = {};
     for (unsigned k = 0; k < K; ++k)
     {
       for (unsigned l = 0; l <= k; ++l)

@@ -8,6 +8,8 @@
 
 #include <Eigen/Dense>
 
+#include <array>
+
 using namespace ultrasound_test;
 
 // --- LC2 ----------------------------------------------------------------------------
@@ -336,29 +338,59 @@ namespace
  * its own by a dense least-squares solve (no running sums), as the class
  * documents it. */
 double
-BruteForceIntensityGradientPatchLC2(const std::vector<float> &         hu,
-                                    const std::vector<float> &         u,
-                                    const std::vector<unsigned char> & mask,
-                                    const long                         n[3],
-                                    const double                       spacing[3],
-                                    const double                       beam[3],
-                                    bool                               withBeam,
-                                    long                               r,
-                                    long                               s)
+BruteForceIntensityGradientPatchLC2(const std::vector<float> &               hu,
+                                    const std::vector<float> &               u,
+                                    const std::vector<unsigned char> &       mask,
+                                    const long                               n[3],
+                                    const double                             spacing[3],
+                                    const double                             beam[3],
+                                    bool                                     withBeam,
+                                    long                                     r,
+                                    long                                     s,
+                                    const std::vector<std::array<long, 3>> & echo = {},
+                                    const std::vector<unsigned char> *       centres = nullptr)
 {
   const long st[3] = { 1, n[0], n[0] * n[1] };
-  auto       features = [&](long v, const long i[3]) {
-    double g[3];
+  auto       gradient = [&](long v, const long i[3], double g[3]) {
     for (unsigned d = 0; d < 3; ++d)
     {
       const long   dn = i[d] > 0 ? st[d] : 0, up = i[d] + 1 < n[d] ? st[d] : 0;
       const double h = (dn && up) ? 0.5 : 1.0;
       g[d] = h * (double(hu[v + up]) - double(hu[v - dn])) / spacing[d];
     }
+  };
+  // The beam-facing gradient; 0 outside the field of view.
+  auto along = [&](const long i[3]) {
+    const long v = i[0] + n[0] * (i[1] + n[1] * i[2]);
+    if (!mask[v])
+    {
+      return 0.0;
+    }
+    double g[3];
+    gradient(v, i, g);
+    return std::max(0.0, beam[0] * g[0] + beam[1] * g[1] + beam[2] * g[2]);
+  };
+  auto features = [&](long v, const long i[3]) {
+    double g[3];
+    gradient(v, i, g);
     std::vector<double> f{ hu[v], std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) };
     if (withBeam)
     {
-      f.push_back(std::max(0.0, beam[0] * g[0] + beam[1] * g[1] + beam[2] * g[2]));
+      f.push_back(along(i));
+    }
+    if (!echo.empty())
+    {
+      // The bone echo: the beam-facing gradient summed over the voxels above.
+      double tail = 0.0;
+      for (const auto & o : echo)
+      {
+        const long j[3] = { i[0] - o[0], i[1] - o[1], i[2] - o[2] };
+        if (j[0] >= 0 && j[0] < n[0] && j[1] >= 0 && j[1] < n[1] && j[2] >= 0 && j[2] < n[2])
+        {
+          tail += along(j);
+        }
+      }
+      f.push_back(tail);
     }
     return f;
   };
@@ -368,6 +400,10 @@ BruteForceIntensityGradientPatchLC2(const std::vector<float> &         hu,
     for (long c1 = 0; c1 < n[1]; c1 += s)
       for (long c0 = 0; c0 < n[0]; c0 += s)
       {
+        if (centres && !(*centres)[c0 + n[0] * (c1 + n[1] * c2)])
+        {
+          continue;
+        }
         std::vector<std::vector<double>> rows;
         std::vector<double>              us;
         for (long k = std::max(0L, c2 - r); k <= std::min(n[2] - 1, c2 + r); ++k)
@@ -457,6 +493,34 @@ TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCo
     EXPECT_GT(a, 0.0);
     EXPECT_LT(a, 0.5); // U is mostly noise here
 
+    // The bone-echo feature of 3.5 mm: the beam (0, 0.6, 0.8) is (0, 0.6, 0.4) voxels per mm
+    // here, a step is 1 / 0.6 mm, so 2 steps: (0, 1, 1) and (0, 2, 1) voxels above.
+    lc2.SetGradientFeatures(withBeam ? itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam
+                                     : itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude,
+                            beam,
+                            3.5);
+    const std::vector<std::array<long, 3>> echo{ { 0, 1, 1 }, { 0, 2, 1 } };
+    EXPECT_EQ(lc2.GetEchoOffsets(), echo);
+    const double e1 = lc2.Evaluate(hu.data(), one), e4 = lc2.Evaluate(hu.data(), four);
+    EXPECT_EQ(e1, e4) << "the value must not depend on the number of threads";
+    EXPECT_NEAR(e1, BruteForceIntensityGradientPatchLC2(hu, u, mask, n, spacing, beam, withBeam, 2, 3, echo), 1e-6)
+      << "with the echo feature, with the beam feature: " << withBeam;
+    EXPECT_GT(e1, a); // one more feature explains at least as much in every patch
+    // Restricted to the patches centred at x < 12: only their windows' voxels are made, the value is theirs.
+    std::vector<unsigned char> centres(nv, 0);
+    for (size_t v = 0; v < nv; ++v)
+    {
+      centres[v] = static_cast<long>(v) % n[0] < 12 ? 1 : 0;
+    }
+    lc2.RestrictPatches(centres);
+    EXPECT_NEAR(lc2.Evaluate(hu.data(), four),
+                BruteForceIntensityGradientPatchLC2(hu, u, mask, n, spacing, beam, withBeam, 2, 3, echo, &centres),
+                1e-6)
+      << "restricted, with the beam feature: " << withBeam;
+    EXPECT_THROW(
+      lc2.SetGradientFeatures(itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude, beam, -1.0),
+      itk::ExceptionObject);
+
     // U an exact combination of the features (plus a constant): every patch explains all of it.
     std::vector<float> exact(nv);
     for (long k = 0; k < n[2]; ++k)
@@ -484,10 +548,79 @@ TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCo
                             beam);
     EXPECT_NEAR(fit.Evaluate(hu.data(), four), 1.0, 1e-5);
   }
-  // Nothing qualifies: a clear error.
+  // Nothing qualifies: a clear error; the features need the grid first.
   itk::spinereg::IntensityGradientPatchLC2 none;
-  std::vector<unsigned char>               empty(nv, 0);
+  EXPECT_THROW(none.SetGradientFeatures(itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude, beam),
+               itk::ExceptionObject);
+  std::vector<unsigned char> empty(nv, 0);
   EXPECT_THROW(none.Prepare(n, G, u, empty, 2, 3), itk::ExceptionObject);
+}
+
+TEST(IntensityGradientPatchLC2, EchoFeatureHoldsAThickBoneEchoAtTheSurface)
+{
+  // A bone surface across the beam (+y), its ultrasound a bright echo 3 voxels
+  // thick from the surface down, then shadow; speckle everywhere. Scanned
+  // along the beam, the fit without the echo feature prefers the CT moved
+  // deeper (2 voxels: its gradient in the middle of the echo); with a 2 mm
+  // echo feature (the surface's own central differences cover the echo's
+  // first voxel) the truth scores best (3 mm would pull it 1 voxel up).
+  const long                      n[3] = { 30, 40, 30 };
+  const double                    G[9] = { 1, 0, 0, 0, 1, 0, 0, 0, 1 };
+  const double                    beam[3] = { 0.0, 1.0, 0.0 };
+  const size_t                    nv = static_cast<size_t>(n[0] * n[1] * n[2]);
+  std::mt19937                    rng(11);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  auto               surface = [](long i, long k) { return 18.0 + 3.0 * std::sin(0.35 * i) + 2.0 * std::cos(0.3 * k); };
+  std::vector<float> u(nv);
+  std::vector<unsigned char> mask(nv, 0);
+  for (long k = 0; k < n[2]; ++k)
+    for (long j = 0; j < n[1]; ++j)
+      for (long i = 0; i < n[0]; ++i)
+      {
+        const size_t v = static_cast<size_t>(i + n[0] * (j + n[1] * k));
+        const double depth = j - std::floor(surface(i, k));
+        const double echo = depth >= 0 && depth < 3 ? 150.0 : (depth >= 3 ? -30.0 : 0.0);
+        u[v] = static_cast<float>(40.0 + echo + 8.0 * g(rng));
+        mask[v] = j >= 2 && j + 2 < n[1] ? 1 : 0;
+      }
+  // The CT with its surface moved `shift` voxels deeper.
+  auto ct = [&](long shift) {
+    std::vector<float> hu(nv);
+    for (long k = 0; k < n[2]; ++k)
+      for (long j = 0; j < n[1]; ++j)
+        for (long i = 0; i < n[0]; ++i)
+        {
+          hu[static_cast<size_t>(i + n[0] * (j + n[1] * k))] = j - shift >= std::floor(surface(i, k)) ? 1000.0f : 40.0f;
+        }
+    return hu;
+  };
+  auto threader = itk::MultiThreaderBase::New();
+  for (const double echoDepth : { 0.0, 2.0 })
+  {
+    itk::spinereg::IntensityGradientPatchLC2 lc2;
+    lc2.Prepare(n, G, u, mask, 3, 3);
+    lc2.SetGradientFeatures(
+      itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam, beam, echoDepth);
+    long   best = -99;
+    double bestValue = -1.0;
+    for (long shift = -3; shift <= 4; ++shift)
+    {
+      const double value = lc2.Evaluate(ct(shift).data(), threader);
+      if (value > bestValue)
+      {
+        bestValue = value;
+        best = shift;
+      }
+    }
+    if (echoDepth > 0.0)
+    {
+      EXPECT_EQ(best, 0) << "with the echo feature the surface is found where it is";
+    }
+    else
+    {
+      EXPECT_GE(best, 1) << "without it the thick echo pulls the CT deeper";
+    }
+  }
 }
 
 TEST(LC2Moments, FieldOfViewTotalsScoreTheVoxelsTheCTDoesNotCover)
