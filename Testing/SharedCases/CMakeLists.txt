@@ -45,10 +45,12 @@ spinereg_shared_case_test(RigidUltrasound.SyntheticSpineFromTruth us dev_phantom
 # and vertebrae moved inside still tissue (dev_groupwise). The rigid row fails
 # on both (the rigid pose leaves 4-8 mm); the groupwise row must succeed on
 # both starts with the successes' mean TRE bounded, and from the true global
-# pose it must succeed.
+# pose it must succeed with every vertebra under 2.2 mm on dev_curved (its L2
+# ends at 2.5 mm without the patches' bone-echo feature, 1.9 mm with it).
 spinereg_shared_case_test(Groupwise.CurvedSpine groupwise dev_curved 2 2 2.5 --sigmas 1)
 spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 2 2.0 --sigmas 1)
-spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 2.5 --sigmas 1 --range-mm 0 --range-deg 0)
+spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 2.5 --max-vertebra-tre 2.2 --sigmas 1
+  --range-mm 0 --range-deg 0)
 spinereg_shared_case_test(Groupwise.MovedVertebraeFromTruth groupwise dev_groupwise 1 1 2.0 --sigmas 1 --range-mm 0
   --range-deg 0)
 

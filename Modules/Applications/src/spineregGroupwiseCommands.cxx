@@ -232,6 +232,11 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistr
   {
     options.PatchHalfWidthMM = NumberList(a, "gw-patch-mm", "", 0.5, 100.0);
   }
+  options.EchoDepthMM = a.GetDouble("gw-echo-mm", options.EchoDepthMM);
+  if (!(options.EchoDepthMM >= 0.0 && options.EchoDepthMM <= 20.0))
+  {
+    throw UsageError("--gw-echo-mm must be in [0, 20]");
+  }
   if (a.Has("gw-search"))
   {
     options.VertebraWisePerLevel = wordList(a, "gw-search", kSearchNames, "joint or vertebra", "search");
@@ -299,6 +304,13 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       false,
                       false,
                       "5" });
+    specs.push_back({ "gw-echo-mm",
+                      "MM",
+                      "groupwise: the depth of the bone echo the patches model below each surface (the scanner's pulse "
+                      "and reverberation; 0: none), in [0, 20]",
+                      false,
+                      false,
+                      "2" });
     specs.push_back({ "gw-search",
                       "LIST",
                       "groupwise: the search of each groupwise level (the last repeats): joint (all vertebrae's "

@@ -123,6 +123,14 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   /** Patch half-width (mm) of each groupwise level (the last value repeats):
    * r = this over the level's grid spacing, rounded, at least 1. */
   std::vector<double> PatchHalfWidthMM{ 5.0 };
+  /** The intensity-gradient patches' bone-echo depth (mm; 0: none): each
+   * patch's fit also has the beam-facing gradient summed over this depth
+   * above each voxel, so a bone echo thicker than the CT's edge (the
+   * scanner's pulse, reverberation) is explained from the bone's surface
+   * down instead of pulling the vertebra deeper along the beam
+   * (IntensityGradientPatchLC2::SetGradientFeatures). Default 2 mm: a
+   * pulse of a few wavelengths and its first reverberation. */
+  double EchoDepthMM{ 2.0 };
   /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
   bool FitBoneInterfaceValue{ true };
   /** Compositing: true (default): the soft tissue stays at the rigid pose

@@ -264,7 +264,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     SetUltrasoundMeasure(lc2.GetPointer(),
                          ValueForLevel(options.MeasurePerLevel, level, Measure::IntensityGradientBeamPatches),
                          ValueForLevel(options.PatchHalfWidthMM, level, 5.0),
-                         shrinkFactors[level] * usSpacing);
+                         shrinkFactors[level] * usSpacing,
+                         options.EchoDepthMM);
     lc2->SetMaximumNumberOfThreads(threads);
     auto term = BiomechanicalConstraintTerm::New();
     term->SetParameterization(param);
