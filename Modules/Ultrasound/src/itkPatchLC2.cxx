@@ -365,6 +365,8 @@ IntensityGradientPatchLC2::Prepare(const long                         size[3],
     itkGenericExceptionMacro(<< "intensity-gradient patch LC2: no patch of " << 2 * m_Radius + 1
                              << "^3 voxels lies at least half in the field of view with a non-constant ultrasound");
   }
+  // The features are set anew after each Prepare (SetGradientFeatures): no echo until then.
+  m_EchoDepth = 0.0;
   m_EchoOffsets.clear();
   UpdateSpans();
 }
