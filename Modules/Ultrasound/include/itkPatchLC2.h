@@ -170,16 +170,20 @@ private:
   // Per x row: the span of the field-of-view voxels that some patch's window
   // holds (Evaluate's features are made there only), and where the echo
   // feature reads the beam-facing gradient.
-  std::vector<int> m_UseLo, m_UseHi, m_AlongLo, m_AlongHi;
-  /** Sets the spans above from the patches and the echo offsets. */
-  void
-                                   UpdateSpans();
+  std::vector<int>                 m_UseLo, m_UseHi, m_AlongLo, m_AlongHi;
   std::vector<Patch>               m_Patches;
   double                           m_WeightSum{ 0.0 };
-  double                           m_EchoDepth{ 0.0 };
-  std::vector<std::array<long, 3>> m_EchoOffsets;
+  std::vector<std::array<long, 3>> m_EchoOffsets; // empty: no echo feature
   mutable std::vector<double>      m_SumX, m_SumY, m_SumZ;
-  mutable std::vector<float>       m_Along; // the beam-facing gradient per voxel (echo feature)
+  // With the echo feature: per voxel |grad HU| and the beam-facing gradient, interleaved.
+  mutable std::vector<float> m_GradientFeatures;
+
+  /** The centre voxel of a lattice cell: its lattice index times the stride, per axis. */
+  void
+  LatticeCentre(size_t cell, long centre[3]) const;
+  /** Sets the spans above from the patches and the echo offsets. */
+  void
+  UpdateSpans();
 };
 
 } // namespace spinereg

@@ -366,9 +366,16 @@ IntensityGradientPatchLC2::Prepare(const long                         size[3],
                              << "^3 voxels lies at least half in the field of view with a non-constant ultrasound");
   }
   // The features are set anew after each Prepare (SetGradientFeatures): no echo until then.
-  m_EchoDepth = 0.0;
   m_EchoOffsets.clear();
   UpdateSpans();
+}
+
+void
+IntensityGradientPatchLC2::LatticeCentre(size_t cell, long centre[3]) const
+{
+  centre[0] = static_cast<long>(cell % m_Lattice[0]) * m_Stride;
+  centre[1] = static_cast<long>((cell / m_Lattice[0]) % m_Lattice[1]) * m_Stride;
+  centre[2] = static_cast<long>(cell / (static_cast<size_t>(m_Lattice[0]) * m_Lattice[1])) * m_Stride;
 }
 
 void
@@ -381,9 +388,9 @@ IntensityGradientPatchLC2::UpdateSpans()
   // The windows of the patches (on the lattice: centre t * stride, half-width r), clipped to each row's field of view.
   for (const auto & p : m_Patches)
   {
-    const long c0 = static_cast<long>(p.Cell % m_Lattice[0]) * m_Stride;
-    const long c1 = static_cast<long>((p.Cell / m_Lattice[0]) % m_Lattice[1]) * m_Stride;
-    const long c2 = static_cast<long>(p.Cell / (static_cast<size_t>(m_Lattice[0]) * m_Lattice[1])) * m_Stride;
+    long c[3];
+    LatticeCentre(p.Cell, c);
+    const long c0 = c[0], c1 = c[1], c2 = c[2];
     for (long i2 = std::max(0L, c2 - m_Radius); i2 <= std::min(n2 - 1, c2 + m_Radius); ++i2)
     {
       for (long i1 = std::max(0L, c1 - m_Radius); i1 <= std::min(n1 - 1, c1 + m_Radius); ++i1)
@@ -441,9 +448,8 @@ IntensityGradientPatchLC2::SetGradientFeatures(GradientFeatures features, const 
   }
   m_Features = features;
   std::copy(beam, beam + 3, m_Beam);
-  m_EchoDepth = echoDepth;
   m_EchoOffsets.clear();
-  m_Along.clear();
+  m_GradientFeatures.clear();
   if (echoDepth > 0.0)
   {
     // The beam in index space (M^-1 d = G^T d, voxels per mm); one step is a
@@ -481,12 +487,11 @@ IntensityGradientPatchLC2::RestrictPatches(const std::vector<unsigned char> & ce
   double             weights = 0.0;
   for (const auto & p : m_Patches)
   {
-    // The patch's centre voxel: its lattice cell times the stride.
-    const long l0 = static_cast<long>(p.Cell % m_Lattice[0]);
-    const long l1 = static_cast<long>((p.Cell / m_Lattice[0]) % m_Lattice[1]);
-    const long l2 = static_cast<long>(p.Cell / (static_cast<size_t>(m_Lattice[0]) * m_Lattice[1]));
-    const long i0 = std::min(l0 * m_Stride, m_Size[0] - 1), i1 = std::min(l1 * m_Stride, m_Size[1] - 1),
-               i2 = std::min(l2 * m_Stride, m_Size[2] - 1);
+    // The patch's centre voxel.
+    long c[3];
+    LatticeCentre(p.Cell, c);
+    const long i0 = std::min(c[0], m_Size[0] - 1), i1 = std::min(c[1], m_Size[1] - 1),
+               i2 = std::min(c[2], m_Size[2] - 1);
     if (centres[static_cast<size_t>(i0 + m_Size[0] * (i1 + m_Size[1] * i2))])
     {
       kept.push_back(p);
@@ -542,13 +547,13 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
   };
   // The echo feature: the beam-facing gradient at the voxels above (nearer
   // the probe) within EchoDepth, one voxel step along the beam apart.
-  const bool echo = m_EchoDepth > 0.0;
+  const bool echo = !m_EchoOffsets.empty();
   if (echo)
   {
-    if (m_Along.size() != 2 * static_cast<size_t>(n0) * n1 * n2)
+    if (m_GradientFeatures.size() != 2 * static_cast<size_t>(n0) * n1 * n2)
     {
       // Per voxel |grad HU| and the beam-facing gradient; outside the field of view: stays 0.
-      m_Along.assign(2 * static_cast<size_t>(n0) * n1 * n2, 0.0f);
+      m_GradientFeatures.assign(2 * static_cast<size_t>(n0) * n1 * n2, 0.0f);
     }
     threader->ParallelizeArray(
       0,
@@ -565,8 +570,8 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
           {
             double g[3];
             gradient(v, i0, i1, i2, interiorRow, g);
-            m_Along[2 * v] = static_cast<float>(std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
-            m_Along[2 * v + 1] = static_cast<float>(std::max(0.0, d0 * g[0] + d1 * g[1] + d2 * g[2]));
+            m_GradientFeatures[2 * v] = static_cast<float>(std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+            m_GradientFeatures[2 * v + 1] = static_cast<float>(std::max(0.0, d0 * g[0] + d1 * g[1] + d2 * g[2]));
           }
         }
       },
@@ -575,15 +580,16 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
   // Features per voxel: HU, then |grad HU| and/or the gradient along the beam
   // (clamped at 0: surfaces facing the probe), then the echo feature;
   // channels: their sums, their products and their products with U, made row
-  // by row and summed along x to the lattice at once (no per-voxel buffer);
-  // then the window sums along y and z.
+  // by row and summed along x to the lattice at once (no per-voxel channel
+  // buffer); then the window sums along y and z.
   const unsigned K = (m_Features == GradientFeatures::MagnitudeAndBeam ? 3u : 2u) + (echo ? 1u : 0u);
   const unsigned C = K + K * (K + 1) / 2 + K;
   const long     L0 = m_Lattice[0];
   const long     r = m_Radius, s = m_Stride;
   const long     echoSteps = static_cast<long>(m_EchoOffsets.size());
-  // Rows without a field-of-view voxel are never written: their sums stay the
-  // zeros of the first allocation (the buffer only changes size with K).
+  // Rows that no patch's window reaches are not written: their sums stay the
+  // zeros of the first allocation or sums of voxels outside every patch (the
+  // buffer only changes size with K).
   if (m_SumX.size() != static_cast<size_t>(L0) * n1 * n2 * C)
   {
     m_SumX.assign(static_cast<size_t>(L0) * n1 * n2 * C, 0.0);
@@ -625,8 +631,8 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
           double magnitude, along;
           if (echo)
           {
-            magnitude = m_Along[2 * v];
-            along = m_Along[2 * v + 1];
+            magnitude = m_GradientFeatures[2 * v];
+            along = m_GradientFeatures[2 * v + 1];
           }
           else
           {
@@ -649,7 +655,7 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
               const long   j0 = i0 - o[0], j1 = i1 - o[1], j2 = i2 - o[2];
               if (j0 >= 0 && j0 < n0 && j1 >= 0 && j1 < n1 && j2 >= 0 && j2 < n2)
               {
-                tail += m_Along[2 * static_cast<SizeValueType>(j0 + n0 * (j1 + n1 * j2)) + 1];
+                tail += m_GradientFeatures[2 * static_cast<SizeValueType>(j0 + n0 * (j1 + n1 * j2)) + 1];
               }
             }
             f[K - 1] = tail;
