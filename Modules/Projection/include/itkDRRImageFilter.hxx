@@ -789,60 +789,73 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
   const IndexValueType j0 = region.GetIndex(1);
   const IndexValueType i1 = i0 + static_cast<IndexValueType>(region.GetSize(0));
   const IndexValueType j1 = j0 + static_cast<IndexValueType>(region.GetSize(1));
-  for (IndexValueType j = j0; j < j1; ++j)
+  // The detector in bands of up to 128 rows, column by column within a
+  // band: a ray reads a new row of the cache at each crossing, and the rays
+  // of the next column read mostly the same rows while they are still in
+  // the processor's second-level cache (row by row, a detector row's rays
+  // read more than it holds before the next row needs them).
+  constexpr IndexValueType band = 128;
+  OutputPixelType * const  buffer = output->GetBufferPointer();
+  const OffsetValueType    rowStride = static_cast<OffsetValueType>(output->GetBufferedRegion().GetSize(0));
+  for (IndexValueType jb = j0; jb < j1; jb += band)
   {
     typename OutputImageType::IndexType index;
     index[0] = i0;
-    index[1] = j;
-    OutputPixelType * row = output->GetBufferPointer() + output->ComputeOffset(index);
-    for (IndexValueType i = i0; i < i1; ++i, ++row)
+    index[1] = jb;
+    OutputPixelType * const bandStart = buffer + output->ComputeOffset(index);
+    const IndexValueType    je = std::min(j1, jb + band);
+    for (IndexValueType i = i0; i < i1; ++i)
     {
-      const double di = static_cast<double>(i), dj = static_cast<double>(j);
-      double       d[3];
-      double       worldLength2 = 0.0;
-      for (unsigned a = 0; a < 3; ++a)
+      for (IndexValueType j = jb; j < je; ++j)
       {
-        d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
-        const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
-        worldLength2 += w * w;
-      }
-      // Slab clipping of lambda in [0, 1].
-      double lin = 0.0, lout = 1.0;
-      bool   miss = false;
-      for (unsigned a = 0; a < 3 && !miss; ++a)
-      {
-        if (std::abs(d[a]) < 1e-300)
+        OutputPixelType * pixel = bandStart + (i - i0) + (j - jb) * rowStride;
+        const double      di = static_cast<double>(i), dj = static_cast<double>(j);
+        double            d[3];
+        double            worldLength2 = 0.0;
+        for (unsigned a = 0; a < 3; ++a)
         {
-          miss = (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a]);
+          d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
+          const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
+          worldLength2 += w * w;
+        }
+        // Slab clipping of lambda in [0, 1].
+        double lin = 0.0, lout = 1.0;
+        bool   miss = false;
+        for (unsigned a = 0; a < 3 && !miss; ++a)
+        {
+          if (std::abs(d[a]) < 1e-300)
+          {
+            miss = (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a]);
+            continue;
+          }
+          double t0 = (lo[a] - m_Rays.Source[a]) / d[a];
+          double t1 = (hi[a] - m_Rays.Source[a]) / d[a];
+          if (t0 > t1)
+          {
+            std::swap(t0, t1);
+          }
+          lin = std::max(lin, t0);
+          lout = std::min(lout, t1);
+          miss = !(lout > lin);
+        }
+        if (miss)
+        {
+          *pixel = OutputPixelType{};
           continue;
         }
-        double t0 = (lo[a] - m_Rays.Source[a]) / d[a];
-        double t1 = (hi[a] - m_Rays.Source[a]) / d[a];
-        if (t0 > t1)
-        {
-          std::swap(t0, t1);
-        }
-        lin = std::max(lin, t0);
-        lout = std::min(lout, t1);
-        miss = !(lout > lin);
+        ++hits;
+        const double worldLength = std::sqrt(worldLength2);
+        const double dLambda = m_EffectiveStep / worldLength;
+        auto         integrate = [&](auto cacheValue) {
+          using CacheValueType = decltype(cacheValue);
+          return trilinear ? this->template IntegrateRay<true, CacheValueType>(m_Rays.Source, d, lin, lout, dLambda)
+                                   : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, d, lin, lout, 0.0);
+        };
+        // A compact cache holds q = HU + 1000: mu = MuWater q / 1000.
+        const double integral =
+          m_CacheCompact ? integrate(std::uint16_t{}) * (m_CacheMuWater * 0.001) : integrate(float{});
+        *pixel = static_cast<OutputPixelType>(integral * worldLength);
       }
-      if (miss)
-      {
-        *row = OutputPixelType{};
-        continue;
-      }
-      ++hits;
-      const double worldLength = std::sqrt(worldLength2);
-      const double dLambda = m_EffectiveStep / worldLength;
-      auto         integrate = [&](auto cacheValue) {
-        using CacheValueType = decltype(cacheValue);
-        return trilinear ? this->template IntegrateRay<true, CacheValueType>(m_Rays.Source, d, lin, lout, dLambda)
-                                 : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, d, lin, lout, 0.0);
-      };
-      // A compact cache holds q = HU + 1000: mu = MuWater q / 1000.
-      const double integral =
-        m_CacheCompact ? integrate(std::uint16_t{}) * (m_CacheMuWater * 0.001) : integrate(float{});
-      *row = static_cast<OutputPixelType>(integral * worldLength);
     }
   }
   m_IntersectingRaysAccumulator += hits;

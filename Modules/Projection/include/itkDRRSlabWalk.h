@@ -29,7 +29,7 @@ namespace DRRImageFilterDetail
 /** What the Siddon walks read of the attenuation cache: the values (padded
  * grid n, strides), the B^3 block flags (block grid), and for the slab walk
  * its axis f (stride 1) and the block columns' non-empty ranges along it
- * (BlockColumnRanges; nullptr: the block walks go block by block). */
+ * (BlockColumnRanges of dilated flags; nullptr: no skipping). */
 template <typename TCacheValue>
 struct SiddonVolume
 {
@@ -42,6 +42,7 @@ struct SiddonVolume
   unsigned                f;
   const std::int32_t *    columns;
 };
+
 
 /** A ray's walk in voxel cells (cell k covers [k, k + 1) along each axis of
  * the padded grid n): per axis the step (+1, -1 or 0), 1 / d and v0 / d (the
@@ -142,300 +143,6 @@ BlockColumnRanges(const unsigned char *       nonEmpty,
   }
 }
 
-/** The block walks of the slab walk (empty blocks skipped at the ray's start
- * and end): the block grid, the ray's steps and crossing times (b inv - offset
- * for a boundary b, as in the walks), and the column ranges along the slab
- * axis f (BlockColumnRanges; nullptr: block by block only). */
-struct SlabWalkBlocks
-{
-  const double *          v0;
-  const double *          d;
-  const OffsetValueType * step;
-  const double *          inv;
-  const double *          offset;
-  const unsigned char *   nonEmpty;
-  const SizeValueType *   grid;
-  OffsetValueType         B;
-  unsigned                f;
-  const std::int32_t *    columns;
-
-  double
-  Crossing(unsigned a, OffsetValueType b) const
-  {
-    return static_cast<double>(b) * inv[a] - offset[a];
-  }
-  // The faces by which the walk enters and leaves block k along a.
-  OffsetValueType
-  Entry(unsigned a, OffsetValueType k) const
-  {
-    return step[a] > 0 ? k * B : (k + 1) * B;
-  }
-  OffsetValueType
-  Exit(unsigned a, OffsetValueType k) const
-  {
-    return step[a] > 0 ? (k + 1) * B : k * B;
-  }
-  bool
-  InGrid(unsigned a, OffsetValueType k) const
-  {
-    return k >= 0 && k < static_cast<OffsetValueType>(grid[a]);
-  }
-  bool
-  NonEmpty(const OffsetValueType block[3]) const
-  {
-    return nonEmpty[(block[2] * static_cast<OffsetValueType>(grid[1]) + block[1]) *
-                      static_cast<OffsetValueType>(grid[0]) +
-                    block[0]];
-  }
-  // The first and last non-empty block along f of the column holding block.
-  void
-  Column(const OffsetValueType block[3], OffsetValueType * lo, OffsetValueType * hi) const
-  {
-    *lo = 0;
-    *hi = static_cast<OffsetValueType>(grid[f]) - 1;
-    if (columns)
-    {
-      const unsigned      a1 = f == 0 ? 1 : 0, a2 = f == 2 ? 1 : 2;
-      const SizeValueType c = static_cast<SizeValueType>(block[a1]) + grid[a1] * static_cast<SizeValueType>(block[a2]);
-      *lo = columns[2 * c];
-      *hi = columns[2 * c + 1];
-    }
-  }
-  // The block along f that the walk is in when it crosses the face of axis
-  // ec at tc (the faces of f before tc crossed, at tc those of a lower axis):
-  // from the position at tc, checked against the faces' times; from is where
-  // the search starts and toward which it may not go back past.
-  OffsetValueType
-  BlockAt(double tc, unsigned ec, OffsetValueType from, bool forward) const
-  {
-    auto            before = [&](double t) { return t < tc || (t == tc && f < ec); };
-    OffsetValueType k = static_cast<OffsetValueType>(std::floor((v0[f] + tc * d[f]) / static_cast<double>(B)));
-    k = ((step[f] > 0) == forward) ? std::max(k, from) : std::min(k, from);
-    if (forward)
-    {
-      while (k != from && !before(Crossing(f, Entry(f, k))))
-      {
-        k -= step[f];
-      }
-      while (before(Crossing(f, Exit(f, k))))
-      {
-        k += step[f];
-      }
-    }
-    else
-    {
-      while (k != from && before(Crossing(f, Exit(f, k))))
-      {
-        k += step[f];
-      }
-      while (!before(Crossing(f, Entry(f, k))))
-      {
-        k -= step[f];
-      }
-    }
-    return k;
-  }
-};
-
-/** From the empty block `block`, the first non-empty block the walk enters
- * before lb (at time *te across a face of axis *e; block updated): block by
- * block as SiddonWithSkipping (the face that comes first, the lower axis on
- * a tie), but across a column's empty blocks in one step. False if none. */
-inline bool
-LeadingEmptyBlocks(const SlabWalkBlocks & w, double lb, OffsetValueType block[3], double * te, unsigned * e)
-{
-  constexpr double inf = std::numeric_limits<double>::infinity();
-  const unsigned   f = w.f, a1 = f == 0 ? 1 : 0, a2 = f == 2 ? 1 : 2;
-  double           tb[3];
-  for (unsigned a = 0; a < 3; ++a)
-  {
-    tb[a] = w.step[a] != 0 ? w.Crossing(a, w.Exit(a, block[a])) : inf;
-  }
-  for (;;)
-  {
-    OffsetValueType lo, hi;
-    w.Column(block, &lo, &hi);
-    const bool extentAhead = w.step[f] > 0 ? block[f] < lo : block[f] > hi;
-    const bool noneAhead = w.step[f] > 0 ? block[f] > hi : block[f] < lo;
-    if (extentAhead || noneAhead)
-    {
-      const unsigned ec = tb[a1] <= tb[a2] ? a1 : a2; // where the ray leaves the column
-      const double   tc = tb[ec];
-      if (extentAhead)
-      {
-        const OffsetValueType target = w.step[f] > 0 ? lo : hi;
-        const double          tf = w.Crossing(f, w.Entry(f, target));
-        if (tf < tc || (tf == tc && f < ec))
-        {
-          if (tf >= lb)
-          {
-            return false;
-          }
-          block[f] = target;
-          *te = tf;
-          *e = f;
-          return true;
-        }
-      }
-      if (tc >= lb)
-      {
-        return false;
-      }
-      block[f] = w.BlockAt(tc, ec, block[f], true);
-      block[ec] += w.step[ec];
-      if (!w.InGrid(f, block[f]) || !w.InGrid(ec, block[ec]))
-      {
-        return false;
-      }
-      tb[f] = w.Crossing(f, w.Exit(f, block[f]));
-      tb[ec] = w.Crossing(ec, w.Exit(ec, block[ec]));
-      if (w.NonEmpty(block))
-      {
-        *te = tc;
-        *e = ec;
-        return true;
-      }
-      continue;
-    }
-    const unsigned a = (tb[0] <= tb[1] && tb[0] <= tb[2]) ? 0 : (tb[1] <= tb[2] ? 1 : 2);
-    const double   t = tb[a];
-    if (t >= lb)
-    {
-      return false;
-    }
-    block[a] += w.step[a];
-    if (!w.InGrid(a, block[a]))
-    {
-      return false;
-    }
-    tb[a] = w.Crossing(a, w.Exit(a, block[a]));
-    if (w.NonEmpty(block))
-    {
-      *te = t;
-      *e = a;
-      return true;
-    }
-  }
-}
-
-/** Where the run of empty blocks at the end of the ray [la, lb] begins: the
- * face (time *tEnd, axis *eEnd) across which the walk leaves the last
- * non-empty block, found by walking the blocks backward from lb (the face
- * that comes last, the higher axis on a tie: the walk's order reversed; a
- * column's empty blocks in one step). A face is crossed by the walk when its
- * time is before lb. Returns false (no clipping) when the block at lb is
- * non-empty or the walk back reaches the start. */
-inline bool
-TrailingEmptyBlocks(const SlabWalkBlocks & w, double la, double lb, double * tEnd, unsigned * eEnd)
-{
-  constexpr double inf = std::numeric_limits<double>::infinity();
-  const unsigned   f = w.f, a1 = f == 0 ? 1 : 0, a2 = f == 2 ? 1 : 2;
-  OffsetValueType  block[3];
-  double           tb[3];
-  for (unsigned a = 0; a < 3; ++a)
-  {
-    const OffsetValueType last = static_cast<OffsetValueType>(w.grid[a]) - 1;
-    OffsetValueType k = static_cast<OffsetValueType>(std::floor((w.v0[a] + lb * w.d[a]) / static_cast<double>(w.B)));
-    k = std::min(std::max<OffsetValueType>(k, 0), last);
-    if (w.step[a] != 0)
-    {
-      // The block the walk is in at lb: every face before lb crossed, none after.
-      while (w.InGrid(a, k + w.step[a]) && w.Crossing(a, w.Exit(a, k)) < lb)
-      {
-        k += w.step[a];
-      }
-      while (w.InGrid(a, k) && !(w.Crossing(a, w.Entry(a, k)) < lb))
-      {
-        k -= w.step[a];
-      }
-      if (!w.InGrid(a, k))
-      {
-        return false;
-      }
-    }
-    block[a] = k;
-    tb[a] = w.step[a] != 0 ? w.Crossing(a, w.Entry(a, k)) : -inf;
-  }
-  if (w.NonEmpty(block))
-  {
-    return false;
-  }
-  for (;;)
-  {
-    OffsetValueType lo, hi;
-    w.Column(block, &lo, &hi);
-    const bool extentBehind = w.step[f] > 0 ? block[f] > hi : block[f] < lo;
-    const bool noneBehind = w.step[f] > 0 ? block[f] < lo : block[f] > hi;
-    if (extentBehind || noneBehind)
-    {
-      const unsigned ec = tb[a2] >= tb[a1] ? a2 : a1; // where the ray entered the column
-      const double   tc = tb[ec];
-      if (extentBehind)
-      {
-        const OffsetValueType target = w.step[f] > 0 ? hi : lo;
-        const double          tf = w.Crossing(f, w.Exit(f, target));
-        if (tf > tc || (tf == tc && f > ec))
-        {
-          if (!(tf > la))
-          {
-            return false;
-          }
-          *tEnd = tf;
-          *eEnd = f;
-          return true;
-        }
-      }
-      if (!(tc > la))
-      {
-        return false;
-      }
-      block[f] = w.BlockAt(tc, ec, block[f], false);
-      block[ec] -= w.step[ec];
-      if (!w.InGrid(f, block[f]) || !w.InGrid(ec, block[ec]))
-      {
-        return false;
-      }
-      tb[f] = w.Crossing(f, w.Entry(f, block[f]));
-      tb[ec] = w.Crossing(ec, w.Entry(ec, block[ec]));
-      if (w.NonEmpty(block))
-      {
-        *tEnd = tc;
-        *eEnd = ec;
-        return true;
-      }
-      continue;
-    }
-    const unsigned a = (tb[2] >= tb[1] && tb[2] >= tb[0]) ? 2 : (tb[1] >= tb[0] ? 1 : 0);
-    const double   t = tb[a];
-    if (!(t > la))
-    {
-      return false;
-    }
-    block[a] -= w.step[a];
-    if (!w.InGrid(a, block[a]))
-    {
-      return false;
-    }
-    tb[a] = w.Crossing(a, w.Entry(a, block[a]));
-    if (w.NonEmpty(block))
-    {
-      *tEnd = t;
-      *eEnd = a;
-      return true;
-    }
-  }
-}
-
-/** The slab (cell of axis f) that a walk in direction step is in at the
- * position p >= 0 along f (on a plane, the cell beyond it): the slab walk's
- * first guess, which it checks against the planes' crossing times. */
-inline OffsetValueType
-SlabOf(double p, OffsetValueType step)
-{
-  const OffsetValueType k = static_cast<OffsetValueType>(p);
-  return step > 0 ? k : k - (static_cast<double>(k) == p ? 1 : 0);
-}
-
 /** Sums of runs of cache values (p, p + 1, ..., p + n - 1) along one ray.
  * The 16-bit values add up exactly as integers (so any grouping gives the
  * same sum), 16 at a time in SSE2 registers (part of x86-64), each run's
@@ -475,7 +182,8 @@ struct RunSums<std::uint16_t>
         const __m128i hi = _mm_xor_si128(_mm_loadu_si128(reinterpret_cast<const __m128i *>(p + 8)), bias);
         m_Acc = _mm_add_epi32(m_Acc, _mm_add_epi32(_mm_madd_epi16(lo, ones), _mm_madd_epi16(hi, ones)));
       }
-      const __m128i count = _mm_set1_epi16(static_cast<short>(n)); // 0 to 16 left
+      const __m128i count = _mm_set1_epi16(static_cast<short>(n)); // 1 to 16 left
+
       const __m128i lo = _mm_and_si128(_mm_xor_si128(_mm_loadu_si128(reinterpret_cast<const __m128i *>(p)), bias),
                                        _mm_cmpgt_epi16(count, _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7)));
       const __m128i hi = _mm_and_si128(_mm_xor_si128(_mm_loadu_si128(reinterpret_cast<const __m128i *>(p + 8)), bias),
@@ -525,134 +233,260 @@ struct RunSums<float>
   }
 };
 
-/** Siddon's exact radiological path as SiddonWithSkipping computes it (the
- * same voxels, crossing times and ties, the lower axis first), walked slab
- * by slab along axis f, the cache's fastest (stride[f] == 1, d[f] != 0). The
- * ray crosses every plane of f at equal intervals D = 1 / |d[f]|, and the
- * other two axes' planes rarely (a few times per slab at most), so the
- * integral is summed as D times the sum of the value each slab starts in,
- * plus, at each crossing of another axis at time t in a slab that ends at T,
- * the change of value times (T - t), and the first and last slabs' partial
- * lengths: the voxels between two crossings of the other axes are one
- * contiguous run in memory, summed at once. Mathematically the same sum as
- * the voxel-by-voxel walk; it differs from SiddonWithSkipping by rounding
- * only. The empty blocks at the ray's start and end are skipped
- * (LeadingEmptyBlocks, TrailingEmptyBlocks; by columns where `columns`, from
- * BlockColumnRanges, is given); the skipped voxels would add exact zeros (the
- * 16-bit sum is an integer, the float one is added in order), so the result
- * does not depend on the skipping. Returns the integral of mu over lambda
- * (multiply by the ray's length for mm). */
+/** Where the slab walk's empty ends lie: the first and the last block
+ * along f (0 <= first, last < grid[f]; first > last when none) that the
+ * segment sA < s < sB of a ray may find a non-zero value in. The ray is at
+ * u[j] = uA[j] + (s - sA) slope[j] along the other axes a1 < a2, with
+ * |slope[j]| <= 1 (f the dominant axis), so that across a block along f it
+ * moves less than one block along each. The block flags must be dilated (a
+ * 0: the block and its 26 neighbours hold only zeros, as DRRImageFilter
+ * builds them), and their column ranges along f given (BlockColumnRanges):
+ * from the block column the ray is in at a block's start, it stays within
+ * one column of it until it has moved a whole block (at least that block
+ * along f, or up to where it crosses that band's face, less a margin), and
+ * every block of those columns before the column's first non-empty one
+ * (after its last) holds only zeros, so the walk jumps over them whole. */
+inline void
+SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
+                  double                     sA,
+                  double                     sB,
+                  const double               uA[2],
+                  const double               slope[2],
+                  const double               inv[2],
+                  OffsetValueType *          first,
+                  OffsetValueType *          last)
+{
+  const unsigned        f = vol.f, axes[2] = { f == 0 ? 1u : 0u, f == 2 ? 1u : 2u };
+  const OffsetValueType B = static_cast<OffsetValueType>(vol.B);
+  const double          Bd = static_cast<double>(vol.B), invB = 1.0 / Bd;
+  const OffsetValueType gridF = static_cast<OffsetValueType>(vol.grid[f]);
+  constexpr double      margin = 1e-6; // of a voxel: far above the rounding of a crossing
+  // The block column at s, its non-empty range along f, and the position
+  // along f at which the ray leaves the band of columns around it (forward
+  // or backward).
+  auto column = [&](double s, bool forward, OffsetValueType * lo, OffsetValueType * hi, double * exit) {
+    OffsetValueType b[2];
+    *exit = forward ? std::numeric_limits<double>::infinity() : -std::numeric_limits<double>::infinity();
+    for (unsigned j = 0; j < 2; ++j)
+    {
+      const double          u = uA[j] + (s - sA) * slope[j];
+      const OffsetValueType last = static_cast<OffsetValueType>(vol.grid[axes[j]]) - 1;
+      b[j] = std::min(std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(u * invB)), 0), last);
+      if (slope[j] != 0.0)
+      {
+        // The band's face ahead: one block beyond the column's.
+        const bool   up = (slope[j] > 0.0) == forward;
+        const double face = static_cast<double>(up ? (b[j] + 2) * B : (b[j] - 1) * B);
+        const double t = sA + (face - uA[j]) * inv[j];
+        *exit = forward ? std::min(*exit, t) : std::max(*exit, t);
+      }
+    }
+    const SizeValueType c = static_cast<SizeValueType>(b[0]) + vol.grid[axes[0]] * static_cast<SizeValueType>(b[1]);
+    *lo = vol.columns[2 * c];
+    *hi = vol.columns[2 * c + 1];
+  };
+  OffsetValueType bf = std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(sA * invB)), 0);
+  for (;;)
+  {
+    if (static_cast<double>(bf * B) >= sB || bf >= gridF)
+    {
+      *first = 1;
+      *last = 0;
+      return;
+    }
+    OffsetValueType lo, hi;
+    double          exit;
+    column(std::max(sA, static_cast<double>(bf * B)), true, &lo, &hi, &exit);
+    if (lo <= bf && bf <= hi)
+    {
+      break;
+    }
+    // The blocks that lie wholly before the band's exit, at least this one.
+    OffsetValueType next = bf + 1;
+    if (exit < std::numeric_limits<double>::infinity())
+    {
+      next = std::max(next, static_cast<OffsetValueType>(std::floor((exit - margin) * invB)));
+    }
+    else
+    {
+      next = gridF;
+    }
+    if (lo <= hi && bf < lo)
+    {
+      next = std::min(next, lo);
+    }
+    bf = next;
+  }
+  *first = bf;
+  OffsetValueType bl = std::min(static_cast<OffsetValueType>(std::ceil(sB * invB)) - 1, gridF - 1);
+  while (bl > bf)
+  {
+    OffsetValueType lo, hi;
+    double          exit;
+    column(std::min(sB, static_cast<double>((bl + 1) * B)), false, &lo, &hi, &exit);
+    if (lo <= bl && bl <= hi)
+    {
+      break;
+    }
+    OffsetValueType next = bl - 1;
+    if (exit > -std::numeric_limits<double>::infinity())
+    {
+      next = std::min(next, static_cast<OffsetValueType>(std::ceil((exit + margin) * invB)) - 1);
+    }
+    else
+    {
+      next = bf;
+    }
+    if (lo <= hi && bl > hi)
+    {
+      next = std::max(next, hi);
+    }
+    bl = std::max(next, bf);
+  }
+  *last = bl;
+}
+
+/** Siddon's exact radiological path walked slab by slab along axis f, the
+ * cache's fastest (stride[f] == 1, d[f] != 0), in the order of increasing
+ * f (the integral does not depend on the direction). The ray crosses every
+ * plane of f, and the other two axes' planes rarely (at most once per slab
+ * each where SlabWalkPays), so the integral is the sum of the value each slab
+ * starts in times its length, plus at each crossing of another axis's plane
+ * at f coordinate s, in the slab k, the change of value times k + 1 - s; the
+ * first and last slabs' partial lengths come off at the ends. Between two
+ * crossings the slabs are one contiguous run in memory, summed at once
+ * (RunSums). Each crossing's position comes from its plane w, as
+ * w / slope + (sA - uA / slope); the two axes' crossings are taken in order
+ * of position. The empty ends
+ * (SlabWalkEmptyEnds, when vol.columns is given; the flags must then be
+ * dilated) are jumped over: the walk is placed past them exactly as it
+ * would be there, and the values it skips are zeros, so the result does not
+ * depend on the skipping, bit for bit. The same integral as the
+ * voxel-by-voxel walk (SiddonWithSkipping) to rounding. Returns the integral
+ * of mu over lambda (multiply by the ray's length for mm). */
 template <typename TCacheValue>
 double
 SiddonSlabWalk(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
-  const unsigned        f = vol.f; // the slab axis
-  constexpr double      inf = std::numeric_limits<double>::infinity();
-  const OffsetValueType Bo = static_cast<OffsetValueType>(vol.B);
-  RayStart              ray(v0, d, la, vol.n);
-  auto                  crossing = [&](unsigned a, double b) { return b * ray.inv[a] - ray.offset[a]; };
-  // The boundary that the walk crosses next along a from cell c.
-  auto next = [&](unsigned a, OffsetValueType c) { return static_cast<double>(ray.step[a] > 0 ? c + 1 : c); };
+  const unsigned f = vol.f, axes[2] = { f == 0 ? 1u : 0u, f == 2 ? 1u : 2u };
+  // The segment by increasing f, from its end A.
+  const double lA = d[f] > 0.0 ? la : lb;
+  const double sA = v0[f] + lA * d[f];
+  const double sB = v0[f] + (d[f] > 0.0 ? lb : la) * d[f];
+  if (!(sB > sA))
+  {
+    return 0.0;
+  }
+  // Along a1, a2: u = uA + (s - sA) slope; the plane w is crossed at
+  // s = w inv + base (inv = 0, base = infinity: never).
+  double uA[2], slope[2], inv[2], base[2];
+  for (unsigned j = 0; j < 2; ++j)
+  {
+    slope[j] = d[axes[j]] / d[f];
+    uA[j] = v0[axes[j]] + lA * d[axes[j]];
+    inv[j] = slope[j] != 0.0 ? 1.0 / slope[j] : 0.0;
+    base[j] = slope[j] != 0.0 ? sA - uA[j] * inv[j] : std::numeric_limits<double>::infinity();
+  }
+  double s0 = sA, s1 = sB; // the part walked
+  if (vol.columns)
+  {
+    OffsetValueType first, last;
+    SlabWalkEmptyEnds(SiddonVolume<void>{ nullptr, vol.n, vol.stride, vol.nonEmpty, vol.grid, vol.B, f, vol.columns },
+                      sA,
+                      sB,
+                      uA,
+                      slope,
+                      inv,
+                      &first,
+                      &last);
+    if (first > last)
+    {
+      return 0.0;
+    }
+    s0 = std::max(sA, static_cast<double>(first * static_cast<OffsetValueType>(vol.B)));
+    s1 = std::min(sB, static_cast<double>((last + 1) * static_cast<OffsetValueType>(vol.B)));
+    if (!(s1 > s0))
+    {
+      return 0.0;
+    }
+  }
+  // Along a1, a2: the cell at s0, the next plane w the ray crosses (step
+  // +-1) and its position sn; every crossing before s0 made, none at or
+  // after it (as the walk from sA would be at s0).
+  constexpr double    inf = std::numeric_limits<double>::infinity();
+  OffsetValueType     cell[2], w[2], step[2];
+  double              sn[2];
+  const TCacheValue * row = vol.mu;
+  OffsetValueType     rowStep[2];
+  for (unsigned j = 0; j < 2; ++j)
+  {
+    const unsigned        a = axes[j];
+    const OffsetValueType hi = static_cast<OffsetValueType>(vol.n[a]) - 1;
+    OffsetValueType       c = static_cast<OffsetValueType>(std::floor(uA[j] + (s0 - sA) * slope[j]));
+    step[j] = slope[j] > 0.0 ? 1 : (slope[j] < 0.0 ? -1 : 0);
+    sn[j] = inf;
+    w[j] = 0;
+    if (step[j] != 0)
+    {
+      // From the cell's plane ahead: back while the plane before it is not
+      // crossed yet (at or after s0), on while it is.
+      auto            position = [&](OffsetValueType plane) { return static_cast<double>(plane) * inv[j] + base[j]; };
+      OffsetValueType plane = step[j] > 0 ? c + 1 : c;
+      while (position(plane - step[j]) >= s0)
+      {
+        plane -= step[j];
+      }
+      while (position(plane) < s0)
+      {
+        plane += step[j];
+      }
+      w[j] = plane;
+      sn[j] = position(plane);
+      c = step[j] > 0 ? plane - 1 : plane;
+    }
+    cell[j] = std::min(std::max<OffsetValueType>(c, 0), hi);
+    row += cell[j] * vol.stride[a];
+    rowStep[j] = step[j] * vol.stride[a];
+  }
 
-  // Sums: of the values the slabs start in (an integer for 16-bit values), and
-  // of the corrections in double.
+  // The crossings in registers (one loop-carried chain: the comparison, a
+  // plane's step and its position).
+  double               w0 = static_cast<double>(w[0]), w1 = static_cast<double>(w[1]), sn0 = sn[0], sn1 = sn[1];
+  const double         step0 = static_cast<double>(step[0]), step1 = static_cast<double>(step[1]);
+  const TCacheValue *  muEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
   RunSums<TCacheValue> sums;
-  double               corr = 0.0;
-  bool                 skipped = false;
-  const SlabWalkBlocks blocks{ v0, d, ray.step, ray.inv, ray.offset, vol.nonEmpty, vol.grid, Bo, f, vol.columns };
-  {
-    OffsetValueType block[3];
-    for (unsigned a = 0; a < 3; ++a)
-    {
-      block[a] = ray.cell[a] / Bo;
-    }
-    if (!blocks.NonEmpty(block))
-    {
-      // The first non-empty block, entered at te across a face of axis e.
-      unsigned e;
-      double   te;
-      if (!LeadingEmptyBlocks(blocks, lb, block, &te, &e))
-      {
-        return 0.0;
-      }
-      // The walk's state just before that crossing: along e the last cell of
-      // the empty block, along the others as the walk reaches te. Every voxel
-      // behind is empty: both sums are 0.
-      ray.cell[e] = ray.step[e] > 0 ? block[e] * Bo - 1 : block[e] * Bo + Bo;
-      if (!ray.PlaceAt(v0, d, te, e))
-      {
-        return 0.0;
-      }
-      skipped = true;
-    }
-  }
-
-  // The two other axes, a1 < a2, their next crossings t1, t2 (at boundaries
-  // w1, w2) and memory steps.
-  const unsigned        a1 = f == 0 ? 1 : 0, a2 = f == 2 ? 1 : 2;
-  const OffsetValueType s12[2] = { ray.step[a1] * vol.stride[a1], ray.step[a2] * vol.stride[a2] };
-  OffsetValueType       idx = ray.cell[0] * vol.stride[0] + ray.cell[1] * vol.stride[1] + ray.cell[2] * vol.stride[2];
-  double                w12[2] = { next(a1, ray.cell[a1]), next(a2, ray.cell[a2]) };
-  double t12[2] = { ray.step[a1] != 0 ? crossing(a1, w12[0]) : inf, ray.step[a2] != 0 ? crossing(a2, w12[1]) : inf };
-  const double          b12[2] = { static_cast<double>(ray.step[a1]), static_cast<double>(ray.step[a2]) };
-  const double          inv12[2] = { ray.inv[a1], ray.inv[a2] }, offset12[2] = { ray.offset[a1], ray.offset[a2] };
-  const unsigned        axis12[2] = { a1, a2 };
-  const OffsetValueType sf = ray.step[f];
-  OffsetValueType       kf = ray.cell[f]; // the slab the walk is in
-  // The walk ends before the crossing (tEnd, axis eEnd): at lb before every
-  // crossing there, or where the trailing empty blocks begin.
-  double   tEnd = lb;
-  unsigned eEnd = 0;
-  TrailingEmptyBlocks(blocks, la, lb, &tEnd, &eEnd);
-  const TCacheValue * muEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
-  auto                add = [&](const TCacheValue * p, OffsetValueType k) { sums.Add(p, k, muEnd); };
-  if (!skipped)
-  {
-    // The first slab from la only.
-    add(vol.mu + idx, 1);
-    corr = -(static_cast<double>(vol.mu[idx]) * (la - crossing(f, next(f, kf) - static_cast<double>(sf))));
-  }
+  // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
+  const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
+  const OffsetValueType kB = static_cast<OffsetValueType>(std::ceil(s1)) - 1;
+  double                corr = -(static_cast<double>(row[kA]) * (s0 - static_cast<double>(kA)));
+  OffsetValueType       kNext = kA; // the next slab to add along the current row
   for (;;)
   {
-    // The next crossing, of a1 (j = 0, also on a tie) or a2 (j = 1), or the
-    // end; the slabs up to the one it is in.
-    const unsigned j = t12[1] < t12[0] ? 1 : 0;
-    const double   te = t12[j];
-    const bool     end = te >= tEnd && (te > tEnd || axis12[j] >= eEnd);
-    const double   ts = end ? tEnd : te;
-    const unsigned as = end ? eEnd : axis12[j];
-    // The planes of f crossed before it (at ts, those of a lower axis first,
-    // as SiddonWithSkipping and the block walks order them): the slab k from
-    // the position at ts, checked against the planes' times.
-    auto            before = [&](double t) { return t < ts || (t == ts && f < as); };
-    OffsetValueType k = SlabOf(v0[f] + ts * d[f], sf);
-    k = sf > 0 ? std::max(k, kf) : std::min(k, kf);
-    while (k != kf && !before(crossing(f, next(f, k) - static_cast<double>(sf))))
+    const bool   second = sn1 < sn0;
+    const double sc = second ? sn1 : sn0;
+    if (!(sc < s1))
     {
-      k -= sf;
-    }
-    double T = crossing(f, next(f, k)); // the slab's end
-    while (before(T))
-    {
-      k += sf;
-      T = crossing(f, next(f, k));
-    }
-    const OffsetValueType runLength = (k - kf) * sf;
-    add(sf > 0 ? vol.mu + idx + 1 : vol.mu + idx - runLength, runLength);
-    idx += runLength * sf;
-    kf = k;
-    if (end)
-    {
-      corr -= static_cast<double>(vol.mu[idx]) * (T - tEnd);
       break;
     }
-    const OffsetValueType s = s12[j];
-    corr += (static_cast<double>(vol.mu[idx + s]) - static_cast<double>(vol.mu[idx])) * (T - te);
-    idx += s;
-    w12[j] += b12[j];
-    t12[j] = w12[j] * inv12[j] - offset12[j];
+    const OffsetValueType kc = static_cast<OffsetValueType>(sc); // sc >= 0
+    sums.Add(row + kNext, kc - kNext + 1, muEnd);
+    const OffsetValueType rs = second ? rowStep[1] : rowStep[0];
+    const TCacheValue *   next = row + rs;
+    corr += (static_cast<double>(next[kc]) - static_cast<double>(row[kc])) * (static_cast<double>(kc + 1) - sc);
+    row = next;
+    kNext = kc + 1;
+    w0 += second ? 0.0 : step0;
+    w1 += second ? step1 : 0.0;
+    sn0 = w0 * inv[0] + base[0];
+    sn1 = w1 * inv[1] + base[1];
+#if defined(__GNUC__)
+    __builtin_prefetch(row + rowStep[0] + static_cast<OffsetValueType>(std::min(sn0, s1)));
+    __builtin_prefetch(row + rowStep[1] + static_cast<OffsetValueType>(std::min(sn1, s1)));
+#endif
   }
-  return sums.Total() * std::abs(ray.inv[f]) + corr;
+  sums.Add(row + kNext, kB - kNext + 1, muEnd);
+  corr -= static_cast<double>(row[kB]) * (static_cast<double>(kB + 1) - s1);
+  return (sums.Total() + corr) / std::abs(d[f]);
 }
 } // namespace DRRImageFilterDetail
 } // namespace itk

@@ -8,6 +8,7 @@
 // (SiddonWithSkipping) on random and degenerate rays through a padded grid
 // of both cache types, without empty-block skipping and with it (block by
 // block and by columns); and the SSE2 run sums against a plain loop.
+#include "itkDRRAttenuationCacheFill.h"
 #include "itkDRRRayTraversal.h"
 
 #include <gtest/gtest.h>
@@ -207,17 +208,21 @@ template <typename T>
 void
 CompareWalks(unsigned f, unsigned B, unsigned seed)
 {
-  std::mt19937              rng(seed);
-  const SizeValueType       inner[3] = { 21, 17, 26 };
-  const Grid<T>             g(inner, f, B, rng);
-  const auto                rays = MakeRays(g.n, f, rng, 3000);
+  std::mt19937        rng(seed);
+  const SizeValueType inner[3] = { 21, 17, 26 };
+  const Grid<T>       g(inner, f, B, rng);
+  const auto          rays = MakeRays(g.n, f, rng, 3000);
+  // The slab walk skips by the columns of the dilated flags, as the filter
+  // builds them; the voxel walk by the blocks' own flags.
+  std::vector<unsigned char> dilated;
+  detail::DilateBlockFlags(g.flags, g.grid, dilated);
   std::vector<std::int32_t> columns; // each column's non-empty blocks along f
-  detail::BlockColumnRanges(g.flags.data(), g.grid, f, columns);
-  // Without skipping (every block flagged non-empty), with it block by block,
-  // and by columns.
+  detail::BlockColumnRanges(dilated.data(), g.grid, f, columns);
+  // Without skipping (every block flagged non-empty), the voxel walk with
+  // it block by block, the slab walk by columns.
   const detail::SiddonVolume<T> all{ g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> blocks{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, nullptr };
-  const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, columns.data() };
+  const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, dilated.data(), g.grid, g.B, f, columns.data() };
   int                           nonZero = 0, compared = 0, slab = 0;
   for (const auto & r : rays)
   {
@@ -231,7 +236,7 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
     ++compared;
     const double reference = detail::SiddonWithSkipping(v0, d, la, lb, all);
     const double plain = detail::SiddonSlabWalk(v0, d, la, lb, all);
-    const double skipping = detail::SiddonSlabWalk(v0, d, la, lb, blocks);
+    const double skipping = detail::SiddonWithSkipping(v0, d, la, lb, blocks);
     const double columnSkipping = detail::SiddonSlabWalk(v0, d, la, lb, byColumns);
     const double viaRay = detail::SiddonRay(v0, d, la, lb, byColumns);
     // Rounding only: a few ulps of the sum of the slabs' terms, which are at
@@ -243,7 +248,7 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
                              "," + std::to_string(d[2]) + ")";
     ASSERT_NEAR(plain, reference, tol) << what;
     // Skipping changes no bit.
-    ASSERT_EQ(std::memcmp(&plain, &skipping, sizeof(double)), 0) << what << ": " << plain << " " << skipping;
+    ASSERT_EQ(std::memcmp(&reference, &skipping, sizeof(double)), 0) << what << ": " << reference << " " << skipping;
     ASSERT_EQ(std::memcmp(&plain, &columnSkipping, sizeof(double)), 0)
       << what << ": " << plain << " " << columnSkipping;
     // SiddonRay: the slab walk where it pays, else the voxel walk.
