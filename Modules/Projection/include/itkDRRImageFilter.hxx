@@ -797,6 +797,95 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
   constexpr IndexValueType band = 128;
   OutputPixelType * const  buffer = output->GetBufferPointer();
   const OffsetValueType    rowStride = static_cast<OffsetValueType>(output->GetBufferedRegion().GetSize(0));
+
+  // The ray of pixel (i, j): its direction d, its clipped range [lin, lout]
+  // of lambda and its world length; false if it misses the volume.
+  struct Ray
+  {
+    double d[3];
+    double lin, lout, worldLength;
+  };
+  auto setUp = [&](IndexValueType i, IndexValueType j, Ray & ray) {
+    const double di = static_cast<double>(i), dj = static_cast<double>(j);
+    double       worldLength2 = 0.0;
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      ray.d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
+      const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
+      worldLength2 += w * w;
+    }
+    ray.worldLength = std::sqrt(worldLength2);
+    // Slab clipping of lambda in [0, 1].
+    ray.lin = 0.0;
+    ray.lout = 1.0;
+    for (unsigned a = 0; a < 3; ++a)
+    {
+      if (std::abs(ray.d[a]) < 1e-300)
+      {
+        if (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a])
+        {
+          return false;
+        }
+        continue;
+      }
+      double t0 = (lo[a] - m_Rays.Source[a]) / ray.d[a];
+      double t1 = (hi[a] - m_Rays.Source[a]) / ray.d[a];
+      if (t0 > t1)
+      {
+        std::swap(t0, t1);
+      }
+      ray.lin = std::max(ray.lin, t0);
+      ray.lout = std::min(ray.lout, t1);
+      if (!(ray.lout > ray.lin))
+      {
+        return false;
+      }
+    }
+    return true;
+  };
+  // A compact cache holds q = HU + 1000: mu = MuWater q / 1000.
+  const double scale = m_CacheCompact ? m_CacheMuWater * 0.001 : 1.0;
+  auto         integrate = [&](const Ray & ray) {
+    auto one = [&](auto cacheValue) {
+      using CacheValueType = decltype(cacheValue);
+      return trilinear
+                       ? this->template IntegrateRay<true, CacheValueType>(
+                   m_Rays.Source, ray.d, ray.lin, ray.lout, m_EffectiveStep / ray.worldLength)
+                       : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, ray.d, ray.lin, ray.lout, 0.0);
+    };
+    const double integral = m_CacheCompact ? one(std::uint16_t{}) * scale : one(float{});
+    return static_cast<OutputPixelType>(integral * ray.worldLength);
+  };
+  // Two rays that both take the slab walk go crossing by crossing in turn.
+  const unsigned f = m_Rays.FastAxis;
+  const bool     pairs = !trilinear && m_Stride[f] == 1;
+  auto           integratePair = [&](const Ray & a, const Ray & b, OutputPixelType * pa, OutputPixelType * pb) {
+    auto two = [&](auto cacheValue) {
+      using CacheValueType = decltype(cacheValue);
+      const DRRImageFilterDetail::SiddonVolume<CacheValueType> vol{ m_Mu.template Data<CacheValueType>(),
+                                                                    m_PaddedSize,
+                                                                    m_Stride,
+                                                                    m_BlockNonEmpty.data(),
+                                                                    m_BlockGridSize,
+                                                                    m_BlockSize,
+                                                                    f,
+                                                                    m_BlockColumns.data() };
+      const double v0[3] = { m_Rays.Source[0] + 0.5, m_Rays.Source[1] + 0.5, m_Rays.Source[2] + 0.5 };
+      double       ra, rb;
+      DRRImageFilterDetail::SiddonSlabWalkPair(v0, a.d, a.lin, a.lout, v0, b.d, b.lin, b.lout, vol, &ra, &rb);
+      *pa = static_cast<OutputPixelType>(ra * scale * a.worldLength);
+      *pb = static_cast<OutputPixelType>(rb * scale * b.worldLength);
+    };
+    if (m_CacheCompact)
+    {
+      two(std::uint16_t{});
+    }
+    else
+    {
+      two(float{});
+    }
+  };
+
   for (IndexValueType jb = j0; jb < j1; jb += band)
   {
     typename OutputImageType::IndexType index;
@@ -806,55 +895,36 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
     const IndexValueType    je = std::min(j1, jb + band);
     for (IndexValueType i = i0; i < i1; ++i)
     {
+      // Pixels (i, j) of the band, in pairs.
+      Ray               held;
+      OutputPixelType * heldPixel = nullptr;
       for (IndexValueType j = jb; j < je; ++j)
       {
         OutputPixelType * pixel = bandStart + (i - i0) + (j - jb) * rowStride;
-        const double      di = static_cast<double>(i), dj = static_cast<double>(j);
-        double            d[3];
-        double            worldLength2 = 0.0;
-        for (unsigned a = 0; a < 3; ++a)
-        {
-          d[a] = m_Rays.Dir0[a] + di * m_Rays.DirU[a] + dj * m_Rays.DirV[a];
-          const double w = det[a] + di * sp[0] * u[a] + dj * sp[1] * v[a] - src[a];
-          worldLength2 += w * w;
-        }
-        // Slab clipping of lambda in [0, 1].
-        double lin = 0.0, lout = 1.0;
-        bool   miss = false;
-        for (unsigned a = 0; a < 3 && !miss; ++a)
-        {
-          if (std::abs(d[a]) < 1e-300)
-          {
-            miss = (m_Rays.Source[a] < lo[a] || m_Rays.Source[a] > hi[a]);
-            continue;
-          }
-          double t0 = (lo[a] - m_Rays.Source[a]) / d[a];
-          double t1 = (hi[a] - m_Rays.Source[a]) / d[a];
-          if (t0 > t1)
-          {
-            std::swap(t0, t1);
-          }
-          lin = std::max(lin, t0);
-          lout = std::min(lout, t1);
-          miss = !(lout > lin);
-        }
-        if (miss)
+        Ray               ray;
+        if (!setUp(i, j, ray))
         {
           *pixel = OutputPixelType{};
           continue;
         }
         ++hits;
-        const double worldLength = std::sqrt(worldLength2);
-        const double dLambda = m_EffectiveStep / worldLength;
-        auto         integrate = [&](auto cacheValue) {
-          using CacheValueType = decltype(cacheValue);
-          return trilinear ? this->template IntegrateRay<true, CacheValueType>(m_Rays.Source, d, lin, lout, dLambda)
-                                   : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, d, lin, lout, 0.0);
-        };
-        // A compact cache holds q = HU + 1000: mu = MuWater q / 1000.
-        const double integral =
-          m_CacheCompact ? integrate(std::uint16_t{}) * (m_CacheMuWater * 0.001) : integrate(float{});
-        *pixel = static_cast<OutputPixelType>(integral * worldLength);
+        if (!pairs || !DRRImageFilterDetail::SlabWalkPays(ray.d, f))
+        {
+          *pixel = integrate(ray);
+          continue;
+        }
+        if (!heldPixel)
+        {
+          held = ray;
+          heldPixel = pixel;
+          continue;
+        }
+        integratePair(held, ray, heldPixel, pixel);
+        heldPixel = nullptr;
+      }
+      if (heldPixel)
+      {
+        *heldPixel = integrate(held);
       }
     }
   }

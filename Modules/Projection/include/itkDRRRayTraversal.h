@@ -286,11 +286,11 @@ SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, 
   }
 }
 /** Whether the slab walk pays for a ray along d with slab axis f: each
- * crossing of the other two axes costs it some 3 times a voxel step of the
+ * crossing of the other two axes costs it a few voxel steps of the
  * voxel-by-voxel walk, each plane of f a fraction of one, so it is the
  * faster while those crossings, (|d[a1]| + |d[a2]|) / |d[f]| a plane, are
- * fewer than about 0.4 (20 views around the CT: 0.3 and 0.5 faster than
- * the voxel walk alone, 0.8 slower). */
+ * few (20 views around the CT in one process: a bound of 0.5 takes 2.36 to
+ * 2.47 s, 0.75 2.47 s, 1 2.6 s). */
 inline bool
 SlabWalkPays(const double d[3], unsigned f)
 {

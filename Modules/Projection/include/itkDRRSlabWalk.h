@@ -264,26 +264,32 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
   // The block column at s, its non-empty range along f, and the position
   // along f at which the ray leaves the band of columns around it (forward
   // or backward).
-  auto column = [&](double s, bool forward, OffsetValueType * lo, OffsetValueType * hi, double * exit) {
-    OffsetValueType b[2];
-    *exit = forward ? std::numeric_limits<double>::infinity() : -std::numeric_limits<double>::infinity();
+  auto column = [&](double s, OffsetValueType b[2], OffsetValueType * lo, OffsetValueType * hi) {
     for (unsigned j = 0; j < 2; ++j)
     {
       const double          u = uA[j] + (s - sA) * slope[j];
       const OffsetValueType last = static_cast<OffsetValueType>(vol.grid[axes[j]]) - 1;
       b[j] = std::min(std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(u * invB)), 0), last);
+    }
+    const SizeValueType c = static_cast<SizeValueType>(b[0]) + vol.grid[axes[0]] * static_cast<SizeValueType>(b[1]);
+    *lo = vol.columns[2 * c];
+    *hi = vol.columns[2 * c + 1];
+  };
+  auto exitOf = [&](const OffsetValueType b[2], bool forward) {
+    double exit = forward ? std::numeric_limits<double>::infinity() : -std::numeric_limits<double>::infinity();
+    for (unsigned j = 0; j < 2; ++j)
+    {
       if (slope[j] != 0.0)
       {
         // The band's face ahead: one block beyond the column's.
         const bool   up = (slope[j] > 0.0) == forward;
         const double face = static_cast<double>(up ? (b[j] + 2) * B : (b[j] - 1) * B);
         const double t = sA + (face - uA[j]) * inv[j];
-        *exit = forward ? std::min(*exit, t) : std::max(*exit, t);
+        exit = forward ? std::min(exit, t) : std::max(exit, t);
       }
     }
-    const SizeValueType c = static_cast<SizeValueType>(b[0]) + vol.grid[axes[0]] * static_cast<SizeValueType>(b[1]);
-    *lo = vol.columns[2 * c];
-    *hi = vol.columns[2 * c + 1];
+    // Never (nearly parallel): past the grid's end.
+    return std::min(std::max(exit, -Bd), static_cast<double>(gridF + 1) * Bd);
   };
   OffsetValueType bf = std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(sA * invB)), 0);
   for (;;)
@@ -294,23 +300,15 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
       *last = 0;
       return;
     }
-    OffsetValueType lo, hi;
-    double          exit;
-    column(std::max(sA, static_cast<double>(bf * B)), true, &lo, &hi, &exit);
+    OffsetValueType b[2], lo, hi;
+    column(std::max(sA, static_cast<double>(bf * B)), b, &lo, &hi);
     if (lo <= bf && bf <= hi)
     {
       break;
     }
+    const double exit = exitOf(b, true);
     // The blocks that lie wholly before the band's exit, at least this one.
-    OffsetValueType next = bf + 1;
-    if (exit < std::numeric_limits<double>::infinity())
-    {
-      next = std::max(next, static_cast<OffsetValueType>(std::floor((exit - margin) * invB)));
-    }
-    else
-    {
-      next = gridF;
-    }
+    OffsetValueType next = std::max(bf + 1, static_cast<OffsetValueType>(std::floor((exit - margin) * invB)));
     if (lo <= hi && bf < lo)
     {
       next = std::min(next, lo);
@@ -321,22 +319,14 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
   OffsetValueType bl = std::min(static_cast<OffsetValueType>(std::ceil(sB * invB)) - 1, gridF - 1);
   while (bl > bf)
   {
-    OffsetValueType lo, hi;
-    double          exit;
-    column(std::min(sB, static_cast<double>((bl + 1) * B)), false, &lo, &hi, &exit);
+    OffsetValueType b[2], lo, hi;
+    column(std::min(sB, static_cast<double>((bl + 1) * B)), b, &lo, &hi);
     if (lo <= bl && bl <= hi)
     {
       break;
     }
-    OffsetValueType next = bl - 1;
-    if (exit > -std::numeric_limits<double>::infinity())
-    {
-      next = std::min(next, static_cast<OffsetValueType>(std::ceil((exit + margin) * invB)) - 1);
-    }
-    else
-    {
-      next = bf;
-    }
+    const double    exit = exitOf(b, false);
+    OffsetValueType next = std::min(bl - 1, static_cast<OffsetValueType>(std::ceil((exit + margin) * invB)) - 1);
     if (lo <= hi && bl > hi)
     {
       next = std::max(next, hi);
@@ -345,6 +335,158 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
   }
   *last = bl;
 }
+
+/** The state of one slab walk (SiddonSlabWalk), so that two rays can be
+ * walked crossing by crossing in turn (SiddonSlabWalkPair). */
+template <typename TCacheValue>
+class SlabWalker
+{
+public:
+  /** Places the walk at the start of its non-empty part; false when the
+   * integral is 0 (nothing to walk). */
+  bool
+  Start(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
+  {
+    const unsigned f = vol.f, axes[2] = { f == 0 ? 1u : 0u, f == 2 ? 1u : 2u };
+    // The segment by increasing f, from its end A.
+    const double lA = d[f] > 0.0 ? la : lb;
+    const double sA = v0[f] + lA * d[f];
+    const double sB = v0[f] + (d[f] > 0.0 ? lb : la) * d[f];
+    if (!(sB > sA))
+    {
+      return false;
+    }
+    m_AbsDf = std::abs(d[f]);
+    // Along a1, a2: u = uA + (s - sA) slope; the plane w is crossed at
+    // s = (w - uA) inv + base (base = sA; inv = 0, base = infinity: never).
+    double uA[2], slope[2];
+    for (unsigned j = 0; j < 2; ++j)
+    {
+      slope[j] = d[axes[j]] / d[f];
+      uA[j] = v0[axes[j]] + lA * d[axes[j]];
+      m_Inv[j] = slope[j] != 0.0 ? 1.0 / slope[j] : 0.0;
+      m_U[j] = uA[j];
+      m_Base[j] = slope[j] != 0.0 ? sA : std::numeric_limits<double>::infinity();
+    }
+    double s0 = sA, s1 = sB; // the part walked
+    if (vol.columns)
+    {
+      OffsetValueType first, last;
+      SlabWalkEmptyEnds(SiddonVolume<void>{ nullptr, vol.n, vol.stride, vol.nonEmpty, vol.grid, vol.B, f, vol.columns },
+                        sA,
+                        sB,
+                        uA,
+                        slope,
+                        m_Inv,
+                        &first,
+                        &last);
+      if (first > last)
+      {
+        return false;
+      }
+      s0 = std::max(sA, static_cast<double>(first * static_cast<OffsetValueType>(vol.B)));
+      s1 = std::min(sB, static_cast<double>((last + 1) * static_cast<OffsetValueType>(vol.B)));
+      if (!(s1 > s0))
+      {
+        return false;
+      }
+    }
+    m_S1 = s1;
+    // Along a1, a2: the cell at s0, the next plane w the ray crosses (step
+    // +-1) and its position sn; every crossing before s0 made, none at or
+    // after it (as the walk from sA would be at s0).
+    m_Row = vol.mu;
+    double w[2];
+    for (unsigned j = 0; j < 2; ++j)
+    {
+      const unsigned        a = axes[j];
+      const OffsetValueType hi = static_cast<OffsetValueType>(vol.n[a]) - 1;
+      OffsetValueType       c = static_cast<OffsetValueType>(std::floor(uA[j] + (s0 - sA) * slope[j]));
+      const OffsetValueType step = slope[j] > 0.0 ? 1 : (slope[j] < 0.0 ? -1 : 0);
+      m_Sn[j] = std::numeric_limits<double>::infinity();
+      w[j] = 0.0;
+      if (step != 0)
+      {
+        // From the cell's plane ahead: back while the plane before it is not
+        // crossed yet (at or after s0), on while it is.
+        auto position = [&](OffsetValueType plane) {
+          return (static_cast<double>(plane) - m_U[j]) * m_Inv[j] + m_Base[j];
+        };
+        OffsetValueType plane = step > 0 ? c + 1 : c;
+        while (position(plane - step) >= s0)
+        {
+          plane -= step;
+        }
+        while (position(plane) < s0)
+        {
+          plane += step;
+        }
+        w[j] = static_cast<double>(plane);
+        m_Sn[j] = position(plane);
+        c = step > 0 ? plane - 1 : plane;
+      }
+      m_Row += std::min(std::max<OffsetValueType>(c, 0), hi) * vol.stride[a];
+      m_RowStep[j] = step * vol.stride[a];
+      m_Step[j] = static_cast<double>(step);
+    }
+    m_W[0] = w[0];
+    m_W[1] = w[1];
+    m_MuEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
+    // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
+    const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
+    m_KB = static_cast<OffsetValueType>(std::ceil(s1)) - 1;
+    m_Corr = -(static_cast<double>(m_Row[kA]) * (s0 - static_cast<double>(kA)));
+    m_KNext = kA;
+    return true;
+  }
+
+  /** The next crossing (the runs of slabs up to it, its change of value);
+   * false, without a change, when there is none before the end. */
+  bool
+  Step()
+  {
+    const bool   second = m_Sn[1] < m_Sn[0];
+    const double sc = second ? m_Sn[1] : m_Sn[0];
+    if (!(sc < m_S1))
+    {
+      return false;
+    }
+    const OffsetValueType kc = static_cast<OffsetValueType>(sc); // sc >= 0
+    m_Sums.Add(m_Row + m_KNext, kc - m_KNext + 1, m_MuEnd);
+    const TCacheValue * next = m_Row + (second ? m_RowStep[1] : m_RowStep[0]);
+    m_Corr += (static_cast<double>(next[kc]) - static_cast<double>(m_Row[kc])) * (static_cast<double>(kc + 1) - sc);
+    m_Row = next;
+    m_KNext = kc + 1;
+    m_W[0] += second ? 0.0 : m_Step[0];
+    m_W[1] += second ? m_Step[1] : 0.0;
+    m_Sn[0] = (m_W[0] - m_U[0]) * m_Inv[0] + m_Base[0];
+    m_Sn[1] = (m_W[1] - m_U[1]) * m_Inv[1] + m_Base[1];
+#if defined(__GNUC__)
+    // The rows the next crossing may enter, there: the processor cannot
+    // foresee these jumps.
+    __builtin_prefetch(m_Row + m_RowStep[0] + static_cast<OffsetValueType>(std::min(m_Sn[0], m_S1)));
+    __builtin_prefetch(m_Row + m_RowStep[1] + static_cast<OffsetValueType>(std::min(m_Sn[1], m_S1)));
+#endif
+    return true;
+  }
+
+  /** The integral of mu over lambda, after the last Step(). */
+  double
+  Finish()
+  {
+    m_Sums.Add(m_Row + m_KNext, m_KB - m_KNext + 1, m_MuEnd);
+    m_Corr -= static_cast<double>(m_Row[m_KB]) * (static_cast<double>(m_KB + 1) - m_S1);
+    return (m_Sums.Total() + m_Corr) / m_AbsDf;
+  }
+
+private:
+  double               m_Sn[2], m_W[2], m_Step[2], m_U[2], m_Inv[2], m_Base[2];
+  double               m_S1, m_Corr, m_AbsDf;
+  const TCacheValue *  m_Row;
+  const TCacheValue *  m_MuEnd;
+  OffsetValueType      m_RowStep[2], m_KNext, m_KB;
+  RunSums<TCacheValue> m_Sums;
+};
 
 /** Siddon's exact radiological path walked slab by slab along axis f, the
  * cache's fastest (stride[f] == 1, d[f] != 0), in the order of increasing
@@ -356,137 +498,60 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
  * first and last slabs' partial lengths come off at the ends. Between two
  * crossings the slabs are one contiguous run in memory, summed at once
  * (RunSums). Each crossing's position comes from its plane w, as
- * w / slope + (sA - uA / slope); the two axes' crossings are taken in order
- * of position. The empty ends
- * (SlabWalkEmptyEnds, when vol.columns is given; the flags must then be
- * dilated) are jumped over: the walk is placed past them exactly as it
- * would be there, and the values it skips are zeros, so the result does not
- * depend on the skipping, bit for bit. The same integral as the
- * voxel-by-voxel walk (SiddonWithSkipping) to rounding. Returns the integral
- * of mu over lambda (multiply by the ray's length for mm). */
+ * sA + (w - uA) / slope; the two axes' crossings are taken in order of
+ * position. The empty ends (SlabWalkEmptyEnds, when vol.columns is
+ * given; the flags must then be dilated) are jumped over: the walk is placed
+ * past them exactly as it would be there, and the values it skips are
+ * zeros, so the result does not depend on the skipping, bit for bit. The
+ * same integral as the voxel-by-voxel walk (SiddonWithSkipping) to
+ * rounding. Returns the integral of mu over lambda (multiply by the ray's
+ * length for mm). */
 template <typename TCacheValue>
 double
 SiddonSlabWalk(const double v0[3], const double d[3], double la, double lb, const SiddonVolume<TCacheValue> & vol)
 {
-  const unsigned f = vol.f, axes[2] = { f == 0 ? 1u : 0u, f == 2 ? 1u : 2u };
-  // The segment by increasing f, from its end A.
-  const double lA = d[f] > 0.0 ? la : lb;
-  const double sA = v0[f] + lA * d[f];
-  const double sB = v0[f] + (d[f] > 0.0 ? lb : la) * d[f];
-  if (!(sB > sA))
+  SlabWalker<TCacheValue> walk;
+  if (!walk.Start(v0, d, la, lb, vol))
   {
     return 0.0;
   }
-  // Along a1, a2: u = uA + (s - sA) slope; the plane w is crossed at
-  // s = w inv + base (inv = 0, base = infinity: never).
-  double uA[2], slope[2], inv[2], base[2];
-  for (unsigned j = 0; j < 2; ++j)
-  {
-    slope[j] = d[axes[j]] / d[f];
-    uA[j] = v0[axes[j]] + lA * d[axes[j]];
-    inv[j] = slope[j] != 0.0 ? 1.0 / slope[j] : 0.0;
-    base[j] = slope[j] != 0.0 ? sA - uA[j] * inv[j] : std::numeric_limits<double>::infinity();
-  }
-  double s0 = sA, s1 = sB; // the part walked
-  if (vol.columns)
-  {
-    OffsetValueType first, last;
-    SlabWalkEmptyEnds(SiddonVolume<void>{ nullptr, vol.n, vol.stride, vol.nonEmpty, vol.grid, vol.B, f, vol.columns },
-                      sA,
-                      sB,
-                      uA,
-                      slope,
-                      inv,
-                      &first,
-                      &last);
-    if (first > last)
-    {
-      return 0.0;
-    }
-    s0 = std::max(sA, static_cast<double>(first * static_cast<OffsetValueType>(vol.B)));
-    s1 = std::min(sB, static_cast<double>((last + 1) * static_cast<OffsetValueType>(vol.B)));
-    if (!(s1 > s0))
-    {
-      return 0.0;
-    }
-  }
-  // Along a1, a2: the cell at s0, the next plane w the ray crosses (step
-  // +-1) and its position sn; every crossing before s0 made, none at or
-  // after it (as the walk from sA would be at s0).
-  constexpr double    inf = std::numeric_limits<double>::infinity();
-  OffsetValueType     cell[2], w[2], step[2];
-  double              sn[2];
-  const TCacheValue * row = vol.mu;
-  OffsetValueType     rowStep[2];
-  for (unsigned j = 0; j < 2; ++j)
-  {
-    const unsigned        a = axes[j];
-    const OffsetValueType hi = static_cast<OffsetValueType>(vol.n[a]) - 1;
-    OffsetValueType       c = static_cast<OffsetValueType>(std::floor(uA[j] + (s0 - sA) * slope[j]));
-    step[j] = slope[j] > 0.0 ? 1 : (slope[j] < 0.0 ? -1 : 0);
-    sn[j] = inf;
-    w[j] = 0;
-    if (step[j] != 0)
-    {
-      // From the cell's plane ahead: back while the plane before it is not
-      // crossed yet (at or after s0), on while it is.
-      auto            position = [&](OffsetValueType plane) { return static_cast<double>(plane) * inv[j] + base[j]; };
-      OffsetValueType plane = step[j] > 0 ? c + 1 : c;
-      while (position(plane - step[j]) >= s0)
-      {
-        plane -= step[j];
-      }
-      while (position(plane) < s0)
-      {
-        plane += step[j];
-      }
-      w[j] = plane;
-      sn[j] = position(plane);
-      c = step[j] > 0 ? plane - 1 : plane;
-    }
-    cell[j] = std::min(std::max<OffsetValueType>(c, 0), hi);
-    row += cell[j] * vol.stride[a];
-    rowStep[j] = step[j] * vol.stride[a];
-  }
+  while (walk.Step())
+  {}
+  return walk.Finish();
+}
 
-  // The crossings in registers (one loop-carried chain: the comparison, a
-  // plane's step and its position).
-  double               w0 = static_cast<double>(w[0]), w1 = static_cast<double>(w[1]), sn0 = sn[0], sn1 = sn[1];
-  const double         step0 = static_cast<double>(step[0]), step1 = static_cast<double>(step[1]);
-  const TCacheValue *  muEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
-  RunSums<TCacheValue> sums;
-  // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
-  const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
-  const OffsetValueType kB = static_cast<OffsetValueType>(std::ceil(s1)) - 1;
-  double                corr = -(static_cast<double>(row[kA]) * (s0 - static_cast<double>(kA)));
-  OffsetValueType       kNext = kA; // the next slab to add along the current row
-  for (;;)
+/** SiddonSlabWalk of two rays, crossing by crossing in turn: the
+ * processor overlaps one ray's reads of new rows with the other's work (some
+ * 5 % faster on two threads). The same results, bit for bit. */
+template <typename TCacheValue>
+void
+SiddonSlabWalkPair(const double                      v0A[3],
+                   const double                      dA[3],
+                   double                            laA,
+                   double                            lbA,
+                   const double                      v0B[3],
+                   const double                      dB[3],
+                   double                            laB,
+                   double                            lbB,
+                   const SiddonVolume<TCacheValue> & vol,
+                   double *                          resultA,
+                   double *                          resultB)
+{
+  SlabWalker<TCacheValue> a, b;
+  bool                    inA = a.Start(v0A, dA, laA, lbA, vol);
+  bool                    inB = b.Start(v0B, dB, laB, lbB, vol);
+  const bool              startedA = inA, startedB = inB;
+  while (inA && inB)
   {
-    const bool   second = sn1 < sn0;
-    const double sc = second ? sn1 : sn0;
-    if (!(sc < s1))
-    {
-      break;
-    }
-    const OffsetValueType kc = static_cast<OffsetValueType>(sc); // sc >= 0
-    sums.Add(row + kNext, kc - kNext + 1, muEnd);
-    const OffsetValueType rs = second ? rowStep[1] : rowStep[0];
-    const TCacheValue *   next = row + rs;
-    corr += (static_cast<double>(next[kc]) - static_cast<double>(row[kc])) * (static_cast<double>(kc + 1) - sc);
-    row = next;
-    kNext = kc + 1;
-    w0 += second ? 0.0 : step0;
-    w1 += second ? step1 : 0.0;
-    sn0 = w0 * inv[0] + base[0];
-    sn1 = w1 * inv[1] + base[1];
-#if defined(__GNUC__)
-    __builtin_prefetch(row + rowStep[0] + static_cast<OffsetValueType>(std::min(sn0, s1)));
-    __builtin_prefetch(row + rowStep[1] + static_cast<OffsetValueType>(std::min(sn1, s1)));
-#endif
+    inA = a.Step();
+    inB = b.Step();
   }
-  sums.Add(row + kNext, kB - kNext + 1, muEnd);
-  corr -= static_cast<double>(row[kB]) * (static_cast<double>(kB + 1) - s1);
-  return (sums.Total() + corr) / std::abs(d[f]);
+  while (inA && a.Step())
+  {}
+  while (inB && b.Step())
+  {}
+  *resultA = startedA ? a.Finish() : 0.0;
+  *resultB = startedB ? b.Finish() : 0.0;
 }
 } // namespace DRRImageFilterDetail
 } // namespace itk

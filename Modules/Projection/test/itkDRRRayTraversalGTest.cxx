@@ -6,8 +6,9 @@
  *=========================================================================*/
 // The slab walk (SiddonSlabWalk) against the voxel-by-voxel Siddon walk
 // (SiddonWithSkipping) on random and degenerate rays through a padded grid
-// of both cache types, without empty-block skipping and with it (block by
-// block and by columns); and the SSE2 run sums against a plain loop.
+// of both cache types, without empty-block skipping and with it (the voxel
+// walk block by block, the slab walk by columns), alone and in pairs; and
+// the SSE2 run sums against a plain loop.
 #include "itkDRRAttenuationCacheFill.h"
 #include "itkDRRRayTraversal.h"
 
@@ -224,6 +225,8 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
   const detail::SiddonVolume<T> blocks{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, dilated.data(), g.grid, g.B, f, columns.data() };
   int                           nonZero = 0, compared = 0, slab = 0;
+  const double *                held = nullptr; // the ray before, for SiddonSlabWalkPair
+  double                        heldLa = 0.0, heldLb = 0.0, heldResult = 0.0;
   for (const auto & r : rays)
   {
     const double * v0 = r.data();
@@ -254,6 +257,22 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
     // SiddonRay: the slab walk where it pays, else the voxel walk.
     const double chosen = detail::SlabWalkPays(d, f) ? plain : reference;
     ASSERT_EQ(std::memcmp(&chosen, &viaRay, sizeof(double)), 0) << what;
+    // Two rays walked in turn: the same results.
+    if (held)
+    {
+      double a, b;
+      detail::SiddonSlabWalkPair(held, held + 3, heldLa, heldLb, v0, d, la, lb, byColumns, &a, &b);
+      ASSERT_EQ(std::memcmp(&a, &heldResult, sizeof(double)), 0) << what << " (the first of a pair)";
+      ASSERT_EQ(std::memcmp(&b, &columnSkipping, sizeof(double)), 0) << what << " (the second of a pair)";
+      held = nullptr;
+    }
+    else
+    {
+      held = r.data();
+      heldLa = la;
+      heldLb = lb;
+      heldResult = columnSkipping;
+    }
     slab += detail::SlabWalkPays(d, f) ? 1 : 0;
     nonZero += reference > 0.0 ? 1 : 0;
   }
