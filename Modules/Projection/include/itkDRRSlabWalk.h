@@ -269,7 +269,8 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
     {
       const double          u = uA[j] + (s - sA) * slope[j];
       const OffsetValueType last = static_cast<OffsetValueType>(vol.grid[axes[j]]) - 1;
-      b[j] = std::min(std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(u * invB)), 0), last);
+      // u >= 0 in the grid (a conversion is floor there), and clamped.
+      b[j] = std::min(std::max<OffsetValueType>(static_cast<OffsetValueType>(u * invB), 0), last);
     }
     const SizeValueType c = static_cast<SizeValueType>(b[0]) + vol.grid[axes[0]] * static_cast<SizeValueType>(b[1]);
     *lo = vol.columns[2 * c];
@@ -291,7 +292,7 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
     // Never (nearly parallel): past the grid's end.
     return std::min(std::max(exit, -Bd), static_cast<double>(gridF + 1) * Bd);
   };
-  OffsetValueType bf = std::max<OffsetValueType>(static_cast<OffsetValueType>(std::floor(sA * invB)), 0);
+  OffsetValueType bf = std::max<OffsetValueType>(static_cast<OffsetValueType>(sA * invB), 0); // sA >= 0
   for (;;)
   {
     if (static_cast<double>(bf * B) >= sB || bf >= gridF)
@@ -308,7 +309,8 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
     }
     const double exit = exitOf(b, true);
     // The blocks that lie wholly before the band's exit, at least this one.
-    OffsetValueType next = std::max(bf + 1, static_cast<OffsetValueType>(std::floor((exit - margin) * invB)));
+    // (toward zero is floor where it matters: past bf + 1 >= 1)
+    OffsetValueType next = std::max(bf + 1, static_cast<OffsetValueType>((exit - margin) * invB));
     if (lo <= hi && bf < lo)
     {
       next = std::min(next, lo);
