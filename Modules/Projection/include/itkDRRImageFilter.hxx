@@ -828,8 +828,9 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
         }
         continue;
       }
-      double t0 = (lo[a] - m_Rays.Source[a]) / ray.d[a];
-      double t1 = (hi[a] - m_Rays.Source[a]) / ray.d[a];
+      const double r = 1.0 / ray.d[a];
+      double       t0 = (lo[a] - m_Rays.Source[a]) * r;
+      double       t1 = (hi[a] - m_Rays.Source[a]) * r;
       if (t0 > t1)
       {
         std::swap(t0, t1);

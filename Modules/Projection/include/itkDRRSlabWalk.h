@@ -358,15 +358,16 @@ public:
     {
       return false;
     }
-    m_AbsDf = std::abs(d[f]);
+    const double invF = 1.0 / d[f];
+    m_PerF = std::abs(invF); // lambda per unit of f
     // Along a1, a2: u = uA + (s - sA) slope; the plane w is crossed at
     // s = (w - uA) inv + base (base = sA; inv = 0, base = infinity: never).
     double uA[2], slope[2];
     for (unsigned j = 0; j < 2; ++j)
     {
-      slope[j] = d[axes[j]] / d[f];
+      slope[j] = d[axes[j]] * invF;
       uA[j] = v0[axes[j]] + lA * d[axes[j]];
-      m_Inv[j] = slope[j] != 0.0 ? 1.0 / slope[j] : 0.0;
+      m_Inv[j] = slope[j] != 0.0 ? d[f] / d[axes[j]] : 0.0;
       m_U[j] = uA[j];
       m_Base[j] = slope[j] != 0.0 ? sA : std::numeric_limits<double>::infinity();
     }
@@ -478,12 +479,12 @@ public:
   {
     m_Sums.Add(m_Row + m_KNext, m_KB - m_KNext + 1, m_MuEnd);
     m_Corr -= static_cast<double>(m_Row[m_KB]) * (static_cast<double>(m_KB + 1) - m_S1);
-    return (m_Sums.Total() + m_Corr) / m_AbsDf;
+    return (m_Sums.Total() + m_Corr) * m_PerF;
   }
 
 private:
   double               m_Sn[2], m_W[2], m_Step[2], m_U[2], m_Inv[2], m_Base[2];
-  double               m_S1, m_Corr, m_AbsDf;
+  double               m_S1, m_Corr, m_PerF;
   const TCacheValue *  m_Row;
   const TCacheValue *  m_MuEnd;
   OffsetValueType      m_RowStep[2], m_KNext, m_KB;
