@@ -93,8 +93,10 @@ private:
  * clipped to the volume in continuous index space (slab method). Siddon
  * computes the integral exactly, plane by plane along the cache's fastest
  * axis where the ray crosses the other axes' planes rarely (each run of
- * voxels between two such crossings summed at once), else voxel by voxel; the
- * empty blocks at the ray's ends (voxel by voxel: all of them) are skipped.
+ * voxels between two such crossings summed at once; two rays of a detector
+ * column in turn), else voxel by voxel; the empty blocks at the ray's ends
+ * (voxel by voxel: all of them) are skipped. The detector is walked in bands
+ * of 128 rows, column by column, for the processor's caches.
  * Trilinear walks the blocks (3D DDA), skips the empty ones and samples the
  * others at a fixed step. Both results are independent of the block grid and
  * of the skipping, bit for bit. The cache is stored with the axis along
