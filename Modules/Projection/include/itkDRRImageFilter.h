@@ -66,6 +66,8 @@ private:
   std::size_t                 m_Count{ 0 };
   std::size_t                 m_ElementSize{ 0 };
 };
+template <typename TCacheValue>
+struct SiddonVolume;
 } // namespace DRRImageFilterDetail
 
 /** \class DRRImageFilter
@@ -290,6 +292,11 @@ private:
   double
   IntegrateRay(const double origin[3], const double direction[3], double lambdaIn, double lambdaOut, double dLambda)
     const;
+
+  /** What Siddon's walks read of the cache (this update's layout and rays). */
+  template <typename TCacheValue>
+  DRRImageFilterDetail::SiddonVolume<TCacheValue>
+  SiddonCache() const;
 
   XRayViewGeometry      m_View;
   TransformConstPointer m_Transform;

@@ -667,6 +667,21 @@ DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
 }
 
 template <typename TInputImage, typename TOutputImage>
+template <typename TCacheValue>
+DRRImageFilterDetail::SiddonVolume<TCacheValue>
+DRRImageFilter<TInputImage, TOutputImage>::SiddonCache() const
+{
+  return { m_Mu.template Data<TCacheValue>(),
+           m_PaddedSize,
+           m_Stride,
+           m_BlockNonEmpty.data(),
+           m_BlockGridSize,
+           m_BlockSize,
+           m_Rays.FastAxis,
+           m_BlockColumns.data() };
+}
+
+template <typename TInputImage, typename TOutputImage>
 template <bool VTrilinear, typename TCacheValue>
 double
 DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
@@ -695,10 +710,7 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
   double sum = 0.0;
   if (!VTrilinear)
   {
-    const DRRImageFilterDetail::SiddonVolume<TCacheValue> vol{
-      mu, padded, stride, nonEmpty, m_BlockGridSize, m_BlockSize, m_Rays.FastAxis, m_BlockColumns.data()
-    };
-    return DRRImageFilterDetail::SiddonRay(v0, d, lambdaIn, lambdaOut, vol);
+    return DRRImageFilterDetail::SiddonRay(v0, d, lambdaIn, lambdaOut, this->template SiddonCache<TCacheValue>());
   }
 
   // Trilinear: midpoint rule with n samples over [lambdaIn, lambdaOut].
@@ -863,14 +875,7 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
   auto           integratePair = [&](const Ray & a, const Ray & b, OutputPixelType * pa, OutputPixelType * pb) {
     auto two = [&](auto cacheValue) {
       using CacheValueType = decltype(cacheValue);
-      const DRRImageFilterDetail::SiddonVolume<CacheValueType> vol{ m_Mu.template Data<CacheValueType>(),
-                                                                    m_PaddedSize,
-                                                                    m_Stride,
-                                                                    m_BlockNonEmpty.data(),
-                                                                    m_BlockGridSize,
-                                                                    m_BlockSize,
-                                                                    f,
-                                                                    m_BlockColumns.data() };
+      const auto   vol = this->template SiddonCache<CacheValueType>();
       const double v0[3] = { m_Rays.Source[0] + 0.5, m_Rays.Source[1] + 0.5, m_Rays.Source[2] + 0.5 };
       double       ra, rb;
       DRRImageFilterDetail::SiddonSlabWalkPair(v0, a.d, a.lin, a.lout, v0, b.d, b.lin, b.lout, vol, &ra, &rb);

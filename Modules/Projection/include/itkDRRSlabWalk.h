@@ -109,7 +109,7 @@ struct RayStart
 /** For each column of blocks along axis f (the blocks with the same indices
  * along the two other axes a1 < a2, column b1 + grid[a1] b2), the first and
  * the last non-empty block along f (grid[f] and -1 when none): what lets the
- * slab walk's block walks cross a column's empty ends in one step. */
+ * slab walk jump over a column's empty ends (SlabWalkEmptyEnds). */
 inline void
 BlockColumnRanges(const unsigned char *       nonEmpty,
                   const SizeValueType         grid[3],
