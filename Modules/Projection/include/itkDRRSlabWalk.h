@@ -360,15 +360,14 @@ public:
     }
     const double invF = 1.0 / d[f];
     m_PerF = std::abs(invF); // lambda per unit of f
-    // Along a1, a2: u = uA + (s - sA) slope; the plane w is crossed at
+    // Along a1, a2: u = uA + (s - sA) slope (uA: m_U); the plane w is crossed at
     // s = (w - uA) inv + base (base = sA; inv = 0, base = infinity: never).
-    double uA[2], slope[2];
+    double slope[2];
     for (unsigned j = 0; j < 2; ++j)
     {
       slope[j] = d[axes[j]] * invF;
-      uA[j] = v0[axes[j]] + lA * d[axes[j]];
+      m_U[j] = v0[axes[j]] + lA * d[axes[j]];
       m_Inv[j] = slope[j] != 0.0 ? d[f] / d[axes[j]] : 0.0;
-      m_U[j] = uA[j];
       m_Base[j] = slope[j] != 0.0 ? sA : std::numeric_limits<double>::infinity();
     }
     double s0 = sA, s1 = sB; // the part walked
@@ -378,7 +377,7 @@ public:
       SlabWalkEmptyEnds(SiddonVolume<void>{ nullptr, vol.n, vol.stride, vol.nonEmpty, vol.grid, vol.B, f, vol.columns },
                         sA,
                         sB,
-                        uA,
+                        m_U,
                         slope,
                         m_Inv,
                         &first,
@@ -399,15 +398,14 @@ public:
     // +-1) and its position sn; every crossing before s0 made, none at or
     // after it (as the walk from sA would be at s0).
     m_Row = vol.mu;
-    double w[2];
     for (unsigned j = 0; j < 2; ++j)
     {
       const unsigned        a = axes[j];
       const OffsetValueType hi = static_cast<OffsetValueType>(vol.n[a]) - 1;
-      OffsetValueType       c = static_cast<OffsetValueType>(std::floor(uA[j] + (s0 - sA) * slope[j]));
+      OffsetValueType       c = static_cast<OffsetValueType>(std::floor(m_U[j] + (s0 - sA) * slope[j]));
       const OffsetValueType step = slope[j] > 0.0 ? 1 : (slope[j] < 0.0 ? -1 : 0);
       m_Sn[j] = std::numeric_limits<double>::infinity();
-      w[j] = 0.0;
+      m_W[j] = 0.0;
       if (step != 0)
       {
         // From the cell's plane ahead: back while the plane before it is not
@@ -424,7 +422,7 @@ public:
         {
           plane += step;
         }
-        w[j] = static_cast<double>(plane);
+        m_W[j] = static_cast<double>(plane);
         m_Sn[j] = position(plane);
         c = step > 0 ? plane - 1 : plane;
       }
@@ -432,8 +430,6 @@ public:
       m_RowStep[j] = step * vol.stride[a];
       m_Step[j] = static_cast<double>(step);
     }
-    m_W[0] = w[0];
-    m_W[1] = w[1];
     m_MuEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
     // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
     const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
