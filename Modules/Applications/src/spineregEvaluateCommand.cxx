@@ -201,6 +201,7 @@ EvaluateOptions()
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[6] },
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[7] },
     { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[8] },
+    { Groupwise, UltrasoundRigidMeasureOptionSpecs(true)[9] },
     { XRay | US | Gaussian,
       { "write-transforms",
         "DIR",
