@@ -4,13 +4,14 @@
  *  Licensed under the Apache License, Version 2.0.
  *
  *=========================================================================*/
-// Groupwise registration on L2-L4 of the phantom, starting from the spine's
-// true global pose (what an ideal rigid registration gives).
+// Groupwise registration on the phantom, starting from the spine's true
+// global pose (what an ideal rigid registration gives).
 //
-// RecoversACurvatureChangeBetterThanRigid (full preset, the ultrasound's
-// spine bent by 20 deg about the joints, the springs resting in the CT's own
-// shape) asserts that the groupwise step recovers most of the bend: the TRE
-// sum below 0.7 of the rigid pose's, every vertebra under 5 mm.
+// RecoversACurvatureChangeBetterThanRigid (full preset, L2-L4, the
+// ultrasound's spine bent by 20 deg about the joints, the springs resting in
+// the CT's own shape) asserts that the groupwise step recovers most of the
+// bend: the TRE sum below 0.7 of the rigid pose's, every vertebra under 5 mm;
+// RecoversAWholeLumbarCurvatureChange the same for L1-L5 (below 0.6).
 //
 // OptimisesBCLC2OnThePhantom (small preset, the ultrasound's vertebrae
 // moved by +-4 mm / +-4 deg, the CT natural, the springs resting in its
@@ -30,6 +31,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <filesystem>
 #include <unistd.h>
 
 namespace
@@ -165,17 +167,20 @@ TEST(GroupwisePhantom, OptimisesBCLC2OnThePhantom)
   EXPECT_GT(r.LC2Final, r.LC2Initial);
 }
 
-// A change of curvature on the full phantom (spinereg phantom --curve-change):
-// the ultrasound shows L2-L4 bent by 20 deg of flexion about the joints
-// (bending and twist +-2 deg per joint), the CT the spine as scanned; the
-// springs rest in the CT's own shape (nothing of the answer), and the
-// groupwise step starts at the true global pose (an ideal rigid result).
-// The sum of the TREs must fall below 0.7 of the rigid pose's and every
-// vertebra end under 5 mm. The 3 mm is not reached here: L2 10.7 ->
-// 3.8 mm, L3 0 -> 3.6 mm, L4 8.2 -> 3.6 mm (SpineReg's own ultrasound moves
-// bone in still tissue, and the whole spine ends about 3.5 mm off; the
-// 10-start table in docs/results/groupwise.md has 0/10 successes on this phantom).
-TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
+namespace
+{
+/** Per vertebra (L2, L3, ... in label order), the TRE of the true global
+ * pose and of the groupwise result started there, on the full phantom with
+ * the ultrasound's spine bent by `degrees` of flexion about the joints
+ * (spinereg phantom --curve-change, seed 4), the library's defaults but
+ * `chained` (UltrasoundGroupwiseRegistrationOptions::ChainedStarts). */
+struct CurveChangeResult
+{
+  std::vector<std::string> Names;
+  std::vector<double>      Rigid, Groupwise;
+};
+CurveChangeResult
+RegisterCurveChange(const std::string & levels, double degrees, bool chained)
 {
   using namespace itk::spinereg;
   PhantomCaseOptions o;
@@ -183,34 +188,83 @@ TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
   o.DetectorSize = 48; // the X-rays are not used here
   o.DetectorSpacingMM = 6.4;
   o.MaterialSpacingMM = 4.0;
-  o.Levels = "L2-L4";
+  o.Levels = levels;
   o.Seed = 4;
-  o.CurveChangeDegrees = 20.0;
-  const std::string dir = std::string(::testing::TempDir()) + "/spinereg_gw_curve_" + std::to_string(::getpid());
+  o.CurveChangeDegrees = degrees;
+  const std::string dir =
+    std::string(::testing::TempDir()) + "/spinereg_gw_curve_" + levels + "_" + std::to_string(::getpid());
   spinereg::WriteGroupwisePhantomCase(dir, o);
   const PhantomCase                      pc = ReadPhantomCase(dir);
   const auto &                           truth = pc.Truth;
   UltrasoundGroupwiseRegistrationOptions opt;
   opt.RigidInitialization = false;
   opt.Seed = 2;
-  const auto r = RegisterUltrasoundGroupwise(pc.CT, pc.US, pc.Beam, pc.Labels, truth.Global, opt);
-  const auto infos = ComputeLabelInfo(pc.Labels);
-  ASSERT_EQ(infos.size(), 3u);
-  double rigidSum = 0, groupSum = 0;
-  for (const auto & info : infos)
+  opt.ChainedStarts = chained;
+  const auto        r = RegisterUltrasoundGroupwise(pc.CT, pc.US, pc.Beam, pc.Labels, truth.Global, opt);
+  CurveChangeResult out;
+  for (const auto & info : ComputeLabelInfo(pc.Labels))
   {
     const auto * t = truth.Vertebrae.at(info.Label).GetPointer();
     const auto   world = CornersInWorld(t, info.Corners);
-    const double rigid = ComputeTargetRegistrationError(truth.Global, t, world);
-    const double group =
-      ComputeTargetRegistrationError(r.Vertebrae->GetTransform(r.Vertebrae->GetBlockOfLabel(info.Label)), t, world);
-    std::cout << VertebraName(info.Label) << ": rigid TRE " << rigid << " mm, groupwise " << group << " mm"
-              << std::endl;
-    EXPECT_LT(group, 5.0) << VertebraName(info.Label);
-    rigidSum += rigid;
-    groupSum += group;
+    out.Names.push_back(VertebraName(info.Label));
+    out.Rigid.push_back(ComputeTargetRegistrationError(truth.Global, t, world));
+    out.Groupwise.push_back(
+      ComputeTargetRegistrationError(r.Vertebrae->GetTransform(r.Vertebrae->GetBlockOfLabel(info.Label)), t, world));
+    std::cout << out.Names.back() << ": rigid TRE " << out.Rigid.back() << " mm, groupwise " << out.Groupwise.back()
+              << " mm" << std::endl;
   }
   std::cout << "groupwise " << r.GroupwiseSeconds << " s, " << r.Evaluations << " evaluations, LC2 " << r.LC2Initial
-            << " -> " << r.LC2Final << ", E " << r.EnergyInitial << " -> " << r.EnergyFinal << std::endl;
-  EXPECT_LT(groupSum, 0.7 * rigidSum);
+            << " -> " << r.LC2Final << ", E " << r.EnergyInitial << " -> " << r.EnergyFinal << ", "
+            << r.VertebraeChained.size() << " vertebrae started at their neighbour's pose" << std::endl;
+  std::filesystem::remove_all(dir);
+  return out;
+}
+
+double
+Sum(const std::vector<double> & v)
+{
+  double s = 0.0;
+  for (const double x : v)
+  {
+    s += x;
+  }
+  return s;
+}
+} // namespace
+
+// A change of curvature on the full phantom (spinereg phantom --curve-change):
+// the ultrasound shows L2-L4 bent by 20 deg of flexion about the joints
+// (bending and twist +-2 deg per joint), the CT the spine as scanned; the
+// springs rest in the CT's own shape (nothing of the answer), and the
+// groupwise step starts at the true global pose (an ideal rigid result).
+// The sum of the TREs must fall below 0.7 of the rigid pose's and every
+// vertebra end under 5 mm. The 3 mm is not reached here (SpineReg's
+// own ultrasound moves bone in still tissue, and the vertebrae end some 3.5
+// mm off; the 10-start table in docs/results/groupwise.md).
+TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
+{
+  const auto r = RegisterCurveChange("L2-L4", 20.0, true);
+  ASSERT_EQ(r.Names.size(), 3u);
+  for (size_t v = 0; v < r.Names.size(); ++v)
+  {
+    EXPECT_LT(r.Groupwise[v], 5.0) << r.Names[v];
+  }
+  EXPECT_LT(Sum(r.Groupwise), 0.7 * Sum(r.Rigid));
+}
+
+// The whole lumbar spine bent by 20 deg over its four joints (the clinical
+// change between a supine CT and a prone operation; the phantom's ultrasound
+// sweeps L1-L5): from the true global pose L1 and L5 are 10-11 mm off, L2
+// and L4 4-5 mm, L3 at its pose. Every vertebra must end under 5 mm and the
+// sum of the TREs below 0.6 of the rigid pose's (4.0 / 3.5 / 0.9 / 2.0 /
+// 4.0 mm, 0.48 of it, when written).
+TEST(GroupwisePhantom, RecoversAWholeLumbarCurvatureChange)
+{
+  const auto r = RegisterCurveChange("L1-L5", 20.0, true);
+  ASSERT_EQ(r.Names.size(), 5u);
+  for (size_t v = 0; v < r.Names.size(); ++v)
+  {
+    EXPECT_LT(r.Groupwise[v], 5.0) << r.Names[v];
+  }
+  EXPECT_LT(Sum(r.Groupwise), 0.6 * Sum(r.Rigid));
 }

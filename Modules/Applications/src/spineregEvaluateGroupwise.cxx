@@ -362,9 +362,10 @@ RunEvaluateGroupwise(const Arguments & a)
   std::vector<std::vector<double>>              lc2(nrows);
   std::vector<std::vector<double>>              depthShift(nrows);  // the groupwise depth check, per trial (mm)
   std::vector<std::vector<std::vector<int>>>    keptAtRigid(nrows); // labels the groupwise rows kept at the rigid pose
-  std::vector<std::vector<double>>              evaluations(nrows); // metric evaluations (groupwise rows: CMA-ES)
-  std::vector<double>                           initialTRE;
-  std::vector<int>                              rigidLevelShift; // the rigid step's wrong-level check, per trial
+  std::vector<std::vector<std::vector<int>>> chained(nrows); // labels the groupwise rows started at a neighbour's pose
+  std::vector<std::vector<double>>           evaluations(nrows); // metric evaluations (groupwise rows: CMA-ES)
+  std::vector<double>                        initialTRE;
+  std::vector<int>                           rigidLevelShift; // the rigid step's wrong-level check, per trial
   // E at the true per-vertebra poses under each rest definition (cases with per-vertebra truth).
   std::vector<double>  truthEnergyCT, truthEnergyAxial;
   RandomStartGenerator starts(static_cast<unsigned>(seed), rangeMM, rangeDeg);
@@ -496,6 +497,7 @@ RunEvaluateGroupwise(const Arguments & a)
       lc2[1 + s].push_back(r.LC2Final);
       depthShift[1 + s].push_back(r.DepthShiftMM);
       keptAtRigid[1 + s].push_back(r.VertebraeKeptAtRigid);
+      chained[1 + s].push_back(r.VertebraeChained);
       evaluations[1 + s].push_back(static_cast<double>(r.Evaluations));
     }
     progress->Report(double(t + 1) / trials);
@@ -648,6 +650,7 @@ RunEvaluateGroupwise(const Arguments & a)
       jr["trial_lc2_final"] = lc2[row];
       jr["trial_depth_shift_mm"] = depthShift[row];
       jr["trial_kept_at_rigid"] = keptAtRigid[row];
+      jr["trial_chained"] = chained[row];
     }
     else
     {
@@ -678,6 +681,18 @@ RunEvaluateGroupwise(const Arguments & a)
   else
   {
     md << "off";
+  }
+  md << ".\n";
+  md << "Chained starts (a vertebra started at its inner neighbour's pose): ";
+  for (size_t s = 0; s < sigmas.size(); ++s)
+  {
+    size_t n = 0;
+    for (const auto & labels : chained[1 + s])
+    {
+      n += labels.size();
+    }
+    md << (s ? ", " : "") << "sigma " << FormatNumber(sigmas[s], 2) << ": " << n << " vertebrae over " << trials
+       << " starts";
   }
   md << ".\n";
   md << "Rigid step's wrong-level check: "

@@ -241,6 +241,7 @@ ParseUltrasoundGroupwiseMeasures(const Arguments & a, UltrasoundGroupwiseRegistr
   {
     options.VertebraWisePerLevel = wordList(a, "gw-search", kSearchNames, "joint or vertebra", "search");
   }
+  options.ChainedStarts = !a.Has("gw-no-chain");
 }
 
 std::vector<OptionSpec>
@@ -319,6 +320,12 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       false,
                       false,
                       "vertebra,joint" });
+    specs.push_back({ "gw-no-chain",
+                      "",
+                      "groupwise: on a vertebra-wise level (searched from the middle vertebra outward), start every "
+                      "vertebra where it is instead of first trying its inner neighbour's pose (the two moved "
+                      "together), which is taken when it scores better",
+                      false });
   }
   return specs;
 }
@@ -408,6 +415,7 @@ RunRegisterUSGroupwise(const Arguments & a)
     r.Extra["groupwise_seconds"] = result.GroupwiseSeconds;
     r.Extra["vertebrae"] = result.Vertebrae->GetNumberOfBlocks();
     r.Extra["depth_shift_mm"] = result.DepthShiftMM;
+    r.Extra["vertebrae_chained"] = result.VertebraeChained.size();
     WriteReportJSON(a.Get("report"), r);
   }
   std::ostringstream msg;

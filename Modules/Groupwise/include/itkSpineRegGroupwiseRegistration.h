@@ -58,9 +58,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
   std::vector<double> RigidLevelSpacingMM;
   /** CMA-ES evaluation budget per level and run (the last value repeats),
    * per vertebra on a vertebra-wise level (VertebraWisePerLevel): 500 for
-   * each vertebra's 6 parameters on the first level, 600 for the joint
+   * each vertebra's 6 parameters on the first level, 900 for the joint
    * refinement with the springs (docs/groupwise.md). */
-  std::vector<unsigned int> EvaluationsPerLevel{ 500, 600 };
+  std::vector<unsigned int> EvaluationsPerLevel{ 500, 900 };
   /** CMA-ES initial standard deviations (mm, degrees) of every block. */
   double InitialSigmaMM{ 2.0 };
   double InitialSigmaDegrees{ 2.0 };
@@ -84,6 +84,16 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * the refining level is joint, with the springs
    * (docs/results/groupwise.md). */
   std::vector<bool> VertebraWisePerLevel{ true, false };
+  /** A vertebra-wise level searches the vertebrae from the middle one
+   * outward; with this on, each vertebra after the middle one first tries
+   * the pose of its inner neighbour (as found just before: the two moved
+   * together, their joint unbent) and starts its search there when that
+   * scores better than where it is. A change of curvature turns the spine
+   * about its joints, so a vertebra far from the middle has moved with its
+   * neighbours, further than the rigid pose's error at the middle; one
+   * evaluation per vertebra (UltrasoundGroupwiseRegistrationResult::
+   * VertebraeChained says which started attached). */
+  bool ChainedStarts{ true };
   /** Depth check before every level after the first: the previous level's
    * best pose with the whole spine (every block) moved along the beam by +d
    * and -d, for each d of this list (mm), is evaluated on the new level's
@@ -219,6 +229,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationResult
   /** The labels of the vertebrae that KeepUnsupportedVertebraeAtRigid put
    * back at the rigid pose (their groupwise pose scored no better). */
   std::vector<int> VertebraeKeptAtRigid;
+  /** The labels of the vertebrae that ChainedStarts started at their inner
+   * neighbour's pose (on any vertebra-wise level). */
+  std::vector<int> VertebraeChained;
 };
 
 /* ReplaceOutsideAirWithCouplingGel() is declared in itkSpineRegUltrasoundRegistration.h. */

@@ -422,8 +422,53 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
     }
     else
     {
-      for (unsigned b = 0; b < param->GetNumberOfBlocks(); ++b)
+      // From the middle vertebra outward (the rigid pose fits the middle
+      // one best), each further one first tried attached to its inner
+      // neighbour's pose (ChainedStarts).
+      const unsigned        nb = param->GetNumberOfBlocks(), mid = nb / 2;
+      std::vector<unsigned> order{ mid };
+      for (unsigned k = 1; order.size() < nb; ++k)
       {
+        if (k <= mid)
+        {
+          order.push_back(mid - k);
+        }
+        if (mid + k < nb)
+        {
+          order.push_back(mid + k);
+        }
+      }
+      for (const unsigned b : order)
+      {
+        if (options.ChainedStarts && b != mid)
+        {
+          const unsigned inner = b < mid ? b + 1 : b - 1;
+          const auto     attached = ToRigidTransform(param->GetTransform(inner), param->GetTransform(b)->GetCenter());
+          auto           here = param->GetParameters();
+          auto           candidate = here;
+          bool           inside = true;
+          for (unsigned k = 0; k < VertebraRigidParameterization::BlockSize; ++k)
+          {
+            const unsigned i = b * VertebraRigidParameterization::BlockSize + k;
+            candidate[i] = attached->GetParameters()[k];
+            inside = inside && candidate[i] >= lower[i] && candidate[i] <= upper[i];
+          }
+          if (inside)
+          {
+            metric->SetParameters(candidate);
+            ++result.Evaluations;
+            const double value = metric->GetValue();
+            if (value < currentValue)
+            {
+              currentValue = value;
+              result.VertebraeChained.push_back(param->GetLabel(b));
+            }
+            else
+            {
+              metric->SetParameters(here);
+            }
+          }
+        }
         std::vector<unsigned> active;
         for (unsigned k = 0; k < VertebraRigidParameterization::BlockSize; ++k)
         {

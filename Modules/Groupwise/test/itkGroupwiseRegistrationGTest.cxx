@@ -382,7 +382,7 @@ TEST(GroupwiseRegistration, VertebraWiseSearchRecoversTheOffsetOneVertebraAtATim
     const std::string name = itk::spinereg::VertebraName(r.Vertebrae->GetLabel(b));
     EXPECT_NE(r.StopReason.find("groupwise level 0 (shrink 1) " + name + ": "), std::string::npos) << r.StopReason;
   }
-  EXPECT_LE(r.Evaluations, 2u * 300u);
+  EXPECT_LE(r.Evaluations, 2u * 300u + 1u); // and block 0 tried once at block 1's pose (ChainedStarts)
   EXPECT_GT(r.Evaluations, 300u);
   // The history stays non-increasing from one vertebra's search to the next.
   for (size_t k = 1; k < r.History.size(); ++k)
@@ -401,6 +401,50 @@ TEST(GroupwiseRegistration, VertebraWiseSearchRecoversTheOffsetOneVertebraAtATim
   {
     EXPECT_DOUBLE_EQ(r1.Vertebrae->GetParameters()[i], r3.Vertebrae->GetParameters()[i]);
   }
+}
+
+TEST(GroupwiseRegistration, ChainedStartCarriesAVertebraWithItsNeighbour)
+{
+  // Both vertebrae moved together (block 0 with block 1's motion, 3 mm and
+  // 4 deg about block 1's centre: as a spine bent at the joint beyond them): the
+  // vertebra-wise level searches block 1 (the middle one) first; block 0,
+  // tried at block 1's result, starts there (VertebraeChained) and ends near
+  // its pose on a budget too small to get there from the rigid pose.
+  auto c = MakeOffsetBlockCase({ { 3, 3.0 }, { 0, 0.07 } });
+  auto q = c.truth->GetParameters();
+  auto attached = itk::spinereg::ToRigidTransform(c.truth->GetTransform(1), c.truth->GetTransform(0)->GetCenter());
+  for (unsigned k = 0; k < 6; ++k)
+  {
+    q[k] = attached->GetParameters()[k];
+  }
+  c.truth->SetParameters(q);
+  c.us = MakeUltrasound(MakeGroupwiseMetric(c.scene, MakeUltrasound(c.scene.CT), c.truth)->ComputeComposite(), 9);
+  auto o = ShortSearchOptions();
+  o.Sigma = 0.0;
+  o.VertebraWisePerLevel = { true };
+  o.EvaluationsPerLevel = { 150 };
+  o.InitialSigmaMM = 0.5;
+  o.InitialSigmaDegrees = 0.5;
+  o.Seed = 5;
+  o.DepthCheckShiftsMM.clear();
+  o.KeepUnsupportedVertebraeAtRigid = false;
+  const auto & infos = itk::spinereg::ComputeLabelInfo(c.scene.Labels);
+  auto         tre = [&](const itk::spinereg::UltrasoundGroupwiseRegistrationResult & r, unsigned b) {
+    return itk::spinereg::ComputeTargetRegistrationError(
+      r.Vertebrae->GetTransform(b), c.truth->GetTransform(b), infos[b].Corners);
+  };
+  const auto chained =
+    itk::spinereg::RegisterUltrasoundGroupwise(c.scene.CT, c.us, Vec(0, 0, 1), c.scene.Labels, nullptr, o);
+  o.ChainedStarts = false;
+  const auto alone =
+    itk::spinereg::RegisterUltrasoundGroupwise(c.scene.CT, c.us, Vec(0, 0, 1), c.scene.Labels, nullptr, o);
+  std::cout << "block 0 TRE: chained " << tre(chained, 0) << " mm, from the rigid pose " << tre(alone, 0)
+            << " mm; block 1: " << tre(chained, 1) << " / " << tre(alone, 1) << " mm" << std::endl;
+  EXPECT_EQ(chained.VertebraeChained, std::vector<int>{ chained.Vertebrae->GetLabel(0) });
+  EXPECT_TRUE(alone.VertebraeChained.empty());
+  EXPECT_LT(tre(chained, 0), 0.5);
+  EXPECT_GT(tre(alone, 0), 1.5 * tre(chained, 0)); // 0.85 against 0.33 mm
+  EXPECT_LE(chained.MetricFinal, alone.MetricFinal);
 }
 
 TEST(GroupwiseRegistration, ShrinkFactorsForSpacingRoundTheGridSpacingToTheUltrasound)
