@@ -172,15 +172,14 @@ namespace
 /** Per vertebra (L2, L3, ... in label order), the TRE of the true global
  * pose and of the groupwise result started there, on the full phantom with
  * the ultrasound's spine bent by `degrees` of flexion about the joints
- * (spinereg phantom --curve-change, seed 4), the library's defaults but
- * `chained` (UltrasoundGroupwiseRegistrationOptions::ChainedStarts). */
+ * (spinereg phantom --curve-change, seed 4), the library's defaults. */
 struct CurveChangeResult
 {
   std::vector<std::string> Names;
   std::vector<double>      Rigid, Groupwise;
 };
 CurveChangeResult
-RegisterCurveChange(const std::string & levels, double degrees, bool chained)
+RegisterCurveChange(const std::string & levels, double degrees)
 {
   using namespace itk::spinereg;
   PhantomCaseOptions o;
@@ -199,7 +198,6 @@ RegisterCurveChange(const std::string & levels, double degrees, bool chained)
   UltrasoundGroupwiseRegistrationOptions opt;
   opt.RigidInitialization = false;
   opt.Seed = 2;
-  opt.ChainedStarts = chained;
   const auto        r = RegisterUltrasoundGroupwise(pc.CT, pc.US, pc.Beam, pc.Labels, truth.Global, opt);
   CurveChangeResult out;
   for (const auto & info : ComputeLabelInfo(pc.Labels))
@@ -220,15 +218,20 @@ RegisterCurveChange(const std::string & levels, double degrees, bool chained)
   return out;
 }
 
-double
-Sum(const std::vector<double> & v)
+/** `vertebrae` vertebrae, every one under 5 mm, and the sum of their TREs
+ * below `fraction` of the rigid pose's. */
+void
+ExpectBendRecovered(const CurveChangeResult & r, size_t vertebrae, double fraction)
 {
-  double s = 0.0;
-  for (const double x : v)
+  ASSERT_EQ(r.Names.size(), vertebrae);
+  double rigid = 0.0, groupwise = 0.0;
+  for (size_t v = 0; v < vertebrae; ++v)
   {
-    s += x;
+    EXPECT_LT(r.Groupwise[v], 5.0) << r.Names[v];
+    rigid += r.Rigid[v];
+    groupwise += r.Groupwise[v];
   }
-  return s;
+  EXPECT_LT(groupwise, fraction * rigid);
 }
 } // namespace
 
@@ -243,13 +246,8 @@ Sum(const std::vector<double> & v)
 // mm off; the 10-start table in docs/results/groupwise.md).
 TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
 {
-  const auto r = RegisterCurveChange("L2-L4", 20.0, true);
-  ASSERT_EQ(r.Names.size(), 3u);
-  for (size_t v = 0; v < r.Names.size(); ++v)
-  {
-    EXPECT_LT(r.Groupwise[v], 5.0) << r.Names[v];
-  }
-  EXPECT_LT(Sum(r.Groupwise), 0.7 * Sum(r.Rigid));
+  const auto r = RegisterCurveChange("L2-L4", 20.0);
+  ExpectBendRecovered(r, 3, 0.7);
 }
 
 // The whole lumbar spine bent by 20 deg over its four joints (the clinical
@@ -260,11 +258,6 @@ TEST(GroupwisePhantom, RecoversACurvatureChangeBetterThanRigid)
 // 4.0 mm, 0.48 of it, when written).
 TEST(GroupwisePhantom, RecoversAWholeLumbarCurvatureChange)
 {
-  const auto r = RegisterCurveChange("L1-L5", 20.0, true);
-  ASSERT_EQ(r.Names.size(), 5u);
-  for (size_t v = 0; v < r.Names.size(); ++v)
-  {
-    EXPECT_LT(r.Groupwise[v], 5.0) << r.Names[v];
-  }
-  EXPECT_LT(Sum(r.Groupwise), 0.6 * Sum(r.Rigid));
+  const auto r = RegisterCurveChange("L1-L5", 20.0);
+  ExpectBendRecovered(r, 5, 0.6);
 }

@@ -53,6 +53,22 @@ namespace
 // evaluation: the demo samples its rays every 2 mm instead of every CT voxel
 // (StepLengthMM; the registration tests and evaluation use the default).
 constexpr double kDemoVRTStepMM = 2.0;
+// The groupwise rows' change of curvature (spinereg phantom --curve-change)
+// when the demo's case has none: the middle of the 15-25 deg of
+// flexion-extension over L1-L5 between a supine CT and a prone operation.
+constexpr double kDemoCurveChangeDegrees = 20.0;
+
+/** Per-vertebra TREs as "a / b / c" (mm, two decimals). */
+std::string
+joinTREs(const std::vector<double> & tres)
+{
+  std::string out;
+  for (const double t : tres)
+  {
+    out += (out.empty() ? "" : " / ") + FormatNumber(t, 2);
+  }
+  return out;
+}
 } // namespace
 
 DemoRun::DemoRun(const Arguments & a, const std::string & out, const std::string & shown)
@@ -401,45 +417,118 @@ DemoRun::RegisterUltrasound()
              FormatNumber(r.MetricInitial, 3) + " -> " + FormatNumber(r.MetricFinal, 3);
     });
   }
-  if (m_Ultrasound && m_UltrasoundResult)
+  if (!m_Ultrasound || !m_UltrasoundResult)
   {
-    const double rigidTRE = MeanTRE(m_UltrasoundResult, {});
-    for (const double sigma : { 0.0, UltrasoundGroupwiseRegistrationOptions().Sigma })
-    {
-      const std::string name =
-        "US groupwise, sigma = " + FormatNumber(sigma, 1) + (sigma > 0 ? " (spine model)" : " (no model)");
-      RunStage(name, [&]() {
-        UltrasoundGroupwiseRegistrationOptions o;
-        o.Sigma = sigma;
-        o.RigidInitialization = false; // from the LC2 rigid result above
-        o.MaximumNumberOfThreads = m_Options.NumberOfWorkUnits;
-        const auto r =
-          RegisterUltrasoundGroupwise(m_CT, m_Ultrasound, m_UltrasoundBeam, m_Case.Labels, m_UltrasoundResult, o);
-        std::vector<double> perVertebra;
-        for (const auto & info : m_Case.Info)
+    return;
+  }
+  // Groupwise (one rigid block per vertebra) is for a spine whose shape
+  // changed after the CT; on a spine imaged as it was scanned the rigid
+  // pose is already every vertebra's. Unless the demo's own case is bent
+  // (--curve-change), the groupwise rows register a second case: the same
+  // phantom with the spine of its ultrasound bent by kDemoCurveChangeDegrees
+  // about the joints, from its own rigid LC2 result.
+  EvaluationCase               bentCase;
+  UltrasoundImageType::Pointer bentUS = m_Ultrasound;
+  itk::Vector<double, 3>       bentBeam = m_UltrasoundBeam;
+  RigidTransformType::Pointer  bentRigid = m_UltrasoundResult;
+  const bool                   ownCase = m_Options.CurveChangeDegrees != 0.0;
+  const std::string            bentName =
+    "spine bent " + FormatNumber(ownCase ? m_Options.CurveChangeDegrees : kDemoCurveChangeDegrees, 0) + " deg";
+  if (ownCase)
+  {
+    bentCase = m_Case;
+  }
+  else
+  {
+    RunStage("ultrasound rigid (LC2), " + bentName, [&]() {
+      const std::string  dir = m_Out + "/case_bent";
+      PhantomCaseOptions o = m_Options;
+      o.CurveChangeDegrees = kDemoCurveChangeDegrees;
+      o.DetectorSize = 48; // its X-rays are not used
+      o.DetectorSpacingMM = 6.4;
+      o.MaterialSpacingMM = 4.0;
+      o.Progress = nullptr;
+      m_Progress->SetStage("demo", "phantom: " + bentName);
+      WritePhantomCase(dir, o);
+      UltrasoundCaseOptions uo;
+      uo.NumberOfWorkUnits = m_Options.NumberOfWorkUnits;
+      WriteUltrasoundCase(dir, o, uo);
+      m_Progress->Done();
+      bentCase = LoadEvaluationCase(dir);
+      bentUS = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
+      bentBeam = ReadCaseBeamDirection(dir);
+      // The same kind of start as the other methods', about this case's truth.
+      itk::Point<double, 3> spineCentre;
+      spineCentre.Fill(0.0);
+      for (const auto & info : bentCase.Info)
+      {
+        for (unsigned d = 0; d < 3; ++d)
         {
-          const int b = r.Vertebrae->GetBlockOfLabel(info.Label);
-          perVertebra.push_back(
-            VertebraTREs(m_Case, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
+          spineCentre[d] += info.Centroid[d] / bentCase.Info.size();
         }
-        const double tre = Mean(perVertebra);
-        m_TRESeries.push_back("groupwise sigma " + FormatNumber(sigma, 1) + " (US)");
-        m_TREValues.push_back(perVertebra);
-        m_RegistrationRows.push_back({ name + ", from the LC2 result",
-                                       FormatNumber(rigidTRE, 2),
-                                       FormatNumber(tre, 2),
-                                       "-",
-                                       std::to_string(r.Evaluations),
-                                       FormatNumber(r.GroupwiseSeconds, 1) });
-        AddConvergence("groupwise sigma = " + FormatNumber(sigma, 1), r.History, {}, "-LC2 + sigma E", r.MetricFinal);
-        const std::string dir = m_Out + "/groupwise_sigma_" + FormatNumber(sigma, 1);
-        MakeDirectories(dir);
-        r.Vertebrae->WriteTransforms(dir);
-        return "TRE " + FormatNumber(rigidTRE, 2) + " -> " + FormatNumber(tre, 2) + " mm, LC2 " +
-               FormatNumber(r.LC2Initial, 3) + " -> " + FormatNumber(r.LC2Final, 3) + ", E " +
-               FormatNumber(r.EnergyFinal, 3);
-      });
+      }
+      RandomStartGenerator starts(m_Options.Seed + 101, 8.0, 6.0);
+      const auto           start =
+        starts.NextStart(bentCase.Truth.Global, InvertRigid(bentCase.Truth.Global)->TransformPoint(spineCentre));
+      UltrasoundRigidRegistrationOptions ro;
+      ro.MaximumNumberOfThreads = m_Options.NumberOfWorkUnits;
+      const auto r = RegisterUltrasoundRigid(bentCase.CT, bentUS, bentBeam, bentCase.Labels, start, ro);
+      bentRigid = r.Transform;
+      const auto   startTREs = VertebraTREs(bentCase, start, {});
+      const auto   tres = VertebraTREs(bentCase, r.Transform, {});
+      const double startTRE = Mean(startTREs), tre = Mean(tres);
+      m_TRESeries.push_back("LC2 rigid (US, " + bentName + ")");
+      m_TREValues.push_back(tres);
+      m_RegistrationRows.push_back({ "ultrasound rigid (LC2), " + bentName,
+                                     FormatNumber(startTRE, 2),
+                                     FormatNumber(tre, 2),
+                                     "-",
+                                     std::to_string(r.Evaluations),
+                                     FormatNumber(r.Seconds, 1) });
+      AddConvergence("ultrasound rigid (LC2), " + bentName, r.History, r.HistoryLevelStarts, "-LC2", r.MetricFinal);
+      return "TRE " + FormatNumber(startTRE, 1) + " -> " + FormatNumber(tre, 2) + " mm (vertebrae " + joinTREs(tres) +
+             ")";
+    });
+    if (!bentCase.CT)
+    {
+      return;
     }
+  }
+  const double rigidTRE = Mean(VertebraTREs(bentCase, bentRigid, {}));
+  for (const double sigma : { 0.0, UltrasoundGroupwiseRegistrationOptions().Sigma })
+  {
+    const std::string name = "US groupwise, sigma = " + FormatNumber(sigma, 1) +
+                             (sigma > 0 ? " (spine model)" : " (no model)") + ", " + bentName;
+    RunStage(name, [&]() {
+      UltrasoundGroupwiseRegistrationOptions o;
+      o.Sigma = sigma;
+      o.RigidInitialization = false; // from the LC2 rigid result above
+      o.MaximumNumberOfThreads = m_Options.NumberOfWorkUnits;
+      const auto          r = RegisterUltrasoundGroupwise(bentCase.CT, bentUS, bentBeam, bentCase.Labels, bentRigid, o);
+      std::vector<double> perVertebra;
+      for (const auto & info : bentCase.Info)
+      {
+        const int b = r.Vertebrae->GetBlockOfLabel(info.Label);
+        perVertebra.push_back(
+          VertebraTREs(bentCase, r.Vertebrae->GetTransform(static_cast<unsigned>(b)), { info.Label }).at(0));
+      }
+      const double tre = Mean(perVertebra);
+      m_TRESeries.push_back("groupwise sigma " + FormatNumber(sigma, 1) + " (US, " + bentName + ")");
+      m_TREValues.push_back(perVertebra);
+      m_RegistrationRows.push_back({ name + ", from its LC2 result",
+                                     FormatNumber(rigidTRE, 2),
+                                     FormatNumber(tre, 2),
+                                     "-",
+                                     std::to_string(r.Evaluations),
+                                     FormatNumber(r.GroupwiseSeconds, 1) });
+      AddConvergence("groupwise sigma = " + FormatNumber(sigma, 1), r.History, {}, "-LC2 + sigma E", r.MetricFinal);
+      const std::string dir = m_Out + "/groupwise_sigma_" + FormatNumber(sigma, 1);
+      MakeDirectories(dir);
+      r.Vertebrae->WriteTransforms(dir);
+      return "TRE " + FormatNumber(rigidTRE, 2) + " -> " + FormatNumber(tre, 2) + " mm (vertebrae " +
+             joinTREs(perVertebra) + "), LC2 " + FormatNumber(r.LC2Initial, 3) + " -> " + FormatNumber(r.LC2Final, 3) +
+             ", E " + FormatNumber(r.EnergyFinal, 3);
+    });
   }
 }
 
@@ -494,8 +583,10 @@ DemoRun::ReportRegistrations()
                      "used), what a view can observe; with the AP view alone the depth along its rays is "
                      "unconstrained. VRT samples its rays every " +
                      FormatNumber(kDemoVRTStepMM, 1) +
-                     " mm in the demo (the default is the CT's voxel size). The groupwise rows start from the LC2 "
-                     "rigid result (their start TRE is its TRE) and their time excludes it; their TRE is each "
+                     " mm in the demo (the default is the CT's voxel size). The groupwise rows register "
+                     "the phantom with the spine of its ultrasound bent about the joints after the CT (--curve-change; "
+                     "on a spine imaged as scanned the rigid pose is every vertebra's already), from that case's "
+                     "LC2 rigid result (their start TRE is its TRE); their time excludes it, and their TRE is each "
                      "vertebra's own transform's.");
   {
     std::vector<std::string> images, captions;
