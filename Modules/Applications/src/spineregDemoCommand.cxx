@@ -458,18 +458,9 @@ DemoRun::RegisterUltrasound()
       bentUS = ReadImage<UltrasoundImageType>(dir + "/us.nii.gz", "ultrasound");
       bentBeam = ReadCaseBeamDirection(dir);
       // The same kind of start as the other methods', about this case's truth.
-      itk::Point<double, 3> spineCentre;
-      spineCentre.Fill(0.0);
-      for (const auto & info : bentCase.Info)
-      {
-        for (unsigned d = 0; d < 3; ++d)
-        {
-          spineCentre[d] += info.Centroid[d] / bentCase.Info.size();
-        }
-      }
       RandomStartGenerator starts(m_Options.Seed + 101, 8.0, 6.0);
-      const auto           start =
-        starts.NextStart(bentCase.Truth.Global, InvertRigid(bentCase.Truth.Global)->TransformPoint(spineCentre));
+      const auto           start = starts.NextStart(
+        bentCase.Truth.Global, InvertRigid(bentCase.Truth.Global)->TransformPoint(RegionCentre(bentCase, {})));
       UltrasoundRigidRegistrationOptions ro;
       ro.MaximumNumberOfThreads = m_Options.NumberOfWorkUnits;
       const auto r = RegisterUltrasoundRigid(bentCase.CT, bentUS, bentBeam, bentCase.Labels, start, ro);
