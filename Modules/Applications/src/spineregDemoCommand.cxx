@@ -259,16 +259,7 @@ DemoRun::PrepareRegistrations()
     m_Views.push_back(ReadView(m_CaseDir + "/view_" + v + ".json"));
     m_XRays.push_back(ReadImage<ProjectionImageType>(m_CaseDir + "/xray_" + v + ".mha", "X-ray").GetPointer());
   }
-  itk::Point<double, 3> spineCentre;
-  spineCentre.Fill(0.0);
-  for (const auto & info : m_Case.Info)
-  {
-    for (unsigned d = 0; d < 3; ++d)
-    {
-      spineCentre[d] += info.Centroid[d] / m_Case.Info.size();
-    }
-  }
-  m_WorldCentre = InvertRigid(m_Truth.Global)->TransformPoint(spineCentre);
+  m_WorldCentre = InvertRigid(m_Truth.Global)->TransformPoint(RegionCentre(m_Case, {}));
   RandomStartGenerator starts(m_Options.Seed + 101, 8.0, 6.0);
   m_Start = starts.NextStart(m_Truth.Global, m_WorldCentre);
   m_StartTRE = MeanTRE(m_Start, {});
