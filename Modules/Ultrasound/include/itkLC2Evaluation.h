@@ -133,13 +133,16 @@ public:
   Fit(LC2Moments & mom, const FitOptions & options, MultiThreaderBase * threader, bool & noOverlap) const;
 
   /** Intensity-gradient patch LC2 of the CT sampled on the grid (HU), of
-   * which `covered` field-of-view voxels overlap the CT. */
+   * which `covered` field-of-view voxels overlap the CT; with `changed`, of
+   * a CT that differs from the patches' base only inside that box
+   * (IntensityGradientPatchLC2::EvaluateChange). */
   LC2Result
   FitIntensityGradientPatches(const float *       hu,
                               double              covered,
                               double              minimumOverlapFraction,
                               MultiThreaderBase * threader,
-                              bool &              noOverlap) const;
+                              bool &              noOverlap,
+                              const long *        changed = nullptr) const;
 
   /** The ultrasound on the evaluation grid (after SetUltrasound). */
   const LC2EvaluationGrid &
@@ -160,6 +163,11 @@ public:
   /** The intensity-gradient patches (after PrepareIntensityGradientPatches). */
   IntensityGradientPatchLC2 &
   GetIntensityGradientPatches()
+  {
+    return m_IntensityGradientPatches;
+  }
+  const IntensityGradientPatchLC2 &
+  GetIntensityGradientPatches() const
   {
     return m_IntensityGradientPatches;
   }

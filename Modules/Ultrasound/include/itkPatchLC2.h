@@ -109,6 +109,24 @@ public:
   double
   Evaluate(const float * hu, MultiThreaderBase * threader) const;
 
+  /** Evaluate(), keeping what it made as the base of EvaluateChange(). */
+  double
+  EvaluateAndKeep(const float * hu, MultiThreaderBase * threader) const;
+
+  /** Evaluate() of a CT that differs from the base's (the last
+   * EvaluateAndKeep()) only inside a box of voxels, bit for bit: only the
+   * gradient features, x rows and y lines that the box reaches are made
+   * again (the groupwise search that moves one vertebra at a time,
+   * where the box is that vertebra's), the rest is the base's, and the base
+   * stays as it was. Throws without a base (or after Prepare(),
+   * RestrictPatches() or SetGradientFeatures(), which drop it).
+   * \param hu the sampled CT
+   * \param changed the box {lo0, lo1, lo2, hi0, hi1, hi2} (voxel indices,
+   * half-open, clipped to the grid) outside which hu is the base's
+   * \param threader splits the running sums over lines */
+  double
+  EvaluateChange(const float * hu, const long changed[6], MultiThreaderBase * threader) const;
+
   /** Number of patches that take part. */
   size_t
   GetNumberOfPatches() const
@@ -177,6 +195,33 @@ private:
   mutable std::vector<double>      m_SumX, m_SumY, m_SumZ;
   // With the echo feature: per voxel |grad HU| and the beam-facing gradient, interleaved.
   mutable std::vector<float> m_GradientFeatures;
+  /** The buffers of EvaluateAndKeep(); a copy of the object starts without. */
+  struct ChangeBase
+  {
+    ChangeBase() = default;
+    ChangeBase(const ChangeBase &) {}
+    ChangeBase &
+    operator=(const ChangeBase &)
+    {
+      return *this = ChangeBase();
+    }
+    ChangeBase(ChangeBase &&) = default;
+    ChangeBase &
+                        operator=(ChangeBase &&) = default;
+    bool                Valid{ false };
+    bool                WorkingIsBase{ false }; // the working buffers hold the base
+    double              Value{ 0.0 };
+    std::vector<double> SumX, SumY;
+    std::vector<float>  Features;
+  };
+  mutable ChangeBase m_Base;
+
+  /** Evaluate() of everything (changed null) or, from the base, of what a change inside `changed` reaches. */
+  double
+  Run(const float * hu, const long * changed, MultiThreaderBase * threader) const;
+  /** Puts the base's values back where Run() with a box made its own. */
+  void
+  RestoreBase(const long rLo[3], const long rHi[3], const long fLo[3], const long fHi[3], unsigned C) const;
 
   /** The centre voxel of a lattice cell: its lattice index times the stride, per axis. */
   void

@@ -176,7 +176,8 @@ LC2Evaluation::FitIntensityGradientPatches(const float *       hu,
                                            double              covered,
                                            double              minimumOverlapFraction,
                                            MultiThreaderBase * threader,
-                                           bool &              noOverlap) const
+                                           bool &              noOverlap,
+                                           const long *        changed) const
 {
   LC2Result result;
   noOverlap = covered < GetMinimumOverlap(minimumOverlapFraction);
@@ -184,7 +185,8 @@ LC2Evaluation::FitIntensityGradientPatches(const float *       hu,
   {
     return result;
   }
-  result.LC2 = m_IntensityGradientPatches.Evaluate(hu, threader);
+  result.LC2 = changed ? m_IntensityGradientPatches.EvaluateChange(hu, changed, threader)
+                       : m_IntensityGradientPatches.Evaluate(hu, threader);
   result.NumberOfVoxels = covered;
   result.Valid = true;
   return result;

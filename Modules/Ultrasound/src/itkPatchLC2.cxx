@@ -174,7 +174,10 @@ namespace
  * along `axis`, every line of `in` (C doubles per element, elements laid out
  * x fastest over `n`) becomes the sums over [t s - r, t s + r] (clipped) for
  * the L = (n[axis] - 1) / s + 1 lattice positions t. Lines run in parallel;
- * each output is one thread's fixed-order sum. */
+ * each output is one thread's fixed-order sum. With `lines` = {a0, a1, b0,
+ * b1}, only the lines with their index along the first other axis in
+ * [a0, a1) and along the second in [b0, b1) are made (each whole, so with
+ * the same values), and `out` (already of the output's size) keeps the rest. */
 void
 DecimatedWindowSums(const double *        in,
                     const long            n[3],
@@ -183,7 +186,8 @@ DecimatedWindowSums(const double *        in,
                     long                  radius,
                     long                  stride,
                     std::vector<double> & out,
-                    MultiThreaderBase *   threader)
+                    MultiThreaderBase *   threader,
+                    const long *          lines = nullptr)
 {
   const long len = n[axis];
   const long L = (len - 1) / stride + 1;
@@ -195,11 +199,17 @@ DecimatedWindowSums(const double *        in,
   const long     so[3] = { 1, m[0], m[0] * m[1] };
   const unsigned a = axis == 0 ? 1 : 0;
   const unsigned b = axis == 2 ? 1 : 2;
+  const long     a0 = lines ? lines[0] : 0, na = lines ? lines[1] - lines[0] : n[a];
+  const long     b0 = lines ? lines[2] : 0, nb = lines ? lines[3] - lines[2] : n[b];
+  if (na <= 0 || nb <= 0)
+  {
+    return;
+  }
   threader->ParallelizeArray(
     0,
-    static_cast<SizeValueType>(n[a] * n[b]),
+    static_cast<SizeValueType>(na * nb),
     [&](SizeValueType line) {
-      const long                       ia = static_cast<long>(line) % n[a], ib = static_cast<long>(line) / n[a];
+      const long                       ia = a0 + static_cast<long>(line) % na, ib = b0 + static_cast<long>(line) / na;
       const double *                   q = in + (ia * st[a] + ib * st[b]) * channels;
       double *                         o = out.data() + (ia * so[a] + ib * so[b]) * channels;
       thread_local std::vector<double> prefix;
@@ -381,6 +391,8 @@ IntensityGradientPatchLC2::LatticeCentre(size_t cell, long centre[3]) const
 void
 IntensityGradientPatchLC2::UpdateSpans()
 {
+  // The patches, the spans or the features change: the base of EvaluateChange is gone.
+  m_Base = ChangeBase();
   const long   n0 = m_Size[0], n1 = m_Size[1], n2 = m_Size[2];
   const size_t rows = static_cast<size_t>(n1) * n2;
   m_UseLo.assign(rows, static_cast<int>(n0));
@@ -511,6 +523,50 @@ IntensityGradientPatchLC2::RestrictPatches(const std::vector<unsigned char> & ce
 double
 IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * threader) const
 {
+  const double value = Run(hu, nullptr, threader);
+  m_Base.WorkingIsBase = false;
+  return value;
+}
+
+double
+IntensityGradientPatchLC2::EvaluateAndKeep(const float * hu, MultiThreaderBase * threader) const
+{
+  m_Base.Valid = false;
+  const double value = Run(hu, nullptr, threader);
+  m_Base.SumX = m_SumX;
+  m_Base.SumY = m_SumY;
+  m_Base.Features = m_GradientFeatures;
+  m_Base.Value = value;
+  m_Base.Valid = true;
+  m_Base.WorkingIsBase = true;
+  return value;
+}
+
+double
+IntensityGradientPatchLC2::EvaluateChange(const float * hu, const long changed[6], MultiThreaderBase * threader) const
+{
+  if (!m_Base.Valid)
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: EvaluateChange needs EvaluateAndKeep() first");
+  }
+  if (!changed)
+  {
+    itkGenericExceptionMacro(<< "intensity-gradient patch LC2: EvaluateChange needs the box of the changed voxels");
+  }
+  if (!m_Base.WorkingIsBase)
+  {
+    // Evaluate() has run since: its buffers are not the base's.
+    m_SumX = m_Base.SumX;
+    m_SumY = m_Base.SumY;
+    m_GradientFeatures = m_Base.Features;
+    m_Base.WorkingIsBase = true;
+  }
+  return Run(hu, changed, threader);
+}
+
+double
+IntensityGradientPatchLC2::Run(const float * hu, const long * changed, MultiThreaderBase * threader) const
+{
   if (m_Patches.empty() || !hu)
   {
     itkGenericExceptionMacro(<< "intensity-gradient patch LC2: Prepare() first, and a sampled CT");
@@ -548,6 +604,40 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
   // The echo feature: the beam-facing gradient at the voxels above (nearer
   // the probe) within EchoDepth, one voxel step along the beam apart.
   const bool echo = !m_EchoOffsets.empty();
+  // What is made: everything, or, for a change of HU inside `changed`, the
+  // gradient features within one voxel of it (f), the x rows of the voxels
+  // whose channels those reach (r: the echo feature reads them EchoOffsets
+  // away) and the y lines of r's z slices; the rest is the base's. (A running
+  // sum's window sums all change in their last bits when one voxel of the
+  // line does, so each line is made whole, and the z lines and the patches,
+  // which are cheap, always.)
+  long fLo[3] = { 0, 0, 0 }, fHi[3] = { n0, n1, n2 }, rLo[3] = { 0, 0, 0 }, rHi[3] = { n0, n1, n2 };
+  if (changed)
+  {
+    bool empty = false;
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      fLo[d] = std::max(0L, changed[d] - 1);
+      fHi[d] = std::min(ns[d], changed[3 + d] + 1);
+      empty = empty || changed[d] >= changed[3 + d] || fLo[d] >= fHi[d];
+    }
+    if (empty)
+    {
+      return m_Base.Value;
+    }
+    for (unsigned d = 0; d < 3; ++d)
+    {
+      rLo[d] = fLo[d];
+      rHi[d] = fHi[d];
+      for (const auto & o : m_EchoOffsets)
+      {
+        rLo[d] = std::min(rLo[d], fLo[d] + o[d]);
+        rHi[d] = std::max(rHi[d], fHi[d] + o[d]);
+      }
+      rLo[d] = std::max(0L, rLo[d]);
+      rHi[d] = std::min(ns[d], rHi[d]);
+    }
+  }
   if (echo)
   {
     if (m_GradientFeatures.size() != 2 * static_cast<size_t>(n0) * n1 * n2)
@@ -555,14 +645,17 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
       // Per voxel |grad HU| and the beam-facing gradient; outside the field of view: stays 0.
       m_GradientFeatures.assign(2 * static_cast<size_t>(n0) * n1 * n2, 0.0f);
     }
+    const long w1 = fHi[1] - fLo[1];
     threader->ParallelizeArray(
       0,
-      static_cast<SizeValueType>(n1 * n2),
-      [&](SizeValueType row) {
-        const long i1 = static_cast<long>(row) % n1, i2 = static_cast<long>(row) / n1;
+      static_cast<SizeValueType>(w1 * (fHi[2] - fLo[2])),
+      [&](SizeValueType k) {
+        const long i1 = fLo[1] + static_cast<long>(k) % w1, i2 = fLo[2] + static_cast<long>(k) / w1;
+        const auto row = static_cast<SizeValueType>(i1 + n1 * i2);
         const bool interiorRow = i1 > 0 && i1 + 1 < n1 && i2 > 0 && i2 + 1 < n2;
         // Where the echo feature reads, and where the row pass below needs the features.
-        const long lo = std::min(m_AlongLo[row], m_UseLo[row]), hi = std::max(m_AlongHi[row], m_UseHi[row]);
+        const long lo = std::max<long>(fLo[0], std::min(m_AlongLo[row], m_UseLo[row]));
+        const long hi = std::min<long>(fHi[0], std::max(m_AlongHi[row], m_UseHi[row]));
         for (long i0 = lo; i0 < hi; ++i0)
         {
           const SizeValueType v = static_cast<SizeValueType>(row) * n0 + i0;
@@ -595,13 +688,16 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
     m_SumX.assign(static_cast<size_t>(L0) * n1 * n2 * C, 0.0);
   }
   // The row pass with the number of features known at compile time (2 to 4).
-  auto rowPass = [&](auto features) {
+  const long rows1 = rHi[1] - rLo[1];
+  auto       rowPass = [&](auto features) {
     constexpr unsigned K = decltype(features)::value;
     constexpr unsigned C = K + K * (K + 1) / 2 + K;
     threader->ParallelizeArray(
       0,
-      static_cast<SizeValueType>(n1 * n2),
-      [&](SizeValueType row) {
+      static_cast<SizeValueType>(rows1 * (rHi[2] - rLo[2])),
+      [&](SizeValueType k) {
+        const auto row = static_cast<SizeValueType>(rLo[1] + static_cast<long>(k) % rows1 +
+                                                    n1 * (rLo[2] + static_cast<long>(k) / rows1));
         // Only the voxels some patch's window holds (a row no window reaches keeps zeros or
         // sums no patch reads).
         const int lo = m_UseLo[row], hi = m_UseHi[row];
@@ -705,7 +801,8 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
     rowPass(std::integral_constant<unsigned, 2>());
   }
   const long nx[3] = { L0, n1, n2 };
-  DecimatedWindowSums(m_SumX.data(), nx, 1, C, r, s, m_SumY, threader);
+  const long yLines[4] = { 0, L0, rLo[2], rHi[2] };
+  DecimatedWindowSums(m_SumX.data(), nx, 1, C, r, s, m_SumY, threader, changed ? yLines : nullptr);
   const long ny[3] = { L0, m_Lattice[1], n2 };
   DecimatedWindowSums(m_SumY.data(), ny, 2, C, r, s, m_SumZ, threader);
   // Per patch: the centred least-squares fit of U on the features plus a
@@ -776,7 +873,50 @@ IntensityGradientPatchLC2::Evaluate(const float * hu, MultiThreaderBase * thread
     const double lc2 = std::min(1.0, std::max(0.0, explained / ssU));
     acc += p.Weight * lc2;
   }
+  if (changed)
+  {
+    RestoreBase(rLo, rHi, fLo, fHi, C);
+  }
   return acc / m_WeightSum;
+}
+
+void
+IntensityGradientPatchLC2::RestoreBase(const long rLo[3],
+                                       const long rHi[3],
+                                       const long fLo[3],
+                                       const long fHi[3],
+                                       unsigned   C) const
+{
+  const long n0 = m_Size[0], n1 = m_Size[1], L0 = m_Lattice[0], L1 = m_Lattice[1];
+  auto       copy = [](const auto & from, auto & to, size_t at, size_t count) {
+    std::copy(from.begin() + static_cast<long>(at), from.begin() + static_cast<long>(at + count), to.begin() + at);
+  };
+  // The row sums of the rows made, the y lines of the z slices made (whole
+  // slices), and the gradient features made.
+  for (long i2 = rLo[2]; i2 < rHi[2]; ++i2)
+  {
+    copy(m_Base.SumX,
+         m_SumX,
+         (static_cast<size_t>(rLo[1] + n1 * i2) * L0) * C,
+         static_cast<size_t>(rHi[1] - rLo[1]) * L0 * C);
+  }
+  copy(m_Base.SumY,
+       m_SumY,
+       static_cast<size_t>(L0) * L1 * rLo[2] * C,
+       static_cast<size_t>(L0) * L1 * (rHi[2] - rLo[2]) * C);
+  if (!m_EchoOffsets.empty())
+  {
+    for (long i2 = fLo[2]; i2 < fHi[2]; ++i2)
+    {
+      for (long i1 = fLo[1]; i1 < fHi[1]; ++i1)
+      {
+        copy(m_Base.Features,
+             m_GradientFeatures,
+             2 * static_cast<size_t>(fLo[0] + n0 * (i1 + n1 * i2)),
+             2 * static_cast<size_t>(fHi[0] - fLo[0]));
+      }
+    }
+  }
 }
 
 } // namespace spinereg

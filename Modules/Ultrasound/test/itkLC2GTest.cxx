@@ -447,30 +447,45 @@ BruteForceIntensityGradientPatchLC2(const std::vector<float> &               hu,
       }
   return acc / wsum;
 }
-} // namespace
-
-TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCount)
+/** A grid of n voxels for the patch tests: HU an oblique "bone" slab plus
+ * noise, U noise plus a trend along z (plus uFromHU times HU), the field of
+ * view a slanted half of the grid. */
+struct SlabGrid
 {
-  const long                      n[3] = { 23, 19, 17 };
-  const double                    spacing[3] = { 1.5, 1.0, 2.0 };
-  const double                    G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
-  const double                    beam[3] = { 0.0, 0.6, 0.8 };
-  const size_t                    nv = static_cast<size_t>(n[0] * n[1] * n[2]);
-  std::vector<float>              hu(nv), u(nv);
-  std::vector<unsigned char>      mask(nv, 0);
-  std::mt19937                    rng(7);
+  std::vector<float>         HU, U;
+  std::vector<unsigned char> Mask;
+};
+SlabGrid
+MakeSlabGrid(const long n[3], unsigned seed, float uFromHU = 0.0f)
+{
+  const size_t nv = static_cast<size_t>(n[0] * n[1] * n[2]);
+  SlabGrid     grid{ std::vector<float>(nv), std::vector<float>(nv), std::vector<unsigned char>(nv, 0) };
+  std::mt19937 rng(seed);
   std::normal_distribution<float> g(0.0f, 1.0f);
   for (long k = 0; k < n[2]; ++k)
     for (long j = 0; j < n[1]; ++j)
       for (long i = 0; i < n[0]; ++i)
       {
         const size_t v = static_cast<size_t>(i + n[0] * (j + n[1] * k));
-        // Smooth structure (an oblique "bone" slab) plus noise; U unrelated noise plus a trend.
-        hu[v] = 800.0f * (std::sin(0.3f * i + 0.2f * j) > 0.3f ? 1.0f : 0.0f) + 20.0f * g(rng);
-        u[v] = 50.0f + 2.0f * k + 10.0f * g(rng);
-        // An irregular field of view: a slanted half of the grid.
-        mask[v] = (i + 2 * j + k > 20) ? 1 : 0;
+        grid.HU[v] = 800.0f * (std::sin(0.3f * i + 0.2f * j) > 0.3f ? 1.0f : 0.0f) + 20.0f * g(rng);
+        grid.U[v] = 50.0f + 2.0f * k + 10.0f * g(rng) + uFromHU * grid.HU[v];
+        grid.Mask[v] = (i + 2 * j + k > 20) ? 1 : 0;
       }
+  return grid;
+}
+} // namespace
+
+TEST(IntensityGradientPatchLC2, EqualsAPatchByPatchLeastSquaresFitForAnyThreadCount)
+{
+  const long                 n[3] = { 23, 19, 17 };
+  const double               spacing[3] = { 1.5, 1.0, 2.0 };
+  const double               G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
+  const double               beam[3] = { 0.0, 0.6, 0.8 };
+  const size_t               nv = static_cast<size_t>(n[0] * n[1] * n[2]);
+  const auto                 grid = MakeSlabGrid(n, 7);
+  const std::vector<float> & hu = grid.HU;
+  const std::vector<float> & u = grid.U;
+  const auto &               mask = grid.Mask;
   for (const bool withBeam : { false, true })
   {
     itk::spinereg::IntensityGradientPatchLC2 lc2;
@@ -663,4 +678,68 @@ TEST(LC2Moments, FieldOfViewTotalsScoreTheVoxelsTheCTDoesNotCover)
   same.SetFieldOfViewTotals(6, 10 + 40 + 18 + 70 + 5 + 35, 100 + 1600 + 324 + 4900 + 25 + 1225);
   EXPECT_DOUBLE_EQ(same.OutsideN, 0.0);
   EXPECT_NEAR(itk::spinereg::ComputeLC2FromMoments(same, 0.0).LC2, covered.LC2, 1e-12);
+}
+
+TEST(IntensityGradientPatchLC2, EvaluateChangeGivesEvaluatesValueBitForBit)
+{
+  // A CT changed inside boxes (one at a time, from the same base): the
+  // evaluation of the change must be the whole evaluation's, to the bit, with
+  // the echo feature (reaching outside the box along the beam) and any threads.
+  const long                      n[3] = { 31, 27, 25 };
+  const double                    G[9] = { 1 / 1.5, 0, 0, 0, 1.0, 0, 0, 0, 0.5 };
+  const double                    beam[3] = { 0.0, 0.6, 0.8 };
+  const auto                      grid = MakeSlabGrid(n, 3, 0.05f);
+  const std::vector<float> &      hu = grid.HU;
+  std::mt19937                    rng(3);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  auto                            one = itk::MultiThreaderBase::New();
+  one->SetMaximumNumberOfThreads(1);
+  one->SetNumberOfWorkUnits(1);
+  auto three = itk::MultiThreaderBase::New();
+  three->SetMaximumNumberOfThreads(3);
+  three->SetNumberOfWorkUnits(3);
+  for (const double echoDepth : { 0.0, 3.5 })
+  {
+    itk::spinereg::IntensityGradientPatchLC2 lc2;
+    lc2.Prepare(n, G, grid.U, grid.Mask, 2, 3);
+    lc2.SetGradientFeatures(
+      itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::MagnitudeAndBeam, beam, echoDepth);
+    const long box0[6] = { 0, 0, 0, 1, 1, 1 };
+    EXPECT_THROW(lc2.EvaluateChange(hu.data(), box0, one), itk::ExceptionObject); // no base yet
+    const double base = lc2.EvaluateAndKeep(hu.data(), three);
+    EXPECT_EQ(base, lc2.Evaluate(hu.data(), one));
+    // Boxes inside, at the faces, one voxel, empty, and beyond the grid (clipped).
+    const long boxes[][6] = { { 8, 6, 5, 17, 14, 12 },    { 0, 0, 0, 6, 27, 4 },      { 20, 3, 18, 31, 27, 25 },
+                              { 15, 13, 12, 16, 14, 13 }, { 10, 10, 10, 10, 20, 20 }, { -5, 20, -3, 40, 40, 9 } };
+    for (const auto & box : boxes)
+    {
+      std::vector<float> changed = hu;
+      for (long k = std::max(0L, box[2]); k < std::min(n[2], box[5]); ++k)
+        for (long j = std::max(0L, box[1]); j < std::min(n[1], box[4]); ++j)
+          for (long i = std::max(0L, box[0]); i < std::min(n[0], box[3]); ++i)
+          {
+            changed[static_cast<size_t>(i + n[0] * (j + n[1] * k))] += 300.0f * g(rng);
+          }
+      for (auto * threader : { one.GetPointer(), three.GetPointer() })
+      {
+        const double whole = lc2.Evaluate(changed.data(), threader);
+        // After Evaluate() the working buffers are not the base's: EvaluateChange must not use them.
+        EXPECT_EQ(lc2.EvaluateChange(changed.data(), box, threader), whole)
+          << "box " << box[0] << "," << box[1] << "," << box[2] << " echo " << echoDepth;
+        // Twice in a row (from its own restored buffers).
+        EXPECT_EQ(lc2.EvaluateChange(changed.data(), box, threader), whole);
+      }
+      if (box[0] < box[3] && box[1] < box[4])
+      {
+        EXPECT_NE(lc2.Evaluate(changed.data(), one), base) << "the change must matter";
+      }
+    }
+    // The base is unchanged by the changes.
+    const long none[6] = { 3, 3, 3, 3, 3, 3 };
+    EXPECT_EQ(lc2.EvaluateChange(hu.data(), none, one), base);
+    EXPECT_EQ(lc2.EvaluateChange(hu.data(), boxes[0], one), base);
+    // New features drop the base.
+    lc2.SetGradientFeatures(itk::spinereg::IntensityGradientPatchLC2::GradientFeatures::Magnitude, beam, echoDepth);
+    EXPECT_THROW(lc2.EvaluateChange(hu.data(), boxes[0], one), itk::ExceptionObject);
+  }
 }
