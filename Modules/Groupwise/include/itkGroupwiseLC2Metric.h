@@ -163,6 +163,19 @@ public:
   /** Finite-difference step of the derivative (parameter units). */
   itkSetMacro(FiniteDifferenceStep, double);
   itkGetConstMacro(FiniteDifferenceStep, double);
+  /** The one block that moves between evaluations, or -1 (the default:
+   * any may). A search of one vertebra's 6 parameters with the others held
+   * (a vertebra-wise groupwise level) sets it: with the intensity-gradient
+   * patches and a background transform, an evaluation then composes that
+   * block onto the composite of the others (made once while they stay
+   * where they are) and makes only the patches its box reaches
+   * (VertebraCompositingFilter::AddBlock,
+   * IntensityGradientPatchLC2::EvaluateChange): the same value, bit for bit,
+   * at a fraction of the cost. Otherwise, or when another block has moved
+   * since, it costs what an evaluation without it does. */
+  void
+  SetVaryingBlock(int block);
+  itkGetConstMacro(VaryingBlock, int);
   /** Threads per evaluation (0 = default); takes effect at once. */
   void
   SetMaximumNumberOfThreads(unsigned int n);
@@ -232,6 +245,9 @@ private:
   /** Field-of-view voxels the last composite covers (its overlap flags). */
   SizeValueType
   CountCoveredFieldOfViewVoxels() const;
+  /** GetValue() of the intensity-gradient patches with VaryingBlock: from the others' composite. */
+  MeasureType
+  GetValueOfVaryingBlock() const;
 
   FixedImageType::ConstPointer                          m_FixedImage;
   MovingImageType::ConstPointer                         m_MovingImage;
@@ -260,6 +276,7 @@ private:
   spinereg::RigidTransformType::ConstPointer m_BackgroundTransform;
   double                                     m_FiniteDifferenceStep{ 0.01 };
   unsigned int                               m_MaximumNumberOfThreads{ 0 };
+  int                                        m_VaryingBlock{ -1 };
 
   bool                               m_Initialized{ false };
   spinereg::LC2Evaluation            m_Evaluation;
@@ -270,6 +287,12 @@ private:
   mutable spinereg::LC2Result        m_LastResult;
   mutable SizeValueType              m_NumberOfEvaluations{ 0 };
   mutable bool                       m_LastNoOverlap{ false };
+  // With VaryingBlock: the composite of the other blocks, its covered field
+  // of view, and those blocks' parameters (empty: none made yet).
+  mutable std::vector<float>         m_OthersHU;
+  mutable std::vector<unsigned char> m_OthersOverlap;
+  mutable SizeValueType              m_OthersCovered{ 0 };
+  mutable std::vector<double>        m_OthersParameters;
 };
 } // namespace itk
 

@@ -193,6 +193,33 @@ public:
             const RowRangeFunctionType &                    rowRange,
             MultiThreaderBase *                             threader) const;
 
+  /** Composite() with one block left out: what the others make (with a
+   * background transform only; throws without). */
+  void
+  CompositeWithout(unsigned                                        excluded,
+                   const std::vector<const RigidTransformType *> & transforms,
+                   float *                                         hu,
+                   unsigned char *                                 overlap,
+                   const RowRangeFunctionType &                    rowRange,
+                   MultiThreaderBase *                             threader) const;
+  /** Adds one block to what CompositeWithout() made without it, in place: hu
+   * and overlap are then Composite()'s of every block, bit for bit (with a
+   * background the voxel-wise maximum and the overlap where a block's bone
+   * wins it do not depend on the blocks' order; throws without one).
+   * \param block the block to add
+   * \param transforms every block's, as for Composite() (only transforms[block] moves the block)
+   * \param changed receives the box {lo0, lo1, lo2, hi0, hi1, hi2} (voxel
+   * indices, half-open) outside which hu and overlap are unchanged (all 0
+   * when the block reaches no voxel) */
+  void
+  AddBlock(unsigned                                        block,
+           const std::vector<const RigidTransformType *> & transforms,
+           float *                                         hu,
+           unsigned char *                                 overlap,
+           const RowRangeFunctionType &                    rowRange,
+           MultiThreaderBase *                             threader,
+           long                                            changed[6]) const;
+
   /** The overlap flags of the last Update() (1 = CT data; see the class description). */
   OverlapImageType::Pointer
   GetOverlapImage() const
@@ -221,13 +248,32 @@ protected:
 private:
   /** Computes voxels [lo, hi) of output row `row` (index i1 + n1 i2). */
   using RowFunctionType = std::function<void(SizeValueType row, int lo, int hi)>;
+  /** Which blocks a composite takes: all (the default), all but Excluded,
+   * or Only that one added to the rows as they are (recording per row the
+   * voxels [ReachedLo, ReachedHi) it reached, when those are non-null). */
+  struct BlockSelection
+  {
+    long  Excluded{ -1 };
+    long  Only{ -1 };
+    int * ReachedLo{ nullptr };
+    int * ReachedHi{ nullptr };
+  };
   /** Composite()'s body; runRows calls its argument for each row (and voxel
    * range) to compute, on whatever threads it chooses. */
   void
   CompositeRows(const std::vector<const RigidTransformType *> &      transforms,
                 float *                                              hu,
                 unsigned char *                                      overlap,
+                const BlockSelection &                               selection,
                 const std::function<void(const RowFunctionType &)> & runRows) const;
+  /** CompositeRows on the row ranges, the rows split over the threader's threads. */
+  void
+  CompositeInParallel(const std::vector<const RigidTransformType *> & transforms,
+                      float *                                         hu,
+                      unsigned char *                                 overlap,
+                      const RowRangeFunctionType &                    rowRange,
+                      MultiThreaderBase *                             threader,
+                      const BlockSelection &                          selection) const;
 
   struct SubVolume
   {

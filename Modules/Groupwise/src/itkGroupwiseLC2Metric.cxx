@@ -36,6 +36,17 @@ GroupwiseLC2Metric::SetMaximumNumberOfThreads(unsigned int n)
 }
 
 void
+GroupwiseLC2Metric::SetVaryingBlock(int block)
+{
+  if (block != m_VaryingBlock)
+  {
+    m_VaryingBlock = std::max(-1, block);
+    m_OthersParameters.clear();
+    this->Modified();
+  }
+}
+
+void
 GroupwiseLC2Metric::PrepareKernel()
 {
   m_Evaluation.PrepareKernel(m_MovingImage,
@@ -96,6 +107,7 @@ GroupwiseLC2Metric::Initialize()
     }
   }
   m_Initialized = true;
+  m_OthersParameters.clear();
 
   const double v = GetValue();
   (void)v;
@@ -124,6 +136,11 @@ GroupwiseLC2Metric::GetValue() const
     itkExceptionMacro(<< "groupwise LC2: Initialize() has not been called (or failed)");
   }
   ++m_NumberOfEvaluations;
+  if (m_UseIntensityGradientPatchLC2 && m_BackgroundTransform && m_VaryingBlock >= 0 &&
+      static_cast<unsigned>(m_VaryingBlock) < m_Parameterization->GetNumberOfBlocks())
+  {
+    return GetValueOfVaryingBlock();
+  }
   CompositeBlocks();
   if (m_UseIntensityGradientPatchLC2)
   {
@@ -138,6 +155,72 @@ GroupwiseLC2Metric::GetValue() const
   m_Evaluation.GetKernel().RunOnSampledCT(
     m_HU.data(), m_Overlap.data(), buffers.R, buffers.P, buffers.Labels, m_Evaluation.GetGrid().U.data(), &mom);
   m_LastResult = m_Evaluation.Fit(mom, GetFitOptions(), m_Threader, m_LastNoOverlap);
+  return m_LastNoOverlap ? m_NoOverlapValue : -m_LastResult.LC2;
+}
+
+GroupwiseLC2Metric::MeasureType
+GroupwiseLC2Metric::GetValueOfVaryingBlock() const
+{
+  const auto          block = static_cast<unsigned>(m_VaryingBlock);
+  const unsigned      bs = VertebraRigidParameterization::BlockSize;
+  const auto &        p = m_Parameterization->GetParameters();
+  std::vector<double> others;
+  others.reserve(p.size());
+  for (unsigned i = 0; i < p.size(); ++i)
+  {
+    if (i / bs != block)
+    {
+      others.push_back(p[i]);
+    }
+  }
+  const auto rowRange = [this](SizeValueType row, int & lo, int & hi) {
+    m_Evaluation.GetKernel().GetRowRange(row, lo, hi);
+  };
+  const auto   transforms = BlockTransforms();
+  const auto & patches = m_Evaluation.GetIntensityGradientPatches();
+  if (m_OthersParameters.empty() || others != m_OthersParameters)
+  {
+    // The others have moved (or the search has just begun): their composite and its patches anew.
+    m_Compositor->CompositeWithout(block, transforms, m_HU.data(), m_Overlap.data(), rowRange, m_Threader);
+    m_OthersHU = m_HU;
+    m_OthersOverlap = m_Overlap;
+    m_OthersCovered = CountCoveredFieldOfViewVoxels();
+    patches.EvaluateAndKeep(m_HU.data(), m_Threader);
+    m_OthersParameters = others;
+  }
+  long changed[6];
+  m_Compositor->AddBlock(block, transforms, m_HU.data(), m_Overlap.data(), rowRange, m_Threader, changed);
+  // The covered field of view: the others' and the voxels the block adds in its box.
+  const auto & fov = m_Evaluation.GetKernel().GetFieldOfViewMask();
+  const long   n0 = static_cast<long>(m_Evaluation.GetGrid().Size[0]),
+             n1 = static_cast<long>(m_Evaluation.GetGrid().Size[1]);
+  SizeValueType covered = m_OthersCovered;
+  for (long i2 = changed[2]; i2 < changed[5]; ++i2)
+  {
+    for (long i1 = changed[1]; i1 < changed[4]; ++i1)
+    {
+      const size_t row = static_cast<size_t>(n0) * (i1 + n1 * i2);
+      for (size_t v = row + changed[0]; v < row + changed[3]; ++v)
+      {
+        covered += (fov[v] && m_Overlap[v] && !m_OthersOverlap[v]) ? 1 : 0;
+      }
+    }
+  }
+  m_LastResult = m_Evaluation.FitIntensityGradientPatches(
+    m_HU.data(), static_cast<double>(covered), m_MinimumOverlapFraction, m_Threader, m_LastNoOverlap, changed);
+  // Back to the others' composite for the next pose.
+  for (long i2 = changed[2]; i2 < changed[5]; ++i2)
+  {
+    for (long i1 = changed[1]; i1 < changed[4]; ++i1)
+    {
+      const size_t row = static_cast<size_t>(n0) * (i1 + n1 * i2);
+      std::copy(
+        m_OthersHU.begin() + row + changed[0], m_OthersHU.begin() + row + changed[3], m_HU.begin() + row + changed[0]);
+      std::copy(m_OthersOverlap.begin() + row + changed[0],
+                m_OthersOverlap.begin() + row + changed[3],
+                m_Overlap.begin() + row + changed[0]);
+    }
+  }
   return m_LastNoOverlap ? m_NoOverlapValue : -m_LastResult.LC2;
 }
 
@@ -298,6 +381,7 @@ GroupwiseLC2Metric::InternalClone() const
   c->m_FillValue = m_FillValue;
   c->m_AutomaticFillValue = m_AutomaticFillValue;
   c->m_BackgroundTransform = m_BackgroundTransform;
+  c->m_VaryingBlock = m_VaryingBlock;
   if (m_Initialized)
   {
     c->m_Evaluation.CopyPreparedState(m_Evaluation);

@@ -440,6 +440,8 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
       }
       for (const unsigned b : order)
       {
+        // Only b moves from here to its search's end: each evaluation composes b onto the others.
+        lc2->SetVaryingBlock(static_cast<int>(b));
         if (options.ChainedStarts && b != mid)
         {
           const unsigned inner = b < mid ? b + 1 : b - 1;
@@ -481,6 +483,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
         subset->Initialize();
         search(subset, active, b);
       }
+      lc2->SetVaryingBlock(-1);
     }
     if (finest && options.KeepUnsupportedVertebraeAtRigid)
     {

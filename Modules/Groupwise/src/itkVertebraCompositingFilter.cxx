@@ -622,6 +622,85 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
                                      const RowRangeFunctionType &                    rowRange,
                                      MultiThreaderBase *                             threader) const
 {
+  CompositeInParallel(transforms, hu, overlap, rowRange, threader, BlockSelection());
+}
+
+void
+VertebraCompositingFilter::CompositeWithout(unsigned                                        excluded,
+                                            const std::vector<const RigidTransformType *> & transforms,
+                                            float *                                         hu,
+                                            unsigned char *                                 overlap,
+                                            const RowRangeFunctionType &                    rowRange,
+                                            MultiThreaderBase *                             threader) const
+{
+  if (!m_BackgroundTransform)
+  {
+    itkExceptionMacro(<< "compositing: a composite without one block needs a background transform");
+  }
+  if (excluded >= transforms.size())
+  {
+    itkExceptionMacro(<< "compositing: no block " << excluded << " of " << transforms.size() << " to leave out");
+  }
+  BlockSelection selection;
+  selection.Excluded = static_cast<long>(excluded);
+  CompositeInParallel(transforms, hu, overlap, rowRange, threader, selection);
+}
+
+void
+VertebraCompositingFilter::AddBlock(unsigned                                        block,
+                                    const std::vector<const RigidTransformType *> & transforms,
+                                    float *                                         hu,
+                                    unsigned char *                                 overlap,
+                                    const RowRangeFunctionType &                    rowRange,
+                                    MultiThreaderBase *                             threader,
+                                    long                                            changed[6]) const
+{
+  if (!m_BackgroundTransform)
+  {
+    itkExceptionMacro(<< "compositing: adding one block to a composite needs a background transform");
+  }
+  if (block >= transforms.size())
+  {
+    itkExceptionMacro(<< "compositing: no block " << block << " of " << transforms.size() << " to add");
+  }
+  const size_t     rows = static_cast<size_t>(m_OutputSize[1]) * m_OutputSize[2];
+  std::vector<int> lo(rows, 0), hi(rows, 0);
+  BlockSelection   selection;
+  selection.Only = static_cast<long>(block);
+  selection.ReachedLo = lo.data();
+  selection.ReachedHi = hi.data();
+  CompositeInParallel(transforms, hu, overlap, rowRange, threader, selection);
+  // The box of the rows' reached voxels.
+  const long n1 = m_OutputSize[1];
+  changed[0] = changed[1] = changed[2] = std::numeric_limits<long>::max();
+  changed[3] = changed[4] = changed[5] = std::numeric_limits<long>::min();
+  for (size_t r = 0; r < rows; ++r)
+  {
+    if (lo[r] < hi[r])
+    {
+      const long i[3] = { lo[r], static_cast<long>(r) % n1, static_cast<long>(r) / n1 };
+      const long e[3] = { hi[r], i[1] + 1, i[2] + 1 };
+      for (unsigned d = 0; d < 3; ++d)
+      {
+        changed[d] = std::min(changed[d], i[d]);
+        changed[3 + d] = std::max(changed[3 + d], e[d]);
+      }
+    }
+  }
+  if (changed[0] > changed[3])
+  {
+    std::fill(changed, changed + 6, 0L);
+  }
+}
+
+void
+VertebraCompositingFilter::CompositeInParallel(const std::vector<const RigidTransformType *> & transforms,
+                                               float *                                         hu,
+                                               unsigned char *                                 overlap,
+                                               const RowRangeFunctionType &                    rowRange,
+                                               MultiThreaderBase *                             threader,
+                                               const BlockSelection &                          selection) const
+{
   MultiThreaderBase::Pointer local;
   if (!threader)
   {
@@ -629,7 +708,7 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
     threader = local;
   }
   const long n0 = m_OutputSize[0], n1 = m_OutputSize[1], n2 = m_OutputSize[2];
-  CompositeRows(transforms, hu, overlap, [&](const RowFunctionType & row) {
+  CompositeRows(transforms, hu, overlap, selection, [&](const RowFunctionType & row) {
     threader->ParallelizeArray(
       0,
       static_cast<SizeValueType>(n1 * n2),
@@ -654,6 +733,7 @@ void
 VertebraCompositingFilter::CompositeRows(const std::vector<const RigidTransformType *> &      transforms,
                                          float *                                              hu,
                                          unsigned char *                                      overlap,
+                                         const BlockSelection &                               selection,
                                          const std::function<void(const RowFunctionType &)> & runRows) const
 {
   if (!m_Prepared || !m_SubVolumes)
@@ -712,7 +792,15 @@ VertebraCompositingFilter::CompositeRows(const std::vector<const RigidTransformT
       reached.assign(static_cast<size_t>(n0), 0);
       covered = reached.data();
     }
-    if (bgCache)
+    if (selection.ReachedLo)
+    {
+      selection.ReachedLo[r] = selection.ReachedHi[r] = 0;
+    }
+    if (selection.Only >= 0)
+    {
+      // Added to a composite that left the block out: the row is there already.
+    }
+    else if (bgCache)
     {
       const size_t row0 = static_cast<size_t>(r) * n0;
       std::copy(bgCache->HU.begin() + row0 + lo, bgCache->HU.begin() + row0 + hi, h + lo);
@@ -735,6 +823,10 @@ VertebraCompositingFilter::CompositeRows(const std::vector<const RigidTransformT
     }
     for (size_t b = 0; b < nb; ++b)
     {
+      if (static_cast<long>(b) == selection.Excluded || (selection.Only >= 0 && static_cast<long>(b) != selection.Only))
+      {
+        continue;
+      }
       const double *        c0 = maps.data() + 12 * b;
       const double *        M = c0 + 3;
       const SubVolume &     sv = subs[b];
@@ -764,6 +856,11 @@ VertebraCompositingFilter::CompositeRows(const std::vector<const RigidTransformT
       if (!LineBoxInterval(ss, m, bhi, lo, hi, a0, a1))
       {
         continue;
+      }
+      if (selection.ReachedLo)
+      {
+        selection.ReachedLo[r] = static_cast<int>(a0);
+        selection.ReachedHi[r] = static_cast<int>(a1);
       }
       for (long i = a0; i < a1; ++i)
       {
@@ -860,6 +957,7 @@ VertebraCompositingFilter::DynamicThreadedGenerateData(const OutputImageRegionTy
   CompositeRows(m_Transforms,
                 this->GetOutput()->GetBufferPointer(),
                 m_OverlapImage->GetBufferPointer(),
+                BlockSelection(),
                 [&](const RowFunctionType & row) {
                   for (long i2 = start[2]; i2 < start[2] + static_cast<long>(size[2]); ++i2)
                   {

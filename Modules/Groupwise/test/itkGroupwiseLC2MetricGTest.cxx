@@ -186,6 +186,69 @@ TEST(GroupwiseLC2Metric, IntensityGradientPatchesMatchTheRigidMeasureAndTheTrueB
   }
 }
 
+TEST(GroupwiseLC2Metric, OneVaryingBlockGivesTheWholeEvaluationsValueBitForBit)
+{
+  // The intensity-gradient patches (with the echo feature) and a soft-tissue
+  // background: with VaryingBlock the evaluation composes that block onto
+  // the others' composite and makes only the patches its box reaches; every
+  // value must be the whole evaluation's, to the bit, also after another
+  // block has moved (the others' composite made anew) and on a clone.
+  auto       scene = MakeScene();
+  auto       us = MakeUltrasound(scene.CT, 5);
+  auto       moved = MoveVertebra21(scene, us);
+  const auto background = itk::spinereg::MakeRigidTransform(Pt(30, 30, 30), 0, 0, 0, 0, 0, 0);
+  auto       p = IdentityBlocks(scene.Labels);
+  auto       make = [&]() {
+    auto m = MakeGroupwiseMetric(scene, moved.second, p, background);
+    m->SetUseIntensityGradientPatchLC2(true);
+    m->SetPatchRadius(2);
+    m->SetPatchEchoDepth(2.0);
+    m->Initialize();
+    return m;
+  };
+  auto whole = make();
+  auto varying = make();
+  varying->SetVaryingBlock(1);
+  EXPECT_EQ(varying->GetVaryingBlock(), 1);
+  itk::GroupwiseLC2Metric::Pointer single = varying->Clone();
+  single->SetMaximumNumberOfThreads(1);
+  EXPECT_EQ(single->GetVaryingBlock(), 1);
+  std::mt19937                           rng(5);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const auto                             start = p->GetParameters();
+  auto                                   x = start;
+  std::vector<double>                    values;
+  for (int k = 0; k < 10; ++k)
+  {
+    for (unsigned i = 6; i < 12; ++i)
+    {
+      x[i] = start[i] + (i < 9 ? 0.06 : 4.0) * unit(rng);
+    }
+    if (k == 5)
+    {
+      x[3] += 1.0; // block 0 moves: the others' composite is made anew
+    }
+    p->SetParameters(x);
+    single->SetParameters(x); // a clone has its own blocks
+    const double w = whole->GetValue();
+    EXPECT_EQ(varying->GetValue(), w) << "pose " << k;
+    EXPECT_EQ(single->GetValue(), w) << "pose " << k << ", one thread";
+    values.push_back(w);
+  }
+  EXPECT_GT(*std::max_element(values.begin(), values.end()) - *std::min_element(values.begin(), values.end()), 1e-3)
+    << "the poses must change the value";
+  // The true pose of block 1 wins over the unmoved one on both paths.
+  p->SetParameters(start);
+  const double unmoved = varying->GetValue();
+  EXPECT_EQ(unmoved, whole->GetValue());
+  p->SetParameters(moved.first);
+  EXPECT_EQ(varying->GetValue(), whole->GetValue());
+  EXPECT_LT(varying->GetValue(), unmoved - 0.01);
+  // Back to any block: the whole evaluation.
+  varying->SetVaryingBlock(-1);
+  EXPECT_EQ(varying->GetValue(), whole->GetValue());
+}
+
 TEST(IntensityGradientPatchLC2, RestrictPatchesKeepsThoseCentredInTheRegion)
 {
   const long                 n[3] = { 12, 10, 8 };
