@@ -14,3 +14,6 @@ if(BUILD_TESTING)
 endif()
 add_executable(spinereg_gw_scan spinereg_gw_scan.cxx)
 target_link_libraries(spinereg_gw_scan PRIVATE SpineRegGroupwise SpineRegEvaluation)
+# spinereg_gw_bench: ms per groupwise evaluation, whole and with one varying block, and their ratio.
+add_executable(spinereg_gw_bench spinereg_gw_bench.cxx)
+target_link_libraries(spinereg_gw_bench PRIVATE SpineRegGroupwise SpineRegEvaluation)

@@ -152,11 +152,7 @@ main(int argc, char * argv[])
     {
       // Only the vertebrae the ultrasound covers are blocks (as spinereg evaluate groupwise).
       const auto [lo, hi] = std::minmax_element(truth.ScoredLabels.begin(), truth.ScoredLabels.end());
-      for (size_t v = 0; v < labels->GetBufferedRegion().GetNumberOfPixels(); ++v)
-      {
-        auto & l = labels->GetBufferPointer()[v];
-        l = (l >= *lo && l <= *hi) ? l : 0;
-      }
+      KeepScoredLevelsLabelled(labels, truth);
       for (auto it = truth.Vertebrae.begin(); it != truth.Vertebrae.end();)
       {
         it = (it->first >= *lo && it->first <= *hi) ? std::next(it) : truth.Vertebrae.erase(it);

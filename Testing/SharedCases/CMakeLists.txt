@@ -114,3 +114,13 @@ endfunction()
 foreach(method vgc vgr)
   spinereg_ct_phantom_test(XRay.OwnSimulatorRealCT.${method} xray 3 3 1.5 --method ${method} --level L3 --threads 2)
 endforeach()
+
+# The groupwise evaluation with one varying block (GroupwiseLC2Metric::
+# SetVaryingBlock, the vertebra-wise level's) gives the whole evaluation's
+# values, bit for bit, at poses of the middle vertebra on a real case.
+if(TARGET spinereg_gw_bench)
+  add_test(NAME SpineReg.SharedData.GroupwiseVaryingBlockEqualsWholeEvaluation
+    COMMAND spinereg_gw_bench ${SPINEREG_SHARED_CASES}/dev_curved --evaluations 6)
+  set_tests_properties(SpineReg.SharedData.GroupwiseVaryingBlockEqualsWholeEvaluation PROPERTIES
+    LABELS "shared-data" SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()

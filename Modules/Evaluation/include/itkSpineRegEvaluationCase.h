@@ -42,6 +42,13 @@ LoadEvaluationCase(const std::string & dir);
 SpineRegEvaluation_EXPORT Vector<double, 3>
                           ReadCaseBeamDirection(const std::string & dir);
 
+/** The labels of the vertebrae a case's ultrasound covers (the range of its
+ * us_levels, CaseTruth::ScoredLabels) are kept, every other label becomes 0
+ * (unlabelled tissue), as `spinereg evaluate groupwise` registers such a
+ * case; nothing changes when the case has no us_levels. */
+SpineRegEvaluation_EXPORT void
+KeepScoredLevelsLabelled(LabelImageType * labels, const CaseTruth & truth);
+
 /** The true pose a vertebra's errors are measured against: its own pose in
  * the truth when the case has one, the global pose otherwise (label 0 or a
  * label without one). */

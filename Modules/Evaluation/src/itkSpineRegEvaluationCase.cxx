@@ -44,6 +44,21 @@ LoadEvaluationCase(const std::string & dir)
   return c;
 }
 
+void
+KeepScoredLevelsLabelled(LabelImageType * labels, const CaseTruth & truth)
+{
+  if (truth.ScoredLabels.empty() || !labels)
+  {
+    return;
+  }
+  const auto [lo, hi] = std::minmax_element(truth.ScoredLabels.begin(), truth.ScoredLabels.end());
+  auto * l = labels->GetBufferPointer();
+  for (size_t v = 0; v < labels->GetBufferedRegion().GetNumberOfPixels(); ++v)
+  {
+    l[v] = (l[v] >= *lo && l[v] <= *hi) ? l[v] : 0;
+  }
+}
+
 Vector<double, 3>
 ReadCaseBeamDirection(const std::string & dir)
 {
