@@ -266,6 +266,9 @@ private:
                 unsigned char *                                      overlap,
                 const BlockSelection &                               selection,
                 const std::function<void(const RowFunctionType &)> & runRows) const;
+  /** Throws unless `block` is one of `blocks` and there is a background (CompositeWithout, AddBlock). */
+  void
+  CheckOneBlockSelection(unsigned block, size_t blocks, const char * what) const;
   /** CompositeRows on the row ranges, the rows split over the threader's threads. */
   void
   CompositeInParallel(const std::vector<const RigidTransformType *> & transforms,

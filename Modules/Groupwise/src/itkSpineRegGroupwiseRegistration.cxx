@@ -464,6 +464,7 @@ RegisterUltrasoundGroupwise(const CTImageType *                            ct,
             {
               currentValue = value;
               result.VertebraeChained.push_back(param->GetLabel(b));
+              result.History.emplace_back(result.Evaluations, value);
             }
             else
             {

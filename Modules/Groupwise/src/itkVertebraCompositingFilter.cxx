@@ -626,6 +626,20 @@ VertebraCompositingFilter::Composite(const std::vector<const RigidTransformType 
 }
 
 void
+VertebraCompositingFilter::CheckOneBlockSelection(unsigned block, size_t blocks, const char * what) const
+{
+  // Composing one block apart from the others is exact with a background only (see AddBlock).
+  if (!m_BackgroundTransform)
+  {
+    itkExceptionMacro(<< "compositing: a block to " << what << " on its own needs a background transform");
+  }
+  if (block >= blocks)
+  {
+    itkExceptionMacro(<< "compositing: no block " << block << " of " << blocks << " to " << what);
+  }
+}
+
+void
 VertebraCompositingFilter::CompositeWithout(unsigned                                        excluded,
                                             const std::vector<const RigidTransformType *> & transforms,
                                             float *                                         hu,
@@ -633,14 +647,7 @@ VertebraCompositingFilter::CompositeWithout(unsigned                            
                                             const RowRangeFunctionType &                    rowRange,
                                             MultiThreaderBase *                             threader) const
 {
-  if (!m_BackgroundTransform)
-  {
-    itkExceptionMacro(<< "compositing: a composite without one block needs a background transform");
-  }
-  if (excluded >= transforms.size())
-  {
-    itkExceptionMacro(<< "compositing: no block " << excluded << " of " << transforms.size() << " to leave out");
-  }
+  CheckOneBlockSelection(excluded, transforms.size(), "leave out");
   BlockSelection selection;
   selection.Excluded = static_cast<long>(excluded);
   CompositeInParallel(transforms, hu, overlap, rowRange, threader, selection);
@@ -655,14 +662,7 @@ VertebraCompositingFilter::AddBlock(unsigned                                    
                                     MultiThreaderBase *                             threader,
                                     long                                            changed[6]) const
 {
-  if (!m_BackgroundTransform)
-  {
-    itkExceptionMacro(<< "compositing: adding one block to a composite needs a background transform");
-  }
-  if (block >= transforms.size())
-  {
-    itkExceptionMacro(<< "compositing: no block " << block << " of " << transforms.size() << " to add");
-  }
+  CheckOneBlockSelection(block, transforms.size(), "add");
   const size_t     rows = static_cast<size_t>(m_OutputSize[1]) * m_OutputSize[2];
   std::vector<int> lo(rows, 0), hi(rows, 0);
   BlockSelection   selection;

@@ -445,6 +445,20 @@ TEST(GroupwiseRegistration, ChainedStartCarriesAVertebraWithItsNeighbour)
   EXPECT_LT(tre(chained, 0), 0.5);
   EXPECT_GT(tre(alone, 0), 1.5 * tre(chained, 0)); // 0.85 against 0.33 mm
   EXPECT_LE(chained.MetricFinal, alone.MetricFinal);
+  // History: the chained start is an entry of its own, one evaluation after
+  // the middle vertebra's search ended (a generation costs several), and the
+  // level's best values never rise.
+  auto singleStep = [](const itk::spinereg::UltrasoundGroupwiseRegistrationResult & r) {
+    unsigned n = 0;
+    for (size_t k = r.HistoryLevelStarts.back() + 1; k < r.History.size(); ++k)
+    {
+      EXPECT_LE(r.History[k].second, r.History[k - 1].second);
+      n += r.History[k].first == r.History[k - 1].first + 1 && r.History[k].second < r.History[k - 1].second;
+    }
+    return n;
+  };
+  EXPECT_EQ(singleStep(chained), 1u);
+  EXPECT_EQ(singleStep(alone), 0u);
 }
 
 TEST(GroupwiseRegistration, ShrinkFactorsForSpacingRoundTheGridSpacingToTheUltrasound)
