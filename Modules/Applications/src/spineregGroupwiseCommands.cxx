@@ -311,7 +311,7 @@ UltrasoundRigidMeasureOptionSpecs(bool groupwise)
                       "and reverberation; 0: none), in [0, 20]",
                       false,
                       false,
-                      "1" });
+                      "2" });
     specs.push_back({ "gw-search",
                       "LIST",
                       "groupwise: the search of each groupwise level (the last repeats): joint (all vertebrae's "

@@ -138,12 +138,9 @@ struct SpineRegGroupwise_EXPORT UltrasoundGroupwiseRegistrationOptions
    * above each voxel, so a bone echo thicker than the CT's edge (the
    * scanner's pulse, reverberation) is explained from the bone's surface
    * down instead of pulling the vertebra deeper along the beam
-   * (IntensityGradientPatchLC2::SetGradientFeatures). Default 1 mm, one
-   * step of the 1.2 mm grid: the surface's own central differences already
-   * hold the echo's first voxel, and with 2 mm (two steps) the patches put
-   * the vertebrae of the independent cases about 1 mm off along the beam
-   * (docs/results/groupwise.md). */
-  double EchoDepthMM{ 1.0 };
+   * (IntensityGradientPatchLC2::SetGradientFeatures). Default 2 mm: a
+   * pulse of a few wavelengths and its first reverberation. */
+  double EchoDepthMM{ 2.0 };
   /** Bone-interface voxels take the fitted mean of U (GroupwiseLC2Metric). */
   bool FitBoneInterfaceValue{ true };
   /** Compositing: true (default): the soft tissue stays at the rigid pose
