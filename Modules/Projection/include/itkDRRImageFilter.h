@@ -28,7 +28,9 @@ namespace DRRImageFilterDetail
  * (the cache build writes every element), and it is 2 MiB-aligned and advised
  * to use transparent huge pages (Linux), so that building a cache of a few
  * hundred MB takes few page faults, taken by the threads that fill it.
- * Resize() to the current size keeps the memory. */
+ * Resize() to the current size keeps the memory. In front of the elements
+ * lie Lead zero bytes (element -1 is 0, what the running sums of
+ * RunningQ16 read before the first). */
 class SpineRegProjection_EXPORT AttenuationBuffer
 {
 public:
@@ -36,18 +38,19 @@ public:
   void
   Resize(std::size_t count, std::size_t elementSize);
   void
-  Clear();
+                               Clear();
+  static constexpr std::size_t Lead = 64;
   template <typename T>
   T *
   Data()
   {
-    return static_cast<T *>(m_Data.get());
+    return m_Data ? reinterpret_cast<T *>(static_cast<char *>(m_Data.get()) + Lead) : nullptr;
   }
   template <typename T>
   const T *
   Data() const
   {
-    return static_cast<const T *>(m_Data.get());
+    return m_Data ? reinterpret_cast<const T *>(static_cast<const char *>(m_Data.get()) + Lead) : nullptr;
   }
   /** Bytes per element (0 when empty). */
   std::size_t
@@ -106,7 +109,11 @@ struct SiddonVolume;
  * type, or float holding integers, from -1000 to 64535) is cached in 16 bits
  * as q = HU + 1000 (0 below), exactly: mu = MuWater q / 1000, the factor
  * applied to each ray's integral, which is thus the same sum of exact terms
- * in double; any other CT as float mu. Rows of the detector are
+ * in double; any other CT as float mu. For Siddon, a 16-bit cache whose q
+ * are all at most 4095 (HU <= 3095) is held as running sums along the rays'
+ * axis, so that a run of voxels between two crossings is one difference of
+ * two sums (GetAttenuationCacheIsRunningSums(); the same DRR bit for bit).
+ * Rows of the detector are
  * processed in parallel (DynamicThreadedGenerateData); progress is reported.
  *
  * Errors (itk::ExceptionObject with a message): no input, an empty input, a
@@ -232,6 +239,16 @@ public:
     return m_CacheCompact;
   }
 
+  /** Whether the last update's 16-bit cache was held as running sums: for
+   * Siddon, when every q = HU + 1000 is at most 4095 (HU <= 3095), so that a
+   * run of up to 16 voxels along the rays' axis is the difference of two
+   * sums, not a sum of its values. The same DRR bit for bit. */
+  bool
+  GetAttenuationCacheIsRunningSums() const
+  {
+    return m_CacheRunningSums;
+  }
+
   /** Fraction of the empty-space blocks that are all zero (after an update). */
   double
   GetEmptyBlockFraction() const;
@@ -329,6 +346,9 @@ private:
   double                                  m_CacheThreshold{ 0.0 };
   // The cache holds q = HU + 1000 as uint16 (mu = m_CacheMuWater q / 1000), else float mu.
   bool m_CacheCompact{ false };
+  // A compact cache for Siddon, held as running sums (RunningQ16) where every q allows it.
+  bool       m_CacheRunningSums{ false };
+  MethodEnum m_CacheMethod{ MethodEnum::Siddon };
 
   // Per update: the view's rays (world length of a ray: |d - s|).
   RayGeometry m_Rays{};

@@ -269,7 +269,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
       m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
-      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
+      m_CacheMethod == m_Method && m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 &&
+      m_PaddedSize[2] == size[2] + 2)
   {
     return;
   }
@@ -320,6 +321,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // fractional values) it turns to float mu: the slices done are converted
   // exactly, the current piece is done again.
   m_CacheCompact = true;
+  m_CacheRunningSums = false;
   m_Mu.Resize(total, sizeof(std::uint16_t)); // not zeroed: the pass below writes every voxel, the border too
 
   // One work item per row of blocks (B padded slices by B padded rows), so
@@ -522,6 +524,16 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
                       << (v / nx) % ny << ", " << v / (nx * ny) << "] of the buffered region");
   }
 
+  // Siddon's walks read a compact cache faster as running sums (a run of
+  // voxels is then one difference), where every q allows them.
+  if (m_CacheCompact && m_Method == MethodEnum::Siddon)
+  {
+    m_CacheRunningSums = DRRImageFilterDetail::MakeRunningQ16(
+      m_Mu.template Data<std::uint16_t>(), total, m_PaddedSize[m_Rays.FastAxis], [this](SizeValueType n, auto && fn) {
+        this->GetMultiThreader()->ParallelizeArray(0, n, fn, nullptr);
+      });
+  }
+
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
@@ -544,6 +556,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheBlockSize = m_BlockSize;
   m_CacheEmptySpaceSkipping = m_EmptySpaceSkipping;
   m_CacheFastAxis = m_Rays.FastAxis;
+  m_CacheMethod = m_Method;
 }
 
 template <typename TInputImage, typename TOutputImage>
@@ -762,7 +775,7 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
         }
         const TCacheValue *   p = mu + i[0] * stride[0] + i[1] * stride[1] + i[2] * stride[2];
         const OffsetValueType s0 = stride[0], s1 = stride[1], s2 = stride[2];
-        auto                  at = [p](OffsetValueType k) { return static_cast<double>(p[k]); };
+        auto                  at = [p](OffsetValueType k) { return DRRImageFilterDetail::CacheValueAt(p, k); };
         const double          c00 = at(0) + f[0] * (at(s0) - at(0));
         const double          c10 = at(s1) + f[0] * (at(s1 + s0) - at(s1));
         const double          c01 = at(s2) + f[0] * (at(s2 + s0) - at(s2));
@@ -861,12 +874,21 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
   auto         integrate = [&](const Ray & ray) {
     auto one = [&](auto cacheValue) {
       using CacheValueType = decltype(cacheValue);
-      return trilinear
-                       ? this->template IntegrateRay<true, CacheValueType>(
-                   m_Rays.Source, ray.d, ray.lin, ray.lout, m_EffectiveStep / ray.worldLength)
-                       : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, ray.d, ray.lin, ray.lout, 0.0);
+      if constexpr (std::is_same<CacheValueType, DRRImageFilterDetail::RunningQ16>::value)
+      {
+        return this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, ray.d, ray.lin, ray.lout, 0.0);
+      }
+      else
+      {
+        return trilinear
+                         ? this->template IntegrateRay<true, CacheValueType>(
+                     m_Rays.Source, ray.d, ray.lin, ray.lout, m_EffectiveStep / ray.worldLength)
+                         : this->template IntegrateRay<false, CacheValueType>(m_Rays.Source, ray.d, ray.lin, ray.lout, 0.0);
+      }
     };
-    const double integral = m_CacheCompact ? one(std::uint16_t{}) * scale : one(float{});
+    const double integral = m_CacheRunningSums ? one(DRRImageFilterDetail::RunningQ16{}) * scale
+                                    : m_CacheCompact   ? one(std::uint16_t{}) * scale
+                                                       : one(float{});
     return static_cast<OutputPixelType>(integral * ray.worldLength);
   };
   // Two rays that both take the slab walk go crossing by crossing in turn.
@@ -882,7 +904,11 @@ DRRImageFilter<TInputImage, TOutputImage>::DynamicThreadedGenerateData(const Out
       *pa = static_cast<OutputPixelType>(ra * scale * a.worldLength);
       *pb = static_cast<OutputPixelType>(rb * scale * b.worldLength);
     };
-    if (m_CacheCompact)
+    if (m_CacheRunningSums)
+    {
+      two(DRRImageFilterDetail::RunningQ16{});
+    }
+    else if (m_CacheCompact)
     {
       two(std::uint16_t{});
     }

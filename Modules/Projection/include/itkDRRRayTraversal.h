@@ -225,9 +225,9 @@ SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, 
       {
         if (tx >= lb)
         {
-          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
+          return sum + CacheValueAt(vol.mu, idx) * (lb - lambda);
         }
-        sum += static_cast<double>(vol.mu[idx]) * (tx - lambda);
+        sum += CacheValueAt(vol.mu, idx) * (tx - lambda);
         lambda = tx;
         idx += sx;
         wx += bx;
@@ -243,9 +243,9 @@ SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, 
       {
         if (ty >= lb)
         {
-          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
+          return sum + CacheValueAt(vol.mu, idx) * (lb - lambda);
         }
-        sum += static_cast<double>(vol.mu[idx]) * (ty - lambda);
+        sum += CacheValueAt(vol.mu, idx) * (ty - lambda);
         lambda = ty;
         idx += sy;
         wy += by;
@@ -261,9 +261,9 @@ SiddonWithSkipping(const double v0[3], const double d[3], double la, double lb, 
       {
         if (tz >= lb)
         {
-          return sum + static_cast<double>(vol.mu[idx]) * (lb - lambda);
+          return sum + CacheValueAt(vol.mu, idx) * (lb - lambda);
         }
-        sum += static_cast<double>(vol.mu[idx]) * (tz - lambda);
+        sum += CacheValueAt(vol.mu, idx) * (tz - lambda);
         lambda = tz;
         idx += sz;
         wz += bz;

@@ -9,7 +9,8 @@
 
 // Siddon's exact radiological path walked slab by slab along the axis the
 // rays mostly run along (an implementation header of DRRImageFilter, included
-// by itkDRRRayTraversal.h), with its empty-block skipping at the ray's ends.
+// by itkDRRRayTraversal.h), with its empty-block skipping at the ray's ends,
+// and the 16-bit cache held as running sums (RunningQ16).
 
 #include "itkIntTypes.h"
 
@@ -42,6 +43,145 @@ struct SiddonVolume
   unsigned                f;
   const std::int32_t *    columns;
 };
+
+/** The 16-bit cache as running sums: element i holds (q[0] + ... + q[i])
+ * mod 2^16 over the whole buffer in memory order (q the cache's values,
+ * q[-1] = 0 in front of it: AttenuationBuffer's lead), so that a value is
+ * the difference of two neighbours, and a run of at most RunningQ16Run
+ * values along the fastest axis, whose sum stays below 2^16 while every
+ * q <= RunningQ16MaxValue, is the difference of its ends: one subtraction
+ * instead of a masked sum. The same exact integers as the plain 16-bit
+ * cache, so the same integrals, bit for bit. */
+struct RunningQ16
+{
+  std::uint16_t s;
+};
+constexpr std::uint16_t   RunningQ16MaxValue = 4095; // 16 of them sum below 2^16
+constexpr OffsetValueType RunningQ16Run = 16;
+
+/** The cache value at element i (decoded from the running sums). */
+inline double
+CacheValueAt(const float * mu, OffsetValueType i)
+{
+  return static_cast<double>(mu[i]);
+}
+inline double
+CacheValueAt(const std::uint16_t * mu, OffsetValueType i)
+{
+  return static_cast<double>(mu[i]);
+}
+inline double
+CacheValueAt(const RunningQ16 * mu, OffsetValueType i)
+{
+  return static_cast<double>(static_cast<std::uint16_t>(mu[i].s - mu[i - 1].s));
+}
+
+/** a[i] - b[i] (exact: the values are integers or floats), converted once for
+ * the integers. */
+inline double
+CacheDifferenceAt(const float * a, const float * b, OffsetValueType i)
+{
+  return static_cast<double>(a[i]) - static_cast<double>(b[i]);
+}
+inline double
+CacheDifferenceAt(const std::uint16_t * a, const std::uint16_t * b, OffsetValueType i)
+{
+  return static_cast<double>(static_cast<int>(a[i]) - static_cast<int>(b[i]));
+}
+inline double
+CacheDifferenceAt(const RunningQ16 * a, const RunningQ16 * b, OffsetValueType i)
+{
+  return static_cast<double>(static_cast<int>(static_cast<std::uint16_t>(a[i].s - a[i - 1].s)) -
+                             static_cast<int>(static_cast<std::uint16_t>(b[i].s - b[i - 1].s)));
+}
+
+/** Turns a plain 16-bit cache of `count` values (with one zero value in
+ * front, at q[-1]) into running sums (RunningQ16), if every value is at most
+ * RunningQ16MaxValue; false (the cache unchanged) if not. `parallel(n, fn)`
+ * runs fn(k) for k in [0, n) (fn(k) for distinct k touch distinct rows). */
+template <typename TParallel>
+bool
+MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, TParallel && parallel)
+{
+  const SizeValueType        rows = count / rowLength;
+  constexpr SizeValueType    chunk = 256; // rows a work item
+  const SizeValueType        chunks = (rows + chunk - 1) / chunk;
+  std::vector<std::uint16_t> total(chunks), ored(chunks);
+  // Each chunk's sum (mod 2^16) and whether a value exceeds the bound (the
+  // bitwise or of its values has a bit above it).
+  static_assert((RunningQ16MaxValue & (RunningQ16MaxValue + 1)) == 0, "the bound is 2^k - 1");
+  parallel(chunks, [&](SizeValueType c) {
+    const std::uint16_t *       p = q + c * chunk * rowLength;
+    const std::uint16_t * const e = q + std::min(rows, (c + 1) * chunk) * rowLength;
+    std::uint16_t               sum = 0, bits = 0;
+#if defined(__SSE2__)
+    __m128i sums = _mm_setzero_si128(), ors = _mm_setzero_si128();
+    for (; e - p >= 8; p += 8)
+    {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i *>(p));
+      sums = _mm_add_epi16(sums, v);
+      ors = _mm_or_si128(ors, v);
+    }
+    alignas(16) std::uint16_t lane[2][8];
+    _mm_store_si128(reinterpret_cast<__m128i *>(lane[0]), sums);
+    _mm_store_si128(reinterpret_cast<__m128i *>(lane[1]), ors);
+    for (unsigned k = 0; k < 8; ++k)
+    {
+      sum = static_cast<std::uint16_t>(sum + lane[0][k]);
+      bits = static_cast<std::uint16_t>(bits | lane[1][k]);
+    }
+#endif
+    for (; p != e; ++p)
+    {
+      sum = static_cast<std::uint16_t>(sum + *p);
+      bits = static_cast<std::uint16_t>(bits | *p);
+    }
+    total[c] = sum;
+    ored[c] = bits;
+  });
+  for (const std::uint16_t bits : ored)
+  {
+    if (bits > RunningQ16MaxValue)
+    {
+      return false;
+    }
+  }
+  std::uint16_t before = 0; // the running sum in front of each chunk
+  for (SizeValueType c = 0; c < chunks; ++c)
+  {
+    const std::uint16_t t = total[c];
+    total[c] = before;
+    before = static_cast<std::uint16_t>(before + t);
+  }
+  parallel(chunks, [&](SizeValueType c) {
+    std::uint16_t *       p = q + c * chunk * rowLength;
+    std::uint16_t * const e = q + std::min(rows, (c + 1) * chunk) * rowLength;
+    std::uint16_t         sum = total[c];
+#if defined(__SSE2__)
+    // Eight at a time: the prefix sums within the register in three shifted
+    // additions, plus the sum before them in every lane.
+    __m128i carry = _mm_set1_epi16(static_cast<short>(sum));
+    for (; e - p >= 8; p += 8)
+    {
+      __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i *>(p));
+      v = _mm_add_epi16(v, _mm_slli_si128(v, 2));
+      v = _mm_add_epi16(v, _mm_slli_si128(v, 4));
+      v = _mm_add_epi16(v, _mm_slli_si128(v, 8));
+      v = _mm_add_epi16(v, carry);
+      _mm_storeu_si128(reinterpret_cast<__m128i *>(p), v);
+      const __m128i last = _mm_shufflehi_epi16(v, 0xFF); // lane 7 in lanes 4 to 7
+      carry = _mm_unpackhi_epi64(last, last);
+    }
+    sum = static_cast<std::uint16_t>(_mm_extract_epi16(carry, 0));
+#endif
+    for (; p != e; ++p)
+    {
+      sum = static_cast<std::uint16_t>(sum + *p);
+      *p = sum;
+    }
+  });
+  return true;
+}
 
 
 /** A ray's walk in voxel cells (cell k covers [k, k + 1) along each axis of
@@ -209,6 +349,30 @@ struct RunSums<std::uint16_t>
 #endif
     return static_cast<double>(static_cast<std::uint64_t>(lanes + 32768 * static_cast<std::int64_t>(m_Count)) +
                                m_Scalar);
+  }
+};
+
+template <>
+struct RunSums<RunningQ16>
+{
+  std::uint64_t m_Sum{ 0 };
+
+  /** p[-1] must exist (it does in a cache: its lead, or the row before);
+   * n >= 0 (0 adds p[-1] - p[-1]). */
+  void
+  Add(const RunningQ16 * p, OffsetValueType n, const RunningQ16 *)
+  {
+    for (; n > RunningQ16Run; n -= RunningQ16Run, p += RunningQ16Run)
+    {
+      m_Sum += static_cast<std::uint16_t>(p[RunningQ16Run - 1].s - p[-1].s);
+    }
+    m_Sum += static_cast<std::uint16_t>(p[n - 1].s - p[-1].s);
+  }
+
+  double
+  Total() const
+  {
+    return static_cast<double>(m_Sum);
   }
 };
 
@@ -434,7 +598,7 @@ public:
     // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
     const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
     m_KB = static_cast<OffsetValueType>(std::ceil(s1)) - 1;
-    m_Corr = -(static_cast<double>(m_Row[kA]) * (s0 - static_cast<double>(kA)));
+    m_Corr = -(CacheValueAt(m_Row, kA) * (s0 - static_cast<double>(kA)));
     m_KNext = kA;
     return true;
   }
@@ -453,7 +617,7 @@ public:
     const OffsetValueType kc = static_cast<OffsetValueType>(sc); // sc >= 0
     m_Sums.Add(m_Row + m_KNext, kc - m_KNext + 1, m_MuEnd);
     const TCacheValue * next = m_Row + (second ? m_RowStep[1] : m_RowStep[0]);
-    m_Corr += (static_cast<double>(next[kc]) - static_cast<double>(m_Row[kc])) * (static_cast<double>(kc + 1) - sc);
+    m_Corr += CacheDifferenceAt(next, m_Row, kc) * (static_cast<double>(kc + 1) - sc);
     m_Row = next;
     m_KNext = kc + 1;
     m_W[0] += second ? 0.0 : m_Step[0];
@@ -474,7 +638,7 @@ public:
   Finish()
   {
     m_Sums.Add(m_Row + m_KNext, m_KB - m_KNext + 1, m_MuEnd);
-    m_Corr -= static_cast<double>(m_Row[m_KB]) * (static_cast<double>(m_KB + 1) - m_S1);
+    m_Corr -= CacheValueAt(m_Row, m_KB) * (static_cast<double>(m_KB + 1) - m_S1);
     return (m_Sums.Total() + m_Corr) * m_PerF;
   }
 

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <new>
 #include <ostream>
 #ifdef __linux__
@@ -33,8 +34,9 @@ AttenuationBuffer::Resize(std::size_t count, std::size_t elementSize)
   }
   this->Clear();
   constexpr std::size_t alignment = std::size_t{ 2 } << 20; // a huge page
-  const std::size_t     bytes = (std::max<std::size_t>(count, 1) * elementSize + alignment - 1) / alignment * alignment;
-  void *                p = std::aligned_alloc(alignment, bytes);
+  const std::size_t     bytes =
+    (Lead + std::max<std::size_t>(count, 1) * elementSize + alignment - 1) / alignment * alignment;
+  void * p = std::aligned_alloc(alignment, bytes);
   if (p == nullptr)
   {
     throw std::bad_alloc();
@@ -42,6 +44,7 @@ AttenuationBuffer::Resize(std::size_t count, std::size_t elementSize)
 #ifdef __linux__
   madvise(p, bytes, MADV_HUGEPAGE); // advice only: no error if refused
 #endif
+  std::memset(p, 0, Lead);
   m_Data.reset(p);
   m_Count = count;
   m_ElementSize = elementSize;

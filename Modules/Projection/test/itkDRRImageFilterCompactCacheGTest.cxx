@@ -126,6 +126,58 @@ TEST(DRRImageFilter, IntegerHUCacheIsCompactAndGivesTheFloatCachesDRR)
   EXPECT_TRUE(bitwiseEqual(sf->GetOutput(), renderWithThreshold(ct, 33.0, MethodEnum::Siddon, &compact)));
 }
 
+TEST(DRRImageFilter, RunningSumCacheGivesThePlainCompactCachesDRRBitForBit)
+{
+  // HU up to 3095 (q <= 4095): Siddon's compact cache is held as running
+  // sums. One corner voxel (no ray meets it) at 3096 HU keeps it plain. The
+  // DRRs are the same bit for bit, through both walks (the slab walk at
+  // gantry 0 and 90, mostly the voxel walk at 33); trilinear never uses them.
+  auto ct = makeIntegerCT();
+  ct->SetPixel({ { 20, 18, 22 } }, 3095.0f);
+  auto plain = makeIntegerCT();
+  plain->SetPixel({ { 20, 18, 22 } }, 3095.0f);
+  plain->SetPixel({ { 0, 0, 0 } }, 3096.0f);
+  for (const MethodEnum method : { MethodEnum::Siddon, MethodEnum::Trilinear })
+  {
+    for (const double gantry : { 0.0, 90.0, 33.0 })
+    {
+      auto render = [&](const CTImageType * image, bool * running) {
+        auto f = FilterType::New();
+        f->SetInput(image);
+        f->SetView(compactView(gantry));
+        f->SetMethod(method);
+        f->SetThreshold(-600.0);
+        f->Update();
+        EXPECT_TRUE(f->GetAttenuationCacheIsCompact());
+        *running = f->GetAttenuationCacheIsRunningSums();
+        return ProjectionImageType::Pointer(f->GetOutput());
+      };
+      bool       running = false, plainRunning = true;
+      const auto drr = render(ct, &running);
+      const auto reference = render(plain, &plainRunning);
+      EXPECT_EQ(running, method == MethodEnum::Siddon);
+      EXPECT_FALSE(plainRunning);
+      ASSERT_GT(maxAbs(reference), 1.0);
+      EXPECT_TRUE(bitwiseEqual(drr, reference)) << "gantry " << gantry;
+    }
+  }
+  // One filter switching method builds the cache each method wants.
+  auto f = FilterType::New();
+  f->SetInput(ct);
+  f->SetView(compactView(0.0));
+  f->Update();
+  EXPECT_TRUE(f->GetAttenuationCacheIsRunningSums());
+  const auto siddon = ProjectionImageType::Pointer(f->GetOutput());
+  siddon->DisconnectPipeline();
+  f->SetMethod(MethodEnum::Trilinear);
+  f->Update();
+  EXPECT_FALSE(f->GetAttenuationCacheIsRunningSums());
+  f->SetMethod(MethodEnum::Siddon);
+  f->Update();
+  EXPECT_TRUE(f->GetAttenuationCacheIsRunningSums());
+  EXPECT_TRUE(bitwiseEqual(f->GetOutput(), siddon));
+}
+
 TEST(DRRImageFilter, StreamedCacheTurnsToFloatAtTheFirstFractionalHU)
 {
   // Integer HU in every slice but the last, where one corner voxel is

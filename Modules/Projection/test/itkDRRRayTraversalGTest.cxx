@@ -7,8 +7,9 @@
 // The slab walk (SiddonSlabWalk) against the voxel-by-voxel Siddon walk
 // (SiddonWithSkipping) on random and degenerate rays through a padded grid
 // of both cache types, without empty-block skipping and with it (the voxel
-// walk block by block, the slab walk by columns), alone and in pairs; and
-// the SSE2 run sums against a plain loop.
+// walk block by block, the slab walk by columns), alone and in pairs, the
+// 16-bit cache also as running sums; and the SSE2 run sums and the running
+// sums' differences against a plain loop.
 #include "itkDRRAttenuationCacheFill.h"
 #include "itkDRRRayTraversal.h"
 
@@ -205,6 +206,37 @@ MakeRays(const SizeValueType n[3], unsigned f, std::mt19937 & rng, int count)
   return rays;
 }
 
+/** The 16-bit values as running sums (detail::MakeRunningQ16 on one
+ * thread), with the zero lead element in front, as the filter's cache has. */
+std::vector<std::uint16_t>
+RunningCopy(const std::vector<std::uint16_t> & q, SizeValueType rowLength)
+{
+  std::vector<std::uint16_t> running(q.size() + 1, 0);
+  std::copy(q.begin(), q.end(), running.begin() + 1);
+  const bool made = detail::MakeRunningQ16(running.data() + 1, q.size(), rowLength, [](SizeValueType n, auto && fn) {
+    for (SizeValueType k = 0; k < n; ++k)
+    {
+      fn(k);
+    }
+  });
+  EXPECT_TRUE(made);
+  return running;
+}
+
+/** vol with its values read from running sums (RunningCopy of vol's values). */
+detail::SiddonVolume<detail::RunningQ16>
+AsRunning(const detail::SiddonVolume<std::uint16_t> & vol, const std::vector<std::uint16_t> & running)
+{
+  return { reinterpret_cast<const detail::RunningQ16 *>(running.data() + 1),
+           vol.n,
+           vol.stride,
+           vol.nonEmpty,
+           vol.grid,
+           vol.B,
+           vol.f,
+           vol.columns };
+}
+
 template <typename T>
 void
 CompareWalks(unsigned f, unsigned B, unsigned seed)
@@ -224,9 +256,14 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
   const detail::SiddonVolume<T> all{ g.mu.data(), g.n, g.stride, g.allOnes.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> blocks{ g.mu.data(), g.n, g.stride, g.flags.data(), g.grid, g.B, f, nullptr };
   const detail::SiddonVolume<T> byColumns{ g.mu.data(), g.n, g.stride, dilated.data(), g.grid, g.B, f, columns.data() };
-  int                           nonZero = 0, compared = 0, slab = 0;
-  const double *                held = nullptr; // the ray before, for SiddonSlabWalkPair
-  double                        heldLa = 0.0, heldLb = 0.0, heldResult = 0.0;
+  std::vector<std::uint16_t>    runningSums;
+  if constexpr (std::is_same<T, std::uint16_t>::value)
+  {
+    runningSums = RunningCopy(g.mu, g.n[f]);
+  }
+  int            nonZero = 0, compared = 0, slab = 0;
+  const double * held = nullptr; // the ray before, for SiddonSlabWalkPair
+  double         heldLa = 0.0, heldLb = 0.0, heldResult = 0.0;
   for (const auto & r : rays)
   {
     const double * v0 = r.data();
@@ -272,6 +309,15 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
       heldLa = la;
       heldLb = lb;
       heldResult = columnSkipping;
+    }
+    if constexpr (std::is_same<T, std::uint16_t>::value)
+    {
+      // The cache as running sums: the same integrals, bit for bit.
+      const auto   running = AsRunning(byColumns, runningSums);
+      const double runningSlab = detail::SiddonSlabWalk(v0, d, la, lb, running);
+      const double runningVoxel = detail::SiddonWithSkipping(v0, d, la, lb, running);
+      ASSERT_EQ(std::memcmp(&runningSlab, &columnSkipping, sizeof(double)), 0) << what << " (running sums)";
+      ASSERT_EQ(std::memcmp(&runningVoxel, &skipping, sizeof(double)), 0) << what << " (running sums, voxel walk)";
     }
     slab += detail::SlabWalkPays(d, f) ? 1 : 0;
     nonZero += reference > 0.0 ? 1 : 0;
@@ -386,4 +432,51 @@ TEST(DRRRayTraversal, RunSumsArePlainSums)
   detail::RunSums<std::uint16_t> whole;
   whole.Add(buffer.data(), 300, end);
   EXPECT_EQ(whole.Total(), static_cast<double>(std::accumulate(buffer.begin(), buffer.end(), std::uint64_t{ 0 })));
+}
+
+TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
+{
+  // Values up to the largest allowed, so that 16 of them wrap 2^16 often.
+  std::mt19937                            rng(11u);
+  std::uniform_int_distribution<unsigned> value(0, detail::RunningQ16MaxValue);
+  const SizeValueType                     rowLength = 37, rows = 300; // more than one work item of rows
+  std::vector<std::uint16_t>              q(rowLength * rows);
+  for (auto & v : q)
+  {
+    v = static_cast<std::uint16_t>(value(rng) % 3 == 0 ? detail::RunningQ16MaxValue : value(rng));
+  }
+  const auto                       running = RunningCopy(q, rowLength);
+  const detail::RunningQ16 * const s = reinterpret_cast<const detail::RunningQ16 *>(running.data() + 1);
+  for (SizeValueType i = 0; i < q.size(); ++i)
+  {
+    ASSERT_EQ(detail::CacheValueAt(s, static_cast<OffsetValueType>(i)), static_cast<double>(q[i])) << "element " << i;
+  }
+  // Runs of every length up to 50 from several starts (more than 16: in
+  // pieces), one at a time and into one sum.
+  detail::RunSums<detail::RunningQ16> all;
+  std::uint64_t                       plainAll = 0;
+  for (OffsetValueType start : { 0, 1, 15, 16, 17, 5000, 11049 })
+  {
+    for (OffsetValueType n = 0; start + n <= static_cast<OffsetValueType>(q.size()) && n <= 50; ++n)
+    {
+      const std::uint64_t plain = std::accumulate(q.begin() + start, q.begin() + start + n, std::uint64_t{ 0 });
+      detail::RunSums<detail::RunningQ16> one;
+      one.Add(s + start, n, nullptr);
+      EXPECT_EQ(one.Total(), static_cast<double>(plain)) << "start " << start << ", n " << n;
+      all.Add(s + start, n, nullptr);
+      plainAll += plain;
+    }
+  }
+  EXPECT_EQ(all.Total(), static_cast<double>(plainAll));
+  // One value above the bound: refused, the values left as they were.
+  std::vector<std::uint16_t> tooHigh = q;
+  tooHigh[4321] = detail::RunningQ16MaxValue + 1;
+  const std::vector<std::uint16_t> before = tooHigh;
+  EXPECT_FALSE(detail::MakeRunningQ16(tooHigh.data(), tooHigh.size(), rowLength, [](SizeValueType n, auto && fn) {
+    for (SizeValueType k = 0; k < n; ++k)
+    {
+      fn(k);
+    }
+  }));
+  EXPECT_EQ(tooHigh, before);
 }
