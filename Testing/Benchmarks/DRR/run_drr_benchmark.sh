@@ -40,7 +40,9 @@
 #    and its own N-angle run `-a N`).
 #  * scaling: ray casting alone (ours cached, plastimatch's "Total time") for
 #    detectors of 128^2 to 1024^2 pixels (32^2 to 256^2 with --small) over the
-#    same physical panel.
+#    same physical panel, and for the same body sampled by CTs of a quarter
+#    and a half of the main CT's voxels along each axis (the same 512^2
+#    detector, 128^2 with --small).
 set -euo pipefail
 
 small=0
@@ -88,8 +90,12 @@ fi
 
 if [[ $small -eq 1 ]]; then
   args=(--size 128 128 64 --spacing 3.2 3.2 5.0 --det 128 --scaling 32,64,128,256)
+  det=128
+  ct_sizes=("32 32 16 12.8 12.8 20.0" "64 64 32 6.4 6.4 10.0")
 else
   args=(--size 512 512 256 --spacing 0.8 0.8 1.25 --det 512 --scaling 128,256,512,1024)
+  det=512
+  ct_sizes=("128 128 64 3.2 3.2 5.0" "256 256 128 1.6 1.6 2.5")
 fi
 args+=(--repeat "$repeat" --out "$work" --views "$views")
 thread_args=()
@@ -166,7 +172,7 @@ run_plastimatch() {
   t0=$(date +%s.%N)
   cpu=$( { time plastimatch drr -i exact -P preprocess -t raw -A cpu \
     --sad "$PLM_SAD" --sid "$PLM_SID" -r "$res" -z "$size" -c "$center" \
-    "${direction[@]}" --vup "$PLM_VUP" -o "$PLM_ISO" -O "$prefix" "$work/ct.mha" > "$log" 2>&1 ; } 2>&1 ) || {
+    "${direction[@]}" --vup "$PLM_VUP" -o "$PLM_ISO" -O "$prefix" "${plm_ct:-$work/ct.mha}" > "$log" 2>&1 ; } 2>&1 ) || {
     echo "plastimatch failed:" >&2; cat "$log" >&2; return 1; }
   t1=$(date +%s.%N)
   local total
@@ -224,6 +230,24 @@ for entry in $OURS_SCALING; do
   scaling_lines+=("$(awk -v n="$n" -v o="$ours_t" -v p="$plm_t" \
     'BEGIN { printf "  %4d^2: ours %.4f s, plastimatch %.4f s (its Total time): %.2fx", n, o, p, p / o }')")
 done
+# Ray casting against the CT size: the same body and physical extent in
+# fewer voxels, each CT made and timed by the bench (cached Siddon, best of
+# $repeat) and rendered once by plastimatch, the main view and detector.
+ct_lines=()
+for entry in "${ct_sizes[@]}"; do
+  read -r nx ny nz sx sy sz <<< "$entry"
+  dir="$work/ct_$nx"
+  mkdir -p "$dir"
+  "$bench" --size "$nx" "$ny" "$nz" --spacing "$sx" "$sy" "$sz" --det "$det" --repeat "$repeat" --out "$dir" \
+    --views 0 --no-itk --no-trilinear "${thread_args[@]}" "${extra[@]}" > "$dir/bench.log" 2>&1 || {
+    echo "spinereg_bench_drr failed for the $nx x $ny x $nz CT:" >&2; cat "$dir/bench.log" >&2; exit 1; }
+  ours_t=$(sed -n 's/^OURS_SIDDON_BEST=//p' "$dir/ours_times.sh")
+  read -r plm_t _ _ < <(plm_ct="$dir/ct.mha" run_plastimatch "$PLM_RES" "$PLM_SIZE" "$dir/plm" "$dir/plastimatch.log")
+  ct_lines+=("$(awk -v n="$nx x $ny x $nz" -v o="$ours_t" -v p="$plm_t" \
+    'BEGIN { printf "  %-15s ours %.4f s, plastimatch %.4f s (its Total time): %.2fx", n, o, p, p / o }')")
+done
+ct_lines+=("$(awk -v n="${args[1]} x ${args[2]} x ${args[3]}" -v o="$OURS_SIDDON_BEST" -v p="$best_total" \
+  'BEGIN { printf "  %-15s ours %.4f s, plastimatch %.4f s (its Total time): %.2fx (the main CT)", n, o, p, p / o }')")
 
 echo
 echo "== summary: plastimatch drr -i exact / ours, wall time, one run of this script (targets in brackets)"
@@ -242,3 +266,5 @@ if [[ ${#scaling_lines[@]} -gt 0 ]]; then
   echo "ray casting against the detector size (best of $repeat for ours, one plastimatch run each):"
   printf '%s\n' "${scaling_lines[@]}"
 fi
+echo "ray casting against the CT size, the same body, ${det}^2 detector (best of $repeat for ours, one plastimatch run each):"
+printf '%s\n' "${ct_lines[@]}"
