@@ -206,6 +206,20 @@ MakeRays(const SizeValueType n[3], unsigned f, std::mt19937 & rng, int count)
   return rays;
 }
 
+/** MakeRunningQ16's work items one after another. */
+struct Serial
+{
+  template <typename TFunction>
+  void
+  operator()(SizeValueType n, TFunction && fn) const
+  {
+    for (SizeValueType k = 0; k < n; ++k)
+    {
+      fn(k);
+    }
+  }
+};
+
 /** The 16-bit values as running sums (detail::MakeRunningQ16 on one
  * thread), with the zero lead element in front, as the filter's cache has. */
 std::vector<std::uint16_t>
@@ -213,12 +227,7 @@ RunningCopy(const std::vector<std::uint16_t> & q, SizeValueType rowLength)
 {
   std::vector<std::uint16_t> running(q.size() + 1, 0);
   std::copy(q.begin(), q.end(), running.begin() + 1);
-  const bool made = detail::MakeRunningQ16(running.data() + 1, q.size(), rowLength, [](SizeValueType n, auto && fn) {
-    for (SizeValueType k = 0; k < n; ++k)
-    {
-      fn(k);
-    }
-  });
+  const bool made = detail::MakeRunningQ16(running.data() + 1, q.size(), rowLength, Serial{});
   EXPECT_TRUE(made);
   return running;
 }
@@ -436,7 +445,8 @@ TEST(DRRRayTraversal, RunSumsArePlainSums)
 
 TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
 {
-  // Values up to the largest allowed, so that 16 of them wrap 2^16 often.
+  // Values up to the largest allowed, so that the running sums wrap 2^16
+  // often.
   std::mt19937                            rng(11u);
   std::uniform_int_distribution<unsigned> value(0, detail::RunningQ16MaxValue);
   const SizeValueType                     rowLength = 37, rows = 300; // more than one work item of rows
@@ -445,6 +455,8 @@ TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
   {
     v = static_cast<std::uint16_t>(value(rng) % 3 == 0 ? detail::RunningQ16MaxValue : value(rng));
   }
+  // The first 2000 at the bound: 16 of them sum to 65520, 17 would wrap.
+  std::fill(q.begin(), q.begin() + 2000, detail::RunningQ16MaxValue);
   const auto                       running = RunningCopy(q, rowLength);
   const detail::RunningQ16 * const s = reinterpret_cast<const detail::RunningQ16 *>(running.data() + 1);
   for (SizeValueType i = 0; i < q.size(); ++i)
@@ -472,11 +484,6 @@ TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
   std::vector<std::uint16_t> tooHigh = q;
   tooHigh[4321] = detail::RunningQ16MaxValue + 1;
   const std::vector<std::uint16_t> before = tooHigh;
-  EXPECT_FALSE(detail::MakeRunningQ16(tooHigh.data(), tooHigh.size(), rowLength, [](SizeValueType n, auto && fn) {
-    for (SizeValueType k = 0; k < n; ++k)
-    {
-      fn(k);
-    }
-  }));
+  EXPECT_FALSE(detail::MakeRunningQ16(tooHigh.data(), tooHigh.size(), rowLength, Serial{}));
   EXPECT_EQ(tooHigh, before);
 }
