@@ -25,21 +25,23 @@ namespace DRRImageFilterDetail
 {
 /** The buffer of DRRImageFilter's attenuation cache (float mu, or 16-bit
  * integers: see DRRImageFilter). Unlike a std::vector it is not zero-filled
- * (the cache build writes every element), and it is 2 MiB-aligned and advised
- * to use transparent huge pages (Linux), so that building a cache of a few
- * hundred MB takes few page faults, taken by the threads that fill it.
- * Resize() to the current size keeps the memory. In front of the elements
- * lie Lead zero bytes (element -1 is 0, what the running sums of
+ * (the cache build writes every element), and its memory is 2 MiB-aligned
+ * and advised to use transparent huge pages (Linux), so that building a
+ * cache of a few hundred MB takes few page faults, taken by the threads that
+ * fill it. Resize() to the current size keeps the memory. The elements start
+ * Lead zero bytes into it (element -1 is 0: what the running sums of
  * RunningQ16 read before the first). */
 class SpineRegProjection_EXPORT AttenuationBuffer
 {
 public:
+  /** Bytes in front of element 0, zero. */
+  static constexpr std::size_t Lead = 64;
+
   /** `count` elements of `elementSize` bytes each. */
   void
   Resize(std::size_t count, std::size_t elementSize);
   void
-                               Clear();
-  static constexpr std::size_t Lead = 64;
+  Clear();
   template <typename T>
   T *
   Data()

@@ -269,8 +269,8 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
       m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
-      m_CacheMethod == m_Method && m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 &&
-      m_PaddedSize[2] == size[2] + 2)
+      (!m_CacheCompact || m_CacheMethod == m_Method) && m_PaddedSize[0] == size[0] + 2 &&
+      m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
   {
     return;
   }
