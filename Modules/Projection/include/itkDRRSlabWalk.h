@@ -44,6 +44,22 @@ struct SiddonVolume
   const std::int32_t *    columns;
 };
 
+/** floor(x) and ceil(x) as integers, inline (for |x| < 2^63; the same
+ * values as std::floor and std::ceil, which SSE2 code calls in libm, its
+ * registers saved around each call). */
+inline OffsetValueType
+FloorToOffset(double x)
+{
+  const OffsetValueType t = static_cast<OffsetValueType>(x); // toward zero
+  return t - (x < static_cast<double>(t) ? 1 : 0);
+}
+inline OffsetValueType
+CeilToOffset(double x)
+{
+  const OffsetValueType t = static_cast<OffsetValueType>(x);
+  return t + (x > static_cast<double>(t) ? 1 : 0);
+}
+
 /** The 16-bit cache as running sums: element i holds (q[0] + ... + q[i])
  * mod 2^16 over the whole buffer in memory order (q the cache's values,
  * q[-1] = 0 in front of it: AttenuationBuffer's lead), so that a value is
@@ -482,7 +498,7 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
     bf = next;
   }
   *first = bf;
-  OffsetValueType bl = std::min(static_cast<OffsetValueType>(std::ceil(sB * invB)) - 1, gridF - 1);
+  OffsetValueType bl = std::min(CeilToOffset(sB * invB) - 1, gridF - 1);
   while (bl > bf)
   {
     OffsetValueType b[2], lo, hi;
@@ -492,7 +508,7 @@ SlabWalkEmptyEnds(const SiddonVolume<void> & vol,
       break;
     }
     const double    exit = exitOf(b, false);
-    OffsetValueType next = std::min(bl - 1, static_cast<OffsetValueType>(std::ceil((exit + margin) * invB)) - 1);
+    OffsetValueType next = std::min(bl - 1, CeilToOffset((exit + margin) * invB) - 1);
     if (lo <= hi && bl > hi)
     {
       next = std::max(next, hi);
@@ -566,7 +582,7 @@ public:
     {
       const unsigned        a = axes[j];
       const OffsetValueType hi = static_cast<OffsetValueType>(vol.n[a]) - 1;
-      OffsetValueType       c = static_cast<OffsetValueType>(std::floor(m_U[j] + (s0 - sA) * slope[j]));
+      OffsetValueType       c = FloorToOffset(m_U[j] + (s0 - sA) * slope[j]);
       const OffsetValueType step = slope[j] > 0.0 ? 1 : (slope[j] < 0.0 ? -1 : 0);
       m_Sn[j] = std::numeric_limits<double>::infinity();
       m_W[j] = 0.0;
@@ -596,8 +612,8 @@ public:
     }
     m_MuEnd = vol.mu + vol.n[0] * vol.n[1] * vol.n[2];
     // The first and last slabs, kA and kB, and the parts of them outside [s0, s1].
-    const OffsetValueType kA = static_cast<OffsetValueType>(std::floor(s0));
-    m_KB = static_cast<OffsetValueType>(std::ceil(s1)) - 1;
+    const OffsetValueType kA = FloorToOffset(s0);
+    m_KB = CeilToOffset(s1) - 1;
     m_Corr = -(CacheValueAt(m_Row, kA) * (s0 - static_cast<double>(kA)));
     m_KNext = kA;
     return true;
