@@ -114,7 +114,8 @@ struct SiddonVolume;
  * in double; any other CT as float mu. For Siddon, a 16-bit cache whose q
  * are all at most 4095 (HU <= 3095) is held as running sums along the rays'
  * axis, so that a run of voxels between two crossings is one difference of
- * two sums (GetAttenuationCacheIsRunningSums(); the same DRR bit for bit).
+ * two sums (GetAttenuationCacheIsRunningSums(); the same DRR bit for bit;
+ * trilinear gets the values back, in place).
  * Rows of the detector are
  * processed in parallel (DynamicThreadedGenerateData); progress is reported.
  *
@@ -312,6 +313,10 @@ private:
   IntegrateRay(const double origin[3], const double direction[3], double lambdaIn, double lambdaOut, double dLambda)
     const;
 
+  /** The compact cache as running sums for Siddon, as values for trilinear. */
+  void
+  UpdateCacheEncoding();
+
   /** What Siddon's walks read of the cache (this update's layout and rays). */
   template <typename TCacheValue>
   DRRImageFilterDetail::SiddonVolume<TCacheValue>
@@ -348,9 +353,10 @@ private:
   double                                  m_CacheThreshold{ 0.0 };
   // The cache holds q = HU + 1000 as uint16 (mu = m_CacheMuWater q / 1000), else float mu.
   bool m_CacheCompact{ false };
-  // A compact cache for Siddon, held as running sums (RunningQ16) where every q allows it.
-  bool       m_CacheRunningSums{ false };
-  MethodEnum m_CacheMethod{ MethodEnum::Siddon };
+  // A compact cache for Siddon, held as running sums (RunningQ16) where every q allows it
+  // (refused: a q did not), turned back into the values for trilinear.
+  bool m_CacheRunningSums{ false };
+  bool m_CacheRunningSumsRefused{ false };
 
   // Per update: the view's rays (world length of a ray: |d - s|).
   RayGeometry m_Rays{};

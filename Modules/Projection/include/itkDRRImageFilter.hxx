@@ -269,9 +269,9 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheUseThreshold == m_UseThreshold &&
       (!m_UseThreshold || Math::ExactlyEquals(m_CacheThreshold, m_Threshold)) && m_CacheBlockSize == m_BlockSize &&
       m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
-      (!m_CacheCompact || m_CacheMethod == m_Method) && m_PaddedSize[0] == size[0] + 2 &&
-      m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
+      m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
   {
+    this->UpdateCacheEncoding();
     return;
   }
   m_CacheInput = nullptr; // invalid until the build below succeeds
@@ -322,6 +322,7 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   // exactly, the current piece is done again.
   m_CacheCompact = true;
   m_CacheRunningSums = false;
+  m_CacheRunningSumsRefused = false;
   m_Mu.Resize(total, sizeof(std::uint16_t)); // not zeroed: the pass below writes every voxel, the border too
 
   // One work item per row of blocks (B padded slices by B padded rows), so
@@ -524,16 +525,6 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
                       << (v / nx) % ny << ", " << v / (nx * ny) << "] of the buffered region");
   }
 
-  // Siddon's walks read a compact cache faster as running sums (a run of
-  // voxels is then one difference), where every q allows them.
-  if (m_CacheCompact && m_Method == MethodEnum::Siddon)
-  {
-    m_CacheRunningSums = DRRImageFilterDetail::MakeRunningQ16(
-      m_Mu.template Data<std::uint16_t>(), total, m_PaddedSize[m_Rays.FastAxis], [this](SizeValueType n, auto && fn) {
-        this->GetMultiThreader()->ParallelizeArray(0, n, fn, nullptr);
-      });
-  }
-
   // A trilinear sample in block k uses voxels up to one voxel outside the
   // block, so a block counts as non-empty when it or any of its 26
   // neighbours holds a non-zero voxel (conservative for Siddon too).
@@ -556,7 +547,36 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheBlockSize = m_BlockSize;
   m_CacheEmptySpaceSkipping = m_EmptySpaceSkipping;
   m_CacheFastAxis = m_Rays.FastAxis;
-  m_CacheMethod = m_Method;
+  this->UpdateCacheEncoding();
+}
+
+template <typename TInputImage, typename TOutputImage>
+void
+DRRImageFilter<TInputImage, TOutputImage>::UpdateCacheEncoding()
+{
+  // Siddon's walks read a compact cache faster as running sums (a run of
+  // voxels is then one difference), where every q allows them; trilinear
+  // reads the values. Either is made from the other in place.
+  if (!m_CacheCompact)
+  {
+    return;
+  }
+  const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
+  std::uint16_t *     q = m_Mu.template Data<std::uint16_t>();
+  auto                parallel = [this](SizeValueType n, auto && fn) {
+    this->GetMultiThreader()->ParallelizeArray(0, n, fn, nullptr);
+  };
+  const bool siddon = m_Method == MethodEnum::Siddon;
+  if (siddon && !m_CacheRunningSums && !m_CacheRunningSumsRefused)
+  {
+    m_CacheRunningSums = DRRImageFilterDetail::MakeRunningQ16(q, total, m_PaddedSize[m_CacheFastAxis], parallel);
+    m_CacheRunningSumsRefused = !m_CacheRunningSums;
+  }
+  else if (!siddon && m_CacheRunningSums)
+  {
+    DRRImageFilterDetail::UndoRunningQ16(q, total, m_PaddedSize[m_CacheFastAxis], parallel);
+    m_CacheRunningSums = false;
+  }
 }
 
 template <typename TInputImage, typename TOutputImage>

@@ -15,6 +15,7 @@
 #include "itkIntTypes.h"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -111,24 +112,34 @@ CacheDifferenceAt(const RunningQ16 * a, const RunningQ16 * b, OffsetValueType i)
                              static_cast<int>(static_cast<std::uint16_t>(b[i].s - b[i - 1].s)));
 }
 
+/** The work items of MakeRunningQ16 and UndoRunningQ16: chunks of whole
+ * rows (the last one up to the end). */
+struct RunningQ16Chunks
+{
+  SizeValueType size, count;
+  RunningQ16Chunks(SizeValueType values, SizeValueType rowLength)
+    : size(256 * std::max<SizeValueType>(rowLength, 1))
+    , count((values + size - 1) / size)
+  {}
+};
+
 /** Turns a plain 16-bit cache of `count` values (with one zero value in
  * front, at q[-1]) into running sums (RunningQ16), if every value is at most
  * RunningQ16MaxValue; false (the cache unchanged) if not. `parallel(n, fn)`
- * runs fn(k) for k in [0, n) (fn(k) for distinct k touch distinct rows). */
+ * runs fn(k) for k in [0, n) (fn(k) for distinct k touch distinct values). */
 template <typename TParallel>
 bool
 MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, TParallel && parallel)
 {
-  const SizeValueType        rows = count / rowLength;
-  constexpr SizeValueType    chunk = 256; // rows a work item
-  const SizeValueType        chunks = (rows + chunk - 1) / chunk;
-  std::vector<std::uint16_t> total(chunks), ored(chunks);
+  static_assert(RunningQ16Run * RunningQ16MaxValue < 65536, "a run of RunningQ16Run values must not wrap");
+  static_assert((RunningQ16MaxValue & (RunningQ16MaxValue + 1)) == 0, "the bound is 2^k - 1");
+  const RunningQ16Chunks     chunks(count, rowLength);
+  std::vector<std::uint16_t> total(chunks.count), ored(chunks.count);
   // Each chunk's sum (mod 2^16) and whether a value exceeds the bound (the
   // bitwise or of its values has a bit above it).
-  static_assert((RunningQ16MaxValue & (RunningQ16MaxValue + 1)) == 0, "the bound is 2^k - 1");
-  parallel(chunks, [&](SizeValueType c) {
-    const std::uint16_t *       p = q + c * chunk * rowLength;
-    const std::uint16_t * const e = q + std::min(rows, (c + 1) * chunk) * rowLength;
+  parallel(chunks.count, [&](SizeValueType c) {
+    const std::uint16_t *       p = q + c * chunks.size;
+    const std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
     std::uint16_t               sum = 0, bits = 0;
 #if defined(__SSE2__)
     __m128i sums = _mm_setzero_si128(), ors = _mm_setzero_si128();
@@ -163,15 +174,15 @@ MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, 
     }
   }
   std::uint16_t before = 0; // the running sum in front of each chunk
-  for (SizeValueType c = 0; c < chunks; ++c)
+  for (SizeValueType c = 0; c < chunks.count; ++c)
   {
     const std::uint16_t t = total[c];
     total[c] = before;
     before = static_cast<std::uint16_t>(before + t);
   }
-  parallel(chunks, [&](SizeValueType c) {
-    std::uint16_t *       p = q + c * chunk * rowLength;
-    std::uint16_t * const e = q + std::min(rows, (c + 1) * chunk) * rowLength;
+  parallel(chunks.count, [&](SizeValueType c) {
+    std::uint16_t *       p = q + c * chunks.size;
+    std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
     std::uint16_t         sum = total[c];
 #if defined(__SSE2__)
     // Eight at a time: the prefix sums within the register in three shifted
@@ -197,6 +208,41 @@ MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, 
     }
   });
   return true;
+}
+
+/** The plain values back from MakeRunningQ16's running sums, in place
+ * (q[-1] must be 0), for a method that reads the values themselves. */
+template <typename TParallel>
+void
+UndoRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, TParallel && parallel)
+{
+  const RunningQ16Chunks     chunks(count, rowLength);
+  std::vector<std::uint16_t> before(chunks.count); // the sum in front of each chunk, read before any is changed
+  for (SizeValueType c = 0; c < chunks.count; ++c)
+  {
+    before[c] = q[static_cast<OffsetValueType>(c * chunks.size) - 1];
+  }
+  parallel(chunks.count, [&](SizeValueType c) {
+    std::uint16_t *       p = q + c * chunks.size;
+    std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
+    std::uint16_t         previous = before[c];
+#if defined(__SSE2__)
+    __m128i last = _mm_cvtsi32_si128(previous); // the sum before p in lane 0
+    for (; e - p >= 8; p += 8)
+    {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i *>(p));
+      _mm_storeu_si128(reinterpret_cast<__m128i *>(p), _mm_sub_epi16(v, _mm_or_si128(_mm_slli_si128(v, 2), last)));
+      last = _mm_srli_si128(v, 14);
+    }
+    previous = static_cast<std::uint16_t>(_mm_cvtsi128_si32(last));
+#endif
+    for (; p != e; ++p)
+    {
+      const std::uint16_t sum = *p;
+      *p = static_cast<std::uint16_t>(sum - previous);
+      previous = sum;
+    }
+  });
 }
 
 
@@ -378,6 +424,7 @@ struct RunSums<RunningQ16>
   void
   Add(const RunningQ16 * p, OffsetValueType n, const RunningQ16 *)
   {
+    assert(n >= 0);
     for (; n > RunningQ16Run; n -= RunningQ16Run, p += RunningQ16Run)
     {
       m_Sum += static_cast<std::uint16_t>(p[RunningQ16Run - 1].s - p[-1].s);

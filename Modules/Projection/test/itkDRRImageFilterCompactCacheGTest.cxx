@@ -131,7 +131,7 @@ TEST(DRRImageFilter, RunningSumCacheGivesThePlainCompactCachesDRRBitForBit)
   // HU up to 3095 (q <= 4095): Siddon's compact cache is held as running
   // sums. One corner voxel (no ray meets it) at 3096 HU keeps it plain. The
   // DRRs are the same bit for bit, through both walks (the slab walk at
-  // gantry 0 and 90, mostly the voxel walk at 33); trilinear never uses them.
+  // gantry 0 and 90, mostly the voxel walk at 33); trilinear reads the values.
   auto ct = makeIntegerCT();
   ct->SetPixel({ { 20, 18, 22 } }, 3095.0f);
   auto plain = makeIntegerCT();
@@ -161,21 +161,30 @@ TEST(DRRImageFilter, RunningSumCacheGivesThePlainCompactCachesDRRBitForBit)
       EXPECT_TRUE(bitwiseEqual(drr, reference)) << "gantry " << gantry;
     }
   }
-  // One filter switching method builds the cache each method wants.
-  auto f = FilterType::New();
+  // One filter switching method turns the cache into what each method
+  // reads, in place: the DRRs of filters that used only one method.
+  auto fresh = [&](MethodEnum method) {
+    auto f = FilterType::New();
+    f->SetInput(ct);
+    f->SetView(compactView(0.0));
+    f->SetMethod(method);
+    f->Update();
+    return ProjectionImageType::Pointer(f->GetOutput());
+  };
+  const auto siddon = fresh(MethodEnum::Siddon);
+  const auto trilinear = fresh(MethodEnum::Trilinear);
+  auto       f = FilterType::New();
   f->SetInput(ct);
   f->SetView(compactView(0.0));
-  f->Update();
-  EXPECT_TRUE(f->GetAttenuationCacheIsRunningSums());
-  const auto siddon = ProjectionImageType::Pointer(f->GetOutput());
-  siddon->DisconnectPipeline();
-  f->SetMethod(MethodEnum::Trilinear);
-  f->Update();
-  EXPECT_FALSE(f->GetAttenuationCacheIsRunningSums());
-  f->SetMethod(MethodEnum::Siddon);
-  f->Update();
-  EXPECT_TRUE(f->GetAttenuationCacheIsRunningSums());
-  EXPECT_TRUE(bitwiseEqual(f->GetOutput(), siddon));
+  for (const MethodEnum method :
+       { MethodEnum::Siddon, MethodEnum::Trilinear, MethodEnum::Siddon, MethodEnum::Trilinear })
+  {
+    f->SetMethod(method);
+    f->Update();
+    const bool isSiddon = method == MethodEnum::Siddon;
+    EXPECT_EQ(f->GetAttenuationCacheIsRunningSums(), isSiddon);
+    EXPECT_TRUE(bitwiseEqual(f->GetOutput(), isSiddon ? siddon : trilinear)) << method;
+  }
 }
 
 TEST(DRRImageFilter, StreamedCacheTurnsToFloatAtTheFirstFractionalHU)

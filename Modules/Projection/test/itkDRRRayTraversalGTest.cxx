@@ -327,6 +327,10 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
       const double runningVoxel = detail::SiddonWithSkipping(v0, d, la, lb, running);
       ASSERT_EQ(std::memcmp(&runningSlab, &columnSkipping, sizeof(double)), 0) << what << " (running sums)";
       ASSERT_EQ(std::memcmp(&runningVoxel, &skipping, sizeof(double)), 0) << what << " (running sums, voxel walk)";
+      double a, b;
+      detail::SiddonSlabWalkPair(v0, d, la, lb, v0, d, la, lb, running, &a, &b);
+      ASSERT_EQ(std::memcmp(&a, &columnSkipping, sizeof(double)), 0) << what << " (running sums, in a pair)";
+      ASSERT_EQ(std::memcmp(&b, &columnSkipping, sizeof(double)), 0) << what << " (running sums, in a pair)";
     }
     slab += detail::SlabWalkPays(d, f) ? 1 : 0;
     nonZero += reference > 0.0 ? 1 : 0;
@@ -480,6 +484,17 @@ TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
     }
   }
   EXPECT_EQ(all.Total(), static_cast<double>(plainAll));
+  // Back to the values in place, also for a count that is not a whole
+  // number of rows (the last piece of a chunk).
+  for (const SizeValueType count : { q.size(), q.size() - 5 })
+  {
+    std::vector<std::uint16_t> values(q.size() + 1, 0);
+    std::copy(q.begin(), q.end(), values.begin() + 1);
+    ASSERT_TRUE(detail::MakeRunningQ16(values.data() + 1, count, rowLength, Serial{}));
+    EXPECT_EQ(static_cast<std::uint16_t>(values[count] - values[count - 1]), q[count - 1]);
+    detail::UndoRunningQ16(values.data() + 1, count, rowLength, Serial{});
+    EXPECT_TRUE(std::equal(q.begin(), q.end(), values.begin() + 1)) << count << " values";
+  }
   // One value above the bound: refused, the values left as they were.
   std::vector<std::uint16_t> tooHigh = q;
   tooHigh[4321] = detail::RunningQ16MaxValue + 1;
