@@ -271,7 +271,6 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
       m_CacheEmptySpaceSkipping == m_EmptySpaceSkipping && m_CacheFastAxis == m_Rays.FastAxis &&
       m_PaddedSize[0] == size[0] + 2 && m_PaddedSize[1] == size[1] + 2 && m_PaddedSize[2] == size[2] + 2)
   {
-    this->UpdateCacheEncoding();
     return;
   }
   m_CacheInput = nullptr; // invalid until the build below succeeds
@@ -547,7 +546,6 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateAttenuationCache()
   m_CacheBlockSize = m_BlockSize;
   m_CacheEmptySpaceSkipping = m_EmptySpaceSkipping;
   m_CacheFastAxis = m_Rays.FastAxis;
-  this->UpdateCacheEncoding();
 }
 
 template <typename TInputImage, typename TOutputImage>
@@ -561,20 +559,21 @@ DRRImageFilter<TInputImage, TOutputImage>::UpdateCacheEncoding()
   {
     return;
   }
-  const SizeValueType total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
-  std::uint16_t *     q = m_Mu.template Data<std::uint16_t>();
-  auto                parallel = [this](SizeValueType n, auto && fn) {
+  const SizeValueType     total = m_PaddedSize[0] * m_PaddedSize[1] * m_PaddedSize[2];
+  constexpr SizeValueType chunk = SizeValueType{ 1 } << 17; // values a work item
+  std::uint16_t *         q = m_Mu.template Data<std::uint16_t>();
+  auto                    parallel = [this](SizeValueType n, auto && fn) {
     this->GetMultiThreader()->ParallelizeArray(0, n, fn, nullptr);
   };
   const bool siddon = m_Method == MethodEnum::Siddon;
   if (siddon && !m_CacheRunningSums && !m_CacheRunningSumsRefused)
   {
-    m_CacheRunningSums = DRRImageFilterDetail::MakeRunningQ16(q, total, m_PaddedSize[m_CacheFastAxis], parallel);
+    m_CacheRunningSums = DRRImageFilterDetail::MakeRunningQ16(q, total, chunk, parallel);
     m_CacheRunningSumsRefused = !m_CacheRunningSums;
   }
   else if (!siddon && m_CacheRunningSums)
   {
-    DRRImageFilterDetail::UndoRunningQ16(q, total, m_PaddedSize[m_CacheFastAxis], parallel);
+    DRRImageFilterDetail::UndoRunningQ16(q, total, chunk, parallel);
     m_CacheRunningSums = false;
   }
 }
@@ -694,6 +693,7 @@ DRRImageFilter<TInputImage, TOutputImage>::BeforeThreadedGenerateData()
   m_Rays = this->ComputeRayGeometry(m_View); // also picks the cache's memory layout
   m_EffectiveStep = this->GetEffectiveStepLength();
   this->UpdateAttenuationCache();
+  this->UpdateCacheEncoding();
   DRRImageFilterDetail::BlockColumnRanges(m_BlockNonEmpty.data(), m_BlockGridSize, m_Rays.FastAxis, m_BlockColumns);
   m_IntersectingRaysAccumulator = 0;
   m_NumberOfIntersectingRays = 0;

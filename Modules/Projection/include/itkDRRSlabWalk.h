@@ -76,6 +76,13 @@ struct RunningQ16
 constexpr std::uint16_t   RunningQ16MaxValue = 4095; // 16 of them sum below 2^16
 constexpr OffsetValueType RunningQ16Run = 16;
 
+/** The value q[i] of running sums: the difference of two neighbours. */
+inline std::uint16_t
+RunningQ16Value(const RunningQ16 * mu, OffsetValueType i)
+{
+  return static_cast<std::uint16_t>(mu[i].s - mu[i - 1].s);
+}
+
 /** The cache value at element i (decoded from the running sums). */
 inline double
 CacheValueAt(const float * mu, OffsetValueType i)
@@ -90,7 +97,7 @@ CacheValueAt(const std::uint16_t * mu, OffsetValueType i)
 inline double
 CacheValueAt(const RunningQ16 * mu, OffsetValueType i)
 {
-  return static_cast<double>(static_cast<std::uint16_t>(mu[i].s - mu[i - 1].s));
+  return static_cast<double>(RunningQ16Value(mu, i));
 }
 
 /** a[i] - b[i] (exact: the values are integers or floats), converted once for
@@ -108,38 +115,49 @@ CacheDifferenceAt(const std::uint16_t * a, const std::uint16_t * b, OffsetValueT
 inline double
 CacheDifferenceAt(const RunningQ16 * a, const RunningQ16 * b, OffsetValueType i)
 {
-  return static_cast<double>(static_cast<int>(static_cast<std::uint16_t>(a[i].s - a[i - 1].s)) -
-                             static_cast<int>(static_cast<std::uint16_t>(b[i].s - b[i - 1].s)));
+  return static_cast<double>(static_cast<int>(RunningQ16Value(a, i)) - static_cast<int>(RunningQ16Value(b, i)));
 }
 
-/** The work items of MakeRunningQ16 and UndoRunningQ16: chunks of whole
- * rows (the last one up to the end). */
+/** The work items of MakeRunningQ16 and UndoRunningQ16: `values` in
+ * chunks of `size` (the last one up to the end). */
 struct RunningQ16Chunks
 {
-  SizeValueType size, count;
-  RunningQ16Chunks(SizeValueType values, SizeValueType rowLength)
-    : size(256 * std::max<SizeValueType>(rowLength, 1))
-    , count((values + size - 1) / size)
+  SizeValueType values, size, count;
+  RunningQ16Chunks(SizeValueType n, SizeValueType chunkSize)
+    : values(n)
+    , size(std::max<SizeValueType>(chunkSize, 1))
+    , count((n + size - 1) / size)
   {}
+  SizeValueType
+  Begin(SizeValueType c) const
+  {
+    return c * size;
+  }
+  SizeValueType
+  End(SizeValueType c) const
+  {
+    return std::min(values, (c + 1) * size);
+  }
 };
 
 /** Turns a plain 16-bit cache of `count` values (with one zero value in
  * front, at q[-1]) into running sums (RunningQ16), if every value is at most
- * RunningQ16MaxValue; false (the cache unchanged) if not. `parallel(n, fn)`
- * runs fn(k) for k in [0, n) (fn(k) for distinct k touch distinct values). */
+ * RunningQ16MaxValue; false (the cache unchanged) if not. The work comes in
+ * chunks of `chunkSize` values: `parallel(n, fn)` runs fn(k) for k in
+ * [0, n) (fn(k) for distinct k touch distinct values). */
 template <typename TParallel>
 bool
-MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, TParallel && parallel)
+MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType chunkSize, TParallel && parallel)
 {
   static_assert(RunningQ16Run * RunningQ16MaxValue < 65536, "a run of RunningQ16Run values must not wrap");
   static_assert((RunningQ16MaxValue & (RunningQ16MaxValue + 1)) == 0, "the bound is 2^k - 1");
-  const RunningQ16Chunks     chunks(count, rowLength);
+  const RunningQ16Chunks     chunks(count, chunkSize);
   std::vector<std::uint16_t> total(chunks.count), ored(chunks.count);
   // Each chunk's sum (mod 2^16) and whether a value exceeds the bound (the
   // bitwise or of its values has a bit above it).
   parallel(chunks.count, [&](SizeValueType c) {
-    const std::uint16_t *       p = q + c * chunks.size;
-    const std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
+    const std::uint16_t *       p = q + chunks.Begin(c);
+    const std::uint16_t * const e = q + chunks.End(c);
     std::uint16_t               sum = 0, bits = 0;
 #if defined(__SSE2__)
     __m128i sums = _mm_setzero_si128(), ors = _mm_setzero_si128();
@@ -181,8 +199,8 @@ MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, 
     before = static_cast<std::uint16_t>(before + t);
   }
   parallel(chunks.count, [&](SizeValueType c) {
-    std::uint16_t *       p = q + c * chunks.size;
-    std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
+    std::uint16_t *       p = q + chunks.Begin(c);
+    std::uint16_t * const e = q + chunks.End(c);
     std::uint16_t         sum = total[c];
 #if defined(__SSE2__)
     // Eight at a time: the prefix sums within the register in three shifted
@@ -211,20 +229,21 @@ MakeRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, 
 }
 
 /** The plain values back from MakeRunningQ16's running sums, in place
- * (q[-1] must be 0), for a method that reads the values themselves. */
+ * (q[-1] must be 0), for a method that reads the values themselves; the
+ * work as in MakeRunningQ16. */
 template <typename TParallel>
 void
-UndoRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType rowLength, TParallel && parallel)
+UndoRunningQ16(std::uint16_t * q, SizeValueType count, SizeValueType chunkSize, TParallel && parallel)
 {
-  const RunningQ16Chunks     chunks(count, rowLength);
+  const RunningQ16Chunks     chunks(count, chunkSize);
   std::vector<std::uint16_t> before(chunks.count); // the sum in front of each chunk, read before any is changed
   for (SizeValueType c = 0; c < chunks.count; ++c)
   {
-    before[c] = q[static_cast<OffsetValueType>(c * chunks.size) - 1];
+    before[c] = q[static_cast<OffsetValueType>(chunks.Begin(c)) - 1];
   }
   parallel(chunks.count, [&](SizeValueType c) {
-    std::uint16_t *       p = q + c * chunks.size;
-    std::uint16_t * const e = q + std::min(count, (c + 1) * chunks.size);
+    std::uint16_t *       p = q + chunks.Begin(c);
+    std::uint16_t * const e = q + chunks.End(c);
     std::uint16_t         previous = before[c];
 #if defined(__SSE2__)
     __m128i last = _mm_cvtsi32_si128(previous); // the sum before p in lane 0

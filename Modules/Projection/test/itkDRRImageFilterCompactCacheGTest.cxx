@@ -80,7 +80,11 @@ compactView(double gantryDeg)
 }
 
 ProjectionImageType::Pointer
-renderWithThreshold(const CTImageType * ct, double gantryDeg, MethodEnum method, bool * compact)
+renderWithThreshold(const CTImageType * ct,
+                    double              gantryDeg,
+                    MethodEnum          method,
+                    bool *              compact,
+                    bool *              runningSums = nullptr)
 {
   auto f = FilterType::New();
   f->SetInput(ct);
@@ -89,6 +93,10 @@ renderWithThreshold(const CTImageType * ct, double gantryDeg, MethodEnum method,
   f->SetThreshold(-600.0);
   f->Update();
   *compact = f->GetAttenuationCacheIsCompact();
+  if (runningSums)
+  {
+    *runningSums = f->GetAttenuationCacheIsRunningSums();
+  }
   return f->GetOutput();
 }
 } // namespace
@@ -141,20 +149,11 @@ TEST(DRRImageFilter, RunningSumCacheGivesThePlainCompactCachesDRRBitForBit)
   {
     for (const double gantry : { 0.0, 90.0, 33.0 })
     {
-      auto render = [&](const CTImageType * image, bool * running) {
-        auto f = FilterType::New();
-        f->SetInput(image);
-        f->SetView(compactView(gantry));
-        f->SetMethod(method);
-        f->SetThreshold(-600.0);
-        f->Update();
-        EXPECT_TRUE(f->GetAttenuationCacheIsCompact());
-        *running = f->GetAttenuationCacheIsRunningSums();
-        return ProjectionImageType::Pointer(f->GetOutput());
-      };
-      bool       running = false, plainRunning = true;
-      const auto drr = render(ct, &running);
-      const auto reference = render(plain, &plainRunning);
+      bool       compact = false, plainCompact = false, running = false, plainRunning = true;
+      const auto drr = renderWithThreshold(ct, gantry, method, &compact, &running);
+      const auto reference = renderWithThreshold(plain, gantry, method, &plainCompact, &plainRunning);
+      EXPECT_TRUE(compact);
+      EXPECT_TRUE(plainCompact);
       EXPECT_EQ(running, method == MethodEnum::Siddon);
       EXPECT_FALSE(plainRunning);
       ASSERT_GT(maxAbs(reference), 1.0);
@@ -163,19 +162,13 @@ TEST(DRRImageFilter, RunningSumCacheGivesThePlainCompactCachesDRRBitForBit)
   }
   // One filter switching method turns the cache into what each method
   // reads, in place: the DRRs of filters that used only one method.
-  auto fresh = [&](MethodEnum method) {
-    auto f = FilterType::New();
-    f->SetInput(ct);
-    f->SetView(compactView(0.0));
-    f->SetMethod(method);
-    f->Update();
-    return ProjectionImageType::Pointer(f->GetOutput());
-  };
-  const auto siddon = fresh(MethodEnum::Siddon);
-  const auto trilinear = fresh(MethodEnum::Trilinear);
+  bool       compact = false;
+  const auto siddon = renderWithThreshold(ct, 0.0, MethodEnum::Siddon, &compact);
+  const auto trilinear = renderWithThreshold(ct, 0.0, MethodEnum::Trilinear, &compact);
   auto       f = FilterType::New();
   f->SetInput(ct);
   f->SetView(compactView(0.0));
+  f->SetThreshold(-600.0);
   for (const MethodEnum method :
        { MethodEnum::Siddon, MethodEnum::Trilinear, MethodEnum::Siddon, MethodEnum::Trilinear })
   {

@@ -220,14 +220,15 @@ struct Serial
   }
 };
 
-/** The 16-bit values as running sums (detail::MakeRunningQ16 on one
- * thread), with the zero lead element in front, as the filter's cache has. */
+/** The first `count` of the 16-bit values q as running sums
+ * (detail::MakeRunningQ16 on one thread, in chunks of `chunkSize`), with the
+ * zero lead element in front, as the filter's cache has. */
 std::vector<std::uint16_t>
-RunningCopy(const std::vector<std::uint16_t> & q, SizeValueType rowLength)
+RunningCopy(const std::vector<std::uint16_t> & q, SizeValueType chunkSize, SizeValueType count)
 {
-  std::vector<std::uint16_t> running(q.size() + 1, 0);
-  std::copy(q.begin(), q.end(), running.begin() + 1);
-  const bool made = detail::MakeRunningQ16(running.data() + 1, q.size(), rowLength, Serial{});
+  std::vector<std::uint16_t> running(count + 1, 0);
+  std::copy(q.begin(), q.begin() + static_cast<std::ptrdiff_t>(count), running.begin() + 1);
+  const bool made = detail::MakeRunningQ16(running.data() + 1, count, chunkSize, Serial{});
   EXPECT_TRUE(made);
   return running;
 }
@@ -268,7 +269,7 @@ CompareWalks(unsigned f, unsigned B, unsigned seed)
   std::vector<std::uint16_t>    runningSums;
   if constexpr (std::is_same<T, std::uint16_t>::value)
   {
-    runningSums = RunningCopy(g.mu, g.n[f]);
+    runningSums = RunningCopy(g.mu, 1000, g.mu.size()); // a dozen chunks
   }
   int            nonZero = 0, compared = 0, slab = 0;
   const double * held = nullptr; // the ray before, for SiddonSlabWalkPair
@@ -453,52 +454,54 @@ TEST(DRRRayTraversal, RunningSumsHoldTheValuesAndTheirRuns)
   // often.
   std::mt19937                            rng(11u);
   std::uniform_int_distribution<unsigned> value(0, detail::RunningQ16MaxValue);
-  const SizeValueType                     rowLength = 37, rows = 300; // more than one work item of rows
-  std::vector<std::uint16_t>              q(rowLength * rows);
+  std::vector<std::uint16_t>              q(11100);
   for (auto & v : q)
   {
     v = static_cast<std::uint16_t>(value(rng) % 3 == 0 ? detail::RunningQ16MaxValue : value(rng));
   }
   // The first 2000 at the bound: 16 of them sum to 65520, 17 would wrap.
   std::fill(q.begin(), q.begin() + 2000, detail::RunningQ16MaxValue);
-  const auto                       running = RunningCopy(q, rowLength);
-  const detail::RunningQ16 * const s = reinterpret_cast<const detail::RunningQ16 *>(running.data() + 1);
-  for (SizeValueType i = 0; i < q.size(); ++i)
+  // Work items of 997 values (each starting off the SSE2 register's
+  // grid), of 4096, and one for all.
+  for (const SizeValueType chunk : { 997, 4096, 20000 })
   {
-    ASSERT_EQ(detail::CacheValueAt(s, static_cast<OffsetValueType>(i)), static_cast<double>(q[i])) << "element " << i;
-  }
-  // Runs of every length up to 50 from several starts (more than 16: in
-  // pieces), one at a time and into one sum.
-  detail::RunSums<detail::RunningQ16> all;
-  std::uint64_t                       plainAll = 0;
-  for (OffsetValueType start : { 0, 1, 15, 16, 17, 5000, 11049 })
-  {
-    for (OffsetValueType n = 0; start + n <= static_cast<OffsetValueType>(q.size()) && n <= 50; ++n)
+    SCOPED_TRACE("chunks of " + std::to_string(chunk));
+    const auto                       running = RunningCopy(q, chunk, q.size());
+    const detail::RunningQ16 * const s = reinterpret_cast<const detail::RunningQ16 *>(running.data() + 1);
+    for (SizeValueType i = 0; i < q.size(); ++i)
     {
-      const std::uint64_t plain = std::accumulate(q.begin() + start, q.begin() + start + n, std::uint64_t{ 0 });
-      detail::RunSums<detail::RunningQ16> one;
-      one.Add(s + start, n, nullptr);
-      EXPECT_EQ(one.Total(), static_cast<double>(plain)) << "start " << start << ", n " << n;
-      all.Add(s + start, n, nullptr);
-      plainAll += plain;
+      ASSERT_EQ(detail::CacheValueAt(s, static_cast<OffsetValueType>(i)), static_cast<double>(q[i])) << "element " << i;
     }
-  }
-  EXPECT_EQ(all.Total(), static_cast<double>(plainAll));
-  // Back to the values in place, also for a count that is not a whole
-  // number of rows (the last piece of a chunk).
-  for (const SizeValueType count : { q.size(), q.size() - 5 })
-  {
-    std::vector<std::uint16_t> values(q.size() + 1, 0);
-    std::copy(q.begin(), q.end(), values.begin() + 1);
-    ASSERT_TRUE(detail::MakeRunningQ16(values.data() + 1, count, rowLength, Serial{}));
-    EXPECT_EQ(static_cast<std::uint16_t>(values[count] - values[count - 1]), q[count - 1]);
-    detail::UndoRunningQ16(values.data() + 1, count, rowLength, Serial{});
-    EXPECT_TRUE(std::equal(q.begin(), q.end(), values.begin() + 1)) << count << " values";
+    // Runs of every length up to 50 from several starts (more than 16: in
+    // pieces), one at a time and into one sum.
+    detail::RunSums<detail::RunningQ16> all;
+    std::uint64_t                       plainAll = 0;
+    for (OffsetValueType start : { 0, 1, 15, 16, 17, 5000, 11049 })
+    {
+      for (OffsetValueType n = 0; start + n <= static_cast<OffsetValueType>(q.size()) && n <= 50; ++n)
+      {
+        const std::uint64_t plain = std::accumulate(q.begin() + start, q.begin() + start + n, std::uint64_t{ 0 });
+        detail::RunSums<detail::RunningQ16> one;
+        one.Add(s + start, n, nullptr);
+        EXPECT_EQ(one.Total(), static_cast<double>(plain)) << "start " << start << ", n " << n;
+        all.Add(s + start, n, nullptr);
+        plainAll += plain;
+      }
+    }
+    EXPECT_EQ(all.Total(), static_cast<double>(plainAll));
+    // Back to the values in place, also for a count that ends inside a
+    // chunk and off the register's grid.
+    for (const SizeValueType count : { q.size(), q.size() - 5 })
+    {
+      auto values = RunningCopy(q, chunk, count);
+      detail::UndoRunningQ16(values.data() + 1, count, chunk, Serial{});
+      EXPECT_TRUE(std::equal(values.begin() + 1, values.end(), q.begin())) << count << " values";
+    }
   }
   // One value above the bound: refused, the values left as they were.
   std::vector<std::uint16_t> tooHigh = q;
   tooHigh[4321] = detail::RunningQ16MaxValue + 1;
   const std::vector<std::uint16_t> before = tooHigh;
-  EXPECT_FALSE(detail::MakeRunningQ16(tooHigh.data(), tooHigh.size(), rowLength, Serial{}));
+  EXPECT_FALSE(detail::MakeRunningQ16(tooHigh.data(), tooHigh.size(), 997, Serial{}));
   EXPECT_EQ(tooHigh, before);
 }
