@@ -43,7 +43,8 @@ namespace itk
  * vertebrae, so with a background transform T_0 (e.g. the rigid
  * registration's pose) every output voxel starts from the CT sampled at
  * T_0(x) with every labelled voxel replaced by the soft tissue around the
- * vertebrae (InpaintBackground, the default) or by the fill value, and each
+ * vertebrae (InpaintBackground, the default; with a tissue shell, the
+ * shell's voxels too) or by the fill value, and each
  * block contributes only its own vertebra's labelled voxels (its other box
  * voxels are transparent), by the same voxel-wise maximum. Without it the
  * soft tissue in each box moves with its vertebra and, at the true
@@ -155,11 +156,19 @@ public:
    * tissue that does not move with the vertebrae shows in the ultrasound,
    * not a fill-valued silhouette of itself: at the curved phantom's true
    * poses the silhouette of L2 and L4 (fill 37 HU in fat of -100 HU) made
-   * interfaces the ultrasound does not have. Prepare() again after a change. */
+   * interfaces the ultrasound does not have. With a tissue shell the
+   * background inpaints the shell as well (every unlabelled voxel within
+   * TissueShellMM of any vertebra, by 6-neighbour steps): what the blocks
+   * carry is not also left behind at the background pose. That includes the
+   * bone's partial-volume rim that a tight label map leaves outside the
+   * label (on the development cases' CT the first voxel outside a label has
+   * a median of 123 HU, against 24 HU three voxels out), which would
+   * otherwise stay at the rigid pose as a faint outline of each vertebra and
+   * pull the vertebra back to it. Prepare() again after a change. */
   /** With a background: each block also carries the unlabelled voxels within
    * this distance (mm) of its own vertebra (the ligaments and muscle
    * attached to the bone, which move with it), not only its labelled voxels
-   * (0, the default). */
+   * (0, the default); with InpaintBackground the background inpaints them. */
   itkSetMacro(TissueShellMM, double);
   itkGetConstMacro(TissueShellMM, double);
   itkSetMacro(InpaintBackground, bool);

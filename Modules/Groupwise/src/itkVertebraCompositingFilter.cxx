@@ -85,6 +85,69 @@ Inside(double x, double y, double z, const double * hi)
   return x >= -0.5 && x < hi[0] && y >= -0.5 && y < hi[1] && z >= -0.5 && z < hi[2];
 }
 
+/** The voxels the background keeps (1) and those inpainting replaces (0):
+ * every labelled voxel and every unlabelled one within rimMM of a label (by
+ * 6-neighbour steps), the partial-volume rim of the bone that a tight label
+ * map leaves outside it. */
+std::vector<unsigned char>
+BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
+                      const long *                     n,
+                      const Vector<double, 3> &        spacing,
+                      double                           rimMM)
+{
+  const size_t               nv = static_cast<size_t>(n[0]) * n[1] * n[2];
+  const long                 st[3] = { 1, n[0], n[0] * n[1] };
+  std::vector<unsigned char> known(nv);
+  std::vector<float>         dist(nv, std::numeric_limits<float>::infinity());
+  std::vector<size_t>        front, next;
+  for (size_t v = 0; v < nv; ++v)
+  {
+    known[v] = lab[v] == 0;
+    if (!known[v])
+    {
+      dist[v] = 0.0f;
+      front.push_back(v);
+    }
+  }
+  while (rimMM > 0.0 && !front.empty())
+  {
+    next.clear();
+    for (const size_t v : front)
+    {
+      const long c[3] = { static_cast<long>(v % n[0]),
+                          static_cast<long>((v / n[0]) % n[1]),
+                          static_cast<long>(v / (n[0] * n[1])) };
+      for (int d = 0; d < 3; ++d)
+      {
+        const double dd = dist[v] + spacing[d];
+        if (dd > rimMM + 1e-9)
+        {
+          continue;
+        }
+        for (const int sgn : { -1, 1 })
+        {
+          if ((sgn < 0 && c[d] == 0) || (sgn > 0 && c[d] + 1 >= n[d]))
+          {
+            continue;
+          }
+          const size_t w = v + sgn * st[d];
+          if (dd < dist[w])
+          {
+            if (known[w])
+            {
+              next.push_back(w);
+            }
+            known[w] = 0;
+            dist[w] = static_cast<float>(dd);
+          }
+        }
+      }
+    }
+    front.swap(next);
+  }
+  return known;
+}
+
 /** Onion-peel inpainting: every voxel of `data` (size n, ITK order) whose
  * label is non-zero takes the mean of its 6-neighbours that are known
  * (unlabelled, or filled by an earlier layer), layer by layer from the
@@ -92,15 +155,13 @@ Inside(double x, double y, double z, const double * hi)
  * value. Each layer reads only earlier layers, so the result does not depend
  * on the order of the voxels. */
 void
-InpaintLabelledVoxels(std::vector<float> & data, const spinereg::LabelPixelType * lab, const long * n)
+InpaintVoxels(std::vector<float> & data, std::vector<unsigned char> known, const long * n)
 {
-  const size_t               nv = data.size();
-  const long                 st[3] = { 1, n[0], n[0] * n[1] };
-  std::vector<unsigned char> known(nv);
-  std::vector<size_t>        open;
+  const size_t        nv = data.size();
+  const long          st[3] = { 1, n[0], n[0] * n[1] };
+  std::vector<size_t> open;
   for (size_t v = 0; v < nv; ++v)
   {
-    known[v] = lab[v] == 0;
     if (!known[v])
     {
       open.push_back(v);
@@ -397,7 +458,7 @@ VertebraCompositingFilter::Prepare()
     }
     if (m_InpaintBackground)
     {
-      InpaintLabelledVoxels(bg->Data, lab, m_CTSize);
+      InpaintVoxels(bg->Data, BackgroundKnownVoxels(lab, m_CTSize, ct->GetSpacing(), m_TissueShellMM), m_CTSize);
     }
     m_Background = bg;
     // The background does not move with the blocks: sample it once, here.

@@ -269,6 +269,59 @@ TEST(VertebraCompositingFilter, ATissueShellMovesWithItsVertebra)
   EXPECT_NEAR(f->GetOutput()->GetPixel({ { 17, 30, 21 } }), 30.0 + 21.0, 1e-3);
 }
 
+TEST(VertebraCompositingFilter, TheBackgroundInpaintsTheTissueShellTheBlocksCarry)
+{
+  auto scene = MakeScene();
+  SetSoftTissueRamp(scene, 10.0f, 0); // soft tissue 10 + i HU
+  // The bone's partial-volume rim that a tight label map leaves outside it:
+  // 200 HU on the unlabelled voxels one 6-neighbour step from vertebra 21.
+  const long n = 60;
+  auto       label = [&](long i, long j, long k) {
+    return (i < 0 || j < 0 || k < 0 || i >= n || j >= n || k >= n) ? 0 : scene.Labels->GetPixel({ { i, j, k } });
+  };
+  size_t rim = 0;
+  for (long k = 0; k < n; ++k)
+    for (long j = 0; j < n; ++j)
+      for (long i = 0; i < n; ++i)
+        if (label(i, j, k) == 0 && (label(i - 1, j, k) == 21 || label(i + 1, j, k) == 21 || label(i, j - 1, k) == 21 ||
+                                    label(i, j + 1, k) == 21 || label(i, j, k - 1) == 21 || label(i, j, k + 1) == 21))
+        {
+          scene.CT->SetPixel({ { i, j, k } }, 200.0f);
+          ++rim;
+        }
+  ASSERT_GT(rim, 500u);
+  // Vertebra 21 (CT z 31..45) shown 12 mm lower, carrying a 2 mm shell.
+  auto p = BlocksWithVertebra21Shifted(scene.Labels, 12.0);
+  auto identity = RigidTransformType::New();
+  auto f = MakeCompositor(scene, p);
+  f->SetBackgroundTransform(identity);
+  f->SetTissueShellMM(2.0);
+  f->Update();
+  auto at = [&](long i, long j, long k) { return f->GetOutput()->GetPixel({ { i, j, k } }); };
+  // The rim moved with its vertebra (next to its x faces i 18 and 42, z 40 -> 28).
+  EXPECT_NEAR(at(17, 30, 28), 200.0, 1e-3);
+  EXPECT_NEAR(at(43, 30, 28), 200.0, 1e-3);
+  // At its old place (beyond the moved bone's shell, world z <= 35) the background no
+  // longer holds it: the tissue around, inpainted from outside the shell (10 + i).
+  for (long k : { 38, 40, 44 })
+  {
+    for (long i : { 16, 17, 43, 44 })
+    {
+      EXPECT_GE(at(i, 30, k), 10.0 + 15.0 - 1e-3) << i << " " << k;
+      EXPECT_LE(at(i, 30, k), 10.0 + 45.0 + 1e-3) << i << " " << k;
+      EXPECT_NE(at(i, 30, k), 10.0f + static_cast<float>(i)) << i << " " << k;
+    }
+  }
+  // Three voxels out, beyond the shell, the tissue is the CT's.
+  EXPECT_NEAR(at(15, 30, 40), 10.0 + 15.0, 1e-3);
+  EXPECT_NEAR(at(45, 30, 40), 10.0 + 45.0, 1e-3);
+  // Without the inpainting of the shell (no shell) the rim stays behind at the background pose.
+  f->SetTissueShellMM(0.0);
+  f->Update();
+  EXPECT_NEAR(at(17, 30, 40), 200.0, 1e-3);
+  EXPECT_NEAR(at(43, 30, 40), 200.0, 1e-3);
+}
+
 TEST(VertebraCompositingFilter, TheBackgroundFillsTheVertebraeWithTheSoftTissueAroundThem)
 {
   auto scene = MakeScene();
