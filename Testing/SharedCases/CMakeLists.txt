@@ -44,15 +44,18 @@ spinereg_shared_case_test(RigidUltrasound.SyntheticSpineFromTruth us dev_phantom
 # each (seed 1) after the rigid step: the spine bent after the CT (dev_curved)
 # and vertebrae moved inside still tissue (dev_groupwise). The rigid row fails
 # on both (the rigid pose leaves 4-8 mm); the groupwise row must succeed on
-# both starts with the successes' mean TRE bounded, and from the true global
-# pose it must succeed with every vertebra under 2.2 mm on dev_curved (its L2
-# ends at 2.5 mm without the patches' bone-echo feature, 1.9 mm with it).
-spinereg_shared_case_test(Groupwise.CurvedSpine groupwise dev_curved 2 2 2.5 --sigmas 1)
-spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 2 2.0 --sigmas 1)
-spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 2.5 --max-vertebra-tre 2.2 --sigmas 1
+# both starts with the successes' mean TRE bounded. From the true global pose
+# every vertebra must end under 1.5 mm on dev_groupwise (0.59 / 0.76 / 0.74 mm;
+# L3 ended at 2.96 mm while the background kept each vertebra's tissue shell,
+# and with it the bone's partial-volume rim, at the rigid pose) and under
+# 2.0 mm on dev_curved (its L2 ends at 1.76 mm, 2.5 mm without the patches'
+# bone-echo feature).
+spinereg_shared_case_test(Groupwise.CurvedSpine groupwise dev_curved 2 2 2.0 --sigmas 1)
+spinereg_shared_case_test(Groupwise.MovedVertebrae groupwise dev_groupwise 2 2 1.2 --sigmas 1)
+spinereg_shared_case_test(Groupwise.CurvedSpineFromTruth groupwise dev_curved 1 1 1.5 --max-vertebra-tre 2.0 --sigmas 1
   --range-mm 0 --range-deg 0)
-spinereg_shared_case_test(Groupwise.MovedVertebraeFromTruth groupwise dev_groupwise 1 1 2.0 --sigmas 1 --range-mm 0
-  --range-deg 0)
+spinereg_shared_case_test(Groupwise.MovedVertebraeFromTruth groupwise dev_groupwise 1 1 1.0 --max-vertebra-tre 1.5
+  --sigmas 1 --range-mm 0 --range-deg 0)
 
 # The Gaussian route (RadGS-Reg: prior refinement against the biplanar X-rays,
 # then 3D/3D), three random starts per vertebra (seed 1), every one must
