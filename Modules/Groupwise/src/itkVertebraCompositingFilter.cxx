@@ -87,8 +87,9 @@ Inside(double x, double y, double z, const double * hi)
 
 /** The voxels the background keeps (1) and those inpainting replaces (0):
  * every labelled voxel and every unlabelled one within rimMM of a label (by
- * 6-neighbour steps), the partial-volume rim of the bone that a tight label
- * map leaves outside it. */
+ * 6-neighbour steps, as the blocks' tissue shells), among them the bone's
+ * partial-volume rim that a tight label map leaves outside it. The
+ * distances are kept only over the labels' bounding box grown by the rim. */
 std::vector<unsigned char>
 BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
                       const long *                     n,
@@ -96,48 +97,83 @@ BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
                       double                           rimMM)
 {
   const size_t               nv = static_cast<size_t>(n[0]) * n[1] * n[2];
-  const long                 st[3] = { 1, n[0], n[0] * n[1] };
   std::vector<unsigned char> known(nv);
-  std::vector<float>         dist(nv, std::numeric_limits<float>::infinity());
-  std::vector<size_t>        front, next;
+  long                       lo[3] = { n[0], n[1], n[2] }, hi[3] = { -1, -1, -1 };
   for (size_t v = 0; v < nv; ++v)
   {
     known[v] = lab[v] == 0;
     if (!known[v])
-    {
-      dist[v] = 0.0f;
-      front.push_back(v);
-    }
-  }
-  while (rimMM > 0.0 && !front.empty())
-  {
-    next.clear();
-    for (const size_t v : front)
     {
       const long c[3] = { static_cast<long>(v % n[0]),
                           static_cast<long>((v / n[0]) % n[1]),
                           static_cast<long>(v / (n[0] * n[1])) };
       for (int d = 0; d < 3; ++d)
       {
-        const double dd = dist[v] + spacing[d];
+        lo[d] = std::min(lo[d], c[d]);
+        hi[d] = std::max(hi[d], c[d]);
+      }
+    }
+  }
+  if (!(rimMM > 0.0) || hi[0] < 0)
+  {
+    return known;
+  }
+  long m[3];
+  for (int d = 0; d < 3; ++d)
+  {
+    const long r = static_cast<long>(std::ceil(rimMM / spacing[d])) + 1;
+    lo[d] = std::max(0L, lo[d] - r);
+    hi[d] = std::min(n[d] - 1, hi[d] + r);
+    m[d] = hi[d] - lo[d] + 1;
+  }
+  // Box-local distances (mm), grown front by front from the labels.
+  const long          bs[3] = { 1, m[0], m[0] * m[1] };
+  std::vector<float>  dist(static_cast<size_t>(m[0]) * m[1] * m[2], std::numeric_limits<float>::infinity());
+  std::vector<size_t> front, next;
+  auto                global = [&](size_t b) {
+    const long c[3] = { static_cast<long>(b % m[0]) + lo[0],
+                        static_cast<long>((b / m[0]) % m[1]) + lo[1],
+                        static_cast<long>(b / (m[0] * m[1])) + lo[2] };
+    return static_cast<size_t>(c[0]) + n[0] * (c[1] + n[1] * static_cast<size_t>(c[2]));
+  };
+  for (size_t b = 0; b < dist.size(); ++b)
+  {
+    if (!known[global(b)])
+    {
+      dist[b] = 0.0f;
+      front.push_back(b);
+    }
+  }
+  while (!front.empty())
+  {
+    next.clear();
+    for (const size_t b : front)
+    {
+      const long c[3] = { static_cast<long>(b % m[0]),
+                          static_cast<long>((b / m[0]) % m[1]),
+                          static_cast<long>(b / (m[0] * m[1])) };
+      for (int d = 0; d < 3; ++d)
+      {
+        const double dd = dist[b] + spacing[d];
         if (dd > rimMM + 1e-9)
         {
           continue;
         }
         for (const int sgn : { -1, 1 })
         {
-          if ((sgn < 0 && c[d] == 0) || (sgn > 0 && c[d] + 1 >= n[d]))
+          if ((sgn < 0 && c[d] == 0) || (sgn > 0 && c[d] + 1 >= m[d]))
           {
             continue;
           }
-          const size_t w = v + sgn * st[d];
+          const size_t w = b + sgn * bs[d];
           if (dd < dist[w])
           {
-            if (known[w])
+            const size_t g = global(w);
+            if (known[g])
             {
               next.push_back(w);
             }
-            known[w] = 0;
+            known[g] = 0;
             dist[w] = static_cast<float>(dd);
           }
         }
@@ -148,10 +184,10 @@ BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
   return known;
 }
 
-/** Onion-peel inpainting: every voxel of `data` (size n, ITK order) whose
- * label is non-zero takes the mean of its 6-neighbours that are known
- * (unlabelled, or filled by an earlier layer), layer by layer from the
- * labelled regions' borders inwards; voxels no layer reaches keep their
+/** Onion-peel inpainting: every voxel of `data` (size n, ITK order) that is
+ * not `known` takes the mean of its 6-neighbours that are known (from the
+ * start, or filled by an earlier layer), layer by layer from the unknown
+ * regions' borders inwards; voxels no layer reaches keep their
  * value. Each layer reads only earlier layers, so the result does not depend
  * on the order of the voxels. */
 void
