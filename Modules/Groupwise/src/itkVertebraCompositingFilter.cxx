@@ -85,16 +85,90 @@ Inside(double x, double y, double z, const double * hi)
   return x >= -0.5 && x < hi[0] && y >= -0.5 && y < hi[1] && z >= -0.5 && z < hi[2];
 }
 
+/** The voxels of the box [lo, lo + m) of a label map of size n that a tissue
+ * shell covers (1, box order): the seed voxels (those whose label `seed`
+ * accepts), then every unlabelled voxel within shellMM of them by
+ * 6-neighbour steps (a step the spacing along its axis), grown front by
+ * front. */
+template <typename TSeed>
+std::vector<unsigned char>
+GrowTissueShell(const spinereg::LabelPixelType * lab,
+                const long *                     n,
+                const long *                     lo,
+                const long *                     m,
+                const Vector<double, 3> &        spacing,
+                double                           shellMM,
+                TSeed &&                         seed)
+{
+  const size_t               nb = static_cast<size_t>(m[0]) * m[1] * m[2];
+  const long                 bs[3] = { 1, m[0], m[0] * m[1] };
+  std::vector<unsigned char> shell(nb, 0);
+  std::vector<float>         dist(nb, std::numeric_limits<float>::infinity());
+  std::vector<size_t>        front, next;
+  auto                       labelAt = [&](size_t b) {
+    const long c[3] = { static_cast<long>(b % m[0]) + lo[0],
+                        static_cast<long>((b / m[0]) % m[1]) + lo[1],
+                        static_cast<long>(b / (m[0] * m[1])) + lo[2] };
+    return lab[static_cast<size_t>(c[0]) + n[0] * (c[1] + n[1] * static_cast<size_t>(c[2]))];
+  };
+  for (size_t b = 0; b < nb; ++b)
+  {
+    if (seed(labelAt(b)))
+    {
+      shell[b] = 1;
+      dist[b] = 0.0f;
+      front.push_back(b);
+    }
+  }
+  while (!front.empty())
+  {
+    next.clear();
+    for (const size_t b : front)
+    {
+      const long c[3] = { static_cast<long>(b % m[0]),
+                          static_cast<long>((b / m[0]) % m[1]),
+                          static_cast<long>(b / (m[0] * m[1])) };
+      for (int d = 0; d < 3; ++d)
+      {
+        const double dd = dist[b] + spacing[d];
+        if (dd > shellMM + 1e-9)
+        {
+          continue;
+        }
+        for (const int sgn : { -1, 1 })
+        {
+          if ((sgn < 0 && c[d] == 0) || (sgn > 0 && c[d] + 1 >= m[d]))
+          {
+            continue;
+          }
+          const size_t w = b + sgn * bs[d];
+          if (dd < dist[w] && labelAt(w) == 0)
+          {
+            if (!shell[w])
+            {
+              next.push_back(w);
+            }
+            shell[w] = 1;
+            dist[w] = static_cast<float>(dd);
+          }
+        }
+      }
+    }
+    front.swap(next);
+  }
+  return shell;
+}
+
 /** The voxels the background keeps (1) and those inpainting replaces (0):
- * every labelled voxel and every unlabelled one within rimMM of a label (by
- * 6-neighbour steps, as the blocks' tissue shells), among them the bone's
- * partial-volume rim that a tight label map leaves outside it. The
- * distances are kept only over the labels' bounding box grown by the rim. */
+ * every labelled voxel and, with a tissue shell, every unlabelled one within
+ * shellMM of a label (GrowTissueShell, as the blocks' shells), among them the
+ * bone's partial-volume rim that a tight label map leaves outside it. The
+ * shell is grown only over the labels' bounding box grown by it. */
 std::vector<unsigned char>
 BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
                       const long *                     n,
                       const Vector<double, 3> &        spacing,
-                      double                           rimMM)
+                      double                           shellMM)
 {
   const size_t               nv = static_cast<size_t>(n[0]) * n[1] * n[2];
   std::vector<unsigned char> known(nv);
@@ -114,72 +188,29 @@ BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
       }
     }
   }
-  if (!(rimMM > 0.0) || hi[0] < 0)
+  if (!(shellMM > 0.0) || hi[0] < 0)
   {
     return known;
   }
   long m[3];
   for (int d = 0; d < 3; ++d)
   {
-    const long r = static_cast<long>(std::ceil(rimMM / spacing[d])) + 1;
+    const long r = static_cast<long>(std::ceil(shellMM / spacing[d])) + 1;
     lo[d] = std::max(0L, lo[d] - r);
     hi[d] = std::min(n[d] - 1, hi[d] + r);
     m[d] = hi[d] - lo[d] + 1;
   }
-  // Box-local distances (mm), grown front by front from the labels.
-  const long          bs[3] = { 1, m[0], m[0] * m[1] };
-  std::vector<float>  dist(static_cast<size_t>(m[0]) * m[1] * m[2], std::numeric_limits<float>::infinity());
-  std::vector<size_t> front, next;
-  auto                global = [&](size_t b) {
-    const long c[3] = { static_cast<long>(b % m[0]) + lo[0],
-                        static_cast<long>((b / m[0]) % m[1]) + lo[1],
-                        static_cast<long>(b / (m[0] * m[1])) + lo[2] };
-    return static_cast<size_t>(c[0]) + n[0] * (c[1] + n[1] * static_cast<size_t>(c[2]));
-  };
-  for (size_t b = 0; b < dist.size(); ++b)
+  const auto shell =
+    GrowTissueShell(lab, n, lo, m, spacing, shellMM, [](spinereg::LabelPixelType l) { return l != 0; });
+  for (size_t b = 0; b < shell.size(); ++b)
   {
-    if (!known[global(b)])
+    if (shell[b])
     {
-      dist[b] = 0.0f;
-      front.push_back(b);
+      const long c[3] = { static_cast<long>(b % m[0]) + lo[0],
+                          static_cast<long>((b / m[0]) % m[1]) + lo[1],
+                          static_cast<long>(b / (m[0] * m[1])) + lo[2] };
+      known[static_cast<size_t>(c[0]) + n[0] * (c[1] + n[1] * static_cast<size_t>(c[2]))] = 0;
     }
-  }
-  while (!front.empty())
-  {
-    next.clear();
-    for (const size_t b : front)
-    {
-      const long c[3] = { static_cast<long>(b % m[0]),
-                          static_cast<long>((b / m[0]) % m[1]),
-                          static_cast<long>(b / (m[0] * m[1])) };
-      for (int d = 0; d < 3; ++d)
-      {
-        const double dd = dist[b] + spacing[d];
-        if (dd > rimMM + 1e-9)
-        {
-          continue;
-        }
-        for (const int sgn : { -1, 1 })
-        {
-          if ((sgn < 0 && c[d] == 0) || (sgn > 0 && c[d] + 1 >= m[d]))
-          {
-            continue;
-          }
-          const size_t w = b + sgn * bs[d];
-          if (dd < dist[w])
-          {
-            const size_t g = global(w);
-            if (known[g])
-            {
-              next.push_back(w);
-            }
-            known[g] = 0;
-            dist[w] = static_cast<float>(dd);
-          }
-        }
-      }
-    }
-    front.swap(next);
   }
   return known;
 }
@@ -521,68 +552,19 @@ VertebraCompositingFilter::Prepare()
       nullptr);
     m_BackgroundOnGrid = cache;
   }
-  const auto   ctSpacing = ct->GetSpacing();
-  const double minSpacing = std::min({ ctSpacing[0], ctSpacing[1], ctSpacing[2] });
-  const long   shellSteps =
-    background && m_TissueShellMM > 0.0 ? static_cast<long>(std::ceil(m_TissueShellMM / minSpacing - 1e-9)) : 0;
+  const bool shell = background && m_TissueShellMM > 0.0;
   for (auto & s : *subs)
   {
     // With a background and a tissue shell: the box voxels the block carries (its label, then
     // unlabelled voxels grown from it by 6-neighbour steps of at most TissueShellMM).
     std::vector<unsigned char> carried;
-    if (shellSteps > 0)
+    if (shell)
     {
-      const long   b0 = s.Size[0], b1 = s.Size[1], b2 = s.Size[2];
-      const size_t nb = static_cast<size_t>(b0) * b1 * b2;
-      carried.assign(nb, 0);
-      std::vector<float> dist(nb, std::numeric_limits<float>::infinity());
-      std::vector<long>  front, next;
-      auto               ctIndex = [&](long i, long j, long k) {
-        return static_cast<size_t>(s.Lower[0] + i) + n0 * (s.Lower[1] + j + n1 * (s.Lower[2] + k));
-      };
-      for (long k = 0; k < b2; ++k)
-        for (long j = 0; j < b1; ++j)
-          for (long i = 0; i < b0; ++i)
-            if (static_cast<int>(lab[ctIndex(i, j, k)]) == s.Label)
-            {
-              const long v = i + b0 * (j + b1 * k);
-              carried[v] = 1;
-              dist[v] = 0.0f;
-              front.push_back(v);
-            }
-      for (long step = 0; step < shellSteps && !front.empty(); ++step)
-      {
-        next.clear();
-        for (const long v : front)
-        {
-          const long   i = v % b0, j = (v / b0) % b1, k = v / (b0 * b1);
-          const long   nbr[6][3] = { { i - 1, j, k }, { i + 1, j, k }, { i, j - 1, k },
-                                     { i, j + 1, k }, { i, j, k - 1 }, { i, j, k + 1 } };
-          const double steps[6] = {
-            ctSpacing[0], ctSpacing[0], ctSpacing[1], ctSpacing[1], ctSpacing[2], ctSpacing[2]
-          };
-          for (int q = 0; q < 6; ++q)
-          {
-            const long a = nbr[q][0], b = nbr[q][1], c = nbr[q][2];
-            if (a < 0 || b < 0 || c < 0 || a >= b0 || b >= b1 || c >= b2)
-            {
-              continue;
-            }
-            const long   w = a + b0 * (b + b1 * c);
-            const double d = dist[v] + steps[q];
-            if (d <= m_TissueShellMM + 1e-9 && d < dist[w] && lab[ctIndex(a, b, c)] == 0)
-            {
-              if (!carried[w])
-              {
-                next.push_back(w);
-              }
-              carried[w] = 1;
-              dist[w] = static_cast<float>(d);
-            }
-          }
-        }
-        front.swap(next);
-      }
+      const int label = s.Label;
+      carried = GrowTissueShell(
+        lab, m_CTSize, s.Lower, s.Size, ct->GetSpacing(), m_TissueShellMM, [label](spinereg::LabelPixelType l) {
+          return static_cast<int>(l) == label;
+        });
     }
     for (long k = 0; k < s.Size[2]; ++k)
     {
