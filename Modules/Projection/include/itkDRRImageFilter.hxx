@@ -765,8 +765,8 @@ DRRImageFilter<TInputImage, TOutputImage>::IntegrateRay(const double o[3],
       {
         return;
       }
-      OffsetValueType k0 = static_cast<OffsetValueType>(std::ceil((la - lambdaIn) / h - 0.5));
-      OffsetValueType k1 = static_cast<OffsetValueType>(std::ceil((lb - lambdaIn) / h - 0.5));
+      OffsetValueType k0 = DRRImageFilterDetail::CeilToOffset((la - lambdaIn) / h - 0.5);
+      OffsetValueType k1 = DRRImageFilterDetail::CeilToOffset((lb - lambdaIn) / h - 0.5);
       k0 = std::max<OffsetValueType>(k0, 0);
       k1 = std::min<OffsetValueType>(k1, static_cast<OffsetValueType>(n));
       for (OffsetValueType k = k0; k < k1; ++k)

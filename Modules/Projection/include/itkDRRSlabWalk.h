@@ -306,7 +306,7 @@ struct RayStart
       {
         continue;
       }
-      OffsetValueType c = static_cast<OffsetValueType>(std::floor(v0[a] + te * d[a])) - 2 * step[a];
+      OffsetValueType c = FloorToOffset(v0[a] + te * d[a]) - 2 * step[a];
       c = step[a] > 0 ? std::max(c, cell[a]) : std::min(c, cell[a]);
       for (;;)
       {
