@@ -163,42 +163,32 @@ GrowTissueShell(const spinereg::LabelPixelType * lab,
  * every labelled voxel and, with a tissue shell, every unlabelled one within
  * shellMM of a label (GrowTissueShell, as the blocks' shells), among them the
  * bone's partial-volume rim that a tight label map leaves outside it. The
- * shell is grown only over the labels' bounding box grown by it. */
+ * shell is grown only over the labels' bounding box (CT indices [lo, hi],
+ * from the labels' LabelInfo) grown by it. */
 std::vector<unsigned char>
 BackgroundKnownVoxels(const spinereg::LabelPixelType * lab,
                       const long *                     n,
                       const Vector<double, 3> &        spacing,
-                      double                           shellMM)
+                      double                           shellMM,
+                      const long *                     labelsLo,
+                      const long *                     labelsHi)
 {
   const size_t               nv = static_cast<size_t>(n[0]) * n[1] * n[2];
   std::vector<unsigned char> known(nv);
-  long                       lo[3] = { n[0], n[1], n[2] }, hi[3] = { -1, -1, -1 };
   for (size_t v = 0; v < nv; ++v)
   {
     known[v] = lab[v] == 0;
-    if (!known[v])
-    {
-      const long c[3] = { static_cast<long>(v % n[0]),
-                          static_cast<long>((v / n[0]) % n[1]),
-                          static_cast<long>(v / (n[0] * n[1])) };
-      for (int d = 0; d < 3; ++d)
-      {
-        lo[d] = std::min(lo[d], c[d]);
-        hi[d] = std::max(hi[d], c[d]);
-      }
-    }
   }
-  if (!(shellMM > 0.0) || hi[0] < 0)
+  if (!(shellMM > 0.0) || labelsHi[0] < labelsLo[0])
   {
     return known;
   }
-  long m[3];
+  long lo[3], m[3];
   for (int d = 0; d < 3; ++d)
   {
     const long r = static_cast<long>(std::ceil(shellMM / spacing[d])) + 1;
-    lo[d] = std::max(0L, lo[d] - r);
-    hi[d] = std::min(n[d] - 1, hi[d] + r);
-    m[d] = hi[d] - lo[d] + 1;
+    lo[d] = std::max(0L, labelsLo[d] - r);
+    m[d] = std::min(n[d] - 1, labelsHi[d] + r) - lo[d] + 1;
   }
   const auto shell =
     GrowTissueShell(lab, n, lo, m, spacing, shellMM, [](spinereg::LabelPixelType l) { return l != 0; });
@@ -525,7 +515,19 @@ VertebraCompositingFilter::Prepare()
     }
     if (m_InpaintBackground)
     {
-      InpaintVoxels(bg->Data, BackgroundKnownVoxels(lab, m_CTSize, ct->GetSpacing(), m_TissueShellMM), m_CTSize);
+      // The labels' bounding box, for the shell's growth.
+      long labelsLo[3] = { m_CTSize[0], m_CTSize[1], m_CTSize[2] }, labelsHi[3] = { -1, -1, -1 };
+      for (const auto & info : infos)
+      {
+        for (unsigned d = 0; d < 3; ++d)
+        {
+          labelsLo[d] = std::min(labelsLo[d], static_cast<long>(info.LowerIndex[d] - index0[d]));
+          labelsHi[d] = std::max(labelsHi[d], static_cast<long>(info.UpperIndex[d] - index0[d]));
+        }
+      }
+      InpaintVoxels(bg->Data,
+                    BackgroundKnownVoxels(lab, m_CTSize, ct->GetSpacing(), m_TissueShellMM, labelsLo, labelsHi),
+                    m_CTSize);
     }
     m_Background = bg;
     // The background does not move with the blocks: sample it once, here.
